@@ -1,0 +1,1 @@
+"""Arm, paddle and table descriptions (URDF)."""

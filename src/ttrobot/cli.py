@@ -1,0 +1,159 @@
+"""`ttrobot …`: parses the command line, loads the config, calls one function; no logic of its own.
+
+Each command names its implementation as ``"module:function"``, imported only when that command
+runs (torch, OMPL and scikit-learn load only where used). A function takes ``(args, cfg)`` and
+returns the exit code. Errors the package raises on purpose (:class:`TTRobotError`) print one
+line saying what is wrong and what to do, and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from ttrobot.errors import TTRobotError
+
+Handler = Callable[[argparse.Namespace, object], int]
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{n} must be at least 1")
+    return n
+
+
+def _seed(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed {text!r} is not a whole number") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"seed {n} must be non-negative")
+    return n
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", type=Path, default=None, help="TOML config (default: the packaged configs/paper.toml)")
+
+
+def _cmd(sub: argparse._SubParsersAction, name: str, target: str, help_: str) -> argparse.ArgumentParser:  # type: ignore[type-arg]
+    p = sub.add_parser(name, help=help_, description=help_)
+    _common(p)
+    p.set_defaults(target=target)
+    return p
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ttrobot", description="Robotic table tennis: the paper's system in PyBullet.")
+    from ttrobot import __version__
+
+    parser.add_argument("--version", action="version", version=f"ttrobot {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = _cmd(sub, "throw", "ttrobot.experiments.throw:cli", "throw one ball with the arm idle and report what it did")
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--gui", action="store_true", help="open PyBullet's window (real time)")
+    p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
+
+    p = _cmd(sub, "run", "ttrobot.experiments.reproduce:main_job", "the main job: a short reproduction with headline results")
+    p.add_argument("--throws", type=_positive_int, default=300)
+    p.add_argument("--out", type=Path, default=Path("results/quick"))
+    p.add_argument("--workers", type=_positive_int, default=2)
+
+    collect = sub.add_parser("collect", help="collect a dataset (Parquet)").add_subparsers(dest="what", required=True)
+    for what, target, help_ in (
+        ("residual", "ttrobot.data.residual:cli_collect", "ball-only throws: first two samples and the true plane crossing"),
+        ("strike", "ttrobot.data.strike:cli_collect", "random strikes: v0, p_s, wrist velocities and where the ball landed"),
+    ):
+        p = _cmd(collect, what, target, help_)
+        p.add_argument("--throws", type=_positive_int, required=True)
+        p.add_argument("--seed", type=_seed, default=0)
+        p.add_argument("--out", type=Path, required=True)
+        p.add_argument("--workers", type=_positive_int, default=1)
+
+    train = sub.add_parser("train", help="train a model").add_subparsers(dest="what", required=True)
+    for what, target, help_ in (
+        ("residual", "ttrobot.estimation.train:cli_train", "train the residual striking-point predictor (PyTorch)"),
+        ("strike", "ttrobot.strike.train:cli_train", "train the striking velocity planner (random forest)"),
+    ):
+        p = _cmd(train, what, target, help_)
+        p.add_argument("--data", type=Path, required=True)
+        p.add_argument("--out", type=Path, required=True)
+        p.add_argument("--seed", type=_seed, default=0)
+
+    exp = sub.add_parser("experiment", help="regenerate a table or figure of the paper").add_subparsers(dest="what", required=True)
+    p = _cmd(exp, "table1", "ttrobot.experiments.table1:cli", "Table I: residual predictor against baselines")
+    p.add_argument("--data", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seed", type=_seed, default=0)
+    p = _cmd(exp, "table2", "ttrobot.experiments.table2:cli", "Table II: striking velocity planner against baselines")
+    p.add_argument("--data", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seed", type=_seed, default=0)
+    p = _cmd(exp, "planners", "ttrobot.experiments.planners:cli", "Fig. 5: planning times of OMPL's planners")
+    p.add_argument("--targets", type=_positive_int, default=1000)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seed", type=_seed, default=0)
+    p = _cmd(exp, "landing", "ttrobot.experiments.landing:cli", "Fig. 6: landing targets against landings")
+    p.add_argument("--throws", type=_positive_int, default=1000)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--models", type=Path, default=Path("models"))
+    p.add_argument("--workers", type=_positive_int, default=1)
+    p = _cmd(exp, "fig7", "ttrobot.experiments.fig7:cli", "Fig. 7: paddle speed over one episode, stages A-D")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--models", type=Path, default=Path("models"))
+    p = _cmd(exp, "timing", "ttrobot.experiments.timing:cli", "Fig. 8: inference times of both models")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--models", type=Path, default=Path("models"))
+    p.add_argument("--calls", type=_positive_int, default=10000)
+
+    p = _cmd(sub, "evaluate", "ttrobot.experiments.evaluate:cli", "run N complete episodes and summarise them")
+    p.add_argument("--throws", type=_positive_int, default=1000)
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--no-residual", action="store_true", help="use the physics prior alone (the paper's ablation)")
+    p.add_argument("--workers", type=_positive_int, default=1)
+    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--models", type=Path, default=Path("models"))
+
+    p = _cmd(sub, "reproduce", "ttrobot.experiments.reproduce:cli", "everything from nothing: data, models, tables, figures, report")
+    p.add_argument("--throws", type=_positive_int, default=1000)
+    p.add_argument("--out", type=Path, default=Path("results/paper"))
+    p.add_argument("--workers", type=_positive_int, default=2)
+    p.add_argument("--force", action="store_true", help="redo finished steps")
+
+    p = _cmd(sub, "demo", "ttrobot.experiments.demo:cli", "watch one episode (window, or MP4/GIF rendered headless)")
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--gui", action="store_true")
+    p.add_argument("--video", type=Path, default=None)
+    p.add_argument("--models", type=Path, default=Path("models"))
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        from ttrobot.config import load_config
+
+        cfg = load_config(args.config)
+        module, func = args.target.split(":")
+        handler: Handler = getattr(importlib.import_module(module), func)
+        return int(handler(args, cfg) or 0)
+    except TTRobotError as exc:
+        print(f"ttrobot: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ttrobot: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

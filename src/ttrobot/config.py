@@ -1,0 +1,426 @@
+"""Frozen dataclass configs for every component, loaded from TOML and validated with clear messages.
+
+Every number of the world lives here (through ``configs/paper.toml``), never as a literal in code.
+A field's allowed range is declared next to it with :func:`num`; loading refuses unknown keys,
+wrong types and out-of-range values with a message naming the key, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ttrobot.errors import ConfigError
+
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent / "configs" / "paper.toml"
+
+
+def num(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    doc: str = "",
+) -> Any:
+    """A required field with an allowed range ``[lo, hi]`` (``lo_open``/``hi_open`` exclude the ends)."""
+    return field(metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "doc": doc})
+
+
+def _range_text(md: typing.Mapping[str, Any]) -> str:
+    lo, hi = md.get("lo"), md.get("hi")
+    left = "(" if md.get("lo_open") else "["
+    right = ")" if md.get("hi_open") else "]"
+    return f"{left}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{right}"
+
+
+def _check_range(key: str, value: float, md: typing.Mapping[str, Any]) -> None:
+    lo, hi = md.get("lo"), md.get("hi")
+    if not math.isfinite(value):
+        raise ConfigError(f"{key} = {value!r} is not a finite number; allowed: {_range_text(md)}")
+    bad = (
+        (lo is not None and (value < lo or (md.get("lo_open") and value == lo)))
+        or (hi is not None and (value > hi or (md.get("hi_open") and value == hi)))
+    )
+    if bad:
+        raise ConfigError(f"{key} = {value!r} is out of range; allowed: {_range_text(md)}")
+
+
+# --------------------------------------------------------------------------------------------
+# The world (paper IV-A, DESIGN.md's table)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Physics stepping."""
+
+    gravity_m_s2: float = num(0.0, 100.0, doc="magnitude of gravity, acting along -z")
+    physics_hz: float = num(240.0, 20000.0, doc="physics steps per simulated second")
+    max_episode_s: float = num(0.1, 30.0, lo_open=True, doc="a throw ends after this long at the latest")
+    solver_iterations: int = num(1, 1000)
+
+
+@dataclass(frozen=True)
+class TableConfig:
+    length_m: float = num(0.5, 10.0)
+    width_m: float = num(0.3, 5.0)
+    height_m: float = num(0.1, 3.0, doc="playing surface above the floor")
+    thickness_m: float = num(0.005, 0.2)
+    restitution: float = num(0.0, 1.0)
+    lateral_friction: float = num(0.0, 10.0)
+    spinning_friction: float = num(0.0, 10.0)
+    rolling_friction: float = num(0.0, 10.0)
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    enabled: bool
+    height_m: float = num(0.0, 1.0, lo_open=True)
+    overhang_m: float = num(0.0, 1.0, doc="how far the net reaches beyond each side line")
+    thickness_m: float = num(0.001, 0.1)
+    restitution: float = num(0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class BallConfig:
+    radius_m: float = num(0.001, 0.2, lo_open=True)
+    mass_kg: float = num(0.0, 1.0, lo_open=True)
+    restitution: float = num(0.0, 1.0, doc="Bullet multiplies restitutions: 1.0 lets the surface decide")
+    lateral_friction: float = num(0.0, 10.0, doc="Bullet multiplies frictions: 1.0 lets the surface decide")
+    spinning_friction: float = num(0.0, 10.0)
+    rolling_friction: float = num(0.0, 10.0)
+
+
+@dataclass(frozen=True)
+class AirConfig:
+    c_air_n_s_m: float = num(0.0, 1.0, doc="linear drag coefficient, F = -c_air v")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    rate_hz: float = num(0.0, 10000.0, lo_open=True)
+    noise_std_m: float = num(0.0, 1.0, doc="std of Gaussian noise added to each coordinate")
+    latency_s: float = num(0.0, 1.0, doc="delay between exposure and delivery of a sample")
+    drop_probability: float = num(0.0, 1.0, hi_open=True, doc="chance that a frame is lost")
+
+
+@dataclass(frozen=True)
+class StrikeWindowConfig:
+    """The striking plane x = a and the rectangle of (y, z) on it where balls are met (paper III)."""
+
+    plane_x_m: float = num(doc="x = a of the striking plane (must lie over the robot's half)")
+    y_min_m: float = num()
+    y_max_m: float = num()
+    z_min_m: float = num(0.0, None, lo_open=True)
+    z_max_m: float = num(0.0, None, lo_open=True)
+
+
+@dataclass(frozen=True)
+class MotorConfig:
+    """One joint's motor (paper II-A): limits the URDF carries and the arm handle enforces."""
+
+    name: str
+    max_velocity_rad_s: float = num(0.0, 1000.0, lo_open=True)
+    max_torque_n_m: float = num(0.0, 1000.0, lo_open=True)
+    continuous: bool
+    lower_rad: float = num(-2 * math.pi, 2 * math.pi, doc="ignored for continuous joints")
+    upper_rad: float = num(-2 * math.pi, 2 * math.pi, doc="ignored for continuous joints")
+    damping_n_m_s: float = num(0.0, 10.0, doc="viscous joint friction")
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """Mass of one link: a tube (or box) plus the motor it carries; inertia follows from the shape."""
+
+    name: str
+    mass_kg: float = num(0.0, 20.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """The 6-DOF arm of the paper's Fig. 1: J1 yaw, J2 shoulder, J3 elbow, J4-J6 paddle roll/pitch/yaw.
+
+    Zero configuration: upper arm and forearm straight up, paddle handle along +x, face normal +z.
+    The wrist is spherical (J4, J5, J6 axes meet at the wrist centre); the blade centre lies
+    ``paddle_offset_m`` from it along the handle.
+    """
+
+    base_xyz_m: tuple[float, float, float]
+    pedestal_size_m: float = num(0.01, 1.0, doc="side of the square pedestal the base stands on")
+    base_height_m: float = num(0.0, 1.0, doc="from the pedestal top to the J2 axis")
+    upper_arm_m: float = num(0.05, 2.0)
+    forearm_m: float = num(0.05, 2.0)
+    link_radius_m: float = num(0.005, 0.2)
+    paddle_offset_m: float = num(0.0, 1.0, lo_open=True, doc="wrist centre to blade centre")
+    blade_radius_m: float = num(0.02, 0.3)
+    blade_thickness_m: float = num(0.002, 0.05)
+    paddle_restitution: float = num(0.0, 1.0)
+    paddle_lateral_friction: float = num(0.0, 10.0)
+    links: tuple[LinkConfig, ...]
+    motors: tuple[MotorConfig, ...]
+
+
+@dataclass(frozen=True)
+class LauncherConfig:
+    """Uniform ranges of the launch position p0 and velocity v0 (world frame)."""
+
+    x_m: tuple[float, float]
+    y_m: tuple[float, float]
+    z_m: tuple[float, float]
+    vx_m_s: tuple[float, float]
+    vy_m_s: tuple[float, float]
+    vz_m_s: tuple[float, float]
+
+
+# Sections used by the modules above the world.  Each module owns its section.
+
+
+@dataclass(frozen=True)
+class EstimationConfig:
+    hidden_width: int = num(1, 4096, doc="hidden units of the residual MLP")
+    epochs: int = num(1, 100000)
+    learning_rate: float = num(0.0, 1.0, lo_open=True)
+    batch_size: int = num(1, 1000000)
+    val_fraction: float = num(0.0, 1.0, lo_open=True, hi_open=True)
+    test_throws: int = num(1, 10000000)
+
+
+@dataclass(frozen=True)
+class PlanningConfig:
+    planner: str
+    pre_strike_normal: tuple[float, float, float]
+    pre_strike_handle: tuple[float, float, float]
+    planning_time_s: float = num(0.0, 10.0, lo_open=True)
+    acceleration_limit_rad_s2: float = num(0.0, 10000.0, lo_open=True)
+    velocity_scale: float = num(0.0, 1.0, lo_open=True, doc="fraction of each joint's velocity limit")
+    arrival_margin_s: float = num(0.0, 1.0)
+    collision_margin_m: float = num(0.0, 0.2)
+    ik_tolerance_m: float = num(0.0, 0.1, lo_open=True)
+    ik_tolerance_rad: float = num(0.0, 1.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    kp: tuple[float, ...]
+    kd: tuple[float, ...]
+    ki: tuple[float, ...]
+    strike_kp: float = num(0.0, None)
+    strike_ki: float = num(0.0, None)
+    strike_kd: float = num(0.0, None)
+    strike_lead_s: float = num(0.0, 1.0, doc="the swing starts this long before the predicted t_s")
+
+
+@dataclass(frozen=True)
+class StrikeConfig:
+    n_estimators: int = num(1, 100000)
+    omega_fraction: float = num(0.0, 1.0, lo_open=True, doc="random strike velocities span this share of limits")
+    target_margin_m: float = num(0.0, 1.0, doc="landing targets keep this far from the table's edges and net")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    decision_budget_s: float = num(0.0, 1.0, doc="simulated time charged for stage A")
+    strike_budget_s: float = num(0.0, 1.0, doc="simulated time charged for stage C")
+    ready_q_rad: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Config:
+    sim: SimConfig
+    table: TableConfig
+    net: NetConfig
+    ball: BallConfig
+    air: AirConfig
+    camera: CameraConfig
+    strike_window: StrikeWindowConfig
+    arm: ArmConfig
+    launcher: LauncherConfig
+    estimation: EstimationConfig
+    planning: PlanningConfig
+    control: ControlConfig
+    strike: StrikeConfig
+    agent: AgentConfig
+
+    def __post_init__(self) -> None:
+        _check_cross(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (tuples as lists), the same shape as the TOML."""
+        return _to_plain(dataclasses.asdict(self))
+
+    def hash(self) -> str:
+        """A short hash of every value: models and datasets record it to detect another config."""
+        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    def world_hash(self) -> str:
+        """Hash of the world only (not of training or agent settings), for models of the world."""
+        d = self.to_dict()
+        world = {k: d[k] for k in ("sim", "table", "net", "ball", "air", "camera", "strike_window", "arm", "launcher")}
+        return hashlib.sha256(json.dumps(world, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _to_plain(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_to_plain(v) for v in obj]
+    return obj
+
+
+# --------------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------------
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(key: str, value: Any, tp: Any, md: typing.Mapping[str, Any]) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key} must be a table [{key}], got {value!r}")
+        return _build(tp, value, key)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{key} = {value!r} must be a list")
+        if len(args) == 2 and args[1] is Ellipsis:
+            elem_types = [args[0]] * len(value)
+        else:
+            if len(value) != len(args):
+                raise ConfigError(f"{key} = {value!r} must be a list of {len(args)} values")
+            elem_types = list(args)
+        return tuple(_convert(f"{key}[{i}]", v, t, {}) for i, (v, t) in enumerate(zip(value, elem_types)))
+    if origin in (typing.Union, types.UnionType):
+        raise ConfigError(f"internal: union type for {key}")
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r} must be true or false")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} = {value!r} must be an integer; allowed: {_range_text(md)}")
+        _check_range(key, value, md)
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key} = {value!r} must be a number; allowed: {_range_text(md)}")
+        _check_range(key, float(value), md)
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r} must be a string")
+        return value
+    raise ConfigError(f"internal: unsupported type {_type_name(tp)} for {key}")
+
+
+def _build(cls: Any, data: dict[str, Any], prefix: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        where = f"[{prefix}]" if prefix else "the top level"
+        raise ConfigError(
+            f"unknown key {prefix + '.' if prefix else ''}{unknown[0]} in {where}; "
+            f"allowed keys: {', '.join(fields)}"
+        )
+    missing = [n for n in fields if n not in data]
+    if missing:
+        raise ConfigError(f"missing key {prefix + '.' if prefix else ''}{missing[0]}; add it to the config")
+    kwargs = {}
+    for name, f in fields.items():
+        key = f"{prefix}.{name}" if prefix else name
+        tp = hints[name]
+        value = data[name]
+        args = typing.get_args(tp)
+        if typing.get_origin(tp) is tuple and args and dataclasses.is_dataclass(args[0]):
+            if not isinstance(value, list):
+                raise ConfigError(f"{key} must be an array of tables [[{key}]]")
+            kwargs[name] = tuple(_build(args[0], v, f"{key}[{i}]") for i, v in enumerate(value))
+        else:
+            kwargs[name] = _convert(key, value, tp, f.metadata)
+    return cls(**kwargs)
+
+
+def _check_cross(c: Config) -> None:
+    """Relations between sections that no single field's range can express."""
+    sw, t = c.strike_window, c.table
+    if not 0.0 < sw.plane_x_m < t.length_m / 2:
+        raise ConfigError(
+            f"strike_window.plane_x_m = {sw.plane_x_m!r} is outside the robot's half of the table; "
+            f"allowed: (0, {t.length_m / 2})"
+        )
+    if not 0.0 <= sw.y_min_m < sw.y_max_m <= t.width_m:
+        raise ConfigError(
+            f"strike_window y range [{sw.y_min_m}, {sw.y_max_m}] must be increasing and within "
+            f"the table's width [0, {t.width_m}]"
+        )
+    if not sw.z_min_m < sw.z_max_m:
+        raise ConfigError(f"strike_window z range [{sw.z_min_m}, {sw.z_max_m}] must be increasing")
+    if c.arm.base_xyz_m[0] >= 0.0:
+        raise ConfigError(
+            f"arm.base_xyz_m = {list(c.arm.base_xyz_m)} must stand behind the robot's end line (x < 0)"
+        )
+    if len(c.arm.motors) != 6 or len(c.arm.links) != 6:
+        raise ConfigError(
+            f"arm needs 6 [[arm.motors]] and 6 [[arm.links]], got {len(c.arm.motors)} and {len(c.arm.links)}"
+        )
+    for i, m in enumerate(c.arm.motors):
+        if not m.continuous and not m.lower_rad < m.upper_rad:
+            raise ConfigError(
+                f"arm.motors[{i}] ({m.name}): lower_rad {m.lower_rad} must be below upper_rad {m.upper_rad}"
+            )
+    for name, (lo, hi) in dataclasses.asdict(c.launcher).items():
+        if lo > hi:
+            raise ConfigError(f"launcher.{name} = [{lo}, {hi}] must be [low, high] with low <= high")
+    if not c.launcher.x_m[0] > t.length_m / 2:
+        raise ConfigError(f"launcher.x_m = {list(c.launcher.x_m)} must lie over the opponent's half (x > {t.length_m / 2})")
+    for name in ("kp", "kd", "ki"):
+        gains = getattr(c.control, name)
+        if len(gains) != 6 or any(g < 0 or not math.isfinite(g) for g in gains):
+            raise ConfigError(f"control.{name} = {list(gains)} must be 6 finite non-negative gains")
+    if len(c.agent.ready_q_rad) != 6:
+        raise ConfigError(f"agent.ready_q_rad = {list(c.agent.ready_q_rad)} must hold 6 joint angles")
+    if c.camera.rate_hz > c.sim.physics_hz:
+        raise ConfigError(
+            f"camera.rate_hz = {c.camera.rate_hz} exceeds sim.physics_hz = {c.sim.physics_hz}; "
+            "the camera cannot sample faster than the physics steps"
+        )
+
+
+def config_from_dict(data: dict[str, Any]) -> Config:
+    """Build and validate a :class:`Config` from a nested dict (the parsed TOML)."""
+    cfg: Config = _build(Config, data, "")
+    return cfg
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """Load a TOML config (the packaged ``paper.toml`` when ``path`` is None)."""
+    p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
+    if not p.is_file():
+        raise ConfigError(f"config file {p} does not exist; pass --config with a TOML file such as configs/paper.toml")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
+    try:
+        return config_from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+
+
+def replace(cfg: Config, **sections: Any) -> Config:
+    """A copy of ``cfg`` with whole sections replaced (validated again)."""
+    return dataclasses.replace(cfg, **sections)

@@ -1,0 +1,1 @@
+"""Joint control: trajectory tracking and the hitting PID."""

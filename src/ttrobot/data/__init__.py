@@ -1,0 +1,1 @@
+"""Dataset collection to Parquet, with parallel runners."""

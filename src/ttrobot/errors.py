@@ -1,0 +1,23 @@
+"""The package's exceptions; every message says what is wrong and what to do about it."""
+
+from __future__ import annotations
+
+
+class TTRobotError(Exception):
+    """Base class of every error ttrobot raises on purpose (the CLI turns these into exit code 2)."""
+
+
+class ConfigError(TTRobotError):
+    """A config file or value is wrong: the message names the key, the value and what is allowed."""
+
+
+class ModelError(TTRobotError):
+    """A model file is missing, damaged, or was made for another config."""
+
+
+class DataError(TTRobotError):
+    """A dataset file is missing, damaged, or lacks the columns a command needs."""
+
+
+class InputError(TTRobotError):
+    """An argument to a public function is outside what it accepts (e.g. a landing target off the table)."""

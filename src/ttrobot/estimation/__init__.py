@@ -1,0 +1,1 @@
+"""Striking point estimation: the physics prior plus a learned residual (paper III-A)."""

@@ -1,0 +1,1 @@
+"""One module per table or figure of the paper, and the report that gathers them."""

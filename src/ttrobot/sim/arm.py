@@ -1,0 +1,168 @@
+"""The arm handle: the one door to the simulated arm (joint encoders, limits, paddle pose, motor commands).
+
+Nothing else touches the arm's PyBullet body. During an episode the arm moves only through
+:meth:`ArmHandle.command_torques` (clipped to each motor's peak torque, and to zero torque in the
+direction of motion at the motor's top speed) or :meth:`ArmHandle.hold` (the drive's own position
+loop, same torque limit). :meth:`ArmHandle.reset` places the arm and is for setting up before a launch only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pybullet as pb
+
+from ttrobot.sim.urdf import JOINT_NAMES, PADDLE_CENTER_LINK, PADDLE_LINK
+
+if TYPE_CHECKING:
+    from ttrobot.sim.world import World
+
+# A joint is counted over its velocity limit only past this share above it: one step of a
+# saturated drive can overshoot by a fraction of a percent before the cap bites.
+VELOCITY_TOLERANCE = 0.02
+# Position limits of J5/J6 are enforced by Bullet's joint-limit constraint, which is soft by ~1e-3 rad.
+POSITION_TOLERANCE_RAD = 0.01
+
+
+@dataclass(frozen=True)
+class JointState:
+    q_rad: np.ndarray
+    """Joint angles, shape (6,)."""
+    qd_rad_s: np.ndarray
+    """Joint velocities, shape (6,)."""
+
+
+@dataclass(frozen=True)
+class LimitViolation:
+    t_s: float
+    joint: str
+    what: str
+    value: float
+    limit: float
+
+
+class ArmHandle:
+    """Joint states, limits, forward kinematics and motor commands of the simulated arm."""
+
+    def __init__(self, world: World, body: int) -> None:
+        self._w = world
+        self._c = world.client
+        self.body = body
+        cfg = world.cfg.arm
+        names = {pb.getJointInfo(body, j, physicsClientId=self._c)[1].decode(): j
+                 for j in range(pb.getNumJoints(body, physicsClientId=self._c))}
+        self.joint_ids = [names[n] for n in JOINT_NAMES]
+        links = {pb.getJointInfo(body, j, physicsClientId=self._c)[12].decode(): j
+                 for j in range(pb.getNumJoints(body, physicsClientId=self._c))}
+        self.paddle_link = links[PADDLE_LINK]
+        self.center_link = links[PADDLE_CENTER_LINK]
+        self.paddle_links = {self.paddle_link, self.center_link}
+        self.max_velocity = np.array([m.max_velocity_rad_s for m in cfg.motors])
+        self.max_torque = np.array([m.max_torque_n_m for m in cfg.motors])
+        self.lower = np.array([-np.inf if m.continuous else m.lower_rad for m in cfg.motors])
+        self.upper = np.array([np.inf if m.continuous else m.upper_rad for m in cfg.motors])
+        self.violations: list[LimitViolation] = []
+        self._tau = np.zeros(6)
+        self._mode = "torque"
+        self._hold_q = np.zeros(6)
+        self.applied_torque = np.zeros(6)
+        self.peak_abs_torque = np.zeros(6)
+        self.peak_abs_velocity = np.zeros(6)
+        for j, vmax in zip(self.joint_ids, self.max_velocity):
+            pb.changeDynamics(body, j, maxJointVelocity=float(vmax), physicsClientId=self._c)
+        pb.changeDynamics(body, self.paddle_link, restitution=cfg.paddle_restitution,
+                          lateralFriction=cfg.paddle_lateral_friction, physicsClientId=self._c)
+        # Bullet gives every joint a velocity motor by default; switch them off for torque control.
+        self._release_motors()
+
+    def _release_motors(self) -> None:
+        pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL,
+                                     forces=[0.0] * 6, physicsClientId=self._c)
+
+    # ------------------------------------------------------------------ encoders
+    def state(self) -> JointState:
+        """The joint encoders: angles and velocities."""
+        js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
+        return JointState(np.array([s[0] for s in js]), np.array([s[1] for s in js]))
+
+    def paddle_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Blade centre (m) and rotation matrix world<-paddle (columns: handle, across, face normal)."""
+        ls = pb.getLinkState(self.body, self.center_link, computeForwardKinematics=True, physicsClientId=self._c)
+        rot = np.array(pb.getMatrixFromQuaternion(ls[5])).reshape(3, 3)
+        return np.array(ls[4]), rot
+
+    def paddle_velocity(self) -> np.ndarray:
+        """Linear velocity of the blade centre (m/s)."""
+        ls = pb.getLinkState(self.body, self.center_link, computeLinkVelocity=True,
+                             computeForwardKinematics=True, physicsClientId=self._c)
+        return np.array(ls[6])
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Joint torques (N m) the arm's own rigid-body model needs for ``qdd`` at ``(q, qd)``.
+
+        This is the robot's model of itself (a real arm has one too); it does not move anything.
+        """
+        tau = pb.calculateInverseDynamics(self.body, list(map(float, q)), list(map(float, qd)),
+                                          list(map(float, qdd)), physicsClientId=self._c)
+        return np.array(tau)
+
+    # ------------------------------------------------------------------ commands
+    def command_torques(self, tau: np.ndarray) -> None:
+        """Set the motor torques (N m) for the following steps; clipped to each motor's limits."""
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
+            tau = np.zeros(6)  # an unsafe command becomes no torque, never a crash
+        if self._mode != "torque":
+            self._release_motors()
+            self._mode = "torque"
+        self._tau = np.clip(tau, -self.max_torque, self.max_torque)
+
+    def hold(self, q: np.ndarray) -> None:
+        """Hold ``q`` with the drives' own position loop, within their peak torque."""
+        self._mode = "hold"
+        self._hold_q = np.asarray(q, dtype=float)
+        pb.setJointMotorControlArray(
+            self.body, self.joint_ids, pb.POSITION_CONTROL, targetPositions=self._hold_q.tolist(),
+            targetVelocities=[0.0] * 6, forces=self.max_torque.tolist(),
+            positionGains=[0.3] * 6, velocityGains=[1.0] * 6, physicsClientId=self._c,
+        )
+
+    def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Place the arm at ``q`` (setting up before a launch only: never during an episode)."""
+        qd = np.zeros(6) if qd is None else qd
+        for j, qi, qdi in zip(self.joint_ids, q, qd):
+            pb.resetJointState(self.body, j, float(qi), float(qdi), physicsClientId=self._c)
+        self._tau = np.zeros(6)
+
+    # ------------------------------------------------------------------ stepping hooks
+    def _before_step(self) -> None:
+        if self._mode != "torque":
+            return
+        qd = self.state().qd_rad_s
+        tau = self._tau.copy()
+        # at top speed a motor has no torque left to push further in the direction of motion
+        at_cap = (np.abs(qd) >= self.max_velocity) & (np.sign(tau) == np.sign(qd))
+        tau[at_cap] = 0.0
+        self.applied_torque = tau
+        pb.setJointMotorControlArray(self.body, self.joint_ids, pb.TORQUE_CONTROL, forces=tau.tolist(),
+                                     physicsClientId=self._c)
+
+    def _after_step(self) -> None:
+        js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
+        q = np.array([s[0] for s in js])
+        qd = np.array([s[1] for s in js])
+        if self._mode == "hold":
+            self.applied_torque = np.array([s[3] for s in js])
+        self.peak_abs_torque = np.maximum(self.peak_abs_torque, np.abs(self.applied_torque))
+        self.peak_abs_velocity = np.maximum(self.peak_abs_velocity, np.abs(qd))
+        t = self._w.t
+        for i in range(6):
+            if abs(qd[i]) > self.max_velocity[i] * (1 + VELOCITY_TOLERANCE):
+                self.violations.append(LimitViolation(t, JOINT_NAMES[i], "velocity", float(qd[i]), float(self.max_velocity[i])))
+            if q[i] < self.lower[i] - POSITION_TOLERANCE_RAD or q[i] > self.upper[i] + POSITION_TOLERANCE_RAD:
+                lim = self.lower[i] if q[i] < self.lower[i] else self.upper[i]
+                self.violations.append(LimitViolation(t, JOINT_NAMES[i], "position", float(q[i]), float(lim)))
+            if abs(self.applied_torque[i]) > self.max_torque[i] * (1 + 1e-9):
+                self.violations.append(LimitViolation(t, JOINT_NAMES[i], "torque", float(self.applied_torque[i]), float(self.max_torque[i])))

@@ -1,0 +1,146 @@
+"""One throw of the launcher with the arm idle: what the ball did, from the simulator's ground truth.
+
+Used by ``ttrobot throw`` and by the residual data collection (where the plane crossing is the label).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ttrobot.config import Config
+from ttrobot.sim.camera import Camera, Sample
+from ttrobot.sim.launcher import Launcher
+from ttrobot.sim.world import ContactEvent, World
+
+
+@dataclass(frozen=True)
+class TimedPoint:
+    t_s: float
+    p_m: np.ndarray
+    v_m_s: np.ndarray | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"t": float(self.t_s), "p": [float(x) for x in self.p_m]}
+
+
+@dataclass
+class ThrowResult:
+    p0: np.ndarray
+    v0: np.ndarray
+    samples: list[Sample]
+    bounce: TimedPoint | None
+    plane_crossing: TimedPoint | None
+    end: TimedPoint
+    end_reason: str
+    contacts: list[ContactEvent] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "p0": [float(x) for x in self.p0],
+            "v0": [float(x) for x in self.v0],
+            "samples": [{"t": float(s.t_s), "p": [float(x) for x in s.p_m]} for s in self.samples],
+            "bounce": None if self.bounce is None else self.bounce.to_json(),
+            "plane_crossing": None if self.plane_crossing is None else self.plane_crossing.to_json(),
+            "end": {**self.end.to_json(), "reason": self.end_reason},
+        }
+
+
+class FlightTracker:
+    """Watches the ground-truth ball each step for the plane crossing and the end of the flight."""
+
+    def __init__(self, cfg: Config, t0: float, n_contacts_before: int = 0) -> None:
+        self.cfg = cfg
+        self.t0 = t0
+        self.plane_x = cfg.strike_window.plane_x_m
+        self.crossing: TimedPoint | None = None
+        self.end: TimedPoint | None = None
+        self.end_reason = ""
+        self._prev: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._n_seen = n_contacts_before
+
+    def update(self, world: World) -> bool:
+        """Record what happened in the last step; True when the flight is over."""
+        t = world.t - self.t0
+        p, v = world.ball_truth()
+        if self._prev is not None:
+            tp, pp, vp = self._prev
+            if self.crossing is None and pp[0] >= self.plane_x > p[0]:
+                s = (pp[0] - self.plane_x) / (pp[0] - p[0])
+                self.crossing = TimedPoint(tp + s * (t - tp), pp + s * (p - pp), vp + s * (v - vp))
+            tab = self.cfg.table
+            outside = p[0] < 0.0 or p[0] > tab.length_m or p[1] < 0.0 or p[1] > tab.width_m
+            if p[2] < 0.0 and outside and pp[2] >= 0.0:
+                s = pp[2] / (pp[2] - p[2])
+                self.end = TimedPoint(tp + s * (t - tp), pp + s * (p - pp), v)
+                self.end_reason = "left_table_area"
+        self._prev = (t, p, v)
+        if self.end is not None:
+            return True
+        for e in world.contacts[self._n_seen:]:
+            if e.kind in ("ball-floor", "ball-pedestal", "ball-arm"):
+                self.end, self.end_reason = TimedPoint(e.t_s - self.t0, np.array(e.p_m)), "hit_" + e.kind[5:]
+                return True
+        self._n_seen = len(world.contacts)
+        if p[2] < -self.cfg.table.height_m:
+            self.end, self.end_reason = TimedPoint(t, p, v), "below_floor"
+            return True
+        if float(np.linalg.norm(v)) < 0.05 and p[2] < 2 * self.cfg.ball.radius_m:
+            self.end, self.end_reason = TimedPoint(t, p, v), "at_rest"
+            return True
+        if t >= self.cfg.sim.max_episode_s:
+            self.end, self.end_reason = TimedPoint(t, p, v), "timeout"
+            return True
+        return False
+
+
+def park_configuration() -> np.ndarray:
+    """The arm straight up, clear of every ball: its pose when it does not play."""
+    return np.zeros(6)
+
+
+def run_throw(
+    cfg: Config,
+    rng: np.random.Generator,
+    world: World,
+    *,
+    stop_after_crossing: bool = False,
+    realtime: bool = False,
+) -> ThrowResult:
+    """Throw one ball from the launcher in ``world`` (arm parked if present) and watch it to the end.
+
+    ``rng`` draws the launch and then the camera's noise and drops, in that order.
+    """
+    p0, v0 = Launcher(cfg.launcher).sample(rng)
+    camera = Camera(cfg.camera, rng)
+    if world.arm is not None:
+        world.arm.reset(park_configuration())
+        world.arm.hold(park_configuration())
+    n_contacts = len(world.contacts)
+    world.launch_ball(p0, v0)
+    t0 = world.t
+    camera.start(t0)
+    camera.observe(t0, world.ball_truth()[0], world.dt)
+    tracker = FlightTracker(cfg, t0, n_contacts)
+    tracker.update(world)
+    import time
+
+    while True:
+        world.step()
+        if realtime:
+            time.sleep(world.dt)
+        camera.observe(world.t, world.ball_truth()[0], world.dt)
+        done = tracker.update(world)
+        if stop_after_crossing and tracker.crossing is not None:
+            tracker.end, tracker.end_reason = TimedPoint(world.t - t0, world.ball_truth()[0]), "crossed_plane"
+            done = True
+        if done:
+            break
+    contacts = [ContactEvent(e.t_s - t0, e.kind, e.p_m) for e in world.contacts[n_contacts:]]
+    table = [e for e in contacts if e.kind == "ball-table"]
+    bounce = TimedPoint(table[0].t_s, np.array(table[0].p_m)) if table else None
+    samples = [Sample(s.t_s - t0, s.p_m) for s in camera.all_samples]
+    assert tracker.end is not None
+    return ThrowResult(p0, v0, samples, bounce, tracker.crossing, tracker.end, tracker.end_reason, contacts)

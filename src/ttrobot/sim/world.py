@@ -1,0 +1,297 @@
+"""The PyBullet world: floor, table with net, pedestal, ball with linear drag, and (optionally) the arm.
+
+This module, with the rest of ``sim/``, is the only code that talks to PyBullet. One ``World`` owns
+one PyBullet client. Physics is stepped explicitly (no sub-steps) at ``sim.physics_hz`` with the
+drag force applied before every step, as PyBullet clears external forces after each step.
+
+Two numerical details matter for an honest trajectory (DESIGN.md, known pitfalls):
+
+* Bullet integrates with symplectic Euler (v += a dt, then p += v dt), which for constant
+  acceleration lands ``a dt t / 2`` off the true path (2 mm after 0.4 s at 960 Hz). The ball is
+  therefore launched with the leapfrog half-kick ``v0 - a(v0) dt / 2``; its stored velocity is then
+  the velocity half a step back, and its positions at step times follow the true flight.
+  :meth:`World.ball_truth` undoes the half step when it reports the velocity.
+* Restitution is only faithful with the restitution velocity threshold and contact slop at zero,
+  and Bullet multiplies the two bodies' coefficients, so the ball's are 1.0.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+
+from ttrobot.config import Config
+from ttrobot.sim.urdf import build_arm_urdf
+
+
+@dataclass(frozen=True)
+class ContactEvent:
+    """The first step of a contact between two bodies of the world."""
+
+    t_s: float
+    """Simulated time of the contact; for the ball on the table, refined within the step."""
+    kind: str
+    """One of ``ball-table``, ``ball-net``, ``ball-paddle``, ``ball-arm``, ``ball-floor``,
+    ``ball-pedestal``, ``arm-table``, ``arm-net``, ``arm-pedestal``, ``arm-self``."""
+    p_m: tuple[float, float, float]
+    """World position: the ball's centre for ball contacts, the contact point otherwise."""
+
+
+@dataclass
+class _Bodies:
+    floor: int = -1
+    table: int = -1
+    net: int = -1
+    pedestal: int = -1
+    ball: int = -1
+    arm: int = -1
+    names: dict[int, str] = field(default_factory=dict)
+
+
+class World:
+    """One simulated table-tennis world on its own PyBullet client.
+
+    Args:
+        cfg: the validated config.
+        with_arm: load the arm (False for ball-only throws, which run faster).
+        gui: open PyBullet's window instead of the headless DIRECT mode.
+    """
+
+    def __init__(self, cfg: Config, *, with_arm: bool = True, gui: bool = False) -> None:
+        self.cfg = cfg
+        self.dt = 1.0 / cfg.sim.physics_hz
+        self._gui = gui
+        self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
+        self._k = cfg.air.c_air_n_s_m / cfg.ball.mass_kg
+        self._g = np.array([0.0, 0.0, -cfg.sim.gravity_m_s2])
+        self.step_count = 0
+        self.contacts: list[ContactEvent] = []
+        self._touching: set[tuple[str, int]] = set()
+        self._b = _Bodies()
+        self._build(with_arm)
+        self._ball_prev: tuple[np.ndarray, np.ndarray] | None = None
+        self._ball_now = self._read_ball()
+        from ttrobot.sim.arm import ArmHandle  # noqa: PLC0415 (arm.py imports World's types)
+
+        self.arm: ArmHandle | None = ArmHandle(self, self._b.arm) if with_arm else None
+
+    # ------------------------------------------------------------------ building
+    def _build(self, with_arm: bool) -> None:
+        c, cfg = self.client, self.cfg
+        pb.resetSimulation(physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt,
+            numSubSteps=0,
+            numSolverIterations=cfg.sim.solver_iterations,
+            restitutionVelocityThreshold=0.0,
+            contactSlop=0.0,
+            # Measured here: with Bullet's default 2 cm contact margin, speculative contacts and
+            # penetration recovery made the table's bounce coefficient swing from 0.46 to 0.78 with
+            # drop height; with contacts made only on touching and no ERP push-out it is 0.751-0.754.
+            contactBreakingThreshold=0.0005,
+            contactERP=0.0,
+            erp=0.0,
+            deterministicOverlappingPairs=1,
+            enableConeFriction=1,
+            physicsClientId=c,
+        )
+        pb.setGravity(0.0, 0.0, -cfg.sim.gravity_m_s2, physicsClientId=c)
+        if self._gui:
+            pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=c)
+            pb.resetDebugVisualizerCamera(2.6, 50.0, -25.0, [0.9, 0.765, 0.0], physicsClientId=c)
+        t = cfg.table
+        b = self._b
+        # floor
+        floor_shape = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+        b.floor = pb.createMultiBody(0, floor_shape, basePosition=[0, 0, -t.height_m], physicsClientId=c)
+        # table top (legs are not modelled: nothing reaches under the table)
+        half = [t.length_m / 2, t.width_m / 2, t.thickness_m / 2]
+        b.table = self._static_box(half, [t.length_m / 2, t.width_m / 2, -t.thickness_m / 2], [0.05, 0.25, 0.45, 1])
+        self._surface(b.table, t.restitution, t.lateral_friction, t.spinning_friction, t.rolling_friction)
+        # net
+        if cfg.net.enabled:
+            n = cfg.net
+            half_n = [n.thickness_m / 2, t.width_m / 2 + n.overhang_m, n.height_m / 2]
+            b.net = self._static_box(half_n, [t.length_m / 2, t.width_m / 2, n.height_m / 2], [0.95, 0.95, 0.95, 0.7])
+            self._surface(b.net, n.restitution, 0.3, 0.0, 0.0)
+        # pedestal under the arm's base, from the floor to the base
+        a = cfg.arm
+        ped_h = a.base_xyz_m[2] + t.height_m
+        half_p = [a.pedestal_size_m / 2, a.pedestal_size_m / 2, ped_h / 2]
+        b.pedestal = self._static_box(
+            half_p, [a.base_xyz_m[0], a.base_xyz_m[1], a.base_xyz_m[2] - ped_h / 2], [0.3, 0.3, 0.3, 1]
+        )
+        # ball
+        ball = cfg.ball
+        shape = pb.createCollisionShape(pb.GEOM_SPHERE, radius=ball.radius_m, physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=ball.radius_m, rgbaColor=[1, 0.55, 0.1, 1], physicsClientId=c)
+        b.ball = pb.createMultiBody(
+            ball.mass_kg, shape, vis, basePosition=[t.length_m, t.width_m / 2, 0.3],
+            useMaximalCoordinates=True, physicsClientId=c,
+        )
+        inertia = 2.0 / 3.0 * ball.mass_kg * ball.radius_m**2  # hollow shell
+        # PyBullet zeroes a maximal-coordinates body's mass when only its inertia is changed: set both.
+        pb.changeDynamics(
+            b.ball, -1, mass=ball.mass_kg, localInertiaDiagonal=[inertia] * 3, restitution=ball.restitution,
+            lateralFriction=ball.lateral_friction, spinningFriction=ball.spinning_friction,
+            rollingFriction=ball.rolling_friction, linearDamping=0.0, angularDamping=0.0,
+            ccdSweptSphereRadius=ball.radius_m * 0.9, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
+            physicsClientId=c,
+        )
+        b.names = {b.floor: "floor", b.table: "table", b.net: "net", b.pedestal: "pedestal"}
+        if with_arm:
+            self._urdf_dir = tempfile.TemporaryDirectory(prefix="ttrobot_")
+            path = Path(self._urdf_dir.name) / "arm.urdf"
+            path.write_text(build_arm_urdf(a), encoding="utf-8")
+            b.arm = pb.loadURDF(
+                str(path), basePosition=list(a.base_xyz_m), useFixedBase=True,
+                flags=pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS,
+                physicsClientId=c,
+            )
+            b.names[b.arm] = "arm"
+            # the base sits on the pedestal by construction: that contact is not an event
+            pb.setCollisionFilterPair(b.arm, b.pedestal, -1, -1, 0, physicsClientId=c)
+
+    def _static_box(self, half: list[float], pos: list[float], rgba: list[float]) -> int:
+        c = self.client
+        shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=c)
+        return pb.createMultiBody(0, shape, vis, basePosition=pos, physicsClientId=c)
+
+    def _surface(self, body: int, e: float, mu: float, spin: float, roll: float) -> None:
+        pb.changeDynamics(
+            body, -1, restitution=e, lateralFriction=mu, spinningFriction=spin, rollingFriction=roll,
+            physicsClientId=self.client,
+        )
+
+    # ------------------------------------------------------------------ ball
+    def _ball_accel(self, v: np.ndarray) -> np.ndarray:
+        return self._g - self._k * v
+
+    def launch_ball(self, p0: np.ndarray, v0: np.ndarray) -> None:
+        """Place the ball at ``p0`` moving at ``v0`` (m, m/s) at the current time, without spin."""
+        v_stored = v0 - 0.5 * self.dt * self._ball_accel(np.asarray(v0, float))
+        pb.resetBasePositionAndOrientation(self._b.ball, list(map(float, p0)), [0, 0, 0, 1], physicsClientId=self.client)
+        pb.resetBaseVelocity(self._b.ball, list(map(float, v_stored)), [0, 0, 0], physicsClientId=self.client)
+        self._touching = {k for k in self._touching if not k[0].startswith("ball")}
+        self._ball_prev = None
+        self._ball_now = self._read_ball()
+
+    def ball_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ground-truth ball centre (m) and velocity (m/s) now.
+
+        For labels, scoring and the camera model only: robot code never receives this.
+        """
+        return self._ball_now[0].copy(), self._ball_now[1].copy()
+
+    def _read_ball(self) -> tuple[np.ndarray, np.ndarray]:
+        pos, _ = pb.getBasePositionAndOrientation(self._b.ball, physicsClientId=self.client)
+        vel, _ = pb.getBaseVelocity(self._b.ball, physicsClientId=self.client)
+        v = np.array(vel)
+        return np.array(pos), v + 0.5 * self.dt * self._ball_accel(v)
+
+    @property
+    def t(self) -> float:
+        """Simulated time (s) since the world was built."""
+        return self.step_count * self.dt
+
+    @property
+    def body_ids(self) -> _Bodies:
+        return self._b
+
+    # ------------------------------------------------------------------ stepping
+    def step(self) -> None:
+        """Advance one physics step: drag on the ball, motor commands already set, then contacts."""
+        c, b = self.client, self._b
+        p, v = self._ball_now
+        self._ball_prev = (p, v)
+        # leapfrog: the kick from v(t - dt/2) to v(t + dt/2) uses the drag at the step time t
+        drag = -self.cfg.air.c_air_n_s_m * v
+        pb.applyExternalForce(b.ball, -1, drag.tolist(), p.tolist(), pb.WORLD_FRAME, physicsClientId=c)
+        if self.arm is not None:
+            self.arm._before_step()
+        pb.stepSimulation(physicsClientId=c)
+        self.step_count += 1
+        self._ball_now = self._read_ball()
+        self._record_contacts()
+        if self.arm is not None:
+            self.arm._after_step()
+
+    def _record_contacts(self) -> None:
+        c, b = self.client, self._b
+        now: set[tuple[str, int]] = set()
+        events: list[tuple[str, int, tuple[float, float, float]]] = []
+        for cp in pb.getContactPoints(bodyA=b.ball, physicsClientId=c):
+            other, link = cp[2], cp[4]
+            if other == b.arm:
+                kind = "ball-paddle" if self.arm is not None and link in self.arm.paddle_links else "ball-arm"
+            else:
+                kind = "ball-" + b.names.get(other, "other")
+            now.add((kind, 0))
+        if b.arm >= 0:
+            for cp in pb.getContactPoints(bodyA=b.arm, physicsClientId=c):
+                other = cp[2]
+                if other == b.ball:
+                    continue
+                kind = "arm-self" if other == b.arm else "arm-" + b.names.get(other, "other")
+                key = (kind, cp[3] * 64 + cp[4])
+                if key not in now:
+                    now.add(key)
+                    events.append((kind, key[1], tuple(cp[5])))
+        ball_pos = self._ball_now[0]
+        for key in sorted(now - self._touching):
+            kind = key[0]
+            if kind.startswith("ball"):
+                t, p = self.t, (float(ball_pos[0]), float(ball_pos[1]), float(ball_pos[2]))
+                if kind == "ball-table" and self._ball_prev is not None:
+                    t, p = self._refine_table_contact()
+                self.contacts.append(ContactEvent(t, kind, p))
+            else:
+                p = next(e[2] for e in events if e[0] == kind and e[1] == key[1])
+                self.contacts.append(ContactEvent(self.t, kind, p))
+        self._touching = now
+
+    def _refine_table_contact(self) -> tuple[float, tuple[float, float, float]]:
+        """When within the last step the ball's centre came down to z = r (ballistic interpolation)."""
+        assert self._ball_prev is not None
+        p, v = self._ball_prev
+        a = self._ball_accel(v)
+        r = self.cfg.ball.radius_m
+        # z(tau) = p_z + v_z tau + a_z tau^2 / 2 = r
+        A, B, C = 0.5 * a[2], v[2], p[2] - r
+        # the contact is found at the start of the step in which the ball already overlaps the
+        # table, so the touch happened within one step before or after the previous state
+        tau = 0.0
+        disc = B * B - 4 * A * C
+        if A != 0.0 and disc >= 0.0:
+            roots = [(-B - math.sqrt(disc)) / (2 * A), (-B + math.sqrt(disc)) / (2 * A)]
+            ok = [x for x in roots if -self.dt <= x <= self.dt]
+            tau = min(ok, key=abs) if ok else 0.0
+        t0 = self.t - self.dt
+        q = p + v * tau + 0.5 * a * tau * tau
+        return t0 + tau, (float(q[0]), float(q[1]), float(q[2]))
+
+    def events(self, kind: str) -> list[ContactEvent]:
+        return [e for e in self.contacts if e.kind == kind]
+
+    def close(self) -> None:
+        if self.client >= 0:
+            try:
+                pb.disconnect(physicsClientId=self.client)
+            except pb.error:
+                pass
+            self.client = -1
+        d = getattr(self, "_urdf_dir", None)
+        if d is not None:
+            d.cleanup()
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,1 @@
+"""Striking velocity planner (random forest) and its baselines (paper III-C)."""
