@@ -165,4 +165,6 @@ class ArmHandle:
                 lim = self.lower[i] if q[i] < self.lower[i] else self.upper[i]
                 self.violations.append(LimitViolation(t, JOINT_NAMES[i], "position", float(q[i]), float(lim)))
             if abs(self.applied_torque[i]) > self.max_torque[i] * (1 + 1e-9):
-                self.violations.append(LimitViolation(t, JOINT_NAMES[i], "torque", float(self.applied_torque[i]), float(self.max_torque[i])))
+                self.violations.append(
+                    LimitViolation(t, JOINT_NAMES[i], "torque", float(self.applied_torque[i]), float(self.max_torque[i]))
+                )
