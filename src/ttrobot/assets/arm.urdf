@@ -130,7 +130,7 @@
     <child link="shoulder"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit effort="12" velocity="31"/>
+    <limit effort="12.0" velocity="31.0"/>
     <dynamics damping="0.01" friction="0"/>
   </joint>
   <joint name="j2_shoulder" type="continuous">
@@ -138,7 +138,7 @@
     <child link="upper_arm"/>
     <origin xyz="0 0 0.14" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit effort="12" velocity="31"/>
+    <limit effort="12.0" velocity="31.0"/>
     <dynamics damping="0.01" friction="0"/>
   </joint>
   <joint name="j3_elbow" type="continuous">
@@ -146,7 +146,7 @@
     <child link="elbow"/>
     <origin xyz="0 0 0.38" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit effort="12" velocity="31"/>
+    <limit effort="12.0" velocity="31.0"/>
     <dynamics damping="0.01" friction="0"/>
   </joint>
   <joint name="j4_roll" type="continuous">
@@ -154,7 +154,7 @@
     <child link="forearm"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit effort="12" velocity="31"/>
+    <limit effort="12.0" velocity="31.0"/>
     <dynamics damping="0.01" friction="0"/>
   </joint>
   <joint name="j5_pitch" type="revolute">
@@ -162,7 +162,7 @@
     <child link="wrist"/>
     <origin xyz="0 0 0.38" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.35619449" upper="2.35619449" effort="6.87" velocity="8.05"/>
+    <limit lower="-2.356194490192345" upper="2.356194490192345" effort="6.87" velocity="8.05"/>
     <dynamics damping="0.01" friction="0"/>
   </joint>
   <joint name="j6_yaw" type="revolute">
@@ -170,7 +170,7 @@
     <child link="paddle"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-2.35619449" upper="2.35619449" effort="6.87" velocity="8.05"/>
+    <limit lower="-2.356194490192345" upper="2.356194490192345" effort="6.87" velocity="8.05"/>
     <dynamics damping="0.01" friction="0"/>
   </joint>
   <joint name="paddle_center_fixed" type="fixed">

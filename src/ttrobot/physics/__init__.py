@@ -1,5 +1,12 @@
 """Pure-numpy ball flight: the ideal projectile, the lossless bounce, plane crossings (no PyBullet)."""
 
+from ttrobot.physics.prior import (
+    FEATURE_NAMES,
+    PriorResult,
+    finite_difference_velocity,
+    physics_prior,
+    prior_features,
+)
 from ttrobot.physics.projectile import (
     PlaneCrossing,
     drag_state,
@@ -7,4 +14,14 @@ from ttrobot.physics.projectile import (
     ideal_state,
 )
 
-__all__ = ["PlaneCrossing", "drag_state", "ideal_plane_crossing", "ideal_state"]
+__all__ = [
+    "FEATURE_NAMES",
+    "PlaneCrossing",
+    "PriorResult",
+    "drag_state",
+    "finite_difference_velocity",
+    "ideal_plane_crossing",
+    "ideal_state",
+    "physics_prior",
+    "prior_features",
+]

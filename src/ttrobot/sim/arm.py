@@ -77,6 +77,12 @@ class ArmHandle:
         # Bullet gives every joint a velocity motor by default; switch them off for torque control.
         self._release_motors()
 
+    def clear_records(self) -> None:
+        """Forget the limit violations and peaks recorded so far (a new episode starts)."""
+        self.violations = []
+        self.peak_abs_torque = np.zeros(6)
+        self.peak_abs_velocity = np.zeros(6)
+
     def _release_motors(self) -> None:
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL,
                                      forces=[0.0] * 6, physicsClientId=self._c)

@@ -118,8 +118,8 @@ def run_throw(
     if world.arm is not None:
         world.arm.reset(park_configuration())
         world.arm.hold(park_configuration())
-    n_contacts = len(world.contacts)
-    world.launch_ball(p0, v0)
+    world.launch_ball(p0, v0)  # restarts the clock and the contact record
+    n_contacts = 0
     t0 = world.t
     camera.start(t0)
     camera.observe(t0, world.ball_truth()[0], world.dt)

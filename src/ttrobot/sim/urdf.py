@@ -128,9 +128,10 @@ def build_arm_urdf(arm: ArmConfig) -> str:
         if mot.name != name:
             raise ValueError(f"arm.motors must be in chain order {JOINT_NAMES}; got {mot.name} where {name} belongs")
         kind = "continuous" if mot.continuous else "revolute"
-        lim = f'effort="{mot.max_torque_n_m:.6g}" velocity="{mot.max_velocity_rad_s:.6g}"'
+        # repr: the limits must read back as exactly the config's numbers
+        lim = f'effort="{mot.max_torque_n_m!r}" velocity="{mot.max_velocity_rad_s!r}"'
         if not mot.continuous:
-            lim = f'lower="{mot.lower_rad:.10g}" upper="{mot.upper_rad:.10g}" ' + lim
+            lim = f'lower="{mot.lower_rad!r}" upper="{mot.upper_rad!r}" ' + lim
         body.append(
             f'  <joint name="{name}" type="{kind}">\n'
             f'    <parent link="{parent}"/>\n    <child link="{child}"/>\n'

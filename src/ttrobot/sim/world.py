@@ -174,7 +174,15 @@ class World:
         return self._g - self._k * v
 
     def launch_ball(self, p0: np.ndarray, v0: np.ndarray) -> None:
-        """Place the ball at ``p0`` moving at ``v0`` (m, m/s) at the current time, without spin."""
+        """Launch: the ball at ``p0`` moving at ``v0`` (m, m/s), without spin; starts a new episode.
+
+        The clock restarts at t = 0 and the contact record and the arm's limit record are cleared,
+        so that a world reused for many throws gives each the same numbers as a fresh world.
+        """
+        self.step_count = 0
+        self.contacts = []
+        if self.arm is not None:
+            self.arm.clear_records()
         v_stored = v0 - 0.5 * self.dt * self._ball_accel(np.asarray(v0, float))
         pb.resetBasePositionAndOrientation(self._b.ball, list(map(float, p0)), [0, 0, 0, 1], physicsClientId=self.client)
         pb.resetBaseVelocity(self._b.ball, list(map(float, v_stored)), [0, 0, 0], physicsClientId=self.client)
@@ -197,7 +205,7 @@ class World:
 
     @property
     def t(self) -> float:
-        """Simulated time (s) since the world was built."""
+        """Simulated time (s) since the last launch."""
         return self.step_count * self.dt
 
     @property

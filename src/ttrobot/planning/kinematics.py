@@ -1,0 +1,292 @@
+"""Numpy kinematic model of the arm from ``cfg.arm``: forward kinematics, Jacobian and analytic IK.
+
+We wrote our own instead of using a library because the chain is tiny (six revolute joints, a
+spherical wrist) and the planner's collision model needs batched forward kinematics of thousands of
+configurations per second; a closed form in numpy is both the fastest and the easiest to check
+against PyBullet (``tests/planning/test_kinematics.py`` does, over random configurations).
+
+The chain (see ``sim/urdf.py``), with ``R = Rz(q1) Ry(q2) Ry(q3) Rz(q4) Ry(q5) Rx(q6)``:
+
+* shoulder ``S = base + (0, 0, base_height)``; J1 yaws about world z at the base,
+* wrist centre ``W = S + Rz(q1) Ry(q2) (0, 0, L2) + Rz(q1) Ry(q2 + q3) (0, 0, L3)``,
+* blade centre ``P = W + paddle_offset * R[:, 0]``; the paddle frame's columns are
+  (handle, across the blade, face normal).
+
+Inverse kinematics splits at the wrist centre: J1-J3 place ``W = p - paddle_offset * handle``
+(two shoulder and two elbow branches) and J4-J6 give ``Rz(q4) Ry(q5) Rx(q6) = (Rz(q1) Ry(q2 + q3))^T R_d``
+(two wrist branches), eight solutions in all; continuous joints are then shifted by whole turns
+to the copy nearest the current configuration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ttrobot.config import ArmConfig
+
+N_JOINTS = 6
+# Below this |cos q5| the wrist is at its singularity (J4 and J6 aligned); the split of the
+# rotation between them is then arbitrary and we keep q4 at its current value.
+_WRIST_SINGULAR_COS = 1e-9
+
+
+def _rz(a: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+
+
+def _ry(a: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
+
+
+def _rx(a: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2)
+
+
+def pre_strike_rotation(normal: tuple[float, float, float] | np.ndarray, handle: tuple[float, float, float] | np.ndarray) -> np.ndarray:
+    """Rotation world<-paddle with the given face normal and handle direction (columns: handle, across, normal).
+
+    The handle is made orthogonal to the normal (Gram-Schmidt); ``across = normal x handle`` keeps the
+    frame right-handed. Raises ``ValueError`` if the two are (nearly) parallel.
+    """
+    n = np.asarray(normal, float)
+    n = n / np.linalg.norm(n)
+    h = np.asarray(handle, float)
+    h = h - n * float(h @ n)
+    norm_h = float(np.linalg.norm(h))
+    if norm_h < 1e-6:
+        raise ValueError(f"pre-strike handle {list(handle)} is parallel to the face normal {list(normal)}")
+    h = h / norm_h
+    return np.column_stack([h, np.cross(n, h), n])
+
+
+@dataclass(frozen=True)
+class IKSolution:
+    """The IK branch chosen: joint angles and how well FK reproduces the target."""
+
+    q_rad: np.ndarray
+    """Joint angles, shape (6,)."""
+    position_error_m: float
+    orientation_error_rad: float
+    n_candidates: int
+    """How many branches lay within the joint limits (before the caller's own filter)."""
+
+
+@dataclass(frozen=True)
+class IKUnreachable:
+    """No joint configuration puts the paddle at the target pose; ``reason`` says why."""
+
+    reason: str
+    """One of ``out_of_reach``, ``too_close``, ``joint_limits``, ``collision``, ``bad_input``."""
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class ArmKinematics:
+    """Forward kinematics, Jacobian and analytic inverse kinematics of the arm of ``cfg.arm``.
+
+    All angles in radians, lengths in metres, positions in the world frame.
+    """
+
+    base_m: np.ndarray
+    base_height_m: float
+    upper_arm_m: float
+    forearm_m: float
+    paddle_offset_m: float
+    lower_rad: np.ndarray
+    """Joint lower limits, shape (6,), ``-inf`` for continuous joints."""
+    upper_rad: np.ndarray
+    continuous: np.ndarray = field(repr=False)
+    """Boolean mask of continuous joints, shape (6,)."""
+
+    @classmethod
+    def from_config(cls, arm: ArmConfig) -> ArmKinematics:
+        cont = np.array([m.continuous for m in arm.motors])
+        return cls(
+            base_m=np.asarray(arm.base_xyz_m, float),
+            base_height_m=arm.base_height_m,
+            upper_arm_m=arm.upper_arm_m,
+            forearm_m=arm.forearm_m,
+            paddle_offset_m=arm.paddle_offset_m,
+            lower_rad=np.array([-np.inf if m.continuous else m.lower_rad for m in arm.motors]),
+            upper_rad=np.array([np.inf if m.continuous else m.upper_rad for m in arm.motors]),
+            continuous=cont,
+        )
+
+    @property
+    def shoulder_m(self) -> np.ndarray:
+        """The J2 axis point (fixed in the world), shape (3,)."""
+        return self.base_m + np.array([0.0, 0.0, self.base_height_m])
+
+    # ------------------------------------------------------------------ forward kinematics
+    def frames(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Key points and rotations for configurations ``q`` of shape (..., 6).
+
+        Returns ``shoulder``, ``elbow``, ``wrist``, ``paddle`` (blade centre) positions (..., 3),
+        ``R_upper`` (upper arm and elbow link, ..., 3, 3) and ``R_paddle`` (..., 3, 3).
+        """
+        q = np.asarray(q, float)
+        R1 = _rz(q[..., 0])
+        R_upper = R1 @ _ry(q[..., 1])
+        R_fore = R1 @ _ry(q[..., 1] + q[..., 2])
+        R_paddle = R_fore @ _rz(q[..., 3]) @ _ry(q[..., 4]) @ _rx(q[..., 5])
+        s = np.broadcast_to(self.shoulder_m, q.shape[:-1] + (3,))
+        elbow = s + self.upper_arm_m * R_upper[..., :, 2]
+        wrist = elbow + self.forearm_m * R_fore[..., :, 2]
+        paddle = wrist + self.paddle_offset_m * R_paddle[..., :, 0]
+        return {"shoulder": s, "elbow": elbow, "wrist": wrist, "paddle": paddle, "R_upper": R_upper,
+                "R_fore": R_fore, "R_paddle": R_paddle}
+
+    def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Blade centre (..., 3) and rotation world<-paddle (..., 3, 3), like ``ArmHandle.paddle_pose()``."""
+        f = self.frames(q)
+        return f["paddle"], f["R_paddle"]
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Geometric Jacobian of the blade centre, shape (6, 6): rows 0-2 linear (m/rad), 3-5 angular.
+
+        ``[v; w] = J qd`` with ``v`` the blade centre's velocity and ``w`` the paddle's angular
+        velocity, both in the world frame.
+        """
+        q = np.asarray(q, float)
+        f = self.frames(q)
+        R1 = _rz(q[0])
+        R_fore = f["R_fore"]
+        R4 = R_fore @ _rz(q[3])
+        R5 = R4 @ _ry(q[4])
+        axes = np.stack([
+            np.array([0.0, 0.0, 1.0]), R1[:, 1], R1[:, 1], R_fore[:, 2], R5[:, 1] * 0 + R4[:, 1], R5[:, 0],
+        ])
+        points = np.stack([self.base_m, f["shoulder"], f["elbow"], f["elbow"], f["wrist"], f["wrist"]])
+        p = f["paddle"]
+        J = np.zeros((6, 6))
+        for i in range(6):
+            J[:3, i] = np.cross(axes[i], p - points[i])
+            J[3:, i] = axes[i]
+        return J
+
+    # ------------------------------------------------------------------ inverse kinematics
+    def ik_all(self, p_target: np.ndarray, R_target: np.ndarray) -> tuple[np.ndarray, str]:
+        """Every analytic solution for the blade centre at ``p_target`` with rotation ``R_target``.
+
+        Returns ``(Q, reason)``: ``Q`` of shape (k, 6) holds the branches within the joint limits
+        (continuous joints wrapped to (-pi, pi]); when ``k == 0``, ``reason`` says why
+        (``out_of_reach``, ``too_close`` or ``joint_limits``).
+        """
+        p = np.asarray(p_target, float)
+        R = np.asarray(R_target, float)
+        w = p - self.paddle_offset_m * R[:, 0]
+        d = w - self.shoulder_m
+        L2, L3 = self.upper_arm_m, self.forearm_m
+        r_xy = float(np.hypot(d[0], d[1]))
+        D2 = r_xy * r_xy + d[2] * d[2]
+        c3 = (D2 - L2 * L2 - L3 * L3) / (2 * L2 * L3)
+        # A hair of slack lets a target exactly at full stretch (or full fold) be solved.
+        if c3 > 1.0 + 1e-12:
+            return np.zeros((0, 6)), "out_of_reach"
+        if c3 < -1.0 - 1e-12:
+            return np.zeros((0, 6)), "too_close"
+        c3 = float(np.clip(c3, -1.0, 1.0))
+        q1_front = float(np.arctan2(d[1], d[0])) if r_xy > 1e-12 else 0.0
+        sols = []
+        for q1, r in ((q1_front, r_xy), (q1_front + np.pi, -r_xy)):
+            for q3 in (np.arccos(c3), -np.arccos(c3)):
+                q2 = float(np.arctan2(r, d[2]) - np.arctan2(L3 * np.sin(q3), L2 + L3 * np.cos(q3)))
+                R03 = _rz(np.array(q1)) @ _ry(np.array(q2 + q3))
+                M = R03.T @ R
+                # M = Rz(q4) Ry(q5) Rx(q6)
+                cb = float(np.hypot(M[0, 0], M[1, 0]))
+                b = float(np.arctan2(-M[2, 0], cb))
+                if cb < _WRIST_SINGULAR_COS:
+                    # J4 and J6 aligned: put the whole rotation on J6 with q4 = 0
+                    a = 0.0
+                    c = float(np.arctan2(-M[1, 2], M[1, 1]))
+                    wrist = [(a, b, c)]
+                else:
+                    a = float(np.arctan2(M[1, 0], M[0, 0]))
+                    c = float(np.arctan2(M[2, 1], M[2, 2]))
+                    wrist = [(a, b, c), (a + np.pi, np.pi - b, c + np.pi)]
+                for q4, q5, q6 in wrist:
+                    sols.append([q1, q2, q3, q4, q5, q6])
+        Q = np.array(sols)
+        Q = self._wrap(Q)
+        ok = np.all((Q >= self.lower_rad - 1e-9) & (Q <= self.upper_rad + 1e-9), axis=1)
+        if not np.any(ok):
+            return np.zeros((0, 6)), "joint_limits"
+        return Q[ok], ""
+
+    def _wrap(self, Q: np.ndarray) -> np.ndarray:
+        """Wrap every joint angle to (-pi, pi] (a limited joint's limits lie inside it)."""
+        return np.pi - np.mod(np.pi - Q, 2 * np.pi)
+
+    def nearest_copy(self, Q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+        """Shift continuous joints of each row of ``Q`` by whole turns to lie nearest ``q_ref``."""
+        Q = np.array(Q, float, copy=True)
+        diff = Q - q_ref
+        shift = np.where(self.continuous, np.round(diff / (2 * np.pi)) * 2 * np.pi, 0.0)
+        return Q - shift
+
+    def ik(
+        self,
+        p_target: np.ndarray,
+        R_target: np.ndarray,
+        q_ref: np.ndarray,
+        *,
+        accept: object = None,
+        weights: np.ndarray | None = None,
+    ) -> IKSolution | IKUnreachable:
+        """The IK solution nearest ``q_ref`` (weighted joint distance), or why there is none.
+
+        Args:
+            p_target: blade centre (m), shape (3,).
+            R_target: rotation world<-paddle, shape (3, 3).
+            q_ref: the current configuration; continuous joints of the answer are the copies nearest it.
+            accept: optional ``callable(Q (k, 6)) -> bool mask (k,)`` (e.g. a collision check);
+                branches it refuses are skipped, and ``collision`` is the reason when none is left.
+            weights: per-joint weights of the distance (default: all ones).
+        Never raises on bad input: a non-finite target gives ``IKUnreachable("bad_input")``.
+        """
+        p = np.asarray(p_target, float)
+        R = np.asarray(R_target, float)
+        qr = np.asarray(q_ref, float)
+        if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not (
+            np.all(np.isfinite(p)) and np.all(np.isfinite(R)) and np.all(np.isfinite(qr))
+        ):
+            return IKUnreachable("bad_input", f"target {p!r} / rotation / q_ref must be finite of shapes (3,), (3,3), (6,)")
+        Q, reason = self.ik_all(p, R)
+        if len(Q) == 0:
+            return IKUnreachable(reason, _reason_text(reason, p))
+        n_cand = len(Q)
+        Q = self.nearest_copy(Q, qr)
+        if accept is not None:
+            mask = np.asarray(accept(Q), bool)  # type: ignore[operator]
+            if not np.any(mask):
+                return IKUnreachable("collision", f"all {n_cand} IK branches for {np.round(p, 3).tolist()} collide")
+            Q = Q[mask]
+        wts = np.ones(6) if weights is None else np.asarray(weights, float)
+        cost = np.sum(wts * (Q - qr) ** 2, axis=1)
+        q = Q[int(np.argmin(cost))]
+        p_fk, R_fk = self.fk(q)
+        return IKSolution(q, float(np.linalg.norm(p_fk - p)), rotation_angle(R_fk, R), n_cand)
+
+
+def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """Angle (rad) of the rotation taking ``Rb`` to ``Ra``."""
+    c = (np.trace(np.asarray(Ra).T @ np.asarray(Rb)) - 1.0) / 2.0
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def _reason_text(reason: str, p: np.ndarray) -> str:
+    where = np.round(p, 3).tolist()
+    return {
+        "out_of_reach": f"blade centre {where} puts the wrist beyond the arm's full stretch",
+        "too_close": f"blade centre {where} puts the wrist closer to the shoulder than the folded arm reaches",
+        "joint_limits": f"every IK branch for {where} needs J5 or J6 beyond its range",
+    }.get(reason, reason)

@@ -1,0 +1,60 @@
+"""The arm's URDF carries the config's motor table, and the shipped asset is the default rendering."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+
+from ttrobot.config import Config
+from ttrobot.sim.urdf import JOINT_NAMES, build_arm_urdf
+from ttrobot.sim.world import World
+
+ASSET = Path(__file__).parents[2] / "src" / "ttrobot" / "assets" / "arm.urdf"
+
+
+def test_shipped_urdf_is_the_rendering_of_the_default_config(cfg: Config) -> None:
+    assert ASSET.read_text() == build_arm_urdf(cfg.arm), "regenerate assets/arm.urdf with build_arm_urdf"
+
+
+def test_urdf_joint_limits_equal_the_motor_table(cfg: Config) -> None:
+    root = ET.fromstring(ASSET.read_text())
+    joints = {j.get("name"): j for j in root.findall("joint") if j.get("type") != "fixed"}
+    assert list(joints) == list(JOINT_NAMES)
+    for mot in cfg.arm.motors:
+        j = joints[mot.name]
+        lim = j.find("limit")
+        assert lim is not None
+        assert float(lim.get("effort")) == mot.max_torque_n_m
+        assert float(lim.get("velocity")) == mot.max_velocity_rad_s
+        if mot.continuous:
+            assert j.get("type") == "continuous"
+        else:
+            assert j.get("type") == "revolute"
+            assert float(lim.get("lower")) == mot.lower_rad
+            assert float(lim.get("upper")) == mot.upper_rad
+
+
+def test_pybullet_reads_the_same_limits(cfg: Config) -> None:
+    with World(cfg, with_arm=True) as w:
+        assert w.arm is not None
+        for jid, mot in zip(w.arm.joint_ids, cfg.arm.motors):
+            info = pb.getJointInfo(w.arm.body, jid, physicsClientId=w.client)
+            assert info[1].decode() == mot.name
+            assert info[10] == mot.max_torque_n_m and info[11] == mot.max_velocity_rad_s
+            if not mot.continuous:
+                assert (info[8], info[9]) == (mot.lower_rad, mot.upper_rad)
+
+
+def test_torque_commands_are_clipped_and_unsafe_commands_become_zero(cfg: Config) -> None:
+    with World(cfg, with_arm=True) as w:
+        arm = w.arm
+        assert arm is not None
+        arm.command_torques(np.full(6, 100.0))
+        w.step()
+        np.testing.assert_array_equal(arm.applied_torque, arm.max_torque)
+        arm.command_torques(np.array([np.nan, 0, 0, 0, 0, 0]))
+        w.step()
+        np.testing.assert_array_equal(arm.applied_torque, np.zeros(6))

@@ -1,0 +1,113 @@
+"""The simulated world against independent references: flight, bounce, determinism, camera, launcher, contacts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ttrobot.config import Config, replace
+from ttrobot.rng import make_rng
+from ttrobot.sim.camera import Camera
+from ttrobot.sim.throw import run_throw
+from ttrobot.sim.validation import check_flight, check_launcher, measured_restitution
+from ttrobot.sim.world import World
+
+
+def test_flight_matches_solve_ivp_before_the_bounce(cfg: Config) -> None:
+    res = check_flight(cfg, seed=11, throws=8)
+    # the issue's bar: 1 mm and 1 ms; the half-kick start makes Bullet's steps exact to ~1e-6 m
+    assert res.max_position_error_m < 1e-3
+    assert res.max_bounce_time_error_s < 1e-3
+
+
+@pytest.mark.parametrize("h", [0.1, 0.2, 0.3, 0.4, 0.5])
+def test_table_restitution_is_the_configured_one(cfg: Config, h: float) -> None:
+    e = measured_restitution(cfg, h)
+    assert abs(e - cfg.table.restitution) <= 0.02  # the issue's tolerance
+
+
+def test_restitution_follows_the_config(cfg: Config) -> None:
+    cfg2 = replace(cfg, table=replace_field(cfg.table, restitution=0.6))
+    assert abs(measured_restitution(cfg2, 0.3) - 0.6) <= 0.02  # same tolerance: the setting is not tuned to 0.75
+
+
+def replace_field(section, **kw):
+    import dataclasses
+
+    return dataclasses.replace(section, **kw)
+
+
+def _trajectory(cfg: Config, seed: int, world: World) -> np.ndarray:
+    res = run_throw(cfg, make_rng(seed), world)
+    return np.array([[s.t_s, *s.p_m] for s in res.samples] + [[res.end.t_s, *res.end.p_m]])
+
+
+def test_same_seed_same_config_bit_identical(cfg: Config) -> None:
+    with World(cfg, with_arm=True) as w1, World(cfg, with_arm=True) as w2:
+        a = _trajectory(cfg, 5, w1)
+        b = _trajectory(cfg, 5, w2)
+        _trajectory(cfg, 6, w1)  # a world reused after another throw gives the same again
+        c = _trajectory(cfg, 5, w1)
+    assert a.tobytes() == b.tobytes()
+    assert a.tobytes() == c.tobytes()
+    with World(cfg, with_arm=False) as w3:
+        assert _trajectory(cfg, 6, w3).tobytes() != a.tobytes()
+
+
+def test_launcher_default_distribution_meets_the_window(cfg: Config) -> None:
+    res = check_launcher(cfg, seed=3, throws=60)
+    # 99.7% over 1000 throws (benchmarks/check_physics.py); 60 throws allow one miss at most
+    assert res.good >= 59, res.failures
+
+
+def test_throw_reports_bounce_crossing_and_end(cfg: Config) -> None:
+    with World(cfg, with_arm=False) as w:
+        res = run_throw(cfg, make_rng(0), w)
+    assert res.bounce is not None and 0.0 < res.bounce.p_m[0] < cfg.table.length_m / 2
+    assert res.plane_crossing is not None
+    assert res.plane_crossing.p_m[0] == pytest.approx(cfg.strike_window.plane_x_m, abs=1e-12)
+    assert res.bounce.t_s < res.plane_crossing.t_s < res.end.t_s
+    d = res.to_json()
+    assert set(d) == {"p0", "v0", "samples", "bounce", "plane_crossing", "end"}
+    assert set(d["end"]) == {"t", "p", "reason"}
+    assert d["samples"][0]["t"] == 0.0
+    assert d["samples"][1]["t"] == pytest.approx(1 / cfg.camera.rate_hz, abs=1e-12)
+
+
+def test_camera_noise_latency_and_drops(cfg: Config) -> None:
+    cam_cfg = replace_field(cfg.camera, noise_std_m=0.01, latency_s=0.02, drop_probability=0.5)
+    cam = Camera(cam_cfg, make_rng(1))
+    cam.start(0.0)
+    dt = 1.0 / cfg.sim.physics_hz
+    truth = np.array([1.0, 0.5, 0.3])
+    for k in range(int(cfg.sim.physics_hz)):  # one second
+        cam.observe(k * dt, truth, dt)
+    s = cam.all_samples
+    # 240 frames, half dropped: binomial(240, 0.5) lies in [90, 150] with overwhelming probability
+    assert 90 <= len(s) <= 150
+    err = np.array([x.p_m - truth for x in s])
+    assert 0.007 < err.std() < 0.013  # std of ~360 normal draws of sigma 1 cm is within 30% of it
+    assert cam.delivered(0.0) == []  # nothing has arrived before the latency has passed
+    assert all(x.t_s + 0.02 <= 0.5 + 1e-12 for x in cam.delivered(0.5))
+
+
+def test_camera_default_is_exact(cfg: Config) -> None:
+    with World(cfg, with_arm=False) as w:
+        res = run_throw(cfg, make_rng(2), w, stop_after_crossing=True)
+    np.testing.assert_array_equal(res.samples[0].p_m, res.p0)
+    times = np.array([s.t_s for s in res.samples])
+    np.testing.assert_allclose(np.diff(times), 1 / cfg.camera.rate_hz, atol=1e-12)
+
+
+def test_ball_hitting_a_parked_arm_is_recorded(cfg: Config) -> None:
+    with World(cfg, with_arm=True) as w:
+        assert w.arm is not None
+        p, _ = w.arm.paddle_pose()
+        # drop a ball onto the blade of the parked arm (straight up, face normal +z)
+        w.arm.hold(np.zeros(6))
+        w.launch_ball(p + np.array([0.0, 0.0, 0.2]), np.zeros(3))
+        for _ in range(400):
+            w.step()
+        kinds = {e.kind for e in w.contacts}
+    assert "ball-paddle" in kinds
+    assert not {"arm-table", "arm-net", "arm-self"} & kinds
