@@ -163,14 +163,21 @@ class ArmHandle:
             self.applied_torque = np.array([s[3] for s in js])
         self.peak_abs_torque = np.maximum(self.peak_abs_torque, np.abs(self.applied_torque))
         self.peak_abs_velocity = np.maximum(self.peak_abs_velocity, np.abs(qd))
+        over_v = np.abs(qd) > self.max_velocity * (1 + VELOCITY_TOLERANCE)
+        over_q = (q < self.lower - POSITION_TOLERANCE_RAD) | (q > self.upper + POSITION_TOLERANCE_RAD)
+        over_tau = np.abs(self.applied_torque) > self.max_torque * (1 + 1e-9)
+        if over_v.any() or over_q.any() or over_tau.any():
+            self._record_violations(q, qd, over_v, over_q, over_tau)
+
+    def _record_violations(self, q: np.ndarray, qd: np.ndarray, over_v: np.ndarray, over_q: np.ndarray,
+                           over_tau: np.ndarray) -> None:
         t = self._w.t
-        for i in range(6):
-            if abs(qd[i]) > self.max_velocity[i] * (1 + VELOCITY_TOLERANCE):
-                self.violations.append(LimitViolation(t, JOINT_NAMES[i], "velocity", float(qd[i]), float(self.max_velocity[i])))
-            if q[i] < self.lower[i] - POSITION_TOLERANCE_RAD or q[i] > self.upper[i] + POSITION_TOLERANCE_RAD:
-                lim = self.lower[i] if q[i] < self.lower[i] else self.upper[i]
-                self.violations.append(LimitViolation(t, JOINT_NAMES[i], "position", float(q[i]), float(lim)))
-            if abs(self.applied_torque[i]) > self.max_torque[i] * (1 + 1e-9):
-                self.violations.append(
-                    LimitViolation(t, JOINT_NAMES[i], "torque", float(self.applied_torque[i]), float(self.max_torque[i]))
-                )
+        for i in np.flatnonzero(over_v):
+            self.violations.append(LimitViolation(t, JOINT_NAMES[i], "velocity", float(qd[i]), float(self.max_velocity[i])))
+        for i in np.flatnonzero(over_q):
+            lim = self.lower[i] if q[i] < self.lower[i] else self.upper[i]
+            self.violations.append(LimitViolation(t, JOINT_NAMES[i], "position", float(q[i]), float(lim)))
+        for i in np.flatnonzero(over_tau):
+            self.violations.append(
+                LimitViolation(t, JOINT_NAMES[i], "torque", float(self.applied_torque[i]), float(self.max_torque[i]))
+            )
