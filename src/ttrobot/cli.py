@@ -77,6 +77,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--seed", type=_seed, default=0)
         p.add_argument("--out", type=Path, required=True)
         p.add_argument("--workers", type=_positive_int, default=1)
+        if what == "strike":
+            p.add_argument("--strike-point", choices=("auto", "estimator", "truth"), default="auto",
+                           help="where p_s and t_s come from: the trained estimator, the simulator's true crossing, "
+                                "or auto (the estimator if one is trained for this config; recorded in the file)")
+            p.add_argument("--estimator", type=Path, default=Path("models/residual"),
+                           help="directory of the trained striking point estimator")
 
     train = sub.add_parser("train", help="train a model").add_subparsers(dest="what", required=True)
     for what, target, help_ in (
@@ -93,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", type=Path, required=True)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--model", type=Path, default=None,
+                   help="use the residual MLP trained in this folder (same data and --seed) instead of training it here")
     p = _cmd(exp, "table2", "ttrobot.experiments.table2:cli", "Table II: striking velocity planner against baselines")
     p.add_argument("--data", type=Path, required=True)
     p.add_argument("--out", type=Path, required=True)
@@ -107,6 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--models", type=Path, default=Path("models"))
     p.add_argument("--workers", type=_positive_int, default=1)
+    p.add_argument("--strike-point", choices=("auto", "estimator", "truth"), default="auto",
+                   help="where p_s and t_s come from (auto: the estimator in MODELS/residual if trained for this config)")
     p = _cmd(exp, "fig7", "ttrobot.experiments.fig7:cli", "Fig. 7: paddle speed over one episode, stages A-D")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--seed", type=_seed, default=0)

@@ -186,12 +186,32 @@ class LauncherConfig:
 
 @dataclass(frozen=True)
 class EstimationConfig:
-    hidden_width: int = num(1, 4096, doc="hidden units of the residual MLP")
-    epochs: int = num(1, 100000)
-    learning_rate: float = num(0.0, 1.0, lo_open=True)
-    batch_size: int = num(1, 1000000)
-    val_fraction: float = num(0.0, 1.0, lo_open=True, hi_open=True)
-    test_throws: int = num(1, 10000000)
+    """Striking point estimation (paper III-A): the residual MLP, its training, its data, Table I."""
+
+    hidden_widths: tuple[int, ...]
+    """Candidate hidden widths of the residual MLP; the one with the lowest validation MSE is kept."""
+    lbfgs_iterations: int = num(1, 100000, doc="full-batch L-BFGS iterations per candidate width")
+    lbfgs_history: int = num(1, 1000, doc="L-BFGS memory (pairs of past steps)")
+    learning_rate: float = num(0.0, 10.0, lo_open=True, doc="L-BFGS step scale (1 with the strong-Wolfe line search)")
+    output_margin: float = num(1.0, 10.0, doc="targets' half-range times this is tanh's +-1 (keeps targets off saturation)")
+    target_scale_floor: tuple[float, float, float]
+    """Smallest output scale of (delta_y m, delta_z m, delta_t s): a target constant up to rounding stays ~0."""
+    train_threads: int = num(1, 256, doc="torch CPU threads while training (fixed: results do not depend on the machine)")
+    train_on_net_hits: bool
+    """Train on throws that touched the net before the plane too (the prior does not model them)."""
+    val_fraction: float = num(0.0, 1.0, lo_open=True, hi_open=True, doc="share of the non-test throws for validation")
+    test_throws: int = num(1, 10000000, doc="held-out throws for the test metrics and Table I")
+    collect_throws: int = num(1, 10000000, doc="default size of the residual dataset (reproduce)")
+    collect_batch_throws: int = num(1, 100000, doc="throws per fresh world in a collection (fixes the file's bits)")
+    r2_min_std_m: float = num(0.0, 1.0, doc="Table I prints R2 as n/a when a target's std on the test set is below this")
+
+    def __post_init__(self) -> None:
+        if not self.hidden_widths or any(isinstance(w, bool) or not 1 <= w <= 4096 for w in self.hidden_widths):
+            raise ConfigError(
+                f"estimation.hidden_widths = {list(self.hidden_widths)} must be a non-empty list of integers in [1, 4096]"
+            )
+        if any(not (math.isfinite(f) and f > 0.0) for f in self.target_scale_floor):
+            raise ConfigError(f"estimation.target_scale_floor = {list(self.target_scale_floor)} must be 3 positive numbers")
 
 
 @dataclass(frozen=True)
@@ -199,24 +219,45 @@ class PlanningConfig:
     planner: str
     pre_strike_normal: tuple[float, float, float]
     pre_strike_handle: tuple[float, float, float]
-    planning_time_s: float = num(0.0, 10.0, lo_open=True)
-    acceleration_limit_rad_s2: float = num(0.0, 10000.0, lo_open=True)
+    planning_time_s: float = num(0.0, 10.0, lo_open=True, doc="wall-time budget of one OMPL solve")
+    acceleration_limit_rad_s2: tuple[float, ...]
+    """Per-joint acceleration limit of the timed trajectory (rad/s^2), 6 values (measured: see paper.toml)."""
     velocity_scale: float = num(0.0, 1.0, lo_open=True, doc="fraction of each joint's velocity limit")
-    arrival_margin_s: float = num(0.0, 1.0)
-    collision_margin_m: float = num(0.0, 0.2)
-    ik_tolerance_m: float = num(0.0, 0.1, lo_open=True)
-    ik_tolerance_rad: float = num(0.0, 1.0, lo_open=True)
+    arrival_margin_s: float = num(0.0, 1.0, doc="the paddle must be at p_s this long before the ball")
+    collision_margin_m: float = num(0.0, 0.2, doc="clearance every point of the arm keeps along a planned motion")
+    collision_step_m: float = num(0.001, 0.2, doc="largest move of any point of the arm between two checked configurations")
+    range_rad: float = num(0.0, 100.0, doc="tree planners' step (OMPL's range); 0 keeps OMPL's default")
+    ompl_seed: int = num(1, 2**31 - 2, doc="OMPL's seed when the caller passes no generator")
+    same_turn_joints: tuple[int, ...]
+    """0-based continuous joints whose goal stays in the current turn (J2, J3: through +-pi the arm
+    would pass through its pedestal / the elbow through its fold)."""
+    ik_tolerance_m: float = num(0.0, 0.1, lo_open=True, doc="an IK answer further than this from p_s is refused")
+    ik_tolerance_rad: float = num(0.0, 1.0, lo_open=True, doc="an IK answer turned further than this from theta_d is refused")
 
 
 @dataclass(frozen=True)
 class ControlConfig:
     kp: tuple[float, ...]
+    """Trajectory tracking (control/tracking.py, computed torque): stiffness per joint (1/s^2)."""
     kd: tuple[float, ...]
+    """Damping per joint (1/s)."""
     ki: tuple[float, ...]
-    strike_kp: float = num(0.0, None)
-    strike_ki: float = num(0.0, None)
-    strike_kd: float = num(0.0, None)
+    """Integral gain per joint (1/s^3)."""
+    track_integral_limit_rad_s: float = num(0.0, 10.0, doc="the tracking integral of each joint's error is clamped to this")
+    track_settle_m: float = num(0.0, 0.1, lo_open=True, doc="settled: the paddle stays within this of the trajectory's end pose")
+    track_hold_s: float = num(0.0, 10.0, doc="how long the execution check holds the final pose after the trajectory")
+    strike_kp: float = num(0.0, None, doc="hitting PID on J4-J6 velocity error: acceleration per rad/s of error (1/s)")
+    strike_ki: float = num(0.0, None, doc="hitting PID integral gain (1/s^2)")
+    strike_kd: float = num(0.0, None, doc="hitting PID derivative gain (dimensionless: rad/s^2 per rad/s^2)")
     strike_lead_s: float = num(0.0, 1.0, doc="the swing starts this long before the predicted t_s")
+    strike_swing_s: float = num(0.0, 1.0, lo_open=True, doc="J4-J6 brake this long after the swing started")
+    strike_hold_kp: float = num(0.0, None, doc="PD holding the pose (J1-J3 in the swing, all joints otherwise), 1/s^2")
+    strike_hold_kd: float = num(0.0, None, doc="its damping gain, 1/s")
+    strike_brake_margin_rad: float = num(0.0, 1.0, doc="a braking J5/J6 comes to rest at least this far inside its range")
+    strike_brake_accel_fraction: float = num(0.0, 1.0, lo_open=True, doc="share of the model's peak deceleration the limit guard counts on")
+    strike_velocity_margin: float = num(0.0, 0.5, hi_open=True, doc="commanded velocities stay within (1 - this) of top speed")
+    strike_rest_speed_rad_s: float = num(0.0, 10.0, lo_open=True, doc="a braking joint below this speed holds where it is")
+    strike_integral_band_rad_s: float = num(0.0, 100.0, doc="the PID integrates only within this much of the target speed")
 
 
 @dataclass(frozen=True)
@@ -224,6 +265,23 @@ class StrikeConfig:
     n_estimators: int = num(1, 100000)
     omega_fraction: float = num(0.0, 1.0, lo_open=True, doc="random strike velocities span this share of limits")
     target_margin_m: float = num(0.0, 1.0, doc="landing targets keep this far from the table's edges and net")
+    collect_batch_throws: int = num(1, 100000, doc="strikes per fresh world in a collection (fixes the file's bits)")
+    test_fraction: float = num(0.0, 1.0, lo_open=True, hi_open=True, doc="held-out share of strikes for metrics and Table II")
+    omega_sampling: str
+    """Random strikes: ``uniform`` (+-omega_fraction of each top speed, the paper's) or ``family`` (the ranges below)."""
+    omega_low_rad_s: tuple[float, float, float]
+    """``family`` sampling: lower ends of the uniform J4-J6 velocity draws (rad/s)."""
+    omega_high_rad_s: tuple[float, float, float]
+    """``family`` sampling: upper ends (rad/s)."""
+
+    def __post_init__(self) -> None:
+        if self.omega_sampling not in ("uniform", "family"):
+            raise ConfigError(f"strike.omega_sampling = {self.omega_sampling!r} must be 'uniform' or 'family'")
+        for i, (lo, hi) in enumerate(zip(self.omega_low_rad_s, self.omega_high_rad_s)):
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                raise ConfigError(
+                    f"strike.omega_low_rad_s[{i}] = {lo!r} must be finite and <= strike.omega_high_rad_s[{i}] = {hi!r}"
+                )
 
 
 @dataclass(frozen=True)
@@ -391,6 +449,11 @@ def _check_cross(c: Config) -> None:
         gains = getattr(c.control, name)
         if len(gains) != 6 or any(g < 0 or not math.isfinite(g) for g in gains):
             raise ConfigError(f"control.{name} = {list(gains)} must be 6 finite non-negative gains")
+    acc = c.planning.acceleration_limit_rad_s2
+    if len(acc) != 6 or any(not (math.isfinite(x) and x > 0) for x in acc):
+        raise ConfigError(f"planning.acceleration_limit_rad_s2 = {list(acc)} must be 6 finite positive limits (rad/s^2)")
+    if any(not 0 <= j < 6 for j in c.planning.same_turn_joints):
+        raise ConfigError(f"planning.same_turn_joints = {list(c.planning.same_turn_joints)} must be joint indices 0-5")
     if len(c.agent.ready_q_rad) != 6:
         raise ConfigError(f"agent.ready_q_rad = {list(c.agent.ready_q_rad)} must hold 6 joint angles")
     if c.camera.rate_hz > c.sim.physics_hz:

@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ttrobot.physics.projectile import ideal_plane_crossing
+from ttrobot.physics.projectile import _first_time_at_height, ideal_plane_crossing
 
 
 class PriorResult(NamedTuple):
@@ -63,6 +63,38 @@ def physics_prior(
     b = base_xyz_m
     d = math.sqrt((p0[0] - b[0]) ** 2 + (p0[1] - b[1]) ** 2 + (p0[2] - b[2]) ** 2)
     return PriorResult(p0, v0, d, crossing.p_m, float(crossing.t_s), crossing.bounced)
+
+
+def prior_scalar(
+    t0: float, x0: float, y0: float, z0: float, t1: float, x1: float, y1: float, z1: float,
+    plane_x_m: float, gravity_m_s2: float, ball_radius_m: float, bx: float, by: float, bz: float,
+) -> tuple[float, float, float, float, float, float, float, float, float] | None:
+    """:func:`physics_prior` in plain floats, for the control loop: ``(vx, vy, vz, d, yk, zk, tk, t0, t1)``.
+
+    The same maths as :func:`ideal_plane_crossing` (tests hold the two to 1e-12), written without
+    numpy because each small-array operation costs about a microsecond and the estimate's budget
+    is a few tens: this takes ~1.5 us where the numpy path takes ~8. Returns None when the flight
+    never reaches the plane. The caller checks that the inputs are finite and t1 > t0.
+    """
+    dt = t1 - t0
+    vx, vy, vz = (x1 - x0) / dt, (y1 - y0) / dt, (z1 - z0) / dt
+    dx = plane_x_m - x0
+    if vx == 0.0:
+        return None
+    tk = dx / vx
+    if tk < 0.0 or not math.isfinite(tk):
+        return None
+    g, r = gravity_m_s2, ball_radius_m
+    t_hit = _first_time_at_height(z0, vz, g, r)
+    if t_hit is not None and t_hit < tk:
+        tau = tk - t_hit
+        zk = r - (vz - g * t_hit) * tau - 0.5 * g * tau * tau
+        yk = (y0 + vy * t_hit) + vy * tau
+    else:
+        zk = z0 + vz * tk - 0.5 * g * tk * tk
+        yk = y0 + vy * tk
+    d = math.sqrt((x0 - bx) ** 2 + (y0 - by) ** 2 + (z0 - bz) ** 2)
+    return vx, vy, vz, d, yk, zk, tk, t0, t1
 
 
 FEATURE_NAMES: tuple[str, ...] = (

@@ -20,6 +20,7 @@ to the copy nearest the current configuration.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,7 +29,7 @@ from ttrobot.config import ArmConfig
 
 N_JOINTS = 6
 # Below this |cos q5| the wrist is at its singularity (J4 and J6 aligned); the split of the
-# rotation between them is then arbitrary and we keep q4 at its current value.
+# rotation between them is then arbitrary and we put it all on J6 (q4 = 0).
 _WRIST_SINGULAR_COS = 1e-9
 
 
@@ -133,16 +134,38 @@ class ArmKinematics:
         ``R_upper`` (upper arm and elbow link, ..., 3, 3) and ``R_paddle`` (..., 3, 3).
         """
         q = np.asarray(q, float)
-        R1 = _rz(q[..., 0])
-        R_upper = R1 @ _ry(q[..., 1])
-        R_fore = R1 @ _ry(q[..., 1] + q[..., 2])
-        R_paddle = R_fore @ _rz(q[..., 3]) @ _ry(q[..., 4]) @ _rx(q[..., 5])
-        s = np.broadcast_to(self.shoulder_m, q.shape[:-1] + (3,))
-        elbow = s + self.upper_arm_m * R_upper[..., :, 2]
-        wrist = elbow + self.forearm_m * R_fore[..., :, 2]
-        paddle = wrist + self.paddle_offset_m * R_paddle[..., :, 0]
-        return {"shoulder": s, "elbow": elbow, "wrist": wrist, "paddle": paddle, "R_upper": R_upper,
-                "R_fore": R_fore, "R_paddle": R_paddle}
+        lead = q.shape[:-1]
+        Q = q.reshape(-1, 6)
+        n = len(Q)
+        c = np.cos(Q)
+        s = np.sin(Q)
+        c1, s1, c2, s2 = c[:, 0], s[:, 0], c[:, 1], s[:, 1]
+        c4, s4, c5, s5, c6, s6 = c[:, 3], s[:, 3], c[:, 4], s[:, 4], c[:, 5], s[:, 5]
+        a = Q[:, 1] + Q[:, 2]
+        ca, sa = np.cos(a), np.sin(a)
+        # Rz(q1) Ry(q2) and Rz(q1) Ry(q2 + q3), written out (an explicit form is ~5x faster than products)
+        R_upper = np.empty((n, 3, 3))
+        R_upper[:, 0, 0], R_upper[:, 0, 1], R_upper[:, 0, 2] = c1 * c2, -s1, c1 * s2
+        R_upper[:, 1, 0], R_upper[:, 1, 1], R_upper[:, 1, 2] = s1 * c2, c1, s1 * s2
+        R_upper[:, 2, 0], R_upper[:, 2, 1], R_upper[:, 2, 2] = -s2, 0.0, c2
+        R_fore = np.empty((n, 3, 3))
+        R_fore[:, 0, 0], R_fore[:, 0, 1], R_fore[:, 0, 2] = c1 * ca, -s1, c1 * sa
+        R_fore[:, 1, 0], R_fore[:, 1, 1], R_fore[:, 1, 2] = s1 * ca, c1, s1 * sa
+        R_fore[:, 2, 0], R_fore[:, 2, 1], R_fore[:, 2, 2] = -sa, 0.0, ca
+        # the wrist: Rz(q4) Ry(q5) Rx(q6)
+        M = np.empty((n, 3, 3))
+        s5s6, s5c6 = s5 * s6, s5 * c6
+        M[:, 0, 0], M[:, 0, 1], M[:, 0, 2] = c4 * c5, c4 * s5s6 - s4 * c6, c4 * s5c6 + s4 * s6
+        M[:, 1, 0], M[:, 1, 1], M[:, 1, 2] = s4 * c5, s4 * s5s6 + c4 * c6, s4 * s5c6 - c4 * s6
+        M[:, 2, 0], M[:, 2, 1], M[:, 2, 2] = -s5, c5 * s6, c5 * c6
+        R_paddle = R_fore @ M
+        sh = np.broadcast_to(self.shoulder_m, (n, 3))
+        elbow = sh + self.upper_arm_m * R_upper[:, :, 2]
+        wrist = elbow + self.forearm_m * R_fore[:, :, 2]
+        paddle = wrist + self.paddle_offset_m * R_paddle[:, :, 0]
+        out = {"shoulder": sh, "elbow": elbow, "wrist": wrist, "paddle": paddle, "R_upper": R_upper,
+               "R_fore": R_fore, "R_paddle": R_paddle}
+        return {k: v.reshape(lead + v.shape[1:]) for k, v in out.items()}
 
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Blade centre (..., 3) and rotation world<-paddle (..., 3, 3), like ``ArmHandle.paddle_pose()``."""
@@ -162,7 +185,7 @@ class ArmKinematics:
         R4 = R_fore @ _rz(q[3])
         R5 = R4 @ _ry(q[4])
         axes = np.stack([
-            np.array([0.0, 0.0, 1.0]), R1[:, 1], R1[:, 1], R_fore[:, 2], R5[:, 1] * 0 + R4[:, 1], R5[:, 0],
+            np.array([0.0, 0.0, 1.0]), R1[:, 1], R1[:, 1], R_fore[:, 2], R4[:, 1], R5[:, 0],
         ])
         points = np.stack([self.base_m, f["shoulder"], f["elbow"], f["elbow"], f["wrist"], f["wrist"]])
         p = f["paddle"]
@@ -182,41 +205,52 @@ class ArmKinematics:
         """
         p = np.asarray(p_target, float)
         R = np.asarray(R_target, float)
-        w = p - self.paddle_offset_m * R[:, 0]
-        d = w - self.shoulder_m
+        # plain floats: eight branches of scalar trigonometry are several times faster than numpy here
+        Rl = R.tolist()
+        sh = self.shoulder_m
+        lp = self.paddle_offset_m
+        dx = float(p[0]) - lp * Rl[0][0] - float(sh[0])
+        dy = float(p[1]) - lp * Rl[1][0] - float(sh[1])
+        dz = float(p[2]) - lp * Rl[2][0] - float(sh[2])
         L2, L3 = self.upper_arm_m, self.forearm_m
-        r_xy = float(np.hypot(d[0], d[1]))
-        D2 = r_xy * r_xy + d[2] * d[2]
-        c3 = (D2 - L2 * L2 - L3 * L3) / (2 * L2 * L3)
+        r_xy = math.hypot(dx, dy)
+        c3 = (r_xy * r_xy + dz * dz - L2 * L2 - L3 * L3) / (2 * L2 * L3)
         # A hair of slack lets a target exactly at full stretch (or full fold) be solved.
         if c3 > 1.0 + 1e-12:
             return np.zeros((0, 6)), "out_of_reach"
         if c3 < -1.0 - 1e-12:
             return np.zeros((0, 6)), "too_close"
-        c3 = float(np.clip(c3, -1.0, 1.0))
-        q1_front = float(np.arctan2(d[1], d[0])) if r_xy > 1e-12 else 0.0
+        c3 = min(1.0, max(-1.0, c3))
+        q1_front = math.atan2(dy, dx) if r_xy > 1e-12 else 0.0
+        cols = [(Rl[0][j], Rl[1][j], Rl[2][j]) for j in range(3)]
         sols = []
-        for q1, r in ((q1_front, r_xy), (q1_front + np.pi, -r_xy)):
-            for q3 in (np.arccos(c3), -np.arccos(c3)):
-                q2 = float(np.arctan2(r, d[2]) - np.arctan2(L3 * np.sin(q3), L2 + L3 * np.cos(q3)))
-                R03 = _rz(np.array(q1)) @ _ry(np.array(q2 + q3))
-                M = R03.T @ R
-                # M = Rz(q4) Ry(q5) Rx(q6)
-                cb = float(np.hypot(M[0, 0], M[1, 0]))
-                b = float(np.arctan2(-M[2, 0], cb))
+        for q1, r in ((q1_front, r_xy), (q1_front + math.pi, -r_xy)):
+            c1, s1 = math.cos(q1), math.sin(q1)
+            for q3 in (math.acos(c3), -math.acos(c3)):
+                q2 = math.atan2(r, dz) - math.atan2(L3 * math.sin(q3), L2 + L3 * math.cos(q3))
+                ca, sa = math.cos(q2 + q3), math.sin(q2 + q3)
+                # rows of (Rz(q1) Ry(q2 + q3))^T; M = R03^T R = Rz(q4) Ry(q5) Rx(q6)
+                r0 = (c1 * ca, s1 * ca, -sa)
+                r1 = (-s1, c1, 0.0)
+                r2 = (c1 * sa, s1 * sa, ca)
+
+                def m(row: tuple[float, float, float], j: int) -> float:
+                    col = cols[j]
+                    return row[0] * col[0] + row[1] * col[1] + row[2] * col[2]
+
+                m00, m10, m20 = m(r0, 0), m(r1, 0), m(r2, 0)
+                cb = math.hypot(m00, m10)
+                b = math.atan2(-m20, cb)
                 if cb < _WRIST_SINGULAR_COS:
                     # J4 and J6 aligned: put the whole rotation on J6 with q4 = 0
-                    a = 0.0
-                    c = float(np.arctan2(-M[1, 2], M[1, 1]))
-                    wrist = [(a, b, c)]
+                    wrist = [(0.0, b, math.atan2(-m(r1, 2), m(r1, 1)))]
                 else:
-                    a = float(np.arctan2(M[1, 0], M[0, 0]))
-                    c = float(np.arctan2(M[2, 1], M[2, 2]))
-                    wrist = [(a, b, c), (a + np.pi, np.pi - b, c + np.pi)]
+                    a = math.atan2(m10, m00)
+                    c = math.atan2(m(r2, 1), m(r2, 2))
+                    wrist = [(a, b, c), (a + math.pi, math.pi - b, c + math.pi)]
                 for q4, q5, q6 in wrist:
                     sols.append([q1, q2, q3, q4, q5, q6])
-        Q = np.array(sols)
-        Q = self._wrap(Q)
+        Q = self._wrap(np.array(sols))
         ok = np.all((Q >= self.lower_rad - 1e-9) & (Q <= self.upper_rad + 1e-9), axis=1)
         if not np.any(ok):
             return np.zeros((0, 6)), "joint_limits"
@@ -226,11 +260,20 @@ class ArmKinematics:
         """Wrap every joint angle to (-pi, pi] (a limited joint's limits lie inside it)."""
         return np.pi - np.mod(np.pi - Q, 2 * np.pi)
 
-    def nearest_copy(self, Q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-        """Shift continuous joints of each row of ``Q`` by whole turns to lie nearest ``q_ref``."""
+    def nearest_copy(self, Q: np.ndarray, q_ref: np.ndarray, same_turn: tuple[int, ...] = ()) -> np.ndarray:
+        """Shift continuous joints of each row of ``Q`` by whole turns to lie nearest ``q_ref``.
+
+        Joints listed in ``same_turn`` (0-based) are instead put in the same turn as ``q_ref``
+        (the same ``[-pi, pi) + 2 pi k``), so that reaching them never turns the joint through +-pi.
+        """
         Q = np.array(Q, float, copy=True)
-        diff = Q - q_ref
+        qr = np.asarray(q_ref, float)
+        diff = Q - qr
         shift = np.where(self.continuous, np.round(diff / (2 * np.pi)) * 2 * np.pi, 0.0)
+        for j in same_turn:
+            if self.continuous[j]:
+                turn = np.floor((qr[j] + np.pi) / (2 * np.pi))
+                shift[..., j] = (np.floor((Q[..., j] + np.pi) / (2 * np.pi)) - turn) * 2 * np.pi
         return Q - shift
 
     def ik(
@@ -241,6 +284,7 @@ class ArmKinematics:
         *,
         accept: object = None,
         weights: np.ndarray | None = None,
+        same_turn: tuple[int, ...] = (),
     ) -> IKSolution | IKUnreachable:
         """The IK solution nearest ``q_ref`` (weighted joint distance), or why there is none.
 
@@ -251,6 +295,7 @@ class ArmKinematics:
             accept: optional ``callable(Q (k, 6)) -> bool mask (k,)`` (e.g. a collision check);
                 branches it refuses are skipped, and ``collision`` is the reason when none is left.
             weights: per-joint weights of the distance (default: all ones).
+            same_turn: continuous joints (0-based) kept in ``q_ref``'s turn, see :meth:`nearest_copy`.
         Never raises on bad input: a non-finite target gives ``IKUnreachable("bad_input")``.
         """
         p = np.asarray(p_target, float)
@@ -264,7 +309,7 @@ class ArmKinematics:
         if len(Q) == 0:
             return IKUnreachable(reason, _reason_text(reason, p))
         n_cand = len(Q)
-        Q = self.nearest_copy(Q, qr)
+        Q = self.nearest_copy(Q, qr, same_turn)
         if accept is not None:
             mask = np.asarray(accept(Q), bool)  # type: ignore[operator]
             if not np.any(mask):

@@ -1,0 +1,313 @@
+"""The hitting controller (paper III-C): a PID that swings J4-J6 at the planned velocities, then brakes.
+
+Sim-free: it takes the joint state and the time and returns torques; the robot's own rigid-body
+model comes in as a callable (``ArmHandle.inverse_dynamics`` on the robot, anything with the same
+signature in a test). Every torque is computed through that model (computed torque):
+
+    tau = ID(q, qd, a),    a_i = PID_i(omega_i - qd_i)                 for J4-J6 while swinging,
+                           a_i = kp_h (q*_i - q_i) - kd_h qd_i          for every joint it holds,
+
+so J1-J3 keep their pose (PD plus gravity and coupling feed-forward) while the wrist whips round.
+Gains are accelerations per unit of error (``[control] strike_*``); torques are clipped to each
+motor's peak, and the PID's integral grows only within ``strike_integral_band_rad_s`` of the
+target while the motors deliver the whole demand (anti-windup).
+
+The trigger rule (the same in data collection and in use), with ``t_s`` the predicted time the
+ball crosses the striking plane, counted on the episode's clock:
+
+* ``t < t_s - strike_lead_s``: wait, holding the contact-ready pose ``q_ready``;
+* ``t_s - strike_lead_s <= t < t_s + strike_follow_s``: swing: J4-J6 driven to ``omega``;
+* then brake: J4-J6 driven to zero velocity, and each holds where it came to rest.
+
+The lead is a constant, not a function of omega: at full torque the wrist reaches any allowed
+speed in under 7 ms (J4: 12 N m on ~3e-3 kg m^2; J5: 6.87 N m on ~4e-3 kg m^2), well inside the
+30 ms lead, so every joint is at its commanded speed at contact whatever omega is, and the paddle's
+turn at contact, about ``omega * (lead - 10 ms)``, is a smooth function of omega that the
+striking velocity planner learns together with the speed.
+
+J5 and J6 have a limited range (+-135 deg): :meth:`HittingController.schedule` shrinks a joint's
+commanded speed until its whole swing, braking included, stays ``strike_brake_margin_rad`` inside
+its range, and while swinging a guard brakes any joint whose stopping distance (at
+``strike_brake_accel_fraction`` of the model's peak deceleration) would reach that margin.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ttrobot.config import Config
+
+InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""``(q, qd, qdd) -> tau``: joint torques (N m) the arm's model needs, all shapes (6,)."""
+
+N_JOINTS = 6
+WRIST = slice(3, 6)
+"""J4-J6, the joints the strike drives."""
+
+WAIT, SWING, BRAKE, REST = "wait", "swing", "brake", "rest"
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint motor limits, shape (6,) each; ``+-inf`` position limits for continuous joints."""
+
+    max_velocity_rad_s: np.ndarray
+    max_torque_n_m: np.ndarray
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+
+    @staticmethod
+    def from_config(cfg: Config) -> JointLimits:
+        m = cfg.arm.motors
+        return JointLimits(
+            np.array([x.max_velocity_rad_s for x in m]),
+            np.array([x.max_torque_n_m for x in m]),
+            np.array([-np.inf if x.continuous else x.lower_rad for x in m]),
+            np.array([np.inf if x.continuous else x.upper_rad for x in m]),
+        )
+
+
+@dataclass(frozen=True)
+class StrikeSchedule:
+    """What the controller will do: the pose it holds, the wrist velocities and when."""
+
+    q_ready_rad: np.ndarray
+    """The contact-ready pose held until the trigger, shape (6,)."""
+    omega_rad_s: np.ndarray
+    """Commanded J4-J6 velocities after the limits (see ``limited``), shape (3,)."""
+    omega_requested_rad_s: np.ndarray
+    """What the caller asked for, shape (3,)."""
+    limited: np.ndarray
+    """Which of J4-J6 had their speed reduced (top speed or range), bool shape (3,)."""
+    t_strike_s: float
+    """The predicted plane crossing t_s the schedule was made for."""
+    t_trigger_s: float
+    """Swing start, ``t_s - strike_lead_s``."""
+    t_brake_s: float
+    """Brake start, ``t_trigger + strike_swing_s``."""
+    brake_accel_rad_s2: np.ndarray
+    """Deceleration of J4-J6 the range check and the guard count on, shape (3,)."""
+
+
+@dataclass(frozen=True)
+class NoStrike:
+    """The controller was given something it cannot execute; it keeps holding its pose."""
+
+    reason: str
+    """``bad_input``."""
+    detail: str = ""
+
+
+def joint_inertia_diagonal(inverse_dynamics: InverseDynamics, q: np.ndarray) -> np.ndarray:
+    """Diagonal of the joint-space mass matrix at ``q`` (kg m^2), from six inverse-dynamics calls."""
+    z = np.zeros(N_JOINTS)
+    bias = np.asarray(inverse_dynamics(q, z, z), float)
+    return np.array([float(np.asarray(inverse_dynamics(q, z, np.eye(N_JOINTS)[i]), float)[i] - bias[i])
+                     for i in range(N_JOINTS)])
+
+
+def _largest_feasible_share(tau0: np.ndarray, dtau: np.ndarray, tmax: np.ndarray) -> float:
+    """Largest s in [0, 1] with |tau0 + s dtau| <= tmax for every joint that tau0 itself respects.
+
+    A joint already beyond its limit at s = 0 only forbids making it worse.
+    """
+    s = 1.0
+    for t0, d, m in zip(tau0, dtau, tmax):
+        if d == 0.0:
+            continue
+        if abs(t0) > m:
+            if np.sign(d) == np.sign(t0):
+                return 0.0
+            continue
+        bound = (m - t0) / d if d > 0.0 else (-m - t0) / d
+        s = min(s, bound)
+    return max(s, 0.0)
+
+
+def _feasible_shares(tau0: np.ndarray, D: np.ndarray, tmax: np.ndarray) -> np.ndarray:
+    """Shares s (3,) in [0, 1] of the wrist joints' demands with every |tau0 + D s| <= tmax.
+
+    First the largest common share, then each joint in turn (J6, J5, J4) raised as far as the others allow:
+    a joint whose demand cannot be met (e.g. far below its target speed) does not starve the others.
+    """
+    s = np.full(D.shape[1], _largest_feasible_share(tau0, D.sum(axis=1), tmax))
+    # the light joints first (J6, J5, J4): their demands cost the holding joints least
+    for i in reversed(range(D.shape[1])):
+        base = tau0 + D @ s - D[:, i] * s[i]
+        s[i] = max(s[i], _largest_feasible_share(base, D[:, i], tmax))
+    return s
+
+
+def max_speed_within_range(room_rad: float, cruise_s: float, decel_rad_s2: float) -> float:
+    """Largest speed w with ``w * cruise_s + w^2 / (2 decel) <= room_rad`` (0 when there is no room).
+
+    The travel of a joint that runs at ``w`` for ``cruise_s`` (an upper bound: it starts from rest)
+    and then brakes at ``decel_rad_s2``.
+    """
+    if room_rad <= 0.0:
+        return 0.0
+    a, T = decel_rad_s2, cruise_s
+    return a * (-T + math.sqrt(T * T + 2.0 * room_rad / a))
+
+
+class HittingController:
+    """PID hitting controller for J4-J6 with a pose-holding PD on the rest (see the module docstring).
+
+    Args:
+        cfg: the config (``[control] strike_*`` gains and times, ``[arm]`` motor limits).
+        inverse_dynamics: the arm's model, ``(q, qd, qdd) -> tau``.
+
+    Usage: :meth:`schedule` once per throw (stage C), then :meth:`torques` every control step.
+    Before a schedule, and after a :class:`NoStrike`, it holds the pose it was last given.
+    """
+
+    def __init__(self, cfg: Config, inverse_dynamics: InverseDynamics) -> None:
+        self.c = cfg.control
+        self.limits = JointLimits.from_config(cfg)
+        self._id = inverse_dynamics
+        self._damping = np.array([m.damping_n_m_s for m in cfg.arm.motors])
+        self.schedule_: StrikeSchedule | None = None
+        self._q_hold = np.zeros(N_JOINTS)
+        self._phase = np.array([WAIT] * 3, dtype=object)
+        self._integral = np.zeros(3)
+        self._prev: tuple[float, np.ndarray] | None = None
+        self.guard_tripped = np.zeros(3, dtype=bool)
+        """Which of J4-J6 the range guard braked early (should stay False with a good schedule)."""
+        self.last_scale = 1.0
+        """Share of the wrist PID's acceleration the motors could deliver at the last step."""
+
+    # ------------------------------------------------------------------ planning (stage C)
+    def schedule(self, q_ready_rad: np.ndarray, omega_rad_s: np.ndarray, t_strike_s: float) -> StrikeSchedule | NoStrike:
+        """Plan the strike at ``omega_rad_s`` (J4-J6, rad/s) from ``q_ready_rad`` for a crossing at ``t_strike_s``.
+
+        Never raises: bad input gives :class:`NoStrike` and the controller keeps holding.
+        """
+        q = np.asarray(q_ready_rad, float)
+        w = np.asarray(omega_rad_s, float)
+        if q.shape != (6,) or w.shape != (3,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))
+                                                        and math.isfinite(t_strike_s)):
+            self.schedule_ = None
+            return NoStrike("bad_input", f"q_ready {q!r}, omega {w!r}, t_s {t_strike_s!r} must be finite of shapes (6,), (3,)")
+        c, lim = self.c, self.limits
+        t_trig = t_strike_s - c.strike_lead_s
+        t_brake = t_trig + c.strike_swing_s
+        vmax = lim.max_velocity_rad_s[WRIST] * (1.0 - c.strike_velocity_margin)
+        w_cmd = np.clip(w, -vmax, vmax)
+        inertia = joint_inertia_diagonal(self._id, q)[WRIST]
+        decel = c.strike_brake_accel_fraction * lim.max_torque_n_m[WRIST] / np.maximum(inertia, 1e-9)
+        cruise = t_brake - t_trig
+        for i in range(3):
+            j = 3 + i
+            if w_cmd[i] > 0.0 and math.isfinite(lim.upper_rad[j]):
+                room = lim.upper_rad[j] - c.strike_brake_margin_rad - q[j]
+                w_cmd[i] = min(w_cmd[i], max_speed_within_range(room, cruise, decel[i]))
+            elif w_cmd[i] < 0.0 and math.isfinite(lim.lower_rad[j]):
+                room = q[j] - (lim.lower_rad[j] + c.strike_brake_margin_rad)
+                w_cmd[i] = -min(-w_cmd[i], max_speed_within_range(room, cruise, decel[i]))
+        limited = np.abs(w_cmd - w) > 1e-12
+        s = StrikeSchedule(q.copy(), w_cmd, w.copy(), limited, float(t_strike_s), t_trig, t_brake, decel)
+        self.schedule_ = s
+        self.hold(q)
+        return s
+
+    def hold(self, q_rad: np.ndarray) -> None:
+        """Hold ``q_rad`` with every joint (no strike pending until the next :meth:`schedule`)."""
+        self._q_hold = np.asarray(q_rad, float).copy()
+        self._phase[:] = WAIT
+        self._integral[:] = 0.0
+        self._prev = None
+        self.guard_tripped[:] = False
+
+    @property
+    def phase(self) -> str:
+        """The strike's stage: ``wait``, ``swing``, ``brake`` or ``rest`` (the most active wrist joint's)."""
+        for p in (SWING, BRAKE, REST):
+            if p in self._phase:
+                return p
+        return WAIT
+
+    # ------------------------------------------------------------------ control step
+    def torques(self, t_s: float, q_rad: np.ndarray, qd_rad_s: np.ndarray) -> np.ndarray:
+        """Motor torques (N m, shape (6,)) for the joint state at time ``t_s`` (the episode's clock)."""
+        q = np.asarray(q_rad, float)
+        qd = np.asarray(qd_rad_s, float)
+        c, lim, s = self.c, self.limits, self.schedule_
+        if s is not None:
+            self._advance(t_s, q, qd, s)
+        a = c.strike_hold_kp * (self._q_hold - q) - c.strike_hold_kd * qd
+        active = (self._phase == SWING) | (self._phase == BRAKE)
+        tmax = lim.max_torque_n_m
+        e = np.zeros(3)
+        scale = 1.0
+        if s is None or not active.any():
+            tau = self._model(q, qd, a)
+        else:
+            target = np.where(self._phase == SWING, s.omega_rad_s, 0.0)
+            e = np.where(active, target - qd[WRIST], 0.0)
+            de = np.zeros(3)
+            if self._prev is not None and c.strike_kd > 0.0 and t_s > self._prev[0]:
+                de = (e - self._prev[1]) / (t_s - self._prev[0])
+            pid = c.strike_kp * e + c.strike_ki * self._integral + c.strike_kd * de
+            a0 = a.copy()
+            a0[WRIST] = np.where(active, 0.0, a[WRIST])
+            tau0 = self._model(q, qd, a0)
+            # tau is affine in the wrist's accelerations: column i is what J(4+i)'s demand adds
+            D = np.zeros((6, 3))
+            for i in np.flatnonzero(active):
+                a1 = a0.copy()
+                a1[3 + i] = pid[i]
+                D[:, i] = self._model(q, qd, a1) - tau0
+            shares = _feasible_shares(tau0, D, tmax)
+            scale = float(shares[active].min())
+            tau = tau0 + D @ shares
+        tau = np.clip(tau, -tmax, tmax)
+        if s is not None and self._prev is not None:
+            dt = max(t_s - self._prev[0], 0.0)
+            # conditional integration (anti-windup): only near the target speed and while the motors
+            # deliver the whole demand; integrating the run-up would overshoot by ki/kp^2 * its error
+            grow = (self._phase == SWING) & (scale >= 1.0) & (np.abs(e) <= c.strike_integral_band_rad_s)
+            self._integral = np.where(grow, self._integral + e * dt, self._integral)
+        self._prev = (t_s, e)
+        self.last_scale = scale
+        return tau
+
+    def _model(self, q: np.ndarray, qd: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The rigid-body model plus the motors' viscous friction (``[arm.motors] damping_n_m_s``).
+
+        PyBullet's inverse dynamics leaves joint damping out; on J6 (3.5e-4 kg m^2) the missing
+        0.06 N m at 6 rad/s would otherwise cost 0.6 rad/s of tracking error at kp = 300 1/s.
+        """
+        tau = np.asarray(self._id(q, qd, a), float)
+        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
+            return np.zeros(6)
+        return tau + self._damping * qd
+
+    def _advance(self, t: float, q: np.ndarray, qd: np.ndarray, s: StrikeSchedule) -> None:
+        c = self.c
+        for i in range(3):
+            j = 3 + i
+            ph = self._phase[i]
+            if ph == WAIT and t >= s.t_trigger_s:
+                ph = SWING
+                self._integral[i] = 0.0
+            if ph == SWING:
+                if t >= s.t_brake_s:
+                    ph = BRAKE
+                elif self._would_overrun(j, q[j], qd[j], s.brake_accel_rad_s2[i]):
+                    ph = BRAKE
+                    self.guard_tripped[i] = True
+            if ph == BRAKE and abs(qd[j]) <= c.strike_rest_speed_rad_s:
+                ph = REST
+                self._q_hold[j] = q[j]
+            if ph == BRAKE and self._phase[i] != BRAKE:
+                self._integral[i] = 0.0
+            self._phase[i] = ph
+
+    def _would_overrun(self, j: int, q: float, qd: float, decel: float) -> bool:
+        lim, m = self.limits, self.c.strike_brake_margin_rad
+        stop = qd * abs(qd) / (2.0 * decel)
+        return bool(q + stop > lim.upper_rad[j] - m or q + stop < lim.lower_rad[j] + m)

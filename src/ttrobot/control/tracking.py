@@ -1,0 +1,115 @@
+"""Trajectory tracking: a computed-torque joint controller that follows a timed trajectory, then holds its end.
+
+Sim-free: :meth:`TrajectoryTracker.torque` takes the time and the joint encoders' ``(q, qd)`` and
+returns motor torques; the robot's own rigid-body model comes in as a callable (on the robot,
+``ArmHandle.inverse_dynamics``), as does the trajectory (anything with ``sample(t) -> (q, qd, qdd)``
+and ``duration_s``). The law, with ``e = q_d - q``:
+
+    tau = ID(q, qd, qdd_d + kd (qd_d - qd) + kp e + ki \\int e dt) + b qd
+
+so the model cancels gravity, inertia and coupling and each joint's error obeys
+``e'' + kd e' + kp e = 0`` (critically damped for ``kd = 2 sqrt(kp)``). ``b qd`` is the motors'
+viscous friction, part of the robot's model of itself (``arm.motors[*].damping_n_m_s``): the rigid-body
+model leaves it out, and on J6, whose inertia is tiny, it would otherwise dominate (measured: a
+0.04 rad lag at 2 rad/s without it). Gains are per unit of
+acceleration (``[control] kp/kd/ki``). Torques are clipped to each motor's peak; the integral is
+clamped (``track_integral_limit_rad_s``) and stops growing while a joint's torque is saturated.
+After the trajectory's end the same law holds the final pose (the sample is then constant).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+
+from ttrobot.config import Config
+
+InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""``(q, qd, qdd) -> tau``: joint torques (N m) the arm's model needs, all shapes (6,)."""
+
+
+class TimedTrajectory(Protocol):
+    duration_s: float
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+class TrajectoryTracker:
+    """Computed-torque tracking of one trajectory, started at time ``t0_s`` on the caller's clock.
+
+    Args:
+        trajectory: the timed trajectory to follow.
+        inverse_dynamics: the arm's model, ``(q, qd, qdd) -> tau``.
+        kp, kd, ki: per-joint gains, shape (6,), in 1/s^2, 1/s, 1/s^3.
+        max_torque: per-joint peak torque (N m), shape (6,).
+        integral_limit: clamp of each joint's error integral (rad s).
+        friction: per-joint viscous friction (N m s/rad) added as feed-forward, shape (6,).
+        t0_s: when the trajectory starts, on the clock ``torque`` is called with.
+    """
+
+    def __init__(
+        self,
+        trajectory: TimedTrajectory,
+        inverse_dynamics: InverseDynamics,
+        kp: np.ndarray,
+        kd: np.ndarray,
+        ki: np.ndarray,
+        max_torque: np.ndarray,
+        integral_limit: float,
+        friction: np.ndarray | None = None,
+        t0_s: float = 0.0,
+    ) -> None:
+        self.trajectory = trajectory
+        self.inverse_dynamics = inverse_dynamics
+        self.kp = np.asarray(kp, float)
+        self.kd = np.asarray(kd, float)
+        self.ki = np.asarray(ki, float)
+        self.max_torque = np.asarray(max_torque, float)
+        self.integral_limit = float(integral_limit)
+        self.friction = np.zeros(6) if friction is None else np.asarray(friction, float)
+        self.t0_s = float(t0_s)
+        self._integral = np.zeros(6)
+        self._t_last: float | None = None
+        self._saturated = np.zeros(6, bool)
+
+    @classmethod
+    def from_config(
+        cls, cfg: Config, trajectory: TimedTrajectory, inverse_dynamics: InverseDynamics, t0_s: float = 0.0
+    ) -> TrajectoryTracker:
+        c = cfg.control
+        tau_max = np.array([m.max_torque_n_m for m in cfg.arm.motors])
+        friction = np.array([m.damping_n_m_s for m in cfg.arm.motors])
+        return cls(trajectory, inverse_dynamics, np.array(c.kp), np.array(c.kd), np.array(c.ki), tau_max,
+                   c.track_integral_limit_rad_s, friction, t0_s)
+
+    @property
+    def end_time_s(self) -> float:
+        """When the trajectory ends on the caller's clock (the hold starts)."""
+        return self.t0_s + self.trajectory.duration_s
+
+    def torque(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Motor torques (N m, shape (6,)) at time ``t_s`` for the encoder reading ``(q, qd)``.
+
+        A non-finite reading gives zero torque rather than an unsafe command.
+        """
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float)
+        if q.shape != (6,) or qd.shape != (6,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            return np.zeros(6)
+        q_d, qd_d, qdd_d = self.trajectory.sample(t_s - self.t0_s)
+        e = q_d - q
+        if self._t_last is not None and np.any(self.ki > 0):
+            dt = max(t_s - self._t_last, 0.0)
+            grow = ~self._saturated | (np.sign(e) != np.sign(self._integral))
+            self._integral = np.where(grow, self._integral + e * dt, self._integral)
+            self._integral = np.clip(self._integral, -self.integral_limit, self.integral_limit)
+        self._t_last = t_s
+        a = qdd_d + self.kd * (qd_d - qd) + self.kp * e + self.ki * self._integral
+        tau = np.asarray(self.inverse_dynamics(q, qd, a), float) + self.friction * qd
+        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
+            return np.zeros(6)
+        clipped = np.clip(tau, -self.max_torque, self.max_torque)
+        self._saturated = clipped != tau
+        return clipped

@@ -1,0 +1,120 @@
+"""`ttrobot collect residual`: ball-only throws, their first two camera samples and the true plane crossing.
+
+One row per throw in a Parquet file (schema in :mod:`ttrobot.estimation.dataset`), with the config,
+the run seed and the column descriptions in the file's metadata. Throws run in fixed batches of
+``estimation.collect_batch_throws``, each batch in a fresh ball-only world, and every throw draws
+from its own seed (:func:`ttrobot.rng.throw_seeds`): the file is the same with any number of
+workers, byte for byte.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ttrobot import __version__
+from ttrobot.config import Config
+from ttrobot.data.parallel import run_tasks
+from ttrobot.errors import DataError
+from ttrobot.estimation.dataset import COLUMNS, KIND
+from ttrobot.rng import make_rng, throw_seeds
+
+_NAN = float("nan")
+
+
+def _row(cfg: Config, index: int, seed: int, world: Any) -> dict[str, Any]:
+    from ttrobot.sim.throw import run_throw
+
+    res = run_throw(cfg, make_rng(seed), world, stop_after_crossing=True)
+    row: dict[str, Any] = {"throw": index, "throw_seed": seed}
+    for k in (0, 1):
+        if len(res.samples) > k:
+            s = res.samples[k]
+            row[f"t{k}_s"] = float(s.t_s)
+            row[f"p{k}_x_m"], row[f"p{k}_y_m"], row[f"p{k}_z_m"] = (float(x) for x in s.p_m)
+        else:
+            row[f"t{k}_s"] = row[f"p{k}_x_m"] = row[f"p{k}_y_m"] = row[f"p{k}_z_m"] = _NAN
+    c = res.plane_crossing
+    row["crossed"] = c is not None
+    p = c.p_m if c is not None else (_NAN,) * 3
+    v = c.v_m_s if c is not None and c.v_m_s is not None else (_NAN,) * 3
+    row["ps_x_m"], row["ps_y_m"], row["ps_z_m"] = (float(x) for x in p)
+    row["ts_s"] = float(c.t_s) if c is not None else _NAN
+    row["vs_x_m_s"], row["vs_y_m_s"], row["vs_z_m_s"] = (float(x) for x in v)
+    t_end = float(c.t_s) if c is not None else math.inf
+    row["table_bounces"] = sum(1 for e in res.contacts if e.kind == "ball-table" and e.t_s <= t_end)
+    row["net_contacts"] = sum(1 for e in res.contacts if e.kind == "ball-net" and e.t_s <= t_end)
+    row["end_reason"] = res.end_reason
+    row["true_p0_x_m"], row["true_p0_y_m"], row["true_p0_z_m"] = (float(x) for x in res.p0)
+    row["true_v0_x_m_s"], row["true_v0_y_m_s"], row["true_v0_z_m_s"] = (float(x) for x in res.v0)
+    return row
+
+
+def collect_batch(cfg: Config, batch: Sequence[tuple[int, int]]) -> list[dict[str, Any]]:
+    """Throws ``(index, seed)`` of one batch in a fresh ball-only world (run in a worker process)."""
+    from ttrobot.sim.world import World
+
+    with World(cfg, with_arm=False) as world:
+        return [_row(cfg, i, s, world) for i, s in batch]
+
+
+def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, show_progress: bool = True) -> Any:
+    """``throws`` launcher throws for run ``seed`` as a pyarrow Table with the file metadata attached."""
+    import pyarrow as pa
+
+    items = list(enumerate(throw_seeds(seed, throws)))
+    rows = run_tasks(
+        collect_batch, cfg, items, workers=workers, description="residual throws",
+        chunk=cfg.estimation.collect_batch_throws, show_progress=show_progress,
+    )
+    types = {"throw": pa.int64(), "throw_seed": pa.int64(), "crossed": pa.bool_(), "table_bounces": pa.int64(),
+             "net_contacts": pa.int64(), "end_reason": pa.string()}
+    arrays = [pa.array([r[c] for r in rows], type=types.get(c, pa.float64())) for c in COLUMNS]
+    meta = {
+        "ttrobot.kind": KIND,
+        "ttrobot.seed": str(seed),
+        "ttrobot.throws": str(throws),
+        "ttrobot.world_hash": cfg.world_hash(),
+        "ttrobot.config_hash": cfg.hash(),
+        "ttrobot.config": json.dumps(cfg.to_dict(), sort_keys=True),
+        "ttrobot.columns": json.dumps(COLUMNS),
+        "ttrobot.version": __version__,
+    }
+    schema = pa.schema([pa.field(c, a.type) for c, a in zip(COLUMNS, arrays)], metadata=meta)
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def write_table(table: Any, out: Path) -> None:
+    """Write ``table`` to ``out`` (a .parquet path; parents are made)."""
+    import pyarrow.parquet as pq
+
+    if out.suffix != ".parquet":
+        raise DataError(f"--out {out} must end in .parquet")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".parquet.tmp")
+    pq.write_table(table, tmp)
+    tmp.replace(out)
+
+
+def cli_collect(args: argparse.Namespace, cfg: Config) -> int:
+    out = Path(args.out)
+    if out.suffix != ".parquet":
+        raise DataError(f"--out {out} must end in .parquet")
+    t_start = time.perf_counter()
+    table = collect(cfg, args.throws, args.seed, workers=args.workers)
+    wall = time.perf_counter() - t_start
+    write_table(table, out)
+    crossed = np.asarray(table.column("crossed").to_numpy(zero_copy_only=False), dtype=bool)
+    print(
+        f"wrote {out}: {table.num_rows} throws (seed {args.seed}), {int(crossed.sum())} crossed x = "
+        f"{cfg.strike_window.plane_x_m} m, {int((~crossed).sum())} did not (kept, crossed = false)"
+    )
+    print(f"collection: {wall:.1f} s with {args.workers} worker(s), {table.num_rows / wall:.1f} throws/s")
+    return 0

@@ -1,0 +1,264 @@
+"""`ttrobot reproduce`: the whole paper from nothing — data, models, Tables I-II, Figs. 5-8, evaluation, report.md.
+
+Each step is one of the package's own commands, run in order with its output under ``--out``;
+a step whose output is complete (a ``.done.json`` beside it records the arguments it ran with) is
+skipped on the next run unless ``--force`` or its arguments changed. ``make run`` is
+:func:`main_job`: the same with smaller sizes, printing the headline figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ttrobot import __version__
+from ttrobot.config import Config
+
+PAPER = {
+    "interception_rate": 0.985,
+    "ablation": "the physics prior alone 'consistently failed to intercept the incoming balls'",
+    "residual_inference_ms": 4.3,
+    "strike_inference_ms": 4.2,
+}
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """How big each step is. ``throws`` is the evaluation's; the rest follow from it unless given."""
+
+    throws: int
+    residual_throws: int
+    strike_throws: int
+    planner_targets: int
+    landing_throws: int
+    timing_calls: int
+
+    @staticmethod
+    def for_throws(throws: int, *, quick: bool = False) -> Sizes:
+        if quick:
+            return Sizes(throws, residual_throws=4000, strike_throws=2000, planner_targets=200,
+                         landing_throws=min(throws, 300), timing_calls=2000)
+        return Sizes(throws, residual_throws=20000, strike_throws=6000, planner_targets=1000,
+                     landing_throws=throws, timing_calls=10000)
+
+
+@dataclass
+class Step:
+    name: str
+    target: str
+    args: dict[str, Any]
+    output: Path
+    seconds: float | None = None
+    skipped: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None) -> list[Step]:
+    steps = _steps_list(out, sizes, workers)
+    for s in steps:
+        s.args["config"] = config
+    return steps
+
+
+def _steps_list(out: Path, sizes: Sizes, workers: int) -> list[Step]:
+    d, m = out / "data", out / "models"
+    ev = out / "evaluation"
+    return [
+        Step("collect residual data", "ttrobot.data.residual:cli_collect",
+             {"throws": sizes.residual_throws, "seed": 0, "out": d / "residual.parquet", "workers": workers}, d / "residual.parquet"),
+        Step("train residual predictor", "ttrobot.estimation.train:cli_train",
+             {"data": d / "residual.parquet", "out": m / "residual", "seed": 0}, m / "residual"),
+        Step("Table I", "ttrobot.experiments.table1:cli",
+             {"data": d / "residual.parquet", "out": out / "table1", "seed": 0}, out / "table1"),
+        Step("Fig. 5 planners", "ttrobot.experiments.planners:cli",
+             {"targets": sizes.planner_targets, "out": out / "fig5", "seed": 0}, out / "fig5"),
+        Step("collect strike data", "ttrobot.data.strike:cli_collect",
+             {"throws": sizes.strike_throws, "seed": 1, "out": d / "strike.parquet", "workers": workers,
+              "strike_point": "estimator", "estimator": m / "residual"},
+             d / "strike.parquet"),
+        Step("train strike planner", "ttrobot.strike.train:cli_train",
+             {"data": d / "strike.parquet", "out": m / "strike", "seed": 0}, m / "strike"),
+        Step("Table II", "ttrobot.experiments.table2:cli",
+             {"data": d / "strike.parquet", "out": out / "table2", "seed": 0}, out / "table2"),
+        Step("Fig. 6 landing", "ttrobot.experiments.landing:cli",
+             {"throws": sizes.landing_throws, "out": out / "fig6", "seed": 2, "models": m, "workers": workers}, out / "fig6"),
+        Step("Fig. 7 paddle speed", "ttrobot.experiments.fig7:cli", {"out": out / "fig7", "seed": 3, "models": m}, out / "fig7"),
+        Step("Fig. 8 inference times", "ttrobot.experiments.timing:cli",
+             {"out": out / "fig8", "models": m, "calls": sizes.timing_calls}, out / "fig8"),
+        Step("evaluate with the residual", "ttrobot.experiments.evaluate:cli",
+             {"throws": sizes.throws, "seed": 7, "no_residual": False, "workers": workers, "models": m,
+              "json": ev / "residual.json"}, ev / "residual.json"),
+        Step("evaluate, physics prior only", "ttrobot.experiments.evaluate:cli",
+             {"throws": sizes.throws, "seed": 7, "no_residual": True, "workers": workers, "models": m,
+              "json": ev / "prior_only.json"}, ev / "prior_only.json"),
+    ]
+
+
+def _marker(step: Step) -> Path:
+    base = step.output if step.output.suffix == "" else step.output.parent
+    return base / f".done-{step.output.name}.json"
+
+
+def _args_key(args: dict[str, Any]) -> dict[str, str]:
+    return {k: str(v) for k, v in sorted(args.items())}
+
+
+def run_step(step: Step, cfg: Config, force: bool) -> None:
+    marker = _marker(step)
+    if not force and marker.is_file() and step.output.exists():
+        try:
+            if json.loads(marker.read_text()).get("args") == _args_key(step.args):
+                step.skipped = True
+                return
+        except (json.JSONDecodeError, OSError):
+            pass
+    module, func = step.target.split(":")
+    handler = getattr(importlib.import_module(module), func)
+    t0 = time.perf_counter()
+    code = int(handler(argparse.Namespace(**step.args), cfg) or 0)
+    step.seconds = time.perf_counter() - t0
+    if code != 0:
+        from ttrobot.errors import TTRobotError  # noqa: PLC0415
+
+        raise TTRobotError(f"step '{step.name}' exited with code {code}; see its output above")
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    marker.write_text(json.dumps({"args": _args_key(step.args), "seconds": step.seconds}, indent=2) + "\n")
+
+
+def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path | None, force: bool) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    from ttrobot.config import DEFAULT_CONFIG_PATH  # noqa: PLC0415
+
+    shutil.copyfile(config_path or DEFAULT_CONFIG_PATH, out / "config.toml")
+    (out / "config.resolved.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    steps = build_steps(out, sizes, workers, config_path)
+    t0 = time.perf_counter()
+    for i, s in enumerate(steps, 1):
+        print(f"\n[{i}/{len(steps)}] {s.name}", flush=True)
+        run_step(s, cfg, force)
+        print(f"    {'done before, skipped' if s.skipped else f'{s.seconds:.1f} s'}", flush=True)
+    total = time.perf_counter() - t0
+    info = {"total_s": total, "steps": [{"name": s.name, "seconds": s.seconds, "skipped": s.skipped} for s in steps],
+            "sizes": sizes.__dict__, "workers": workers, "version": __version__, "config_hash": cfg.hash()}
+    (out / "run.json").write_text(json.dumps(info, indent=2) + "\n")
+    write_report(out, cfg, info)
+    return info
+
+
+def _read_json(p: Path) -> Any:
+    try:
+        return json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def _section(out: Path, folder: str, title: str, lines: list[str]) -> None:
+    d = out / folder
+    lines.append(f"\n## {title}\n")
+    if not d.is_dir():
+        lines.append("_not produced_\n")
+        return
+    for md in sorted(d.glob("*.md")):
+        lines.append(md.read_text().strip() + "\n")
+    for png in sorted(d.glob("*.png")):
+        lines.append(f"![{png.stem}]({folder}/{png.name})\n")
+    csvs = ", ".join(f"[{c.name}]({folder}/{c.name})" for c in sorted(d.glob("*.csv")))
+    if csvs:
+        lines.append(f"Data: {csvs}\n")
+
+
+def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
+    lines = ["# ttrobot: reproduction of *Learning to Strike for Robotic Table Tennis*\n",
+             f"ttrobot {__version__}; config hash `{cfg.hash()}` (resolved config: `config.resolved.json`, "
+             f"source: `config.toml`); {info['workers']} worker(s); total {info['total_s'] / 60:.1f} min.\n"]
+    ev = _read_json(out / "evaluation" / "residual.json")
+    pr = _read_json(out / "evaluation" / "prior_only.json")
+    lines.append("\n## Complete system (paper IV-E)\n")
+    if ev:
+        lines.append("| figure | ours | ours, physics prior only | paper |\n|---|---|---|---|")
+
+        def f(d: Any, key: str, pct: bool = True) -> str:
+            if not d:
+                return "—"
+            v = d[key]
+            return f"{100 * v:.1f}%" if pct else str(v)
+
+        lines.append(f"| throws | {ev['throws']} | {pr['throws'] if pr else '—'} | 1000 |")
+        lines.append(f"| interception rate | {f(ev, 'interception_rate')} | {f(pr, 'interception_rate')} | 98.5% "
+                     "(prior alone: consistently failed) |")
+        lines.append(f"| return rate (landed on the opponent's half) | {f(ev, 'return_rate')} | {f(pr, 'return_rate')} | "
+                     "shown only as Fig. 6 |")
+        le = ev["landing_error_m"]
+        if le["median"] is not None:
+            lines.append(f"| landing error median / p90 | {100 * le['median']:.1f} / {100 * le['p90']:.1f} cm | — | — |")
+        for k, v in ev["timing_ms"].items():
+            if v["p50"] is not None:
+                paper = {"estimate": "4.3 ms median", "strike_velocity": "4.2 ms median"}.get(k, "—")
+                lines.append(f"| {k} p50 / p99 | {v['p50']:.3f} / {v['p99']:.3f} ms | — | {paper} |")
+        lines.append(f"| arm collisions | {ev['collisions']} | {pr['collisions'] if pr else '—'} | — |")
+        lines.append(f"| limit violations | {ev['limit_violations']} | {pr['limit_violations'] if pr else '—'} | — |")
+        lines.append(f"\nWhy balls were not returned (with the residual): `{json.dumps(ev['failures'])}`; "
+                     f"physics prior only: `{json.dumps(pr['failures']) if pr else '—'}`.\n")
+    else:
+        lines.append("_evaluation not produced_\n")
+    _section(out, "table1", "Table I: striking point estimation", lines)
+    _section(out, "fig5", "Fig. 5: planning times", lines)
+    _section(out, "table2", "Table II: striking velocity planner", lines)
+    _section(out, "fig6", "Fig. 6: landing targets and landings", lines)
+    _section(out, "fig7", "Fig. 7: paddle speed over one episode", lines)
+    _section(out, "fig8", "Fig. 8: inference times", lines)
+    f8 = _read_json(out / "fig8" / "fig8_summary.json")
+    if f8:
+        lines.append("| model | p50 | p99 | paper median |\n|---|---|---|---|")
+        for n, s in f8.items():
+            lines.append(f"| {n} | {s['p50_ms'] * 1e3:.1f} µs | {s['p99_ms'] * 1e3:.1f} µs | {s['paper_median_ms']} ms |")
+    lines.append("\n## Steps\n\n| step | seconds |\n|---|---|")
+    for s in info["steps"]:
+        took = "skipped (done before)" if s["skipped"] else f"{s['seconds']:.1f}"
+        lines.append(f"| {s['name']} | {took} |")
+    p = out / "report.md"
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def headline(out: Path) -> str:
+    ev = _read_json(out / "evaluation" / "residual.json")
+    pr = _read_json(out / "evaluation" / "prior_only.json")
+    if not ev:
+        return "no evaluation found"
+    le = ev["landing_error_m"]
+    s = [f"interception {100 * ev['interception_rate']:.1f}% (paper 98.5%), return {100 * ev['return_rate']:.1f}%"]
+    if le["median"] is not None:
+        s.append(f"landing error median {100 * le['median']:.1f} cm, p90 {100 * le['p90']:.1f} cm")
+    if pr:
+        s.append(f"physics prior only: interception {100 * pr['interception_rate']:.1f}%")
+    dt = ev["timing_ms"]["decision_total"]
+    if dt["p50"] is not None:
+        s.append(f"decision latency p50 {dt['p50']:.2f} ms, p99 {dt['p99']:.2f} ms")
+    s.append(f"arm collisions {ev['collisions']}, limit violations {ev['limit_violations']}")
+    return "\n".join("  " + x for x in s)
+
+
+def cli(args: argparse.Namespace, cfg: Config) -> int:
+    info = run(cfg, Path(args.out), Sizes.for_throws(args.throws), workers=args.workers, config_path=args.config,
+               force=args.force)
+    print(f"\nreproduction finished in {info['total_s'] / 60:.1f} min")
+    print(headline(Path(args.out)))
+    print(f"report: {Path(args.out) / 'report.md'}")
+    return 0
+
+
+def main_job(args: argparse.Namespace, cfg: Config) -> int:
+    """`make run`: a short reproduction (a few minutes on two cores) and its headline results."""
+    info = run(cfg, Path(args.out), Sizes.for_throws(args.throws, quick=True), workers=args.workers,
+               config_path=args.config, force=False)
+    print(f"\nshort reproduction ({args.throws} evaluation throws) finished in {info['total_s'] / 60:.1f} min")
+    print(headline(Path(args.out)))
+    print(f"report: {Path(args.out) / 'report.md'}  (the full one: ttrobot reproduce --throws 1000)")
+    return 0

@@ -1,0 +1,117 @@
+"""Fig. 8: inference times of the residual predictor and the striking velocity planner, as box plots.
+
+Each model is called the way the control loop calls it (one throw at a time, from its two camera
+samples or its (v0, p_s, p_L)), on inputs made from launcher throws; the times are wall-clock
+``perf_counter`` differences of single calls, measured side by side in one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ttrobot.config import Config
+from ttrobot.physics.projectile import drag_state
+from ttrobot.rng import make_rng
+from ttrobot.sim.camera import Sample
+from ttrobot.sim.launcher import Launcher
+
+PAPER_MS = {"residual predictor": {"median": 4.3, "max": 10.0}, "striking velocity planner": {"median": 4.2, "max": 6.0}}
+
+
+def _inputs(cfg: Config, n: int, seed: int) -> tuple[list[list[Sample]], np.ndarray, np.ndarray]:
+    """Pairs of camera samples (noise-free: the sim's flight is exact) and the matching strike inputs."""
+    from ttrobot.strike.targets import target_region  # noqa: PLC0415
+
+    rng = make_rng(seed)
+    launcher = Launcher(cfg.launcher)
+    dt = 1.0 / cfg.camera.rate_hz
+    k = cfg.air.c_air_n_s_m / cfg.ball.mass_kg
+    samples, v0s = [], []
+    for _ in range(n):
+        p0, v0 = launcher.sample(rng)
+        p1, _ = drag_state(p0, v0, dt, cfg.sim.gravity_m_s2, k)
+        samples.append([Sample(0.0, p0), Sample(dt, p1)])
+        v0s.append((p1 - p0) / dt)
+    targets = target_region(cfg).sample(rng, n)
+    return samples, np.array(v0s), targets
+
+
+def run(cfg: Config, models_dir: Path, calls: int, seed: int = 0) -> dict[str, Any]:
+    """Time ``calls`` single inferences of each model; returns the times (ms) and their summary."""
+    from ttrobot.agent import RESIDUAL_DIR, STRIKE_DIR, check_models  # noqa: PLC0415
+    from ttrobot.estimation.estimator import StrikePointEstimator  # noqa: PLC0415
+    from ttrobot.strike.planner import StrikeVelocityPlanner  # noqa: PLC0415
+
+    check_models(cfg, models_dir)
+    est = StrikePointEstimator.load(models_dir / RESIDUAL_DIR, cfg)
+    svp = StrikeVelocityPlanner.load(models_dir / STRIKE_DIR, cfg)
+    samples, v0s, targets = _inputs(cfg, min(calls, 2000), seed)
+    m = len(samples)
+    t_res, t_svp, p_s = [], [], []
+    for i in range(calls):
+        s = samples[i % m]
+        w0 = time.perf_counter()
+        e = est.estimate(s)
+        t_res.append(time.perf_counter() - w0)
+        if i < m:
+            p_s.append(np.asarray(getattr(e, "p_s_m", np.full(3, np.nan)), float))
+    p_s_arr = np.array(p_s)
+    ok = np.all(np.isfinite(p_s_arr), axis=1)
+    idx = np.flatnonzero(ok)
+    for i in range(calls):
+        j = idx[i % len(idx)]
+        w0 = time.perf_counter()
+        svp.try_plan(v0s[j], p_s_arr[j], targets[j])
+        t_svp.append(time.perf_counter() - w0)
+    ms = {"residual predictor": 1e3 * np.array(t_res), "striking velocity planner": 1e3 * np.array(t_svp)}
+    summary = {
+        name: {"calls": calls, "p50_ms": float(np.percentile(v, 50)), "p99_ms": float(np.percentile(v, 99)),
+               "max_ms": float(v.max()), "paper_median_ms": PAPER_MS[name]["median"]}
+        for name, v in ms.items()
+    }
+    return {"ms": ms, "summary": summary}
+
+
+def write(result: dict[str, Any], out: Path) -> None:
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(result["ms"])
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.boxplot([result["ms"][n] * 1e3 for n in names], whis=(0, 100), showfliers=False)
+    ax.set_xticks(range(1, len(names) + 1), names)
+    ax.set_ylabel("inference time per call (µs)")
+    ax.set_title("Fig. 8: inference times (whiskers: min-max)")
+    for i, n in enumerate(names, start=1):
+        s = result["summary"][n]
+        ax.annotate(f"p50 {s['p50_ms'] * 1e3:.1f} µs\npaper {PAPER_MS[n]['median']} ms", (i, s["p50_ms"] * 1e3),
+                    xytext=(8, 8), textcoords="offset points", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "fig8_inference_times.png", dpi=130)
+    plt.close(fig)
+    with (out / "fig8_inference_times.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["model", "call", "time_ms"])
+        for n in names:
+            for i, v in enumerate(result["ms"][n]):
+                w.writerow([n, i, f"{v:.6f}"])
+    (out / "fig8_summary.json").write_text(json.dumps(result["summary"], indent=2) + "\n")
+
+
+def cli(args: argparse.Namespace, cfg: Config) -> int:
+    res = run(cfg, Path(args.models), args.calls)
+    write(res, Path(args.out))
+    for n, s in res["summary"].items():
+        print(f"{n:28s} p50 {s['p50_ms'] * 1e3:8.1f} µs   p99 {s['p99_ms'] * 1e3:8.1f} µs   (paper: median {s['paper_median_ms']} ms)")
+    print(f"wrote {args.out}/fig8_inference_times.png, .csv, fig8_summary.json")
+    return 0

@@ -1,0 +1,336 @@
+"""Geometric collision model of the arm for the planner: spheres on the links against boxes, in numpy.
+
+The planner checks thousands of configurations per plan; PyBullet's ``getClosestPoints`` costs
+25-55 microseconds per configuration and goes through a simulator client, while this model checks
+a whole batch of configurations in one vectorised call and touches no simulator at all (the
+planning scene of the design). ``tests/planning/test_collision.py`` validates it against the
+PyBullet scene (``sim/planning_scene.py``) over random configurations.
+
+The model mirrors the collision shapes of the URDF (``sim/urdf.py``): the upper arm and forearm
+capsules, the paddle's handle box and blade disc, each covered by spheres whose radii are
+inflated so that their union contains the shape. Obstacles are axis-aligned boxes: the table top,
+the net, the pedestal and the floor. Self-collision pairs are the ones that can touch: the paddle
+against the upper arm, and the far part of the forearm against the upper arm (a folded elbow).
+The paddle never reaches the forearm within J5's range, and neighbouring links touch by design.
+
+Motions are checked conservatively: a bound on how far any sphere can move per unit of joint
+motion (each joint's lever arm) sets the spacing of the checked configurations so that no sphere
+moves more than ``step_m`` between two of them, and every checked configuration (states and
+samples of motions alike) must keep ``margin + step_m / 2`` of clearance; along a motion that
+passes, every point of the arm therefore keeps at least ``margin``, not only at the samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ttrobot.config import Config
+from ttrobot.planning.kinematics import ArmKinematics
+
+# Spacing of the spheres along a capsule, as a fraction of its radius: the union of spheres of
+# radius sqrt(r^2 + (s/2)^2) spaced s apart along the axis contains the capsule.
+_CAPSULE_SPACING_PER_RADIUS = 1.0
+# The blade disc is covered by a centre sphere and rings of spheres; see _disc_spheres.
+_DISC_RINGS = ((0.0, 1), (0.45, 8), (0.82, 14))
+# Batches at least this large first try each link's bounding sphere (a broad phase); for
+# smaller ones the extra pass costs more than it saves.
+_BROAD_PHASE_MIN_BATCH = 8
+# A long motion is first checked at every this-many-th configuration: a collision shows up there
+# at a fraction of the cost, and only a motion that passes is checked in full.
+_COARSE_STRIDE = 6
+# Resolution of the elbow's fold table (see ArmCollisionModel._fold_clearance).
+_FOLD_TABLE_POINTS = 2001
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box obstacle."""
+
+    name: str
+    center_m: np.ndarray
+    half_m: np.ndarray
+
+
+class _Link:
+    """One rigid link's spheres in its own frame, with bounding spheres for the broad phase."""
+
+    def __init__(self, name: str, origin: str, rotation: str, centres: np.ndarray, radii: np.ndarray,
+                 self_mask: np.ndarray) -> None:
+        self.name, self.origin, self.rotation = name, origin, rotation
+        self.centres, self.radii, self.self_mask = centres, radii, self_mask
+        self.bound_box_c, self.bound_box_r = _bound(centres, radii)
+        self.bound_self_c, self.bound_self_r = _bound(centres[self_mask], radii[self_mask])
+
+
+def _bound(c: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A sphere (centre (1, 3), radius (1,)) containing the spheres c (k, 3), r (k,)."""
+    if len(c) == 0:
+        return np.zeros((1, 3)), np.zeros(1)
+    mid = 0.5 * (c.min(axis=0) + c.max(axis=0))
+    return mid[None, :], np.array([float(np.max(np.linalg.norm(c - mid, axis=1) + r))])
+
+
+def _place(f: dict[str, np.ndarray], lk: _Link, local: np.ndarray) -> np.ndarray:
+    """World positions (N, 3, k) of points ``local`` (k, 3) of link ``lk``."""
+    return f[lk.origin][:, :, None] + np.matmul(f[lk.rotation], local.T)
+
+
+def _capsule_spheres(z0: float, z1: float, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres along the local z axis from z0 to z1 (capsule segment) covering a capsule of radius r."""
+    spacing = _CAPSULE_SPACING_PER_RADIUS * r
+    n = max(2, int(np.ceil((z1 - z0) / spacing)) + 1)
+    z = np.linspace(z0, z1, n)
+    s = (z1 - z0) / (n - 1)
+    centres = np.column_stack([np.zeros(n), np.zeros(n), z])
+    return centres, np.full(n, np.sqrt(r * r + (s / 2) ** 2))
+
+
+def _disc_spheres(x_c: float, R: float, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres in the paddle frame covering a disc of radius R, thickness T, centred at (x_c, 0, 0), normal z.
+
+    Rings at fractions of R; the sphere radius is the covering radius of the disc by the ring
+    centres (measured on a fine grid of the disc) plus half the thickness.
+    """
+    pts = []
+    for frac, n in _DISC_RINGS:
+        for k in range(n):
+            a = 2 * np.pi * k / n + (np.pi / n if frac > 0.5 else 0.0)
+            pts.append((frac * R * np.cos(a), frac * R * np.sin(a)))
+    c2 = np.array(pts)
+    g = np.linspace(-R, R, 121)
+    gx, gy = np.meshgrid(g, g)
+    inside = gx**2 + gy**2 <= R * R
+    grid = np.column_stack([gx[inside], gy[inside]])
+    # the rim too: the grid alone can miss the outermost sliver
+    a = np.linspace(0, 2 * np.pi, 721)
+    grid = np.vstack([grid, R * np.column_stack([np.cos(a), np.sin(a)])])
+    d = np.min(np.linalg.norm(grid[:, None, :] - c2[None, :, :], axis=2), axis=1)
+    # a cell of the grid is 2R/120 wide: add it so that points between grid nodes are covered too
+    r_cover = float(d.max()) + 2 * R / 120
+    r_s = float(np.hypot(r_cover, T / 2))
+    centres = np.column_stack([x_c + c2[:, 0], c2[:, 1], np.zeros(len(c2))])
+    return centres, np.full(len(c2), r_s)
+
+
+class ArmCollisionModel:
+    """Spheres of the arm's links against the world's boxes and against each other.
+
+    Args:
+        cfg: the config (arm geometry, table, net, pedestal, floor).
+        margin_m: clearance every sphere must keep (``cfg.planning.collision_margin_m``).
+        step_m: largest displacement of any point of the arm between two checked configurations
+            of a motion (``cfg.planning.collision_step_m``).
+    """
+
+    def __init__(self, cfg: Config, margin_m: float, step_m: float) -> None:
+        a = cfg.arm
+        self.kin = ArmKinematics.from_config(a)
+        self.margin_m = float(margin_m)
+        self.step_m = float(step_m)
+        r = a.link_radius_m
+        # shapes as in sim/urdf.py: upper arm capsule over [0, L2], forearm over [0.04, L3]
+        housing = 0.08
+        self._upper_c, self._upper_r = _capsule_spheres(r, a.upper_arm_m - r, r)
+        rf = 0.8 * r
+        self._fore_c, self._fore_r = _capsule_spheres(housing / 2 + rf, a.forearm_m - rf, rf)
+        # The forearm against the upper arm depends on the elbow angle alone (J4 rolls the forearm
+        # capsule about its own axis): their exact capsule-capsule distance is tabulated over
+        # |q3| in [0, pi] instead of checking spheres.
+        self._fold_phi = np.linspace(0.0, np.pi, _FOLD_TABLE_POINTS)
+        self._fold_d = _capsule_fold_distance(self._fold_phi, (r, a.upper_arm_m - r, r),
+                                              (housing / 2 + rf, a.forearm_m - rf, rf), a.upper_arm_m)
+        Lp, R, T = a.paddle_offset_m, a.blade_radius_m, a.blade_thickness_m
+        handle_len = max(Lp - R, 0.01)
+        hx0, hx1 = 0.03, handle_len  # the handle's collision box spans x in [0.03, handle_len]
+        half_yz = np.hypot(0.025 / 2, 0.02 / 2)
+        # a capsule on the handle's axis with the box's half-diagonal as radius contains the box
+        hc, hr = _capsule_spheres(hx0, max(hx1, hx0 + 1e-3), half_yz)
+        hc = hc[:, [2, 1, 0]]  # along the paddle's x
+        dc, dr = _disc_spheres(Lp, R, T)
+        self._pad_c = np.vstack([hc, dc])
+        self._pad_r = np.concatenate([hr, dr])
+        # upper arm capsule as a segment, for the self-collision checks
+        self._upper_seg = (r, a.upper_arm_m - r, r)
+        # only obstacles the arm can reach at all are checked (the floor and the net lie beyond it)
+        reach = a.upper_arm_m + a.forearm_m + Lp + R + 0.05
+        self.boxes = [b for b in _world_boxes(cfg) if _box_distance(b, self.kin.shoulder_m) < reach]
+        self._box_c4 = np.array([b.center_m for b in self.boxes]).T[None, :, None, :]  # (1, 3, 1, boxes)
+        self._box_h4 = np.array([b.half_m for b in self.boxes]).T[None, :, None, :]
+        self._all_r = np.concatenate([self._upper_r, self._fore_r, self._pad_r])
+        # per link: (origin key, rotation key, local centres, radii, mask of spheres checked
+        # against the upper arm) and the bounding spheres of the broad phase
+        self._links = [
+            _Link("upper_arm", "shoulder", "R_upper", self._upper_c, self._upper_r, np.zeros(len(self._upper_r), bool)),
+            _Link("forearm", "elbow", "R_fore", self._fore_c, self._fore_r, np.zeros(len(self._fore_r), bool)),
+            _Link("paddle", "wrist", "R_paddle", self._pad_c, self._pad_r, np.ones(len(self._pad_r), bool)),
+        ]
+        self._bound_box_r = np.concatenate([lk.bound_box_r for lk in self._links])
+        self._bound_self_r = np.concatenate([lk.bound_self_r for lk in self._links])
+        self._has_self = np.array([lk.self_mask.any() for lk in self._links])
+        # lever arms: the farthest any sphere surface lies from each joint's axis, over all
+        # configurations (bounded by the distance to the axis point along the chain)
+        reach_wrist_pad = Lp + R
+        self.lever_m = np.array([
+            a.upper_arm_m + a.forearm_m + reach_wrist_pad,  # J1: from the vertical axis through the base
+            a.upper_arm_m + a.forearm_m + reach_wrist_pad,  # J2: from the shoulder
+            a.forearm_m + reach_wrist_pad,  # J3: from the elbow
+            reach_wrist_pad,  # J4: about the forearm axis, the paddle only
+            reach_wrist_pad,
+            reach_wrist_pad,
+        ])
+
+    @property
+    def n_spheres(self) -> int:
+        return len(self._all_r)
+
+    def spheres(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World centres (N, k, 3) and radii (k,) of every sphere for configurations Q (N, 6)."""
+        f = self.kin.frames(np.atleast_2d(np.asarray(Q, float)))
+        P = np.concatenate([_place(f, lk, lk.centres) for lk in self._links], axis=2)
+        return P.transpose(0, 2, 1), self._all_r
+
+    def _box_clearance(self, P: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Clearance (signed centre-to-box distance - radius) of each sphere P (N, 3, k) from the nearest box, (N, k)."""
+        d = np.abs(P[:, :, :, None] - self._box_c4) - self._box_h4  # (N, 3, k, boxes)
+        out = np.sqrt(np.square(np.maximum(d, 0.0)).sum(axis=1))
+        inside = np.minimum(d.max(axis=1), 0.0)
+        return (out + inside).min(axis=2) - r
+
+    def _self_clearance(self, f: dict[str, np.ndarray], P: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Clearance of each sphere P (N, 3, k) from the upper arm's capsule, (N, k)."""
+        u = f["R_upper"][:, :, 2:3]
+        rel = P - (f["shoulder"][:, :, None] + self._upper_seg[0] * u)
+        t = np.clip((rel * u).sum(axis=1, keepdims=True), 0.0, self._upper_seg[1] - self._upper_seg[0])
+        dist = np.sqrt(np.square(rel - t * u).sum(axis=1))
+        return dist - r - self._upper_seg[2]
+
+    def _fold_clearance(self, q3: np.ndarray) -> np.ndarray:
+        """The elbow pair's clearance, on the same scale as the others' (N,).
+
+        Their relative motion is one angle, so a motion is checked exactly by its samples and this
+        pair needs only the margin, not the motion step's extra ``step_m / 2`` (at a right-angled
+        elbow the two capsules are only 2 cm apart by design): the table's distance is shifted by
+        that half step so that comparing with :attr:`threshold_m` asks for ``margin_m``.
+        """
+        phi = np.abs(np.pi - np.mod(np.pi - q3, 2 * np.pi))
+        return np.interp(phi, self._fold_phi, self._fold_d) + self.step_m / 2
+
+    def clearance(self, Q: np.ndarray, threshold_m: float | None = None) -> np.ndarray:
+        """Smallest signed clearance (m) of any sphere pair that can touch, for each row of Q (N,).
+
+        Negative means the covering spheres overlap (so a collision may exist). With
+        ``threshold_m`` a broad phase (for batches) skips every link whose bounding sphere
+        already clears it; the answer is then exact only where it is below the threshold,
+        which is all a check needs.
+        """
+        Q = np.atleast_2d(np.asarray(Q, float))
+        f = self.kin.frames(Q)
+        links = self._links
+        worst = self._fold_clearance(Q[:, 2])
+        if threshold_m is not None and len(Q) >= _BROAD_PHASE_MIN_BATCH:
+            B = np.concatenate([_place(f, lk, lk.bound_box_c) for lk in links], axis=2)
+            coarse = self._box_clearance(B, self._bound_box_r)
+            Bs = np.concatenate([_place(f, lk, lk.bound_self_c) for lk in links], axis=2)
+            coarse = np.minimum(coarse, np.where(self._has_self, self._self_clearance(f, Bs, self._bound_self_r), np.inf))
+            far = coarse.min(axis=0) >= threshold_m
+            if far.any():
+                worst = np.minimum(worst, coarse[:, far].min(axis=1))
+            if far.all():
+                return worst
+            links = [lk for lk, skip in zip(links, far) if not skip]
+        P = np.concatenate([_place(f, lk, lk.centres) for lk in links], axis=2)
+        r = np.concatenate([lk.radii for lk in links])
+        mask = np.concatenate([lk.self_mask for lk in links])
+        worst = np.minimum(worst, self._box_clearance(P, r).min(axis=1))
+        if mask.any():
+            worst = np.minimum(worst, self._self_clearance(f, P[:, :, mask], r[mask]).min(axis=1))
+        return worst
+
+    @property
+    def threshold_m(self) -> float:
+        """The clearance a checked configuration needs: the margin plus half the motion step."""
+        return self.margin_m + self.step_m / 2
+
+    def valid(self, Q: np.ndarray) -> np.ndarray:
+        """Boolean mask (N,): each configuration keeps :attr:`threshold_m` of clearance everywhere."""
+        return self.clearance(Q, self.threshold_m) >= self.threshold_m
+
+    def motion_states(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+        """The configurations checked along the straight joint-space motion q0 -> q1 (both ends included)."""
+        dq = np.asarray(q1, float) - np.asarray(q0, float)
+        travel = float(np.sum(self.lever_m * np.abs(dq)))
+        n = max(1, int(np.ceil(travel / self.step_m)))
+        s = np.linspace(0.0, 1.0, n + 1)
+        return np.asarray(q0, float)[None, :] + s[:, None] * dq[None, :]
+
+    def motion_valid(self, q0: np.ndarray, q1: np.ndarray) -> bool:
+        """The straight joint-space motion q0 -> q1 is collision-free all along (see the module docstring)."""
+        return self.states_valid(self.motion_states(q0, q1))
+
+    def states_valid(self, Q: np.ndarray) -> bool:
+        """All configurations Q (N, 6) are valid; a coarse pass over every few first finds most collisions cheaply."""
+        Q = np.atleast_2d(Q)
+        if len(Q) > 2 * _COARSE_STRIDE:
+            first = np.zeros(len(Q), bool)
+            first[::_COARSE_STRIDE] = True
+            if not np.all(self.valid(Q[first])):
+                return False
+            return bool(np.all(self.valid(Q[~first])))
+        return bool(np.all(self.valid(Q)))
+
+    def path_valid(self, path: np.ndarray) -> bool:
+        """Every segment of a piecewise-linear path (M, 6) is collision-free."""
+        P = np.asarray(path, float)
+        states = [self.motion_states(P[i], P[i + 1]) for i in range(len(P) - 1)] or [P]
+        return self.states_valid(np.vstack(states))
+
+
+def _segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
+    """Closest distance between segments p0-p1 and q0-q1 (3-D), by dense sampling of one and projection on the other."""
+    s = np.linspace(0.0, 1.0, 401)[:, None]
+    pts = p0 + s * (p1 - p0)
+    d = q1 - q0
+    t = np.clip(((pts - q0) @ d) / float(d @ d), 0.0, 1.0)[:, None]
+    return float(np.min(np.linalg.norm(pts - (q0 + t * d), axis=1)))
+
+
+def _capsule_fold_distance(phi: np.ndarray, upper: tuple[float, float, float], fore: tuple[float, float, float],
+                           upper_len: float) -> np.ndarray:
+    """Surface distance between the upper arm and forearm capsules for each elbow angle |q3| in ``phi``.
+
+    Capsules are (z0, z1, radius) along their link's z; the forearm's frame sits at the elbow,
+    ``upper_len`` along the upper arm, rotated by q3 about y.
+    """
+    u0 = np.array([0.0, 0.0, upper[0]])
+    u1 = np.array([0.0, 0.0, upper[1]])
+    elbow = np.array([0.0, 0.0, upper_len])
+    out = np.empty(len(phi))
+    for i, a in enumerate(phi):
+        axis = np.array([np.sin(a), 0.0, np.cos(a)])
+        out[i] = _segment_distance(elbow + fore[0] * axis, elbow + fore[1] * axis, u0, u1) - upper[2] - fore[2]
+    return out
+
+
+def _box_distance(b: Box, p: np.ndarray) -> float:
+    return float(np.linalg.norm(np.maximum(np.abs(p - b.center_m) - b.half_m, 0.0)))
+
+
+def _world_boxes(cfg: Config) -> list[Box]:
+    """The static obstacles of ``sim/world.py`` as axis-aligned boxes."""
+    t, n, a = cfg.table, cfg.net, cfg.arm
+    boxes = [
+        Box("table", np.array([t.length_m / 2, t.width_m / 2, -t.thickness_m / 2]),
+            np.array([t.length_m / 2, t.width_m / 2, t.thickness_m / 2])),
+    ]
+    if n.enabled:
+        boxes.append(Box("net", np.array([t.length_m / 2, t.width_m / 2, n.height_m / 2]),
+                         np.array([n.thickness_m / 2, t.width_m / 2 + n.overhang_m, n.height_m / 2])))
+    ped_h = a.base_xyz_m[2] + t.height_m
+    boxes.append(Box("pedestal", np.array([a.base_xyz_m[0], a.base_xyz_m[1], a.base_xyz_m[2] - ped_h / 2]),
+                     np.array([a.pedestal_size_m / 2, a.pedestal_size_m / 2, ped_h / 2])))
+    # the floor as a slab under everything the arm can reach
+    big = 10.0
+    boxes.append(Box("floor", np.array([0.0, 0.0, -t.height_m - big / 2]), np.array([big, big, big / 2])))
+    return boxes

@@ -1,0 +1,169 @@
+"""The contact-ready module (paper III-B): IK to the pre-strike pose at p_s, RRT-Connect, a timed trajectory.
+
+The agent calls :meth:`ContactReadyPlanner.plan` once per ball with the joint encoders' reading
+and the predicted striking point; it answers with one of four typed results and never raises:
+
+* :class:`PlanResult` -- a collision-free trajectory that arrives in time, with the wall time of
+  each step (IK, planning, timing);
+* :class:`Unreachable` -- no joint configuration puts the paddle at ``p_s`` with the pre-strike
+  orientation (the reason says why: out of reach, joint limits, every branch in collision, bad input);
+* :class:`PlanFailed` -- the planner found no path (or the arm is not in a valid configuration now);
+* :class:`TooLate` -- a path exists but even its fastest timing arrives after the ball (minus the
+  configured margin); said before the arm moves.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ttrobot.config import Config
+from ttrobot.planning.collision import ArmCollisionModel
+from ttrobot.planning.kinematics import ArmKinematics, IKSolution, IKUnreachable, pre_strike_rotation
+from ttrobot.planning.planner import JointPlanner, PlannerOutput, path_length
+from ttrobot.planning.timing import Trajectory, time_parameterize
+
+
+@dataclass(frozen=True)
+class StepTimes:
+    """Wall time (s) of each step of one call of :meth:`ContactReadyPlanner.plan`."""
+
+    ik_s: float = 0.0
+    plan_s: float = 0.0
+    timing_s: float = 0.0
+
+    @property
+    def total_s(self) -> float:
+        return self.ik_s + self.plan_s + self.timing_s
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A trajectory that brings the paddle to ``p_s`` with the pre-strike orientation in time."""
+
+    trajectory: Trajectory
+    q_goal_rad: np.ndarray
+    path_rad: np.ndarray
+    """The simplified collision-free waypoints (M, 6) the trajectory follows exactly."""
+    planner: PlannerOutput
+    ik: IKSolution
+    times: StepTimes
+    budget_s: float
+    """Time the trajectory had (the ball's arrival minus the margin)."""
+    kind: str = field(default="ok", init=False)
+
+    @property
+    def duration_s(self) -> float:
+        return self.trajectory.duration_s
+
+    @property
+    def path_length_rad(self) -> float:
+        return path_length(self.path_rad)
+
+
+@dataclass(frozen=True)
+class Unreachable:
+    reason: str
+    """``out_of_reach``, ``too_close``, ``joint_limits``, ``collision``, ``ik_residual`` or ``bad_input``."""
+    detail: str
+    times: StepTimes
+    kind: str = field(default="unreachable", init=False)
+
+
+@dataclass(frozen=True)
+class PlanFailed:
+    reason: str
+    """``timeout`` (no path within the planning time) or ``invalid_start`` (the arm is in collision now)."""
+    detail: str
+    times: StepTimes
+    kind: str = field(default="plan_failed", init=False)
+
+
+@dataclass(frozen=True)
+class TooLate:
+    duration_s: float
+    """The fastest trajectory's duration."""
+    budget_s: float
+    """What was available: the ball's arrival minus the margin."""
+    trajectory: Trajectory
+    times: StepTimes
+    kind: str = field(default="too_late", init=False)
+
+
+ContactReadyOutcome = PlanResult | Unreachable | PlanFailed | TooLate
+
+
+class ContactReadyPlanner:
+    """IK + OMPL planning + time parameterisation, from the current joints to the pre-strike pose at p_s.
+
+    Args:
+        cfg: the config (``[arm]`` geometry and motors, ``[planning]``).
+        planner: an OMPL planner name, overriding ``cfg.planning.planner``.
+        collision: a collision model to share (built from ``cfg`` if omitted).
+    """
+
+    def __init__(self, cfg: Config, *, planner: str | None = None, collision: ArmCollisionModel | None = None) -> None:
+        pc = cfg.planning
+        self.cfg = cfg
+        self.collision = collision or ArmCollisionModel(cfg, pc.collision_margin_m, pc.collision_step_m)
+        self.kin: ArmKinematics = self.collision.kin
+        self.R_pre = pre_strike_rotation(pc.pre_strike_normal, pc.pre_strike_handle)
+        self.joint_planner = JointPlanner(self.collision, self.kin.lower_rad, self.kin.upper_rad,
+                                          planner or pc.planner, range_rad=pc.range_rad)
+        self.v_max = np.array([m.max_velocity_rad_s for m in cfg.arm.motors]) * pc.velocity_scale
+        self.a_max = np.asarray(pc.acceleration_limit_rad_s2, float)
+
+    def ik(self, p_s: np.ndarray, q_ref: np.ndarray) -> IKSolution | IKUnreachable:
+        """The collision-free IK branch nearest ``q_ref`` for the paddle at ``p_s`` with the pre-strike orientation."""
+        sol = self.kin.ik(p_s, self.R_pre, q_ref, accept=self.collision.valid,
+                          same_turn=self.cfg.planning.same_turn_joints)
+        if isinstance(sol, IKSolution):
+            pc = self.cfg.planning
+            if sol.position_error_m > pc.ik_tolerance_m or sol.orientation_error_rad > pc.ik_tolerance_rad:
+                return IKUnreachable("ik_residual", f"IK residual {sol.position_error_m:.2e} m / {sol.orientation_error_rad:.2e} rad")
+        return sol
+
+    def plan(
+        self,
+        q_now: np.ndarray,
+        p_s: np.ndarray,
+        t_budget_s: float,
+        rng: np.random.Generator | None = None,
+    ) -> ContactReadyOutcome:
+        """Plan from the encoders' ``q_now`` to the pre-strike pose at ``p_s``, arriving within ``t_budget_s``.
+
+        Args:
+            q_now: joint angles now (rad), shape (6,).
+            p_s: predicted striking point (m, world frame), shape (3,).
+            t_budget_s: time from now until the ball reaches ``p_s``; the trajectory must end
+                ``cfg.planning.arrival_margin_s`` before that.
+            rng: seeds OMPL for this plan; without one, ``cfg.planning.ompl_seed`` (a plan is
+                then a pure function of its inputs).
+        """
+        t0 = time.perf_counter()
+        q0 = np.asarray(q_now, float)
+        p = np.asarray(p_s, float)
+        if q0.shape != (6,) or not np.all(np.isfinite(q0)) or not np.isfinite(t_budget_s):
+            return Unreachable("bad_input", f"q_now {q0!r} and t_budget_s {t_budget_s!r} must be finite, q_now of shape (6,)",
+                               StepTimes(ik_s=time.perf_counter() - t0))
+        sol = self.ik(p, q0)
+        t1 = time.perf_counter()
+        if isinstance(sol, IKUnreachable):
+            return Unreachable(sol.reason, sol.detail, StepTimes(ik_s=t1 - t0))
+        seed = int(rng.integers(1, 2**31 - 2)) if rng is not None else self.cfg.planning.ompl_seed
+        out = self.joint_planner.plan(q0, sol.q_rad, self.cfg.planning.planning_time_s, seed)
+        t2 = time.perf_counter()
+        if not out.ok:
+            detail = {"timeout": f"{self.joint_planner.planner_name} found no path within {self.cfg.planning.planning_time_s} s",
+                      "invalid_start": "the arm's current configuration is not collision-free by the planning margin",
+                      "invalid_goal": "the IK goal is not collision-free"}.get(out.status, out.status)
+            return PlanFailed(out.status, detail, StepTimes(ik_s=t1 - t0, plan_s=t2 - t1))
+        traj = time_parameterize(out.path_rad, self.v_max, self.a_max)
+        t3 = time.perf_counter()
+        times = StepTimes(ik_s=t1 - t0, plan_s=t2 - t1, timing_s=t3 - t2)
+        budget = float(t_budget_s) - self.cfg.planning.arrival_margin_s
+        if traj.duration_s > budget:
+            return TooLate(traj.duration_s, budget, traj, times)
+        return PlanResult(traj, sol.q_rad, out.path_rad, out, sol, times, budget)

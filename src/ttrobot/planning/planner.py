@@ -1,0 +1,277 @@
+"""Joint-space motion planning with the Open Motion Planning Library (OMPL 2.0.1's Python bindings).
+
+The planners are OMPL's own; what is ours is the problem: a 6-D real-vector space (J5/J6 within
+their limits, each continuous joint over one full turn centred on where it is now), the arm's
+geometric collision model (``planning/collision.py``) as the state validity checker, and a motion
+validator that checks a whole straight motion in one vectorised call with a guaranteed clearance
+between its samples (so OMPL's own discrete checker, one Python call per sample, is not used).
+
+Determinism: OMPL seeds every planner's sampler from one global seed generator; each plan
+reseeds it (``ompl.util.RNG.setSeed``) and builds a fresh planner, so a plan depends only on its
+inputs and its seed.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ttrobot.errors import ConfigError
+from ttrobot.planning.collision import ArmCollisionModel
+
+# OMPL's geometric planners exposed by the 2.0.1 bindings (checked at import time below), and
+# those the paper names that these bindings do not expose.
+PAPER_PLANNERS = ("RRT", "RRTConnect", "PRM", "RRTstar", "TRRT", "BiTRRT", "PDST", "EST")
+_CANDIDATES = ("RRT", "RRTConnect", "PRM", "PRMstar", "RRTstar", "KPIECE1", "BKPIECE1", "LBKPIECE1",
+               "BITstar", "FMT", "BFMT", "AORRTC", "InformedRRTstar", "SORRTstar", "TRRT", "BiTRRT",
+               "PDST", "EST", "SBL", "STRIDE", "LazyPRM", "LazyRRT", "SPARS", "SPARStwo", "ABITstar",
+               "AITstar", "EITstar", "LBTRRT", "RRTXstatic", "ProjEST", "BiEST", "LazyPRMstar")
+# Planners that keep improving their solution until their time runs out (they do not stop at
+# the first solution unless told the objective is satisfied).
+OPTIMIZING = frozenset({"PRM", "PRMstar", "RRTstar", "BITstar", "FMT", "BFMT", "AORRTC", "InformedRRTstar",
+                        "SORRTstar", "ABITstar", "AITstar", "EITstar", "LBTRRT", "RRTXstatic", "LazyPRMstar"})
+
+
+def _ompl() -> tuple[object, object, object]:
+    from ompl import base as ob  # noqa: PLC0415 (OMPL loads only where planning runs)
+    from ompl import geometric as og  # noqa: PLC0415
+    from ompl import util as ou  # noqa: PLC0415
+
+    return ob, og, ou
+
+
+def available_planners() -> tuple[str, ...]:
+    """Names of the geometric planners the installed OMPL bindings expose, in a fixed order."""
+    _, og, _ = _ompl()
+    return tuple(n for n in _CANDIDATES if hasattr(og, n))
+
+
+def unavailable_paper_planners() -> dict[str, str]:
+    """The paper's planners the installed bindings do not expose, each with the reason."""
+    _, og, _ = _ompl()
+    import ompl  # noqa: PLC0415
+
+    version = getattr(ompl, "__version__", "2.0.1")
+    return {
+        n: f"ompl {version} Python bindings expose no ompl.geometric.{n} (the C++ class exists, its nanobind binding does not)"
+        for n in PAPER_PLANNERS
+        if not hasattr(og, n)
+    }
+
+
+@dataclass(frozen=True)
+class PlannerOutput:
+    """What one call of :meth:`JointPlanner.plan` found."""
+
+    status: str
+    """``exact`` (a path to the goal), ``timeout`` (none within the time), ``invalid_start``, ``invalid_goal``."""
+    path_rad: np.ndarray
+    """Waypoints (M, 6) from start to goal after simplification; empty (0, 6) without a solution."""
+    raw_waypoints: int
+    """Waypoints of the planner's path before simplification."""
+    solve_s: float
+    """Wall time of OMPL's solve (the planner itself)."""
+    simplify_s: float
+    """Wall time of the path simplification."""
+    first_solution_s: float | None
+    """Wall time from the start of solve to the first solution, where the planner reports it."""
+    states_checked: int
+    """Configurations the collision model checked (states and samples of motions)."""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "exact"
+
+    @property
+    def total_s(self) -> float:
+        return self.solve_s + self.simplify_s
+
+
+def path_length(path: np.ndarray) -> float:
+    """Euclidean joint-space length (rad) of a piecewise-linear path (M, 6)."""
+    P = np.asarray(path, float)
+    return float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1))) if len(P) > 1 else 0.0
+
+
+class JointPlanner:
+    """Plans collision-free joint-space paths with one of OMPL's geometric planners.
+
+    Args:
+        collision: the arm's collision model (the planning scene).
+        lower, upper: joint limits (rad), shape (6,), ``+-inf`` for continuous joints.
+        planner: the name of an ``ompl.geometric`` planner (see :func:`available_planners`).
+        range_rad: the tree planners' step (OMPL's ``range``); 0 keeps OMPL's default.
+        simplify: shortcut the path (OMPL's ``PathSimplifier.reduceVertices`` and
+            ``shortcutPath`` until no vertex can go) before returning it.
+    """
+
+    def __init__(
+        self,
+        collision: ArmCollisionModel,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        planner: str = "RRTConnect",
+        range_rad: float = 0.0,
+        simplify: bool = True,
+    ) -> None:
+        ob, og, ou = _ompl()
+        if not hasattr(og, planner):
+            raise ConfigError(
+                f"planning.planner = {planner!r} is not an OMPL planner these bindings expose; "
+                f"choose one of {', '.join(available_planners())}"
+            )
+        self.collision = collision
+        self.lower = np.asarray(lower, float)
+        self.upper = np.asarray(upper, float)
+        self.planner_name = planner
+        self.range_rad = float(range_rad)
+        self.simplify = simplify
+        self._ob, self._og, self._ou = ob, og, ou
+        ou.setLogLevel(ou.LOG_WARN)
+        self.states_checked = 0
+
+    # ------------------------------------------------------------------ OMPL glue
+    def _bounds(self, q_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cont = ~np.isfinite(self.lower)
+        lo = np.where(cont, q_start - np.pi, self.lower)
+        hi = np.where(cont, q_start + np.pi, self.upper)
+        return lo, hi
+
+    def _setup(self, lo: np.ndarray, hi: np.ndarray) -> tuple[object, object]:
+        ob = self._ob
+        space = ob.RealVectorStateSpace(6)
+        bounds = ob.RealVectorBounds(6)
+        for i in range(6):
+            bounds.setLow(i, float(lo[i]))
+            bounds.setHigh(i, float(hi[i]))
+        space.setBounds(bounds)
+        si = ob.SpaceInformation(space)
+        model = self.collision
+        threshold = model.threshold_m
+        planner = self
+
+        def state_valid(s: object) -> bool:
+            q = np.array([s[0], s[1], s[2], s[3], s[4], s[5]])  # type: ignore[index]
+            planner.states_checked += 1
+            return bool(model.clearance(q)[0] >= threshold)
+
+        si.setStateValidityChecker(state_valid)
+        si.setMotionValidator(_make_motion_validator(ob, si, model, self))
+        si.setup()
+        return space, si
+
+    def _state(self, si: object, q: np.ndarray) -> object:
+        s = si.allocState()  # type: ignore[attr-defined]
+        for i in range(6):
+            s[i] = float(q[i])
+        return s
+
+    # ------------------------------------------------------------------ planning
+    def plan(self, q_start: np.ndarray, q_goal: np.ndarray, time_limit_s: float, seed: int) -> PlannerOutput:
+        """A collision-free path from ``q_start`` to ``q_goal`` within ``time_limit_s`` of wall time.
+
+        ``q_goal``'s continuous joints must lie within half a turn of ``q_start``'s (the IK's
+        nearest copy does). Never raises for an infeasible problem: the status says what happened.
+        """
+        ob, og, ou = self._ob, self._og, self._ou
+        q0 = np.asarray(q_start, float)
+        q1 = np.asarray(q_goal, float)
+        self.states_checked = 0
+        empty = np.zeros((0, 6))
+        if not self.collision.valid(q0)[0]:
+            return PlannerOutput("invalid_start", empty, 0, 0.0, 0.0, None, self.states_checked + 1)
+        if not self.collision.valid(q1)[0]:
+            return PlannerOutput("invalid_goal", empty, 0, 0.0, 0.0, None, self.states_checked + 1)
+        lo, hi = self._bounds(q0)
+        # the goal on the boundary of the turn is inside by the closed interval; guard rounding
+        lo = np.minimum(lo, q1)
+        hi = np.maximum(hi, q1)
+        space, si = self._setup(lo, hi)
+        # reseed OMPL's seed generator; it logs an error when seeds were drawn before, which is
+        # exactly what reseeding is for here
+        ou.setLogLevel(ou.LOG_NONE)
+        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
+        ou.setLogLevel(ou.LOG_WARN)
+        pdef = ob.ProblemDefinition(si)
+        start, goal = self._state(si, q0), self._state(si, q1)
+        pdef.setStartAndGoalStates(start, goal)
+        first: list[float] = []
+        t0 = time.perf_counter()
+
+        def on_solution(*_: object) -> None:
+            if not first:
+                first.append(time.perf_counter() - t0)
+
+        try:
+            pdef.setIntermediateSolutionCallback(on_solution)
+        except (TypeError, AttributeError):  # pragma: no cover - bindings without the callback
+            pass
+        planner = getattr(og, self.planner_name)(si)
+        if self.range_rad > 0 and hasattr(planner, "setRange"):
+            planner.setRange(self.range_rad)
+        planner.setProblemDefinition(pdef)
+        planner.setup()
+        t0 = time.perf_counter()
+        status = planner.solve(float(time_limit_s))
+        solve_s = time.perf_counter() - t0
+        exact = bool(pdef.hasExactSolution()) and "Exact" in str(status)
+        if not exact:
+            return PlannerOutput("timeout", empty, 0, solve_s, 0.0, None, self.states_checked)
+        path = pdef.getSolutionPath()
+        raw = int(path.getStateCount())
+        if not first:
+            first.append(solve_s)  # planners that stop at their first solution
+        t1 = time.perf_counter()
+        P = _path_array(path)
+        if self.simplify:
+            P = self.shortcut(P)
+        simplify_s = time.perf_counter() - t1
+        P[0], P[-1] = q0, q1  # exactly the requested ends (OMPL copies them bit for bit anyway)
+        return PlannerOutput("exact", P, raw, solve_s, simplify_s, first[0], self.states_checked)
+
+    def shortcut(self, P: np.ndarray) -> np.ndarray:
+        """Greedy shortcutting: from each kept waypoint, jump to the farthest one reachable in a straight line.
+
+        Deterministic and cheap for the few waypoints a tree planner returns; the motion checks are
+        the same conservative ones the planner used.
+        """
+        P = np.asarray(P, float)
+        if len(P) <= 2:
+            return P.copy()
+        keep = [0]
+        i = 0
+        while i < len(P) - 1:
+            j = len(P) - 1
+            while j > i + 1:
+                self.states_checked += len(self.collision.motion_states(P[i], P[j]))
+                if self.collision.motion_valid(P[i], P[j]):
+                    break
+                j -= 1
+            keep.append(j)
+            i = j
+        return P[keep].copy()
+
+
+def _path_array(path: object) -> np.ndarray:
+    n = path.getStateCount()  # type: ignore[attr-defined]
+    return np.array([[path.getState(k)[i] for i in range(6)] for k in range(n)])  # type: ignore[attr-defined]
+
+
+def _make_motion_validator(ob: object, si: object, model: ArmCollisionModel, owner: JointPlanner) -> object:
+    """An OMPL MotionValidator that checks a straight motion with one call of the collision model."""
+
+    class _BatchMotionValidator(ob.MotionValidator):  # type: ignore[misc,name-defined]
+        def checkMotion(self, s1: object, s2: object, *last_valid: object) -> bool:  # noqa: N802 (OMPL's name)
+            q0 = np.array([s1[0], s1[1], s1[2], s1[3], s1[4], s1[5]])  # type: ignore[index]
+            q1 = np.array([s2[0], s2[1], s2[2], s2[3], s2[4], s2[5]])  # type: ignore[index]
+            Q = model.motion_states(q0, q1)
+            owner.states_checked += len(Q)
+            # With a last-valid argument (KPIECE-type planners) the bindings pass a copy, so the
+            # fraction cannot be reported back: it stays 0, which those planners treat as "no
+            # progress" -- slower for them, never wrong.
+            return model.states_valid(Q)
+
+    return _BatchMotionValidator(si)
+

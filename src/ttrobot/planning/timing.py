@@ -1,0 +1,120 @@
+"""Time parameterisation of a joint-space path: synchronised trapezoidal profiles, rest to rest per segment.
+
+Each straight segment of the planner's path is traversed as ``q(t) = q_a + s(t) (q_b - q_a)``
+with ``s`` a trapezoidal (or, if short, triangular) profile from rest to rest. The profile's top
+speed and acceleration are the largest that keep every joint within its velocity and acceleration
+limits, so all joints start and stop together and the segment takes the least time any
+straight-line, rest-to-rest motion can: the limiting joint runs bang-coast-bang. Stopping at each
+waypoint keeps the executed motion exactly on the path the collision checker validated; the
+planner's simplified paths from the ready pose are almost always a single segment.
+
+We wrote this instead of using a TOPP library: the profile is closed-form, microseconds to
+compute, and exact on the checked path, none of which a general path-following solver offers here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class _Segment:
+    t0_s: float
+    q_a: np.ndarray
+    dq: np.ndarray
+    s_dot_max: float
+    s_ddot_max: float
+    t_acc_s: float
+    t_coast_s: float
+    duration_s: float
+
+
+class Trajectory:
+    """A time-parameterised joint trajectory made of rest-to-rest synchronised trapezoids.
+
+    ``sample(t)`` gives ``(q, qd, qdd)`` (rad, rad/s, rad/s^2, each shape (6,)); before 0 it holds the
+    start, after :attr:`duration_s` it holds the end (zero velocity and acceleration).
+    """
+
+    def __init__(self, waypoints: np.ndarray, segments: list[_Segment]) -> None:
+        self.waypoints = np.asarray(waypoints, float)
+        self._segs = segments
+        self._starts = np.array([s.t0_s for s in segments]) if segments else np.zeros(0)
+        self.duration_s = float(segments[-1].t0_s + segments[-1].duration_s) if segments else 0.0
+
+    @property
+    def q_start(self) -> np.ndarray:
+        return self.waypoints[0].copy()
+
+    @property
+    def q_end(self) -> np.ndarray:
+        return self.waypoints[-1].copy()
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity and acceleration at time ``t`` (s) since the trajectory's start."""
+        if not self._segs or t <= 0.0:
+            return self.waypoints[0].copy(), np.zeros(6), np.zeros(6)
+        if t >= self.duration_s:
+            return self.waypoints[-1].copy(), np.zeros(6), np.zeros(6)
+        k = int(np.searchsorted(self._starts, t, side="right")) - 1
+        g = self._segs[max(k, 0)]
+        s, sd, sdd = _profile(t - g.t0_s, g)
+        return g.q_a + s * g.dq, sd * g.dq, sdd * g.dq
+
+    def sample_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``sample`` at each of ``t`` (T,): arrays (T, 6)."""
+        out = [self.sample(float(x)) for x in np.asarray(t, float)]
+        return (np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out]))
+
+
+def _profile(tau: float, g: _Segment) -> tuple[float, float, float]:
+    """s, ds/dt, d2s/dt2 of one segment's trapezoid at ``tau`` after its start."""
+    a, v, ta, tc = g.s_ddot_max, g.s_dot_max, g.t_acc_s, g.t_coast_s
+    if tau < ta:
+        return 0.5 * a * tau * tau, a * tau, a
+    if tau < ta + tc:
+        return 0.5 * a * ta * ta + v * (tau - ta), v, 0.0
+    rem = max(g.duration_s - tau, 0.0)
+    return 1.0 - 0.5 * a * rem * rem, a * rem, -a
+
+
+def time_parameterize(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) -> Trajectory:
+    """The fastest rest-to-rest synchronised trapezoid along each segment of ``path`` (M, 6).
+
+    Args:
+        path: waypoints (rad), shape (M, 6), M >= 1.
+        v_max: per-joint velocity limit (rad/s), shape (6,), > 0.
+        a_max: per-joint acceleration limit (rad/s^2), shape (6,), > 0.
+    """
+    P = np.atleast_2d(np.asarray(path, float))
+    v = np.asarray(v_max, float)
+    acc = np.asarray(a_max, float)
+    segs: list[_Segment] = []
+    t = 0.0
+    for qa, qb in zip(P[:-1], P[1:]):
+        dq = qb - qa
+        mag = np.abs(dq)
+        if not np.any(mag > 0.0):
+            continue
+        moving = mag > 0.0
+        V = float(np.min(v[moving] / mag[moving]))  # top speed of s, 1/s
+        A = float(np.min(acc[moving] / mag[moving]))  # top acceleration of s, 1/s^2
+        if V * V / A >= 1.0:  # cannot reach V within half the segment: triangle
+            ta = math.sqrt(1.0 / A)
+            V = A * ta
+            tc = 0.0
+        else:
+            ta = V / A
+            tc = 1.0 / V - ta
+        dur = 2 * ta + tc
+        segs.append(_Segment(t, qa.copy(), dq, V, A, ta, tc, dur))
+        t += dur
+    return Trajectory(P, segs)
+
+
+def minimum_duration(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) -> float:
+    """How long :func:`time_parameterize` takes for ``path``, without building the trajectory."""
+    return time_parameterize(path, v_max, a_max).duration_s

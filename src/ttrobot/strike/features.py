@@ -1,0 +1,66 @@
+"""The striking velocity planner's inputs (v0, p_s, p_L) and outputs (omega4..6), and the data rows it learns from."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Any
+
+import numpy as np
+
+from ttrobot.config import Config
+
+FEATURES: tuple[str, ...] = ("v0_x_m_s", "v0_y_m_s", "v0_z_m_s", "ps_x_m", "ps_y_m", "ps_z_m", "pL_x_m", "pL_y_m")
+"""Paper eq. 5's inputs in this order: the robot's v0 (eq. 1), the striking point p_s, the landing point p_L."""
+OUTPUTS: tuple[str, ...] = ("omega4_rad_s", "omega5_rad_s", "omega6_rad_s")
+"""J4 (roll), J5 (pitch), J6 (yaw) velocities commanded to the hitting controller."""
+OUTPUT_LABELS: tuple[str, ...] = ("roll", "pitch", "yaw")
+
+
+def feature_vector(v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray) -> np.ndarray:
+    """One input row (8,) in :data:`FEATURES` order."""
+    out = np.empty(8)
+    out[0:3] = v0_m_s
+    out[3:6] = p_s_m
+    out[6:8] = p_L_m
+    return out
+
+
+def training_mask(cols: dict[str, Any]) -> np.ndarray:
+    """Rows a planner learns from: a swing that met the ball, which then came down on z = r without touching the net.
+
+    Landings off the table are kept (they are where those velocities send the ball, and they keep
+    the forest from pulling targets near the edges inward); net balls are not: their landing
+    says where the net dropped them.
+    """
+    ok = np.asarray(cols["status"]) == "ok"
+    contact = np.asarray(cols["contact"], bool)
+    net = np.asarray(cols["net"], bool)
+    landed = np.isin(np.asarray(cols["landing_kind"]), ["table", "off_table"])
+    finite = np.all(np.isfinite(np.column_stack([np.asarray(cols[c], float) for c in FEATURES + OUTPUTS])), axis=1)
+    return ok & contact & ~net & landed & finite
+
+
+def xy(cols: dict[str, Any], mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Inputs X (n, 8) and targets Y (n, 3) of the rows in ``mask`` (default :func:`training_mask`)."""
+    m = training_mask(cols) if mask is None else mask
+    X = np.column_stack([np.asarray(cols[c], float)[m] for c in FEATURES])
+    Y = np.column_stack([np.asarray(cols[c], float)[m] for c in OUTPUTS])
+    return X, Y
+
+
+def strike_hash(cfg: Config) -> str:
+    """Hash of everything that decides where given wrist velocities send the ball.
+
+    The world (``cfg.world_hash()``), the hitting controller (``[control] strike_*``), the
+    pre-strike orientation and the IK branch choice (``[agent] ready_q_rad``): a planner learnt
+    under other values maps velocities to other landings.
+    """
+    d = cfg.to_dict()
+    blob = {
+        "world": cfg.world_hash(),
+        "control": {k: v for k, v in d["control"].items() if k.startswith("strike_")},
+        "pre_strike": [d["planning"]["pre_strike_normal"], d["planning"]["pre_strike_handle"]],
+        "ready_q": d["agent"]["ready_q_rad"],
+    }
+    return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]

@@ -1,0 +1,231 @@
+"""The striking velocity planner (paper III-C, eq. 5): (v0, p_s, p_L) -> omega4..6, a random forest run in ONNX Runtime.
+
+scikit-learn trains the forest (:mod:`ttrobot.strike.train`); the control loop runs its ONNX
+export here, because scikit-learn's ``predict`` of one row through 160 trees costs about 7 ms of
+per-call overhead, while ONNX Runtime (one thread, the session made once) takes tens of
+microseconds. Files of a model directory, none of which runs code when loaded:
+
+* ``forest.onnx`` -- the forest for inference (float32 inputs and outputs);
+* ``forest.skops`` -- the scikit-learn forest itself (loaded only with its types checked
+  against an allow-list), for analysis and for the ONNX-equals-scikit-learn test;
+* ``card.json`` -- what it was trained on and for which config (see :mod:`ttrobot.strike.train`).
+
+ONNX Runtime's tree ensemble keeps thresholds and leaf values in float32, while scikit-learn
+keeps leaf values in float64 (it compares float32 inputs too): the two agree to float32
+rounding of a mean of 160 leaves, ~1e-6 rad/s on velocities of a few rad/s.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ttrobot import __version__
+from ttrobot.config import Config
+from ttrobot.errors import InputError, ModelError
+from ttrobot.strike.features import FEATURES, OUTPUTS, feature_vector, strike_hash
+from ttrobot.strike.targets import check_target, opponent_half
+
+ONNX_FILE = "forest.onnx"
+SKOPS_FILE = "forest.skops"
+CARD_FILE = "card.json"
+FORMAT = "ttrobot-strike-forest-1"
+SKOPS_TRUSTED = (
+    "sklearn.ensemble._forest.RandomForestRegressor",
+    "sklearn.tree._classes.DecisionTreeRegressor",
+    "sklearn.tree._tree.Tree",
+    "numpy.dtype",
+    "numpy.ndarray",
+    "builtins.slice",
+)
+"""Types outside skops' default trust list that a ``forest.skops`` may contain; anything else is refused
+before it is built, and what is built must be a ``RandomForestRegressor``."""
+
+
+@dataclass(frozen=True)
+class NoStrikePlan:
+    """The planner's typed refusal inside the control loop (the caller then does not strike)."""
+
+    reason: str
+    """``bad_target`` (off the table / robot's half) or ``bad_input`` (non-finite v0 or p_s)."""
+    detail: str
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def read_card(model_dir: Path) -> dict[str, Any]:
+    """The JSON card of a planner directory; ModelError if it is missing or not a planner card."""
+    d = Path(model_dir)
+    card_path = d / CARD_FILE
+    if not card_path.is_file():
+        raise ModelError(
+            f"no striking velocity planner in {d} (no {CARD_FILE}); train one with "
+            f"`ttrobot train strike --data STRIKES.parquet --out {d}`"
+        )
+    try:
+        card = json.loads(card_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ModelError(f"{card_path} is damaged ({exc}); train the planner again") from None
+    fmt = card.get("format") if isinstance(card, dict) else None
+    if fmt != FORMAT:
+        raise ModelError(f"{card_path} is not a striking velocity planner card (format {fmt!r}, expected {FORMAT!r})")
+    return card
+
+
+def check_card(card: dict[str, Any], cfg: Config, where: Path) -> None:
+    """ModelError unless the card's config hashes are this config's."""
+    if card.get("world_hash") != cfg.world_hash():
+        raise ModelError(
+            f"the striking velocity planner in {where} was trained for another world config "
+            f"(world hash {card.get('world_hash')}, this config's is {cfg.world_hash()}); "
+            "collect strike data and train it again with this config"
+        )
+    if card.get("strike_hash") != strike_hash(cfg):
+        raise ModelError(
+            f"the striking velocity planner in {where} was trained with other hitting-controller or pre-strike "
+            f"settings (strike hash {card.get('strike_hash')}, this config's is {strike_hash(cfg)}); "
+            "collect strike data and train it again with this config"
+        )
+    if list(card.get("features", [])) != list(FEATURES) or list(card.get("outputs", [])) != list(OUTPUTS):
+        raise ModelError(f"the planner in {where} has inputs {card.get('features')} / outputs {card.get('outputs')}, "
+                         f"expected {list(FEATURES)} / {list(OUTPUTS)}; train it again with this version")
+
+
+def _check_file(path: Path, card: dict[str, Any], key: str) -> None:
+    if not path.is_file():
+        raise ModelError(f"{path} is missing; train the striking velocity planner again")
+    want = card.get("files", {}).get(key)
+    if want is not None and file_sha256(path) != want:
+        raise ModelError(f"{path} is damaged (its SHA-256 is not the one in {CARD_FILE}); train the planner again")
+
+
+def onnx_session(path: Path) -> Any:
+    """An ONNX Runtime session on one thread (made once: making one costs milliseconds)."""
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    so.inter_op_num_threads = 1
+    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    so.log_severity_level = 3  # errors only: a warning logged per call would cost more than the forest
+    try:
+        return ort.InferenceSession(str(path), sess_options=so, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own exception types for a bad file
+        raise ModelError(f"{path} is not a loadable ONNX model ({exc}); train the planner again") from None
+
+
+def load_sklearn_forest(model_dir: Path, cfg: Config | None = None) -> Any:
+    """The scikit-learn forest of a planner directory, loaded with skops after checking its types."""
+    import skops.io as sio
+
+    d = Path(model_dir)
+    card = read_card(d)
+    if cfg is not None:
+        check_card(card, cfg, d)
+    path = d / SKOPS_FILE
+    _check_file(path, card, "skops")
+    try:
+        untrusted = sio.get_untrusted_types(file=path)
+    except Exception as exc:
+        raise ModelError(f"{path} is not a readable skops file ({exc}); train the planner again") from None
+    bad = [t for t in untrusted if t not in SKOPS_TRUSTED]
+    if bad:
+        raise ModelError(f"{path} holds types outside the planner's allow-list: {bad}; refusing to load it")
+    from sklearn.ensemble import RandomForestRegressor
+
+    try:
+        forest = sio.load(path, trusted=list(untrusted))
+    except Exception as exc:
+        raise ModelError(f"{path} could not be loaded ({exc}); train the planner again") from None
+    if not isinstance(forest, RandomForestRegressor):
+        raise ModelError(f"{path} holds a {type(forest).__name__}, not a random forest; train the planner again")
+    return forest
+
+
+class StrikeVelocityPlanner:
+    """(v0, p_s, p_L) -> (omega4, omega5, omega6) in rad/s, the paper's RF-160 run in ONNX Runtime.
+
+    Make one with :meth:`load` (once: it builds the ONNX session); :meth:`plan` costs tens of
+    microseconds. The commanded velocities are clipped to the motors' top speeds.
+    """
+
+    def __init__(self, cfg: Config, session: Any, card: dict[str, Any], model_dir: Path) -> None:
+        self.cfg = cfg
+        self.card = card
+        self.model_dir = model_dir
+        self._sess = session
+        self._input = session.get_inputs()[0].name
+        self._output = session.get_outputs()[0].name
+        self._x = np.zeros((1, len(FEATURES)), dtype=np.float32)
+        vmax = np.array([m.max_velocity_rad_s for m in cfg.arm.motors[3:6]])
+        self._vmax = vmax
+        self._half_x = opponent_half(cfg).x_min_m
+
+    @classmethod
+    def load(cls, model_dir: Path | str, cfg: Config) -> StrikeVelocityPlanner:
+        """Load the planner in ``model_dir`` (e.g. ``models/strike``) for ``cfg``.
+
+        Raises ModelError when the directory holds no planner, a file is damaged, or the planner
+        was trained for another config.
+        """
+        d = Path(model_dir)
+        card = read_card(d)
+        check_card(card, cfg, d)
+        path = d / ONNX_FILE
+        _check_file(path, card, "onnx")
+        return cls(cfg, onnx_session(path), card, d)
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """Raw forest output for inputs ``X`` (n, 8) in :data:`FEATURES` order: (n, 3) rad/s, no checks."""
+        out = self._sess.run([self._output], {self._input: np.asarray(X, dtype=np.float32).reshape(-1, len(FEATURES))})[0]
+        return np.asarray(out, dtype=float).reshape(-1, len(OUTPUTS))
+
+    def plan(self, v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray) -> np.ndarray:
+        """Wrist velocities (3,) rad/s that send a ball with the robot's ``v0`` met at ``p_s`` to ``p_L`` (x, y).
+
+        Raises InputError when ``p_L`` is off the table or on the robot's own half, or when
+        ``v0`` / ``p_s`` are not finite vectors of 3. Inside the control loop use :meth:`try_plan`.
+        """
+        p_L = check_target(self.cfg, p_L_m)
+        v0 = np.asarray(v0_m_s, dtype=float).reshape(-1)
+        p_s = np.asarray(p_s_m, dtype=float).reshape(-1)
+        if v0.shape != (3,) or p_s.shape != (3,) or not (np.all(np.isfinite(v0)) and np.all(np.isfinite(p_s))):
+            raise InputError(f"v0 {v0_m_s!r} and p_s {p_s_m!r} must be finite vectors of 3 (m/s, m)")
+        return self._run(v0, p_s, p_L)
+
+    def try_plan(self, v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray) -> np.ndarray | NoStrikePlan:
+        """Like :meth:`plan` but never raises: bad input gives :class:`NoStrikePlan` (for the control loop)."""
+        try:
+            return self.plan(v0_m_s, p_s_m, p_L_m)
+        except InputError as exc:
+            return NoStrikePlan("bad_target" if "target" in str(exc) else "bad_input", str(exc))
+
+    def _run(self, v0: np.ndarray, p_s: np.ndarray, p_L: np.ndarray) -> np.ndarray:
+        x = self._x
+        x[0, :] = feature_vector(v0, p_s, p_L)
+        out = self._sess.run([self._output], {self._input: x})[0]
+        w = np.asarray(out, dtype=float).reshape(3)
+        if not np.all(np.isfinite(w)):
+            return np.zeros(3)
+        return np.clip(w, -self._vmax, self._vmax)
+
+
+def card_summary(card: dict[str, Any]) -> str:
+    """One line about a planner card (for logs)."""
+    m = card.get("metrics", {})
+    r2 = m.get("test_r2", [math.nan] * 3)
+    return (f"RF-{card.get('n_estimators')} trained on {card.get('train_rows')} strikes "
+            f"(test R2 roll/pitch/yaw {', '.join(f'{v:.3f}' for v in r2)}), ttrobot {card.get('version', __version__)}")

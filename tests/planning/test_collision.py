@@ -1,0 +1,120 @@
+"""The planner's numpy collision model against the PyBullet planning scene, and motion checks through collisions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ttrobot.config import Config
+from ttrobot.planning.collision import ArmCollisionModel
+
+
+@pytest.fixture(scope="module")
+def model(cfg: Config) -> ArmCollisionModel:
+    return ArmCollisionModel(cfg, cfg.planning.collision_margin_m, cfg.planning.collision_step_m)
+
+
+@pytest.fixture(scope="module")
+def scene(cfg: Config):  # type: ignore[no-untyped-def]
+    from ttrobot.sim.planning_scene import PlanningScene
+
+    with PlanningScene(cfg) as s:
+        yield s
+
+
+def _random_q(rng: np.random.Generator, n: int) -> np.ndarray:
+    lim = np.array([np.pi, np.pi, np.pi, np.pi, 2.35, 2.35])
+    return rng.uniform(-lim, lim, size=(n, 6))
+
+
+def test_model_never_passes_what_pybullet_finds_too_close(cfg: Config, model: ArmCollisionModel, scene) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(11)
+    Q = _random_q(rng, 1500)
+    # plus configurations near the strike window, where the paddle works close to the table
+    sw = cfg.strike_window
+    from ttrobot.planning.kinematics import pre_strike_rotation
+
+    R = pre_strike_rotation(cfg.planning.pre_strike_normal, cfg.planning.pre_strike_handle)
+    near = []
+    for _ in range(300):
+        p = np.array([sw.plane_x_m, rng.uniform(sw.y_min_m, sw.y_max_m), rng.uniform(0.0, sw.z_max_m)])
+        Qk, _ = model.kin.ik_all(p, R)
+        near.extend(Qk)
+    Q = np.vstack([Q, np.array(near)])
+    dist = [scene.distances(q) for q in Q]
+    fold = np.array([d.pop(("forearm", "upper_arm")) for d in dist])
+    D = np.array([min(d.values()) for d in dist])
+    ok = model.valid(Q)
+    # Spheres cover every shape, so whatever the model passes keeps the model's full threshold
+    # (margin + half a motion step) in PyBullet too, up to 0.1 mm for PyBullet's convex hull of the
+    # blade cylinder, which it builds slightly outside the cylinder.
+    assert np.all(D[ok] >= model.threshold_m - 1e-4), D[ok].min()
+    # The elbow pair is tabulated exactly and needs only the margin (see _fold_clearance).
+    assert np.all(fold[ok] >= cfg.planning.collision_margin_m - 1e-4), fold[ok].min()
+    # ...and the model is not uselessly cautious: of the configurations PyBullet finds 2 cm clear
+    # of the model's threshold, it refuses few (the covering spheres bulge by at most ~1 cm).
+    clear = (D >= model.threshold_m + 0.02) & (fold >= cfg.planning.collision_margin_m + 1e-3)
+    assert clear.sum() > 300
+    assert np.mean(~ok[clear]) < 0.02
+    # both kinds of configuration are present in the sample
+    assert (~ok).sum() > 300 and ok.sum() > 300
+
+
+def test_ready_pose_is_collision_free(cfg: Config, model: ArmCollisionModel, scene) -> None:  # type: ignore[no-untyped-def]
+    q = np.array(cfg.agent.ready_q_rad)
+    assert model.valid(q)[0]
+    d = scene.distances(q)
+    # the elbow at a right angle leaves its two capsules 17 mm apart: more than the margin
+    assert d.pop(("forearm", "upper_arm")) >= cfg.planning.collision_margin_m
+    assert min(d.values()) >= model.threshold_m  # everything else clear by more than the model asks
+
+
+def test_ready_pose_puts_the_paddle_at_the_window_centre(cfg: Config, model: ArmCollisionModel) -> None:
+    from ttrobot.planning.kinematics import pre_strike_rotation, rotation_angle
+
+    sw = cfg.strike_window
+    p, R = model.kin.fk(np.array(cfg.agent.ready_q_rad))
+    centre = np.array([sw.plane_x_m, (sw.y_min_m + sw.y_max_m) / 2, (sw.z_min_m + sw.z_max_m) / 2])
+    # the config stores the angles to 1e-9 rad: sub-micrometre at the paddle
+    assert np.linalg.norm(p - centre) < 1e-6
+    assert rotation_angle(R, pre_strike_rotation(cfg.planning.pre_strike_normal, cfg.planning.pre_strike_handle)) < 1e-6
+
+
+def test_motion_through_a_colliding_configuration_is_rejected(model: ArmCollisionModel, scene) -> None:  # type: ignore[no-untyped-def]
+    # Both ends clear; between them the elbow folds shut (q3 = pi), which PyBullet finds in collision.
+    q_a = np.array([0.0, 0.3, 1.9, 0.0, 0.0, 0.0])
+    q_b = q_a.copy()
+    q_b[2] = 2 * np.pi - 1.9  # the same elbow angle the other way round
+    q_mid = q_a.copy()
+    q_mid[2] = np.pi
+    assert model.valid(q_a)[0] and model.valid(q_b)[0]
+    assert scene.min_distance(q_a) > 0 and scene.min_distance(q_b) > 0
+    assert scene.in_collision(q_mid)
+    assert not model.valid(q_mid)[0]
+    assert not model.motion_valid(q_a, q_b)
+    assert not model.path_valid(np.array([q_a, q_mid, q_b]))
+    # and the paddle driven down through the table from above it
+    q_up = np.array([0.0, 0.55, 1.68, 0.0, -0.66, 0.0])  # the ready pose's neighbourhood
+    q_down = q_up + np.array([0.0, 0.9, 0.0, 0.0, 0.0, 0.0])
+    assert scene.in_collision(q_down)
+    assert not model.motion_valid(q_up, q_down)
+
+
+def test_a_checked_motion_is_clear_everywhere_in_between(cfg: Config, model: ArmCollisionModel, scene) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(12)
+    q0 = np.array(cfg.agent.ready_q_rad)
+    n_valid = 0
+    for _ in range(40):
+        q1 = q0 + rng.uniform(-0.8, 0.8, 6)
+        if not model.motion_valid(q0, q1):
+            continue
+        n_valid += 1
+        # ten times finer than the checker's own samples
+        for s in np.linspace(0.0, 1.0, 10 * len(model.motion_states(q0, q1))):
+            assert scene.min_distance(q0 + s * (q1 - q0)) >= cfg.planning.collision_margin_m - 1e-4
+    assert n_valid >= 5
+
+
+def test_unreachable_obstacles_are_not_checked(cfg: Config, model: ArmCollisionModel) -> None:
+    # the floor (1 m down) and the net (1.45 m away) lie beyond the arm's reach
+    assert {b.name for b in model.boxes} == {"table", "pedestal"}

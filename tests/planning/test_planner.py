@@ -1,0 +1,93 @@
+"""OMPL joint-space planning: valid paths, determinism for a seed, typed failures, the planners the bindings expose."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ttrobot.config import Config
+from ttrobot.errors import ConfigError
+from ttrobot.planning.collision import ArmCollisionModel
+from ttrobot.planning.planner import JointPlanner, available_planners, unavailable_paper_planners
+
+
+@pytest.fixture(scope="module")
+def model(cfg: Config) -> ArmCollisionModel:
+    return ArmCollisionModel(cfg, cfg.planning.collision_margin_m, cfg.planning.collision_step_m)
+
+
+def _planner(model: ArmCollisionModel, name: str = "RRTConnect") -> JointPlanner:
+    return JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, name)
+
+
+# From near the ready pose to the paddle hanging beside the pedestal below the table's level
+# (blade centre at x = -0.07, z = -0.13): the straight joint motion sweeps the paddle through the
+# table's end, so the planner has to go round.
+_Q_START = np.array([0.0, 0.554, 1.677, 0.0, -0.661, 0.0])
+_Q_GOAL = np.array([1.5, 1.55, 1.4, 0.0, -0.98, 0.0])
+
+
+def test_a_planned_path_avoids_what_the_straight_line_hits(model: ArmCollisionModel) -> None:
+    assert model.valid(_Q_START)[0] and model.valid(_Q_GOAL)[0]
+    assert not model.motion_valid(_Q_START, _Q_GOAL)
+    out = _planner(model).plan(_Q_START, _Q_GOAL, 2.0, seed=3)
+    assert out.ok, out.status
+    np.testing.assert_array_equal(out.path_rad[0], _Q_START)
+    np.testing.assert_array_equal(out.path_rad[-1], _Q_GOAL)
+    assert len(out.path_rad) >= 3  # it had to turn somewhere
+    assert model.path_valid(out.path_rad)
+
+
+def test_planning_is_deterministic_for_a_seed(model: ArmCollisionModel) -> None:
+    a = _planner(model).plan(_Q_START, _Q_GOAL, 2.0, seed=7)
+    b = _planner(model).plan(_Q_START, _Q_GOAL, 2.0, seed=7)
+    # a run in between with another seed must not disturb the next one with seed 7
+    _planner(model).plan(_Q_START, _Q_GOAL, 2.0, seed=8)
+    c = _planner(model).plan(_Q_START, _Q_GOAL, 2.0, seed=7)
+    assert a.ok and b.ok and c.ok
+    np.testing.assert_array_equal(a.path_rad, b.path_rad)
+    np.testing.assert_array_equal(a.path_rad, c.path_rad)
+    assert a.raw_waypoints == b.raw_waypoints == c.raw_waypoints
+
+
+def test_an_impossible_problem_is_a_typed_timeout(model: ArmCollisionModel) -> None:
+    # the elbow would have to fold through itself (q3 = pi) to get there
+    q_a = np.array([0.0, 0.3, 1.9, 0.0, 0.0, 0.0])
+    q_b = q_a.copy()
+    q_b[2] = 2 * np.pi - 1.9
+    out = _planner(model).plan(q_a, q_b, 0.05, seed=1)
+    assert out.status == "timeout" and not out.ok
+    assert out.path_rad.shape == (0, 6)
+
+
+def test_invalid_start_and_goal_are_reported(model: ArmCollisionModel) -> None:
+    in_table = _Q_START + np.array([0.0, 0.9, 0.0, 0.0, 0.0, 0.0])
+    assert _planner(model).plan(in_table, _Q_GOAL, 0.05, seed=1).status == "invalid_start"
+    assert _planner(model).plan(_Q_START, in_table, 0.05, seed=1).status == "invalid_goal"
+
+
+def test_the_bindings_expose_the_papers_main_planners() -> None:
+    names = available_planners()
+    for n in ("RRT", "RRTConnect", "PRM", "RRTstar"):
+        assert n in names
+    missing = unavailable_paper_planners()
+    # whatever the paper names is either available or listed with a reason
+    for n in ("TRRT", "BiTRRT", "PDST", "EST"):
+        assert (n in names) != (n in missing)
+        if n in missing:
+            assert "bindings" in missing[n]
+
+
+@pytest.mark.parametrize("name", ["RRT", "PRM", "RRTstar", "KPIECE1", "BITstar"])
+def test_other_planners_find_valid_paths(model: ArmCollisionModel, name: str) -> None:
+    if name not in available_planners():
+        pytest.skip(f"{name} not exposed by these OMPL bindings")
+    out = _planner(model, name).plan(_Q_START, _Q_GOAL, 0.2, seed=2)
+    assert out.ok, out.status
+    assert model.path_valid(out.path_rad)
+    assert out.first_solution_s is not None and out.first_solution_s <= out.solve_s
+
+
+def test_an_unknown_planner_is_a_config_error(model: ArmCollisionModel) -> None:
+    with pytest.raises(ConfigError, match="RRTConnect"):
+        _planner(model, "NoSuchPlanner")

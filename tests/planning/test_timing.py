@@ -1,0 +1,75 @@
+"""The time parameterisation: within every joint's velocity and acceleration limit, on the path, rest to rest."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ttrobot.planning.timing import time_parameterize
+
+V = np.array([27.9, 27.9, 27.9, 27.9, 7.2, 7.2])
+A = np.array([25.0, 25.0, 50.0, 100.0, 100.0, 100.0])
+
+
+def _paths(rng: np.random.Generator) -> list[np.ndarray]:
+    out = []
+    for _ in range(60):
+        m = int(rng.integers(2, 6))
+        scale = rng.choice([0.01, 0.3, 3.0, 30.0])  # tiny, short (triangle), long (coasting) moves
+        out.append(np.cumsum(rng.uniform(-scale, scale, (m, 6)), axis=0))
+    return out
+
+
+def test_limits_are_never_exceeded_and_the_path_is_followed() -> None:
+    rng = np.random.default_rng(21)
+    for P in _paths(rng):
+        tr = time_parameterize(P, V, A)
+        t = np.linspace(0.0, tr.duration_s, 801)
+        q, qd, qdd = tr.sample_many(t)
+        # the profile is exact: only rounding may exceed a limit (1e-9 relative)
+        assert np.all(np.abs(qd) <= V * (1 + 1e-9))
+        assert np.all(np.abs(qdd) <= A * (1 + 1e-9))
+        np.testing.assert_allclose(q[0], P[0], atol=1e-12)
+        np.testing.assert_allclose(q[-1], P[-1], atol=1e-9)
+        # every sample lies on one of the path's segments (no corner cutting)
+        dmin = np.full(len(q), np.inf)
+        for a, b in zip(P[:-1], P[1:]):
+            d = b - a
+            s = np.clip(((q - a) @ d) / max(float(d @ d), 1e-30), 0.0, 1.0)
+            dmin = np.minimum(dmin, np.linalg.norm(q - (a + s[:, None] * d), axis=1))
+        assert dmin.max() < 1e-9 * max(1.0, float(np.abs(P).max()))
+
+
+def test_velocity_is_the_derivative_of_position() -> None:
+    P = np.array([np.zeros(6), [0.5, -0.3, 1.2, 0.0, 0.8, -0.7], [0.9, 0.1, 1.0, 0.2, 0.0, 0.0]])
+    tr = time_parameterize(P, V, A)
+    h = 1e-6
+    for t in np.linspace(0.001, tr.duration_s - 0.001, 50):
+        q_p, qd_p, _ = tr.sample(t + h)
+        q_m, qd_m, _ = tr.sample(t - h)
+        _, qd, qdd = tr.sample(t)
+        # central differences at h = 1e-6 s: 1e-6 rad/s except within h of an acceleration switch
+        np.testing.assert_allclose((q_p - q_m) / (2 * h), qd, atol=1e-4)
+
+
+def test_the_limiting_joint_runs_at_its_limit() -> None:
+    # a long J1 move coasts at J1's top speed; a short one is a triangle at J1's acceleration
+    for dist, coasts in ((60.0, True), (0.2, False)):
+        P = np.array([np.zeros(6), [dist, 0, 0, 0, 0, 0]])
+        tr = time_parameterize(P, V, A)
+        _, qd, qdd = tr.sample_many(np.linspace(0, tr.duration_s, 2001))
+        assert np.abs(qdd[:, 0]).max() == pytest.approx(A[0])
+        if coasts:
+            assert np.abs(qd[:, 0]).max() == pytest.approx(V[0])
+            assert tr.duration_s == pytest.approx(dist / V[0] + V[0] / A[0])
+        else:
+            assert tr.duration_s == pytest.approx(2 * np.sqrt(dist / A[0]))
+
+
+def test_rest_before_and_after() -> None:
+    P = np.array([np.zeros(6), np.ones(6)])
+    tr = time_parameterize(P, V, A)
+    for t in (-1.0, 0.0, tr.duration_s, tr.duration_s + 1.0):
+        _, qd, qdd = tr.sample(t)
+        assert not np.any(qd) and not np.any(qdd)
+    assert time_parameterize(np.zeros((1, 6)), V, A).duration_s == 0.0
