@@ -124,7 +124,8 @@ class Agent:
             self._go_back(t_s, q)
             st = self.stage_name
         if st == "return" and t_s >= self._tracker.end_time_s:
-            self._enter("wait", t_s)
+            self.stage_name = "wait"  # ready for the next ball
+            self._rec["stage_start_s"]["ready"] = float(t_s)
         if st in ("C", "D") and t_s >= self._t_strike_ready:
             return self.hitting.torques(t_s, q, qd)
         return self._tracker.torque(t_s, q, qd)
@@ -137,6 +138,7 @@ class Agent:
     def _fail(self, t_s: float, q: np.ndarray, reason: str, detail: str) -> None:
         self._rec["failure"] = reason
         self._rec["failure_detail"] = detail
+        self._rec["q_at_failure_rad"] = [float(x) for x in q]
         self._tracker = self._track(_Hold(np.asarray(q, float).copy()), t_s)
         self._enter("safe", t_s)
 
@@ -155,15 +157,15 @@ class Agent:
         w1 = time.perf_counter()
         tm["estimate"] = 1e3 * (w1 - w0)
         self._est = est
-        if getattr(est, "kind", "") == "no_strike" or not hasattr(est, "p_s_m"):
+        if not est.ok:
             tm["decision_total"] = tm["estimate"]
             self._fail(t_s, q, "no_strike:" + str(getattr(est, "reason", "unknown")), str(getattr(est, "detail", "")))
             return
         self._rec["p_s_est_m"] = [float(x) for x in est.p_s_m]
-        self._rec["t_s_est_s"] = float(est.t_s_s)
+        self._rec["t_s_est_s"] = float(est.t_s)
         self._rec["v0_est_m_s"] = [float(x) for x in est.v0_m_s]
         t_go = t_s + budget
-        plan = self.contact_ready.plan(q, est.p_s_m, float(est.t_s_s) - t_go)
+        plan = self.contact_ready.plan(q, est.p_s_m, float(est.t_s) - t_go)
         w2 = time.perf_counter()
         times = plan.times
         tm["ik"], tm["ompl"], tm["timing"] = 1e3 * times.ik_s, 1e3 * times.plan_s, 1e3 * times.timing_s
@@ -201,7 +203,7 @@ class Agent:
         if not isinstance(omega, np.ndarray):
             self._fail(t_s, q, "no_strike_velocity:" + str(getattr(omega, "reason", "")), str(getattr(omega, "detail", "")))
             return
-        sched = self.hitting.schedule(self._plan.q_goal_rad, omega, float(est.t_s_s))
+        sched = self.hitting.schedule(self._plan.q_goal_rad, omega, float(est.t_s))
         if not hasattr(sched, "t_trigger_s"):
             self._fail(t_s, q, "no_strike:" + str(getattr(sched, "reason", "")), str(getattr(sched, "detail", "")))
             return

@@ -55,7 +55,8 @@ class EpisodeResult:
     outcome: str
     """``returned``, or why not: the agent's failure (``no_strike:<reason>``, ``unreachable``,
     ``plan_failed``, ``too_late``, ...), ``missed`` (no paddle contact), ``net``, ``off_table``,
-    ``own_half`` (struck back onto the robot's half), ``no_landing``."""
+    ``own_half`` (struck back onto the robot's half). An agent's failure is the outcome even when
+    the ball then happens to bounce off the held paddle (that is neither intercepted nor returned)."""
     t_contact_s: float | None
     p_contact_m: list[float] | None
     landing_m: list[float] | None
@@ -147,7 +148,7 @@ def run_episode(
     target = None if target_pL_m is None else [float(x) for x in target_pL_m]
     landing_xy = None if landing is None else [float(landing.p_m[0]), float(landing.p_m[1])]
     on_table = landing is not None and 0.0 <= landing.p_m[0] <= cfg.table.length_m and 0.0 <= landing.p_m[1] <= cfg.table.width_m
-    returned = bool(on_table and landing.p_m[0] > half)
+    returned = bool(on_table and landing.p_m[0] > half and not rec.get("failure"))
     err = None
     if returned and target is not None and landing_xy is not None:
         err = math.hypot(landing_xy[0] - target[0], landing_xy[1] - target[1])
@@ -158,7 +159,8 @@ def run_episode(
         p0_m=[float(x) for x in p0],
         v0_m_s=[float(x) for x in v0],
         target_pL_m=target,
-        intercepted=contact is not None,
+        # a ball that bounces off a paddle the agent had given up on was not intercepted
+        intercepted=contact is not None and not rec.get("failure"),
         returned=returned,
         outcome=outcome,
         t_contact_s=None if contact is None else float(contact.t_s),
@@ -178,10 +180,12 @@ def run_episode(
 
 def _outcome(rec: dict[str, Any], contact: Any, landing: Any, returned: bool, tracker: FlightTracker,
              world: World, half: float) -> str:
+    if rec.get("failure"):
+        return str(rec["failure"])
     if returned:
         return "returned"
     if contact is None:
-        return str(rec.get("failure") or "missed")
+        return "missed"
     if landing is None:
         net = any(e.kind == "ball-net" for e in world.contacts if e.t_s >= contact.t_s)
         return "net" if net else "off_table"

@@ -1,0 +1,156 @@
+"""The agent's state machine: its stage order on a real episode, and every failure outcome with the arm safe."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ttrobot.agent import Agent, check_models
+from ttrobot.config import Config
+from ttrobot.episode import episode_streams, run_episode
+from ttrobot.errors import ModelError
+from ttrobot.estimation.estimator import Estimate, NoStrike
+from ttrobot.planning.contact_ready import ContactReadyPlanner, PlanFailed, StepTimes, TooLate, Unreachable
+from ttrobot.sim.launcher import Launcher
+from ttrobot.sim.throw import FlightTracker
+from ttrobot.sim.world import World
+from ttrobot.strike.planner import NoStrikePlan
+
+SEED = 4
+
+
+@dataclass
+class OracleEstimator:
+    """Answers with the simulator's true crossing: isolates the state machine from the estimator's error."""
+
+    p_s: np.ndarray
+    t_s: float
+    v0: np.ndarray
+
+    def estimate(self, samples: list) -> Estimate:
+        zero = np.zeros(3)
+        return Estimate(self.p_s, self.t_s, self.v0, self.v0, self.p_s, self.t_s, zero, 0.0, samples[1].t_s, False)
+
+
+class FixedOmega:
+    def __init__(self, omega: np.ndarray | NoStrikePlan) -> None:
+        self.omega = omega
+
+    def try_plan(self, v0: np.ndarray, p_s: np.ndarray, p_L: np.ndarray) -> np.ndarray | NoStrikePlan:
+        return self.omega
+
+
+def _truth(cfg: Config, seed: int) -> OracleEstimator:
+    p0, v0 = Launcher(cfg.launcher).sample(episode_streams(seed)[0])
+    with World(cfg, with_arm=False) as w:
+        w.launch_ball(p0, v0)
+        tr = FlightTracker(cfg, 0.0)
+        while tr.crossing is None:
+            w.step()
+            tr.update(w)
+    return OracleEstimator(np.asarray(tr.crossing.p_m), float(tr.crossing.t_s), v0)
+
+
+@pytest.fixture(scope="module")
+def world(cfg: Config):
+    with World(cfg, with_arm=True) as w:
+        yield w
+
+
+def _play(cfg: Config, world: World, estimator, planner=None, omega=None):
+    agent = Agent(cfg, estimator, planner or ContactReadyPlanner(cfg),
+                  FixedOmega(np.array([0.0, -4.0, 0.0]) if omega is None else omega), world.arm.inverse_dynamics)
+    res = run_episode(cfg, world, agent, SEED, q_start_rad=np.asarray(cfg.agent.ready_q_rad),
+                      target_pL_m=np.array([2.0, 0.76]), after_landing_s=0.6)
+    return agent, res
+
+
+def test_stages_run_in_the_papers_order_and_the_ball_is_met(cfg: Config, world: World) -> None:
+    agent, res = _play(cfg, world, _truth(cfg, SEED))
+    starts = res.agent["stage_start_s"]
+    order = [k for k in ("wait", "A", "B", "C", "D", "return", "ready") if k in starts]
+    assert order == ["wait", "A", "B", "C", "D", "return", "ready"], starts
+    assert [starts[k] for k in order] == sorted(starts[k] for k in order)
+    # A starts at the second camera sample; B a decision budget later (charged to the clock)
+    assert starts["A"] == pytest.approx(1 / cfg.camera.rate_hz, abs=1e-9)
+    assert starts["B"] == pytest.approx(starts["A"] + cfg.agent.decision_budget_s, abs=1.5 / cfg.sim.physics_hz)
+    assert res.intercepted
+    assert res.limit_violations == 0 and res.collisions == []
+    # after the return the arm is back at the ready pose (within 2 cm of joint angle: it is still settling)
+    assert np.abs(world.arm.state().q_rad - np.asarray(cfg.agent.ready_q_rad)).max() < 0.02
+
+
+class _Planner:
+    def __init__(self, outcome) -> None:
+        self.outcome = outcome
+
+    def plan(self, q, p_s, t_budget):
+        return self.outcome
+
+
+_T = StepTimes(0.0, 0.0, 0.0)
+FAILURES = [
+    ("no strike", lambda cfg: NoStrike("outside_window", "p_s z 0.9 m"), None, None, "no_strike:outside_window"),
+    ("unreachable", None, Unreachable("out_of_reach", "wrist 1.2 m from the shoulder", _T), None, "unreachable"),
+    ("plan failed", None, PlanFailed("timeout", "no path", _T), None, "plan_failed"),
+    ("too late", None, "too_late", None, "too_late"),
+    ("no strike velocity", None, None, NoStrikePlan("bad_target", "off the table"), "no_strike_velocity:bad_target"),
+]
+
+
+@pytest.mark.parametrize("name,est,plan,omega,outcome", FAILURES, ids=[f[0] for f in FAILURES])
+def test_every_failure_is_an_outcome_and_the_arm_stays_safe(cfg: Config, world: World, name, est, plan, omega,
+                                                            outcome: str) -> None:
+    truth = _truth(cfg, SEED)
+    estimator = truth if est is None else type("E", (), {"estimate": lambda self, s: est(cfg)})()
+    planner = None
+    if plan == "too_late":
+        real = ContactReadyPlanner(cfg)
+        ok = real.plan(np.asarray(cfg.agent.ready_q_rad), truth.p_s, 1.0)
+        planner = _Planner(TooLate(ok.duration_s, 0.01, ok.trajectory, _T))
+    elif plan is not None:
+        planner = _Planner(plan)
+    agent, res = _play(cfg, world, estimator, planner, omega)
+    assert res.outcome == outcome
+    assert agent.stage_name == "safe"
+    assert res.agent["failure"] == outcome
+    assert res.limit_violations == 0 and res.collisions == []
+    # holding where it failed, give or take what a passing ball's knock moves it (0.05 rad)
+    q_end = world.arm.state().q_rad
+    assert np.abs(q_end - np.asarray(res.agent["q_at_failure_rad"])).max() < 0.05
+
+
+def test_bad_samples_never_crash_the_agent(cfg: Config, world: World) -> None:
+    from ttrobot.estimation.estimator import StrikePointEstimator
+
+    agent = Agent(cfg, StrikePointEstimator.prior_only(cfg), ContactReadyPlanner(cfg), FixedOmega(np.zeros(3)),
+                  world.arm.inverse_dynamics)
+    agent.begin(np.asarray(cfg.agent.ready_q_rad), None)
+    nan = type("S", (), {"t_s": 0.0, "p_m": np.array([np.nan, 0.0, 0.0])})()
+    tau = agent.control(0.004, [nan, nan], world.arm.state())
+    assert np.all(np.isfinite(tau))
+    assert agent.record()["failure"] == "no_strike:non_finite"
+
+
+def test_missing_models_name_the_command_that_makes_them(cfg: Config, tmp_path: Path) -> None:
+    with pytest.raises(ModelError, match="ttrobot train residual"):
+        check_models(cfg, tmp_path)
+    (tmp_path / "residual").mkdir()
+    (tmp_path / "residual" / "card.json").write_text("{}")
+    with pytest.raises(ModelError, match="ttrobot train strike"):
+        check_models(cfg, tmp_path)
+    with pytest.raises(ModelError, match="ttrobot train strike"):
+        check_models(cfg, tmp_path / "nowhere", use_residual=False)  # the ablation needs only the strike model
+
+
+def test_episode_is_deterministic(cfg: Config, world: World) -> None:
+    truth = _truth(cfg, SEED)
+    a = _play(cfg, world, truth)[1].to_json()
+    b = _play(cfg, world, truth)[1].to_json()
+    for r in (a, b):
+        r["agent"].pop("timings_ms")
+        r["agent"].pop("over_budget")
+    assert a == b
