@@ -188,17 +188,18 @@ class LauncherConfig:
 class EstimationConfig:
     """Striking point estimation (paper III-A): the residual MLP, its training, its data, Table I."""
 
+    # fields without a range first (a dataclass field without a default cannot follow one with)
     hidden_widths: tuple[int, ...]
     """Candidate hidden widths of the residual MLP; the one with the lowest validation MSE is kept."""
+    target_scale_floor: tuple[float, float, float]
+    """Smallest output scale of (delta_y m, delta_z m, delta_t s): a target constant up to rounding stays ~0."""
+    train_on_net_hits: bool
+    """Train on throws that touched the net before the plane too (the prior does not model them)."""
     lbfgs_iterations: int = num(1, 100000, doc="full-batch L-BFGS iterations per candidate width")
     lbfgs_history: int = num(1, 1000, doc="L-BFGS memory (pairs of past steps)")
     learning_rate: float = num(0.0, 10.0, lo_open=True, doc="L-BFGS step scale (1 with the strong-Wolfe line search)")
     output_margin: float = num(1.0, 10.0, doc="targets' half-range times this is tanh's +-1 (keeps targets off saturation)")
-    target_scale_floor: tuple[float, float, float]
-    """Smallest output scale of (delta_y m, delta_z m, delta_t s): a target constant up to rounding stays ~0."""
     train_threads: int = num(1, 256, doc="torch CPU threads while training (fixed: results do not depend on the machine)")
-    train_on_net_hits: bool
-    """Train on throws that touched the net before the plane too (the prior does not model them)."""
     val_fraction: float = num(0.0, 1.0, lo_open=True, hi_open=True, doc="share of the non-test throws for validation")
     test_throws: int = num(1, 10000000, doc="held-out throws for the test metrics and Table I")
     collect_throws: int = num(1, 10000000, doc="default size of the residual dataset (reproduce)")
@@ -219,18 +220,18 @@ class PlanningConfig:
     planner: str
     pre_strike_normal: tuple[float, float, float]
     pre_strike_handle: tuple[float, float, float]
-    planning_time_s: float = num(0.0, 10.0, lo_open=True, doc="wall-time budget of one OMPL solve")
     acceleration_limit_rad_s2: tuple[float, ...]
     """Per-joint acceleration limit of the timed trajectory (rad/s^2), 6 values (measured: see paper.toml)."""
+    same_turn_joints: tuple[int, ...]
+    """0-based continuous joints whose goal stays in the current turn (J2, J3: through +-pi the arm
+    would pass through its pedestal / the elbow through its fold)."""
+    planning_time_s: float = num(0.0, 10.0, lo_open=True, doc="wall-time budget of one OMPL solve")
     velocity_scale: float = num(0.0, 1.0, lo_open=True, doc="fraction of each joint's velocity limit")
     arrival_margin_s: float = num(0.0, 1.0, doc="the paddle must be at p_s this long before the ball")
     collision_margin_m: float = num(0.0, 0.2, doc="clearance every point of the arm keeps along a planned motion")
     collision_step_m: float = num(0.001, 0.2, doc="largest move of any point of the arm between two checked configurations")
     range_rad: float = num(0.0, 100.0, doc="tree planners' step (OMPL's range); 0 keeps OMPL's default")
     ompl_seed: int = num(1, 2**31 - 2, doc="OMPL's seed when the caller passes no generator")
-    same_turn_joints: tuple[int, ...]
-    """0-based continuous joints whose goal stays in the current turn (J2, J3: through +-pi the arm
-    would pass through its pedestal / the elbow through its fold)."""
     ik_tolerance_m: float = num(0.0, 0.1, lo_open=True, doc="an IK answer further than this from p_s is refused")
     ik_tolerance_rad: float = num(0.0, 1.0, lo_open=True, doc="an IK answer turned further than this from theta_d is refused")
 
@@ -267,6 +268,7 @@ class StrikeConfig:
     target_margin_m: float = num(0.0, 1.0, doc="landing targets keep this far from the table's edges and net")
     collect_batch_throws: int = num(1, 100000, doc="strikes per fresh world in a collection (fixes the file's bits)")
     test_fraction: float = num(0.0, 1.0, lo_open=True, hi_open=True, doc="held-out share of strikes for metrics and Table II")
+    min_samples_leaf: int = num(1, 1000, doc="the forest's smallest leaf (1 = scikit-learn's default, fully grown trees)")
     omega_sampling: str
     """Random strikes: ``uniform`` (+-omega_fraction of each top speed, the paper's) or ``family`` (the ranges below)."""
     omega_low_rad_s: tuple[float, float, float]

@@ -84,3 +84,16 @@ def test_the_same_call_gives_the_same_plan(cfg: Config, crp: ContactReadyPlanner
     assert isinstance(a, PlanResult) and isinstance(b, PlanResult) and isinstance(c, PlanResult) and isinstance(d, PlanResult)
     np.testing.assert_array_equal(a.path_rad, b.path_rad)
     np.testing.assert_array_equal(c.path_rad, d.path_rad)
+
+
+def test_back_to_the_ready_pose(cfg: Config, crp: ContactReadyPlanner) -> None:
+    out = crp.plan(_ready(cfg), np.array([0.4, 1.1, 0.2]), t_budget_s=0.6)
+    assert isinstance(out, PlanResult)
+    # J1 wound up a turn since: the way back keeps the turn instead of unwinding it
+    q_far = out.q_goal_rad + np.array([2 * np.pi, 0, 0, 0, 0, 0])
+    back = crp.plan_to_configuration(q_far, _ready(cfg))
+    assert isinstance(back, PlanResult) and back.ik is None
+    np.testing.assert_allclose(back.q_goal_rad, _ready(cfg) + np.array([2 * np.pi, 0, 0, 0, 0, 0]), atol=1e-12)
+    assert crp.collision.path_valid(back.path_rad)
+    bad = crp.plan_to_configuration(_ready(cfg), _ready(cfg) + np.array([0.0, 0.9, 0.0, 0.0, 0.0, 0.0]))
+    assert isinstance(bad, Unreachable) and bad.reason == "collision"

@@ -82,7 +82,10 @@ def test_the_bindings_expose_the_papers_main_planners() -> None:
 def test_other_planners_find_valid_paths(model: ArmCollisionModel, name: str) -> None:
     if name not in available_planners():
         pytest.skip(f"{name} not exposed by these OMPL bindings")
-    out = _planner(model, name).plan(_Q_START, _Q_GOAL, 0.2, seed=2)
+    # an easy problem (ready pose to a strike-window goal) and a generous limit: this test is about
+    # the glue to each planner, not its speed, and must not depend on the machine's load
+    q_goal = np.array([-0.631, 1.074, 1.22, 0.0, -0.722, -0.631])
+    out = _planner(model, name).plan(_Q_START, q_goal, 5.0, seed=2)
     assert out.ok, out.status
     assert model.path_valid(out.path_rad)
     assert out.first_solution_s is not None and out.first_solution_s <= out.solve_s

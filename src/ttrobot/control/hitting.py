@@ -16,14 +16,18 @@ The trigger rule (the same in data collection and in use), with ``t_s`` the pred
 ball crosses the striking plane, counted on the episode's clock:
 
 * ``t < t_s - strike_lead_s``: wait, holding the contact-ready pose ``q_ready``;
-* ``t_s - strike_lead_s <= t < t_s + strike_follow_s``: swing: J4-J6 driven to ``omega``;
+* ``t_s - strike_lead_s <= t < t_s - strike_lead_s + strike_swing_s``: swing: J4-J6 driven to ``omega``;
 * then brake: J4-J6 driven to zero velocity, and each holds where it came to rest.
 
-The lead is a constant, not a function of omega: at full torque the wrist reaches any allowed
-speed in under 7 ms (J4: 12 N m on ~3e-3 kg m^2; J5: 6.87 N m on ~4e-3 kg m^2), well inside the
-30 ms lead, so every joint is at its commanded speed at contact whatever omega is, and the paddle's
-turn at contact, about ``omega * (lead - 10 ms)``, is a smooth function of omega that the
-striking velocity planner learns together with the speed.
+The contact itself comes before t_s: the blade's face stands ``r + thickness / 2`` in front of the
+ball's centre at p_s, and the swinging blade moves toward the ball (measured: 35-45 ms before t_s).
+The lead is a constant, not a function of omega, and longer than the wrist needs to reach speed
+(J5 reaches 8 rad/s in ~6 ms; J4 is held back by what J1 can resist, ~1500 rad/s^2): every joint
+is at its commanded speed at contact, and the paddle has turned by about ``omega * 45 ms`` by
+then. That turn matters: the pre-strike face is vertical, and J5's turn is what lofts the ball
+over the net (measured with J5 at top speed: lead 0.03 s -> every ball short of the net; 0.09 s
+-> x_L 1.8-2.0 m; 0.11 s -> contacts near the blade's edge, erratic). So the turn at contact is a
+smooth function of omega that the striking velocity planner learns together with the speed.
 
 J5 and J6 have a limited range (+-135 deg): :meth:`HittingController.schedule` shrinks a joint's
 commanded speed until its whole swing, braking included, stays ``strike_brake_margin_rad`` inside

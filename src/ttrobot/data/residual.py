@@ -25,13 +25,13 @@ from ttrobot.data.parallel import run_tasks
 from ttrobot.errors import DataError
 from ttrobot.estimation.dataset import COLUMNS, KIND
 from ttrobot.rng import make_rng, throw_seeds
+from ttrobot.sim.throw import run_throw
+from ttrobot.sim.world import World
 
 _NAN = float("nan")
 
 
-def _row(cfg: Config, index: int, seed: int, world: Any) -> dict[str, Any]:
-    from ttrobot.sim.throw import run_throw
-
+def _row(cfg: Config, index: int, seed: int, world: World) -> dict[str, Any]:
     res = run_throw(cfg, make_rng(seed), world, stop_after_crossing=True)
     row: dict[str, Any] = {"throw": index, "throw_seed": seed}
     for k in (0, 1):
@@ -59,8 +59,6 @@ def _row(cfg: Config, index: int, seed: int, world: Any) -> dict[str, Any]:
 
 def collect_batch(cfg: Config, batch: Sequence[tuple[int, int]]) -> list[dict[str, Any]]:
     """Throws ``(index, seed)`` of one batch in a fresh ball-only world (run in a worker process)."""
-    from ttrobot.sim.world import World
-
     with World(cfg, with_arm=False) as world:
         return [_row(cfg, i, s, world) for i, s in batch]
 

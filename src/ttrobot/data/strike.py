@@ -37,6 +37,7 @@ from ttrobot import __version__
 from ttrobot.config import Config
 from ttrobot.errors import DataError, InputError, ModelError
 from ttrobot.rng import throw_seeds
+from ttrobot.strike.features import strike_hash
 
 if TYPE_CHECKING:
     from ttrobot.sim.camera import Sample
@@ -542,6 +543,7 @@ def strike_table(cfg: Config, rows: list[dict[str, Any]], *, seed: int, throws: 
         "ttrobot.strike_point_detail": source.detail,
         "ttrobot.omega_sampling": json.dumps({"mode": cfg.strike.omega_sampling, "low_rad_s": lo.tolist(), "high_rad_s": hi.tolist()}),
         "ttrobot.world_hash": cfg.world_hash(),
+        "ttrobot.strike_hash": strike_hash(cfg),
         "ttrobot.config_hash": cfg.hash(),
         "ttrobot.config": json.dumps(cfg.to_dict(), sort_keys=True),
         "ttrobot.columns": json.dumps(COLUMNS),
@@ -588,6 +590,11 @@ def read_strike_data(path: Path, cfg: Config) -> tuple[Any, dict[str, str]]:
         raise DataError(
             f"{p} was collected in another world (hash {meta.get('ttrobot.world_hash')}, this config's is "
             f"{cfg.world_hash()}); collect it again with this config"
+        )
+    if meta.get("ttrobot.strike_hash") != strike_hash(cfg):
+        raise DataError(
+            f"{p} was collected with other hitting-controller or pre-strike settings (strike hash "
+            f"{meta.get('ttrobot.strike_hash')}, this config's is {strike_hash(cfg)}); collect it again with this config"
         )
     cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}
     return cols, meta

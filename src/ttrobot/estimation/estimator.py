@@ -31,6 +31,9 @@ from ttrobot.errors import InputError
 from ttrobot.estimation.model import ResidualMLP, load_mlp
 from ttrobot.physics.prior import prior_scalar
 
+DEFAULT_MODEL_DIR = Path("models/residual")
+"""Where ``ttrobot train residual`` puts the model the agent loads by default."""
+
 REASONS: tuple[str, ...] = (
     "too_few_samples",   # fewer than two samples
     "malformed",         # a sample is not (t, p) with a 3-vector p
@@ -163,6 +166,7 @@ class StrikePointEstimator:
             )
         # one allocation for every vector of the answer; the fields are views of it
         buf = np.array((a, ys, zs, vx, vy, vz, x0, y0, z0, a, yk, zk, 0.0, dy, dz))
+        buf.flags.writeable = False  # the answer is frozen, its vectors too
         t_k = t0 + tk
         return Estimate(buf[0:3], t_k + dts, buf[3:6], buf[6:9], buf[9:12], t_k, buf[12:15], dts, t1, self.use_residual)
 

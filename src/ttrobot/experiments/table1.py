@@ -75,7 +75,7 @@ def _baselines(rng: np.random.Generator) -> list[tuple[str, Any]]:
     ]
 
 
-def _row(name: str, y_true: np.ndarray, y_pred: np.ndarray, seconds: float, cfg: Config) -> dict[str, Any]:
+def _row(name: str, y_true: np.ndarray, y_pred: np.ndarray, seconds: float, cfg: Config, clean: np.ndarray) -> dict[str, Any]:
     m = metrics(y_true, y_pred)
     row: dict[str, Any] = {"model": name}
     floor = cfg.estimation.r2_min_std_m
@@ -85,13 +85,17 @@ def _row(name: str, y_true: np.ndarray, y_pred: np.ndarray, seconds: float, cfg:
         col = y_true[:, 0 if ax == "y" else 1]
         row[f"r2_{ax}"] = m[f"r2_{tgt}"] if float(np.std(col)) >= floor else None
     row["fit_s"] = round(seconds, 2)
+    mc = metrics(y_true[clean], y_pred[clean])
+    row["clean_mae_z"] = mc["mae_delta_z_m"]
+    row["clean_max_abs_z"] = mc["max_abs_delta_z_m"]
+    row["clean_r2_z"] = mc["r2_delta_z_m"]
     paper = PAPER_TABLE_I.get(name)
     for k, v in zip(METRIC_KEYS, paper or (None,) * 6):
         row[f"paper_{k}"] = v
     return row
 
 
-def _matching_model(model_dir: Path, cfg: Config, data: ResidualData, split: Split) -> ResidualMLP:
+def _matching_model(model_dir: Path, cfg: Config, data: ResidualData, split: Split) -> tuple[ResidualMLP, float]:
     mlp, card = load_mlp(model_dir, cfg.world_hash())
     want = split.to_json(data)["test_rows_sha256"]
     got = card.get("split", {}).get("test_rows_sha256")
@@ -101,7 +105,7 @@ def _matching_model(model_dir: Path, cfg: Config, data: ResidualData, split: Spl
             f"split {got}) than this Table I ({data.path}, split {want}); train it on this dataset with the same "
             "--seed, or leave out --model to train here"
         )
-    return mlp
+    return mlp, float(card.get("training", {}).get("seconds", math.nan))
 
 
 def run(cfg: Config, data: ResidualData | str | Path, rng: np.random.Generator, *, model_dir: Path | None = None,
@@ -119,68 +123,79 @@ def run(cfg: Config, data: ResidualData | str | Path, rng: np.random.Generator, 
     t0 = time.perf_counter()
     if model_dir is not None:
         rng.integers(2**31 - 1)  # the draw training makes, so that the baselines' seeds are the same either way
-        mlp = _matching_model(model_dir, cfg, data, split)
+        mlp, train_s = _matching_model(model_dir, cfg, data, split)
         say(f"residual MLP: loaded from {model_dir} (hidden width {mlp.hidden_width})")
     else:
         say("residual MLP: choosing the hidden width on the validation split")
         mlp = train_residual(cfg, data, split, rng, log=say).model
-    mlp_seconds = time.perf_counter() - t0
+    mlp_seconds = time.perf_counter() - t0 if model_dir is None else train_s
     tr = training_rows(data, split.train, cfg)
     te = split.test
     Y_te = data.Y[te][:, :2]
     norm = Normaliser.fit(data.X[tr], data.Y[tr][:, :2], cfg.estimation.output_margin, cfg.estimation.target_scale_floor[:2])
     Xn_tr, Yn_tr, Xn_te = norm.x_to_n(data.X[tr]), norm.y_to_n(data.Y[tr][:, :2]), norm.x_to_n(data.X[te])
-    rows = [_row("Physics prior alone (delta = 0)", Y_te, np.zeros_like(Y_te), 0.0, cfg)]
+    clean = data.clean[te]
+    rows = [_row("Physics prior alone (delta = 0)", Y_te, np.zeros_like(Y_te), 0.0, cfg, clean)]
     for name, est in _baselines(rng):
         t = time.perf_counter()
         est.fit(Xn_tr, Yn_tr)
         pred = norm.y_from_n(np.asarray(est.predict(Xn_te)).reshape(-1, 2))
         secs = time.perf_counter() - t
         say(f"{name}: fitted and tested in {secs:.1f} s")
-        rows.append(_row(name, Y_te, pred, secs, cfg))
+        rows.append(_row(name, Y_te, pred, secs, cfg, clean))
     mlp_pred = mlp.predict(data.X[te])[:, :2]
-    rows.append(_row("Residual MLP (ours)", Y_te, mlp_pred, mlp_seconds, cfg))
+    rows.append(_row("Residual MLP (ours)", Y_te, mlp_pred, mlp_seconds, cfg, clean))
     rows[-1]["model"] = f"Residual MLP (ours, width {mlp.hidden_width})"
     test = evaluate_test(mlp, data, split)
     net_hits = int((~data.clean[te]).sum())
-    notes = _notes(cfg, data, rows, test, net_hits, len(tr))
+    notes = _notes(cfg, data, rows, test, net_hits, len(tr), norm)
     return Table1Result(rows, mlp.hidden_width, int(len(te)), net_hits, test, int(len(tr)), notes)
 
 
 def _notes(cfg: Config, data: ResidualData, rows: list[dict[str, Any]], test: dict[str, Any], net_hits: int,
-           train_rows: int) -> list[str]:
+           train_rows: int, norm: Normaliser) -> list[str]:
+    """What the table shows, in words, from the numbers (no claim here is fixed text about our data)."""
     notes = []
     ours = rows[-1]
+    tie = cfg.estimation.r2_min_std_m
     for ax in ("y", "z"):
         better = [r["model"] for r in rows[1:-1] if r[f"mae_{ax}"] < ours[f"mae_{ax}"]]
-        if better:
+        spread = max(r[f"mae_{ax}"] for r in rows) - min(r[f"mae_{ax}"] for r in rows)
+        if spread < tie:
+            notes.append(f"On {ax} every model, the prior alone included, has the same MAE to within {spread:.1e} m "
+                         f"(< {tie:g} m): a tie.")
+        elif better:
             notes.append(f"On our data {', '.join(better)} beat{'s' if len(better) == 1 else ''} the residual MLP on MAE ({ax}).")
         else:
-            notes.append(f"The residual MLP has the lowest MAE ({ax}) of the learned models.")
-    y_std = float(np.std(data.Y[:, 0][data.clean]))
+            notes.append(f"The residual MLP has the lowest MAE ({ax}) of the models.")
+    y_std = float(np.std(data.Y[:, 0][data.clean])) if data.clean.any() else math.nan
+    if y_std < tie:
+        notes.append(
+            f"delta_y is zero up to rounding (std {y_std:.1e} m over the throws that touch no net): with no spin, the "
+            "table's friction and the linear drag both act along the ball's horizontal velocity, so the flight's "
+            "track over the table is the prior's straight line, and only a net hit moves y. R2 (y) is n/a where "
+            f"the test targets' spread is below {tie:g} m (R2 is then a ratio of rounding errors)."
+        )
+    trained = "trained on too" if cfg.estimation.train_on_net_hits else "scored but not trained on"
     notes.append(
-        f"delta_y is zero up to rounding (std {y_std:.1e} m over the throws that touch no net): with no spin, the "
-        "table's friction and the linear drag both act along the ball's horizontal velocity, so the flight's "
-        "track over the table is the prior's straight line. Only net hits move y. R2 (y) is n/a where the test "
-        f"targets' spread is below {cfg.estimation.r2_min_std_m:g} m (R2 is then a ratio of rounding errors)."
+        f"{net_hits} of the {ours_count(test)} test throws touched the net before the plane; such throws are {trained} "
+        f"(training rows: {train_rows}). The table's second part leaves them out."
     )
-    notes.append(
-        f"{net_hits} of the {ours_count(test)} test throws touched the net before the plane; "
-        f"they are scored but not trained on (training rows: {train_rows})."
-    )
-    a = test["all"]
+    a, c = test["all"], test["clean"]
     notes.append(
         f"Arrival time (our addition): the MLP's t_s - t_k has MAE {a['mae_delta_t_s'] * 1e3:.3f} ms, "
-        f"max {a['max_abs_delta_t_s'] * 1e3:.2f} ms, R2 {a['r2_delta_t_s']:.4f} on the test throws."
+        f"max {a['max_abs_delta_t_s'] * 1e3:.2f} ms, R2 {a['r2_delta_t_s']:.4f} on all test throws; "
+        f"MAE {c['mae_delta_t_s'] * 1e3:.3f} ms, max {c['max_abs_delta_t_s'] * 1e3:.2f} ms without net hits."
     )
     notes.append(
-        "The remaining z error (about 1 mm) is mostly the simulator's time step: the bounce happens at a "
-        "physics step, so the rebound carries a sawtooth in the bounce's phase within the 1/960 s step, which no "
-        "smooth function of (p0, v0) can follow."
+        "What limits z (measured on the default world): the MLP's remaining error is a sawtooth in the phase of "
+        "the bounce within the physics step (the rebound starts at a step, not at the instant of touch), which "
+        "no smooth function of (p0, v0) follows."
     )
-    notes.append("Baselines: scikit-learn defaults on the normalised inputs and targets (SVR: RBF kernel, C = 1, "
-                 "epsilon = 0.1 in normalised units, i.e. about "
-                 f"{0.1 * float(np.ptp(data.Y[:, 1][data.clean])) / 2 * cfg.estimation.output_margin * 1e3:.0f} mm in z).")
+    eps_mm = 0.1 * float(norm.y_scale[1]) * 1e3
+    notes.append(f"Baselines: scikit-learn defaults on the normalised inputs and targets (SVR: RBF kernel, C = 1, "
+                 f"epsilon = 0.1 in normalised units, i.e. {eps_mm:.0f} mm in z). fit s: fit time; for the MLP, "
+                 f"training every candidate width ({', '.join(str(w) for w in cfg.estimation.hidden_widths)}).")
     return notes
 
 
@@ -198,7 +213,7 @@ def _fmt(v: Any, r2: bool = False) -> str:
 
 def to_csv(res: Table1Result) -> str:
     buf = io.StringIO()
-    keys = ["model", *METRIC_KEYS, "fit_s", *(f"paper_{k}" for k in METRIC_KEYS)]
+    keys = ["model", *METRIC_KEYS, "fit_s", "clean_mae_z", "clean_max_abs_z", "clean_r2_z", *(f"paper_{k}" for k in METRIC_KEYS)]
     w = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
     w.writeheader()
     for r in res.rows:
@@ -224,6 +239,16 @@ def to_markdown(res: Table1Result) -> str:
             paper = r.get(f"paper_{k}")
             cells.append(f"{ours} / {_fmt(paper, is_r2) if paper is not None else '-'}")
         lines.append(f"| {r['model']} | " + " | ".join(cells) + f" | {r['fit_s']:.1f} |")
+    n_clean = res.test_throws - res.test_net_hits
+    lines += [
+        "",
+        f"The {n_clean} test throws that touched no net (the flights the prior describes), delta z in m:",
+        "",
+        "| Model | MAE (z) | max abs error (z) | R2 (z) |",
+        "|---|---|---|---|",
+    ]
+    for r in res.rows:
+        lines.append(f"| {r['model']} | {_fmt(r['clean_mae_z'])} | {_fmt(r['clean_max_abs_z'])} | {_fmt(r['clean_r2_z'], True)} |")
     lines += ["", "Notes:", ""] + [f"- {n}" for n in res.notes]
     return "\n".join(lines) + "\n"
 

@@ -8,10 +8,13 @@ PyBullet scene (``sim/planning_scene.py``) over random configurations.
 
 The model mirrors the collision shapes of the URDF (``sim/urdf.py``): the upper arm and forearm
 capsules, the paddle's handle box and blade disc, each covered by spheres whose radii are
-inflated so that their union contains the shape. Obstacles are axis-aligned boxes: the table top,
-the net, the pedestal and the floor. Self-collision pairs are the ones that can touch: the paddle
-against the upper arm, and the far part of the forearm against the upper arm (a folded elbow).
-The paddle never reaches the forearm within J5's range, and neighbouring links touch by design.
+inflated so that their union contains the shape. Obstacles are axis-aligned boxes: the table top
+and the pedestal (the net and the floor too, where the arm can reach them; with the paper's
+geometry it cannot). Self-collision pairs are the ones that can touch: the paddle against the
+upper arm (spheres against the capsule), and the forearm against the upper arm, whose distance
+depends on the elbow angle alone and is tabulated exactly (a folded elbow). The paddle never
+reaches the forearm within J5's range. A broad phase first tests each link's bounding sphere,
+from a cut-down forward kinematics, and computes the spheres only of links it cannot clear.
 
 Motions are checked conservatively: a bound on how far any sphere can move per unit of joint
 motion (each joint's lever arm) sets the spacing of the checked configurations so that no sphere
@@ -34,12 +37,11 @@ from ttrobot.planning.kinematics import ArmKinematics
 _CAPSULE_SPACING_PER_RADIUS = 1.0
 # The blade disc is covered by a centre sphere and rings of spheres; see _disc_spheres.
 _DISC_RINGS = ((0.0, 1), (0.45, 8), (0.82, 14))
-# Batches at least this large first try each link's bounding sphere (a broad phase); for
-# smaller ones the extra pass costs more than it saves.
-_BROAD_PHASE_MIN_BATCH = 8
 # A long motion is first checked at every this-many-th configuration: a collision shows up there
 # at a fraction of the cost, and only a motion that passes is checked in full.
 _COARSE_STRIDE = 6
+# ...if it has more configurations than this (for fewer, the extra call costs more than it saves).
+_COARSE_MIN_STATES = 48
 # Resolution of the elbow's fold table (see ArmCollisionModel._fold_clearance).
 _FOLD_TABLE_POINTS = 2001
 
@@ -61,7 +63,6 @@ class _Link:
         self.name, self.origin, self.rotation = name, origin, rotation
         self.centres, self.radii, self.self_mask = centres, radii, self_mask
         self.bound_box_c, self.bound_box_r = _bound(centres, radii)
-        self.bound_self_c, self.bound_self_r = _bound(centres[self_mask], radii[self_mask])
 
 
 def _bound(c: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -104,8 +105,8 @@ def _disc_spheres(x_c: float, R: float, T: float) -> tuple[np.ndarray, np.ndarra
     inside = gx**2 + gy**2 <= R * R
     grid = np.column_stack([gx[inside], gy[inside]])
     # the rim too: the grid alone can miss the outermost sliver
-    a = np.linspace(0, 2 * np.pi, 721)
-    grid = np.vstack([grid, R * np.column_stack([np.cos(a), np.sin(a)])])
+    rim = np.linspace(0, 2 * np.pi, 721)
+    grid = np.vstack([grid, R * np.column_stack([np.cos(rim), np.sin(rim)])])
     d = np.min(np.linalg.norm(grid[:, None, :] - c2[None, :, :], axis=2), axis=1)
     # a cell of the grid is 2R/120 wide: add it so that points between grid nodes are covered too
     r_cover = float(d.max()) + 2 * R / 120
@@ -156,19 +157,33 @@ class ArmCollisionModel:
         # only obstacles the arm can reach at all are checked (the floor and the net lie beyond it)
         reach = a.upper_arm_m + a.forearm_m + Lp + R + 0.05
         self.boxes = [b for b in _world_boxes(cfg) if _box_distance(b, self.kin.shoulder_m) < reach]
-        self._box_c4 = np.array([b.center_m for b in self.boxes]).T[None, :, None, :]  # (1, 3, 1, boxes)
-        self._box_h4 = np.array([b.half_m for b in self.boxes]).T[None, :, None, :]
+        self._box_c = np.array([b.center_m for b in self.boxes])[:, None, :, None]  # (boxes, 1, 3, 1)
+        self._box_h = np.array([b.half_m for b in self.boxes])[:, None, :, None]
         self._all_r = np.concatenate([self._upper_r, self._fore_r, self._pad_r])
         # per link: (origin key, rotation key, local centres, radii, mask of spheres checked
         # against the upper arm) and the bounding spheres of the broad phase
         self._links = [
             _Link("upper_arm", "shoulder", "R_upper", self._upper_c, self._upper_r, np.zeros(len(self._upper_r), bool)),
             _Link("forearm", "elbow", "R_fore", self._fore_c, self._fore_r, np.zeros(len(self._fore_r), bool)),
-            _Link("paddle", "wrist", "R_paddle", self._pad_c, self._pad_r, np.ones(len(self._pad_r), bool)),
+            # the paddle as two parts, so that the broad phase can pass the handle while the blade works near the table
+            _Link("handle", "wrist", "R_paddle", hc, hr, np.ones(len(hr), bool)),
+            _Link("blade", "wrist", "R_paddle", dc, dr, np.ones(len(dr), bool)),
         ]
+        self._bound_box_c = np.concatenate([lk.bound_box_c for lk in self._links])  # (L, 3)
+        # each bounding centre lies on its link's axis: z for the arm tubes, x (the handle) for the paddle
+        axes = (2, 2, 0, 0)
+        if [lk.name for lk in self._links] != ["upper_arm", "forearm", "handle", "blade"] or any(
+            abs(c[k]) > 1e-9 for c, ax in zip(self._bound_box_c, axes) for k in range(3) if k != ax
+        ):
+            raise ValueError("the broad phase expects the bounding centres of upper arm, forearm, handle, blade on their axes")
+        self._axis_offset = [float(c[ax]) for c, ax in zip(self._bound_box_c, axes)]
+        self._shoulder = self.kin.shoulder_m
+        self._L2, self._L3 = a.upper_arm_m, a.forearm_m
         self._bound_box_r = np.concatenate([lk.bound_box_r for lk in self._links])
-        self._bound_self_r = np.concatenate([lk.bound_self_r for lk in self._links])
-        self._has_self = np.array([lk.self_mask.any() for lk in self._links])
+        # links checked against the upper arm do so with all their spheres: one bounding sphere serves both
+        self._self_links = np.array([i for i, lk in enumerate(self._links) if lk.self_mask.any()])
+        if not all(self._links[i].self_mask.all() for i in self._self_links):
+            raise ValueError("a link checked against the upper arm must be checked with all its spheres")
         # lever arms: the farthest any sphere surface lies from each joint's axis, over all
         # configurations (bounded by the distance to the axis point along the chain)
         reach_wrist_pad = Lp + R
@@ -193,18 +208,27 @@ class ArmCollisionModel:
 
     def _box_clearance(self, P: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Clearance (signed centre-to-box distance - radius) of each sphere P (N, 3, k) from the nearest box, (N, k)."""
-        d = np.abs(P[:, :, :, None] - self._box_c4) - self._box_h4  # (N, 3, k, boxes)
-        out = np.sqrt(np.square(np.maximum(d, 0.0)).sum(axis=1))
-        inside = np.minimum(d.max(axis=1), 0.0)
-        return (out + inside).min(axis=2) - r
+        # All boxes at once on a leading axis, and the reductions over the three coordinates
+        # written out: numpy's reduce over such short axes costs more than the arithmetic.
+        d = np.abs(P[None] - self._box_c) - self._box_h  # (boxes, N, 3, k)
+        dx, dy, dz = d[:, :, 0], d[:, :, 1], d[:, :, 2]
+        ox, oy, oz = np.maximum(dx, 0.0), np.maximum(dy, 0.0), np.maximum(dz, 0.0)
+        dist = np.sqrt(ox * ox + oy * oy + oz * oz) + np.minimum(np.maximum(np.maximum(dx, dy), dz), 0.0)
+        best = dist[0] if len(dist) == 1 else np.minimum(dist[0], dist[1]) if len(dist) == 2 else dist.min(axis=0)
+        return best - r
 
     def _self_clearance(self, f: dict[str, np.ndarray], P: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Clearance of each sphere P (N, 3, k) from the upper arm's capsule, (N, k)."""
-        u = f["R_upper"][:, :, 2:3]
-        rel = P - (f["shoulder"][:, :, None] + self._upper_seg[0] * u)
-        t = np.clip((rel * u).sum(axis=1, keepdims=True), 0.0, self._upper_seg[1] - self._upper_seg[0])
-        dist = np.sqrt(np.square(rel - t * u).sum(axis=1))
-        return dist - r - self._upper_seg[2]
+        return self._upper_clearance(f["R_upper"][:, :, 2], P, r)
+
+    def _upper_clearance(self, u: np.ndarray, P: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Clearance of spheres P (N, 3, k) from the upper arm's capsule along the unit vectors u (N, 3)."""
+        s0 = self._shoulder + self._upper_seg[0] * u
+        rx, ry, rz = P[:, 0] - s0[:, 0:1], P[:, 1] - s0[:, 1:2], P[:, 2] - s0[:, 2:3]
+        ux, uy, uz = u[:, 0:1], u[:, 1:2], u[:, 2:3]
+        t = np.clip(rx * ux + ry * uy + rz * uz, 0.0, self._upper_seg[1] - self._upper_seg[0])
+        px, py, pz = rx - t * ux, ry - t * uy, rz - t * uz
+        return np.sqrt(px * px + py * py + pz * pz) - r - self._upper_seg[2]
 
     def _fold_clearance(self, q3: np.ndarray) -> np.ndarray:
         """The elbow pair's clearance, on the same scale as the others' (N,).
@@ -226,20 +250,17 @@ class ArmCollisionModel:
         which is all a check needs.
         """
         Q = np.atleast_2d(np.asarray(Q, float))
-        f = self.kin.frames(Q)
         links = self._links
         worst = self._fold_clearance(Q[:, 2])
-        if threshold_m is not None and len(Q) >= _BROAD_PHASE_MIN_BATCH:
-            B = np.concatenate([_place(f, lk, lk.bound_box_c) for lk in links], axis=2)
-            coarse = self._box_clearance(B, self._bound_box_r)
-            Bs = np.concatenate([_place(f, lk, lk.bound_self_c) for lk in links], axis=2)
-            coarse = np.minimum(coarse, np.where(self._has_self, self._self_clearance(f, Bs, self._bound_self_r), np.inf))
+        if threshold_m is not None:
+            coarse = self._broad_phase(Q)
             far = coarse.min(axis=0) >= threshold_m
             if far.any():
                 worst = np.minimum(worst, coarse[:, far].min(axis=1))
             if far.all():
                 return worst
             links = [lk for lk, skip in zip(links, far) if not skip]
+        f = self.kin.frames(Q)
         P = np.concatenate([_place(f, lk, lk.centres) for lk in links], axis=2)
         r = np.concatenate([lk.radii for lk in links])
         mask = np.concatenate([lk.self_mask for lk in links])
@@ -247,6 +268,33 @@ class ArmCollisionModel:
         if mask.any():
             worst = np.minimum(worst, self._self_clearance(f, P[:, :, mask], r[mask]).min(axis=1))
         return worst
+
+    def _broad_phase(self, Q: np.ndarray) -> np.ndarray:
+        """Clearance of each link's bounding sphere (N, links), from a cut-down forward kinematics.
+
+        Every bounding sphere's centre lies on its link's axis (the upper arm's and forearm's z,
+        the paddle's handle), so only those three directions are needed, not whole rotations.
+        """
+        c, s = np.cos(Q), np.sin(Q)
+        c1, s1, c2, s2 = c[:, 0:1], s[:, 0:1], c[:, 1:2], s[:, 1:2]
+        a = Q[:, 1:2] + Q[:, 2:3]
+        ca, sa = np.cos(a), np.sin(a)
+        z = np.zeros_like(c1)
+        u = np.hstack([c1 * s2, s1 * s2, c2])  # upper arm axis (N, 3)
+        fz = np.hstack([c1 * sa, s1 * sa, ca])  # forearm axis
+        fx = np.hstack([c1 * ca, s1 * ca, -sa])
+        fy = np.hstack([-s1, c1, z])
+        # the handle: the paddle frame's x = R_fore (Rz(q4) Ry(q5) e_x)
+        c5 = c[:, 4:5]
+        h = fx * (c[:, 3:4] * c5) + fy * (s[:, 3:4] * c5) - fz * s[:, 4:5]
+        elbow = self._shoulder + self._L2 * u
+        wrist = elbow + self._L3 * fz
+        o = self._axis_offset
+        B = np.stack([self._shoulder + o[0] * u, elbow + o[1] * fz, wrist + o[2] * h, wrist + o[3] * h], axis=2)  # (N, 3, L)
+        coarse = self._box_clearance(B, self._bound_box_r)
+        sl = self._self_links
+        coarse[:, sl] = np.minimum(coarse[:, sl], self._upper_clearance(u, B[:, :, sl], self._bound_box_r[sl]))
+        return coarse
 
     @property
     def threshold_m(self) -> float:
@@ -272,7 +320,7 @@ class ArmCollisionModel:
     def states_valid(self, Q: np.ndarray) -> bool:
         """All configurations Q (N, 6) are valid; a coarse pass over every few first finds most collisions cheaply."""
         Q = np.atleast_2d(Q)
-        if len(Q) > 2 * _COARSE_STRIDE:
+        if len(Q) > _COARSE_MIN_STATES:
             first = np.zeros(len(Q), bool)
             first[::_COARSE_STRIDE] = True
             if not np.all(self.valid(Q[first])):

@@ -48,7 +48,8 @@ class PlanResult:
     path_rad: np.ndarray
     """The simplified collision-free waypoints (M, 6) the trajectory follows exactly."""
     planner: PlannerOutput
-    ik: IKSolution
+    ik: IKSolution | None
+    """The IK branch chosen (None for a plan to a given configuration, e.g. back to the ready pose)."""
     times: StepTimes
     budget_s: float
     """Time the trajectory had (the ball's arrival minus the margin)."""
@@ -75,7 +76,8 @@ class Unreachable:
 @dataclass(frozen=True)
 class PlanFailed:
     reason: str
-    """``timeout`` (no path within the planning time) or ``invalid_start`` (the arm is in collision now)."""
+    """``timeout`` (no path within the planning time), ``failed`` (the planner gave up otherwise) or
+    ``invalid_start`` (the arm is in collision now)."""
     detail: str
     times: StepTimes
     kind: str = field(default="plan_failed", init=False)
@@ -153,10 +155,11 @@ class ContactReadyPlanner:
         if isinstance(sol, IKUnreachable):
             return Unreachable(sol.reason, sol.detail, StepTimes(ik_s=t1 - t0))
         seed = int(rng.integers(1, 2**31 - 2)) if rng is not None else self.cfg.planning.ompl_seed
-        out = self.joint_planner.plan(q0, sol.q_rad, self.cfg.planning.planning_time_s, seed)
+        out = self.joint_planner.plan(q0, sol.q_rad, self.cfg.planning.planning_time_s, seed, goal_checked=True)
         t2 = time.perf_counter()
         if not out.ok:
             detail = {"timeout": f"{self.joint_planner.planner_name} found no path within {self.cfg.planning.planning_time_s} s",
+                      "failed": f"{self.joint_planner.planner_name} gave up: {out.ompl_status}",
                       "invalid_start": "the arm's current configuration is not collision-free by the planning margin",
                       "invalid_goal": "the IK goal is not collision-free"}.get(out.status, out.status)
             return PlanFailed(out.status, detail, StepTimes(ik_s=t1 - t0, plan_s=t2 - t1))
@@ -167,3 +170,38 @@ class ContactReadyPlanner:
         if traj.duration_s > budget:
             return TooLate(traj.duration_s, budget, traj, times)
         return PlanResult(traj, sol.q_rad, out.path_rad, out, sol, times, budget)
+
+    def plan_to_configuration(
+        self,
+        q_now: np.ndarray,
+        q_goal: np.ndarray,
+        t_budget_s: float = float("inf"),
+        rng: np.random.Generator | None = None,
+    ) -> ContactReadyOutcome:
+        """Plan from ``q_now`` to the joint configuration ``q_goal`` (e.g. back to ``[agent] ready_q_rad``).
+
+        Continuous joints of the goal are taken at their copy nearest ``q_now`` (the same turn for
+        ``[planning] same_turn_joints``), so the arm never unwinds a joint for nothing.
+        """
+        t0 = time.perf_counter()
+        q0 = np.asarray(q_now, float)
+        qg = np.asarray(q_goal, float)
+        if q0.shape != (6,) or qg.shape != (6,) or not (np.all(np.isfinite(q0)) and np.all(np.isfinite(qg))):
+            return Unreachable("bad_input", "q_now and q_goal must be finite joint vectors of shape (6,)", StepTimes())
+        qg = self.kin.nearest_copy(qg[None, :], q0, self.cfg.planning.same_turn_joints)[0]
+        if np.any(qg < self.kin.lower_rad) or np.any(qg > self.kin.upper_rad):
+            return Unreachable("joint_limits", f"goal {np.round(qg, 3).tolist()} is outside the joint limits", StepTimes())
+        if not self.collision.valid(qg)[0]:
+            return Unreachable("collision", f"goal {np.round(qg, 3).tolist()} is not collision-free", StepTimes())
+        t1 = time.perf_counter()
+        seed = int(rng.integers(1, 2**31 - 2)) if rng is not None else self.cfg.planning.ompl_seed
+        out = self.joint_planner.plan(q0, qg, self.cfg.planning.planning_time_s, seed, goal_checked=True)
+        t2 = time.perf_counter()
+        if not out.ok:
+            return PlanFailed(out.status, f"{self.joint_planner.planner_name}: {out.status}", StepTimes(ik_s=t1 - t0, plan_s=t2 - t1))
+        traj = time_parameterize(out.path_rad, self.v_max, self.a_max)
+        times = StepTimes(ik_s=t1 - t0, plan_s=t2 - t1, timing_s=time.perf_counter() - t2)
+        budget = float(t_budget_s) - self.cfg.planning.arrival_margin_s
+        if traj.duration_s > budget:
+            return TooLate(traj.duration_s, budget, traj, times)
+        return PlanResult(traj, qg, out.path_rad, out, None, times, budget)

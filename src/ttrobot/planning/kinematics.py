@@ -21,6 +21,7 @@ to the copy nearest the current configuration.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -106,6 +107,13 @@ class ArmKinematics:
     upper_rad: np.ndarray
     continuous: np.ndarray = field(repr=False)
     """Boolean mask of continuous joints, shape (6,)."""
+    _shoulder: tuple[float, float, float] = field(init=False, repr=False, compare=False)
+    _shoulder_arr: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        sh = self.base_m + np.array([0.0, 0.0, self.base_height_m])
+        object.__setattr__(self, "_shoulder", (float(sh[0]), float(sh[1]), float(sh[2])))
+        object.__setattr__(self, "_shoulder_arr", sh)
 
     @classmethod
     def from_config(cls, arm: ArmConfig) -> ArmKinematics:
@@ -124,7 +132,7 @@ class ArmKinematics:
     @property
     def shoulder_m(self) -> np.ndarray:
         """The J2 axis point (fixed in the world), shape (3,)."""
-        return self.base_m + np.array([0.0, 0.0, self.base_height_m])
+        return self._shoulder_arr.copy()
 
     # ------------------------------------------------------------------ forward kinematics
     def frames(self, q: np.ndarray) -> dict[str, np.ndarray]:
@@ -137,6 +145,9 @@ class ArmKinematics:
         lead = q.shape[:-1]
         Q = q.reshape(-1, 6)
         n = len(Q)
+        if n == 1:
+            one = self._frames_one(Q[0].tolist())
+            return {k: v.reshape(lead + v.shape[1:]) for k, v in one.items()}
         c = np.cos(Q)
         s = np.sin(Q)
         c1, s1, c2, s2 = c[:, 0], s[:, 0], c[:, 1], s[:, 1]
@@ -159,13 +170,36 @@ class ArmKinematics:
         M[:, 1, 0], M[:, 1, 1], M[:, 1, 2] = s4 * c5, s4 * s5s6 + c4 * c6, s4 * s5c6 - c4 * s6
         M[:, 2, 0], M[:, 2, 1], M[:, 2, 2] = -s5, c5 * s6, c5 * c6
         R_paddle = R_fore @ M
-        sh = np.broadcast_to(self.shoulder_m, (n, 3))
+        sh = np.broadcast_to(self._shoulder_arr, (n, 3))
         elbow = sh + self.upper_arm_m * R_upper[:, :, 2]
         wrist = elbow + self.forearm_m * R_fore[:, :, 2]
         paddle = wrist + self.paddle_offset_m * R_paddle[:, :, 0]
         out = {"shoulder": sh, "elbow": elbow, "wrist": wrist, "paddle": paddle, "R_upper": R_upper,
                "R_fore": R_fore, "R_paddle": R_paddle}
         return {k: v.reshape(lead + v.shape[1:]) for k, v in out.items()}
+
+    def _frames_one(self, q: list[float]) -> dict[str, np.ndarray]:
+        """:meth:`frames` of one configuration in plain floats (numpy's per-call cost dominates at n = 1)."""
+        c1, s1 = math.cos(q[0]), math.sin(q[0])
+        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        ca, sa = math.cos(q[1] + q[2]), math.sin(q[1] + q[2])
+        c4, s4 = math.cos(q[3]), math.sin(q[3])
+        c5, s5 = math.cos(q[4]), math.sin(q[4])
+        c6, s6 = math.cos(q[5]), math.sin(q[5])
+        Ru = ((c1 * c2, -s1, c1 * s2), (s1 * c2, c1, s1 * s2), (-s2, 0.0, c2))
+        Rf = ((c1 * ca, -s1, c1 * sa), (s1 * ca, c1, s1 * sa), (-sa, 0.0, ca))
+        s5s6, s5c6 = s5 * s6, s5 * c6
+        M = ((c4 * c5, c4 * s5s6 - s4 * c6, c4 * s5c6 + s4 * s6),
+             (s4 * c5, s4 * s5s6 + c4 * c6, s4 * s5c6 - c4 * s6),
+             (-s5, c5 * s6, c5 * c6))
+        Rp = tuple(tuple(Rf[i][0] * M[0][j] + Rf[i][1] * M[1][j] + Rf[i][2] * M[2][j] for j in range(3)) for i in range(3))
+        sx, sy, sz = self._shoulder
+        L2, L3, Lp = self.upper_arm_m, self.forearm_m, self.paddle_offset_m
+        e = (sx + L2 * Ru[0][2], sy + L2 * Ru[1][2], sz + L2 * Ru[2][2])
+        w = (e[0] + L3 * Rf[0][2], e[1] + L3 * Rf[1][2], e[2] + L3 * Rf[2][2])
+        p = (w[0] + Lp * Rp[0][0], w[1] + Lp * Rp[1][0], w[2] + Lp * Rp[2][0])
+        return {"shoulder": np.array([self._shoulder]), "elbow": np.array([e]), "wrist": np.array([w]),
+                "paddle": np.array([p]), "R_upper": np.array([Ru]), "R_fore": np.array([Rf]), "R_paddle": np.array([Rp])}
 
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Blade centre (..., 3) and rotation world<-paddle (..., 3, 3), like ``ArmHandle.paddle_pose()``."""
@@ -282,7 +316,7 @@ class ArmKinematics:
         R_target: np.ndarray,
         q_ref: np.ndarray,
         *,
-        accept: object = None,
+        accept: Callable[[np.ndarray], np.ndarray] | None = None,
         weights: np.ndarray | None = None,
         same_turn: tuple[int, ...] = (),
     ) -> IKSolution | IKUnreachable:
@@ -311,7 +345,7 @@ class ArmKinematics:
         n_cand = len(Q)
         Q = self.nearest_copy(Q, qr, same_turn)
         if accept is not None:
-            mask = np.asarray(accept(Q), bool)  # type: ignore[operator]
+            mask = np.asarray(accept(Q), dtype=bool)
             if not np.any(mask):
                 return IKUnreachable("collision", f"all {n_cand} IK branches for {np.round(p, 3).tolist()} collide")
             Q = Q[mask]

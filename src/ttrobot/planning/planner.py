@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +35,7 @@ OPTIMIZING = frozenset({"PRM", "PRMstar", "RRTstar", "BITstar", "FMT", "BFMT", "
                         "SORRTstar", "ABITstar", "AITstar", "EITstar", "LBTRRT", "RRTXstatic", "LazyPRMstar"})
 
 
-def _ompl() -> tuple[object, object, object]:
+def _ompl() -> tuple[Any, Any, Any]:
     from ompl import base as ob  # noqa: PLC0415 (OMPL loads only where planning runs)
     from ompl import geometric as og  # noqa: PLC0415
     from ompl import util as ou  # noqa: PLC0415
@@ -52,13 +53,20 @@ def unavailable_paper_planners() -> dict[str, str]:
     """The paper's planners the installed bindings do not expose, each with the reason."""
     _, og, _ = _ompl()
     import ompl  # noqa: PLC0415
+    from ompl import control as oc  # noqa: PLC0415
 
     version = getattr(ompl, "__version__", "2.0.1")
-    return {
-        n: f"ompl {version} Python bindings expose no ompl.geometric.{n} (the C++ class exists, its nanobind binding does not)"
-        for n in PAPER_PLANNERS
-        if not hasattr(og, n)
-    }
+    out = {}
+    for n in PAPER_PLANNERS:
+        if hasattr(og, n):
+            continue
+        why = (f"ompl {version}'s Python bindings have no ompl.geometric.{n}: the C++ planner is compiled into "
+               f"libompl.so (its solve() symbol is there) but has no nanobind binding")
+        if hasattr(oc, n):
+            why += (f"; ompl.control.{n} is exposed, but it is the kinodynamic planner (controls through a state "
+                    "propagator), a different problem from the geometric joint-space plans compared here")
+        out[n] = why
+    return out
 
 
 @dataclass(frozen=True)
@@ -66,19 +74,27 @@ class PlannerOutput:
     """What one call of :meth:`JointPlanner.plan` found."""
 
     status: str
-    """``exact`` (a path to the goal), ``timeout`` (none within the time), ``invalid_start``, ``invalid_goal``."""
+    """``exact`` (a path to the goal), ``timeout`` (none within the time), ``failed`` (the planner gave up
+    otherwise: see ``ompl_status``), ``invalid_start``, ``invalid_goal``."""
     path_rad: np.ndarray
     """Waypoints (M, 6) from start to goal after simplification; empty (0, 6) without a solution."""
     raw_waypoints: int
     """Waypoints of the planner's path before simplification."""
+    raw_length_rad: float
+    """Joint-space length of the planner's path before simplification."""
+    setup_s: float
+    """Wall time before the solve: start check, OMPL space, problem and planner set up."""
     solve_s: float
     """Wall time of OMPL's solve (the planner itself)."""
     simplify_s: float
     """Wall time of the path simplification."""
     first_solution_s: float | None
-    """Wall time from the start of solve to the first solution, where the planner reports it."""
+    """Wall time from the start of solve to the first solution: ``solve_s`` for planners that stop
+    there (all of them with ``stop_at_first``), None for an optimising planner run to its time limit."""
     states_checked: int
     """Configurations the collision model checked (states and samples of motions)."""
+    ompl_status: str = ""
+    """OMPL's own word for how the solve ended (``Exact solution``, ``Timeout``, ...)."""
 
     @property
     def ok(self) -> bool:
@@ -86,7 +102,8 @@ class PlannerOutput:
 
     @property
     def total_s(self) -> float:
-        return self.solve_s + self.simplify_s
+        """The whole call: set-up, solve and simplification."""
+        return self.setup_s + self.solve_s + self.simplify_s
 
 
 def path_length(path: np.ndarray) -> float:
@@ -103,8 +120,11 @@ class JointPlanner:
         lower, upper: joint limits (rad), shape (6,), ``+-inf`` for continuous joints.
         planner: the name of an ``ompl.geometric`` planner (see :func:`available_planners`).
         range_rad: the tree planners' step (OMPL's ``range``); 0 keeps OMPL's default.
-        simplify: shortcut the path (OMPL's ``PathSimplifier.reduceVertices`` and
-            ``shortcutPath`` until no vertex can go) before returning it.
+        simplify: shortcut the path (greedy, see :meth:`shortcut`) before returning it.
+        stop_at_first: tell optimising planners (RRT*, PRM, BIT*, ...) that any solution
+            satisfies the objective, so that they return at their first solution; otherwise they
+            keep improving it until ``time_limit_s`` runs out.
+        quiet: silence OMPL's log (its warnings and errors) while planning.
     """
 
     def __init__(
@@ -115,6 +135,8 @@ class JointPlanner:
         planner: str = "RRTConnect",
         range_rad: float = 0.0,
         simplify: bool = True,
+        stop_at_first: bool = True,
+        quiet: bool = False,
     ) -> None:
         ob, og, ou = _ompl()
         if not hasattr(og, planner):
@@ -128,6 +150,8 @@ class JointPlanner:
         self.planner_name = planner
         self.range_rad = float(range_rad)
         self.simplify = simplify
+        self.stop_at_first = stop_at_first
+        self.quiet = quiet
         self._ob, self._og, self._ou = ob, og, ou
         ou.setLogLevel(ou.LOG_WARN)
         self.states_checked = 0
@@ -139,7 +163,7 @@ class JointPlanner:
         hi = np.where(cont, q_start + np.pi, self.upper)
         return lo, hi
 
-    def _setup(self, lo: np.ndarray, hi: np.ndarray) -> tuple[object, object]:
+    def _setup(self, lo: np.ndarray, hi: np.ndarray, known_valid: list[list[float]]) -> tuple[object, object]:
         ob = self._ob
         space = ob.RealVectorStateSpace(6)
         bounds = ob.RealVectorBounds(6)
@@ -153,9 +177,11 @@ class JointPlanner:
         planner = self
 
         def state_valid(s: object) -> bool:
-            q = np.array([s[0], s[1], s[2], s[3], s[4], s[5]])  # type: ignore[index]
+            q = [s[0], s[1], s[2], s[3], s[4], s[5]]  # type: ignore[index]
+            if q in known_valid:  # OMPL checks the start and the goal again: they were checked already
+                return True
             planner.states_checked += 1
-            return bool(model.clearance(q)[0] >= threshold)
+            return bool(model.clearance(np.array(q))[0] >= threshold)
 
         si.setStateValidityChecker(state_valid)
         si.setMotionValidator(_make_motion_validator(ob, si, model, self))
@@ -169,67 +195,67 @@ class JointPlanner:
         return s
 
     # ------------------------------------------------------------------ planning
-    def plan(self, q_start: np.ndarray, q_goal: np.ndarray, time_limit_s: float, seed: int) -> PlannerOutput:
+    def plan(self, q_start: np.ndarray, q_goal: np.ndarray, time_limit_s: float, seed: int, *, goal_checked: bool = False) -> PlannerOutput:
         """A collision-free path from ``q_start`` to ``q_goal`` within ``time_limit_s`` of wall time.
 
         ``q_goal``'s continuous joints must lie within half a turn of ``q_start``'s (the IK's
-        nearest copy does). Never raises for an infeasible problem: the status says what happened.
+        nearest copy does). ``goal_checked``: the caller has checked ``q_goal`` with the same
+        collision model already (the IK's filter does). Never raises for an infeasible problem:
+        the status says what happened.
         """
+        t_enter = time.perf_counter()
         ob, og, ou = self._ob, self._og, self._ou
         q0 = np.asarray(q_start, float)
         q1 = np.asarray(q_goal, float)
         self.states_checked = 0
         empty = np.zeros((0, 6))
         if not self.collision.valid(q0)[0]:
-            return PlannerOutput("invalid_start", empty, 0, 0.0, 0.0, None, self.states_checked + 1)
-        if not self.collision.valid(q1)[0]:
-            return PlannerOutput("invalid_goal", empty, 0, 0.0, 0.0, None, self.states_checked + 1)
+            return PlannerOutput("invalid_start", empty, 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 1)
+        if not goal_checked and not self.collision.valid(q1)[0]:
+            return PlannerOutput("invalid_goal", empty, 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 2)
         lo, hi = self._bounds(q0)
         # the goal on the boundary of the turn is inside by the closed interval; guard rounding
         lo = np.minimum(lo, q1)
         hi = np.maximum(hi, q1)
-        space, si = self._setup(lo, hi)
+        space, si = self._setup(lo, hi, [q0.tolist(), q1.tolist()])
         # reseed OMPL's seed generator; it logs an error when seeds were drawn before, which is
         # exactly what reseeding is for here
         ou.setLogLevel(ou.LOG_NONE)
         ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
-        ou.setLogLevel(ou.LOG_WARN)
+        ou.setLogLevel(ou.LOG_NONE if self.quiet else ou.LOG_WARN)
         pdef = ob.ProblemDefinition(si)
         start, goal = self._state(si, q0), self._state(si, q1)
         pdef.setStartAndGoalStates(start, goal)
-        first: list[float] = []
-        t0 = time.perf_counter()
-
-        def on_solution(*_: object) -> None:
-            if not first:
-                first.append(time.perf_counter() - t0)
-
-        try:
-            pdef.setIntermediateSolutionCallback(on_solution)
-        except (TypeError, AttributeError):  # pragma: no cover - bindings without the callback
-            pass
+        objective = ob.PathLengthOptimizationObjective(si)
+        if self.stop_at_first:
+            # 2.0.1's bindings cannot take the intermediate-solution callback (its std::function
+            # has no type caster), so the time to the first solution is measured this way
+            objective.setCostThreshold(ob.Cost(float("inf")))
+        pdef.setOptimizationObjective(objective)
         planner = getattr(og, self.planner_name)(si)
         if self.range_rad > 0 and hasattr(planner, "setRange"):
             planner.setRange(self.range_rad)
         planner.setProblemDefinition(pdef)
         planner.setup()
         t0 = time.perf_counter()
-        status = planner.solve(float(time_limit_s))
+        setup_s = t0 - t_enter
+        status = str(planner.solve(float(time_limit_s)))
         solve_s = time.perf_counter() - t0
-        exact = bool(pdef.hasExactSolution()) and "Exact" in str(status)
+        exact = bool(pdef.hasExactSolution()) and "Exact" in status
         if not exact:
-            return PlannerOutput("timeout", empty, 0, solve_s, 0.0, None, self.states_checked)
+            kind = "timeout" if ("Timeout" in status or "Approximate" in status) else "failed"
+            return PlannerOutput(kind, empty, 0, 0.0, setup_s, solve_s, 0.0, None, self.states_checked, status)
         path = pdef.getSolutionPath()
         raw = int(path.getStateCount())
-        if not first:
-            first.append(solve_s)  # planners that stop at their first solution
+        first = solve_s if self.stop_at_first or self.planner_name not in OPTIMIZING else None
         t1 = time.perf_counter()
         P = _path_array(path)
+        raw_len = path_length(P)
         if self.simplify:
             P = self.shortcut(P)
         simplify_s = time.perf_counter() - t1
         P[0], P[-1] = q0, q1  # exactly the requested ends (OMPL copies them bit for bit anyway)
-        return PlannerOutput("exact", P, raw, solve_s, simplify_s, first[0], self.states_checked)
+        return PlannerOutput("exact", P, raw, raw_len, setup_s, solve_s, simplify_s, first, self.states_checked, status)
 
     def shortcut(self, P: np.ndarray) -> np.ndarray:
         """Greedy shortcutting: from each kept waypoint, jump to the farthest one reachable in a straight line.

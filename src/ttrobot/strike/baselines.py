@@ -10,18 +10,19 @@ import numpy as np
 from ttrobot.config import Config
 
 
-def random_forest(n_estimators: int, seed: int) -> Any:
-    """scikit-learn's RandomForestRegressor with its default settings (the paper's) and ``n_estimators`` trees."""
+def random_forest(n_estimators: int, seed: int, min_samples_leaf: int = 1) -> Any:
+    """scikit-learn's RandomForestRegressor with ``n_estimators`` trees, its defaults otherwise (but the leaf size)."""
     from sklearn.ensemble import RandomForestRegressor
 
-    return RandomForestRegressor(n_estimators=n_estimators, random_state=seed, n_jobs=1)
+    return RandomForestRegressor(n_estimators=n_estimators, min_samples_leaf=min_samples_leaf, random_state=seed, n_jobs=1)
 
 
 def table2_models(cfg: Config, seed: int) -> list[tuple[str, Callable[[], Any]]]:
     """``(name, factory)`` of every model of Table II, in the paper's row order.
 
     KNN and SVR see standardised inputs (their distances would otherwise be ruled by the inputs
-    with the largest units); SVR fits one RBF machine per output. Trees need no scaling.
+    with the largest units); SVR fits one RBF machine per output. Trees need no scaling. The forests
+    use ``[strike] min_samples_leaf`` like the shipped planner (the RF-160 row *is* the planner).
     """
     from sklearn.multioutput import MultiOutputRegressor
     from sklearn.neighbors import KNeighborsRegressor
@@ -30,14 +31,14 @@ def table2_models(cfg: Config, seed: int) -> list[tuple[str, Callable[[], Any]]]
     from sklearn.svm import SVR
     from sklearn.tree import DecisionTreeRegressor
 
-    del cfg
+    leaf = cfg.strike.min_samples_leaf
     models: list[tuple[str, Callable[[], Any]]] = [
         ("Decision Tree", lambda: DecisionTreeRegressor(random_state=seed)),
         ("KNN", lambda: make_pipeline(StandardScaler(), KNeighborsRegressor())),
         ("SVR", lambda: make_pipeline(StandardScaler(), MultiOutputRegressor(SVR()))),
     ]
     for n in (20, 40, 80, 160):
-        models.append((f"Random Forest ({n} estimators)", lambda n=n: random_forest(n, seed)))
+        models.append((f"Random Forest ({n} estimators)", lambda n=n: random_forest(n, seed, leaf)))
     return models
 
 

@@ -29,7 +29,7 @@ import numpy as np
 from ttrobot import __version__
 from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError
-from ttrobot.strike.features import FEATURES, OUTPUTS, feature_vector, strike_hash
+from ttrobot.strike.features import FEATURES, OUTPUTS, strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
 
 ONNX_FILE = "forest.onnx"
@@ -199,24 +199,46 @@ class StrikeVelocityPlanner:
         Raises InputError when ``p_L`` is off the table or on the robot's own half, or when
         ``v0`` / ``p_s`` are not finite vectors of 3. Inside the control loop use :meth:`try_plan`.
         """
-        p_L = check_target(self.cfg, p_L_m)
-        v0 = np.asarray(v0_m_s, dtype=float).reshape(-1)
-        p_s = np.asarray(p_s_m, dtype=float).reshape(-1)
-        if v0.shape != (3,) or p_s.shape != (3,) or not (np.all(np.isfinite(v0)) and np.all(np.isfinite(p_s))):
-            raise InputError(f"v0 {v0_m_s!r} and p_s {p_s_m!r} must be finite vectors of 3 (m/s, m)")
-        return self._run(v0, p_s, p_L)
+        bad = self._fill(v0_m_s, p_s_m, p_L_m)
+        if bad is not None:
+            if bad[0] == "bad_target":
+                check_target(self.cfg, p_L_m)  # raises with the full message
+            raise InputError(bad[1])
+        return self._run()
 
     def try_plan(self, v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray) -> np.ndarray | NoStrikePlan:
         """Like :meth:`plan` but never raises: bad input gives :class:`NoStrikePlan` (for the control loop)."""
-        try:
-            return self.plan(v0_m_s, p_s_m, p_L_m)
-        except InputError as exc:
-            return NoStrikePlan("bad_target" if "target" in str(exc) else "bad_input", str(exc))
+        bad = self._fill(v0_m_s, p_s_m, p_L_m)
+        if bad is not None:
+            return NoStrikePlan(*bad)
+        return self._run()
 
-    def _run(self, v0: np.ndarray, p_s: np.ndarray, p_L: np.ndarray) -> np.ndarray:
-        x = self._x
-        x[0, :] = feature_vector(v0, p_s, p_L)
-        out = self._sess.run([self._output], {self._input: x})[0]
+    def _fill(self, v0: Any, p_s: Any, p_L: Any) -> tuple[str, str] | None:
+        """Write the input row; ``(reason, message)`` if an input is refused (cheap: plain floats, no arrays)."""
+        x = self._x[0]
+        try:
+            if len(v0) != 3 or len(p_s) != 3:
+                raise ValueError
+            vals = (float(v0[0]), float(v0[1]), float(v0[2]), float(p_s[0]), float(p_s[1]), float(p_s[2]))
+        except (TypeError, ValueError):
+            return "bad_input", f"v0 {v0!r} and p_s {p_s!r} must be finite vectors of 3 (m/s, m)"
+        if not all(map(math.isfinite, vals)):
+            return "bad_input", f"v0 {v0!r} and p_s {p_s!r} must be finite vectors of 3 (m/s, m)"
+        try:
+            if len(p_L) != 2:
+                raise ValueError
+            lx, ly = float(p_L[0]), float(p_L[1])
+        except (TypeError, ValueError):
+            return "bad_target", f"landing target p_L = {p_L!r} must be two finite numbers (x, y) in metres"
+        t = self.cfg.table
+        if not (self._half_x < lx <= t.length_m and 0.0 <= ly <= t.width_m):  # False for NaN too
+            return "bad_target", f"landing target p_L = {p_L!r} is not on the opponent's half of the table"
+        x[0], x[1], x[2], x[3], x[4], x[5] = vals
+        x[6], x[7] = lx, ly
+        return None
+
+    def _run(self) -> np.ndarray:
+        out = self._sess.run([self._output], {self._input: self._x})[0]
         w = np.asarray(out, dtype=float).reshape(3)
         if not np.all(np.isfinite(w)):
             return np.zeros(3)
@@ -228,4 +250,5 @@ def card_summary(card: dict[str, Any]) -> str:
     m = card.get("metrics", {})
     r2 = m.get("test_r2", [math.nan] * 3)
     return (f"RF-{card.get('n_estimators')} trained on {card.get('train_rows')} strikes "
-            f"(test R2 roll/pitch/yaw {', '.join(f'{v:.3f}' for v in r2)}), ttrobot {card.get('version', __version__)}")
+            f"(test R2 roll/pitch/yaw {', '.join('n/a' if v is None else f'{v:.3f}' for v in r2)}), "
+            f"ttrobot {card.get('version', __version__)}")

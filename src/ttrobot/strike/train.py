@@ -1,6 +1,6 @@
 """`ttrobot train strike`: fit the paper's random forest (Algorithm 2) on strike data, export it to ONNX, write its card.
 
-The forest (``[strike] n_estimators`` trees, scikit-learn's defaults otherwise) learns
+The forest (``[strike] n_estimators`` trees and ``min_samples_leaf``, scikit-learn's defaults otherwise) learns
 (v0, p_s, p_L) -> omega4..6 from the strikes that met the ball and came down without touching
 the net (:func:`ttrobot.strike.features.training_mask`). Its metrics come from a held-out
 ``[strike] test_fraction`` of those rows; the forest that is shipped is then refit on all of them.
@@ -74,9 +74,12 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
     n = cfg.strike.n_estimators
     tr, te = split_indices(len(X), cfg.strike.test_fraction, seed)
     t0 = time.perf_counter()
-    held = random_forest(n, seed).fit(X[tr], Y[tr])
+    leaf = cfg.strike.min_samples_leaf
+    held = random_forest(n, seed, leaf).fit(X[tr], Y[tr])
     metrics = per_output_metrics(Y[te], held.predict(X[te]))
-    forest = random_forest(n, seed).fit(X, Y)
+    # a velocity the data hold constant (``[strike] omega_sampling``) has no variance to explain
+    metrics["r2"] = [None if c else v for v, c in zip(metrics["r2"], np.ptp(Y, axis=0) == 0.0)]  # type: ignore[misc]
+    forest = random_forest(n, seed, leaf).fit(X, Y)
     fit_s = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
     sio.dump(forest, out / SKOPS_FILE)
@@ -88,7 +91,7 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
     onnx_err = float(np.max(np.abs(onnx_out - forest.predict(probe.astype(np.float32)))))
     card = {
         "format": FORMAT,
-        "model": f"RandomForestRegressor(n_estimators={n})",
+        "model": f"RandomForestRegressor(n_estimators={n}, min_samples_leaf={leaf})",
         "n_estimators": n,
         "features": list(FEATURES),
         "outputs": list(OUTPUTS),
@@ -125,6 +128,7 @@ def cli_train(args: argparse.Namespace, cfg: Config) -> int:
     print(f"wrote {args.out}: RF-{card['n_estimators']} on {card['train_rows']} strikes "
           f"(p_s from {card['dataset']['strike_point_source']}) in {time.perf_counter() - t0:.1f} s")
     for label, r2, mae in zip(("roll", "pitch", "yaw"), m["test_r2"], m["test_mae_rad_s"]):
-        print(f"  held-out {label:5s}  R2 {r2:6.3f}  MAE {mae:.3f} rad/s")
+        r2_text = "   n/a (held constant in the data)" if r2 is None else f"{r2:6.3f}"
+        print(f"  held-out {label:5s}  R2 {r2_text}  MAE {mae:.3f} rad/s")
     print(f"  ONNX vs scikit-learn: max |difference| {m['onnx_vs_sklearn_max_abs_rad_s']:.2e} rad/s")
     return 0

@@ -1,0 +1,428 @@
+"""Fig. 5 of the paper: planning times of OMPL's planners over the same random targets, and the execution check.
+
+``run`` draws random reachable targets in the strike window (the paddle at p_s with the pre-strike
+orientation, IK from the ready pose) and plans to each from the ready pose with every geometric
+planner the installed OMPL bindings expose, each run seeded. Two modes:
+
+* ``first``: every planner stops at its first solution (optimising planners are told that any
+  solution satisfies the objective) -- the planning time of the box plot;
+* ``budget``: the optimising planners (RRT*, PRM, PRM*, BIT*, ...) with their default objective,
+  which keeps improving the path until the time limit: their time is the limit by construction,
+  so this mode reports success and path length, not speed.
+
+``run_execution`` then executes the contact-ready plan for each target in PyBullet (computed-torque
+tracking from ``control/tracking.py``) and measures the paddle's error when the trajectory ends,
+the settling time, limit violations and contacts of the arm with the table, net or pedestal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ttrobot.config import Config
+from ttrobot.errors import InputError
+from ttrobot.planning.contact_ready import ContactReadyPlanner, PlanResult
+from ttrobot.planning.kinematics import IKSolution, rotation_angle
+from ttrobot.planning.planner import (
+    OPTIMIZING,
+    JointPlanner,
+    available_planners,
+    path_length,
+    unavailable_paper_planners,
+)
+from ttrobot.rng import make_rng
+
+# Exposed by the bindings but unusable in one mode, with the reason (measured with 2.0.1).
+EXCLUDED_IN_BUDGET_MODE = {
+    "SORRTstar": "never returns once it has a solution and is asked to keep optimising: solve(0.05 s) still ran "
+                 "after 100 s, even on an obstacle-free 6-D problem (its first-solution runs do return)",
+}
+
+
+# What we saw of some planners while building this figure (OMPL 2.0.1, this problem), for the report.
+NOTES = {
+    "BITstar": "processes the straight start-goal edge first; that edge is collision-free for every target from the "
+               "ready pose, so it answers after one edge check: faster than RRT-Connect here (the paper did not include it)",
+    "FMT": "a batch planner: it samples 1000 states (OMPL's default) and checks ~35,000 configurations before "
+           "answering, ~0.4 s here, beyond the limit (with a 1 s limit it solved 10 of 10 targets in a spot check)",
+    "BFMT": "as FMT (bidirectional): ~0.4 s per target here, 10 of 10 solved with a 1 s limit in a spot check",
+    "AORRTC": "returns within ~1 ms with OMPL's error 'Zero-length path found. May have a common start/goal' "
+              "(AORRTC.cpp:210) on these targets, whose trees connect directly; start and goal differ. It did solve "
+              "a problem that needs a detour in a spot check: a planner bug, not investigated further",
+}
+
+
+@dataclass(frozen=True)
+class PlannerRun:
+    planner: str
+    mode: str
+    target: int
+    status: str
+    setup_s: float
+    solve_s: float
+    simplify_s: float
+    total_s: float
+    first_solution_s: float | None
+    raw_waypoints: int
+    waypoints: int
+    raw_length_rad: float
+    path_length_rad: float
+    states_checked: int
+
+
+@dataclass(frozen=True)
+class ExecutionRun:
+    target: int
+    kind: str
+    """The contact-ready outcome (``ok``, ``too_late``, ...); only ``ok`` plans are executed."""
+    duration_s: float
+    position_error_m: float
+    """Blade centre to p_s when the trajectory ends."""
+    orientation_error_deg: float
+    settle_s: float
+    """From the trajectory's end until the paddle stays within ``control.track_settle_m`` of p_s (0: already)."""
+    max_tracking_error_rad: float
+    peak_torque_fraction: float
+    """Largest |torque| / peak torque over all joints and steps."""
+    violations: int
+    arm_contacts: int
+    ik_s: float
+    plan_s: float
+    timing_s: float
+
+
+@dataclass
+class PlannersResult:
+    seed: int
+    time_limit_s: float
+    targets_m: np.ndarray
+    q_goals_rad: np.ndarray
+    draws: int
+    """Uniform window points drawn to get the reachable targets."""
+    runs: list[PlannerRun]
+    planners: list[str]
+    unavailable: dict[str, str]
+    excluded: dict[str, str]
+    executions: list[ExecutionRun] = field(default_factory=list)
+
+
+def reachable_targets(cfg: Config, rng: np.random.Generator, n: int, crp: ContactReadyPlanner) -> tuple[np.ndarray, np.ndarray, int]:
+    """``n`` uniform points of the strike window that the IK reaches collision-free from the ready pose.
+
+    Returns the points (n, 3), their IK goals (n, 6) and how many points were drawn in all.
+    """
+    sw = cfg.strike_window
+    q_ready = np.asarray(cfg.agent.ready_q_rad, float)
+    P: list[np.ndarray] = []
+    Q: list[np.ndarray] = []
+    draws = 0
+    while len(P) < n:
+        draws += 1
+        if draws > 100 * n + 1000:
+            raise InputError(f"fewer than {n} of {draws} strike-window points are reachable; check [strike_window] and [arm]")
+        p = np.array([sw.plane_x_m, rng.uniform(sw.y_min_m, sw.y_max_m), rng.uniform(sw.z_min_m, sw.z_max_m)])
+        sol = crp.ik(p, q_ready)
+        if isinstance(sol, IKSolution):
+            P.append(p)
+            Q.append(sol.q_rad)
+    return np.array(P), np.array(Q), draws
+
+
+def run(
+    cfg: Config,
+    rng: np.random.Generator,
+    targets: int = 1000,
+    *,
+    planners: list[str] | None = None,
+    time_limit_s: float | None = None,
+    budget_mode: bool = True,
+    executions: int = 0,
+    show_progress: bool = True,
+    seed: int = 0,
+) -> PlannersResult:
+    """Plan to the same ``targets`` random reachable targets with each planner (and execute ``executions`` of them)."""
+    from ttrobot.data.parallel import progress_bar
+
+    crp = ContactReadyPlanner(cfg)
+    P, Qg, draws = reachable_targets(cfg, rng, targets, crp)
+    seeds = rng.integers(1, 2**31 - 2, size=targets)
+    names = planners or list(available_planners())
+    limit = cfg.planning.planning_time_s if time_limit_s is None else time_limit_s
+    q_ready = np.asarray(cfg.agent.ready_q_rad, float)
+    jobs: list[tuple[str, str]] = [(n, "first") for n in names]
+    if budget_mode:
+        jobs += [(n, "budget") for n in names if n in OPTIMIZING and n not in EXCLUDED_IN_BUDGET_MODE]
+    runs: list[PlannerRun] = []
+    with progress_bar("planning") as bar:
+        task = bar.add_task("planning", total=len(jobs) * targets, visible=show_progress)
+        for name, mode in jobs:
+            jp = JointPlanner(crp.collision, crp.kin.lower_rad, crp.kin.upper_rad, name, range_rad=cfg.planning.range_rad,
+                              stop_at_first=(mode == "first"), quiet=True)
+            for i in range(targets):
+                out = jp.plan(q_ready, Qg[i], limit, int(seeds[i]), goal_checked=True)
+                runs.append(PlannerRun(
+                    name, mode, i, out.status, out.setup_s, out.solve_s, out.simplify_s, out.total_s, out.first_solution_s,
+                    out.raw_waypoints, len(out.path_rad), out.raw_length_rad, path_length(out.path_rad), out.states_checked,
+                ))
+                bar.advance(task)
+    excluded = {n: r for n, r in EXCLUDED_IN_BUDGET_MODE.items() if n in names and budget_mode}
+    res = PlannersResult(seed, limit, P, Qg, draws, runs, names, unavailable_paper_planners(), excluded)
+    if executions > 0:
+        res.executions = run_execution(cfg, P[:executions], show_progress=show_progress, crp=crp)
+    return res
+
+
+def run_execution(
+    cfg: Config, targets_m: np.ndarray, *, show_progress: bool = True, crp: ContactReadyPlanner | None = None
+) -> list[ExecutionRun]:
+    """Plan from the ready pose to each target and execute it in PyBullet; measure how well the paddle gets there.
+
+    Each target's execution starts from the ready pose at rest (set up with ``ArmHandle.reset``
+    before the move; the move itself is torques only), tracks the trajectory and holds its end for
+    ``control.track_hold_s``. The time budget given to the planner is the latest ball arrival
+    after launch ever seen (0.65 s), so that only plans the arm cannot make in time come back late.
+    """
+    from ttrobot.control.tracking import TrajectoryTracker
+    from ttrobot.data.parallel import progress_bar
+    from ttrobot.sim.world import World
+
+    crp = crp or ContactReadyPlanner(cfg)
+    q_ready = np.asarray(cfg.agent.ready_q_rad, float)
+    budget = _LATEST_ARRIVAL_S
+    out: list[ExecutionRun] = []
+    with World(cfg, with_arm=True) as world, progress_bar("executing") as bar:
+        arm = world.arm
+        assert arm is not None
+        task = bar.add_task("executing", total=len(targets_m), visible=show_progress)
+        for i, p in enumerate(np.asarray(targets_m, float)):
+            plan = crp.plan(q_ready, p, budget)
+            if not isinstance(plan, PlanResult):
+                nan = float("nan")
+                out.append(ExecutionRun(i, plan.kind, nan, nan, nan, nan, nan, nan, 0, 0, plan.times.ik_s, plan.times.plan_s,
+                                        plan.times.timing_s))
+                bar.advance(task)
+                continue
+            out.append(_execute(cfg, world, crp, plan, p, i, TrajectoryTracker))
+            bar.advance(task)
+    return out
+
+
+# Plane crossings after launch over the launcher's ranges (measured for issue 2: 0.43-0.65 s).
+_LATEST_ARRIVAL_S = 0.65
+_EARLIEST_ARRIVAL_S = 0.43
+
+
+def _execute(cfg: Config, world: Any, crp: ContactReadyPlanner, plan: PlanResult, p: np.ndarray, i: int, tracker_cls: Any) -> ExecutionRun:
+    arm = world.arm
+    traj = plan.trajectory
+    arm.reset(traj.q_start)
+    arm.clear_records()
+    n_contacts = len(world.contacts)
+    trk = tracker_cls.from_config(cfg, traj, arm.inverse_dynamics, t0_s=world.t)
+    t_end = trk.end_time_s
+    hold = cfg.control.track_hold_s
+    end_err: tuple[float, float] | None = None
+    last_out = -math.inf
+    max_track = 0.0
+    peak = 0.0
+    while world.t < t_end + hold:
+        s = arm.state()
+        arm.command_torques(trk.torque(world.t, s.q_rad, s.qd_rad_s))
+        world.step()
+        peak = max(peak, float(np.max(np.abs(arm.applied_torque) / arm.max_torque)))
+        q_d = traj.sample(world.t - trk.t0_s)[0]
+        max_track = max(max_track, float(np.max(np.abs(q_d - arm.state().q_rad))))
+        p_now, R_now = arm.paddle_pose()
+        err = float(np.linalg.norm(p_now - p))
+        if end_err is None and world.t >= t_end:
+            end_err = (err, math.degrees(rotation_angle(R_now, crp.R_pre)))
+        if err > cfg.control.track_settle_m:
+            last_out = world.t
+    assert end_err is not None
+    settle = max(0.0, last_out - t_end) if math.isfinite(last_out) else 0.0
+    contacts = sum(1 for c in world.contacts[n_contacts:] if c.kind.startswith("arm-"))
+    return ExecutionRun(i, "ok", traj.duration_s, end_err[0], end_err[1], settle, max_track, peak, len(arm.violations),
+                        contacts, plan.times.ik_s, plan.times.plan_s, plan.times.timing_s)
+
+
+# ----------------------------------------------------------------------------------- summaries
+def _pct(x: np.ndarray, q: float) -> float:
+    return float(np.percentile(x, q)) if len(x) else float("nan")
+
+
+def summary(res: PlannersResult) -> list[dict[str, Any]]:
+    """One row per (planner, mode): success rate, planning-time percentiles (ms), path lengths."""
+    rows = []
+    for name in res.planners:
+        for mode in ("first", "budget"):
+            rs = [r for r in res.runs if r.planner == name and r.mode == mode]
+            if not rs:
+                continue
+            ok = [r for r in rs if r.status == "exact"]
+            t = np.array([r.total_s for r in ok]) * 1e3
+            rows.append({
+                "planner": name, "mode": mode, "runs": len(rs), "success_rate": len(ok) / len(rs),
+                "p50_ms": _pct(t, 50), "p99_ms": _pct(t, 99), "mean_ms": float(t.mean()) if len(t) else float("nan"),
+                "min_ms": _pct(t, 0), "max_ms": _pct(t, 100),
+                "raw_length_rad_mean": float(np.mean([r.raw_length_rad for r in ok])) if ok else float("nan"),
+                "path_length_rad_mean": float(np.mean([r.path_length_rad for r in ok])) if ok else float("nan"),
+                "waypoints_mean": float(np.mean([r.waypoints for r in ok])) if ok else float("nan"),
+            })
+    return rows
+
+
+def execution_summary(ex: list[ExecutionRun], cfg: Config) -> dict[str, Any]:
+    ok = [e for e in ex if e.kind == "ok"]
+    kinds: dict[str, int] = {}
+    for e in ex:
+        kinds[e.kind] = kinds.get(e.kind, 0) + 1
+    if not ok:
+        return {"executions": len(ex), "outcomes": kinds}
+    # the time the arm has for the earliest ball: it knows p_s after the second camera frame and the
+    # charged decision time, and must be there the arrival margin early
+    earliest_budget = _EARLIEST_ARRIVAL_S - 1.0 / cfg.camera.rate_hz - cfg.agent.decision_budget_s - cfg.planning.arrival_margin_s
+    pe = np.array([e.position_error_m for e in ok]) * 1e3
+    oe = np.array([e.orientation_error_deg for e in ok])
+    st = np.array([e.settle_s for e in ok])
+    return {
+        "executions": len(ex), "outcomes": kinds,
+        "position_error_mm_p50": _pct(pe, 50), "position_error_mm_max": _pct(pe, 100),
+        "orientation_error_deg_p50": _pct(oe, 50), "orientation_error_deg_max": _pct(oe, 100),
+        "within_5mm_2deg": float(np.mean((pe <= 5.0) & (oe <= 2.0))),
+        "settle_s_p50": _pct(st, 50), "settle_s_max": _pct(st, 100),
+        "duration_s_p50": _pct(np.array([e.duration_s for e in ok]), 50),
+        "duration_s_max": _pct(np.array([e.duration_s for e in ok]), 100),
+        "budget_for_earliest_ball_s": earliest_budget,
+        "too_slow_for_earliest_ball": sum(1 for e in ok if e.duration_s > earliest_budget),
+        "max_tracking_error_rad": float(max(e.max_tracking_error_rad for e in ok)),
+        "peak_torque_fraction": float(max(e.peak_torque_fraction for e in ok)),
+        "executions_with_violations": sum(1 for e in ok if e.violations),
+        "executions_with_arm_contacts": sum(1 for e in ok if e.arm_contacts),
+    }
+
+
+def write(res: PlannersResult, out: Path, cfg: Config) -> list[Path]:
+    """CSV of every run, summary CSV/JSON, the box plot (PNG) and a short report.md in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    path = out / "planner_runs.csv"
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["planner", "mode", "target", "p_x_m", "p_y_m", "p_z_m", "status", "setup_s", "solve_s", "simplify_s", "total_s",
+                    "first_solution_s", "raw_waypoints", "waypoints", "raw_length_rad", "path_length_rad", "states_checked"])
+        for r in res.runs:
+            p = res.targets_m[r.target]
+            w.writerow([r.planner, r.mode, r.target, f"{p[0]:.6f}", f"{p[1]:.6f}", f"{p[2]:.6f}", r.status,
+                        f"{r.setup_s:.6e}", f"{r.solve_s:.6e}",
+                        f"{r.simplify_s:.6e}", f"{r.total_s:.6e}", "" if r.first_solution_s is None else f"{r.first_solution_s:.6e}",
+                        r.raw_waypoints, r.waypoints, f"{r.raw_length_rad:.6f}", f"{r.path_length_rad:.6f}", r.states_checked])
+    written.append(path)
+    rows = summary(res)
+    path = out / "planner_summary.csv"
+    with path.open("w", newline="", encoding="utf-8") as f:
+        dw = csv.DictWriter(f, fieldnames=list(rows[0]))
+        dw.writeheader()
+        dw.writerows(rows)
+    written.append(path)
+    ex_sum = execution_summary(res.executions, cfg) if res.executions else {}
+    if res.executions:
+        path = out / "executions.csv"
+        with path.open("w", newline="", encoding="utf-8") as f:
+            ew = csv.DictWriter(f, fieldnames=list(asdict(res.executions[0])))
+            ew.writeheader()
+            ew.writerows(asdict(e) for e in res.executions)
+        written.append(path)
+    path = out / "planners.json"
+    path.write_text(json.dumps({
+        "seed": res.seed, "time_limit_s": res.time_limit_s, "targets": len(res.targets_m), "draws": res.draws,
+        "planners": res.planners, "not_available": res.unavailable, "excluded": res.excluded,
+        "summary": rows, "execution": ex_sum, "config_hash": cfg.hash(),
+    }, indent=2, default=float) + "\n", encoding="utf-8")
+    written.append(path)
+    written.append(_box_plot(res, out / "fig5_planning_times.png"))
+    written.append(_report(res, rows, ex_sum, out / "report.md"))
+    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n", encoding="utf-8")
+    return written
+
+
+def _box_plot(res: PlannersResult, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = res.planners
+    data = [np.array([r.total_s for r in res.runs if r.planner == n and r.mode == "first" and r.status == "exact"]) * 1e3
+            for n in names]
+    rates = [float(np.mean([r.status == "exact" for r in res.runs if r.planner == n and r.mode == "first"])) for n in names]
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.75 * len(names) + 2), 4.8))
+    drawn = [k for k, d in enumerate(data) if len(d)]
+    # the paper's whiskers span the minimum and the maximum
+    ax.boxplot([data[k] for k in drawn], positions=[k + 1 for k in drawn], whis=(0, 100), showfliers=False)
+    for k, d in enumerate(data):
+        if not len(d):
+            ax.text(k + 1, 0.5, "no solution\nwithin the limit", transform=ax.get_xaxis_transform(), ha="center",
+                    va="center", fontsize=7, rotation=90, color="0.4")
+    ax.set_xticks(range(1, len(names) + 1), [f"{n}\n{r:.0%}" for n, r in zip(names, rates)], rotation=45, ha="right",
+                  fontsize=8)
+    ax.set_xlim(0.4, len(names) + 0.6)
+    ax.set_yscale("log")
+    ax.set_ylabel("planning time to first solution (ms, log)")
+    n_t = len(res.targets_m)
+    ax.set_title(f"Fig. 5: {n_t} random reachable targets, ready pose to p_s; limit {res.time_limit_s * 1e3:.0f} ms; "
+                 "success rate under each name", fontsize=9)
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def _report(res: PlannersResult, rows: list[dict[str, Any]], ex: dict[str, Any], path: Path) -> Path:
+    lines = ["# Fig. 5: planning times of OMPL's planners", ""]
+    lines.append(f"{len(res.targets_m)} random reachable targets in the strike window ({res.draws} drawn), from the ready "
+                 f"pose, time limit {res.time_limit_s * 1e3:.0f} ms, seed {res.seed}. Times are wall time of OMPL's "
+                 "set-up, solve and our shortcutting, collision checks included (the whole `JointPlanner.plan` call). "
+                 "`first`: every planner stops at its first solution; `budget`: optimising planners keep improving "
+                 "until the limit (their time is the limit).")
+    lines += ["", "| planner | mode | success | p50 ms | p99 ms | mean ms | max ms | path rad (raw -> simplified) |",
+              "|---|---|---|---|---|---|---|---|"]
+    def num(x: float) -> str:
+        return "-" if not math.isfinite(x) else f"{x:.2f}"
+
+    for r in rows:
+        lines.append(f"| {r['planner']} | {r['mode']} | {r['success_rate']:.1%} | {num(r['p50_ms'])} | {num(r['p99_ms'])} | "
+                     f"{num(r['mean_ms'])} | {num(r['max_ms'])} | {num(r['raw_length_rad_mean'])} -> {num(r['path_length_rad_mean'])} |")
+    lines += ["", "Not available from Python:"]
+    lines += [f"- {n}: {why}" for n, why in res.unavailable.items()] or ["- none"]
+    if res.excluded:
+        lines += ["", "Excluded from the budget mode:"] + [f"- {n}: {why}" for n, why in res.excluded.items()]
+    notes = {n: t for n, t in NOTES.items() if n in res.planners}
+    if notes:
+        lines += ["", "Notes:"] + [f"- {n}: {t}" for n, t in notes.items()]
+    if ex:
+        lines += ["", "## Execution in PyBullet (computed-torque tracking)", "", "```", json.dumps(ex, indent=2, default=float), "```"]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def cli(args: argparse.Namespace, cfg: Config) -> int:
+    executions = args.targets if getattr(args, "executions", None) is None else args.executions
+    res = run(cfg, make_rng(args.seed), args.targets, time_limit_s=getattr(args, "time_limit", None),
+              executions=min(executions, args.targets), seed=args.seed)
+    for p in write(res, args.out, cfg):
+        print(f"wrote {p}")
+    for r in summary(res):
+        print(f"{r['planner']:>16s} {r['mode']:<6s} success {r['success_rate']:6.1%}  p50 {r['p50_ms']:8.2f} ms  "
+              f"p99 {r['p99_ms']:8.2f} ms")
+    if res.executions:
+        print(json.dumps(execution_summary(res.executions, cfg), indent=2, default=float))
+    return 0

@@ -1,0 +1,75 @@
+"""Strike data: one strike episode end to end, the same file with 1 or 2 workers, refusals of foreign files."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from ttrobot.config import Config
+from ttrobot.data.strike import (
+    COLUMNS,
+    collect,
+    omega_bounds,
+    read_strike_data,
+    strike_episode,
+    truth_source,
+    write_table,
+)
+from ttrobot.errors import DataError
+from ttrobot.sim.world import World
+
+
+@pytest.fixture(scope="module")
+def tiny_cfg(cfg: Config) -> Config:
+    # two strikes per world: 4 strikes make 2 batches, so 2 workers really split the work
+    return dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, collect_batch_throws=2))
+
+
+def test_one_strike_episode(cfg: Config) -> None:
+    with World(cfg, with_arm=True) as w:
+        o = strike_episode(cfg, w, 12345, lambda v0, ps: np.array([0.0, -7.5, 2.0]), truth_source())
+    assert o.status == "ok" and o.contact
+    assert o.violations == 0
+    assert o.landing_kind in ("table", "off_table")
+    # p_s is the true crossing (the truth source) and the contact comes in the swing, before t_s
+    assert o.p_s_est_m[0] == pytest.approx(cfg.strike_window.plane_x_m, abs=1e-12)
+    assert o.t_s_est_s - cfg.control.strike_lead_s < o.t_contact_s < o.t_s_est_s
+    assert np.isfinite(o.v0_est_m_s).all() and o.v0_est_m_s[0] < 0
+
+
+def test_same_file_with_one_or_two_workers(tiny_cfg: Config, tmp_path: Path) -> None:
+    a, b = tmp_path / "a.parquet", tmp_path / "b.parquet"
+    write_table(collect(tiny_cfg, 4, 7, workers=1, source="truth", show_progress=False), a)
+    write_table(collect(tiny_cfg, 4, 7, workers=2, source="truth", show_progress=False), b)
+    assert a.read_bytes() == b.read_bytes()
+    cols, meta = read_strike_data(a, tiny_cfg)
+    assert list(cols) == list(COLUMNS)
+    assert meta["ttrobot.strike_point_source"] == "truth" and meta["ttrobot.seed"] == "7"
+    lo, hi = omega_bounds(tiny_cfg)
+    ok = cols["status"] == "ok"
+    w = np.column_stack([cols[f"omega_req{j}_rad_s"] for j in (4, 5, 6)])[ok]
+    assert np.all(w >= lo) and np.all(w <= hi)
+    assert set(cols["landing_kind"]) <= {"table", "off_table", "none"}
+
+
+def test_foreign_files_refused(tiny_cfg: Config, tmp_path: Path) -> None:
+    with pytest.raises(DataError, match="does not exist"):
+        read_strike_data(tmp_path / "none.parquet", tiny_cfg)
+    import pyarrow as pa
+
+    other = tmp_path / "other.parquet"
+    pq.write_table(pa.table({"x": [1.0]}), other)
+    with pytest.raises(DataError, match="not a strike data set"):
+        read_strike_data(other, tiny_cfg)
+    good = tmp_path / "good.parquet"
+    write_table(collect(tiny_cfg, 2, 1, workers=1, source="truth", show_progress=False), good)
+    moved = dataclasses.replace(tiny_cfg, table=dataclasses.replace(tiny_cfg.table, restitution=0.7))
+    with pytest.raises(DataError, match="another world"):
+        read_strike_data(good, moved)
+    slower = dataclasses.replace(tiny_cfg, control=dataclasses.replace(tiny_cfg.control, strike_kp=100.0))
+    with pytest.raises(DataError, match="hitting-controller"):
+        read_strike_data(good, slower)
