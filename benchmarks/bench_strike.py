@@ -49,24 +49,31 @@ def bench_inference(cfg: Config, model_dir: Path, calls: int) -> None:
     ps = np.column_stack([np.full(calls, cfg.strike_window.plane_x_m), rng.uniform(0.3, 1.23, calls), rng.uniform(0.12, 0.31, calls)])
     pl = rng.uniform([1.45, 0.1], [2.6, 1.43], (calls, 2))
     X = np.column_stack([v0, ps, pl]).astype(np.float32)
+    Xr = X[rng.permutation(calls)]  # the bare session gets other rows than plan() in the same iteration
     sess, name = planner._sess, planner._input
     n_sk = max(50, calls // 20)  # scikit-learn is ~1000x slower: fewer calls give the same percentiles
-    results = {}
-    for label, fn, n in (
-        ("sklearn predict (1 row)", lambda i: forest.predict(X[i : i + 1]), n_sk),
-        ("ONNX plan() (1 row)", lambda i: planner.plan(v0[i], ps[i], pl[i]), calls),
-        ("ONNX session.run (1 row)", lambda i: sess.run(None, {name: X[i : i + 1]}), calls),
-    ):
-        for i in range(min(20, n)):
+    fns = {
+        "sklearn predict (1 row)": lambda i: forest.predict(X[i : i + 1]),
+        "ONNX plan() (1 row)": lambda i: planner.plan(v0[i], ps[i], pl[i]),
+        "ONNX session.run (1 row)": lambda i: sess.run(None, {name: Xr[i : i + 1]}),
+    }
+    for fn in fns.values():
+        for i in range(20):
             fn(i)  # warm-up
-        t = np.empty(n)
-        for i in range(n):
+    # interleaved, so that the three see the same machine load, each on its own row (a row just
+    # evaluated would find its trees' paths in the cache)
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for i in range(calls):
+        for label, fn in fns.items():
+            if label.startswith("sklearn") and i >= n_sk:
+                continue
             t0 = time.perf_counter()
             fn(i)
-            t[i] = time.perf_counter() - t0
-        results[label] = t * 1e6
-        print(f"  {label:28s} {_stats(t * 1e6)}   ({n} calls)")
-    sk, ox = np.median(results["sklearn predict (1 row)"]), np.median(results["ONNX plan() (1 row)"])
+            times[label].append(time.perf_counter() - t0)
+    for label, t in times.items():
+        us = np.array(t) * 1e6
+        print(f"  {label:28s} {_stats(us)}   ({len(us)} calls)")
+    sk, ox = np.median(times["sklearn predict (1 row)"]), np.median(times["ONNX plan() (1 row)"])
     print(f"  ONNX plan() is {sk / ox:.0f}x faster than scikit-learn at the median")
 
 

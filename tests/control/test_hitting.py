@@ -130,6 +130,15 @@ def test_range_check_formula() -> None:
     assert max_speed_within_range(-0.1, 0.075, 800.0) == 0.0
 
 
+def test_late_call_starts_the_swing_late_and_says_so(cfg: Config) -> None:
+    arm = CoupledArm(cfg)
+    ctrl = HittingController(cfg, arm.inverse_dynamics)
+    sched = ctrl.schedule(Q_READY, np.array([0.0, -7.0, 0.0]), 0.5)
+    assert isinstance(sched, StrikeSchedule)
+    ctrl.torques(sched.t_trigger_s + 0.02, Q_READY, np.zeros(6))  # first asked 20 ms after the trigger
+    assert ctrl.phase == SWING and ctrl.swing_started_s == pytest.approx(sched.t_trigger_s + 0.02)
+
+
 def test_bad_input_is_no_strike_and_holds(cfg: Config) -> None:
     arm = CoupledArm(cfg)
     ctrl = HittingController(cfg, arm.inverse_dynamics)

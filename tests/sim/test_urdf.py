@@ -54,7 +54,32 @@ def test_torque_commands_are_clipped_and_unsafe_commands_become_zero(cfg: Config
         assert arm is not None
         arm.command_torques(np.full(6, 100.0))
         w.step()
-        np.testing.assert_array_equal(arm.applied_torque, arm.max_torque)
+        # J1-J5 at their peaks; J6's tiny inertia would pass its top speed in this one step at its peak
+        np.testing.assert_array_equal(arm.applied_torque[:5], arm.max_torque[:5])
+        assert 0.0 < arm.applied_torque[5] < arm.max_torque[5]
         arm.command_torques(np.array([np.nan, 0, 0, 0, 0, 0]))
         w.step()
         np.testing.assert_array_equal(arm.applied_torque, np.zeros(6))
+
+
+def test_each_joint_keeps_its_own_top_speed_under_peak_torque(cfg: Config) -> None:
+    """Bullet's velocity cap is one per body: the handle must keep J5/J6 at 8.05 rad/s and let J1-J4 reach 31."""
+    import numpy as np
+
+    with World(cfg, with_arm=True) as w:
+        arm = w.arm
+        assert arm is not None
+        for j, steps in ((3, 400), (5, 200)):
+            w.launch_ball(np.array([2.6, 0.7, 0.3]), np.zeros(3))
+            arm.reset(np.asarray(cfg.agent.ready_q_rad))
+            peak = 0.0
+            for _ in range(steps):
+                st = arm.state()
+                tau = arm.inverse_dynamics(st.q_rad, st.qd_rad_s, np.zeros(6))
+                tau[j] = arm.max_torque[j]
+                arm.command_torques(tau)
+                w.step()
+                peak = max(peak, abs(arm.state().qd_rad_s[j]))
+            # within the handle's 2% tolerance of the joint's own limit, and not held at 8.05 for J4
+            assert peak <= arm.max_velocity[j] * 1.02
+            assert peak >= arm.max_velocity[j] * 0.95

@@ -183,6 +183,9 @@ class HittingController:
         """Which of J4-J6 the range guard braked early (should stay False with a good schedule)."""
         self.last_scale = 1.0
         """Share of the wrist PID's acceleration the motors could deliver at the last step."""
+        self.swing_started_s: float | None = None
+        """When the swing really began: later than ``t_trigger_s`` if the controller was first asked after it
+        (e.g. the arm reached the contact-ready pose late); then the paddle's turn at contact is smaller than in the data."""
 
     # ------------------------------------------------------------------ planning (stage C)
     def schedule(self, q_ready_rad: np.ndarray, omega_rad_s: np.ndarray, t_strike_s: float) -> StrikeSchedule | NoStrike:
@@ -225,6 +228,7 @@ class HittingController:
         self._integral[:] = 0.0
         self._prev = None
         self.guard_tripped[:] = False
+        self.swing_started_s = None
 
     @property
     def phase(self) -> str:
@@ -298,6 +302,8 @@ class HittingController:
             if ph == WAIT and t >= s.t_trigger_s:
                 ph = SWING
                 self._integral[i] = 0.0
+                if self.swing_started_s is None:
+                    self.swing_started_s = float(t)
             if ph == SWING:
                 if t >= s.t_brake_s:
                     ph = BRAKE

@@ -88,13 +88,13 @@ def estimator_source(models_dir: Path, cfg: Config) -> StrikePointSource:
 
     Raises ModelError when there is none (or it is for another config).
     """
-    from ttrobot.estimation.estimator import StrikePointEstimator  # the issue-3 module
+    from ttrobot.estimation.estimator import Estimate, StrikePointEstimator  # the issue-3 module
 
     est = StrikePointEstimator.load(models_dir, cfg)
 
     def fn(samples: list[Sample], _truth: StrikePoint | None) -> StrikePoint | None:
         out = est.estimate(samples[:2])
-        if not out.ok:
+        if not isinstance(out, Estimate):
             return None
         return StrikePoint(np.asarray(out.p_s_m, float), float(out.t_s))
 

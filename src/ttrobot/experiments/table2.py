@@ -4,7 +4,7 @@ Every model learns (v0, p_s, p_L) -> omega4..6 on the same training split of a s
 and is scored on the same held-out split (``[strike] test_fraction``): R^2, MAE (rad/s) and
 MSE (rad^2/s^2) for the roll (J4), pitch (J5) and yaw (J6) velocities. The paper's numbers are
 printed beside ours. A J4-J6 velocity that the data set holds constant (``[strike] omega_sampling``)
-has no variance to explain: its R^2 is reported as NaN.
+has no variance to explain: its metrics are reported as NaN ("n/a").
 """
 
 from __future__ import annotations
@@ -59,7 +59,8 @@ def run(cfg: Config, data: Path, seed: int = 0) -> Table2Result:
         model = make().fit(X[tr], Y[tr])
         fit_s = time.perf_counter() - t0
         m = per_output_metrics(Y[te], np.asarray(model.predict(X[te])).reshape(len(te), -1))
-        m["r2"] = [math.nan if c else v for v, c in zip(m["r2"], constant)]
+        for k in ("r2", "mae", "mse"):
+            m[k] = [math.nan if c else v for v, c in zip(m[k], constant)]
         rows.append({"model": name, **m, "fit_s": fit_s})
     return Table2Result(rows, len(tr), len(te), str(data), meta)
 

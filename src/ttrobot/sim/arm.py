@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 VELOCITY_TOLERANCE = 0.02
 # Position limits of J5/J6 are enforced by Bullet's joint-limit constraint, which is soft by ~1e-3 rad.
 POSITION_TOLERANCE_RAD = 0.01
+SAFETY_NET_FACTOR = 1.25
 
 
 @dataclass(frozen=True)
@@ -70,8 +71,11 @@ class ArmHandle:
         self.applied_torque = np.zeros(6)
         self.peak_abs_torque = np.zeros(6)
         self.peak_abs_velocity = np.zeros(6)
-        for j, vmax in zip(self.joint_ids, self.max_velocity):
-            pb.changeDynamics(body, j, maxJointVelocity=float(vmax), physicsClientId=self._c)
+        # Bullet's maxJointVelocity is one number for the whole body (the last call wins), so it can
+        # not hold six different limits: it is only a safety net above the fastest motor, and the
+        # per-joint limits are kept by the torque cut in _before_step.
+        pb.changeDynamics(body, self.joint_ids[0], maxJointVelocity=float(SAFETY_NET_FACTOR * self.max_velocity.max()),
+                          physicsClientId=self._c)
         pb.changeDynamics(body, self.paddle_link, restitution=cfg.paddle_restitution,
                           lateralFriction=cfg.paddle_lateral_friction, physicsClientId=self._c)
         # Bullet gives every joint a velocity motor by default; switch them off for torque control.
@@ -146,14 +150,47 @@ class ArmHandle:
     def _before_step(self) -> None:
         if self._mode != "torque":
             return
-        qd = self.state().qd_rad_s
+        js = self.state()
+        q, qd = js.q_rad, js.qd_rad_s
         tau = self._tau.copy()
+        pushing = tau * qd >= 0.0
+        if np.any(pushing & (tau != 0.0)):
+            tau = self._speed_limited(q, qd, tau, pushing)
         # at top speed a motor has no torque left to push further in the direction of motion
-        at_cap = (np.abs(qd) >= self.max_velocity) & (np.sign(tau) == np.sign(qd))
+        at_cap = (np.abs(qd) >= self.max_velocity) & pushing
         tau[at_cap] = 0.0
         self.applied_torque = tau
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.TORQUE_CONTROL, forces=tau.tolist(),
                                      physicsClientId=self._c)
+
+    def _speed_limited(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, pushing: np.ndarray) -> np.ndarray:
+        """Cut the torque of any joint that one step would carry past its top speed to what reaches it exactly.
+
+        A real drive cannot spin its joint faster than its top speed; the wrist's inertia is so small
+        (J6: ~1e-4 kg m^2) that its peak torque adds tens of rad/s in one 1 ms step, so the cut must
+        look one step ahead. The joint's acceleration is predicted from the arm's
+        mass matrix (inverted: on the wrist the coupling to J4 matters) and its gravity and Coriolis torques.
+        """
+        c = self._c
+        M = np.array(pb.calculateMassMatrix(self.body, q.tolist(), physicsClientId=c))
+        bias = np.array(pb.calculateInverseDynamics(self.body, q.tolist(), qd.tolist(), [0.0] * 6, physicsClientId=c))
+        dt = self._w.dt
+        Minv = np.linalg.inv(M)
+        out = tau.copy()
+        # joint by joint, each cut taking the others' torques as they now stand
+        for _ in range(2):
+            qdd = Minv @ (out - bias)
+            over = pushing & (np.abs(qd + dt * qdd) > self.max_velocity)
+            if not over.any():
+                break
+            for i in np.flatnonzero(over):
+                qdd = Minv @ (out - bias)
+                sgn = np.sign(qd[i] + dt * qdd[i])
+                a_room = (sgn * self.max_velocity[i] - qd[i]) / dt
+                others = qdd[i] - Minv[i, i] * (out[i] - bias[i])
+                cap = bias[i] + (a_room - others) / Minv[i, i]
+                out[i] = min(out[i], cap) if sgn > 0 else max(out[i], cap)
+        return np.clip(out, -self.max_torque, self.max_torque)
 
     def _after_step(self) -> None:
         js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -38,7 +39,7 @@ def table2_models(cfg: Config, seed: int) -> list[tuple[str, Callable[[], Any]]]
         ("SVR", lambda: make_pipeline(StandardScaler(), MultiOutputRegressor(SVR()))),
     ]
     for n in (20, 40, 80, 160):
-        models.append((f"Random Forest ({n} estimators)", lambda n=n: random_forest(n, seed, leaf)))
+        models.append((f"Random Forest ({n} estimators)", functools.partial(random_forest, n, seed, leaf)))
     return models
 
 
