@@ -1,0 +1,73 @@
+"""`ttrobot evaluate` end to end on tiny models: the JSON's keys, and the same summary with one worker or two."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+import tomli_w
+
+from ttrobot.cli import main
+from ttrobot.config import DEFAULT_CONFIG_PATH
+
+KEYS = {"throws", "intercepted", "interception_rate", "returned", "return_rate", "landing_error_m", "failures",
+        "timing_ms", "collisions", "limit_violations"}
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A config with small training settings (the world unchanged) and models trained on small data."""
+    d = tmp_path_factory.mktemp("eval")
+    data = tomllib.loads(DEFAULT_CONFIG_PATH.read_text())
+    data["estimation"].update(hidden_widths=[16], lbfgs_iterations=200, test_throws=40)
+    data["strike"]["n_estimators"] = 20
+    cfg_path = d / "small.toml"
+    cfg_path.write_bytes(tomli_w.dumps(data).encode())
+    c = ["--config", str(cfg_path)]
+    m = d / "models"
+    assert main(["collect", "residual", "--throws", "300", "--seed", "0", "--out", str(d / "res.parquet"), *c]) == 0
+    assert main(["train", "residual", "--data", str(d / "res.parquet"), "--out", str(m / "residual"), *c]) == 0
+    assert main(["collect", "strike", "--throws", "60", "--seed", "1", "--out", str(d / "strike.parquet"),
+                 "--strike-point", "estimator", "--estimator", str(m / "residual"), *c]) == 0
+    assert main(["train", "strike", "--data", str(d / "strike.parquet"), "--out", str(m / "strike"), *c]) == 0
+    return cfg_path, m
+
+
+def _evaluate(small: tuple[Path, Path], tmp_path: Path, workers: int, *extra: str) -> dict:
+    cfg_path, models = small
+    out = tmp_path / f"eval_{workers}{'_'.join(extra)}.json"
+    code = main(["evaluate", "--throws", "8", "--seed", "3", "--workers", str(workers), "--models", str(models),
+                 "--json", str(out), "--config", str(cfg_path), *extra])
+    assert code == 0
+    return json.loads(out.read_text())
+
+
+def test_evaluate_json_has_exactly_the_issue_keys(small: tuple[Path, Path], tmp_path: Path) -> None:
+    s = _evaluate(small, tmp_path, 1)
+    assert set(s) == KEYS
+    assert set(s["timing_ms"]) == {"estimate", "plan", "strike_velocity", "decision_total"}
+    assert all(set(v) == {"p50", "p99"} for v in s["timing_ms"].values())
+    assert set(s["landing_error_m"]) == {"median", "p90"}
+    assert s["throws"] == 8
+    assert s["returned"] <= s["intercepted"] <= s["throws"]
+    assert s["returned"] + sum(s["failures"].values()) == s["throws"]  # every throw is returned or has a reason
+    assert 0.0 <= s["interception_rate"] <= 1.0 and s["limit_violations"] == 0 and s["collisions"] == 0
+
+
+def test_one_worker_and_two_give_the_same_summary(small: tuple[Path, Path], tmp_path: Path) -> None:
+    a = _evaluate(small, tmp_path, 1)
+    b = _evaluate(small, tmp_path, 2)
+    a.pop("timing_ms")
+    b.pop("timing_ms")
+    assert a == b
+
+
+def test_no_residual_ablation_runs_and_missing_models_are_named(small: tuple[Path, Path], tmp_path: Path, capsys) -> None:
+    s = _evaluate(small, tmp_path, 1, "--no-residual")
+    assert s["throws"] == 8
+    cfg_path, _ = small
+    code = main(["evaluate", "--throws", "2", "--models", str(tmp_path / "none"), "--config", str(cfg_path)])
+    assert code == 2
+    assert "ttrobot train residual" in capsys.readouterr().err
