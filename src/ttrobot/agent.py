@@ -50,10 +50,10 @@ class _Hold:
 def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) -> None:
     """Raise ModelError, naming the command that makes it, when a model the agent needs is missing."""
     models_dir = Path(models_dir)
-    need = [(STRIKE_DIR, "ttrobot collect strike --throws 6000 --out data/strike.parquet && "
+    need = [(STRIKE_DIR, "ttrobot collect strike --throws 2000 --out data/strike.parquet && "
              f"ttrobot train strike --data data/strike.parquet --out {models_dir / STRIKE_DIR}")]
     if use_residual:
-        need.insert(0, (RESIDUAL_DIR, "ttrobot collect residual --throws 20000 --out data/residual.parquet && "
+        need.insert(0, (RESIDUAL_DIR, "ttrobot collect residual --throws 12000 --out data/residual.parquet && "
                         f"ttrobot train residual --data data/residual.parquet --out {models_dir / RESIDUAL_DIR}"))
     for sub, command in need:
         d = models_dir / sub
@@ -216,18 +216,14 @@ class Agent:
 
     def _go_back(self, t_s: float, q: np.ndarray) -> None:
         """After the strike: plan and track back to the ready pose (no ball to meet: no deadline)."""
-        from ttrobot.planning.timing import time_parameterize  # noqa: PLC0415
-
         self._enter("return", t_s)
-        cr = self.contact_ready
-        out = cr.joint_planner.plan(q, self.q_ready, self.cfg.planning.planning_time_s, self.cfg.planning.ompl_seed)
-        if not out.ok:
+        out = self.contact_ready.plan_to_configuration(q, self.q_ready)
+        if out.kind != "ok":
             self._tracker = self._track(_Hold(np.asarray(q, float).copy()), t_s)
-            self._rec["return_failure"] = out.status
+            self._rec["return_failure"] = f"{out.kind}: {getattr(out, 'detail', '')}"
             self.stage_name = "safe"
             return
-        traj = time_parameterize(out.path_rad, cr.v_max, cr.a_max)
-        self._tracker = self._track(traj, t_s)
+        self._tracker = self._track(out.trajectory, t_s)
 
 
 class Player:

@@ -111,6 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--executions", type=int, default=None,
                    help="how many of the targets to execute in PyBullet (default: all; 0: none)")
+    p.add_argument("--workers", type=_positive_int, default=1,
+                   help="planners run in parallel processes (one planner per task; same runs, wall times a little noisier)")
     p.add_argument("--time-limit", type=float, default=None, help="planning time limit in s (default: [planning] planning_time_s)")
     p = _cmd(exp, "landing", "ttrobot.experiments.landing:cli", "Fig. 6: landing targets against landings")
     p.add_argument("--throws", type=_positive_int, default=1000)

@@ -111,3 +111,15 @@ def test_ball_hitting_a_parked_arm_is_recorded(cfg: Config) -> None:
         kinds = {e.kind for e in w.contacts}
     assert "ball-paddle" in kinds
     assert not {"arm-table", "arm-net", "arm-self"} & kinds
+
+
+def test_arm_self_contact_is_recorded(cfg: Config) -> None:
+    """A folded elbow puts the forearm into the upper arm: the world must see it (non-adjacent links)."""
+    with World(cfg, with_arm=True) as w:
+        assert w.arm is not None
+        q = np.array([0.0, 0.3, 2.6, 0.0, 0.0, 0.0])
+        w.launch_ball(np.array([2.6, 0.7, 0.3]), np.zeros(3))
+        w.arm.reset(q)
+        w.arm.hold(q)
+        w.step()
+        assert "arm-self" in {e.kind for e in w.contacts}

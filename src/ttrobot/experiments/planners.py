@@ -136,6 +136,37 @@ def reachable_targets(cfg: Config, rng: np.random.Generator, n: int, crp: Contac
     return np.array(P), np.array(Q), draws
 
 
+_WARM_UP = 5
+
+
+@dataclass(frozen=True)
+class _JobContext:
+    cfg: Config
+    q_ready: np.ndarray
+    Qg: np.ndarray
+    seeds: np.ndarray
+    limit_s: float
+
+
+def _plan_jobs(ctx: _JobContext, jobs: list[tuple[str, str]]) -> list[PlannerRun]:
+    """Plan to every target with each (planner, mode) of ``jobs`` (a worker's task)."""
+    cfg = ctx.cfg
+    crp = ContactReadyPlanner(cfg)
+    runs: list[PlannerRun] = []
+    for name, mode in jobs:
+        jp = JointPlanner(crp.collision, crp.kin.lower_rad, crp.kin.upper_rad, name, range_rad=cfg.planning.range_rad,
+                          stop_at_first=(mode == "first"), quiet=True)
+        for i in range(min(_WARM_UP, len(ctx.Qg))):  # a fresh worker's first plans pay for cold caches: untimed
+            jp.plan(ctx.q_ready, ctx.Qg[i], ctx.limit_s, int(ctx.seeds[i]), goal_checked=True)
+        for i in range(len(ctx.Qg)):
+            out = jp.plan(ctx.q_ready, ctx.Qg[i], ctx.limit_s, int(ctx.seeds[i]), goal_checked=True)
+            runs.append(PlannerRun(
+                name, mode, i, out.status, out.setup_s, out.solve_s, out.simplify_s, out.total_s, out.first_solution_s,
+                out.raw_waypoints, len(out.path_rad), out.raw_length_rad, path_length(out.path_rad), out.states_checked,
+            ))
+    return runs
+
+
 def run(
     cfg: Config,
     rng: np.random.Generator,
@@ -147,9 +178,10 @@ def run(
     executions: int = 0,
     show_progress: bool = True,
     seed: int = 0,
+    workers: int = 1,
 ) -> PlannersResult:
     """Plan to the same ``targets`` random reachable targets with each planner (and execute ``executions`` of them)."""
-    from ttrobot.data.parallel import progress_bar
+    from ttrobot.data.parallel import run_tasks
 
     crp = ContactReadyPlanner(cfg)
     P, Qg, draws = reachable_targets(cfg, rng, targets, crp)
@@ -160,19 +192,12 @@ def run(
     jobs: list[tuple[str, str]] = [(n, "first") for n in names]
     if budget_mode:
         jobs += [(n, "budget") for n in names if n in OPTIMIZING and n not in EXCLUDED_IN_BUDGET_MODE]
-    runs: list[PlannerRun] = []
-    with progress_bar("planning") as bar:
-        task = bar.add_task("planning", total=len(jobs) * targets, visible=show_progress)
-        for name, mode in jobs:
-            jp = JointPlanner(crp.collision, crp.kin.lower_rad, crp.kin.upper_rad, name, range_rad=cfg.planning.range_rad,
-                              stop_at_first=(mode == "first"), quiet=True)
-            for i in range(targets):
-                out = jp.plan(q_ready, Qg[i], limit, int(seeds[i]), goal_checked=True)
-                runs.append(PlannerRun(
-                    name, mode, i, out.status, out.setup_s, out.solve_s, out.simplify_s, out.total_s, out.first_solution_s,
-                    out.raw_waypoints, len(out.path_rad), out.raw_length_rad, path_length(out.path_rad), out.states_checked,
-                ))
-                bar.advance(task)
+    ctx = _JobContext(cfg, q_ready, Qg, seeds, limit)
+    # one planner (and mode) per task: every planner plans to the same targets with the same seeds,
+    # so the result does not depend on the number of workers (the wall times do, a little)
+    per_job = run_tasks(_plan_jobs, ctx, jobs, workers=workers, description="planning", chunk=1,
+                        show_progress=show_progress)
+    runs: list[PlannerRun] = list(per_job)
     excluded = {n: r for n, r in EXCLUDED_IN_BUDGET_MODE.items() if n in names and budget_mode}
     res = PlannersResult(seed, limit, P, Qg, draws, runs, names, unavailable_paper_planners(), excluded)
     if executions > 0:
@@ -417,7 +442,7 @@ def _report(res: PlannersResult, rows: list[dict[str, Any]], ex: dict[str, Any],
 def cli(args: argparse.Namespace, cfg: Config) -> int:
     executions = args.targets if getattr(args, "executions", None) is None else args.executions
     res = run(cfg, make_rng(args.seed), args.targets, time_limit_s=getattr(args, "time_limit", None),
-              executions=min(executions, args.targets), seed=args.seed)
+              executions=min(executions, args.targets), seed=args.seed, workers=getattr(args, "workers", 1))
     for p in write(res, args.out, cfg):
         print(f"wrote {p}")
     for r in summary(res):

@@ -36,23 +36,25 @@ class Sizes:
     residual_throws: int
     strike_throws: int
     planner_targets: int
+    planner_executions: int
     landing_throws: int
     timing_calls: int
 
     @staticmethod
     def for_throws(throws: int, *, quick: bool = False) -> Sizes:
         if quick:
-            return Sizes(throws, residual_throws=4000, strike_throws=2000, planner_targets=200,
-                         landing_throws=min(throws, 300), timing_calls=2000)
-        return Sizes(throws, residual_throws=20000, strike_throws=6000, planner_targets=1000,
+            return Sizes(throws, residual_throws=3000, strike_throws=600, planner_targets=100, planner_executions=20,
+                         landing_throws=min(throws, 200), timing_calls=2000)
+        return Sizes(throws, residual_throws=12000, strike_throws=2000, planner_targets=1000, planner_executions=200,
                      landing_throws=throws, timing_calls=10000)
 
 
 @dataclass
 class Step:
+    """One command of the reproduction: its argv (as typed after ``ttrobot``) and the output it makes."""
+
     name: str
-    target: str
-    args: dict[str, Any]
+    argv: list[str]
     output: Path
     seconds: float | None = None
     skipped: bool = False
@@ -60,44 +62,40 @@ class Step:
 
 
 def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None) -> list[Step]:
-    steps = _steps_list(out, sizes, workers)
-    for s in steps:
-        s.args["config"] = config
-    return steps
-
-
-def _steps_list(out: Path, sizes: Sizes, workers: int) -> list[Step]:
-    d, m = out / "data", out / "models"
-    ev = out / "evaluation"
-    return [
-        Step("collect residual data", "ttrobot.data.residual:cli_collect",
-             {"throws": sizes.residual_throws, "seed": 0, "out": d / "residual.parquet", "workers": workers}, d / "residual.parquet"),
-        Step("train residual predictor", "ttrobot.estimation.train:cli_train",
-             {"data": d / "residual.parquet", "out": m / "residual", "seed": 0}, m / "residual"),
-        Step("Table I", "ttrobot.experiments.table1:cli",
-             {"data": d / "residual.parquet", "out": out / "table1", "seed": 0}, out / "table1"),
-        Step("Fig. 5 planners", "ttrobot.experiments.planners:cli",
-             {"targets": sizes.planner_targets, "out": out / "fig5", "seed": 0}, out / "fig5"),
-        Step("collect strike data", "ttrobot.data.strike:cli_collect",
-             {"throws": sizes.strike_throws, "seed": 1, "out": d / "strike.parquet", "workers": workers,
-              "strike_point": "estimator", "estimator": m / "residual"},
-             d / "strike.parquet"),
-        Step("train strike planner", "ttrobot.strike.train:cli_train",
-             {"data": d / "strike.parquet", "out": m / "strike", "seed": 0}, m / "strike"),
-        Step("Table II", "ttrobot.experiments.table2:cli",
-             {"data": d / "strike.parquet", "out": out / "table2", "seed": 0}, out / "table2"),
-        Step("Fig. 6 landing", "ttrobot.experiments.landing:cli",
-             {"throws": sizes.landing_throws, "out": out / "fig6", "seed": 2, "models": m, "workers": workers}, out / "fig6"),
-        Step("Fig. 7 paddle speed", "ttrobot.experiments.fig7:cli", {"out": out / "fig7", "seed": 3, "models": m}, out / "fig7"),
-        Step("Fig. 8 inference times", "ttrobot.experiments.timing:cli",
-             {"out": out / "fig8", "models": m, "calls": sizes.timing_calls}, out / "fig8"),
-        Step("evaluate with the residual", "ttrobot.experiments.evaluate:cli",
-             {"throws": sizes.throws, "seed": 7, "no_residual": False, "workers": workers, "models": m,
-              "json": ev / "residual.json"}, ev / "residual.json"),
-        Step("evaluate, physics prior only", "ttrobot.experiments.evaluate:cli",
-             {"throws": sizes.throws, "seed": 7, "no_residual": True, "workers": workers, "models": m,
-              "json": ev / "prior_only.json"}, ev / "prior_only.json"),
+    d, m, ev = out / "data", out / "models", out / "evaluation"
+    w = ["--workers", str(workers)]
+    steps = [
+        Step("collect residual data", ["collect", "residual", "--throws", str(sizes.residual_throws), "--seed", "0",
+                                       "--out", str(d / "residual.parquet"), *w], d / "residual.parquet"),
+        Step("train residual predictor", ["train", "residual", "--data", str(d / "residual.parquet"),
+                                          "--out", str(m / "residual")], m / "residual"),
+        Step("Table I", ["experiment", "table1", "--data", str(d / "residual.parquet"), "--out", str(out / "table1"),
+                         "--model", str(m / "residual")], out / "table1"),
+        Step("Fig. 5 planners", ["experiment", "planners", "--targets", str(sizes.planner_targets), "--out", str(out / "fig5"),
+                                 "--executions", str(sizes.planner_executions), *w], out / "fig5"),
+        Step("collect strike data", ["collect", "strike", "--throws", str(sizes.strike_throws), "--seed", "1",
+                                     "--out", str(d / "strike.parquet"), "--strike-point", "estimator",
+                                     "--estimator", str(m / "residual"), *w], d / "strike.parquet"),
+        Step("train strike planner", ["train", "strike", "--data", str(d / "strike.parquet"), "--out", str(m / "strike")],
+             m / "strike"),
+        Step("Table II", ["experiment", "table2", "--data", str(d / "strike.parquet"), "--out", str(out / "table2")],
+             out / "table2"),
+        Step("Fig. 6 landing", ["experiment", "landing", "--throws", str(sizes.landing_throws), "--out", str(out / "fig6"),
+                                "--seed", "2", "--models", str(m), *w], out / "fig6"),
+        Step("Fig. 7 paddle speed", ["experiment", "fig7", "--out", str(out / "fig7"), "--seed", "3", "--models", str(m)],
+             out / "fig7"),
+        Step("Fig. 8 inference times", ["experiment", "timing", "--out", str(out / "fig8"), "--models", str(m),
+                                        "--calls", str(sizes.timing_calls)], out / "fig8"),
+        Step("evaluate with the residual", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(m),
+                                            "--json", str(ev / "residual.json"), *w], ev / "residual.json"),
+        Step("evaluate, physics prior only", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--no-residual",
+                                              "--models", str(m), "--json", str(ev / "prior_only.json"), *w],
+             ev / "prior_only.json"),
     ]
+    if config is not None:
+        for s in steps:
+            s.argv += ["--config", str(config)]
+    return steps
 
 
 def _marker(step: Step) -> Path:
@@ -105,30 +103,29 @@ def _marker(step: Step) -> Path:
     return base / f".done-{step.output.name}.json"
 
 
-def _args_key(args: dict[str, Any]) -> dict[str, str]:
-    return {k: str(v) for k, v in sorted(args.items())}
-
-
 def run_step(step: Step, cfg: Config, force: bool) -> None:
+    """Run one step through the CLI's own parser and handler (so every default is the command's own)."""
+    from ttrobot.cli import build_parser  # noqa: PLC0415
+    from ttrobot.errors import TTRobotError  # noqa: PLC0415
+
     marker = _marker(step)
     if not force and marker.is_file() and step.output.exists():
         try:
-            if json.loads(marker.read_text()).get("args") == _args_key(step.args):
+            if json.loads(marker.read_text()).get("argv") == step.argv:
                 step.skipped = True
                 return
         except (json.JSONDecodeError, OSError):
             pass
-    module, func = step.target.split(":")
+    args = build_parser().parse_args(step.argv)
+    module, func = args.target.split(":")
     handler = getattr(importlib.import_module(module), func)
     t0 = time.perf_counter()
-    code = int(handler(argparse.Namespace(**step.args), cfg) or 0)
+    code = int(handler(args, cfg) or 0)
     step.seconds = time.perf_counter() - t0
     if code != 0:
-        from ttrobot.errors import TTRobotError  # noqa: PLC0415
-
-        raise TTRobotError(f"step '{step.name}' exited with code {code}; see its output above")
+        raise TTRobotError(f"step '{step.name}' (ttrobot {' '.join(step.argv)}) exited with code {code}; see its output above")
     marker.parent.mkdir(parents=True, exist_ok=True)
-    marker.write_text(json.dumps({"args": _args_key(step.args), "seconds": step.seconds}, indent=2) + "\n")
+    marker.write_text(json.dumps({"argv": step.argv, "seconds": step.seconds}, indent=2) + "\n")
 
 
 def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path | None, force: bool) -> dict[str, Any]:

@@ -150,10 +150,12 @@ class World:
             path.write_text(build_arm_urdf(a), encoding="utf-8")
             b.arm = pb.loadURDF(
                 str(path), basePosition=list(a.base_xyz_m), useFixedBase=True,
-                flags=pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS,
+                flags=pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
                 physicsClientId=c,
             )
             b.names[b.arm] = "arm"
+            # EXCLUDE_PARENT: only a link and its parent are not checked (EXCLUDE_ALL_PARENTS would
+            # switch off every pair of a serial chain, so that no arm-self contact could ever be seen)
             # the base sits on the pedestal by construction: that contact is not an event
             pb.setCollisionFilterPair(b.arm, b.pedestal, -1, -1, 0, physicsClientId=c)
 
