@@ -66,6 +66,8 @@ class EpisodeResult:
     end_reason: str
     collisions: list[str]
     limit_violations: int
+    violations: list[dict[str, Any]]
+    """The first few limit violations: time, joint, what (velocity, position, torque), value, limit."""
     agent: dict[str, Any]
     duration_s: float
     trace: dict[str, list[float]] | None = field(default=None)
@@ -172,6 +174,7 @@ def run_episode(
         end_reason="landed" if landing is not None else tracker.end_reason,
         collisions=[e.kind for e in world.contacts if e.kind in ARM_COLLISION_KINDS],
         limit_violations=len(arm.violations),
+        violations=[dict(v.__dict__) for v in arm.violations[:5]],
         agent=rec,
         duration_s=float(world.t),
         trace=trace,

@@ -40,8 +40,9 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     ag = res.agent
     print(f"episode seed {args.seed}: {res.outcome}; intercepted {res.intercepted}, returned {res.returned}")
     if ag.get("p_s_est_m"):
-        print(f"  predicted p_s {[round(x, 4) for x in ag['p_s_est_m']]} at t_s {ag['t_s_est_s']:.4f} s; "
-              f"true crossing {[round(x, 4) for x in (res.crossing_true_m or [])]} at {res.t_crossing_true_s}")
+        truth = ("struck before it reached the plane" if res.crossing_true_m is None else
+                 f"true crossing {[round(x, 4) for x in res.crossing_true_m]} at {res.t_crossing_true_s:.4f} s")
+        print(f"  predicted p_s {[round(x, 4) for x in ag['p_s_est_m']]} at t_s {ag['t_s_est_s']:.4f} s; {truth}")
     if res.target_pL_m and res.landing_m:
         print(f"  target {[round(x, 3) for x in res.target_pL_m]}, landed {[round(x, 3) for x in res.landing_m]}, "
               f"error {res.landing_error_m if res.landing_error_m is None else round(res.landing_error_m, 3)} m")
