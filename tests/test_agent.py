@@ -10,10 +10,11 @@ import pytest
 
 from ttrobot.agent import Agent, check_models
 from ttrobot.config import Config
-from ttrobot.episode import episode_streams, run_episode
+from ttrobot.episode import run_episode
 from ttrobot.errors import ModelError
 from ttrobot.estimation.estimator import Estimate, NoStrike
 from ttrobot.planning.contact_ready import ContactReadyPlanner, PlanFailed, StepTimes, TooLate, Unreachable
+from ttrobot.rng import episode_streams
 from ttrobot.sim.launcher import Launcher
 from ttrobot.sim.throw import FlightTracker
 from ttrobot.sim.world import World

@@ -255,7 +255,7 @@ class Player:
 
     def target_for(self, seed: int) -> np.ndarray:
         """The landing target of episode ``seed``: uniform over the target region of the opponent's half."""
-        from ttrobot.episode import episode_streams  # noqa: PLC0415
+        from ttrobot.rng import episode_streams  # noqa: PLC0415
         from ttrobot.strike.targets import target_region  # noqa: PLC0415
 
         return target_region(self.cfg).sample(episode_streams(seed)[2], 1)[0]

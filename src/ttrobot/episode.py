@@ -20,6 +20,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.rng import episode_streams
 from ttrobot.sim.arm import JointState
 from ttrobot.sim.camera import Camera, Sample
 from ttrobot.sim.launcher import Launcher
@@ -77,12 +78,6 @@ class EpisodeResult:
         if not with_trace:
             d.pop("trace")
         return d
-
-
-def episode_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
-    """Independent generators for the launch, the camera and the landing target of one episode."""
-    ss = np.random.SeedSequence(seed).spawn(3)
-    return tuple(np.random.default_rng(s) for s in ss)  # type: ignore[return-value]
 
 
 def run_episode(

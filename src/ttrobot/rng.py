@@ -20,3 +20,12 @@ def throw_seeds(seed: int, n: int) -> list[int]:
     """
     children = np.random.SeedSequence(seed).spawn(n)
     return [int(c.generate_state(1, dtype=np.uint32)[0]) for c in children]
+
+
+def episode_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
+    """Independent generators for the launch, the camera and the third draw (landing target or random strike) of one throw.
+
+    Throw ``seed`` of a strike collection is the same throw as episode ``seed`` of an evaluation.
+    """
+    ss = np.random.SeedSequence(seed).spawn(3)
+    return (np.random.default_rng(ss[0]), np.random.default_rng(ss[1]), np.random.default_rng(ss[2]))

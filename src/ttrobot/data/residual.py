@@ -22,6 +22,7 @@ import numpy as np
 from ttrobot import __version__
 from ttrobot.config import Config
 from ttrobot.data.parallel import run_tasks
+from ttrobot.data.parquet import write_table
 from ttrobot.errors import DataError
 from ttrobot.estimation.dataset import COLUMNS, KIND
 from ttrobot.rng import make_rng, throw_seeds
@@ -87,18 +88,6 @@ def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, show_progr
     }
     schema = pa.schema([pa.field(c, a.type) for c, a in zip(COLUMNS, arrays)], metadata=meta)
     return pa.Table.from_arrays(arrays, schema=schema)
-
-
-def write_table(table: Any, out: Path) -> None:
-    """Write ``table`` to ``out`` (a .parquet path; parents are made)."""
-    import pyarrow.parquet as pq
-
-    if out.suffix != ".parquet":
-        raise DataError(f"--out {out} must end in .parquet")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".parquet.tmp")
-    pq.write_table(table, tmp)
-    tmp.replace(out)
 
 
 def cli_collect(args: argparse.Namespace, cfg: Config) -> int:

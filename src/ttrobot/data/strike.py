@@ -35,8 +35,9 @@ import numpy as np
 
 from ttrobot import __version__
 from ttrobot.config import Config
+from ttrobot.data.parquet import write_table
 from ttrobot.errors import DataError, InputError, ModelError
-from ttrobot.rng import throw_seeds
+from ttrobot.rng import episode_streams, throw_seeds
 from ttrobot.strike.features import strike_hash
 
 if TYPE_CHECKING:
@@ -218,13 +219,12 @@ def finite_difference_v0(samples: list[Sample]) -> np.ndarray:
 
 
 def strike_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
-    """The launch, camera and action generators of one strike, as :func:`ttrobot.episode.episode_streams` makes them.
+    """The launch, camera and action generators of one strike: :func:`ttrobot.rng.episode_streams`.
 
     Throw ``seed`` of a strike run is the same throw as episode ``seed`` of an evaluation; the
     third stream draws the random wrist velocities (data) or the landing target (experiments).
     """
-    ss = np.random.SeedSequence(seed).spawn(3)
-    return tuple(np.random.default_rng(s) for s in ss)  # type: ignore[return-value]
+    return episode_streams(seed)
 
 
 def strike_episode(
@@ -551,18 +551,6 @@ def strike_table(cfg: Config, rows: list[dict[str, Any]], *, seed: int, throws: 
     }
     schema = pa.schema([pa.field(c, a.type) for c, a in zip(COLUMNS, arrays)], metadata=meta)
     return pa.Table.from_arrays(arrays, schema=schema)
-
-
-def write_table(table: Any, out: Path) -> None:
-    """Write ``table`` to ``out`` (a .parquet path; parents are made), atomically."""
-    import pyarrow.parquet as pq
-
-    if out.suffix != ".parquet":
-        raise DataError(f"--out {out} must end in .parquet")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".parquet.tmp")
-    pq.write_table(table, tmp)
-    tmp.replace(out)
 
 
 def read_strike_data(path: Path, cfg: Config) -> tuple[Any, dict[str, str]]:
