@@ -203,8 +203,10 @@ class Agent:
         if not isinstance(omega, np.ndarray):
             self._fail(t_s, q, "no_strike_velocity:" + str(getattr(omega, "reason", "")), str(getattr(omega, "detail", "")))
             return
+        from ttrobot.control.hitting import NoStrike as NoSchedule  # noqa: PLC0415
+
         sched = self.hitting.schedule(self._plan.q_goal_rad, omega, float(est.t_s))
-        if not hasattr(sched, "t_trigger_s"):
+        if isinstance(sched, NoSchedule):
             self._fail(t_s, q, "no_strike:" + str(getattr(sched, "reason", "")), str(getattr(sched, "detail", "")))
             return
         self._rec["omega_rad_s"] = [float(x) for x in sched.omega_rad_s]

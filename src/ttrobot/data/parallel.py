@@ -23,7 +23,7 @@ def progress_bar(description: str) -> Progress:
 
 
 def run_tasks(
-    fn: Callable[[Any, Sequence[Any]], list[T]],
+    fn: Callable[[Any, Any], list[T]],
     context: Any,
     items: Sequence[Any],
     *,

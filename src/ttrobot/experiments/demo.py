@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import Any
 
 from ttrobot.config import Config
 from ttrobot.errors import InputError
@@ -24,7 +25,7 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
         raise InputError(f"--video {video}: give a file ending in .mp4 or .gif")
     player = Player(cfg, Path(args.models), gui=args.gui)
     try:
-        on_step = None
+        on_step: Any = None
         grabber = None
         if video is not None:
             from ttrobot.sim.render import FrameGrabber  # noqa: PLC0415
@@ -32,8 +33,10 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
             grabber = FrameGrabber(player.world, every=int(round(cfg.sim.physics_hz / GRAB_HZ)))
             on_step = grabber
         elif args.gui:
-            def on_step(world: object) -> None:  # real-time pacing for the window
+            def pace(world: object) -> None:  # real-time pacing for the window
                 time.sleep(player.world.dt)
+
+            on_step = pace
         res = player.play(args.seed, on_step=on_step, after_landing_s=0.5)
     finally:
         player.close()
@@ -52,9 +55,10 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
         import imageio.v2 as imageio  # noqa: PLC0415
 
         video.parent.mkdir(parents=True, exist_ok=True)
+        frames: Any = grabber.frames
         if video.suffix.lower() == ".gif":
-            imageio.mimsave(video, grabber.frames, duration=1.0 / VIDEO_FPS, loop=0)
+            imageio.mimsave(video, frames, duration=1.0 / VIDEO_FPS, loop=0)
         else:
-            imageio.mimsave(video, grabber.frames, fps=VIDEO_FPS, macro_block_size=8)
+            imageio.mimsave(video, frames, fps=VIDEO_FPS, macro_block_size=8)
         print(f"wrote {video} ({len(grabber.frames)} frames, {GRAB_HZ / VIDEO_FPS:.0f}x slow motion)")
     return 0
