@@ -20,7 +20,7 @@ from typing import Any
 from ttrobot import __version__
 from ttrobot.config import Config
 
-PAPER = {
+PAPER: dict[str, Any] = {
     "interception_rate": 0.985,
     "ablation": "the physics prior alone 'consistently failed to intercept the incoming balls'",
     "residual_inference_ms": 4.3,
@@ -187,8 +187,8 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
             return f"{100 * v:.1f}%" if pct else str(v)
 
         lines.append(f"| throws | {ev['throws']} | {pr['throws'] if pr else '—'} | 1000 |")
-        lines.append(f"| interception rate | {f(ev, 'interception_rate')} | {f(pr, 'interception_rate')} | 98.5% "
-                     "(prior alone: consistently failed) |")
+        lines.append(f"| interception rate | {f(ev, 'interception_rate')} | {f(pr, 'interception_rate')} | "
+                     f"{100 * PAPER['interception_rate']:.1f}% ({PAPER['ablation']}) |")
         lines.append(f"| return rate (landed on the opponent's half) | {f(ev, 'return_rate')} | {f(pr, 'return_rate')} | "
                      "shown only as Fig. 6 |")
         le = ev["landing_error_m"]
@@ -196,7 +196,8 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
             lines.append(f"| landing error median / p90 | {100 * le['median']:.1f} / {100 * le['p90']:.1f} cm | — | — |")
         for k, v in ev["timing_ms"].items():
             if v["p50"] is not None:
-                paper = {"estimate": "4.3 ms median", "strike_velocity": "4.2 ms median"}.get(k, "—")
+                paper = {"estimate": f"{PAPER['residual_inference_ms']} ms median",
+                         "strike_velocity": f"{PAPER['strike_inference_ms']} ms median"}.get(k, "—")
                 lines.append(f"| {k} p50 / p99 | {v['p50']:.3f} / {v['p99']:.3f} ms | — | {paper} |")
         lines.append(f"| arm collisions | {ev['collisions']} | {pr['collisions'] if pr else '—'} | — |")
         lines.append(f"| limit violations | {ev['limit_violations']} | {pr['limit_violations'] if pr else '—'} | — |")
@@ -230,7 +231,8 @@ def headline(out: Path) -> str:
     if not ev:
         return "no evaluation found"
     le = ev["landing_error_m"]
-    s = [f"interception {100 * ev['interception_rate']:.1f}% (paper 98.5%), return {100 * ev['return_rate']:.1f}%"]
+    s = [f"interception {100 * ev['interception_rate']:.1f}% (paper {100 * PAPER['interception_rate']:.1f}%), "
+         f"return {100 * ev['return_rate']:.1f}%"]
     if le["median"] is not None:
         s.append(f"landing error median {100 * le['median']:.1f} cm, p90 {100 * le['p90']:.1f} cm")
     if pr:
