@@ -10,7 +10,6 @@ workers, byte for byte.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from collections.abc import Sequence
@@ -19,10 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from ttrobot import __version__
 from ttrobot.config import Config
 from ttrobot.data.parallel import run_tasks
-from ttrobot.data.parquet import write_table
+from ttrobot.data.parquet import table_with_metadata, write_table
 from ttrobot.errors import DataError
 from ttrobot.estimation.dataset import COLUMNS, KIND
 from ttrobot.rng import make_rng, throw_seeds
@@ -76,18 +74,7 @@ def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, show_progr
     types = {"throw": pa.int64(), "throw_seed": pa.int64(), "crossed": pa.bool_(), "table_bounces": pa.int64(),
              "net_contacts": pa.int64(), "end_reason": pa.string()}
     arrays = [pa.array([r[c] for r in rows], type=types.get(c, pa.float64())) for c in COLUMNS]
-    meta = {
-        "ttrobot.kind": KIND,
-        "ttrobot.seed": str(seed),
-        "ttrobot.throws": str(throws),
-        "ttrobot.world_hash": cfg.world_hash(),
-        "ttrobot.config_hash": cfg.hash(),
-        "ttrobot.config": json.dumps(cfg.to_dict(), sort_keys=True),
-        "ttrobot.columns": json.dumps(COLUMNS),
-        "ttrobot.version": __version__,
-    }
-    schema = pa.schema([pa.field(c, a.type) for c, a in zip(COLUMNS, arrays)], metadata=meta)
-    return pa.Table.from_arrays(arrays, schema=schema)
+    return table_with_metadata(arrays, COLUMNS, cfg, kind=KIND, seed=seed, throws=throws)
 
 
 def cli_collect(args: argparse.Namespace, cfg: Config) -> int:

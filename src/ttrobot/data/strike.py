@@ -33,9 +33,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from ttrobot import __version__
 from ttrobot.config import Config
-from ttrobot.data.parquet import write_table
+from ttrobot.data.parquet import table_with_metadata, write_table
 from ttrobot.errors import DataError, InputError, ModelError
 from ttrobot.rng import episode_streams, throw_seeds
 from ttrobot.strike.features import strike_hash
@@ -535,22 +534,13 @@ def strike_table(cfg: Config, rows: list[dict[str, Any]], *, seed: int, throws: 
 
     lo, hi = omega_bounds(cfg)
     arrays = [pa.array([r[c] for r in rows], type=typ(c)) for c in COLUMNS]
-    meta = {
-        "ttrobot.kind": KIND,
-        "ttrobot.seed": str(seed),
-        "ttrobot.throws": str(throws),
+    extra = {
         "ttrobot.strike_point_source": source.name,
         "ttrobot.strike_point_detail": source.detail,
         "ttrobot.omega_sampling": json.dumps({"mode": cfg.strike.omega_sampling, "low_rad_s": lo.tolist(), "high_rad_s": hi.tolist()}),
-        "ttrobot.world_hash": cfg.world_hash(),
         "ttrobot.strike_hash": strike_hash(cfg),
-        "ttrobot.config_hash": cfg.hash(),
-        "ttrobot.config": json.dumps(cfg.to_dict(), sort_keys=True),
-        "ttrobot.columns": json.dumps(COLUMNS),
-        "ttrobot.version": __version__,
     }
-    schema = pa.schema([pa.field(c, a.type) for c, a in zip(COLUMNS, arrays)], metadata=meta)
-    return pa.Table.from_arrays(arrays, schema=schema)
+    return table_with_metadata(arrays, COLUMNS, cfg, kind=KIND, seed=seed, throws=throws, extra=extra)
 
 
 def read_strike_data(path: Path, cfg: Config) -> tuple[Any, dict[str, str]]:
