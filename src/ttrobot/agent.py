@@ -31,7 +31,6 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.errors import ModelError
 
-STAGES = ("wait", "A", "B", "C", "D", "return", "safe")
 RESIDUAL_DIR = "residual"
 STRIKE_DIR = "strike"
 

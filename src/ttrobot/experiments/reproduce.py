@@ -13,7 +13,7 @@ import importlib
 import json
 import shutil
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -58,7 +58,6 @@ class Step:
     output: Path
     seconds: float | None = None
     skipped: bool = False
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None) -> list[Step]:

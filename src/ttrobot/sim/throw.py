@@ -5,6 +5,7 @@ Used by ``ttrobot throw`` and by the residual data collection (where the plane c
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -125,8 +126,6 @@ def run_throw(
     camera.observe(t0, world.ball_truth()[0], world.dt)
     tracker = FlightTracker(cfg, t0, n_contacts)
     tracker.update(world)
-    import time
-
     while True:
         world.step()
         if realtime:
