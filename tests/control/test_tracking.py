@@ -78,7 +78,8 @@ def test_a_short_execution_in_pybullet_reaches_the_target(cfg: Config) -> None:
     from ttrobot.experiments.planners import run_execution
 
     sw = cfg.strike_window
-    targets = np.array([[sw.plane_x_m, sw.y_min_m + 0.05, sw.z_min_m + 0.03],  # a far, low corner
+    # a far, low corner of the part of the window the default pre-strike pose reaches (y >= 0.55)
+    targets = np.array([[sw.plane_x_m, 0.56, sw.z_min_m + 0.03],
                         [sw.plane_x_m, 0.9, 0.4]])
     runs = run_execution(cfg, targets, show_progress=False)
     for r in runs:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ttrobot.config import Config
-from ttrobot.planning.collision import ArmCollisionModel
+from ttrobot.planning.collision import WRIST_MARGIN_M, ArmCollisionModel
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +43,7 @@ def test_model_never_passes_what_pybullet_finds_too_close(cfg: Config, model: Ar
     Q = np.vstack([Q, np.array(near)])
     dist = [scene.distances(q) for q in Q]
     fold = np.array([d.pop(("forearm", "upper_arm")) for d in dist])
+    wrist = np.array([d.pop(("paddle", "forearm")) for d in dist])
     D = np.array([min(d.values()) for d in dist])
     ok = model.valid(Q)
     # Spheres cover every shape, so whatever the model passes keeps the model's full threshold
@@ -51,9 +52,11 @@ def test_model_never_passes_what_pybullet_finds_too_close(cfg: Config, model: Ar
     assert np.all(D[ok] >= model.threshold_m - 1e-4), D[ok].min()
     # The elbow pair is tabulated exactly and needs only the margin (see _fold_clearance).
     assert np.all(fold[ok] >= cfg.planning.collision_margin_m - 1e-4), fold[ok].min()
+    # So is the handle against the forearm, which keeps WRIST_MARGIN_M (see _wrist_clearance).
+    assert np.all(wrist[ok] >= WRIST_MARGIN_M - 1e-4), wrist[ok].min()
     # ...and the model is not uselessly cautious: of the configurations PyBullet finds 2 cm clear
     # of the model's threshold, it refuses few (the covering spheres bulge by at most ~1 cm).
-    clear = (D >= model.threshold_m + 0.02) & (fold >= cfg.planning.collision_margin_m + 1e-3)
+    clear = (D >= model.threshold_m + 0.02) & (fold >= cfg.planning.collision_margin_m + 1e-3) & (wrist >= WRIST_MARGIN_M + 0.002)
     assert clear.sum() > 300
     assert np.mean(~ok[clear]) < 0.02
     # both kinds of configuration are present in the sample
@@ -66,6 +69,8 @@ def test_ready_pose_is_collision_free(cfg: Config, model: ArmCollisionModel, sce
     d = scene.distances(q)
     # the elbow at a right angle leaves its two capsules 17 mm apart: more than the margin
     assert d.pop(("forearm", "upper_arm")) >= cfg.planning.collision_margin_m
+    # the handle's box starts 3 cm from the wrist: 1.5 cm from the forearm here, more than its pair's margin
+    assert d.pop(("paddle", "forearm")) >= WRIST_MARGIN_M
     assert min(d.values()) >= model.threshold_m  # everything else clear by more than the model asks
 
 
@@ -111,7 +116,9 @@ def test_a_checked_motion_is_clear_everywhere_in_between(cfg: Config, model: Arm
         n_valid += 1
         # ten times finer than the checker's own samples
         for s in np.linspace(0.0, 1.0, 10 * len(model.motion_states(q0, q1))):
-            assert scene.min_distance(q0 + s * (q1 - q0)) >= cfg.planning.collision_margin_m - 1e-4
+            d = scene.distances(q0 + s * (q1 - q0))
+            assert d.pop(("paddle", "forearm")) >= WRIST_MARGIN_M - 1e-4
+            assert min(d.values()) >= cfg.planning.collision_margin_m - 1e-4
     assert n_valid >= 5
 
 

@@ -23,7 +23,8 @@ def test_window_targets_plan_to_the_pre_strike_pose(cfg: Config, crp: ContactRea
     sw = cfg.strike_window
     rng = np.random.default_rng(31)
     for _ in range(30):
-        p = np.array([sw.plane_x_m, rng.uniform(sw.y_min_m, sw.y_max_m), rng.uniform(sw.z_min_m, sw.z_max_m)])
+        # the part of the window the default pre-strike pose reaches (see tests/planning/test_kinematics.py)
+        p = np.array([sw.plane_x_m, rng.uniform(0.55, sw.y_max_m), rng.uniform(sw.z_min_m, sw.z_max_m)])
         out = crp.plan(_ready(cfg), p, t_budget_s=0.6)
         assert isinstance(out, PlanResult), out
         p_end, R_end = crp.kin.fk(out.trajectory.sample(out.duration_s)[0])
@@ -63,7 +64,7 @@ def test_bad_input_is_a_typed_answer_not_an_exception(crp: ContactReadyPlanner, 
 
 
 def test_too_little_time_is_said_before_moving(cfg: Config, crp: ContactReadyPlanner) -> None:
-    p = np.array([0.4, cfg.strike_window.y_min_m, cfg.strike_window.z_min_m])  # the far corner
+    p = np.array([0.4, cfg.strike_window.y_max_m, cfg.strike_window.z_min_m])  # a far corner
     out = crp.plan(_ready(cfg), p, t_budget_s=0.1)
     assert isinstance(out, TooLate)
     assert out.duration_s > out.budget_s == pytest.approx(0.1 - cfg.planning.arrival_margin_s)

@@ -71,7 +71,9 @@ def test_each_joint_keeps_its_own_top_speed_under_peak_torque(cfg: Config) -> No
         assert arm is not None
         for j, steps in ((3, 400), (5, 200)):
             w.launch_ball(np.array([2.6, 0.7, 0.3]), np.zeros(3))
-            arm.reset(np.asarray(cfg.agent.ready_q_rad))
+            # the handle hanging straight down from a level forearm: J4 whirls the paddle round without
+            # it meeting anything (open-loop holding torques let the rest of the arm drift meanwhile)
+            arm.reset(np.array([0.0, 0.554, 1.677, 0.0, -0.66, 0.0]))
             peak = 0.0
             for _ in range(steps):
                 st = arm.state()

@@ -20,16 +20,17 @@ ball crosses the striking plane, counted on the episode's clock:
 * then brake: J4-J6 driven to zero velocity, and each holds where it came to rest.
 
 The contact itself comes before t_s: the blade's face stands ``r + thickness / 2`` in front of the
-ball's centre at p_s, and the swinging blade moves toward the ball (measured: 35-45 ms before t_s).
-The lead is a constant, not a function of omega, and longer than the wrist needs to reach speed
-(J5 reaches 8 rad/s in ~6 ms; J4 is held back by what J1 can resist, ~1500 rad/s^2): every joint
-is at its commanded speed at contact, and the paddle has turned by about ``omega * 45 ms`` by
-then. That turn matters: the pre-strike face is vertical, and J5's turn is what lofts the ball
-over the net (measured with J5 at top speed: lead 0.03 s -> every ball short of the net; 0.09 s
--> x_L 1.8-2.0 m; 0.11 s -> contacts near the blade's edge, erratic). So the turn at contact is a
-smooth function of omega that the striking velocity planner learns together with the speed.
+ball's centre at p_s, and the swinging blade moves toward the ball. The lead is a constant, not a
+function of omega, and longer than the wrist needs to reach speed (J4 is held back by what J1 can
+resist, ~1500 rad/s^2, so 14 rad/s takes ~10 ms): every joint is at its commanded speed at contact,
+and the paddle has turned by ``omega`` times the time since the trigger by then. That turn
+matters: with the default pre-strike pose J4's roll swings the blade forward-up round the forearm
+and turns the face as it goes, so where the ball goes is a smooth function of omega that the
+striking velocity planner learns together with the speed (measured over 40 throws at J4 = 14
+rad/s: lead 0.04-0.05 s -> every ball on the opponent's half, x_L ~2.25 m; 0.06 s -> 5% in the net).
 
-J5 and J6 have a limited range (+-135 deg): :meth:`HittingController.schedule` shrinks a joint's
+J5 and J6 have a limited range (+-135 deg, and J5's ends at the wrist's fold, see
+:meth:`JointLimits.for_strike`): :meth:`HittingController.schedule` shrinks a joint's
 commanded speed until its whole swing, braking included, stays ``strike_brake_margin_rad`` inside
 its range, and while swinging a guard brakes any joint whose stopping distance (at
 ``strike_brake_accel_fraction`` of the model's peak deceleration) would reach that margin.
@@ -73,6 +74,21 @@ class JointLimits:
             np.array([-np.inf if x.continuous else x.lower_rad for x in m]),
             np.array([np.inf if x.continuous else x.upper_rad for x in m]),
         )
+
+    @staticmethod
+    def for_strike(cfg: Config) -> JointLimits:
+        """The motors' limits, with J5's range ending where the handle would fold onto the forearm.
+
+        J5 folds the handle back toward the elbow for q5 > 0 and the two touch at q5 ~ 0.45 rad,
+        well inside the motor's +135 deg: the swing keeps the collision model's wrist margin
+        (``planning/collision.py``), so a strike can never drive the paddle into the arm.
+        """
+        from ttrobot.planning.collision import WRIST_MARGIN_M, wrist_fold_limit_rad  # noqa: PLC0415
+
+        lim = JointLimits.from_config(cfg)
+        upper = lim.upper_rad.copy()
+        upper[4] = min(upper[4], wrist_fold_limit_rad(cfg.arm, WRIST_MARGIN_M))
+        return JointLimits(lim.max_velocity_rad_s, lim.max_torque_n_m, lim.lower_rad, upper)
 
 
 @dataclass(frozen=True)
@@ -171,7 +187,7 @@ class HittingController:
 
     def __init__(self, cfg: Config, inverse_dynamics: InverseDynamics) -> None:
         self.c = cfg.control
-        self.limits = JointLimits.from_config(cfg)
+        self.limits = JointLimits.for_strike(cfg)
         self._id = inverse_dynamics
         self._damping = np.array([m.damping_n_m_s for m in cfg.arm.motors])
         self.schedule_: StrikeSchedule | None = None

@@ -12,8 +12,10 @@ inflated so that their union contains the shape. Obstacles are axis-aligned boxe
 and the pedestal (the net and the floor too, where the arm can reach them; with the paper's
 geometry it cannot). Self-collision pairs are the ones that can touch: the paddle against the
 upper arm (spheres against the capsule), and the forearm against the upper arm, whose distance
-depends on the elbow angle alone and is tabulated exactly (a folded elbow). The paddle never
-reaches the forearm within J5's range. A broad phase first tests each link's bounding sphere,
+depends on the elbow angle alone and is tabulated exactly (a folded elbow), and the handle
+against the forearm, which depends on J5 alone and is tabulated the same way (J5 folds the
+handle back toward the elbow for q5 > 0; the handle meets the forearm first, at q5 = 0.47 rad
+with the default arm, long before the blade could). A broad phase first tests each link's bounding sphere,
 from a cut-down forward kinematics, and computes the spheres only of links it cannot clear.
 
 Motions are checked conservatively: a bound on how far any sphere can move per unit of joint
@@ -25,11 +27,12 @@ passes, every point of the arm therefore keeps at least ``margin``, not only at 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
-from ttrobot.config import Config
+from ttrobot.config import ArmConfig, Config
 from ttrobot.planning.kinematics import ArmKinematics
 
 # Spacing of the spheres along a capsule, as a fraction of its radius: the union of spheres of
@@ -42,6 +45,9 @@ _DISC_RINGS = ((0.0, 1), (0.45, 8), (0.82, 14))
 _COARSE_STRIDE = 6
 # ...if it has more configurations than this (for fewer, the extra call costs more than it saves).
 _COARSE_MIN_STATES = 48
+# The handle's box begins 3 cm from the wrist, so with the handle square to the forearm it is only
+# 1 cm from the forearm's end by design: this pair, exact in q5, keeps 3 mm (q5 <= 0.33 rad).
+WRIST_MARGIN_M = 0.003
 # Resolution of the elbow's fold table (see ArmCollisionModel._fold_clearance).
 _FOLD_TABLE_POINTS = 2001
 
@@ -132,22 +138,23 @@ class ArmCollisionModel:
         self.step_m = float(step_m)
         r = a.link_radius_m
         # shapes as in sim/urdf.py: upper arm capsule over [0, L2], forearm over [0.04, L3]
-        housing = 0.08
         self._upper_c, self._upper_r = _capsule_spheres(r, a.upper_arm_m - r, r)
-        rf = 0.8 * r
-        self._fore_c, self._fore_r = _capsule_spheres(housing / 2 + rf, a.forearm_m - rf, rf)
+        fore = _forearm_capsule(a)
+        self._fore_c, self._fore_r = _capsule_spheres(*fore)
         # The forearm against the upper arm depends on the elbow angle alone (J4 rolls the forearm
         # capsule about its own axis): their exact capsule-capsule distance is tabulated over
         # |q3| in [0, pi] instead of checking spheres.
         self._fold_phi = np.linspace(0.0, np.pi, _FOLD_TABLE_POINTS)
         self._fold_d = _capsule_fold_distance(self._fold_phi, (r, a.upper_arm_m - r, r),
-                                              (housing / 2 + rf, a.forearm_m - rf, rf), a.upper_arm_m)
+                                              fore, a.upper_arm_m)
         Lp, R, T = a.paddle_offset_m, a.blade_radius_m, a.blade_thickness_m
-        handle_len = max(Lp - R, 0.01)
-        hx0, hx1 = 0.03, handle_len  # the handle's collision box spans x in [0.03, handle_len]
-        half_yz = np.hypot(0.025 / 2, 0.02 / 2)
+        hx0, hx1, half_yz = _handle_capsule(a)
         # a capsule on the handle's axis with the box's half-diagonal as radius contains the box
         hc, hr = _capsule_spheres(hx0, max(hx1, hx0 + 1e-3), half_yz)
+        # The handle against the forearm depends on q5 alone (J6 turns the handle's covering capsule
+        # about its own axis): tabulated over the angle between the handle and the forearm's axis.
+        self._wrist_phi = self._fold_phi
+        self._wrist_d = _wrist_fold_distance(self._wrist_phi, a)
         hc = hc[:, [2, 1, 0]]  # along the paddle's x
         dc, dr = _disc_spheres(Lp, R, T)
         self._pad_c = np.vstack([hc, dc])
@@ -241,6 +248,15 @@ class ArmCollisionModel:
         phi = np.abs(np.pi - np.mod(np.pi - q3, 2 * np.pi))
         return np.interp(phi, self._fold_phi, self._fold_d) + self.step_m / 2
 
+    def _wrist_clearance(self, q5: np.ndarray) -> np.ndarray:
+        """The handle-forearm pair's clearance (N,), exact in q5 like :meth:`_fold_clearance`.
+
+        Compared with :attr:`threshold_m` it asks for :data:`WRIST_MARGIN_M`, not ``margin_m``.
+        """
+        # the handle's direction in the forearm's frame has z = -sin(q5): its angle from the forearm's axis
+        phi = np.arccos(np.clip(-np.sin(q5), -1.0, 1.0))
+        return np.interp(phi, self._wrist_phi, self._wrist_d) + self.step_m / 2 + self.margin_m - WRIST_MARGIN_M
+
     def clearance(self, Q: np.ndarray, threshold_m: float | None = None) -> np.ndarray:
         """Smallest signed clearance (m) of any sphere pair that can touch, for each row of Q (N,).
 
@@ -251,7 +267,7 @@ class ArmCollisionModel:
         """
         Q = np.atleast_2d(np.asarray(Q, float))
         links = self._links
-        worst = self._fold_clearance(Q[:, 2])
+        worst = np.minimum(self._fold_clearance(Q[:, 2]), self._wrist_clearance(Q[:, 4]))
         if threshold_m is not None:
             coarse = self._broad_phase(Q)
             far = coarse.min(axis=0) >= threshold_m
@@ -359,6 +375,57 @@ def _capsule_fold_distance(phi: np.ndarray, upper: tuple[float, float, float], f
         axis = np.array([np.sin(a), 0.0, np.cos(a)])
         out[i] = _segment_distance(elbow + fore[0] * axis, elbow + fore[1] * axis, u0, u1) - upper[2] - fore[2]
     return out
+
+
+def _handle_capsule(a: ArmConfig) -> tuple[float, float, float]:
+    """The handle's collision box (``sim/urdf.py``) as a capsule (x0, x1, radius) along the paddle's x that contains it."""
+    handle_len = max(a.paddle_offset_m - a.blade_radius_m, 0.01)
+    return 0.03, handle_len, float(np.hypot(0.025 / 2, 0.02 / 2))
+
+
+def _forearm_capsule(a: ArmConfig) -> tuple[float, float, float]:
+    """The forearm's collision capsule (z0, z1, radius) along its z, past the elbow's housing."""
+    rf, housing = 0.8 * a.link_radius_m, 0.08
+    return housing / 2 + rf, a.forearm_m - rf, rf
+
+
+def _wrist_fold_distance(phi: np.ndarray, a: ArmConfig) -> np.ndarray:
+    """Distance between the forearm's capsule and the handle's box, at its worst over J6, for each
+    angle ``phi`` between the handle and the forearm's axis (0: the handle continues the forearm;
+    pi: folded back onto it).
+
+    J6 turns the box about the handle's axis, so the box is replaced by the cylinder it sweeps
+    (radius: its half-diagonal; flat ends, not a capsule's round ones, which would touch the forearm's
+    end already at q5 = 0), sampled every few millimetres on its surface.
+    """
+    fz0, fz1, fr = _forearm_capsule(a)
+    hx0, hx1, hr = _handle_capsule(a)
+    x = np.linspace(hx0, max(hx1, hx0 + 1e-3), 15)
+    ang = np.linspace(0.0, 2 * np.pi, 32, endpoint=False)
+    side = [(xi, hr * np.cos(t), hr * np.sin(t)) for xi in x for t in ang]
+    ends = [(xe, f * hr * np.cos(t), f * hr * np.sin(t)) for xe in (x[0], x[-1]) for f in (0.25, 0.5, 0.75) for t in ang]
+    pts = np.array(side + ends + [(x[0], 0.0, 0.0), (x[-1], 0.0, 0.0)])  # (k, 3) in the handle's frame: x along it
+    out = np.empty(len(phi))
+    for i, p in enumerate(phi):
+        # the handle frame in the forearm's: x at angle p from the forearm's z, y shared (the J5 axis)
+        c, s_ = np.cos(p), np.sin(p)
+        P = np.column_stack([pts[:, 0] * s_ + pts[:, 2] * c, pts[:, 1], a.forearm_m + pts[:, 0] * c - pts[:, 2] * s_])
+        t = np.clip(P[:, 2], fz0, fz1)
+        out[i] = float(np.min(np.sqrt(P[:, 0] ** 2 + P[:, 1] ** 2 + (P[:, 2] - t) ** 2))) - fr
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def wrist_fold_limit_rad(a: ArmConfig, margin_m: float) -> float:
+    """The largest q5 (rad) at which the handle keeps ``margin_m`` from the forearm (J5 folds it back for q5 > 0).
+
+    The hitting controller ends J5's swing range there (``control/hitting.py``).
+    """
+    q5 = np.linspace(0.0, np.pi / 2, 1571)
+    phi = np.arccos(np.clip(-np.sin(q5), -1.0, 1.0))
+    d = _wrist_fold_distance(phi, a)
+    bad = np.flatnonzero(d < margin_m)
+    return float(q5[bad[0] - 1]) if len(bad) and bad[0] > 0 else (0.0 if len(bad) else float(np.pi / 2))
 
 
 def _box_distance(b: Box, p: np.ndarray) -> float:

@@ -154,8 +154,7 @@ class ArmHandle:
         q, qd = js.q_rad, js.qd_rad_s
         tau = self._tau.copy()
         pushing = tau * qd >= 0.0
-        if np.any(pushing & (tau != 0.0)):
-            tau = self._speed_limited(q, qd, tau, pushing)
+        tau = self._speed_limited(q, qd, tau)
         # at top speed a motor has no torque left to push further in the direction of motion
         at_cap = (np.abs(qd) >= self.max_velocity) & pushing
         tau[at_cap] = 0.0
@@ -163,8 +162,11 @@ class ArmHandle:
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.TORQUE_CONTROL, forces=tau.tolist(),
                                      physicsClientId=self._c)
 
-    def _speed_limited(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, pushing: np.ndarray) -> np.ndarray:
+    def _speed_limited(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Cut the torque of any joint that one step would carry past its top speed to what reaches it exactly.
+
+        Also a joint its own motor does not push: the others' motion can whirl it past its top speed
+        (J4 carrying the paddle round at speed), and its drive then brakes, within its peak torque.
 
         A real drive cannot spin its joint faster than its top speed; the wrist's inertia is so small
         (J6: ~1e-4 kg m^2) that its peak torque adds tens of rad/s in one 1 ms step, so the cut must
@@ -180,7 +182,7 @@ class ArmHandle:
         # joint by joint, each cut taking the others' torques as they now stand
         for _ in range(2):
             qdd = Minv @ (out - bias)
-            over = pushing & (np.abs(qd + dt * qdd) > self.max_velocity)
+            over = np.abs(qd + dt * qdd) > self.max_velocity
             if not over.any():
                 break
             for i in np.flatnonzero(over):

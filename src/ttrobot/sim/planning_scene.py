@@ -3,8 +3,9 @@
 The reference the planner's numpy collision model (``planning/collision.py``) is validated
 against: the same URDF and the same table, net, pedestal and floor as ``sim/world.py``, in a
 separate DIRECT client, so queries never disturb the running simulation. It checks only the link
-pairs that can touch: each collision-shaped arm link against each obstacle, and the paddle and
-forearm against the upper arm (the simulation itself ignores self-contacts along the chain).
+pairs that can touch: each collision-shaped arm link against each obstacle, the paddle and
+forearm against the upper arm, and the paddle against the forearm (J5 folds it back onto it).
+The simulation itself ignores contacts between neighbouring links only.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from ttrobot.sim.urdf import JOINT_NAMES, build_arm_urdf
 
 # The links of the URDF that carry collision shapes, and the self pairs that can touch.
 _ARM_LINKS = ("upper_arm", "forearm", "paddle")
-_SELF_PAIRS = (("paddle", "upper_arm"), ("forearm", "upper_arm"))
+_SELF_PAIRS = (("paddle", "upper_arm"), ("forearm", "upper_arm"), ("paddle", "forearm"))
 
 
 class PlanningScene:

@@ -160,6 +160,11 @@ class StrikeVelocityPlanner:
 
     Make one with :meth:`load` (once: it builds the ONNX session); :meth:`plan` costs tens of
     microseconds. The commanded velocities are clipped to the motors' top speeds.
+
+    A target beyond where the training strikes landed (the card's ``landing_envelope_m``, the
+    2nd-98th percentile box of those landings) is aimed at through the nearest point of that box:
+    the forest cannot aim where its data never went, and asked to, it mixes strikes that land
+    apart. The landing error is still scored against the target asked for.
     """
 
     def __init__(self, cfg: Config, session: Any, card: dict[str, Any], model_dir: Path) -> None:
@@ -173,6 +178,10 @@ class StrikeVelocityPlanner:
         vmax = np.array([m.max_velocity_rad_s for m in cfg.arm.motors[3:6]])
         self._vmax = vmax
         self._half_x = opponent_half(cfg).x_min_m
+        env = card.get("landing_envelope_m")
+        self.aim_box_m: tuple[float, float, float, float] | None = (
+            None if not env else (float(env["x"][0]), float(env["x"][1]), float(env["y"][0]), float(env["y"][1])))
+        """Where targets are aimed through: (x_min, x_max, y_min, y_max) in m, or None (no envelope in the card)."""
 
     @classmethod
     def load(cls, model_dir: Path | str, cfg: Config) -> StrikeVelocityPlanner:
@@ -234,6 +243,9 @@ class StrikeVelocityPlanner:
         if not (self._half_x < lx <= t.length_m and 0.0 <= ly <= t.width_m):  # False for NaN too
             return "bad_target", f"landing target p_L = {p_L!r} is not on the opponent's half of the table"
         x[0], x[1], x[2], x[3], x[4], x[5] = vals
+        box = self.aim_box_m
+        if box is not None:
+            lx, ly = min(max(lx, box[0]), box[1]), min(max(ly, box[2]), box[3])
         x[6], x[7] = lx, ly
         return None
 
