@@ -10,14 +10,11 @@ The simulation itself ignores contacts between neighbouring links only.
 
 from __future__ import annotations
 
-import tempfile
-from pathlib import Path
-
 import numpy as np
 import pybullet as pb
 
 from ttrobot.config import Config
-from ttrobot.sim.urdf import JOINT_NAMES, build_arm_urdf
+from ttrobot.sim.urdf import JOINT_NAMES, disconnect, load_arm
 
 # The links of the URDF that carry collision shapes, and the self pairs that can touch.
 _ARM_LINKS = ("upper_arm", "forearm", "paddle")
@@ -46,10 +43,7 @@ class PlanningScene:
                                                [a.base_xyz_m[0], a.base_xyz_m[1], a.base_xyz_m[2] - ped_h / 2])
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
         self.obstacles["floor"] = pb.createMultiBody(0, plane, basePosition=[0, 0, -t.height_m], physicsClientId=c)
-        self._dir = tempfile.TemporaryDirectory(prefix="ttrobot_scene_")
-        path = Path(self._dir.name) / "arm.urdf"
-        path.write_text(build_arm_urdf(a), encoding="utf-8")
-        self.arm = pb.loadURDF(str(path), basePosition=list(a.base_xyz_m), useFixedBase=True, physicsClientId=c)
+        self.arm = load_arm(a, c)
         joints = {pb.getJointInfo(self.arm, j, physicsClientId=c)[1].decode(): j
                   for j in range(pb.getNumJoints(self.arm, physicsClientId=c))}
         links = {pb.getJointInfo(self.arm, j, physicsClientId=c)[12].decode(): j
@@ -88,13 +82,8 @@ class PlanningScene:
         return self.min_distance(q, 0.01) < 0.0
 
     def close(self) -> None:
-        if self.client >= 0:
-            try:
-                pb.disconnect(physicsClientId=self.client)
-            except pb.error:
-                pass
-            self.client = -1
-        self._dir.cleanup()
+        disconnect(self.client)
+        self.client = -1
 
     def __enter__(self) -> PlanningScene:
         return self

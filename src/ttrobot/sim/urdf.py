@@ -1,12 +1,16 @@
 """Writes the arm's URDF from the config, so that every number of the arm lives once, in the config.
 
 ``assets/arm.urdf`` is this function's output for ``configs/paper.toml`` (a test keeps the two equal);
-the simulator always loads the URDF rendered from the config in use.
+the simulator always loads the URDF rendered from the config in use (:func:`load_arm`).
 """
 
 from __future__ import annotations
 
 import math
+import tempfile
+from pathlib import Path
+
+import pybullet as pb
 
 from ttrobot.config import ArmConfig
 
@@ -148,3 +152,26 @@ def build_arm_urdf(arm: ArmConfig) -> str:
         "  </joint>\n"
     )
     return "\n".join(lines) + "\n" + "".join(body) + "</robot>\n"
+
+
+def load_arm(arm: ArmConfig, client: int, *, flags: int = 0) -> int:
+    """Load the arm rendered from ``arm`` into PyBullet ``client`` (fixed base at ``arm.base_xyz_m``); its body id.
+
+    PyBullet reads the file only while loading, so it lives in a temporary directory for that long.
+    """
+    with tempfile.TemporaryDirectory(prefix="ttrobot_") as d:
+        path = Path(d) / "arm.urdf"
+        path.write_text(build_arm_urdf(arm), encoding="utf-8")
+        body: int = pb.loadURDF(str(path), basePosition=list(arm.base_xyz_m), useFixedBase=True, flags=flags,
+                                physicsClientId=client)
+    return body
+
+
+def disconnect(client: int) -> None:
+    """Disconnect PyBullet ``client`` if it is still connected (closing twice is harmless)."""
+    if client < 0:
+        return
+    try:
+        pb.disconnect(physicsClientId=client)
+    except pb.error:
+        pass

@@ -18,15 +18,13 @@ Two numerical details matter for an honest trajectory (DESIGN.md, known pitfalls
 from __future__ import annotations
 
 import math
-import tempfile
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pybullet as pb
 
 from ttrobot.config import Config
-from ttrobot.sim.urdf import build_arm_urdf
+from ttrobot.sim.urdf import disconnect, load_arm
 
 
 @dataclass(frozen=True)
@@ -145,14 +143,7 @@ class World:
         )
         b.names = {b.floor: "floor", b.table: "table", b.net: "net", b.pedestal: "pedestal"}
         if with_arm:
-            self._urdf_dir = tempfile.TemporaryDirectory(prefix="ttrobot_")
-            path = Path(self._urdf_dir.name) / "arm.urdf"
-            path.write_text(build_arm_urdf(a), encoding="utf-8")
-            b.arm = pb.loadURDF(
-                str(path), basePosition=list(a.base_xyz_m), useFixedBase=True,
-                flags=pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
-                physicsClientId=c,
-            )
+            b.arm = load_arm(a, c, flags=pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT)
             b.names[b.arm] = "arm"
             # EXCLUDE_PARENT: only a link and its parent are not checked (EXCLUDE_ALL_PARENTS would
             # switch off every pair of a serial chain, so that no arm-self contact could ever be seen)
@@ -290,15 +281,8 @@ class World:
         return [e for e in self.contacts if e.kind == kind]
 
     def close(self) -> None:
-        if self.client >= 0:
-            try:
-                pb.disconnect(physicsClientId=self.client)
-            except pb.error:
-                pass
-            self.client = -1
-        d = getattr(self, "_urdf_dir", None)
-        if d is not None:
-            d.cleanup()
+        disconnect(self.client)
+        self.client = -1
 
     def __enter__(self) -> World:
         return self
