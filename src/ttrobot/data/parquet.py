@@ -1,4 +1,4 @@
-"""Writing datasets: one Parquet writer for every collection command (atomic: a crash leaves no half file)."""
+"""Datasets as Parquet: one writer for every collection command (atomic: a crash leaves no half file) and one checked reader."""
 
 from __future__ import annotations
 
@@ -42,3 +42,36 @@ def write_table(table: Any, out: Path) -> None:
     tmp = out.with_suffix(".parquet.tmp")
     pq.write_table(table, tmp)
     tmp.replace(out)
+
+
+def read_dataset(path: str | Path, cfg: Config, *, kind: str, what: str, columns: Sequence[str],
+                 command: str) -> tuple[Any, dict[str, str]]:
+    """The Parquet table at ``path`` and its ``ttrobot.*`` metadata, checked against ``cfg``.
+
+    DataError, naming ``what`` (e.g. "strike data set") and the ``command`` that makes one, when
+    the file is missing, damaged, of another kind, lacks one of ``columns``, or was collected in
+    another world (its ``world_hash`` differs from ``cfg``'s).
+    """
+    import pyarrow.parquet as pq  # noqa: PLC0415
+
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"{what} {p} does not exist; make it with `{command} --throws N --out {p}`")
+    try:
+        table = pq.read_table(p)
+    except Exception as exc:  # pyarrow raises several types for damaged files
+        raise DataError(f"{what} {p} is not a readable Parquet file ({exc}); collect it again") from None
+    raw = table.schema.metadata or {}
+    meta = {k.decode(): v.decode() for k, v in raw.items() if k.startswith(b"ttrobot.")}
+    if meta.get("ttrobot.kind") != kind:
+        raise DataError(f"{p} is not a {what} (ttrobot.kind = {meta.get('ttrobot.kind')!r}, expected {kind!r}); "
+                        f"make one with `{command}`")
+    missing = [c for c in columns if c not in table.column_names]
+    if missing:
+        raise DataError(f"{p} lacks columns {missing[:5]}; collect it again with `{command}` and this version")
+    if meta.get("ttrobot.world_hash") != cfg.world_hash():
+        raise DataError(
+            f"{p} was collected in another world (world hash {meta.get('ttrobot.world_hash')}, this config's is "
+            f"{cfg.world_hash()}); collect it again with this config (or pass the config it was made with)"
+        )
+    return table, meta

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.data.parquet import table_with_metadata, write_table
+from ttrobot.data.parquet import read_dataset, table_with_metadata, write_table
 from ttrobot.errors import DataError, InputError, ModelError
 from ttrobot.rng import episode_streams, throw_seeds
 from ttrobot.strike.features import strike_hash
@@ -549,29 +549,11 @@ def read_strike_data(path: Path, cfg: Config) -> tuple[Any, dict[str, str]]:
     Raises DataError when the file is missing, is not a strike data set, lacks columns, or was
     collected in another world config.
     """
-    import pyarrow.parquet as pq
-
-    p = Path(path)
-    if not p.is_file():
-        raise DataError(f"strike data {p} does not exist; make it with `ttrobot collect strike --throws N --out {p}`")
-    try:
-        table = pq.read_table(p)
-    except Exception as exc:  # pyarrow raises several types for a damaged file
-        raise DataError(f"strike data {p} is not a readable Parquet file ({exc}); collect it again") from None
-    meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
-    if meta.get("ttrobot.kind") != KIND:
-        raise DataError(f"{p} is not a strike data set (kind {meta.get('ttrobot.kind')!r}, expected {KIND!r})")
-    missing = [c for c in COLUMNS if c not in table.column_names]
-    if missing:
-        raise DataError(f"{p} lacks column(s) {', '.join(missing[:5])}; collect it again with this version")
-    if meta.get("ttrobot.world_hash") != cfg.world_hash():
-        raise DataError(
-            f"{p} was collected in another world (hash {meta.get('ttrobot.world_hash')}, this config's is "
-            f"{cfg.world_hash()}); collect it again with this config"
-        )
+    table, meta = read_dataset(path, cfg, kind=KIND, what="strike data set", columns=list(COLUMNS),
+                               command="ttrobot collect strike")
     if meta.get("ttrobot.strike_hash") != strike_hash(cfg):
         raise DataError(
-            f"{p} was collected with other hitting-controller or pre-strike settings (strike hash "
+            f"{path} was collected with other hitting-controller or pre-strike settings (strike hash "
             f"{meta.get('ttrobot.strike_hash')}, this config's is {strike_hash(cfg)}); collect it again with this config"
         )
     cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}

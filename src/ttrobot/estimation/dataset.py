@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.data.parquet import read_dataset
 from ttrobot.errors import DataError
 from ttrobot.physics.prior import FEATURE_NAMES, physics_prior, prior_features
 
@@ -98,41 +99,14 @@ class ResidualData:
     """Rows left out, by reason."""
 
 
-def read_table(path: str | Path) -> tuple[Any, dict[str, str]]:
-    """The Parquet table at ``path`` and its ``ttrobot.*`` metadata; DataError if unusable."""
-    import pyarrow.parquet as pq
-
-    p = Path(path)
-    if not p.is_file():
-        raise DataError(f"dataset {p} does not exist; make it with `ttrobot collect residual --throws N --out {p}`")
-    try:
-        table = pq.read_table(p)
-    except Exception as exc:  # pyarrow raises several types for damaged files
-        raise DataError(f"dataset {p} is not a readable Parquet file ({exc}); collect it again") from None
-    raw = table.schema.metadata or {}
-    meta = {k.decode(): v.decode() for k, v in raw.items() if k.startswith(b"ttrobot.")}
-    return table, meta
-
-
 def load_residual_data(path: str | Path, cfg: Config) -> ResidualData:
     """Read a residual dataset and compute the prior's features and targets for its usable rows.
 
     Raises DataError when the file is missing, damaged, not a residual dataset, lacks columns, or
     was collected under another world config (its ``world_hash`` differs from ``cfg``'s).
     """
-    table, meta = read_table(path)
-    p = Path(path)
-    if meta.get("ttrobot.kind") != KIND:
-        raise DataError(f"{p} is not a residual dataset (ttrobot.kind = {meta.get('ttrobot.kind')!r}); "
-                        "make one with `ttrobot collect residual`")
-    missing = [c for c in COLUMNS if c not in table.column_names]
-    if missing:
-        raise DataError(f"{p} lacks columns {missing}; collect it again with `ttrobot collect residual`")
-    if meta.get("ttrobot.world_hash") != cfg.world_hash():
-        raise DataError(
-            f"{p} was collected under world config {meta.get('ttrobot.world_hash')}, but the config in use is "
-            f"{cfg.world_hash()}; collect the data again with this config (or pass the config it was made with)"
-        )
+    table, meta = read_dataset(path, cfg, kind=KIND, what="residual dataset", columns=list(COLUMNS),
+                               command="ttrobot collect residual")
     cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in COLUMNS if c != "end_reason"}
     n = table.num_rows
     s0 = np.stack([cols["p0_x_m"], cols["p0_y_m"], cols["p0_z_m"]], axis=1).astype(float)
@@ -175,7 +149,7 @@ def load_residual_data(path: str | Path, cfg: Config) -> ResidualData:
         seed = int(meta.get("ttrobot.seed", "-1"))
     except ValueError:
         seed = -1
-    return ResidualData(p, n, seed, meta["ttrobot.world_hash"], idx, X, Y, pk, tk, ps, ts, net[idx] == 0, excluded)
+    return ResidualData(Path(path), n, seed, meta["ttrobot.world_hash"], idx, X, Y, pk, tk, ps, ts, net[idx] == 0, excluded)
 
 
 @dataclass(frozen=True)
