@@ -14,7 +14,7 @@ geometry it cannot). Self-collision pairs are the ones that can touch: the paddl
 upper arm (spheres against the capsule), and the forearm against the upper arm, whose distance
 depends on the elbow angle alone and is tabulated exactly (a folded elbow), and the handle
 against the forearm, which depends on J5 alone and is tabulated the same way (J5 folds the
-handle back toward the elbow for q5 > 0; the handle meets the forearm first, at q5 = 0.47 rad
+handle back toward the elbow for q5 > 0; the handle meets the forearm first, at q5 = 0.45 rad
 with the default arm, long before the blade could). A broad phase first tests each link's bounding sphere,
 from a cut-down forward kinematics, and computes the spheres only of links it cannot clear.
 
@@ -151,10 +151,9 @@ class ArmCollisionModel:
         hx0, hx1, half_yz = _handle_capsule(a)
         # a capsule on the handle's axis with the box's half-diagonal as radius contains the box
         hc, hr = _capsule_spheres(hx0, max(hx1, hx0 + 1e-3), half_yz)
-        # The handle against the forearm depends on q5 alone (J6 turns the handle's covering capsule
-        # about its own axis): tabulated over the angle between the handle and the forearm's axis.
-        self._wrist_phi = self._fold_phi
-        self._wrist_d = _wrist_fold_distance(self._wrist_phi, a)
+        # The handle against the forearm depends on q5 alone (at its worst over J6): tabulated over
+        # the angle between the handle and the forearm's axis, once per arm (wrist_fold_table).
+        self._wrist_phi, self._wrist_d = wrist_fold_table(a)
         hc = hc[:, [2, 1, 0]]  # along the paddle's x
         dc, dr = _disc_spheres(Lp, R, T)
         self._pad_c = np.vstack([hc, dc])
@@ -253,9 +252,7 @@ class ArmCollisionModel:
 
         Compared with :attr:`threshold_m` it asks for :data:`WRIST_MARGIN_M`, not ``margin_m``.
         """
-        # the handle's direction in the forearm's frame has z = -sin(q5): its angle from the forearm's axis
-        phi = np.arccos(np.clip(-np.sin(q5), -1.0, 1.0))
-        return np.interp(phi, self._wrist_phi, self._wrist_d) + self.step_m / 2 + self.margin_m - WRIST_MARGIN_M
+        return np.interp(_handle_angle(q5), self._wrist_phi, self._wrist_d) + self.step_m / 2 + self.margin_m - WRIST_MARGIN_M
 
     def clearance(self, Q: np.ndarray, threshold_m: float | None = None) -> np.ndarray:
         """Smallest signed clearance (m) of any sphere pair that can touch, for each row of Q (N,).
@@ -389,10 +386,16 @@ def _forearm_capsule(a: ArmConfig) -> tuple[float, float, float]:
     return housing / 2 + rf, a.forearm_m - rf, rf
 
 
-def _wrist_fold_distance(phi: np.ndarray, a: ArmConfig) -> np.ndarray:
-    """Distance between the forearm's capsule and the handle's box, at its worst over J6, for each
-    angle ``phi`` between the handle and the forearm's axis (0: the handle continues the forearm;
-    pi: folded back onto it).
+def _handle_angle(q5: np.ndarray) -> np.ndarray:
+    """Angle between the handle and the forearm's axis at J5 angle ``q5`` (the handle's z in the forearm's frame is -sin q5)."""
+    return np.arccos(np.clip(-np.sin(q5), -1.0, 1.0))
+
+
+@functools.lru_cache(maxsize=8)
+def wrist_fold_table(a: ArmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (m) between the forearm's capsule and the handle's box, at its worst over J6, over
+    angles between the handle and the forearm's axis: ``(phi, d)``, phi in [0, pi] (0: the handle
+    continues the forearm; pi: folded back onto it). Computed once per arm (read-only arrays).
 
     J6 turns the box about the handle's axis, so the box is replaced by the cylinder it sweeps
     (radius: its half-diagonal; flat ends, not a capsule's round ones, which would touch the forearm's
@@ -405,6 +408,7 @@ def _wrist_fold_distance(phi: np.ndarray, a: ArmConfig) -> np.ndarray:
     side = [(xi, hr * np.cos(t), hr * np.sin(t)) for xi in x for t in ang]
     ends = [(xe, f * hr * np.cos(t), f * hr * np.sin(t)) for xe in (x[0], x[-1]) for f in (0.25, 0.5, 0.75) for t in ang]
     pts = np.array(side + ends + [(x[0], 0.0, 0.0), (x[-1], 0.0, 0.0)])  # (k, 3) in the handle's frame: x along it
+    phi = np.linspace(0.0, np.pi, _FOLD_TABLE_POINTS)
     out = np.empty(len(phi))
     for i, p in enumerate(phi):
         # the handle frame in the forearm's: x at angle p from the forearm's z, y shared (the J5 axis)
@@ -412,20 +416,22 @@ def _wrist_fold_distance(phi: np.ndarray, a: ArmConfig) -> np.ndarray:
         P = np.column_stack([pts[:, 0] * s_ + pts[:, 2] * c, pts[:, 1], a.forearm_m + pts[:, 0] * c - pts[:, 2] * s_])
         t = np.clip(P[:, 2], fz0, fz1)
         out[i] = float(np.min(np.sqrt(P[:, 0] ** 2 + P[:, 1] ** 2 + (P[:, 2] - t) ** 2))) - fr
-    return out
+    phi.setflags(write=False)
+    out.setflags(write=False)
+    return phi, out
 
 
 @functools.lru_cache(maxsize=8)
 def wrist_fold_limit_rad(a: ArmConfig, margin_m: float) -> float:
-    """The largest q5 (rad) at which the handle keeps ``margin_m`` from the forearm (J5 folds it back for q5 > 0).
+    """The largest q5 (rad, to 1 mrad) at which the handle keeps ``margin_m`` from the forearm (J5 folds it back for q5 > 0).
 
-    The hitting controller ends J5's swing range there (``control/hitting.py``).
+    The hitting controller ends J5's swing range there (``control/hitting.py``); 0 if even q5 = 0 is too close.
     """
     q5 = np.linspace(0.0, np.pi / 2, 1571)
-    phi = np.arccos(np.clip(-np.sin(q5), -1.0, 1.0))
-    d = _wrist_fold_distance(phi, a)
-    bad = np.flatnonzero(d < margin_m)
-    return float(q5[bad[0] - 1]) if len(bad) and bad[0] > 0 else (0.0 if len(bad) else float(np.pi / 2))
+    ok = np.interp(_handle_angle(q5), *wrist_fold_table(a)) >= margin_m
+    # the clearance falls as the handle folds: the first q5 that is too close ends the range
+    first_bad = int(np.argmin(ok)) if not ok.all() else len(q5)
+    return float(q5[first_bad - 1]) if first_bad > 0 else 0.0
 
 
 def _box_distance(b: Box, p: np.ndarray) -> float:
