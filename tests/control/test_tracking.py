@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.planning.reach import REACHED_Y_MIN_M
 from ttrobot.config import Config
 from ttrobot.control.tracking import TrajectoryTracker
 from ttrobot.planning.timing import time_parameterize
@@ -78,8 +79,8 @@ def test_a_short_execution_in_pybullet_reaches_the_target(cfg: Config) -> None:
     from ttrobot.experiments.planners import run_execution
 
     sw = cfg.strike_window
-    # a far, low corner of the part of the window the default pre-strike pose reaches (y >= 0.55)
-    targets = np.array([[sw.plane_x_m, 0.56, sw.z_min_m + 0.03],
+    # a far, low corner of the part of the window the default pre-strike pose reaches
+    targets = np.array([[sw.plane_x_m, REACHED_Y_MIN_M + 0.01, sw.z_min_m + 0.03],
                         [sw.plane_x_m, 0.9, 0.4]])
     runs = run_execution(cfg, targets, show_progress=False)
     for r in runs:

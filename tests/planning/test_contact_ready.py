@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.planning.reach import REACHED_Y_MIN_M
 from ttrobot.config import Config
 from ttrobot.planning.contact_ready import ContactReadyPlanner, PlanFailed, PlanResult, TooLate, Unreachable
 from ttrobot.planning.kinematics import rotation_angle
@@ -23,8 +24,8 @@ def test_window_targets_plan_to_the_pre_strike_pose(cfg: Config, crp: ContactRea
     sw = cfg.strike_window
     rng = np.random.default_rng(31)
     for _ in range(30):
-        # the part of the window the default pre-strike pose reaches (see tests/planning/test_kinematics.py)
-        p = np.array([sw.plane_x_m, rng.uniform(0.55, sw.y_max_m), rng.uniform(sw.z_min_m, sw.z_max_m)])
+        # the part of the window the default pre-strike pose reaches
+        p = np.array([sw.plane_x_m, rng.uniform(REACHED_Y_MIN_M, sw.y_max_m), rng.uniform(sw.z_min_m, sw.z_max_m)])
         out = crp.plan(_ready(cfg), p, t_budget_s=0.6)
         assert isinstance(out, PlanResult), out
         p_end, R_end = crp.kin.fk(out.trajectory.sample(out.duration_s)[0])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.planning.reach import REACHED_Y_MIN_M
 from ttrobot.config import Config
 from ttrobot.planning.kinematics import ArmKinematics, IKSolution, IKUnreachable, pre_strike_rotation, rotation_angle
 
@@ -58,12 +59,6 @@ def test_jacobian_matches_finite_differences(kin: ArmKinematics) -> None:
             # central differences with h = 1e-6 are accurate to ~1e-9; 1e-7 leaves room for rounding
             np.testing.assert_allclose(J[:3, i], v, atol=1e-7)
             np.testing.assert_allclose(J[3:, i], w, atol=1e-7)
-
-
-# The default pre-strike pose (handle to +y) reaches the strike window for y >= 0.55 m: left of
-# that the wrist is out of stretch or J5 would fold the handle onto the forearm (the default
-# launcher's balls cross at y >= 0.47, z <= 0.30, where it reaches).
-REACHED_Y_MIN_M = 0.55
 
 
 def _window_targets(cfg: Config, rng: np.random.Generator, n: int) -> np.ndarray:
