@@ -176,8 +176,7 @@ class Agent:
         if plan.kind != "ok":
             detail = getattr(plan, "detail", "") or (
                 f"fastest trajectory {plan.duration_s:.3f} s > {plan.budget_s:.3f} s available" if plan.kind == "too_late" else "")
-            reason = plan.kind if plan.kind != "unreachable" else "unreachable"
-            self._fail(t_s, q, reason, f"{getattr(plan, 'reason', '')} {detail}".strip())
+            self._fail(t_s, q, plan.kind, f"{getattr(plan, 'reason', '')} {detail}".strip())
             return
         self._plan = plan
         self._t_go = t_go

@@ -149,7 +149,7 @@ def run_episode(
     err = None
     if returned and target is not None and landing_xy is not None:
         err = math.hypot(landing_xy[0] - target[0], landing_xy[1] - target[1])
-    outcome = _outcome(rec, contact, landing, returned, tracker, world, half)
+    outcome = _outcome(rec, contact, landing, returned, world, half)
     c = tracker.crossing
     return EpisodeResult(
         seed=seed,
@@ -176,18 +176,14 @@ def run_episode(
     )
 
 
-def _outcome(rec: dict[str, Any], contact: Any, landing: Any, returned: bool, tracker: FlightTracker,
-             world: World, half: float) -> str:
+def _outcome(rec: dict[str, Any], contact: Any, landing: Any, returned: bool, world: World, half: float) -> str:
     if rec.get("failure"):
         return str(rec["failure"])
     if returned:
         return "returned"
     if contact is None:
         return "missed"
-    if landing is None:
-        net = any(e.kind == "ball-net" for e in world.contacts if e.t_s >= contact.t_s)
-        return "net" if net else "off_table"
-    if landing.p_m[0] <= half:
-        net = any(e.kind == "ball-net" for e in world.contacts if e.t_s >= contact.t_s)
-        return "net" if net else "own_half"
-    return "off_table"
+    short = landing is None or landing.p_m[0] <= half  # never came down beyond the net
+    if short and any(e.kind == "ball-net" for e in world.contacts if e.t_s >= contact.t_s):
+        return "net"
+    return "own_half" if landing is not None and landing.p_m[0] <= half else "off_table"
