@@ -102,7 +102,16 @@ class BallConfig:
 
 @dataclass(frozen=True)
 class AirConfig:
+    """The ball's air forces: ``m dv/dt = m g - c_air v - ½ρ C_D A |v| v + ½ρ C_L A r (ω × v)``, ``dω/dt = -k_w ω``.
+
+    A = π r². A term is off when its coefficient is zero (the paper's world: linear drag only).
+    """
+
     c_air_n_s_m: float = num(0.0, 1.0, doc="linear drag coefficient, F = -c_air v")
+    density_kg_m3: float = num(0.0, 10.0, doc="air density ρ")
+    drag_coefficient: float = num(0.0, 5.0, doc="quadratic drag C_D")
+    lift_coefficient: float = num(0.0, 5.0, doc="Magnus lift C_L, on r (ω × v)")
+    spin_decay_1_s: float = num(0.0, 100.0, doc="in-flight spin decay k_w, dω/dt = -k_w ω")
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,6 @@
 """Pure-numpy ball flight: the ideal projectile, the lossless bounce, plane crossings (no PyBullet)."""
 
+from ttrobot.physics.forces import BallAero
 from ttrobot.physics.prior import (
     FEATURE_NAMES,
     PriorResult,
@@ -15,6 +16,7 @@ from ttrobot.physics.projectile import (
 )
 
 __all__ = [
+    "BallAero",
     "FEATURE_NAMES",
     "PlaneCrossing",
     "PriorResult",
