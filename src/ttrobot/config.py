@@ -180,7 +180,12 @@ class ArmConfig:
 
 @dataclass(frozen=True)
 class LauncherConfig:
-    """Uniform ranges of the launch position p0 and velocity v0 (world frame)."""
+    """Uniform ranges of the launch position p0, velocity v0 and spin w0 (world frame).
+
+    Spin is the ball's angular velocity about the world axes: for a ball flying toward the robot
+    (-x), w_y > 0 is backspin (Magnus lifts it), w_y < 0 topspin, w_z sidespin. A spin range of
+    zero width is not drawn (the generator's stream is then that of a spinless launcher).
+    """
 
     x_m: tuple[float, float]
     y_m: tuple[float, float]
@@ -188,6 +193,9 @@ class LauncherConfig:
     vx_m_s: tuple[float, float]
     vy_m_s: tuple[float, float]
     vz_m_s: tuple[float, float]
+    spin_x_rad_s: tuple[float, float]
+    spin_y_rad_s: tuple[float, float]
+    spin_z_rad_s: tuple[float, float]
 
 
 # Sections used by the modules above the world.  Each module owns its section.

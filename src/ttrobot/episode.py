@@ -102,11 +102,11 @@ def run_episode(
     assert world.arm is not None, "an episode needs the arm"
     arm = world.arm
     rng_launch, rng_camera, _ = episode_streams(seed)
-    p0, v0 = Launcher(cfg.launcher).sample(rng_launch)
+    p0, v0, w0 = Launcher(cfg.launcher).sample(rng_launch)
     camera = Camera(cfg.camera, rng_camera)
     arm.reset(np.asarray(q_start_rad, float))
     agent.begin(np.asarray(q_start_rad, float), target_pL_m)
-    world.launch_ball(p0, v0)
+    world.launch_ball(p0, v0, w0)
     camera.start(world.t)
     camera.observe(world.t, world.ball_truth()[0], world.dt)
     tracker = FlightTracker(cfg, world.t)

@@ -68,10 +68,33 @@ def test_throw_reports_bounce_crossing_and_end(cfg: Config) -> None:
     assert res.plane_crossing.p_m[0] == pytest.approx(cfg.strike_window.plane_x_m, abs=1e-12)
     assert res.bounce.t_s < res.plane_crossing.t_s < res.end.t_s
     d = res.to_json()
-    assert set(d) == {"p0", "v0", "samples", "bounce", "plane_crossing", "end"}
+    assert set(d) == {"p0", "v0", "w0", "samples", "bounce", "plane_crossing", "end", "contacts"}
+    assert d["w0"] == [0.0, 0.0, 0.0]  # the paper's launcher does not spin
+    first = d["contacts"][0]
+    assert first["kind"] == "ball-table" and first["w_before"] == [0.0, 0.0, 0.0]
+    # the paper's ball has rolling friction 1.0, which Bullet combines with the table's sliding
+    # friction (1.0 x 0.5): its bounces leave it without spin (as they always did)
+    assert np.abs(first["w_after"]).max() < 1e-6
     assert set(d["end"]) == {"t", "p", "reason"}
     assert d["samples"][0]["t"] == 0.0
     assert d["samples"][1]["t"] == pytest.approx(1 / cfg.camera.rate_hz, abs=1e-12)
+
+
+def test_lab_bounce_spins_the_ball_and_the_json_says_so() -> None:
+    from ttrobot.config import DEFAULT_CONFIG_PATH, load_config
+
+    lab = load_config(DEFAULT_CONFIG_PATH.parent / "lab.toml")
+    with World(lab, with_arm=False) as w:
+        res = run_throw(lab, make_rng(0), w)
+    d = res.to_json()
+    assert d["w0"] == [float(x) for x in res.w0] and np.abs(res.w0).max() > 0.0
+    table = [c for c in d["contacts"] if c["kind"] == "ball-table"]
+    assert table, d["contacts"]
+    w_in, w_out = np.array(table[0]["w_before"]), np.array(table[0]["w_after"])
+    # in flight the spin decays by k_w = 0.005/s only: before the bounce it is the launch spin to 0.5%
+    np.testing.assert_allclose(w_in, res.w0, rtol=5e-3, atol=1e-6)
+    # the bounce changes it (friction at the contact point): by tens of rad/s for these throws
+    assert np.abs(w_out - w_in).max() > 10.0
 
 
 def test_camera_noise_latency_and_drops(cfg: Config) -> None:
@@ -123,3 +146,63 @@ def test_arm_self_contact_is_recorded(cfg: Config) -> None:
         w.arm.hold(q)
         w.step()
         assert "arm-self" in {e.kind for e in w.contacts}
+
+
+def test_paper_world_flights_are_bit_for_bit_those_before_the_spin_law(cfg: Config) -> None:
+    """The force law, spin and launcher spin ranges leave the paper's world untouched, to the bit.
+
+    The digests were taken on main before issue 11 (commit 545da84, pybullet 3.2.7): four launcher
+    throws with the parked arm (table bounces, pedestal hits, a ball rolling to rest) and a ball
+    dropped with a sideways drift onto the blade.
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    with World(cfg, with_arm=True) as w:
+        for seed in (0, 1, 2, 3):
+            res = run_throw(cfg, make_rng(seed), w)
+            h.update(np.array([[s.t_s, *s.p_m] for s in res.samples] + [[res.end.t_s, *res.end.p_m]]).tobytes())
+            for e in res.contacts:
+                h.update(np.array([e.t_s, *e.p_m]).tobytes())
+                h.update(e.kind.encode())
+    assert h.hexdigest() == "aab30f11c7f6748a82efa80e49800ee305fe6d96bd5e741afbbc63e5e5b22cf4"
+    h2 = hashlib.sha256()
+    with World(cfg, with_arm=True) as w:
+        assert w.arm is not None
+        p, _ = w.arm.paddle_pose()
+        w.arm.hold(np.zeros(6))
+        w.launch_ball(p + np.array([0.03, 0.01, 0.2]), np.array([0.3, 0.0, 0.0]))
+        for _ in range(400):
+            w.step()
+            h2.update(w.ball_truth()[0].tobytes())
+    assert h2.hexdigest() == "17657490d0ea88ff51a8d0760a04e0010daab01ae5d9c9b70eaf38ac00892316"
+
+
+def test_spinning_flight_matches_solve_ivp_in_the_lab_world() -> None:
+    from ttrobot.config import DEFAULT_CONFIG_PATH, load_config
+
+    lab = load_config(DEFAULT_CONFIG_PATH.parent / "lab.toml")
+    res = check_flight(lab, seed=4, throws=6)
+    # the issue's bar (1 mm); the leapfrog scheme is second order: measured ~1e-6 m over 200 throws
+    assert res.max_position_error_m < 1e-3
+    assert res.max_bounce_time_error_s < 1e-3
+
+
+def test_launch_spin_is_kept_in_flight_and_decays_at_k_w(cfg: Config) -> None:
+    air = replace_field(cfg.air, spin_decay_1_s=2.0)  # strong decay, so that it is measurable in 0.2 s
+    c2 = replace(cfg, air=air)
+    w0 = np.array([30.0, -250.0, 120.0])
+    with World(c2, with_arm=False) as w:
+        # Bullet's first step after the world is built still uses the solid sphere's inverse
+        # inertia for external torques (measured: 5/3 of one step's decay, 1e-6 of the spin in
+        # lab.toml); every later step uses the hollow shell's. Measure from a second launch.
+        w.launch_ball(np.array([2.7, 0.7, 0.6]), np.array([-5.0, 0.0, 1.0]), w0)
+        w.step()
+        w.launch_ball(np.array([2.7, 0.7, 0.6]), np.array([-5.0, 0.0, 1.0]), w0)
+        # the half-kick is undone on reading, to (k_w dt / 2)^2 = 1e-6 relative
+        np.testing.assert_allclose(w.ball_spin(), w0, rtol=1e-5)
+        for _ in range(192):  # 0.2 s, no contact
+            w.step()
+        assert not w.contacts
+        # symplectic Euler on dw/dt = -k w: (1 - k dt)^n vs exp(-k t) differ by ~k^2 dt t / 2 = 4e-4 relative
+        np.testing.assert_allclose(w.ball_spin(), w0 * np.exp(-2.0 * w.t), rtol=1e-3)

@@ -176,6 +176,7 @@ class _Lookahead(NamedTuple):
     v0: np.ndarray
     samples: list[Sample]
     truth: StrikePoint | None
+    w0: np.ndarray
 
 
 def _look_ahead(cfg: Config, world: World, rng_launch: np.random.Generator, rng_camera: np.random.Generator,
@@ -188,12 +189,12 @@ def _look_ahead(cfg: Config, world: World, rng_launch: np.random.Generator, rng_
     from ttrobot.sim.launcher import Launcher
     from ttrobot.sim.throw import FlightTracker, park_configuration
 
-    p0, v0 = Launcher(cfg.launcher).sample(rng_launch)
+    p0, v0, w0 = Launcher(cfg.launcher).sample(rng_launch)
     camera = Camera(cfg.camera, rng_camera)
     assert world.arm is not None
     world.arm.reset(park_configuration())
     world.arm.hold(park_configuration())
-    world.launch_ball(p0, v0)
+    world.launch_ball(p0, v0, w0)
     camera.start(world.t)
     camera.observe(world.t, world.ball_truth()[0], world.dt)
     tracker = FlightTracker(cfg, world.t, len(world.contacts))
@@ -207,7 +208,7 @@ def _look_ahead(cfg: Config, world: World, rng_launch: np.random.Generator, rng_
             break
     c = tracker.crossing
     truth = None if c is None else StrikePoint(np.asarray(c.p_m, float), float(c.t_s))
-    return _Lookahead(p0, v0, camera.all_samples, truth)
+    return _Lookahead(p0, v0, camera.all_samples, truth, w0)
 
 
 def finite_difference_v0(samples: list[Sample]) -> np.ndarray:
@@ -292,18 +293,18 @@ def strike_episode(
     out.omega_cmd_rad_s = sched.omega_rad_s  # type: ignore[union-attr]
     out.omega_limited = sched.limited  # type: ignore[union-attr]
     out.status = "ok"
-    _run_strike(cfg, world, ctrl, look.p0, look.v0, q_ready, out, record_trace)
+    _run_strike(cfg, world, ctrl, look.p0, look.v0, look.w0, q_ready, out, record_trace)
     return out
 
 
 def _run_strike(
-    cfg: Config, world: World, ctrl: Any, p0: np.ndarray, v0: np.ndarray, q_ready: np.ndarray,
+    cfg: Config, world: World, ctrl: Any, p0: np.ndarray, v0: np.ndarray, w0: np.ndarray, q_ready: np.ndarray,
     out: StrikeOutcome, record_trace: bool,
 ) -> None:
     arm = world.arm
     assert arm is not None
     arm.reset(q_ready)
-    world.launch_ball(p0, v0)
+    world.launch_ball(p0, v0, w0)
     r = cfg.ball.radius_m
     tab = cfg.table
     plane_x = cfg.strike_window.plane_x_m

@@ -35,7 +35,7 @@ def _inputs(cfg: Config, n: int, seed: int) -> tuple[list[list[Sample]], np.ndar
     k = cfg.air.c_air_n_s_m / cfg.ball.mass_kg
     samples, v0s = [], []
     for _ in range(n):
-        p0, v0 = launcher.sample(rng)
+        p0, v0, _ = launcher.sample(rng)
         p1, _ = drag_state(p0, v0, dt, cfg.sim.gravity_m_s2, k)
         samples.append([Sample(0.0, p0), Sample(dt, p1)])
         v0s.append((p1 - p0) / dt)

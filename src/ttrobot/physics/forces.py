@@ -62,10 +62,18 @@ class BallAero:
         return a
 
     def force_n(self, v_m_s: np.ndarray, w_rad_s: np.ndarray | None, mass_kg: float) -> np.ndarray:
-        """The air's force on the ball (N), without gravity (which the simulator applies itself)."""
-        a = self.acceleration(v_m_s, w_rad_s)
-        a[..., 2] += self.g_m_s2
-        return mass_kg * a
+        """The air's force on the ball (N), without gravity (which the simulator applies itself).
+
+        Each term's coefficient is multiplied by the mass before it meets ``v``, so that for the
+        paper's law the force is ``-c_air v`` to the bit (m · (c_air / m) is c_air there).
+        """
+        v = np.asarray(v_m_s, float)
+        f = -(self.k_lin_1_s * mass_kg) * v
+        if self.k_drag_1_m:
+            f -= (self.k_drag_1_m * mass_kg) * np.linalg.norm(v, axis=-1, keepdims=True) * v
+        if self.k_lift and w_rad_s is not None:
+            f += (self.k_lift * mass_kg) * np.cross(np.asarray(w_rad_s, float), v)
+        return f
 
     def spin_rate(self, w_rad_s: np.ndarray) -> np.ndarray:
         """dω/dt (rad/s²) in flight."""

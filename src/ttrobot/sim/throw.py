@@ -6,7 +6,7 @@ Used by ``ttrobot throw`` and by the residual data collection (where the plane c
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -37,16 +37,29 @@ class ThrowResult:
     end: TimedPoint
     end_reason: str
     contacts: list[ContactEvent] = field(default_factory=list)
+    w0: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    """Spin at launch (rad/s, world frame)."""
 
     def to_json(self) -> dict[str, Any]:
         return {
             "p0": [float(x) for x in self.p0],
             "v0": [float(x) for x in self.v0],
+            "w0": [float(x) for x in self.w0],
             "samples": [{"t": float(s.t_s), "p": [float(x) for x in s.p_m]} for s in self.samples],
             "bounce": None if self.bounce is None else self.bounce.to_json(),
             "plane_crossing": None if self.plane_crossing is None else self.plane_crossing.to_json(),
             "end": {**self.end.to_json(), "reason": self.end_reason},
+            "contacts": [_contact_json(e) for e in self.contacts],
         }
+
+
+def _contact_json(e: ContactEvent) -> dict[str, Any]:
+    d: dict[str, Any] = {"t": float(e.t_s), "kind": e.kind, "p": [float(x) for x in e.p_m]}
+    if e.w_before_rad_s is not None:
+        d["w_before"] = list(e.w_before_rad_s)
+    if e.w_after_rad_s is not None:
+        d["w_after"] = list(e.w_after_rad_s)
+    return d
 
 
 class FlightTracker:
@@ -114,12 +127,12 @@ def run_throw(
 
     ``rng`` draws the launch and then the camera's noise and drops, in that order.
     """
-    p0, v0 = Launcher(cfg.launcher).sample(rng)
+    p0, v0, w0 = Launcher(cfg.launcher).sample(rng)
     camera = Camera(cfg.camera, rng)
     if world.arm is not None:
         world.arm.reset(park_configuration())
         world.arm.hold(park_configuration())
-    world.launch_ball(p0, v0)  # restarts the clock and the contact record
+    world.launch_ball(p0, v0, w0)  # restarts the clock and the contact record
     n_contacts = 0
     t0 = world.t
     camera.start(t0)
@@ -137,9 +150,9 @@ def run_throw(
             done = True
         if done:
             break
-    contacts = [ContactEvent(e.t_s - t0, e.kind, e.p_m) for e in world.contacts[n_contacts:]]
+    contacts = [replace(e, t_s=e.t_s - t0) for e in world.contacts[n_contacts:]]
     table = [e for e in contacts if e.kind == "ball-table"]
     bounce = TimedPoint(table[0].t_s, np.array(table[0].p_m)) if table else None
     samples = [Sample(s.t_s - t0, s.p_m) for s in camera.all_samples]
     assert tracker.end is not None
-    return ThrowResult(p0, v0, samples, bounce, tracker.crossing, tracker.end, tracker.end_reason, contacts)
+    return ThrowResult(p0, v0, samples, bounce, tracker.crossing, tracker.end, tracker.end_reason, contacts, w0)

@@ -12,6 +12,7 @@ import pybullet as pb
 from scipy.integrate import solve_ivp
 
 from ttrobot.config import Config
+from ttrobot.physics.forces import BallAero
 from ttrobot.rng import make_rng, throw_seeds
 from ttrobot.sim.launcher import Launcher
 from ttrobot.sim.throw import run_throw
@@ -23,45 +24,55 @@ class FlightCheck:
     max_position_error_m: float
     max_bounce_time_error_s: float
     throws: int
+    table_first: int = 0
+    """Throws whose first contact was the table (the bounce time is compared on these)."""
 
 
 def check_flight(cfg: Config, seed: int, throws: int) -> FlightCheck:
-    """Pre-bounce flight of launcher throws against ``solve_ivp`` of m a = m g - c v (rtol 1e-11)."""
-    k = cfg.air.c_air_n_s_m / cfg.ball.mass_kg
-    g = cfg.sim.gravity_m_s2
+    """Pre-bounce flight of launcher throws against ``solve_ivp`` of the same force law (rtol 1e-11).
+
+    The reference integrates position, velocity and spin under :class:`BallAero` (gravity, linear
+    and quadratic drag, Magnus on the current spin, spin decay) from the launcher's p0, v0, w0.
+    Every throw's flight is compared up to its first contact (table or net); the bounce time on
+    the throws that meet the table first.
+    """
+    aero = BallAero.from_config(cfg)
     r = cfg.ball.radius_m
     launcher = Launcher(cfg.launcher)
     worst_p = worst_t = 0.0
+    table_first = 0
     with World(cfg, with_arm=False) as w:
         for s in throw_seeds(seed, throws):
-            p0, v0 = launcher.sample(make_rng(s))
-            w.launch_ball(p0, v0)
+            p0, v0, w0 = launcher.sample(make_rng(s))
+            w.launch_ball(p0, v0, w0)
             t0, n0 = w.t, len(w.contacts)
             ts, ps = [], []
-            while not w.events("ball-table")[n0:] and w.t - t0 < cfg.sim.max_episode_s:
+            while not [e for e in w.contacts[n0:] if e.kind.startswith("ball")] and w.t - t0 < cfg.sim.max_episode_s:
                 ts.append(w.t - t0)
                 ps.append(w.ball_truth()[0])
                 w.step()
-            table = [e for e in w.contacts[n0:] if e.kind == "ball-table"]
-            if not table:
+            first = [e for e in w.contacts[n0:] if e.kind.startswith("ball")][:1]
+            if not first:
                 continue
 
             def rhs(_t: float, y: np.ndarray) -> np.ndarray:
-                return np.r_[y[3:], -k * y[3:] + np.array([0.0, 0.0, -g])]
+                return np.r_[y[3:6], aero.acceleration(y[3:6], y[6:9]), aero.spin_rate(y[6:9])]
 
             def touch(_t: float, y: np.ndarray) -> float:
                 return float(y[2] - r)
 
             touch.terminal = True  # type: ignore[attr-defined]
             touch.direction = -1  # type: ignore[attr-defined]
-            sol = solve_ivp(rhs, (0.0, cfg.sim.max_episode_s), np.r_[p0, v0], rtol=1e-11, atol=1e-12,
+            sol = solve_ivp(rhs, (0.0, cfg.sim.max_episode_s), np.r_[p0, v0, w0], rtol=1e-11, atol=1e-12,
                             dense_output=True, events=touch)
             # the last recorded state is the step in which the contact was found: compare before it
             tt = np.array(ts[:-1])
             ref = sol.sol(tt)[:3].T
             worst_p = max(worst_p, float(np.abs(ref - np.array(ps[:-1])).max()))
-            worst_t = max(worst_t, abs(float(sol.t_events[0][0]) - (table[0].t_s - t0)))
-    return FlightCheck(worst_p, worst_t, throws)
+            if first[0].kind == "ball-table" and len(sol.t_events[0]):
+                table_first += 1
+                worst_t = max(worst_t, abs(float(sol.t_events[0][0]) - (first[0].t_s - t0)))
+    return FlightCheck(worst_p, worst_t, throws, table_first)
 
 
 def measured_restitution(cfg: Config, drop_height_m: float) -> float:
@@ -72,12 +83,11 @@ def measured_restitution(cfg: Config, drop_height_m: float) -> float:
     not depend on where the touch fell within a physics step.
     """
     r = cfg.ball.radius_m
-    k = cfg.air.c_air_n_s_m / cfg.ball.mass_kg
-    g = np.array([0.0, 0.0, -cfg.sim.gravity_m_s2])
+    aero = BallAero.from_config(cfg)
 
     def carry(p: np.ndarray, v: np.ndarray, h: float) -> np.ndarray:
         while p[2] > r:  # forward (h > 0) down to the touch, or backward (h < 0) from after it
-            v = v + (g - k * v) * h
+            v = v + aero.acceleration(v) * h
             p = p + v * h
         return v
 

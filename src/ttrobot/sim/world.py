@@ -1,15 +1,22 @@
-"""The PyBullet world: floor, table with net, pedestal, ball with linear drag, and (optionally) the arm.
+"""The PyBullet world: floor, table with net, pedestal, a spinning ball in air, and (optionally) the arm.
 
 This module, with the rest of ``sim/``, is the only code that talks to PyBullet. One ``World`` owns
 one PyBullet client. Physics is stepped explicitly (no sub-steps) at ``sim.physics_hz`` with the
-drag force applied before every step, as PyBullet clears external forces after each step.
+air's force (:class:`ttrobot.physics.forces.BallAero`: linear and quadratic drag, Magnus lift on the
+ball's current spin) and the spin-decay torque applied before every step, as PyBullet clears
+external forces after each step. Contacts act on the spin through Bullet's friction at the contact
+point (``sim/validation.py`` measures the bounce against Nakashima's slide/roll model).
 
 Two numerical details matter for an honest trajectory (DESIGN.md, known pitfalls):
 
 * Bullet integrates with symplectic Euler (v += a dt, then p += v dt), which for constant
   acceleration lands ``a dt t / 2`` off the true path (2 mm after 0.4 s at 960 Hz). The ball is
-  therefore launched with the leapfrog half-kick ``v0 - a(v0) dt / 2``; its stored velocity is then
-  the velocity half a step back, and its positions at step times follow the true flight.
+  therefore launched with the leapfrog half-kick ``v0 - a(v0, w0) dt / 2`` (and the spin with
+  ``w0 - dw/dt dt / 2``); its stored velocity is then the velocity half a step back, and its
+  positions at step times follow the flight. For constant acceleration this is exact; for a
+  velocity-dependent force (drag, Magnus) the kick uses ``a`` at ``v(t)`` estimated from the stored
+  half-step velocity, a second-order scheme whose error is O(dt²): measured against ``solve_ivp``
+  of the same law, ≤ 1e-3 mm before the bounce (``benchmarks/check_physics.py``).
   :meth:`World.ball_truth` undoes the half step when it reports the velocity.
 * Restitution is only faithful with the restitution velocity threshold and contact slop at zero,
   and Bullet multiplies the two bodies' coefficients, so the ball's are 1.0.
@@ -18,12 +25,13 @@ Two numerical details matter for an honest trajectory (DESIGN.md, known pitfalls
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pybullet as pb
 
 from ttrobot.config import Config
+from ttrobot.physics.forces import BallAero
 from ttrobot.sim.urdf import disconnect, load_arm
 
 
@@ -38,6 +46,10 @@ class ContactEvent:
     ``ball-pedestal``, ``arm-table``, ``arm-net``, ``arm-pedestal``, ``arm-self``."""
     p_m: tuple[float, float, float]
     """World position: the ball's centre for ball contacts, the contact point otherwise."""
+    w_before_rad_s: tuple[float, float, float] | None = None
+    """Ball contacts: the ball's spin (world frame) at the step before the contact."""
+    w_after_rad_s: tuple[float, float, float] | None = None
+    """Ball contacts: its spin at the last step of the contact (after the impulse)."""
 
 
 @dataclass
@@ -49,6 +61,10 @@ class _Bodies:
     ball: int = -1
     arm: int = -1
     names: dict[int, str] = field(default_factory=dict)
+
+
+def _triple(x: np.ndarray) -> tuple[float, float, float]:
+    return (float(x[0]), float(x[1]), float(x[2]))
 
 
 class World:
@@ -65,15 +81,18 @@ class World:
         self.dt = 1.0 / cfg.sim.physics_hz
         self._gui = gui
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
-        self._k = cfg.air.c_air_n_s_m / cfg.ball.mass_kg
-        self._g = np.array([0.0, 0.0, -cfg.sim.gravity_m_s2])
+        self._aero = BallAero.from_config(cfg)
+        self._mass = cfg.ball.mass_kg
+        self._inertia = 2.0 / 3.0 * cfg.ball.mass_kg * cfg.ball.radius_m**2  # hollow shell
         self.step_count = 0
         self.contacts: list[ContactEvent] = []
         self._touching: set[tuple[str, int]] = set()
+        self._open_ball: dict[str, int] = {}  # ball contact kind -> its index in self.contacts
         self._b = _Bodies()
         self._build(with_arm)
         self._ball_prev: tuple[np.ndarray, np.ndarray] | None = None
-        self._ball_now = self._read_ball()
+        self._spin_prev = np.zeros(3)
+        self._ball_now, self._spin_now = self._read_ball()
         from ttrobot.sim.arm import ArmHandle  # noqa: PLC0415 (arm.py imports World's types)
 
         self.arm: ArmHandle | None = ArmHandle(self, self._b.arm) if with_arm else None
@@ -132,7 +151,7 @@ class World:
             ball.mass_kg, shape, vis, basePosition=[t.length_m, t.width_m / 2, 0.3],
             useMaximalCoordinates=True, physicsClientId=c,
         )
-        inertia = 2.0 / 3.0 * ball.mass_kg * ball.radius_m**2  # hollow shell
+        inertia = self._inertia
         # PyBullet zeroes a maximal-coordinates body's mass when only its inertia is changed: set both.
         pb.changeDynamics(
             b.ball, -1, mass=ball.mass_kg, localInertiaDiagonal=[inertia] * 3, restitution=ball.restitution,
@@ -163,25 +182,30 @@ class World:
         )
 
     # ------------------------------------------------------------------ ball
-    def _ball_accel(self, v: np.ndarray) -> np.ndarray:
-        return self._g - self._k * v
+    def _ball_accel(self, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+        return self._aero.acceleration(v, w)
 
-    def launch_ball(self, p0: np.ndarray, v0: np.ndarray) -> None:
-        """Launch: the ball at ``p0`` moving at ``v0`` (m, m/s), without spin; starts a new episode.
+    def launch_ball(self, p0: np.ndarray, v0: np.ndarray, w0: np.ndarray | None = None) -> None:
+        """Launch: the ball at ``p0`` moving at ``v0`` with spin ``w0`` (m, m/s, rad/s, world frame;
+        no spin when None); starts a new episode.
 
         The clock restarts at t = 0 and the contact record and the arm's limit record are cleared,
         so that a world reused for many throws gives each the same numbers as a fresh world.
         """
         self.step_count = 0
         self.contacts = []
+        self._open_ball = {}
         if self.arm is not None:
             self.arm.clear_records()
-        v_stored = v0 - 0.5 * self.dt * self._ball_accel(np.asarray(v0, float))
+        w = np.zeros(3) if w0 is None else np.asarray(w0, float)
+        v_stored = v0 - 0.5 * self.dt * self._ball_accel(np.asarray(v0, float), w)
+        w_stored = w - 0.5 * self.dt * self._aero.spin_rate(w) if self._aero.k_spin_1_s else w
         pb.resetBasePositionAndOrientation(self._b.ball, list(map(float, p0)), [0, 0, 0, 1], physicsClientId=self.client)
-        pb.resetBaseVelocity(self._b.ball, list(map(float, v_stored)), [0, 0, 0], physicsClientId=self.client)
+        pb.resetBaseVelocity(self._b.ball, list(map(float, v_stored)), list(map(float, w_stored)),
+                             physicsClientId=self.client)
         self._touching = {k for k in self._touching if not k[0].startswith("ball")}
         self._ball_prev = None
-        self._ball_now = self._read_ball()
+        self._ball_now, self._spin_now = self._read_ball()
 
     def ball_truth(self) -> tuple[np.ndarray, np.ndarray]:
         """Ground-truth ball centre (m) and velocity (m/s) now.
@@ -190,11 +214,17 @@ class World:
         """
         return self._ball_now[0].copy(), self._ball_now[1].copy()
 
-    def _read_ball(self) -> tuple[np.ndarray, np.ndarray]:
+    def ball_spin(self) -> np.ndarray:
+        """Ground-truth angular velocity of the ball now (rad/s, world frame); labels and records only."""
+        return self._spin_now.copy()
+
+    def _read_ball(self) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
         pos, _ = pb.getBasePositionAndOrientation(self._b.ball, physicsClientId=self.client)
-        vel, _ = pb.getBaseVelocity(self._b.ball, physicsClientId=self.client)
-        v = np.array(vel)
-        return np.array(pos), v + 0.5 * self.dt * self._ball_accel(v)
+        vel, ang = pb.getBaseVelocity(self._b.ball, physicsClientId=self.client)
+        v, w = np.array(vel), np.array(ang)
+        if self._aero.k_spin_1_s:
+            w = w + 0.5 * self.dt * self._aero.spin_rate(w)
+        return (np.array(pos), v + 0.5 * self.dt * self._ball_accel(v, w)), w
 
     @property
     def t(self) -> float:
@@ -210,15 +240,20 @@ class World:
         """Advance one physics step: drag on the ball, motor commands already set, then contacts."""
         c, b = self.client, self._b
         p, v = self._ball_now
+        w = self._spin_now
         self._ball_prev = (p, v)
-        # leapfrog: the kick from v(t - dt/2) to v(t + dt/2) uses the drag at the step time t
-        drag = -self.cfg.air.c_air_n_s_m * v
-        pb.applyExternalForce(b.ball, -1, drag.tolist(), p.tolist(), pb.WORLD_FRAME, physicsClientId=c)
+        self._spin_prev = w
+        # leapfrog: the kick from v(t - dt/2) to v(t + dt/2) uses the air's force at the step time t
+        force = self._aero.force_n(v, w, self._mass)
+        pb.applyExternalForce(b.ball, -1, force.tolist(), p.tolist(), pb.WORLD_FRAME, physicsClientId=c)
+        if self._aero.k_spin_1_s:
+            torque = self._inertia * self._aero.spin_rate(w)
+            pb.applyExternalTorque(b.ball, -1, torque.tolist(), pb.WORLD_FRAME, physicsClientId=c)
         if self.arm is not None:
             self.arm._before_step()
         pb.stepSimulation(physicsClientId=c)
         self.step_count += 1
-        self._ball_now = self._read_ball()
+        self._ball_now, self._spin_now = self._read_ball()
         self._record_contacts()
         if self.arm is not None:
             self.arm._after_step()
@@ -245,13 +280,20 @@ class World:
                     now.add(key)
                     events.append((kind, key[1], tuple(cp[5])))
         ball_pos = self._ball_now[0]
+        w_now = _triple(self._spin_now)
+        for kind, i in list(self._open_ball.items()):
+            if (kind, 0) in now:  # the contact goes on: its spin after is that of this step
+                self.contacts[i] = replace(self.contacts[i], w_after_rad_s=w_now)
+            else:
+                del self._open_ball[kind]
         for key in sorted(now - self._touching):
             kind = key[0]
             if kind.startswith("ball"):
                 t, p = self.t, (float(ball_pos[0]), float(ball_pos[1]), float(ball_pos[2]))
                 if kind == "ball-table" and self._ball_prev is not None:
                     t, p = self._refine_table_contact()
-                self.contacts.append(ContactEvent(t, kind, p))
+                self._open_ball[kind] = len(self.contacts)
+                self.contacts.append(ContactEvent(t, kind, p, _triple(self._spin_prev), w_now))
             else:
                 p = next(e[2] for e in events if e[0] == kind and e[1] == key[1])
                 self.contacts.append(ContactEvent(self.t, kind, p))
@@ -261,7 +303,7 @@ class World:
         """When within the last step the ball's centre came down to z = r (ballistic interpolation)."""
         assert self._ball_prev is not None
         p, v = self._ball_prev
-        a = self._ball_accel(v)
+        a = self._ball_accel(v, self._spin_prev)
         r = self.cfg.ball.radius_m
         # z(tau) = p_z + v_z tau + a_z tau^2 / 2 = r
         A, B, C = 0.5 * a[2], v[2], p[2] - r
