@@ -206,3 +206,20 @@ def test_launch_spin_is_kept_in_flight_and_decays_at_k_w(cfg: Config) -> None:
         assert not w.contacts
         # symplectic Euler on dw/dt = -k w: (1 - k dt)^n vs exp(-k t) differ by ~k^2 dt t / 2 = 4e-4 relative
         np.testing.assert_allclose(w.ball_spin(), w0 * np.exp(-2.0 * w.t), rtol=1e-3)
+
+
+def test_lab_bounces_follow_nakashima_on_table_and_paddle() -> None:
+    from ttrobot.config import DEFAULT_CONFIG_PATH, load_config
+    from ttrobot.sim.validation import check_paddle_bounce, check_table_bounce
+
+    lab = load_config(DEFAULT_CONFIG_PATH.parent / "lab.toml")
+    spins = ((0.0, -300.0, 0.0), (0.0, 300.0, 0.0), (150.0, 0.0, 80.0))
+    table = check_table_bounce(lab, speeds=(3.0, 7.0), angles_deg=(20.0, 55.0), spins=spins)
+    paddle = check_paddle_bounce(lab, speeds=(4.0,), angles_deg=(40.0,), spins=spins)
+    assert len(table) == 12 and len(paddle) == 3
+    assert {c.rolling for c in table} == {True, False}  # both regimes are met
+    for c in table + paddle:
+        # the stated tolerances (README): within one 1/960 s step gravity adds (1 + e) g dt = 0.019 m/s
+        # to the rebound, and the held paddle recoils; the full grid's worst is 0.026 m/s, 1.04 rad/s
+        assert c.dv_m_s <= 0.03, c
+        assert c.dw_rad_s <= 1.5, c

@@ -1,5 +1,6 @@
-"""Pure-numpy ball flight: the ideal projectile, the lossless bounce, plane crossings (no PyBullet)."""
+"""Pure-numpy ball flight: the ideal projectile, the lossless bounce, the force law, the spinning bounce (no PyBullet)."""
 
+from ttrobot.physics.bounce import nakashima_bounce
 from ttrobot.physics.forces import BallAero
 from ttrobot.physics.prior import (
     FEATURE_NAMES,
@@ -24,6 +25,7 @@ __all__ = [
     "finite_difference_velocity",
     "ideal_plane_crossing",
     "ideal_state",
+    "nakashima_bounce",
     "physics_prior",
     "prior_features",
 ]

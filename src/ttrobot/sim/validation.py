@@ -147,3 +147,139 @@ def check_launcher(cfg: Config, seed: int, throws: int) -> LauncherCheck:
             else:
                 good += 1
     return LauncherCheck(throws, good, failures)
+
+
+@dataclass(frozen=True)
+class BounceCase:
+    """One impact of the bounce grid: incoming state, Bullet's outgoing state, the model's."""
+
+    surface: str
+    speed_m_s: float
+    angle_deg: float
+    v_in: np.ndarray
+    w_in: np.ndarray
+    v_sim: np.ndarray
+    w_sim: np.ndarray
+    v_model: np.ndarray
+    w_model: np.ndarray
+    rolling: bool
+
+    @property
+    def dv_m_s(self) -> float:
+        return float(np.linalg.norm(self.v_sim - self.v_model))
+
+    @property
+    def dw_rad_s(self) -> float:
+        return float(np.linalg.norm(self.w_sim - self.w_model))
+
+
+BOUNCE_SPEEDS_M_S = (2.0, 4.0, 6.0, 8.0)
+BOUNCE_ANGLES_DEG = (15.0, 30.0, 45.0, 60.0)
+BOUNCE_SPINS_RAD_S = (
+    (0.0, -300.0, 0.0), (0.0, -150.0, 0.0), (0.0, 0.0, 0.0), (0.0, 150.0, 0.0), (0.0, 300.0, 0.0),  # top/back
+    (0.0, 0.0, -120.0), (0.0, 0.0, 120.0),  # side (about the normal)
+    (-150.0, 0.0, 0.0), (150.0, 0.0, 0.0),  # about the flight direction: slip across it
+)
+
+
+def _impact(w: World, aero: BallAero, contact_p: np.ndarray, v: np.ndarray, spin: np.ndarray,
+            kind: str, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Fire the ball at ``contact_p`` (where its centre is when it touches); its state at the touch and after.
+
+    The states just before and after the contact are carried to the touch (the ballistic
+    interpolation of the world's contact time) with the flight law, so the result does not
+    depend on where the touch fell within a physics step.
+    """
+    lead = 3.5 * w.dt
+    w.launch_ball(contact_p - v * lead, v - aero.acceleration(v, spin) * lead, spin)
+    hist = []
+    n0 = len(w.contacts)
+    for _ in range(40):
+        hist.append((w.t, *w.ball_truth(), w.ball_spin()))
+        w.step()
+        if any(e.kind == kind for e in w.contacts[n0:]):
+            break
+    ev = [e for e in w.contacts[n0:] if e.kind == kind]
+    if not ev:
+        return None
+    t_touch = ev[0].t_s
+    t0, _, v0, w0 = hist[-1]
+    v_in = v0 + aero.acceleration(v0, w0) * (t_touch - t0)
+    for _ in range(40):  # until the contact is over, then one step clear of it
+        w.step()
+        if not [k for k in w._touching if k[0] == kind]:
+            break
+    w.step()
+    t1, v1, w1 = w.t, w.ball_truth()[1], w.ball_spin()
+    v_out = v1 - aero.acceleration(v1, w1) * (t1 - t_touch)
+    w_out = w1 * np.exp(aero.k_spin_1_s * (t1 - t_touch))
+    return v_in, w0, v_out, w_out
+
+
+def check_table_bounce(cfg: Config, speeds: tuple[float, ...] = BOUNCE_SPEEDS_M_S,
+                       angles_deg: tuple[float, ...] = BOUNCE_ANGLES_DEG,
+                       spins: tuple[tuple[float, float, float], ...] = BOUNCE_SPINS_RAD_S) -> list[BounceCase]:
+    """Bullet's table bounce over a grid of incoming speed, angle below the horizontal and spin,
+    against :func:`ttrobot.physics.bounce.nakashima_bounce` with the table's e and μ.
+
+    The ball flies toward the robot (−x) onto the middle of the robot's half.
+    """
+    from ttrobot.physics.bounce import nakashima_bounce  # noqa: PLC0415
+
+    aero = BallAero.from_config(cfg)
+    r = cfg.ball.radius_m
+    e = cfg.table.restitution * cfg.ball.restitution  # Bullet multiplies the two bodies' values
+    mu = cfg.table.lateral_friction * cfg.ball.lateral_friction
+    contact_p = np.array([cfg.table.length_m / 4, cfg.table.width_m / 2, r])
+    out = []
+    with World(cfg, with_arm=False) as w:
+        for s in speeds:
+            for a in angles_deg:
+                th = np.radians(a)
+                v = s * np.array([-np.cos(th), 0.0, -np.sin(th)])
+                for spin in spins:
+                    res = _impact(w, aero, contact_p, v, np.array(spin), "ball-table", np.array([0.0, 0.0, 1.0]))
+                    if res is None:
+                        continue
+                    v_in, w_in, v_out, w_out = res
+                    vm, wm, roll = nakashima_bounce(v_in, w_in, restitution=e, friction=mu, radius_m=r)
+                    out.append(BounceCase("table", s, a, v_in, w_in, v_out, w_out, vm, wm, bool(roll)))
+    return out
+
+
+PADDLE_SPEEDS_M_S = (2.0, 4.0, 6.0)
+PADDLE_ANGLES_DEG = (30.0, 60.0)
+
+
+def check_paddle_bounce(cfg: Config, speeds: tuple[float, ...] = PADDLE_SPEEDS_M_S,
+                        angles_deg: tuple[float, ...] = PADDLE_ANGLES_DEG,
+                        spins: tuple[tuple[float, float, float], ...] = BOUNCE_SPINS_RAD_S) -> list[BounceCase]:
+    """The same grid onto the blade of the parked arm (held by its motors, face up), against the
+    model with the paddle's e and μ. The model's blade is fixed; Bullet's recoils on the arm."""
+    from ttrobot.physics.bounce import nakashima_bounce  # noqa: PLC0415
+
+    aero = BallAero.from_config(cfg)
+    r = cfg.ball.radius_m
+    e = cfg.arm.paddle_restitution * cfg.ball.restitution
+    mu = cfg.arm.paddle_lateral_friction * cfg.ball.lateral_friction
+    out = []
+    with World(cfg, with_arm=True) as w:
+        assert w.arm is not None
+        q = np.zeros(6)
+        for s in speeds:
+            for a in angles_deg:
+                th = np.radians(a)
+                v = s * np.array([-np.cos(th), 0.0, -np.sin(th)])
+                for spin in spins:
+                    w.arm.reset(q)
+                    w.arm.hold(q)
+                    p, rot = w.arm.paddle_pose()
+                    n = rot[:, 2] if rot[2, 2] > 0 else -rot[:, 2]
+                    contact_p = p + n * (r + cfg.arm.blade_thickness_m / 2)
+                    res = _impact(w, aero, contact_p, v, np.array(spin), "ball-paddle", n)
+                    if res is None:
+                        continue
+                    v_in, w_in, v_out, w_out = res
+                    vm, wm, roll = nakashima_bounce(v_in, w_in, restitution=e, friction=mu, radius_m=r, normal=n)
+                    out.append(BounceCase("paddle", s, a, v_in, w_in, v_out, w_out, vm, wm, bool(roll)))
+    return out

@@ -1,0 +1,62 @@
+"""Nakashima's slide/roll bounce: each regime against its formula, the switch, frames, and a moving surface."""
+
+import numpy as np
+
+from ttrobot.physics.bounce import nakashima_bounce
+
+R = 0.02
+
+
+def _slip(v: np.ndarray, w: np.ndarray, n: np.ndarray) -> np.ndarray:
+    vt = v - (v @ n) * n
+    return vt + np.cross(w, -R * n)
+
+
+def test_rolling_leaves_no_slip_and_keeps_the_hollow_shell_ratio() -> None:
+    v, w = np.array([-3.0, 0.0, -2.7]), np.zeros(3)
+    vo, wo, roll = nakashima_bounce(v, w, restitution=0.75, friction=0.5, radius_m=R)
+    assert roll
+    np.testing.assert_allclose(vo, [-1.8, 0.0, 2.025], atol=1e-12)  # 0.6 v_x (tt3d's A_roll), -e v_z
+    np.testing.assert_allclose(_slip(vo, wo, np.array([0, 0, 1.0])), 0.0, atol=1e-12)  # rolls: no slip
+
+
+def test_sliding_takes_mu_times_the_normal_impulse() -> None:
+    v, w = np.array([-6.0, 0.0, -1.0]), np.array([0.0, 300.0, 0.0])  # backspin: slip 12 m/s
+    vo, wo, roll = nakashima_bounce(v, w, restitution=0.87, friction=0.3, radius_m=R)
+    assert not roll
+    dv = 0.3 * 1.87 * 1.0
+    np.testing.assert_allclose(vo, [-6.0 + dv, 0.0, 0.87], atol=1e-12)
+    np.testing.assert_allclose(wo, [0.0, 300.0 - dv / (2 / 3 * R), 0.0], atol=1e-9)  # r Δω = Δv / f
+
+
+def test_the_two_regimes_meet_at_the_switch() -> None:
+    # alpha = mu (1 + e) |v_n| / |v_s| = 0.4 exactly: sliding and rolling give the same answer
+    vn = 2.0
+    slip = 0.5 * 1.75 * vn / 0.4
+    v = np.array([-slip, 0.0, -vn])
+    a = nakashima_bounce(v, np.zeros(3), restitution=0.75, friction=0.5, radius_m=R)
+    b = nakashima_bounce(v, np.zeros(3), restitution=0.75, friction=0.5 * (1 - 1e-9), radius_m=R)
+    assert a[2] and not b[2]
+    np.testing.assert_allclose(a[0], b[0], atol=1e-8)  # continuous through the switch (to mu's nudge)
+    np.testing.assert_allclose(a[1], b[1], atol=1e-6)
+
+
+def test_any_normal_and_a_moving_surface_are_the_table_case_rotated_and_shifted() -> None:
+    rng = np.random.default_rng(0)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    rot = q * np.sign(np.linalg.det(q))
+    u = np.array([0.5, -1.0, 2.0])
+    v = rng.normal(size=(20, 3)) * 4.0
+    v[:, 2] = -np.abs(v[:, 2]) - 0.5
+    w = rng.normal(size=(20, 3)) * 200.0
+    vo, wo, roll = nakashima_bounce(v, w, restitution=0.8, friction=0.4, radius_m=R)
+    vr, wr, rr = nakashima_bounce(v @ rot.T + u, w @ rot.T, restitution=0.8, friction=0.4, radius_m=R,
+                                  normal=rot[:, 2], surface_velocity_m_s=u)
+    np.testing.assert_array_equal(roll, rr)
+    np.testing.assert_allclose(vr, vo @ rot.T + u, atol=1e-9)  # rounding of a rotation only
+    np.testing.assert_allclose(wr, wo @ rot.T, atol=1e-7)
+    # spin about the normal is untouched, and the bounce never adds kinetic energy
+    np.testing.assert_allclose(wo[:, 2], w[:, 2], atol=1e-12)
+    e_in = 0.5 * (v**2).sum(1) + 0.5 * (2 / 3) * R**2 * (w**2).sum(1)
+    e_out = 0.5 * (vo**2).sum(1) + 0.5 * (2 / 3) * R**2 * (wo**2).sum(1)
+    assert np.all(e_out <= e_in + 1e-9)
