@@ -21,10 +21,15 @@ def _fmt(p: list[float]) -> str:
     return "(" + ", ".join(f"{x:+.4f}" for x in p) + ")"
 
 
+def _fmt_w(w: list[float]) -> str:
+    return "(" + ", ".join(f"{x:+.1f}" for x in w) + ")"
+
+
 def summary_text(res: ThrowResult, seed: int) -> str:
     d = res.to_json()
     lines = [f"throw seed {seed}  (times in s from the launch; world frame, ball centre, m)"]
     lines.append(f"  launch      p0 = {_fmt(d['p0'])} m   v0 = {_fmt(d['v0'])} m/s")
+    lines.append(f"  spin        w0 = {_fmt_w(d['w0'])} rad/s")
     for i, s in enumerate(d["samples"][:2]):
         lines.append(f"  sample {i}    t = {s['t']:.6f}   p = {_fmt(s['p'])}")
     b = d["bounce"]
@@ -37,6 +42,9 @@ def summary_text(res: ThrowResult, seed: int) -> str:
     lines.append(f"  end         t = {e['t']:.6f}   p = {_fmt(e['p'])}   ({e['reason']})")
     kinds = ", ".join(f"{ev.kind}@{ev.t_s:.4f}" for ev in res.contacts) or "none"
     lines.append(f"  contacts    {kinds}")
+    for c in d["contacts"]:
+        if "w_before" in c:
+            lines.append(f"  spin at {c['kind']:<11} {_fmt_w(c['w_before'])} -> {_fmt_w(c['w_after'])} rad/s")
     return "\n".join(lines)
 
 

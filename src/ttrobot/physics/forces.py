@@ -55,26 +55,41 @@ class BallAero:
         v = np.asarray(v_m_s, float)
         a = -self.k_lin_1_s * v
         a[..., 2] -= self.g_m_s2
-        if self.k_drag_1_m:
-            a -= self.k_drag_1_m * np.linalg.norm(v, axis=-1, keepdims=True) * v
-        if self.k_lift and w_rad_s is not None:
-            a += self.k_lift * np.cross(np.asarray(w_rad_s, float), v)
+        if self.k_drag_1_m or self.k_lift:
+            a += _drag_lift(v, w_rad_s, self.k_drag_1_m, self.k_lift)
         return a
 
     def force_n(self, v_m_s: np.ndarray, w_rad_s: np.ndarray | None, mass_kg: float) -> np.ndarray:
         """The air's force on the ball (N), without gravity (which the simulator applies itself).
 
-        Each term's coefficient is multiplied by the mass before it meets ``v``, so that for the
-        paper's law the force is ``-c_air v`` to the bit (m · (c_air / m) is c_air there).
+        The linear term's coefficient is multiplied by the mass before it meets ``v``, so that for
+        the paper's law the force is ``-c_air v`` to the bit (m · (c_air / m) is c_air there).
         """
         v = np.asarray(v_m_s, float)
         f = -(self.k_lin_1_s * mass_kg) * v
-        if self.k_drag_1_m:
-            f -= (self.k_drag_1_m * mass_kg) * np.linalg.norm(v, axis=-1, keepdims=True) * v
-        if self.k_lift and w_rad_s is not None:
-            f += (self.k_lift * mass_kg) * np.cross(np.asarray(w_rad_s, float), v)
+        if self.k_drag_1_m or self.k_lift:
+            f += mass_kg * _drag_lift(v, w_rad_s, self.k_drag_1_m, self.k_lift)
         return f
 
     def spin_rate(self, w_rad_s: np.ndarray) -> np.ndarray:
         """dω/dt (rad/s²) in flight."""
         return -self.k_spin_1_s * np.asarray(w_rad_s, float)
+
+
+def _drag_lift(v: np.ndarray, w: np.ndarray | None, k_drag: float, k_lift: float) -> np.ndarray:
+    """−k_drag |v| v + k_lift (ω × v). One vector (the simulator's every step) is done in floats:
+    ``np.cross`` and ``np.linalg.norm`` on (3,) arrays took 100 µs per call here, the step itself 55 µs."""
+    if v.ndim == 1:
+        vx, vy, vz = float(v[0]), float(v[1]), float(v[2])
+        d = -k_drag * math.sqrt(vx * vx + vy * vy + vz * vz)
+        ax, ay, az = d * vx, d * vy, d * vz
+        if k_lift and w is not None:
+            wx, wy, wz = float(w[0]), float(w[1]), float(w[2])
+            ax += k_lift * (wy * vz - wz * vy)
+            ay += k_lift * (wz * vx - wx * vz)
+            az += k_lift * (wx * vy - wy * vx)
+        return np.array([ax, ay, az])
+    out = -k_drag * np.sqrt(np.einsum("...i,...i->...", v, v))[..., None] * v
+    if k_lift and w is not None:
+        out = out + k_lift * np.cross(np.asarray(w, float), v)
+    return out
