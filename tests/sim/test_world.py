@@ -223,3 +223,22 @@ def test_lab_bounces_follow_nakashima_on_table_and_paddle() -> None:
         # to the rebound, and the held paddle recoils; the full grid's worst is 0.026 m/s, 1.04 rad/s
         assert c.dv_m_s <= 0.03, c
         assert c.dw_rad_s <= 1.5, c
+
+
+def test_launcher_spin_draws_within_ranges_and_a_spinless_launcher_keeps_its_stream(cfg: Config) -> None:
+    from ttrobot.config import DEFAULT_CONFIG_PATH, load_config
+    from ttrobot.sim.launcher import Launcher
+
+    lab = load_config(DEFAULT_CONFIG_PATH.parent / "lab.toml")
+    w = np.array([Launcher(lab.launcher).sample(make_rng(s))[2] for s in range(400)])
+    L = lab.launcher
+    for i, (lo, hi) in enumerate((L.spin_x_rad_s, L.spin_y_rad_s, L.spin_z_rad_s)):
+        assert np.all((w[:, i] >= lo) & (w[:, i] <= hi))
+        if hi > lo:  # uniform over the range: 400 draws reach its outer tenths on both sides
+            assert w[:, i].min() < lo + 0.1 * (hi - lo) and w[:, i].max() > hi - 0.1 * (hi - lo)
+    rng_a, rng_b = make_rng(9), make_rng(9)
+    p0, v0, w0 = Launcher(cfg.launcher).sample(rng_a)
+    x = rng_b.uniform(size=6)  # what the spinless launcher took: six draws, no more
+    assert w0.tolist() == [0.0, 0.0, 0.0]
+    assert rng_a.uniform() == rng_b.uniform()
+    assert x.shape == (6,) and p0.shape == v0.shape == (3,)
