@@ -22,6 +22,7 @@ controller that holds or tracks within the torque limits.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -103,7 +104,7 @@ class Agent:
     def record(self) -> dict[str, Any]:
         return self._rec
 
-    def control(self, t_s: float, samples: list[Any], joints: Any) -> np.ndarray:
+    def control(self, t_s: float, samples: Sequence[Any], joints: Any) -> np.ndarray:
         q, qd = joints.q_rad, joints.qd_rad_s
         st = self.stage_name
         if st == "wait" and len(samples) >= 2 and self._est is None:
@@ -146,7 +147,7 @@ class Agent:
 
         return TrajectoryTracker.from_config(self.cfg, trajectory, self.inverse_dynamics, t0_s)
 
-    def _decide(self, t_s: float, samples: list[Any], q: np.ndarray) -> None:
+    def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
         """Stage A: estimate, then contact-ready planning; charged the decision budget."""
         self._enter("A", t_s)
         budget = self.cfg.agent.decision_budget_s

@@ -13,7 +13,7 @@ opponent's half (over the net); the landing error is the distance of that contac
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -36,7 +36,7 @@ class EpisodeAgent(Protocol):
     def begin(self, q_rad: np.ndarray, target_pL_m: np.ndarray | None) -> None:
         """A new throw: the arm stands at ``q_rad``; aim the ball at ``target_pL_m`` (x, y)."""
 
-    def control(self, t_s: float, samples: list[Sample], joints: JointState) -> np.ndarray:
+    def control(self, t_s: float, samples: Sequence[Sample], joints: JointState) -> np.ndarray:
         """Motor torques (6,) for this step, from what the robot can see."""
 
     def record(self) -> dict[str, Any]:

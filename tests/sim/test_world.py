@@ -87,8 +87,26 @@ def test_camera_noise_latency_and_drops(cfg: Config) -> None:
     assert 90 <= len(s) <= 150
     err = np.array([x.p_m - truth for x in s])
     assert 0.007 < err.std() < 0.013  # std of ~360 normal draws of sigma 1 cm is within 30% of it
-    assert cam.delivered(0.0) == []  # nothing has arrived before the latency has passed
+    assert len(cam.delivered(0.0)) == 0  # nothing has arrived before the latency has passed
     assert all(x.t_s + 0.02 <= 0.5 + 1e-12 for x in cam.delivered(0.5))
+
+
+def test_camera_delivered_is_the_latency_prefix_at_every_step(cfg: Config) -> None:
+    """The incremental count gives, at every step, exactly the samples whose exposure + latency has come."""
+    cam_cfg = replace_field(cfg.camera, latency_s=0.013, drop_probability=0.3)
+    cam = Camera(cam_cfg, make_rng(4))
+    cam.start(0.0)
+    dt = 1.0 / cfg.sim.physics_hz
+    views = []
+    for k in range(300):
+        cam.observe(k * dt, np.array([1.0, 0.5, 0.3 + k * 1e-3]), dt)
+        got = cam.delivered(k * dt)
+        want = [s for s in cam.all_samples if s.t_s + 0.013 <= k * dt + 1e-12]
+        assert [s.t_s for s in got] == [s.t_s for s in want]
+        views.append((got, len(want)))
+    assert all(len(v) == n for v, n in views)  # a view handed out earlier does not grow with later samples
+    assert len(views[-1][0]) > 30  # ~0.3 s at 240 Hz with 30% dropped: the test saw many deliveries
+    assert cam.delivered(0.05)[-1].t_s <= 0.05 - 0.013 + 1e-12  # asking about an earlier time counts again
 
 
 def test_camera_default_is_exact(cfg: Config) -> None:

@@ -341,6 +341,16 @@ class ArmCollisionModel:
             return bool(np.all(self.valid(Q[~first])))
         return bool(np.all(self.valid(Q)))
 
+    def valid_fraction(self, Q: np.ndarray) -> float:
+        """For the samples Q (N, 6) of one straight motion: 1.0 if all are valid, else the share of the
+        motion before the last valid sample ahead of the first invalid one (0 if the first is invalid)."""
+        Q = np.atleast_2d(Q)
+        if self.states_valid(Q):
+            return 1.0
+        ok = self.valid(Q)
+        first_bad = int(np.argmin(ok))
+        return max(first_bad - 1, 0) / max(len(Q) - 1, 1)
+
     def path_valid(self, path: np.ndarray) -> bool:
         """Every segment of a piecewise-linear path (M, 6) is collision-free."""
         P = np.asarray(path, float)

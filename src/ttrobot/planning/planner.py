@@ -1,7 +1,8 @@
 """Joint-space motion planning with the Open Motion Planning Library (OMPL 2.0.1's Python bindings).
 
-The planners are OMPL's own; what is ours is the problem: a 6-D real-vector space (J5/J6 within
-their limits, each continuous joint over one full turn centred on where it is now), the arm's
+The planners are OMPL's own (TRRT, BiTRRT, PDST and EST, which the bindings leave out, through the
+C shim of :mod:`ttrobot.planning.ompl_extra`, the rest through the bindings); what is ours is the
+problem: a 6-D real-vector space (J5/J6 within their limits, each continuous joint over one full turn centred on where it is now), the arm's
 geometric collision model (``planning/collision.py``) as the state validity checker, and a motion
 validator that checks a whole straight motion in one vectorised call with a guaranteed clearance
 between its samples (so OMPL's own discrete checker, one Python call per sample, is not used).
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.errors import ConfigError
+from ttrobot.planning import ompl_extra
 from ttrobot.planning.collision import ArmCollisionModel
 
 # OMPL's geometric planners exposed by the 2.0.1 bindings (checked at import time below), and
@@ -43,10 +45,17 @@ def _ompl() -> tuple[Any, Any, Any]:
     return ob, og, ou
 
 
+def _has(og: Any, name: str) -> bool:
+    """OMPL's geometric planner ``name`` can run here (bound, or through the C shim)."""
+    if name in ompl_extra.EXTRA_PLANNERS and not hasattr(og, name):
+        return ompl_extra.unavailable_reason() is None
+    return hasattr(og, name)
+
+
 def available_planners() -> tuple[str, ...]:
-    """Names of the geometric planners the installed OMPL bindings expose, in a fixed order."""
+    """Names of the geometric planners that can run here (the bindings' and the shim's), in a fixed order."""
     _, og, _ = _ompl()
-    return tuple(n for n in _CANDIDATES if hasattr(og, n))
+    return tuple(n for n in _CANDIDATES if _has(og, n))
 
 
 def unavailable_paper_planners() -> dict[str, str]:
@@ -58,10 +67,12 @@ def unavailable_paper_planners() -> dict[str, str]:
     version = getattr(ompl, "__version__", "2.0.1")
     out = {}
     for n in PAPER_PLANNERS:
-        if hasattr(og, n):
+        if _has(og, n):
             continue
         why = (f"ompl {version}'s Python bindings have no ompl.geometric.{n}: the C++ planner is compiled into "
                f"libompl.so (its solve() symbol is there) but has no nanobind binding")
+        if n in ompl_extra.EXTRA_PLANNERS:
+            why += f", and {ompl_extra.unavailable_reason()}"
         if hasattr(oc, n):
             why += (f"; ompl.control.{n} is exposed, but it is the kinodynamic planner (controls through a state "
                     "propagator), a different problem from the geometric joint-space plans compared here")
@@ -139,7 +150,7 @@ class JointPlanner:
         quiet: bool = False,
     ) -> None:
         ob, og, ou = _ompl()
-        if not hasattr(og, planner):
+        if not _has(og, planner):
             raise ConfigError(
                 f"planning.planner = {planner!r} is not an OMPL planner these bindings expose; "
                 f"choose one of {', '.join(available_planners())}"
@@ -204,7 +215,7 @@ class JointPlanner:
         the status says what happened.
         """
         t_enter = time.perf_counter()
-        ob, og, ou = self._ob, self._og, self._ou
+        ob, og = self._ob, self._og
         q0 = np.asarray(q_start, float)
         q1 = np.asarray(q_goal, float)
         self.states_checked = 0
@@ -217,12 +228,10 @@ class JointPlanner:
         # the goal on the boundary of the turn is inside by the closed interval; guard rounding
         lo = np.minimum(lo, q1)
         hi = np.maximum(hi, q1)
+        if self.planner_name in ompl_extra.EXTRA_PLANNERS and not hasattr(og, self.planner_name):
+            return self._plan_extra(q0, q1, lo, hi, time_limit_s, seed, time.perf_counter() - t_enter)
         space, si = self._setup(lo, hi, [q0.tolist(), q1.tolist()])
-        # reseed OMPL's seed generator; it logs an error when seeds were drawn before, which is
-        # exactly what reseeding is for here
-        ou.setLogLevel(ou.LOG_NONE)
-        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
-        ou.setLogLevel(ou.LOG_NONE if self.quiet else ou.LOG_WARN)
+        self._reseed(seed)
         pdef = ob.ProblemDefinition(si)
         start, goal = self._state(si, q0), self._state(si, q1)
         pdef.setStartAndGoalStates(start, goal)
@@ -256,6 +265,51 @@ class JointPlanner:
         simplify_s = time.perf_counter() - t1
         P[0], P[-1] = q0, q1  # exactly the requested ends (OMPL copies them bit for bit anyway)
         return PlannerOutput("exact", P, raw, raw_len, setup_s, solve_s, simplify_s, first, self.states_checked, status)
+
+    def _reseed(self, seed: int) -> None:
+        """Reseed OMPL's seed generator; it logs an error when seeds were drawn before, which is
+        exactly what reseeding is for here."""
+        ou = self._ou
+        ou.setLogLevel(ou.LOG_NONE)
+        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
+        ou.setLogLevel(ou.LOG_NONE if self.quiet else ou.LOG_WARN)
+
+    def _plan_extra(self, q0: np.ndarray, q1: np.ndarray, lo: np.ndarray, hi: np.ndarray, time_limit_s: float,
+                    seed: int, setup_s: float) -> PlannerOutput:
+        """The same problem solved by one of OMPL's planners behind the C shim (see :mod:`ompl_extra`)."""
+        model, threshold = self.collision, self.collision.threshold_m
+        known = (q0.tolist(), q1.tolist())
+
+        def state_valid(q: np.ndarray) -> bool:
+            if q.tolist() in known:
+                return True
+            self.states_checked += 1
+            return bool(model.clearance(q)[0] >= threshold)
+
+        def motion_fraction(a: np.ndarray, b: np.ndarray) -> float:
+            Q = model.motion_states(a, b)
+            self.states_checked += len(Q)
+            return model.valid_fraction(Q)
+
+        self._reseed(seed)
+        # OMPL's log goes to stderr from C++: only errors, as for the bound planners
+        ou = self._ou
+        ou.setLogLevel(ou.LOG_NONE if self.quiet else ou.LOG_WARN)
+        res = ompl_extra.solve(self.planner_name, lo, hi, q0, q1, time_limit_s, self.range_rad, state_valid, motion_fraction)
+        empty = np.zeros((0, 6))
+        if res.n_waypoints == 0:
+            st = res.ompl_status
+            kind = "timeout" if ("Timeout" in st or "Approximate" in st) else "failed"
+            return PlannerOutput(kind, empty, 0, 0.0, setup_s, res.solve_s, 0.0, None, self.states_checked, st)
+        t1 = time.perf_counter()
+        P = res.path_rad
+        raw_len = path_length(P)
+        if self.simplify:
+            P = self.shortcut(P)
+        simplify_s = time.perf_counter() - t1
+        P[0], P[-1] = q0, q1
+        return PlannerOutput("exact", P, res.n_waypoints, raw_len, setup_s, res.solve_s, simplify_s, res.solve_s,
+                             self.states_checked, res.ompl_status)
 
     def shortcut(self, P: np.ndarray) -> np.ndarray:
         """Greedy shortcutting: from each kept waypoint, jump to the farthest one reachable in a straight line.

@@ -25,6 +25,7 @@ VELOCITY_TOLERANCE = 0.02
 # Position limits of J5/J6 are enforced by Bullet's joint-limit constraint, which is soft by ~1e-3 rad.
 POSITION_TOLERANCE_RAD = 0.01
 SAFETY_NET_FACTOR = 1.25
+_ZEROS6 = [0.0] * 6
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,12 @@ class ArmHandle:
         self.max_torque = np.array([m.max_torque_n_m for m in cfg.motors])
         self.lower = np.array([-np.inf if m.continuous else m.lower_rad for m in cfg.motors])
         self.upper = np.array([np.inf if m.continuous else m.upper_rad for m in cfg.motors])
+        self._v_violation = self.max_velocity * (1 + VELOCITY_TOLERANCE)
+        self._q_low_violation = self.lower - POSITION_TOLERANCE_RAD
+        self._q_high_violation = self.upper + POSITION_TOLERANCE_RAD
+        self._tau_violation = self.max_torque * (1 + 1e-9)
         self.violations: list[LimitViolation] = []
+        self._state: JointState | None = None
         self._tau = np.zeros(6)
         self._mode = "torque"
         self._hold_q = np.zeros(6)
@@ -93,9 +99,19 @@ class ArmHandle:
 
     # ------------------------------------------------------------------ encoders
     def state(self) -> JointState:
-        """The joint encoders: angles and velocities."""
+        """The joint encoders: angles and velocities (read once per physics step; read-only arrays)."""
+        if self._state is None:
+            self._state = self._read_state()[0]
+        return self._state
+
+    def _read_state(self) -> tuple[JointState, list[float]]:
+        """The joints' angles and velocities, and the torques their position loops applied (for ``hold``)."""
         js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
-        return JointState(np.array([s[0] for s in js]), np.array([s[1] for s in js]))
+        q, qd, _, tau = zip(*js)
+        q_a, qd_a = np.array(q), np.array(qd)
+        q_a.flags.writeable = False
+        qd_a.flags.writeable = False
+        return JointState(q_a, qd_a), list(tau)
 
     def paddle_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Blade centre (m) and rotation matrix world<-paddle (columns: handle, across, face normal)."""
@@ -114,8 +130,8 @@ class ArmHandle:
 
         This is the robot's model of itself (a real arm has one too); it does not move anything.
         """
-        tau = pb.calculateInverseDynamics(self.body, list(map(float, q)), list(map(float, qd)),
-                                          list(map(float, qdd)), physicsClientId=self._c)
+        tau = pb.calculateInverseDynamics(self.body, np.asarray(q, float).tolist(), np.asarray(qd, float).tolist(),
+                                          np.asarray(qdd, float).tolist(), physicsClientId=self._c)
         return np.array(tau)
 
     # ------------------------------------------------------------------ commands
@@ -144,6 +160,7 @@ class ArmHandle:
         qd = np.zeros(6) if qd is None else qd
         for j, qi, qdi in zip(self.joint_ids, q, qd):
             pb.resetJointState(self.body, j, float(qi), float(qdi), physicsClientId=self._c)
+        self._state = None
         self._tau = np.zeros(6)
 
     # ------------------------------------------------------------------ stepping hooks
@@ -152,12 +169,12 @@ class ArmHandle:
             return
         js = self.state()
         q, qd = js.q_rad, js.qd_rad_s
-        tau = self._tau.copy()
-        pushing = tau * qd >= 0.0
-        tau = self._speed_limited(q, qd, tau)
+        pushing = self._tau * qd >= 0.0
+        tau = self._speed_limited(q, qd, self._tau)
         # at top speed a motor has no torque left to push further in the direction of motion
         at_cap = (np.abs(qd) >= self.max_velocity) & pushing
-        tau[at_cap] = 0.0
+        if at_cap.any():
+            tau[at_cap] = 0.0
         self.applied_torque = tau
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.TORQUE_CONTROL, forces=tau.tolist(),
                                      physicsClientId=self._c)
@@ -174,11 +191,12 @@ class ArmHandle:
         mass matrix (inverted: on the wrist the coupling to J4 matters) and its gravity and Coriolis torques.
         """
         c = self._c
-        M = np.array(pb.calculateMassMatrix(self.body, q.tolist(), physicsClientId=c))
-        bias = np.array(pb.calculateInverseDynamics(self.body, q.tolist(), qd.tolist(), [0.0] * 6, physicsClientId=c))
+        ql = q.tolist()
+        M = np.array(pb.calculateMassMatrix(self.body, ql, physicsClientId=c))
+        bias = np.array(pb.calculateInverseDynamics(self.body, ql, qd.tolist(), _ZEROS6, physicsClientId=c))
         dt = self._w.dt
-        Minv = np.linalg.inv(M)
         out = tau.copy()
+        Minv = np.linalg.inv(M)
         # joint by joint, each cut taking the others' torques as they now stand
         for _ in range(2):
             qdd = Minv @ (out - bias)
@@ -195,16 +213,17 @@ class ArmHandle:
         return np.clip(out, -self.max_torque, self.max_torque)
 
     def _after_step(self) -> None:
-        js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
-        q = np.array([s[0] for s in js])
-        qd = np.array([s[1] for s in js])
+        js, tau_hold = self._read_state()
+        self._state = js  # the encoders' reading until the next step
+        q, qd = js.q_rad, js.qd_rad_s
         if self._mode == "hold":
-            self.applied_torque = np.array([s[3] for s in js])
-        self.peak_abs_torque = np.maximum(self.peak_abs_torque, np.abs(self.applied_torque))
-        self.peak_abs_velocity = np.maximum(self.peak_abs_velocity, np.abs(qd))
-        over_v = np.abs(qd) > self.max_velocity * (1 + VELOCITY_TOLERANCE)
-        over_q = (q < self.lower - POSITION_TOLERANCE_RAD) | (q > self.upper + POSITION_TOLERANCE_RAD)
-        over_tau = np.abs(self.applied_torque) > self.max_torque * (1 + 1e-9)
+            self.applied_torque = np.array(tau_hold)
+        abs_tau, abs_qd = np.abs(self.applied_torque), np.abs(qd)
+        np.maximum(self.peak_abs_torque, abs_tau, out=self.peak_abs_torque)
+        np.maximum(self.peak_abs_velocity, abs_qd, out=self.peak_abs_velocity)
+        over_v = abs_qd > self._v_violation
+        over_q = (q < self._q_low_violation) | (q > self._q_high_violation)
+        over_tau = abs_tau > self._tau_violation
         if over_v.any() or over_q.any() or over_tau.any():
             self._record_violations(q, qd, over_v, over_q, over_tau)
 

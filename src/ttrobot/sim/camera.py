@@ -5,7 +5,8 @@ Its samples ``(t, p)`` are the only ball information any robot code may receive.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Iterator, Sequence
+from typing import NamedTuple, overload
 
 import numpy as np
 
@@ -17,6 +18,45 @@ class Sample(NamedTuple):
 
     t_s: float
     p_m: np.ndarray
+
+
+class Delivered(Sequence[Sample]):
+    """A read-only view of the first ``n`` samples a camera took (those delivered by some time).
+
+    Made in O(1) every control step; it never copies the samples, and later samples the camera
+    takes do not appear in it.
+    """
+
+    __slots__ = ("_samples", "_n")
+
+    def __init__(self, samples: list[Sample], n: int) -> None:
+        self._samples = samples
+        self._n = n
+
+    def __len__(self) -> int:
+        return self._n
+
+    @overload
+    def __getitem__(self, i: int) -> Sample: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[Sample]: ...
+
+    def __getitem__(self, i: int | slice) -> Sample | list[Sample]:
+        if isinstance(i, slice):
+            return self._samples[: self._n][i]
+        if not -self._n <= i < self._n:
+            raise IndexError(f"sample {i} of {self._n} delivered")
+        return self._samples[i % self._n]
+
+    def __iter__(self) -> Iterator[Sample]:
+        return iter(self._samples[: self._n])
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Sequence) and list(self) == list(other)
+
+    def __repr__(self) -> str:
+        return f"Delivered({list(self)!r})"
 
 
 class Camera:
@@ -33,12 +73,16 @@ class Camera:
         self._t0 = 0.0
         self._next_k = 0
         self._taken: list[Sample] = []
+        self._n_delivered = 0
+        self._t_asked = -np.inf
 
     def start(self, t0: float) -> None:
         """Start the frame clock at ``t0`` (the launch)."""
         self._t0 = t0
         self._next_k = 0
         self._taken = []
+        self._n_delivered = 0
+        self._t_asked = -np.inf
 
     def observe(self, t: float, p_true: np.ndarray, step_dt: float) -> None:
         """Offer the world's state at time ``t``; the camera takes a frame when one is due."""
@@ -54,10 +98,22 @@ class Camera:
             p = p + self._rng.normal(0.0, self.cfg.noise_std_m, size=3)
         self._taken.append(Sample(float(t), p))
 
-    def delivered(self, t_now: float) -> list[Sample]:
-        """Samples whose delivery time (exposure + latency) has come by ``t_now``."""
+    def delivered(self, t_now: float) -> Delivered:
+        """Samples whose delivery time (exposure + latency) has come by ``t_now``, oldest first.
+
+        Samples are taken in time order and share one latency, so the delivered ones are a prefix
+        of those taken: the count only moves forward as the clock does (O(1) per control step).
+        """
         lat = self.cfg.latency_s
-        return [s for s in self._taken if s.t_s + lat <= t_now + 1e-12]
+        taken = self._taken
+        if t_now < self._t_asked:  # asked about an earlier time: count again from the start
+            self._n_delivered = 0
+        self._t_asked = t_now
+        n = self._n_delivered
+        while n < len(taken) and taken[n].t_s + lat <= t_now + 1e-12:
+            n += 1
+        self._n_delivered = n
+        return Delivered(taken, n)
 
     @property
     def all_samples(self) -> list[Sample]:
