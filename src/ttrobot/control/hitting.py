@@ -193,12 +193,11 @@ class HittingController:
         self.schedule_: StrikeSchedule | None = None
         self._q_hold = np.zeros(N_JOINTS)
         self._phase = np.array([WAIT] * 3, dtype=object)
+        self._phase_name = WAIT
         self._integral = np.zeros(3)
         self._prev: tuple[float, np.ndarray] | None = None
         self.guard_tripped = np.zeros(3, dtype=bool)
         """Which of J4-J6 the range guard braked early (should stay False with a good schedule)."""
-        self.last_scale = 1.0
-        """Share of the wrist PID's acceleration the motors could deliver at the last step."""
         self.swing_started_s: float | None = None
         """When the swing really began: later than ``t_trigger_s`` if the controller was first asked after it
         (e.g. the arm reached the contact-ready pose late); then the paddle's turn at contact is smaller than in the data."""
@@ -241,6 +240,7 @@ class HittingController:
         """Hold ``q_rad`` with every joint (no strike pending until the next :meth:`schedule`)."""
         self._q_hold = np.asarray(q_rad, float).copy()
         self._phase[:] = WAIT
+        self._phase_name = WAIT
         self._integral[:] = 0.0
         self._prev = None
         self.guard_tripped[:] = False
@@ -249,10 +249,11 @@ class HittingController:
     @property
     def phase(self) -> str:
         """The strike's stage: ``wait``, ``swing``, ``brake`` or ``rest`` (the most active wrist joint's)."""
-        for p in (SWING, BRAKE, REST):
-            if p in self._phase:
-                return p
-        return WAIT
+        return self._phase_name
+
+    def _update_phase_name(self) -> None:
+        ph = self._phase.tolist()
+        self._phase_name = next((p for p in (SWING, BRAKE, REST) if p in ph), WAIT)
 
     # ------------------------------------------------------------------ control step
     def torques(self, t_s: float, q_rad: np.ndarray, qd_rad_s: np.ndarray) -> np.ndarray:
@@ -263,14 +264,16 @@ class HittingController:
         if s is not None:
             self._advance(t_s, q, qd, s)
         a = c.strike_hold_kp * (self._q_hold - q) - c.strike_hold_kd * qd
-        active = (self._phase == SWING) | (self._phase == BRAKE)
+        name = self._phase_name
         tmax = lim.max_torque_n_m
         e = np.zeros(3)
         scale = 1.0
-        if s is None or not active.any():
+        if s is None or name == WAIT or name == REST:  # no wrist joint is swinging or braking
             tau = self._model(q, qd, a)
         else:
-            target = np.where(self._phase == SWING, s.omega_rad_s, 0.0)
+            swinging = self._phase == SWING
+            active = swinging | (self._phase == BRAKE)
+            target = np.where(swinging, s.omega_rad_s, 0.0)
             e = np.where(active, target - qd[WRIST], 0.0)
             de = np.zeros(3)
             if self._prev is not None and c.strike_kd > 0.0 and t_s > self._prev[0]:
@@ -289,14 +292,13 @@ class HittingController:
             scale = float(shares[active].min())
             tau = tau0 + D @ shares
         tau = np.clip(tau, -tmax, tmax)
-        if s is not None and self._prev is not None:
+        if name == SWING and s is not None and self._prev is not None:  # (no joint swinging: nothing integrates)
             dt = max(t_s - self._prev[0], 0.0)
             # conditional integration (anti-windup): only near the target speed and while the motors
             # deliver the whole demand; integrating the run-up would overshoot by ki/kp^2 * its error
-            grow = (self._phase == SWING) & (scale >= 1.0) & (np.abs(e) <= c.strike_integral_band_rad_s)
+            grow = swinging & (scale >= 1.0) & (np.abs(e) <= c.strike_integral_band_rad_s)
             self._integral = np.where(grow, self._integral + e * dt, self._integral)
         self._prev = (t_s, e)
-        self.last_scale = scale
         return tau
 
     def _model(self, q: np.ndarray, qd: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -306,7 +308,7 @@ class HittingController:
         0.06 N m at 6 rad/s would otherwise cost 0.6 rad/s of tracking error at kp = 300 1/s.
         """
         tau = np.asarray(self._id(q, qd, a), float)
-        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
+        if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
             return np.zeros(6)
         return tau + self._damping * qd
 
@@ -332,6 +334,7 @@ class HittingController:
             if ph == BRAKE and self._phase[i] != BRAKE:
                 self._integral[i] = 0.0
             self._phase[i] = ph
+        self._update_phase_name()
 
     def _would_overrun(self, j: int, q: float, qd: float, decel: float) -> bool:
         lim, m = self.limits, self.c.strike_brake_margin_rad

@@ -19,6 +19,7 @@ After the trajectory's end the same law holds the final pose (the sample is then
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Protocol
 
@@ -73,6 +74,7 @@ class TrajectoryTracker:
         self._integral = np.zeros(6)
         self._t_last: float | None = None
         self._saturated = np.zeros(6, bool)
+        self._uses_integral = bool(np.any(self.ki > 0))
 
     @classmethod
     def from_config(
@@ -96,20 +98,23 @@ class TrajectoryTracker:
         """
         q = np.asarray(q, float)
         qd = np.asarray(qd, float)
-        if q.shape != (6,) or qd.shape != (6,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        # one scalar test for both readings: any inf or nan (or absurd magnitudes) makes the sum non-finite
+        if q.shape != (6,) or qd.shape != (6,) or not math.isfinite(float(q @ q + qd @ qd)):
             return np.zeros(6)
         q_d, qd_d, qdd_d = self.trajectory.sample(t_s - self.t0_s)
         e = q_d - q
-        if self._t_last is not None and np.any(self.ki > 0):
-            dt = max(t_s - self._t_last, 0.0)
-            grow = ~self._saturated | (np.sign(e) != np.sign(self._integral))
-            self._integral = np.where(grow, self._integral + e * dt, self._integral)
-            self._integral = np.clip(self._integral, -self.integral_limit, self.integral_limit)
+        a = qdd_d + self.kd * (qd_d - qd) + self.kp * e
+        if self._uses_integral:
+            if self._t_last is not None:
+                dt = max(t_s - self._t_last, 0.0)
+                grow = ~self._saturated | (np.sign(e) != np.sign(self._integral))
+                self._integral = np.where(grow, self._integral + e * dt, self._integral)
+                self._integral = np.clip(self._integral, -self.integral_limit, self.integral_limit)
+            a = a + self.ki * self._integral
         self._t_last = t_s
-        a = qdd_d + self.kd * (qd_d - qd) + self.kp * e + self.ki * self._integral
         tau = np.asarray(self.inverse_dynamics(q, qd, a), float) + self.friction * qd
-        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
+        if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
             return np.zeros(6)
-        clipped = np.clip(tau, -self.max_torque, self.max_torque)
+        clipped = np.minimum(np.maximum(tau, -self.max_torque), self.max_torque)
         self._saturated = clipped != tau
         return clipped

@@ -8,9 +8,11 @@ loop, same torque limit). :meth:`ArmHandle.reset` places the arm and is for sett
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 import pybullet as pb
 
@@ -26,6 +28,65 @@ VELOCITY_TOLERANCE = 0.02
 POSITION_TOLERANCE_RAD = 0.01
 SAFETY_NET_FACTOR = 1.25
 _ZEROS6 = [0.0] * 6
+
+
+@numba.njit(cache=True)
+def _speed_cut(M: np.ndarray, bias: np.ndarray, qd: np.ndarray, tau: np.ndarray, v_max: np.ndarray,
+               tau_max: np.ndarray, dt: float) -> np.ndarray:  # pragma: no cover (compiled)
+    """The drives' speed limit of :meth:`ArmHandle._speed_limited`, compiled: the torques (6,) after the cut.
+
+    Joint by joint, each cut taking the others' torques as they now stand (two passes), then
+    clipped to the peaks.
+    """
+    Minv = np.linalg.inv(M)
+    out = tau.copy()
+    n = len(tau)
+    for _ in range(2):
+        qdd = Minv @ (out - bias)
+        any_over = False
+        for i in range(n):
+            if abs(qd[i] + dt * qdd[i]) > v_max[i]:
+                any_over = True
+        if not any_over:
+            break
+        over = np.abs(qd + dt * qdd) > v_max
+        for i in range(n):
+            if not over[i]:
+                continue
+            qdd = Minv @ (out - bias)
+            sgn = np.sign(qd[i] + dt * qdd[i])
+            a_room = (sgn * v_max[i] - qd[i]) / dt
+            others = qdd[i] - Minv[i, i] * (out[i] - bias[i])
+            cap = bias[i] + (a_room - others) / Minv[i, i]
+            out[i] = min(out[i], cap) if sgn > 0 else max(out[i], cap)
+    return np.minimum(np.maximum(out, -tau_max), tau_max)
+
+
+@numba.njit(cache=True)
+def _drive(M: np.ndarray, bias: np.ndarray, qd: np.ndarray, tau: np.ndarray, v_max: np.ndarray,
+           tau_max: np.ndarray, dt: float) -> np.ndarray:  # pragma: no cover (compiled)
+    """What the drives apply for the commanded ``tau``: the speed cut, and no torque left to push a
+    joint at its top speed further in its direction of motion."""
+    out = _speed_cut(M, bias, qd, tau, v_max, tau_max, dt)
+    for i in range(len(tau)):
+        if abs(qd[i]) >= v_max[i] and tau[i] * qd[i] >= 0.0:
+            out[i] = 0.0
+    return out
+
+
+@numba.njit(cache=True)
+def _monitor(q: np.ndarray, qd: np.ndarray, tau: np.ndarray, peak_tau: np.ndarray, peak_v: np.ndarray,
+             v_bad: np.ndarray, q_low_bad: np.ndarray, q_high_bad: np.ndarray,
+             tau_bad: np.ndarray) -> bool:  # pragma: no cover (compiled)
+    """Raise the peaks (in place); True if any joint is past a limit's violation threshold."""
+    bad = False
+    for i in range(len(q)):
+        a_tau, a_v = abs(tau[i]), abs(qd[i])
+        peak_tau[i] = max(peak_tau[i], a_tau)
+        peak_v[i] = max(peak_v[i], a_v)
+        if a_v > v_bad[i] or q[i] < q_low_bad[i] or q[i] > q_high_bad[i] or a_tau > tau_bad[i]:
+            bad = True
+    return bad
 
 
 @dataclass(frozen=True)
@@ -71,6 +132,8 @@ class ArmHandle:
         self._tau_violation = self.max_torque * (1 + 1e-9)
         self.violations: list[LimitViolation] = []
         self._state: JointState | None = None
+        self._dyn_key: tuple[np.ndarray, np.ndarray] | None = None
+        self._dyn: tuple[np.ndarray, np.ndarray] = (np.eye(6), np.zeros(6))
         self._tau = np.zeros(6)
         self._mode = "torque"
         self._hold_q = np.zeros(6)
@@ -130,6 +193,12 @@ class ArmHandle:
 
         This is the robot's model of itself (a real arm has one too); it does not move anything.
         """
+        st = self._state
+        if st is not None and q is st.q_rad and qd is st.qd_rad_s:
+            # at the encoders' reading of this step (the control loop's case): M(q) qdd + bias, with M and
+            # the bias computed once and shared with the drives' speed limit
+            M, bias = self._dynamics(st.q_rad, st.qd_rad_s)
+            return M @ np.asarray(qdd, float) + bias
         tau = pb.calculateInverseDynamics(self.body, np.asarray(q, float).tolist(), np.asarray(qd, float).tolist(),
                                           np.asarray(qdd, float).tolist(), physicsClientId=self._c)
         return np.array(tau)
@@ -138,12 +207,12 @@ class ArmHandle:
     def command_torques(self, tau: np.ndarray) -> None:
         """Set the motor torques (N m) for the following steps; clipped to each motor's limits."""
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
-            tau = np.zeros(6)  # an unsafe command becomes no torque, never a crash
+        if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
+            tau = np.zeros(6)  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
         if self._mode != "torque":
             self._release_motors()
             self._mode = "torque"
-        self._tau = np.clip(tau, -self.max_torque, self.max_torque)
+        self._tau = np.minimum(np.maximum(tau, -self.max_torque), self.max_torque)
 
     def hold(self, q: np.ndarray) -> None:
         """Hold ``q`` with the drives' own position loop, within their peak torque."""
@@ -168,13 +237,10 @@ class ArmHandle:
         if self._mode != "torque":
             return
         js = self.state()
-        q, qd = js.q_rad, js.qd_rad_s
-        pushing = self._tau * qd >= 0.0
-        tau = self._speed_limited(q, qd, self._tau)
-        # at top speed a motor has no torque left to push further in the direction of motion
-        at_cap = (np.abs(qd) >= self.max_velocity) & pushing
-        if at_cap.any():
-            tau[at_cap] = 0.0
+        M, bias = self._dynamics(js.q_rad, js.qd_rad_s)
+        # the speed cut (see _speed_limited), and at top speed a motor has no torque left to push
+        # further in the direction of motion
+        tau = _drive(M, bias, js.qd_rad_s, self._tau, self.max_velocity, self.max_torque, self._w.dt)
         self.applied_torque = tau
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.TORQUE_CONTROL, forces=tau.tolist(),
                                      physicsClientId=self._c)
@@ -188,29 +254,24 @@ class ArmHandle:
         A real drive cannot spin its joint faster than its top speed; the wrist's inertia is so small
         (J6: ~1e-4 kg m^2) that its peak torque adds tens of rad/s in one 1 ms step, so the cut must
         look one step ahead. The joint's acceleration is predicted from the arm's
-        mass matrix (inverted: on the wrist the coupling to J4 matters) and its gravity and Coriolis torques.
+        mass matrix (inverted: on the wrist the coupling to J4 matters) and its gravity and Coriolis
+        torques, in one compiled call (:func:`_speed_cut`).
         """
+        M, bias = self._dynamics(q, qd)
+        return _speed_cut(M, bias, qd, np.asarray(tau, float), self.max_velocity, self.max_torque, self._w.dt)
+
+    def _dynamics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mass matrix M(q) (6, 6) and bias torques (gravity, Coriolis) at ``(q, qd)``, computed once per joint reading."""
+        key = self._dyn_key
+        if key is not None and key[0] is q and key[1] is qd:
+            return self._dyn
         c = self._c
         ql = q.tolist()
         M = np.array(pb.calculateMassMatrix(self.body, ql, physicsClientId=c))
         bias = np.array(pb.calculateInverseDynamics(self.body, ql, qd.tolist(), _ZEROS6, physicsClientId=c))
-        dt = self._w.dt
-        out = tau.copy()
-        Minv = np.linalg.inv(M)
-        # joint by joint, each cut taking the others' torques as they now stand
-        for _ in range(2):
-            qdd = Minv @ (out - bias)
-            over = np.abs(qd + dt * qdd) > self.max_velocity
-            if not over.any():
-                break
-            for i in np.flatnonzero(over):
-                qdd = Minv @ (out - bias)
-                sgn = np.sign(qd[i] + dt * qdd[i])
-                a_room = (sgn * self.max_velocity[i] - qd[i]) / dt
-                others = qdd[i] - Minv[i, i] * (out[i] - bias[i])
-                cap = bias[i] + (a_room - others) / Minv[i, i]
-                out[i] = min(out[i], cap) if sgn > 0 else max(out[i], cap)
-        return np.clip(out, -self.max_torque, self.max_torque)
+        if not (q.flags.writeable or qd.flags.writeable):  # only the encoders' read-only arrays are cached
+            self._dyn_key, self._dyn = (q, qd), (M, bias)
+        return M, bias
 
     def _after_step(self) -> None:
         js, tau_hold = self._read_state()
@@ -218,13 +279,12 @@ class ArmHandle:
         q, qd = js.q_rad, js.qd_rad_s
         if self._mode == "hold":
             self.applied_torque = np.array(tau_hold)
-        abs_tau, abs_qd = np.abs(self.applied_torque), np.abs(qd)
-        np.maximum(self.peak_abs_torque, abs_tau, out=self.peak_abs_torque)
-        np.maximum(self.peak_abs_velocity, abs_qd, out=self.peak_abs_velocity)
-        over_v = abs_qd > self._v_violation
-        over_q = (q < self._q_low_violation) | (q > self._q_high_violation)
-        over_tau = abs_tau > self._tau_violation
-        if over_v.any() or over_q.any() or over_tau.any():
+        if _monitor(q, qd, self.applied_torque, self.peak_abs_torque, self.peak_abs_velocity, self._v_violation,
+                    self._q_low_violation, self._q_high_violation, self._tau_violation):
+            abs_tau, abs_qd = np.abs(self.applied_torque), np.abs(qd)
+            over_v = abs_qd > self._v_violation
+            over_q = (q < self._q_low_violation) | (q > self._q_high_violation)
+            over_tau = abs_tau > self._tau_violation
             self._record_violations(q, qd, over_v, over_q, over_tau)
 
     def _record_violations(self, q: np.ndarray, qd: np.ndarray, over_v: np.ndarray, over_q: np.ndarray,

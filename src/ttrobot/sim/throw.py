@@ -88,7 +88,7 @@ class FlightTracker:
         if p[2] < -self.cfg.table.height_m:
             self.end, self.end_reason = TimedPoint(t, p, v), "below_floor"
             return True
-        if float(np.linalg.norm(v)) < 0.05 and p[2] < 2 * self.cfg.ball.radius_m:
+        if p[2] < 2 * self.cfg.ball.radius_m and float(np.linalg.norm(v)) < 0.05:
             self.end, self.end_reason = TimedPoint(t, p, v), "at_rest"
             return True
         if t >= self.cfg.sim.max_episode_s:
