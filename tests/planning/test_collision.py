@@ -125,3 +125,21 @@ def test_a_checked_motion_is_clear_everywhere_in_between(cfg: Config, model: Arm
 def test_unreachable_obstacles_are_not_checked(cfg: Config, model: ArmCollisionModel) -> None:
     # the floor (1 m down) and the net (1.45 m away) lie beyond the arm's reach
     assert {b.name for b in model.boxes} == {"table", "pedestal"}
+
+
+def test_the_compiled_check_equals_the_numpy_reference(model: ArmCollisionModel) -> None:
+    """valid() (compiled) and valid_reference() (numpy clearance) agree on random configurations and along motions."""
+    rng = np.random.default_rng(12)
+    lo = np.where(np.isfinite(model.kin.lower_rad), model.kin.lower_rad, -np.pi)
+    hi = np.where(np.isfinite(model.kin.upper_rad), model.kin.upper_rad, np.pi)
+    Q = rng.uniform(lo, hi, size=(4000, 6))
+    ok = model.valid(Q)
+    np.testing.assert_array_equal(ok, model.valid_reference(Q))
+    assert 0.05 < ok.mean() < 0.95  # both kinds were drawn, so the comparison means something
+    for q0, q1 in zip(Q[ok][:40], Q[ok][40:80]):
+        S = model.motion_states(q0, q1)
+        ref = model.valid_reference(S)
+        assert model.states_valid(S) == bool(ref.all())
+        first_bad = int(np.argmin(ref)) if not ref.all() else -1
+        f = model.valid_fraction(S)
+        assert f == 1.0 if first_bad < 0 else f == max(first_bad - 1, 0) / (len(S) - 1)

@@ -8,6 +8,7 @@ import pytest
 from ttrobot.config import Config
 from ttrobot.errors import ConfigError
 from ttrobot.planning.collision import ArmCollisionModel
+from ttrobot.planning import ompl_extra
 from ttrobot.planning.planner import JointPlanner, available_planners, unavailable_paper_planners
 
 
@@ -94,3 +95,38 @@ def test_other_planners_find_valid_paths(model: ArmCollisionModel, name: str) ->
 def test_an_unknown_planner_is_a_config_error(model: ArmCollisionModel) -> None:
     with pytest.raises(ConfigError, match="RRTConnect"):
         _planner(model, "NoSuchPlanner")
+
+
+@pytest.mark.skipif(ompl_extra.unavailable_reason() is not None, reason=str(ompl_extra.unavailable_reason()))
+@pytest.mark.parametrize("name", ompl_extra.EXTRA_PLANNERS)
+def test_the_shims_planners_go_round_and_repeat_for_a_seed(model: ArmCollisionModel, name: str) -> None:
+    """OMPL's own TRRT, BiTRRT, PDST and EST through the C shim: a valid path round the table, the same for a seed."""
+    a = _planner(model, name).plan(_Q_START, _Q_GOAL, 5.0, seed=11)
+    b = _planner(model, name).plan(_Q_START, _Q_GOAL, 5.0, seed=11)
+    assert a.ok, (a.status, a.ompl_status)
+    assert "solution" in a.ompl_status.lower()  # OMPL's own word for the solve, passed through the shim
+    np.testing.assert_array_equal(a.path_rad[0], _Q_START)
+    np.testing.assert_array_equal(a.path_rad[-1], _Q_GOAL)
+    assert len(a.path_rad) >= 3 and model.path_valid(a.path_rad)
+    assert a.states_checked > 0  # the planner really called back into the collision model
+    np.testing.assert_array_equal(a.path_rad, b.path_rad)
+
+
+def test_the_shim_refuses_an_unknown_planner() -> None:
+    with pytest.raises(ValueError, match="not one of"):
+        ompl_extra.solve("RRTsharp", np.zeros(6), np.ones(6), np.zeros(6), np.ones(6), 0.1, 0.0,
+                         lambda q: True, lambda a, b: 1.0)
+
+
+def test_the_straight_motion_first_changes_no_answer(model: ArmCollisionModel) -> None:
+    """With try_direct the answer equals the planner's shortcut path: the straight motion when it is free, else the same plan."""
+    q_free = _Q_START + np.array([0.3, -0.1, 0.1, 0.2, 0.1, 0.3])
+    assert model.motion_valid(_Q_START, q_free)
+    plain = _planner(model).plan(_Q_START, q_free, 2.0, seed=5)
+    direct = JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, "RRTConnect", try_direct=True).plan(
+        _Q_START, q_free, 2.0, seed=5)
+    np.testing.assert_array_equal(plain.path_rad, direct.path_rad)
+    assert direct.ompl_status == "direct motion valid" and plain.ompl_status != direct.ompl_status
+    round_ = JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, "RRTConnect", try_direct=True).plan(
+        _Q_START, _Q_GOAL, 2.0, seed=5)
+    np.testing.assert_array_equal(round_.path_rad, _planner(model).plan(_Q_START, _Q_GOAL, 2.0, seed=5).path_rad)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ttrobot.config import ArmConfig, Config
+from ttrobot.planning._collision_kernel import KernelData, first_invalid, valid_rows
 from ttrobot.planning.kinematics import ArmKinematics
 
 # Spacing of the spheres along a capsule, as a fraction of its radius: the union of spheres of
@@ -190,6 +191,22 @@ class ArmCollisionModel:
         self._self_links = np.array([i for i, lk in enumerate(self._links) if lk.self_mask.any()])
         if not all(self._links[i].self_mask.all() for i in self._self_links):
             raise ValueError("a link checked against the upper arm must be checked with all its spheres")
+        frame_of = {("shoulder", "R_upper"): 0, ("elbow", "R_fore"): 1, ("wrist", "R_paddle"): 2}
+        self._kernel = KernelData(
+            shoulder=np.asarray(self.kin.shoulder_m, float), lengths=np.array([a.upper_arm_m, a.forearm_m]),
+            centres=np.ascontiguousarray(np.vstack([lk.centres for lk in self._links]), dtype=float),
+            radii=np.concatenate([lk.radii for lk in self._links]).astype(float),
+            link=np.concatenate([np.full(len(lk.radii), frame_of[(lk.origin, lk.rotation)], np.int64) for lk in self._links]),
+            self_mask=np.concatenate([lk.self_mask for lk in self._links]),
+            box_c=np.array([b.center_m for b in self.boxes], float), box_h=np.array([b.half_m for b in self.boxes], float),
+            upper_seg=np.array(self._upper_seg, float), fold_phi=self._fold_phi, fold_d=self._fold_d,
+            wrist_phi=np.asarray(self._wrist_phi), wrist_d=np.asarray(self._wrist_d),
+            shifts=np.array([self.step_m / 2, self.step_m / 2 + self.margin_m - WRIST_MARGIN_M]),
+            parts=_parts_table([(frame_of[(lk.origin, lk.rotation)], len(lk.radii), bool(lk.self_mask.any()))
+                                for lk in self._links]),
+            part_c=np.vstack([lk.bound_box_c for lk in self._links]).astype(float),
+            part_r=np.concatenate([lk.bound_box_r for lk in self._links]).astype(float),
+        )
         # lever arms: the farthest any sphere surface lies from each joint's axis, over all
         # configurations (bounded by the distance to the axis point along the chain)
         reach_wrist_pad = Lp + R
@@ -201,10 +218,6 @@ class ArmCollisionModel:
             reach_wrist_pad,
             reach_wrist_pad,
         ])
-
-    @property
-    def n_spheres(self) -> int:
-        return len(self._all_r)
 
     def spheres(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World centres (N, k, 3) and radii (k,) of every sphere for configurations Q (N, 6)."""
@@ -315,7 +328,12 @@ class ArmCollisionModel:
         return self.margin_m + self.step_m / 2
 
     def valid(self, Q: np.ndarray) -> np.ndarray:
-        """Boolean mask (N,): each configuration keeps :attr:`threshold_m` of clearance everywhere."""
+        """Boolean mask (N,): each configuration keeps :attr:`threshold_m` of clearance everywhere (compiled)."""
+        Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, float)))
+        return valid_rows(Q, self.threshold_m, *self._kernel)
+
+    def valid_reference(self, Q: np.ndarray) -> np.ndarray:
+        """:meth:`valid` through the numpy :meth:`clearance` (the readable reference the compiled test must equal)."""
         return self.clearance(Q, self.threshold_m) >= self.threshold_m
 
     def motion_states(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
@@ -332,23 +350,17 @@ class ArmCollisionModel:
 
     def states_valid(self, Q: np.ndarray) -> bool:
         """All configurations Q (N, 6) are valid; a coarse pass over every few first finds most collisions cheaply."""
-        Q = np.atleast_2d(Q)
-        if len(Q) > _COARSE_MIN_STATES:
-            first = np.zeros(len(Q), bool)
-            first[::_COARSE_STRIDE] = True
-            if not np.all(self.valid(Q[first])):
-                return False
-            return bool(np.all(self.valid(Q[~first])))
-        return bool(np.all(self.valid(Q)))
+        Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, float)))
+        stride = _COARSE_STRIDE if len(Q) > _COARSE_MIN_STATES else 1
+        return bool(first_invalid(Q, stride, self.threshold_m, *self._kernel) < 0)
 
     def valid_fraction(self, Q: np.ndarray) -> float:
         """For the samples Q (N, 6) of one straight motion: 1.0 if all are valid, else the share of the
         motion before the last valid sample ahead of the first invalid one (0 if the first is invalid)."""
-        Q = np.atleast_2d(Q)
-        if self.states_valid(Q):
+        Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, float)))
+        first_bad = int(first_invalid(Q, 1, self.threshold_m, *self._kernel))
+        if first_bad < 0:
             return 1.0
-        ok = self.valid(Q)
-        first_bad = int(np.argmin(ok))
         return max(first_bad - 1, 0) / max(len(Q) - 1, 1)
 
     def path_valid(self, path: np.ndarray) -> bool:
@@ -356,6 +368,15 @@ class ArmCollisionModel:
         P = np.asarray(path, float)
         states = [self.motion_states(P[i], P[i + 1]) for i in range(len(P) - 1)] or [P]
         return self.states_valid(np.vstack(states))
+
+
+def _parts_table(parts: list[tuple[int, int, bool]]) -> np.ndarray:
+    """(frame, first sphere, end, checked against the upper arm) per part, from (frame, sphere count, self) in order."""
+    rows, k = [], 0
+    for frame, n, self_check in parts:
+        rows.append((frame, k, k + n, int(self_check)))
+        k += n
+    return np.array(rows, dtype=np.int64)
 
 
 def _segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:

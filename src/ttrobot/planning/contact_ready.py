@@ -112,8 +112,9 @@ class ContactReadyPlanner:
         self.collision = collision or ArmCollisionModel(cfg, pc.collision_margin_m, pc.collision_step_m)
         self.kin: ArmKinematics = self.collision.kin
         self.R_pre = pre_strike_rotation(pc.pre_strike_normal, pc.pre_strike_handle)
+        # the straight motion first (the answer any planner's shortcut path would give when it is free)
         self.joint_planner = JointPlanner(self.collision, self.kin.lower_rad, self.kin.upper_rad,
-                                          planner or pc.planner, range_rad=pc.range_rad)
+                                          planner or pc.planner, range_rad=pc.range_rad, try_direct=True)
         self.v_max = np.array([m.max_velocity_rad_s for m in cfg.arm.motors]) * pc.velocity_scale
         self.a_max = np.asarray(pc.acceleration_limit_rad_s2, float)
 

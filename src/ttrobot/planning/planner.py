@@ -136,6 +136,10 @@ class JointPlanner:
             satisfies the objective, so that they return at their first solution; otherwise they
             keep improving it until ``time_limit_s`` runs out.
         quiet: silence OMPL's log (its warnings and errors) while planning.
+        try_direct: first check the straight motion from start to goal, and answer with it when it is
+            collision-free, without calling the planner (as MoveIt and VAMP pipelines do). With
+            ``simplify`` this changes no answer: the greedy shortcut of any planner's path keeps
+            exactly that straight motion whenever it is valid. Off for comparing planners (Fig. 5).
     """
 
     def __init__(
@@ -148,6 +152,7 @@ class JointPlanner:
         simplify: bool = True,
         stop_at_first: bool = True,
         quiet: bool = False,
+        try_direct: bool = False,
     ) -> None:
         ob, og, ou = _ompl()
         if not _has(og, planner):
@@ -163,6 +168,7 @@ class JointPlanner:
         self.simplify = simplify
         self.stop_at_first = stop_at_first
         self.quiet = quiet
+        self.try_direct = try_direct and simplify
         self._ob, self._og, self._ou = ob, og, ou
         ou.setLogLevel(ou.LOG_WARN)
         self.states_checked = 0
@@ -184,7 +190,6 @@ class JointPlanner:
         space.setBounds(bounds)
         si = ob.SpaceInformation(space)
         model = self.collision
-        threshold = model.threshold_m
         planner = self
 
         def state_valid(s: object) -> bool:
@@ -192,7 +197,7 @@ class JointPlanner:
             if q in known_valid:  # OMPL checks the start and the goal again: they were checked already
                 return True
             planner.states_checked += 1
-            return bool(model.clearance(np.array(q))[0] >= threshold)
+            return bool(model.valid(np.array(q))[0])
 
         si.setStateValidityChecker(state_valid)
         si.setMotionValidator(_make_motion_validator(ob, si, model, self))
@@ -224,6 +229,13 @@ class JointPlanner:
             return PlannerOutput("invalid_start", empty, 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 1)
         if not goal_checked and not self.collision.valid(q1)[0]:
             return PlannerOutput("invalid_goal", empty, 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 2)
+        if self.try_direct:
+            Q = self.collision.motion_states(q0, q1)
+            self.states_checked += len(Q)
+            if self.collision.states_valid(Q):
+                P = np.vstack([q0, q1])
+                return PlannerOutput("exact", P, 2, path_length(P), time.perf_counter() - t_enter, 0.0, 0.0, 0.0,
+                                     self.states_checked, "direct motion valid")
         lo, hi = self._bounds(q0)
         # the goal on the boundary of the turn is inside by the closed interval; guard rounding
         lo = np.minimum(lo, q1)
@@ -277,14 +289,14 @@ class JointPlanner:
     def _plan_extra(self, q0: np.ndarray, q1: np.ndarray, lo: np.ndarray, hi: np.ndarray, time_limit_s: float,
                     seed: int, setup_s: float) -> PlannerOutput:
         """The same problem solved by one of OMPL's planners behind the C shim (see :mod:`ompl_extra`)."""
-        model, threshold = self.collision, self.collision.threshold_m
+        model = self.collision
         known = (q0.tolist(), q1.tolist())
 
         def state_valid(q: np.ndarray) -> bool:
             if q.tolist() in known:
                 return True
             self.states_checked += 1
-            return bool(model.clearance(q)[0] >= threshold)
+            return bool(model.valid(q)[0])
 
         def motion_fraction(a: np.ndarray, b: np.ndarray) -> float:
             Q = model.motion_states(a, b)
