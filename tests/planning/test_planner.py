@@ -7,8 +7,8 @@ import pytest
 
 from ttrobot.config import Config
 from ttrobot.errors import ConfigError
-from ttrobot.planning.collision import ArmCollisionModel
 from ttrobot.planning import ompl_extra
+from ttrobot.planning.collision import ArmCollisionModel
 from ttrobot.planning.planner import JointPlanner, available_planners, unavailable_paper_planners
 
 
