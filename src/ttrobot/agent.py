@@ -152,7 +152,7 @@ class Agent:
         self._enter("A", t_s)
         budget = self.cfg.agent.decision_budget_s
         tm = self._rec["timings_ms"]
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         est = self.estimator.estimate(samples[:2])
         w1 = time.perf_counter()
         tm["estimate"] = 1e3 * (w1 - w0)
@@ -171,6 +171,8 @@ class Agent:
         tm["ik"], tm["ompl"], tm["timing"] = 1e3 * times.ik_s, 1e3 * times.plan_s, 1e3 * times.timing_s
         tm["plan"] = 1e3 * (w2 - w1)
         tm["decision_total"] = 1e3 * (w2 - w0)
+        # the thread's CPU time beside the wall time: on a shared machine the wall time also counts waiting for a core
+        tm["decision_total_cpu"] = 1e3 * (time.thread_time() - c0)
         self._rec["charged_ms"]["A"] = 1e3 * budget
         if (w2 - w0) > budget:
             self._rec["over_budget"] = True
@@ -188,7 +190,7 @@ class Agent:
         self._enter("C", t_s)
         est, tm = self._est, self._rec["timings_ms"]
         budget = self.cfg.agent.strike_budget_s
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         if self.target is None:
             omega: Any = np.zeros(3)
         else:
@@ -196,6 +198,7 @@ class Agent:
         w1 = time.perf_counter()
         tm["strike_velocity"] = 1e3 * (w1 - w0)
         tm["decision_total"] = tm.get("decision_total", 0.0) + tm["strike_velocity"]
+        tm["decision_total_cpu"] = tm.get("decision_total_cpu", 0.0) + 1e3 * (time.thread_time() - c0)
         self._rec["charged_ms"]["C"] = 1e3 * budget
         if (w1 - w0) > budget:
             self._rec["over_budget"] = True

@@ -47,7 +47,7 @@ def _evaluate(small: tuple[Path, Path], tmp_path: Path, workers: int, *extra: st
 def test_evaluate_json_has_exactly_the_issue_keys(small: tuple[Path, Path], tmp_path: Path) -> None:
     s = _evaluate(small, tmp_path, 1)
     assert set(s) == KEYS
-    assert set(s["timing_ms"]) == {"estimate", "plan", "strike_velocity", "decision_total"}
+    assert set(s["timing_ms"]) == {"estimate", "ik", "plan", "strike_velocity", "decision_total", "decision_total_cpu"}
     assert all(set(v) == {"p50", "p99"} for v in s["timing_ms"].values())
     assert set(s["landing_error_m"]) == {"median", "p90"}
     assert s["throws"] == 8

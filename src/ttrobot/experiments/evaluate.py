@@ -20,7 +20,7 @@ from ttrobot.config import Config
 from ttrobot.data.parallel import run_tasks
 from ttrobot.rng import throw_seeds
 
-TIMING_KEYS = ("estimate", "plan", "strike_velocity", "decision_total")
+TIMING_KEYS = ("estimate", "ik", "plan", "strike_velocity", "decision_total", "decision_total_cpu")
 
 
 @dataclass(frozen=True)
@@ -124,11 +124,6 @@ def summary_text(summary: dict[str, Any], *, title: str = "evaluation") -> str:
     with con.capture() as cap:
         con.print(t)
     return cap.get()
-
-
-def without_wall_times(summary: dict[str, Any]) -> dict[str, Any]:
-    """The summary less the wall-clock timings (what must not depend on the number of workers)."""
-    return {k: v for k, v in summary.items() if k != "timing_ms"}
 
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:

@@ -214,7 +214,8 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
     if f8:
         lines.append("| model | p50 | p99 | paper median |\n|---|---|---|---|")
         for n, s in f8.items():
-            lines.append(f"| {n} | {s['p50_ms'] * 1e3:.1f} µs | {s['p99_ms'] * 1e3:.1f} µs | {s['paper_median_ms']} ms |")
+            paper = "— (not in the paper's figure)" if s["paper_median_ms"] is None else f"{s['paper_median_ms']} ms"
+            lines.append(f"| {n} | {s['p50_ms'] * 1e3:.1f} µs | {s['p99_ms'] * 1e3:.1f} µs | {paper} |")
     lines.append("\n## Steps\n\n| step | seconds |\n|---|---|")
     for s in info["steps"]:
         took = "skipped (done before)" if s["skipped"] else f"{s['seconds']:.1f}"
@@ -238,7 +239,9 @@ def headline(out: Path) -> str:
         s.append(f"physics prior only: interception {100 * pr['interception_rate']:.1f}%")
     dt = ev["timing_ms"]["decision_total"]
     if dt["p50"] is not None:
-        s.append(f"decision latency p50 {dt['p50']:.2f} ms, p99 {dt['p99']:.2f} ms")
+        cpu = ev["timing_ms"].get("decision_total_cpu", {})
+        on_cpu = f" (CPU time p50 {cpu['p50']:.2f} ms, p99 {cpu['p99']:.2f} ms)" if cpu.get("p50") is not None else ""
+        s.append(f"decision latency p50 {dt['p50']:.2f} ms, p99 {dt['p99']:.2f} ms{on_cpu}")
     s.append(f"arm collisions {ev['collisions']}, limit violations {ev['limit_violations']}")
     return "\n".join("  " + x for x in s)
 

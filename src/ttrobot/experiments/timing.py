@@ -1,8 +1,11 @@
-"""Fig. 8: inference times of the residual predictor and the striking velocity planner, as box plots.
+"""Fig. 8: inference times of the residual predictor and the striking velocity planner, as box plots, and beside
+them (beyond the paper's figure) the contact-ready module's IK and planning.
 
 Each model is called the way the control loop calls it (one throw at a time, from its two camera
-samples or its (v0, p_s, p_L)), on inputs made from launcher throws; the times are wall-clock
-``perf_counter`` differences of single calls, measured side by side in one run.
+samples or its (v0, p_s, p_L)), on inputs made from launcher throws; IK and planning go from the
+ready pose to the pre-strike pose at each estimated p_s (planning: the agent's RRT-Connect with the
+straight motion first, collision checks and shortcut). The times are wall-clock ``perf_counter``
+differences of single calls, measured side by side in one run.
 """
 
 from __future__ import annotations
@@ -22,7 +25,12 @@ from ttrobot.rng import make_rng
 from ttrobot.sim.camera import Sample
 from ttrobot.sim.launcher import Launcher
 
-PAPER_MS = {"residual predictor": {"median": 4.3, "max": 10.0}, "striking velocity planner": {"median": 4.2, "max": 6.0}}
+PAPER_MS: dict[str, dict[str, float | None]] = {
+    "residual predictor": {"median": 4.3, "max": 10.0},
+    "striking velocity planner": {"median": 4.2, "max": 6.0},
+    "IK (contact-ready)": {"median": None, "max": None},  # the paper's Fig. 8 times only its two learned models
+    "planning (contact-ready)": {"median": None, "max": None},
+}
 
 
 def _inputs(cfg: Config, n: int, seed: int) -> tuple[list[list[Sample]], np.ndarray, np.ndarray]:
@@ -70,13 +78,35 @@ def run(cfg: Config, models_dir: Path, calls: int, seed: int = 0) -> dict[str, A
         w0 = time.perf_counter()
         svp.try_plan(v0s[j], p_s_arr[j], targets[j])
         t_svp.append(time.perf_counter() - w0)
-    ms = {"residual predictor": 1e3 * np.array(t_res), "striking velocity planner": 1e3 * np.array(t_svp)}
+    t_ik, t_plan = _contact_ready_times(cfg, p_s_arr[idx], calls)
+    ms = {"residual predictor": 1e3 * np.array(t_res), "striking velocity planner": 1e3 * np.array(t_svp),
+          "IK (contact-ready)": 1e3 * t_ik, "planning (contact-ready)": 1e3 * t_plan}
     summary = {
-        name: {"calls": calls, "p50_ms": float(np.percentile(v, 50)), "p99_ms": float(np.percentile(v, 99)),
+        name: {"calls": len(v), "p50_ms": float(np.percentile(v, 50)), "p99_ms": float(np.percentile(v, 99)),
                "max_ms": float(v.max()), "paper_median_ms": PAPER_MS[name]["median"]}
         for name, v in ms.items()
     }
     return {"ms": ms, "summary": summary}
+
+
+def _contact_ready_times(cfg: Config, p_s: np.ndarray, calls: int) -> tuple[np.ndarray, np.ndarray]:
+    """Wall times (s) of ``calls`` IK solves and plans from the ready pose to the estimated points ``p_s`` (k, 3)."""
+    from ttrobot.planning.contact_ready import ContactReadyPlanner  # noqa: PLC0415
+    from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
+
+    crp = ContactReadyPlanner(cfg)
+    q_ready = np.asarray(cfg.agent.ready_q_rad, float)
+    t_ik, t_plan = [], []
+    for i in range(calls):
+        p = p_s[i % len(p_s)]
+        w0 = time.perf_counter()
+        sol = crp.ik(p, q_ready)
+        t_ik.append(time.perf_counter() - w0)
+        if isinstance(sol, IKSolution):  # (a p_s outside the arm's reach has no plan to time)
+            w0 = time.perf_counter()
+            crp.joint_planner.plan(q_ready, sol.q_rad, cfg.planning.planning_time_s, cfg.planning.ompl_seed, goal_checked=True)
+            t_plan.append(time.perf_counter() - w0)
+    return np.array(t_ik), np.array(t_plan)
 
 
 def write(result: dict[str, Any], out: Path) -> None:
@@ -87,15 +117,16 @@ def write(result: dict[str, Any], out: Path) -> None:
 
     out.mkdir(parents=True, exist_ok=True)
     names = list(result["ms"])
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(9, 4))
     ax.boxplot([result["ms"][n] * 1e3 for n in names], whis=(0, 100), showfliers=False)
     ax.set_xticks(range(1, len(names) + 1), names)
     ax.set_ylabel("inference time per call (µs)")
     ax.set_title("Fig. 8: inference times (whiskers: min-max)")
     for i, n in enumerate(names, start=1):
         s = result["summary"][n]
-        ax.annotate(f"p50 {s['p50_ms'] * 1e3:.1f} µs\npaper {PAPER_MS[n]['median']} ms", (i, s["p50_ms"] * 1e3),
-                    xytext=(8, 8), textcoords="offset points", fontsize=8)
+        paper = PAPER_MS[n]["median"]
+        ax.annotate(f"p50 {s['p50_ms'] * 1e3:.1f} µs" + ("" if paper is None else f"\npaper {paper} ms"),
+                    (i, s["p50_ms"] * 1e3), xytext=(8, 8), textcoords="offset points", fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "fig8_inference_times.png", dpi=130)
     plt.close(fig)
@@ -112,6 +143,7 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     res = run(cfg, Path(args.models), args.calls)
     write(res, Path(args.out))
     for n, s in res["summary"].items():
-        print(f"{n:28s} p50 {s['p50_ms'] * 1e3:8.1f} µs   p99 {s['p99_ms'] * 1e3:8.1f} µs   (paper: median {s['paper_median_ms']} ms)")
+        paper = "" if s["paper_median_ms"] is None else f"   (paper: median {s['paper_median_ms']} ms)"
+        print(f"{n:28s} p50 {s['p50_ms'] * 1e3:8.1f} µs   p99 {s['p99_ms'] * 1e3:8.1f} µs{paper}")
     print(f"wrote {args.out}/fig8_inference_times.png, .csv, fig8_summary.json")
     return 0

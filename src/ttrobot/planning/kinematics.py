@@ -46,12 +46,6 @@ def _ry(a: np.ndarray) -> np.ndarray:
     return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
 
 
-def _rx(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2)
-
-
 def pre_strike_rotation(normal: tuple[float, float, float] | np.ndarray, handle: tuple[float, float, float] | np.ndarray) -> np.ndarray:
     """Rotation world<-paddle with the given face normal and handle direction (columns: handle, across, normal).
 

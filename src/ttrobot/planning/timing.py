@@ -113,8 +113,3 @@ def time_parameterize(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) ->
         segs.append(_Segment(t, qa.copy(), dq, V, A, ta, tc, dur))
         t += dur
     return Trajectory(P, segs)
-
-
-def minimum_duration(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) -> float:
-    """How long :func:`time_parameterize` takes for ``path``, without building the trajectory."""
-    return time_parameterize(path, v_max, a_max).duration_s

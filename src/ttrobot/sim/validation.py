@@ -8,7 +8,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as pb
 from scipy.integrate import solve_ivp
 
 from ttrobot.config import Config
@@ -94,10 +93,6 @@ def measured_restitution(cfg: Config, drop_height_m: float) -> float:
         p, v = w.ball_truth()
         v_out = carry(p.copy(), v.copy(), -1e-6)[2]
     return float(-v_out / v_in)
-
-
-def table_body_restitution(w: World) -> float:
-    return float(pb.getDynamicsInfo(w.body_ids.table, -1, physicsClientId=w.client)[5])
 
 
 @dataclass(frozen=True)

@@ -17,15 +17,6 @@ OUTPUTS: tuple[str, ...] = ("omega4_rad_s", "omega5_rad_s", "omega6_rad_s")
 OUTPUT_LABELS: tuple[str, ...] = ("roll", "pitch", "yaw")
 
 
-def feature_vector(v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray) -> np.ndarray:
-    """One input row (8,) in :data:`FEATURES` order."""
-    out = np.empty(8)
-    out[0:3] = v0_m_s
-    out[3:6] = p_s_m
-    out[6:8] = p_L_m
-    return out
-
-
 def training_mask(cols: dict[str, Any]) -> np.ndarray:
     """Rows a planner learns from: a swing that met the ball, which then came down on z = r without touching the net.
 

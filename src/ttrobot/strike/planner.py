@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 
-from ttrobot import __version__
 from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError
 from ttrobot.strike.features import FEATURES, OUTPUTS, strike_hash
@@ -255,12 +254,3 @@ class StrikeVelocityPlanner:
         if not np.all(np.isfinite(w)):
             return np.zeros(3)
         return np.clip(w, -self._vmax, self._vmax)
-
-
-def card_summary(card: dict[str, Any]) -> str:
-    """One line about a planner card (for logs)."""
-    m = card.get("metrics", {})
-    r2 = m.get("test_r2", [math.nan] * 3)
-    return (f"RF-{card.get('n_estimators')} trained on {card.get('train_rows')} strikes "
-            f"(test R2 roll/pitch/yaw {', '.join('n/a' if v is None else f'{v:.3f}' for v in r2)}), "
-            f"ttrobot {card.get('version', __version__)}")
