@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from ttrobot.config import Config
@@ -32,7 +33,36 @@ def test_steps_cover_every_table_and_figure_and_pass_the_config(tmp_path: Path) 
     assert all(s.argv[-2:] == ["--config", str(tmp_path / "c.toml")] for s in steps)
 
 
-def test_report_is_written_even_when_steps_are_missing(cfg: Config, tmp_path: Path) -> None:
-    p = write_report(tmp_path, cfg, {"total_s": 1.0, "workers": 1, "steps": []})
-    text = p.read_text()
-    assert "evaluation not produced" in text and "Table I" in text
+def test_a_config_edit_redoes_a_finished_step(cfg: Config, tmp_path: Path) -> None:
+    out = tmp_path / "throw.json"
+    argv = ["throw", "--seed", "1", "--json", str(out)]
+    run_step(Step("one throw", list(argv), out), cfg, force=False)
+    edited = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, noise_std_m=0.001))
+    assert edited.hash() != cfg.hash()
+    again = Step("one throw", list(argv), out)
+    run_step(again, edited, force=False)
+    assert not again.skipped  # same argv, another config: made again
+    same = Step("one throw", list(argv), out)
+    run_step(same, edited, force=False)
+    assert same.skipped  # and then it is done for the edited config
+
+
+def test_steps_know_which_earlier_outputs_they_read(tmp_path: Path) -> None:
+    by_name = {s.name: s for s in build_steps(tmp_path, Sizes.for_throws(100), workers=1, config=None)}
+    assert by_name["train residual predictor"].needs == ["collect residual data"]
+    assert "train strike planner" in by_name["evaluate with the residual"].needs
+    assert "train residual predictor" in by_name["collect strike data"].needs  # it aims with the estimator
+    assert by_name["collect residual data"].needs == [] and by_name["Fig. 5 planners"].needs == []
+
+
+def test_report_shows_what_a_step_wrote_and_says_what_is_missing(cfg: Config, tmp_path: Path) -> None:
+    info = {"total_s": 1.0, "workers": 1, "steps": []}
+    text = write_report(tmp_path, cfg, info).read_text()
+    assert "_evaluation not produced_" in text
+    assert "## Table I: striking point estimation\n\n_not produced_" in text
+    (tmp_path / "table1").mkdir()
+    (tmp_path / "table1" / "table1.md").write_text("MAE dz 0.98 mm\n")
+    (tmp_path / "table1" / "errors.png").write_bytes(b"")
+    text = write_report(tmp_path, cfg, info).read_text()
+    assert "MAE dz 0.98 mm" in text and "![errors](table1/errors.png)" in text
+    assert "## Table I: striking point estimation\n\n_not produced_" not in text

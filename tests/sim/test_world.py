@@ -51,7 +51,15 @@ def test_same_seed_same_config_bit_identical(cfg: Config) -> None:
     assert a.tobytes() == b.tobytes()
     assert a.tobytes() == c.tobytes()
     with World(cfg, with_arm=False) as w3:
-        assert _trajectory(cfg, 6, w3).tobytes() != a.tobytes()
+        same_ball = _trajectory(cfg, 5, w3)
+        other_ball = _trajectory(cfg, 6, w3)
+    # The same seed without the (parked, untouched) arm throws the same ball: Bullet's solver orders
+    # the bodies differently, which moves the flight by ~1e-18 m, far inside 1 nm.
+    assert same_ball.shape == a.shape
+    np.testing.assert_allclose(same_ball, a, rtol=0, atol=1e-9)
+    # ...and the seed matters: another seed's ball is elsewhere by far more than that (launch spreads are decimetres)
+    n = min(len(other_ball), len(a))
+    assert np.abs(other_ball[:n, 1:] - a[:n, 1:]).max() > 0.01
 
 
 def test_launcher_default_distribution_meets_the_window(cfg: Config) -> None:

@@ -1,8 +1,9 @@
 """`ttrobot reproduce`: the whole paper from nothing — data, models, Tables I-II, Figs. 5-8, evaluation, report.md.
 
 Each step is one of the package's own commands, run in order with its output under ``--out``;
-a step whose output is complete (a ``.done.json`` beside it records the arguments it ran with) is
-skipped on the next run unless ``--force`` or its arguments changed. ``make run`` is
+a step whose output is complete (a ``.done.json`` beside it records the arguments it ran with and
+the config's hash) is skipped on the next run unless ``--force``, its arguments changed, the config
+changed (another hash), or a step whose output it reads was run again. ``make run`` is
 :func:`main_job`: the same with smaller sizes, printing the headline figures.
 """
 
@@ -13,7 +14,7 @@ import importlib
 import json
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +59,8 @@ class Step:
     output: Path
     seconds: float | None = None
     skipped: bool = False
+    needs: list[str] = field(default_factory=list)
+    """Names of the earlier steps whose output this one reads (found from its argv by :func:`build_steps`)."""
 
 
 def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None) -> list[Step]:
@@ -94,6 +97,10 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None) -> l
     if config is not None:
         for s in steps:
             s.argv += ["--config", str(config)]
+    for i, s in enumerate(steps):
+        paths = [Path(a) for a in s.argv]
+        # an argument that is an earlier step's output, or a folder holding it (``--models m``)
+        s.needs = [e.name for e in steps[:i] if any(p == e.output or p in e.output.parents for p in paths)]
     return steps
 
 
@@ -103,17 +110,21 @@ def _marker(step: Step) -> Path:
 
 
 def run_step(step: Step, cfg: Config, force: bool) -> None:
-    """Run one step through the CLI's own parser and handler (so every default is the command's own)."""
+    """Run one step through the CLI's own parser and handler (so every default is the command's own).
+
+    Skipped when its marker records the same argv and the same config hash and its output exists.
+    """
     from ttrobot.cli import build_parser  # noqa: PLC0415
     from ttrobot.errors import TTRobotError  # noqa: PLC0415
 
     marker = _marker(step)
     if not force and marker.is_file() and step.output.exists():
         try:
-            if json.loads(marker.read_text()).get("argv") == step.argv:
+            done = json.loads(marker.read_text())
+            if done.get("argv") == step.argv and done.get("config_hash") == cfg.hash():
                 step.skipped = True
                 return
-        except (json.JSONDecodeError, OSError):
+        except (json.JSONDecodeError, OSError, AttributeError):
             pass
     args = build_parser().parse_args(step.argv)
     module, func = args.target.split(":")
@@ -124,7 +135,7 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
     if code != 0:
         raise TTRobotError(f"step '{step.name}' (ttrobot {' '.join(step.argv)}) exited with code {code}; see its output above")
     marker.parent.mkdir(parents=True, exist_ok=True)
-    marker.write_text(json.dumps({"argv": step.argv, "seconds": step.seconds}, indent=2) + "\n")
+    marker.write_text(json.dumps({"argv": step.argv, "config_hash": cfg.hash(), "seconds": step.seconds}, indent=2) + "\n")
 
 
 def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path | None, force: bool) -> dict[str, Any]:
@@ -135,9 +146,13 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
     (out / "config.resolved.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     steps = build_steps(out, sizes, workers, config_path)
     t0 = time.perf_counter()
+    ran: set[str] = set()
     for i, s in enumerate(steps, 1):
         print(f"\n[{i}/{len(steps)}] {s.name}", flush=True)
-        run_step(s, cfg, force)
+        # a step whose input was just made again is made again too, whatever its marker says
+        run_step(s, cfg, force or any(n in ran for n in s.needs))
+        if not s.skipped:
+            ran.add(s.name)
         print(f"    {'done before, skipped' if s.skipped else f'{s.seconds:.1f} s'}", flush=True)
     total = time.perf_counter() - t0
     info = {"total_s": total, "steps": [{"name": s.name, "seconds": s.seconds, "skipped": s.skipped} for s in steps],
