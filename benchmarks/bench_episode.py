@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import os
 import pstats
 import time
 from pathlib import Path
@@ -26,8 +27,8 @@ from ttrobot.rng import episode_streams, throw_seeds
 from ttrobot.sim.launcher import Launcher
 
 
-def bare_steps(player: Player, seed: int, n_steps: int) -> float:
-    """Wall time (s) of ``n_steps`` bare physics steps of the same scene and ball."""
+def bare_steps(player: Player, seed: int, n_steps: int) -> tuple[float, float]:
+    """Wall and CPU time (s) of ``n_steps`` bare physics steps of the same scene and ball."""
     w = player.world
     assert w.arm is not None
     p0, v0 = Launcher(player.cfg.launcher).sample(episode_streams(seed)[0])
@@ -36,10 +37,10 @@ def bare_steps(player: Player, seed: int, n_steps: int) -> float:
     w.arm.hold(q)
     w.launch_ball(p0, v0)
     c = w.client
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for _ in range(n_steps):
         pb.stepSimulation(physicsClientId=c)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.thread_time() - c0
 
 
 def main() -> None:
@@ -53,33 +54,45 @@ def main() -> None:
     player = Player(cfg, a.models)
     seeds = throw_seeds(a.seed, a.episodes)
     player.play(seeds[0])  # warm-up (first-use allocations, OMPL's first load)
-    ep_ms, bare_ms, steps, ratio = [], [], [], []
+    ep_ms, bare_ms, steps, ratio, ratio_cpu, ep_cpu_ms, bare_cpu_ms = [], [], [], [], [], [], []
     prof = cProfile.Profile() if a.profile else None
     for s in seeds:
         if prof is not None:
             prof.enable()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         player.play(s)
-        dt_ep = time.perf_counter() - t0
+        dt_ep, cpu_ep = time.perf_counter() - t0, time.thread_time() - c0
         if prof is not None:
             prof.disable()
         n = player.world.step_count
-        dt_bare = bare_steps(player, s, n)
+        dt_bare, cpu_bare = bare_steps(player, s, n)
         ep_ms.append(1e3 * dt_ep)
         bare_ms.append(1e3 * dt_bare)
+        ep_cpu_ms.append(1e3 * cpu_ep)
+        bare_cpu_ms.append(1e3 * cpu_bare)
         steps.append(n)
         ratio.append(dt_ep / dt_bare)
+        ratio_cpu.append(cpu_ep / cpu_bare)
     player.close()
     e, b, r, st = np.array(ep_ms), np.array(bare_ms), np.array(ratio), np.array(steps)
     us_e, us_b = 1e3 * e / st, 1e3 * b / st
-    print(f"{a.episodes} episodes, default world, one process; median {np.median(st):.0f} physics steps per episode")
-    print(f"{'':34s} {'p50':>9s} {'p99':>9s}")
-    print(f"{'agent episode (ms)':34s} {np.percentile(e, 50):9.1f} {np.percentile(e, 99):9.1f}")
-    print(f"{'bare stepSimulation, same (ms)':34s} {np.percentile(b, 50):9.1f} {np.percentile(b, 99):9.1f}")
-    print(f"{'agent episode per step (us)':34s} {np.percentile(us_e, 50):9.1f} {np.percentile(us_e, 99):9.1f}")
-    print(f"{'bare step (us)':34s} {np.percentile(us_b, 50):9.1f} {np.percentile(us_b, 99):9.1f}")
-    print(f"{'ratio episode / bare':34s} {np.percentile(r, 50):9.2f} {np.percentile(r, 99):9.2f}")
-    print(f"ratio of totals: {e.sum() / b.sum():.2f}")
+    ec, bc, rc = np.array(ep_cpu_ms), np.array(bare_cpu_ms), np.array(ratio_cpu)
+    print(f"{a.episodes} episodes, default world, one process; median {np.median(st):.0f} physics steps per episode; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print("wall time (perf_counter) and, beside it, this thread's CPU time (thread_time: without the waits of a shared machine)")
+    ucpu_e, ucpu_b = 1e3 * ec / st, 1e3 * bc / st
+    print(f"{'':34s} {'wall p50':>9s} {'wall p99':>9s} {'cpu p50':>9s} {'cpu p99':>9s}")
+
+    def row(name: str, w: np.ndarray, c: np.ndarray, fmt: str = "9.1f") -> None:
+        print(f"{name:34s} {np.percentile(w, 50):{fmt}} {np.percentile(w, 99):{fmt}} {np.percentile(c, 50):{fmt}} "
+              f"{np.percentile(c, 99):{fmt}}")
+
+    row("agent episode (ms)", e, ec)
+    row("bare stepSimulation, same (ms)", b, bc)
+    row("agent episode per step (us)", us_e, ucpu_e)
+    row("bare step (us)", us_b, ucpu_b)
+    row("ratio episode / bare", r, rc, "9.2f")
+    print(f"ratio of totals: wall {e.sum() / b.sum():.2f}, cpu {ec.sum() / bc.sum():.2f}")
     if prof is not None:
         pstats.Stats(prof).sort_stats("tottime").print_stats(25)
 

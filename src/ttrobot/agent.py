@@ -32,6 +32,8 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.errors import ModelError
 
+_ZERO6 = np.zeros(6)
+_ZERO6.flags.writeable = False  # shared by every hold: read-only
 RESIDUAL_DIR = "residual"
 STRIKE_DIR = "strike"
 
@@ -44,7 +46,7 @@ class _Hold:
     duration_s: float = 0.0
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.q, np.zeros(6), np.zeros(6)
+        return self.q, _ZERO6, _ZERO6
 
 
 def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) -> None:

@@ -59,8 +59,11 @@ class Trajectory:
             return self.waypoints[0].copy(), np.zeros(6), np.zeros(6)
         if t >= self.duration_s:
             return self.waypoints[-1].copy(), np.zeros(6), np.zeros(6)
-        k = int(np.searchsorted(self._starts, t, side="right")) - 1
-        g = self._segs[max(k, 0)]
+        if len(self._segs) == 1:  # the common case (a straight motion): no search
+            g = self._segs[0]
+        else:
+            k = int(np.searchsorted(self._starts, t, side="right")) - 1
+            g = self._segs[max(k, 0)]
         s, sd, sdd = _profile(t - g.t0_s, g)
         return g.q_a + s * g.dq, sd * g.dq, sdd * g.dq
 

@@ -193,10 +193,14 @@ class ArmHandle:
 
         This is the robot's model of itself (a real arm has one too); it does not move anything.
         """
+        key = self._dyn_key
+        if key is not None and q is key[0] and qd is key[1]:
+            # at the encoders' reading of this step (the control loop's case): M(q) qdd + bias, with M and
+            # the bias computed once per reading and shared with the drives' speed limit
+            M, bias = self._dyn
+            return M @ np.asarray(qdd, float) + bias
         st = self._state
         if st is not None and q is st.q_rad and qd is st.qd_rad_s:
-            # at the encoders' reading of this step (the control loop's case): M(q) qdd + bias, with M and
-            # the bias computed once and shared with the drives' speed limit
             M, bias = self._dynamics(st.q_rad, st.qd_rad_s)
             return M @ np.asarray(qdd, float) + bias
         tau = pb.calculateInverseDynamics(self.body, np.asarray(q, float).tolist(), np.asarray(qd, float).tolist(),
