@@ -9,17 +9,15 @@ loop, same torque limit). :meth:`ArmHandle.reset` places the arm and is for sett
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 import pybullet as pb
 
+from ttrobot.config import ArmConfig
 from ttrobot.sim.urdf import JOINT_NAMES, PADDLE_CENTER_LINK, PADDLE_LINK
-
-if TYPE_CHECKING:
-    from ttrobot.sim.world import World
 
 # A joint is counted over its velocity limit only past this share above it: one step of a
 # saturated drive can overshoot by a fraction of a percent before the cap bites.
@@ -109,11 +107,14 @@ class LimitViolation:
 class ArmHandle:
     """Joint states, limits, forward kinematics and motor commands of the simulated arm."""
 
-    def __init__(self, world: World, body: int) -> None:
-        self._w = world
-        self._c = world.client
+    def __init__(self, client: int, body: int, cfg: ArmConfig, dt_s: float, clock: Callable[[], float]) -> None:
+        """``client``, ``body``: the PyBullet client and the arm's body in it; ``dt_s``: the physics step;
+        ``clock()``: the world's simulated time (for the limit record). The world calls :meth:`before_step`
+        and :meth:`after_step` around each physics step."""
+        self._c = client
+        self._dt = float(dt_s)
+        self._clock = clock
         self.body = body
-        cfg = world.cfg.arm
         names = {pb.getJointInfo(body, j, physicsClientId=self._c)[1].decode(): j
                  for j in range(pb.getNumJoints(body, physicsClientId=self._c))}
         self.joint_ids = [names[n] for n in JOINT_NAMES]
@@ -142,7 +143,7 @@ class ArmHandle:
         self.peak_abs_velocity = np.zeros(6)
         # Bullet's maxJointVelocity is one number for the whole body (the last call wins), so it can
         # not hold six different limits: it is only a safety net above the fastest motor, and the
-        # per-joint limits are kept by the torque cut in _before_step.
+        # per-joint limits are kept by the torque cut in before_step.
         pb.changeDynamics(body, self.joint_ids[0], maxJointVelocity=float(SAFETY_NET_FACTOR * self.max_velocity.max()),
                           physicsClientId=self._c)
         pb.changeDynamics(body, self.paddle_link, restitution=cfg.paddle_restitution,
@@ -237,14 +238,15 @@ class ArmHandle:
         self._tau = np.zeros(6)
 
     # ------------------------------------------------------------------ stepping hooks
-    def _before_step(self) -> None:
+    def before_step(self) -> None:
+        """The drives' part of a physics step, before it: apply the commanded torques through the speed limit."""
         if self._mode != "torque":
             return
         js = self.state()
         M, bias = self._dynamics(js.q_rad, js.qd_rad_s)
         # the speed cut (see _speed_limited), and at top speed a motor has no torque left to push
         # further in the direction of motion
-        tau = _drive(M, bias, js.qd_rad_s, self._tau, self.max_velocity, self.max_torque, self._w.dt)
+        tau = _drive(M, bias, js.qd_rad_s, self._tau, self.max_velocity, self.max_torque, self._dt)
         self.applied_torque = tau
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.TORQUE_CONTROL, forces=tau.tolist(),
                                      physicsClientId=self._c)
@@ -262,7 +264,7 @@ class ArmHandle:
         torques, in one compiled call (:func:`_speed_cut`).
         """
         M, bias = self._dynamics(q, qd)
-        return _speed_cut(M, bias, qd, np.asarray(tau, float), self.max_velocity, self.max_torque, self._w.dt)
+        return _speed_cut(M, bias, qd, np.asarray(tau, float), self.max_velocity, self.max_torque, self._dt)
 
     def _dynamics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mass matrix M(q) (6, 6) and bias torques (gravity, Coriolis) at ``(q, qd)``, computed once per joint reading."""
@@ -277,7 +279,8 @@ class ArmHandle:
             self._dyn_key, self._dyn = (q, qd), (M, bias)
         return M, bias
 
-    def _after_step(self) -> None:
+    def after_step(self) -> None:
+        """After a physics step: read the encoders (for the next control step), record peaks and limit violations."""
         js, tau_hold = self._read_state()
         self._state = js  # the encoders' reading until the next step
         q, qd = js.q_rad, js.qd_rad_s
@@ -293,7 +296,7 @@ class ArmHandle:
 
     def _record_violations(self, q: np.ndarray, qd: np.ndarray, over_v: np.ndarray, over_q: np.ndarray,
                            over_tau: np.ndarray) -> None:
-        t = self._w.t
+        t = self._clock()
         for i in np.flatnonzero(over_v):
             self.violations.append(LimitViolation(t, JOINT_NAMES[i], "velocity", float(qd[i]), float(self.max_velocity[i])))
         for i in np.flatnonzero(over_q):

@@ -24,6 +24,7 @@ import numpy as np
 import pybullet as pb
 
 from ttrobot.config import Config
+from ttrobot.sim.arm import ArmHandle
 from ttrobot.sim.urdf import disconnect, load_arm
 
 
@@ -74,9 +75,8 @@ class World:
         self._build(with_arm)
         self._ball_prev: tuple[np.ndarray, np.ndarray] | None = None
         self._ball_now = self._read_ball()
-        from ttrobot.sim.arm import ArmHandle  # noqa: PLC0415 (arm.py imports World's types)
-
-        self.arm: ArmHandle | None = ArmHandle(self, self._b.arm) if with_arm else None
+        self.arm: ArmHandle | None = (ArmHandle(self.client, self._b.arm, cfg.arm, self.dt, lambda: self.t)
+                                      if with_arm else None)
 
     # ------------------------------------------------------------------ building
     def _build(self, with_arm: bool) -> None:
@@ -215,13 +215,13 @@ class World:
         drag = -self.cfg.air.c_air_n_s_m * v
         pb.applyExternalForce(b.ball, -1, drag.tolist(), p.tolist(), pb.WORLD_FRAME, physicsClientId=c)
         if self.arm is not None:
-            self.arm._before_step()
+            self.arm.before_step()
         pb.stepSimulation(physicsClientId=c)
         self.step_count += 1
         self._ball_now = self._read_ball()
         self._record_contacts()
         if self.arm is not None:
-            self.arm._after_step()
+            self.arm.after_step()
 
     def _record_contacts(self) -> None:
         c, b = self.client, self._b
