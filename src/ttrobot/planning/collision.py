@@ -218,6 +218,9 @@ class ArmCollisionModel:
             reach_wrist_pad,
             reach_wrist_pad,
         ])
+        # load (or compile) the compiled checks now, not inside the first plan's time
+        self.valid(np.zeros((1, 6)))
+        self.states_valid(np.zeros((2, 6)))
 
     def spheres(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World centres (N, k, 3) and radii (k,) of every sphere for configurations Q (N, 6)."""

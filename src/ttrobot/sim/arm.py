@@ -87,6 +87,16 @@ def _monitor(q: np.ndarray, qd: np.ndarray, tau: np.ndarray, peak_tau: np.ndarra
     return bad
 
 
+def _warm_up_kernels() -> None:
+    """Call each compiled kernel once with the argument types of a step (read-only encoder arrays), so that
+    loading or compiling them happens when the arm is built, not inside the first episode's clock."""
+    z = np.zeros(6)
+    ro = np.zeros(6)
+    ro.flags.writeable = False
+    _drive(np.eye(6), z, ro, z, np.ones(6), np.ones(6), 1e-3)
+    _monitor(ro, ro, z, z.copy(), z.copy(), np.ones(6), -np.ones(6), np.ones(6), np.ones(6))
+
+
 @dataclass(frozen=True)
 class JointState:
     q_rad: np.ndarray
@@ -150,6 +160,7 @@ class ArmHandle:
                           lateralFriction=cfg.paddle_lateral_friction, physicsClientId=self._c)
         # Bullet gives every joint a velocity motor by default; switch them off for torque control.
         self._release_motors()
+        _warm_up_kernels()
 
     def clear_records(self) -> None:
         """Forget the limit violations and peaks recorded so far (a new episode starts)."""
