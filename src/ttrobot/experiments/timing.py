@@ -120,8 +120,9 @@ def write(result: dict[str, Any], out: Path) -> None:
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.boxplot([result["ms"][n] * 1e3 for n in names], whis=(0, 100), showfliers=False)
     ax.set_xticks(range(1, len(names) + 1), names)
-    ax.set_ylabel("inference time per call (µs)")
-    ax.set_title("Fig. 8: inference times (whiskers: min-max)")
+    ax.set_yscale("log")  # the four span two orders of magnitude
+    ax.set_ylabel("time per call (µs, log)")
+    ax.set_title("Fig. 8: inference times, and the contact-ready module's IK and planning (whiskers: min-max)")
     for i, n in enumerate(names, start=1):
         s = result["summary"][n]
         paper = PAPER_MS[n]["median"]
