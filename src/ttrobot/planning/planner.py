@@ -303,10 +303,7 @@ class JointPlanner:
             self.states_checked += len(Q)
             return model.valid_fraction(Q)
 
-        self._reseed(seed)
-        # OMPL's log goes to stderr from C++: only errors, as for the bound planners
-        ou = self._ou
-        ou.setLogLevel(ou.LOG_NONE if self.quiet else ou.LOG_WARN)
+        self._reseed(seed)  # (and OMPL's log level, which the shim's planners share with the bindings')
         res = ompl_extra.solve(self.planner_name, lo, hi, q0, q1, time_limit_s, self.range_rad, state_valid, motion_fraction)
         empty = np.zeros((0, 6))
         if res.n_waypoints == 0:
