@@ -22,6 +22,7 @@ controller that holds or tracks within the torque limits.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,8 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.errors import ModelError
 
+_ZERO6 = np.zeros(6)
+_ZERO6.flags.writeable = False  # shared by every hold: read-only
 RESIDUAL_DIR = "residual"
 STRIKE_DIR = "strike"
 
@@ -43,7 +46,7 @@ class _Hold:
     duration_s: float = 0.0
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.q, np.zeros(6), np.zeros(6)
+        return self.q, _ZERO6, _ZERO6
 
 
 def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) -> None:
@@ -103,7 +106,7 @@ class Agent:
     def record(self) -> dict[str, Any]:
         return self._rec
 
-    def control(self, t_s: float, samples: list[Any], joints: Any) -> np.ndarray:
+    def control(self, t_s: float, samples: Sequence[Any], joints: Any) -> np.ndarray:
         q, qd = joints.q_rad, joints.qd_rad_s
         st = self.stage_name
         if st == "wait" and len(samples) >= 2 and self._est is None:
@@ -146,12 +149,12 @@ class Agent:
 
         return TrajectoryTracker.from_config(self.cfg, trajectory, self.inverse_dynamics, t0_s)
 
-    def _decide(self, t_s: float, samples: list[Any], q: np.ndarray) -> None:
+    def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
         """Stage A: estimate, then contact-ready planning; charged the decision budget."""
         self._enter("A", t_s)
         budget = self.cfg.agent.decision_budget_s
         tm = self._rec["timings_ms"]
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         est = self.estimator.estimate(samples[:2])
         w1 = time.perf_counter()
         tm["estimate"] = 1e3 * (w1 - w0)
@@ -170,6 +173,8 @@ class Agent:
         tm["ik"], tm["ompl"], tm["timing"] = 1e3 * times.ik_s, 1e3 * times.plan_s, 1e3 * times.timing_s
         tm["plan"] = 1e3 * (w2 - w1)
         tm["decision_total"] = 1e3 * (w2 - w0)
+        # the thread's CPU time beside the wall time: on a shared machine the wall time also counts waiting for a core
+        tm["decision_total_cpu"] = 1e3 * (time.thread_time() - c0)
         self._rec["charged_ms"]["A"] = 1e3 * budget
         if (w2 - w0) > budget:
             self._rec["over_budget"] = True
@@ -187,7 +192,7 @@ class Agent:
         self._enter("C", t_s)
         est, tm = self._est, self._rec["timings_ms"]
         budget = self.cfg.agent.strike_budget_s
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         if self.target is None:
             omega: Any = np.zeros(3)
         else:
@@ -195,6 +200,7 @@ class Agent:
         w1 = time.perf_counter()
         tm["strike_velocity"] = 1e3 * (w1 - w0)
         tm["decision_total"] = tm.get("decision_total", 0.0) + tm["strike_velocity"]
+        tm["decision_total_cpu"] = tm.get("decision_total_cpu", 0.0) + 1e3 * (time.thread_time() - c0)
         self._rec["charged_ms"]["C"] = 1e3 * budget
         if (w1 - w0) > budget:
             self._rec["over_budget"] = True

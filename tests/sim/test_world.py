@@ -51,7 +51,15 @@ def test_same_seed_same_config_bit_identical(cfg: Config) -> None:
     assert a.tobytes() == b.tobytes()
     assert a.tobytes() == c.tobytes()
     with World(cfg, with_arm=False) as w3:
-        assert _trajectory(cfg, 6, w3).tobytes() != a.tobytes()
+        same_ball = _trajectory(cfg, 5, w3)
+        other_ball = _trajectory(cfg, 6, w3)
+    # The same seed without the (parked, untouched) arm throws the same ball: Bullet's solver orders
+    # the bodies differently, which moves the flight by ~1e-18 m, far inside 1 nm.
+    assert same_ball.shape == a.shape
+    np.testing.assert_allclose(same_ball, a, rtol=0, atol=1e-9)
+    # ...and the seed matters: another seed's ball is elsewhere by far more than that (launch spreads are decimetres)
+    n = min(len(other_ball), len(a))
+    assert np.abs(other_ball[:n, 1:] - a[:n, 1:]).max() > 0.01
 
 
 def test_launcher_default_distribution_meets_the_window(cfg: Config) -> None:
@@ -110,8 +118,26 @@ def test_camera_noise_latency_and_drops(cfg: Config) -> None:
     assert 90 <= len(s) <= 150
     err = np.array([x.p_m - truth for x in s])
     assert 0.007 < err.std() < 0.013  # std of ~360 normal draws of sigma 1 cm is within 30% of it
-    assert cam.delivered(0.0) == []  # nothing has arrived before the latency has passed
+    assert len(cam.delivered(0.0)) == 0  # nothing has arrived before the latency has passed
     assert all(x.t_s + 0.02 <= 0.5 + 1e-12 for x in cam.delivered(0.5))
+
+
+def test_camera_delivered_is_the_latency_prefix_at_every_step(cfg: Config) -> None:
+    """The incremental count gives, at every step, exactly the samples whose exposure + latency has come."""
+    cam_cfg = replace_field(cfg.camera, latency_s=0.013, drop_probability=0.3)
+    cam = Camera(cam_cfg, make_rng(4))
+    cam.start(0.0)
+    dt = 1.0 / cfg.sim.physics_hz
+    views = []
+    for k in range(300):
+        cam.observe(k * dt, np.array([1.0, 0.5, 0.3 + k * 1e-3]), dt)
+        got = cam.delivered(k * dt)
+        want = [s for s in cam.all_samples if s.t_s + 0.013 <= k * dt + 1e-12]
+        assert [s.t_s for s in got] == [s.t_s for s in want]
+        views.append((got, len(want)))
+    assert all(len(v) == n for v, n in views)  # a view handed out earlier does not grow with later samples
+    assert len(views[-1][0]) > 30  # ~0.3 s at 240 Hz with 30% dropped: the test saw many deliveries
+    assert cam.delivered(0.05)[-1].t_s <= 0.05 - 0.013 + 1e-12  # asking about an earlier time counts again
 
 
 def test_camera_default_is_exact(cfg: Config) -> None:

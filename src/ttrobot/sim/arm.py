@@ -8,16 +8,16 @@ loop, same torque limit). :meth:`ArmHandle.reset` places the arm and is for sett
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 import pybullet as pb
 
+from ttrobot.config import ArmConfig
 from ttrobot.sim.urdf import JOINT_NAMES, PADDLE_CENTER_LINK, PADDLE_LINK
-
-if TYPE_CHECKING:
-    from ttrobot.sim.world import World
 
 # A joint is counted over its velocity limit only past this share above it: one step of a
 # saturated drive can overshoot by a fraction of a percent before the cap bites.
@@ -25,6 +25,76 @@ VELOCITY_TOLERANCE = 0.02
 # Position limits of J5/J6 are enforced by Bullet's joint-limit constraint, which is soft by ~1e-3 rad.
 POSITION_TOLERANCE_RAD = 0.01
 SAFETY_NET_FACTOR = 1.25
+_ZEROS6 = [0.0] * 6
+
+
+@numba.njit(cache=True)
+def _speed_cut(M: np.ndarray, bias: np.ndarray, qd: np.ndarray, tau: np.ndarray, v_max: np.ndarray,
+               tau_max: np.ndarray, dt: float) -> np.ndarray:  # pragma: no cover (compiled)
+    """The drives' speed limit of :meth:`ArmHandle._speed_limited`, compiled: the torques (6,) after the cut.
+
+    Joint by joint, each cut taking the others' torques as they now stand (two passes), then
+    clipped to the peaks.
+    """
+    Minv = np.linalg.inv(M)
+    out = tau.copy()
+    n = len(tau)
+    for _ in range(2):
+        qdd = Minv @ (out - bias)
+        any_over = False
+        for i in range(n):
+            if abs(qd[i] + dt * qdd[i]) > v_max[i]:
+                any_over = True
+        if not any_over:
+            break
+        over = np.abs(qd + dt * qdd) > v_max
+        for i in range(n):
+            if not over[i]:
+                continue
+            qdd = Minv @ (out - bias)
+            sgn = np.sign(qd[i] + dt * qdd[i])
+            a_room = (sgn * v_max[i] - qd[i]) / dt
+            others = qdd[i] - Minv[i, i] * (out[i] - bias[i])
+            cap = bias[i] + (a_room - others) / Minv[i, i]
+            out[i] = min(out[i], cap) if sgn > 0 else max(out[i], cap)
+    return np.minimum(np.maximum(out, -tau_max), tau_max)
+
+
+@numba.njit(cache=True)
+def _drive(M: np.ndarray, bias: np.ndarray, qd: np.ndarray, tau: np.ndarray, v_max: np.ndarray,
+           tau_max: np.ndarray, dt: float) -> np.ndarray:  # pragma: no cover (compiled)
+    """What the drives apply for the commanded ``tau``: the speed cut, and no torque left to push a
+    joint at its top speed further in its direction of motion."""
+    out = _speed_cut(M, bias, qd, tau, v_max, tau_max, dt)
+    for i in range(len(tau)):
+        if abs(qd[i]) >= v_max[i] and tau[i] * qd[i] >= 0.0:
+            out[i] = 0.0
+    return out
+
+
+@numba.njit(cache=True)
+def _monitor(q: np.ndarray, qd: np.ndarray, tau: np.ndarray, peak_tau: np.ndarray, peak_v: np.ndarray,
+             v_bad: np.ndarray, q_low_bad: np.ndarray, q_high_bad: np.ndarray,
+             tau_bad: np.ndarray) -> bool:  # pragma: no cover (compiled)
+    """Raise the peaks (in place); True if any joint is past a limit's violation threshold."""
+    bad = False
+    for i in range(len(q)):
+        a_tau, a_v = abs(tau[i]), abs(qd[i])
+        peak_tau[i] = max(peak_tau[i], a_tau)
+        peak_v[i] = max(peak_v[i], a_v)
+        if a_v > v_bad[i] or q[i] < q_low_bad[i] or q[i] > q_high_bad[i] or a_tau > tau_bad[i]:
+            bad = True
+    return bad
+
+
+def _warm_up_kernels() -> None:
+    """Call each compiled kernel once with the argument types of a step (read-only encoder arrays), so that
+    loading or compiling them happens when the arm is built, not inside the first episode's clock."""
+    z = np.zeros(6)
+    ro = np.zeros(6)
+    ro.flags.writeable = False
+    _drive(np.eye(6), z, ro, z, np.ones(6), np.ones(6), 1e-3)
+    _monitor(ro, ro, z, z.copy(), z.copy(), np.ones(6), -np.ones(6), np.ones(6), np.ones(6))
 
 
 @dataclass(frozen=True)
@@ -47,11 +117,14 @@ class LimitViolation:
 class ArmHandle:
     """Joint states, limits, forward kinematics and motor commands of the simulated arm."""
 
-    def __init__(self, world: World, body: int) -> None:
-        self._w = world
-        self._c = world.client
+    def __init__(self, client: int, body: int, cfg: ArmConfig, dt_s: float, clock: Callable[[], float]) -> None:
+        """``client``, ``body``: the PyBullet client and the arm's body in it; ``dt_s``: the physics step;
+        ``clock()``: the world's simulated time (for the limit record). The world calls :meth:`before_step`
+        and :meth:`after_step` around each physics step."""
+        self._c = client
+        self._dt = float(dt_s)
+        self._clock = clock
         self.body = body
-        cfg = world.cfg.arm
         names = {pb.getJointInfo(body, j, physicsClientId=self._c)[1].decode(): j
                  for j in range(pb.getNumJoints(body, physicsClientId=self._c))}
         self.joint_ids = [names[n] for n in JOINT_NAMES]
@@ -64,7 +137,14 @@ class ArmHandle:
         self.max_torque = np.array([m.max_torque_n_m for m in cfg.motors])
         self.lower = np.array([-np.inf if m.continuous else m.lower_rad for m in cfg.motors])
         self.upper = np.array([np.inf if m.continuous else m.upper_rad for m in cfg.motors])
+        self._v_violation = self.max_velocity * (1 + VELOCITY_TOLERANCE)
+        self._q_low_violation = self.lower - POSITION_TOLERANCE_RAD
+        self._q_high_violation = self.upper + POSITION_TOLERANCE_RAD
+        self._tau_violation = self.max_torque * (1 + 1e-9)
         self.violations: list[LimitViolation] = []
+        self._state: JointState | None = None
+        self._dyn_key: tuple[np.ndarray, np.ndarray] | None = None
+        self._dyn: tuple[np.ndarray, np.ndarray] = (np.eye(6), np.zeros(6))
         self._tau = np.zeros(6)
         self._mode = "torque"
         self._hold_q = np.zeros(6)
@@ -73,13 +153,14 @@ class ArmHandle:
         self.peak_abs_velocity = np.zeros(6)
         # Bullet's maxJointVelocity is one number for the whole body (the last call wins), so it can
         # not hold six different limits: it is only a safety net above the fastest motor, and the
-        # per-joint limits are kept by the torque cut in _before_step.
+        # per-joint limits are kept by the torque cut in before_step.
         pb.changeDynamics(body, self.joint_ids[0], maxJointVelocity=float(SAFETY_NET_FACTOR * self.max_velocity.max()),
                           physicsClientId=self._c)
         pb.changeDynamics(body, self.paddle_link, restitution=cfg.paddle_restitution,
                           lateralFriction=cfg.paddle_lateral_friction, physicsClientId=self._c)
         # Bullet gives every joint a velocity motor by default; switch them off for torque control.
         self._release_motors()
+        _warm_up_kernels()
 
     def clear_records(self) -> None:
         """Forget the limit violations and peaks recorded so far (a new episode starts)."""
@@ -93,9 +174,19 @@ class ArmHandle:
 
     # ------------------------------------------------------------------ encoders
     def state(self) -> JointState:
-        """The joint encoders: angles and velocities."""
+        """The joint encoders: angles and velocities (read once per physics step; read-only arrays)."""
+        if self._state is None:
+            self._state = self._read_state()[0]
+        return self._state
+
+    def _read_state(self) -> tuple[JointState, list[float]]:
+        """The joints' angles and velocities, and the torques their position loops applied (for ``hold``)."""
         js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
-        return JointState(np.array([s[0] for s in js]), np.array([s[1] for s in js]))
+        q, qd, _, tau = zip(*js)
+        q_a, qd_a = np.array(q), np.array(qd)
+        q_a.flags.writeable = False
+        qd_a.flags.writeable = False
+        return JointState(q_a, qd_a), list(tau)
 
     def paddle_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Blade centre (m) and rotation matrix world<-paddle (columns: handle, across, face normal)."""
@@ -114,20 +205,30 @@ class ArmHandle:
 
         This is the robot's model of itself (a real arm has one too); it does not move anything.
         """
-        tau = pb.calculateInverseDynamics(self.body, list(map(float, q)), list(map(float, qd)),
-                                          list(map(float, qdd)), physicsClientId=self._c)
+        key = self._dyn_key
+        if key is not None and q is key[0] and qd is key[1]:
+            # at the encoders' reading of this step (the control loop's case): M(q) qdd + bias, with M and
+            # the bias computed once per reading and shared with the drives' speed limit
+            M, bias = self._dyn
+            return M @ np.asarray(qdd, float) + bias
+        st = self._state
+        if st is not None and q is st.q_rad and qd is st.qd_rad_s:
+            M, bias = self._dynamics(st.q_rad, st.qd_rad_s)
+            return M @ np.asarray(qdd, float) + bias
+        tau = pb.calculateInverseDynamics(self.body, np.asarray(q, float).tolist(), np.asarray(qd, float).tolist(),
+                                          np.asarray(qdd, float).tolist(), physicsClientId=self._c)
         return np.array(tau)
 
     # ------------------------------------------------------------------ commands
     def command_torques(self, tau: np.ndarray) -> None:
         """Set the motor torques (N m) for the following steps; clipped to each motor's limits."""
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (6,) or not np.all(np.isfinite(tau)):
-            tau = np.zeros(6)  # an unsafe command becomes no torque, never a crash
+        if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
+            tau = np.zeros(6)  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
         if self._mode != "torque":
             self._release_motors()
             self._mode = "torque"
-        self._tau = np.clip(tau, -self.max_torque, self.max_torque)
+        self._tau = np.minimum(np.maximum(tau, -self.max_torque), self.max_torque)
 
     def hold(self, q: np.ndarray) -> None:
         """Hold ``q`` with the drives' own position loop, within their peak torque."""
@@ -144,20 +245,19 @@ class ArmHandle:
         qd = np.zeros(6) if qd is None else qd
         for j, qi, qdi in zip(self.joint_ids, q, qd):
             pb.resetJointState(self.body, j, float(qi), float(qdi), physicsClientId=self._c)
+        self._state = None
         self._tau = np.zeros(6)
 
     # ------------------------------------------------------------------ stepping hooks
-    def _before_step(self) -> None:
+    def before_step(self) -> None:
+        """The drives' part of a physics step, before it: apply the commanded torques through the speed limit."""
         if self._mode != "torque":
             return
         js = self.state()
-        q, qd = js.q_rad, js.qd_rad_s
-        tau = self._tau.copy()
-        pushing = tau * qd >= 0.0
-        tau = self._speed_limited(q, qd, tau)
-        # at top speed a motor has no torque left to push further in the direction of motion
-        at_cap = (np.abs(qd) >= self.max_velocity) & pushing
-        tau[at_cap] = 0.0
+        M, bias = self._dynamics(js.q_rad, js.qd_rad_s)
+        # the speed cut (see _speed_limited), and at top speed a motor has no torque left to push
+        # further in the direction of motion
+        tau = _drive(M, bias, js.qd_rad_s, self._tau, self.max_velocity, self.max_torque, self._dt)
         self.applied_torque = tau
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.TORQUE_CONTROL, forces=tau.tolist(),
                                      physicsClientId=self._c)
@@ -171,46 +271,43 @@ class ArmHandle:
         A real drive cannot spin its joint faster than its top speed; the wrist's inertia is so small
         (J6: ~1e-4 kg m^2) that its peak torque adds tens of rad/s in one 1 ms step, so the cut must
         look one step ahead. The joint's acceleration is predicted from the arm's
-        mass matrix (inverted: on the wrist the coupling to J4 matters) and its gravity and Coriolis torques.
+        mass matrix (inverted: on the wrist the coupling to J4 matters) and its gravity and Coriolis
+        torques, in one compiled call (:func:`_speed_cut`).
         """
-        c = self._c
-        M = np.array(pb.calculateMassMatrix(self.body, q.tolist(), physicsClientId=c))
-        bias = np.array(pb.calculateInverseDynamics(self.body, q.tolist(), qd.tolist(), [0.0] * 6, physicsClientId=c))
-        dt = self._w.dt
-        Minv = np.linalg.inv(M)
-        out = tau.copy()
-        # joint by joint, each cut taking the others' torques as they now stand
-        for _ in range(2):
-            qdd = Minv @ (out - bias)
-            over = np.abs(qd + dt * qdd) > self.max_velocity
-            if not over.any():
-                break
-            for i in np.flatnonzero(over):
-                qdd = Minv @ (out - bias)
-                sgn = np.sign(qd[i] + dt * qdd[i])
-                a_room = (sgn * self.max_velocity[i] - qd[i]) / dt
-                others = qdd[i] - Minv[i, i] * (out[i] - bias[i])
-                cap = bias[i] + (a_room - others) / Minv[i, i]
-                out[i] = min(out[i], cap) if sgn > 0 else max(out[i], cap)
-        return np.clip(out, -self.max_torque, self.max_torque)
+        M, bias = self._dynamics(q, qd)
+        return _speed_cut(M, bias, qd, np.asarray(tau, float), self.max_velocity, self.max_torque, self._dt)
 
-    def _after_step(self) -> None:
-        js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
-        q = np.array([s[0] for s in js])
-        qd = np.array([s[1] for s in js])
+    def _dynamics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mass matrix M(q) (6, 6) and bias torques (gravity, Coriolis) at ``(q, qd)``, computed once per joint reading."""
+        key = self._dyn_key
+        if key is not None and key[0] is q and key[1] is qd:
+            return self._dyn
+        c = self._c
+        ql = q.tolist()
+        M = np.array(pb.calculateMassMatrix(self.body, ql, physicsClientId=c))
+        bias = np.array(pb.calculateInverseDynamics(self.body, ql, qd.tolist(), _ZEROS6, physicsClientId=c))
+        if not (q.flags.writeable or qd.flags.writeable):  # only the encoders' read-only arrays are cached
+            self._dyn_key, self._dyn = (q, qd), (M, bias)
+        return M, bias
+
+    def after_step(self) -> None:
+        """After a physics step: read the encoders (for the next control step), record peaks and limit violations."""
+        js, tau_hold = self._read_state()
+        self._state = js  # the encoders' reading until the next step
+        q, qd = js.q_rad, js.qd_rad_s
         if self._mode == "hold":
-            self.applied_torque = np.array([s[3] for s in js])
-        self.peak_abs_torque = np.maximum(self.peak_abs_torque, np.abs(self.applied_torque))
-        self.peak_abs_velocity = np.maximum(self.peak_abs_velocity, np.abs(qd))
-        over_v = np.abs(qd) > self.max_velocity * (1 + VELOCITY_TOLERANCE)
-        over_q = (q < self.lower - POSITION_TOLERANCE_RAD) | (q > self.upper + POSITION_TOLERANCE_RAD)
-        over_tau = np.abs(self.applied_torque) > self.max_torque * (1 + 1e-9)
-        if over_v.any() or over_q.any() or over_tau.any():
+            self.applied_torque = np.array(tau_hold)
+        if _monitor(q, qd, self.applied_torque, self.peak_abs_torque, self.peak_abs_velocity, self._v_violation,
+                    self._q_low_violation, self._q_high_violation, self._tau_violation):
+            abs_tau, abs_qd = np.abs(self.applied_torque), np.abs(qd)
+            over_v = abs_qd > self._v_violation
+            over_q = (q < self._q_low_violation) | (q > self._q_high_violation)
+            over_tau = abs_tau > self._tau_violation
             self._record_violations(q, qd, over_v, over_q, over_tau)
 
     def _record_violations(self, q: np.ndarray, qd: np.ndarray, over_v: np.ndarray, over_q: np.ndarray,
                            over_tau: np.ndarray) -> None:
-        t = self._w.t
+        t = self._clock()
         for i in np.flatnonzero(over_v):
             self.violations.append(LimitViolation(t, JOINT_NAMES[i], "velocity", float(qd[i]), float(self.max_velocity[i])))
         for i in np.flatnonzero(over_q):

@@ -32,6 +32,7 @@ import pybullet as pb
 
 from ttrobot.config import Config
 from ttrobot.physics.forces import BallAero
+from ttrobot.sim.arm import ArmHandle
 from ttrobot.sim.urdf import disconnect, load_arm
 
 
@@ -93,9 +94,8 @@ class World:
         self._ball_prev: tuple[np.ndarray, np.ndarray] | None = None
         self._spin_prev = np.zeros(3)
         self._ball_now, self._spin_now = self._read_ball()
-        from ttrobot.sim.arm import ArmHandle  # noqa: PLC0415 (arm.py imports World's types)
-
-        self.arm: ArmHandle | None = ArmHandle(self, self._b.arm) if with_arm else None
+        self.arm: ArmHandle | None = (ArmHandle(self.client, self._b.arm, cfg.arm, self.dt, lambda: self.t)
+                                      if with_arm else None)
 
     # ------------------------------------------------------------------ building
     def _build(self, with_arm: bool) -> None:
@@ -250,13 +250,13 @@ class World:
             torque = self._inertia * self._aero.spin_rate(w)
             pb.applyExternalTorque(b.ball, -1, torque.tolist(), pb.WORLD_FRAME, physicsClientId=c)
         if self.arm is not None:
-            self.arm._before_step()
+            self.arm.before_step()
         pb.stepSimulation(physicsClientId=c)
         self.step_count += 1
         self._ball_now, self._spin_now = self._read_ball()
         self._record_contacts()
         if self.arm is not None:
-            self.arm._after_step()
+            self.arm.after_step()
 
     def _record_contacts(self) -> None:
         c, b = self.client, self._b
