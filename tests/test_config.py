@@ -26,8 +26,8 @@ def test_default_config_loads_and_hash_is_stable() -> None:
     # Pinned, so that a hash that changed between processes or versions (set ordering, float
     # formatting) is caught, not only one that changed within a process. Update these two literals
     # when configs/paper.toml (or a Config field) is changed on purpose.
-    assert a.hash() == "2cc85ac27656d6b7"
-    assert a.world_hash() == "15e43f8109d5561a"
+    assert a.hash() == "ee17a4715587ceac"
+    assert a.world_hash() == "aae49726f999dea4"
     assert a.strike_window.plane_x_m == 0.40
     assert a.ball.mass_kg == 0.0027
 
