@@ -1,12 +1,36 @@
-"""Shared fixtures: the default config, loaded once."""
+"""Shared fixtures: the default config, loaded once, and small trained models, made once per test session."""
 
 from __future__ import annotations
 
-import pytest
+import tomllib
+from pathlib import Path
 
-from ttrobot.config import Config, load_config
+import pytest
+import tomli_w
+
+from ttrobot.cli import main
+from ttrobot.config import DEFAULT_CONFIG_PATH, Config, load_config
 
 
 @pytest.fixture(scope="session")
 def cfg() -> Config:
     return load_config()
+
+
+@pytest.fixture(scope="session")
+def small_models(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A config with small training settings (the world unchanged) and models trained on small data: (config, models dir)."""
+    d = tmp_path_factory.mktemp("small_models")
+    data = tomllib.loads(DEFAULT_CONFIG_PATH.read_text())
+    data["estimation"].update(hidden_widths=[16], lbfgs_iterations=200, test_throws=40)
+    data["strike"]["n_estimators"] = 20
+    cfg_path = d / "small.toml"
+    cfg_path.write_bytes(tomli_w.dumps(data).encode())
+    c = ["--config", str(cfg_path)]
+    m = d / "models"
+    assert main(["collect", "residual", "--throws", "300", "--seed", "0", "--out", str(d / "res.parquet"), *c]) == 0
+    assert main(["train", "residual", "--data", str(d / "res.parquet"), "--models", str(m), *c]) == 0
+    assert main(["collect", "strike", "--throws", "60", "--seed", "1", "--out", str(d / "strike.parquet"),
+                 "--strike-point", "estimator", "--models", str(m), *c]) == 0
+    assert main(["train", "strike", "--data", str(d / "strike.parquet"), "--models", str(m), *c]) == 0
+    return cfg_path, m

@@ -57,7 +57,8 @@ def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) ->
     for sub, command in need:
         d = models_dir / sub
         if not d.is_dir() or not any(d.iterdir()):
-            raise ModelError(f"no trained model in {d}; make it with: {command} (or run `ttrobot reproduce`)")
+            raise ModelError(f"no trained model in {d}; make it with: {command} (or run `make run` or `ttrobot reproduce`, "
+                             "which train into models/; or point --models at the folder that holds them)")
 
 
 class Agent:

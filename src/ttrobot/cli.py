@@ -43,6 +43,19 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, default=None, help="TOML config (default: the packaged configs/paper.toml)")
 
 
+def _models(p: argparse.ArgumentParser, help_: str = "folder of the trained models (default: models/, where make run, "
+             "reproduce and train put them)") -> None:
+    p.add_argument("--models", type=Path, default=Path("models"), help=help_)
+
+
+def _pool(p: argparse.ArgumentParser, help_: str = "parallel worker processes", default: int = 1) -> None:
+    p.add_argument("--workers", type=_positive_int, default=default, help=help_)
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local: a process pool on this machine; ray: Ray tasks (a local Ray, or the cluster at --ray-address)")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="Ray cluster to join (e.g. auto, or ray://head:10001); without it --backend ray starts a local Ray")
+
+
 def _cmd(sub: argparse._SubParsersAction, name: str, target: str, help_: str) -> argparse.ArgumentParser:  # type: ignore[type-arg]
     p = sub.add_parser(name, help=help_, description=help_)
     _common(p)
@@ -65,7 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = _cmd(sub, "run", "ttrobot.experiments.reproduce:main_job", "the main job: a short reproduction with headline results")
     p.add_argument("--throws", type=_positive_int, default=300)
     p.add_argument("--out", type=Path, default=Path("results/quick"))
-    p.add_argument("--workers", type=_positive_int, default=2)
+    _pool(p, default=2)
+    _models(p, "where the trained models go (default: models/)")
 
     collect = sub.add_parser("collect", help="collect a dataset (Parquet)").add_subparsers(dest="what", required=True)
     for what, target, help_ in (
@@ -76,13 +90,14 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--throws", type=_positive_int, required=True)
         p.add_argument("--seed", type=_seed, default=0)
         p.add_argument("--out", type=Path, required=True)
-        p.add_argument("--workers", type=_positive_int, default=1)
+        _pool(p)
         if what == "strike":
             p.add_argument("--strike-point", choices=("auto", "estimator", "truth"), default="auto",
                            help="where p_s and t_s come from: the trained estimator, the simulator's true crossing, "
                                 "or auto (the estimator if one is trained for this config; recorded in the file)")
-            p.add_argument("--estimator", type=Path, default=Path("models/residual"),
-                           help="directory of the trained striking point estimator")
+            _models(p)
+            p.add_argument("--estimator", type=Path, default=None,
+                           help="directory of the trained striking point estimator (default: MODELS/residual)")
 
     train = sub.add_parser("train", help="train a model").add_subparsers(dest="what", required=True)
     for what, target, help_ in (
@@ -91,7 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     ):
         p = _cmd(train, what, target, help_)
         p.add_argument("--data", type=Path, required=True)
-        p.add_argument("--out", type=Path, required=True)
+        p.add_argument("--out", type=Path, default=None, help=f"model folder (default: MODELS/{what})")
+        _models(p, "models folder the model goes into as MODELS/" + what + " (default: models/)")
         p.add_argument("--seed", type=_seed, default=0)
 
     exp = sub.add_parser("experiment", help="regenerate a table or figure of the paper").add_subparsers(dest="what", required=True)
@@ -111,45 +127,54 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--executions", type=int, default=None,
                    help="how many of the targets to execute in PyBullet (default: all; 0: none)")
-    p.add_argument("--workers", type=_positive_int, default=1,
-                   help="planners run in parallel processes (one planner per task; same runs, wall times a little noisier)")
+    _pool(p, "planners run in parallel processes (one planner per task; same runs, wall times a little noisier)")
     p.add_argument("--time-limit", type=float, default=None, help="planning time limit in s (default: [planning] planning_time_s)")
     p = _cmd(exp, "landing", "ttrobot.experiments.landing:cli", "Fig. 6: landing targets against landings")
     p.add_argument("--throws", type=_positive_int, default=1000)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--seed", type=_seed, default=0)
-    p.add_argument("--models", type=Path, default=Path("models"))
-    p.add_argument("--workers", type=_positive_int, default=1)
+    _models(p)
+    _pool(p)
     p.add_argument("--strike-point", choices=("auto", "estimator", "truth"), default="auto",
                    help="where p_s and t_s come from (auto: the estimator in MODELS/residual if trained for this config)")
     p = _cmd(exp, "fig7", "ttrobot.experiments.fig7:cli", "Fig. 7: paddle speed over one episode, stages A-D")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--seed", type=_seed, default=0)
-    p.add_argument("--models", type=Path, default=Path("models"))
+    _models(p)
     p = _cmd(exp, "timing", "ttrobot.experiments.timing:cli", "Fig. 8: inference times of both models")
     p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--models", type=Path, default=Path("models"))
+    _models(p)
     p.add_argument("--calls", type=_positive_int, default=10000)
 
     p = _cmd(sub, "evaluate", "ttrobot.experiments.evaluate:cli", "run N complete episodes and summarise them")
     p.add_argument("--throws", type=_positive_int, default=1000)
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--no-residual", action="store_true", help="use the physics prior alone (the paper's ablation)")
-    p.add_argument("--workers", type=_positive_int, default=1)
+    _pool(p)
     p.add_argument("--json", type=Path, default=None)
-    p.add_argument("--models", type=Path, default=Path("models"))
+    _models(p)
+    p.add_argument("--record", type=Path, default=None, metavar="DIR",
+                   help="write a Rerun recording (.rrd) of chosen episodes into DIR (see --record-episodes)")
+    p.add_argument("--record-episodes", default="0", metavar="LIST",
+                   help="which episodes to record with --record: indices into the run, e.g. 0,3,7 (default: 0)")
 
     p = _cmd(sub, "reproduce", "ttrobot.experiments.reproduce:cli", "everything from nothing: data, models, tables, figures, report")
     p.add_argument("--throws", type=_positive_int, default=1000)
     p.add_argument("--out", type=Path, default=Path("results/paper"))
-    p.add_argument("--workers", type=_positive_int, default=2)
+    _pool(p, default=2)
+    _models(p, "where the trained models go (default: models/)")
     p.add_argument("--force", action="store_true", help="redo finished steps")
 
     p = _cmd(sub, "demo", "ttrobot.experiments.demo:cli", "watch one episode (window, or MP4/GIF rendered headless)")
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--gui", action="store_true")
     p.add_argument("--video", type=Path, default=None)
-    p.add_argument("--models", type=Path, default=Path("models"))
+    p.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd", help="record the episode for the Rerun viewer")
+    _models(p)
+
+    p = _cmd(sub, "models", "ttrobot.models:cli", "list the trained models in MODELS with their cards (world, data, metrics, date)")
+    _models(p)
+    p.add_argument("--json", action="store_true", help="print the listing as JSON")
     return parser
 
 

@@ -80,6 +80,104 @@ class EpisodeResult:
         return d
 
 
+class EpisodeRunner:
+    """One throw, one physics step at a time: the mechanics that :func:`run_episode` and the Gymnasium env share.
+
+    Building it sets the throw up (the arm placed at ``q_start_rad``, the ball launched for
+    ``seed``, the camera started); then each :meth:`step` takes the motor torques of one physics
+    step, and :meth:`observe` gives what the robot may see: the time, the camera samples delivered
+    by then and the joint encoders. :attr:`done` says when the episode is over (see
+    :func:`run_episode`); :meth:`result` scores it from the simulator's ground truth.
+    """
+
+    def __init__(self, cfg: Config, world: World, seed: int, *, q_start_rad: np.ndarray,
+                 target_pL_m: np.ndarray | None, after_landing_s: float = 0.0) -> None:
+        assert world.arm is not None, "an episode needs the arm"
+        self.cfg, self.world, self.seed = cfg, world, seed
+        self.arm = world.arm
+        self.target_pL_m = None if target_pL_m is None else np.asarray(target_pL_m, float)
+        self.after_landing_s = after_landing_s
+        rng_launch, rng_camera, _ = episode_streams(seed)
+        self.p0_m, self.v0_m_s = Launcher(cfg.launcher).sample(rng_launch)
+        self.camera = Camera(cfg.camera, rng_camera)
+        self.arm.reset(np.asarray(q_start_rad, float))
+        world.launch_ball(self.p0_m, self.v0_m_s)
+        self.camera.start(world.t)
+        self.camera.observe(world.t, world.ball_truth()[0], world.dt)
+        self.tracker = FlightTracker(cfg, world.t)
+        self.tracker.update(world)
+        self.half_m = cfg.table.length_m / 2
+        self.contact: Any = None
+        """The first ball-paddle contact (a :class:`ttrobot.sim.world.ContactEvent`), once there is one."""
+        self.landing: Any = None
+        """The first ball-table contact after the paddle, once there is one."""
+        self.done = False
+        self._t_stop: float | None = None
+        self._n_seen = 0
+
+    def observe(self) -> tuple[float, list[Sample], JointState]:
+        """What the robot may see now: the time (s), the camera samples delivered by then, the joint encoders."""
+        w = self.world
+        return w.t, self.camera.delivered(w.t), self.arm.state()
+
+    def step(self, tau_n_m: np.ndarray) -> None:
+        """Command the motors (clipped to their limits by the arm handle) and advance one physics step."""
+        w = self.world
+        self.arm.command_torques(tau_n_m)
+        w.step()
+        self.camera.observe(w.t, w.ball_truth()[0], w.dt)
+        flight_over = self.tracker.update(w)
+        for e in w.contacts[self._n_seen:]:
+            if e.kind == "ball-paddle" and self.contact is None:
+                self.contact = e
+            elif e.kind == "ball-table" and self.contact is not None and self.landing is None:
+                self.landing = e
+        self._n_seen = len(w.contacts)
+        if self.landing is not None and self._t_stop is None:
+            self._t_stop = w.t + self.after_landing_s
+        self.done = (self._t_stop is not None and w.t >= self._t_stop) or (flight_over and self.landing is None)
+
+    @property
+    def end_reason(self) -> str:
+        return "landed" if self.landing is not None else self.tracker.end_reason
+
+    def result(self, rec: dict[str, Any], trace: dict[str, list[float]] | None = None) -> EpisodeResult:
+        """Score the episode; ``rec`` is what the agent recorded (its ``failure`` voids a return)."""
+        cfg, world, arm, landing, contact = self.cfg, self.world, self.arm, self.landing, self.contact
+        target = None if self.target_pL_m is None else [float(x) for x in self.target_pL_m]
+        landing_xy = None if landing is None else [float(landing.p_m[0]), float(landing.p_m[1])]
+        on_table = landing is not None and 0.0 <= landing.p_m[0] <= cfg.table.length_m and 0.0 <= landing.p_m[1] <= cfg.table.width_m
+        returned = bool(on_table and landing.p_m[0] > self.half_m and not rec.get("failure"))
+        err = None
+        if returned and target is not None and landing_xy is not None:
+            err = math.hypot(landing_xy[0] - target[0], landing_xy[1] - target[1])
+        outcome = _outcome(rec, contact, landing, returned, world, self.half_m)
+        c = self.tracker.crossing
+        return EpisodeResult(
+            seed=self.seed,
+            p0_m=[float(x) for x in self.p0_m],
+            v0_m_s=[float(x) for x in self.v0_m_s],
+            target_pL_m=target,
+            # a ball that bounces off a paddle the agent had given up on was not intercepted
+            intercepted=contact is not None and not rec.get("failure"),
+            returned=returned,
+            outcome=outcome,
+            t_contact_s=None if contact is None else float(contact.t_s),
+            p_contact_m=None if contact is None else [float(x) for x in contact.p_m],
+            landing_m=landing_xy,
+            landing_error_m=err,
+            crossing_true_m=None if c is None else [float(x) for x in c.p_m],
+            t_crossing_true_s=None if c is None else float(c.t_s),
+            end_reason=self.end_reason,
+            collisions=[e.kind for e in world.contacts if e.kind in ARM_COLLISION_KINDS],
+            limit_violations=len(arm.violations),
+            violations=[dict(v.__dict__) for v in arm.violations[:5]],
+            agent=rec,
+            duration_s=float(world.t),
+            trace=trace,
+        )
+
+
 def run_episode(
     cfg: Config,
     world: World,
@@ -91,89 +189,32 @@ def run_episode(
     record_trace: bool = False,
     after_landing_s: float = 0.0,
     on_step: Callable[[World], None] | None = None,
+    on_runner_step: Callable[[EpisodeRunner], None] | None = None,
 ) -> EpisodeResult:
     """Play one throw for ``seed``: launch, let ``agent`` act every step, score the result.
 
     The episode ends at the landing (the first table contact after the paddle), when the ball
     leaves the table's area or falls to the floor, or at ``sim.max_episode_s``; with
     ``after_landing_s`` it goes on that long after the landing (to watch the arm return).
-    ``on_step(world)`` is called after every physics step (rendering, real-time pacing).
+    ``on_step(world)`` is called after every physics step (rendering, real-time pacing);
+    ``on_runner_step(runner)`` too, with the whole :class:`EpisodeRunner` (recordings).
     """
-    assert world.arm is not None, "an episode needs the arm"
-    arm = world.arm
-    rng_launch, rng_camera, _ = episode_streams(seed)
-    p0, v0 = Launcher(cfg.launcher).sample(rng_launch)
-    camera = Camera(cfg.camera, rng_camera)
-    arm.reset(np.asarray(q_start_rad, float))
+    runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_start_rad, target_pL_m=target_pL_m,
+                           after_landing_s=after_landing_s)
     agent.begin(np.asarray(q_start_rad, float), target_pL_m)
-    world.launch_ball(p0, v0)
-    camera.start(world.t)
-    camera.observe(world.t, world.ball_truth()[0], world.dt)
-    tracker = FlightTracker(cfg, world.t)
-    tracker.update(world)
-    half = cfg.table.length_m / 2
-    contact: Any = None
-    landing: Any = None
-    t_stop: float | None = None
+    arm = runner.arm
     trace: dict[str, list[float]] | None = {"t_s": [], "paddle_speed_m_s": [], "stage": []} if record_trace else None
-    n_seen = 0
-    while True:
-        tau = agent.control(world.t, camera.delivered(world.t), arm.state())
-        arm.command_torques(tau)
-        world.step()
-        camera.observe(world.t, world.ball_truth()[0], world.dt)
-        done = tracker.update(world)
-        for e in world.contacts[n_seen:]:
-            if e.kind == "ball-paddle" and contact is None:
-                contact = e
-            elif e.kind == "ball-table" and contact is not None and landing is None:
-                landing = e
-        n_seen = len(world.contacts)
+    while not runner.done:
+        runner.step(agent.control(*runner.observe()))
         if on_step is not None:
             on_step(world)
+        if on_runner_step is not None:
+            on_runner_step(runner)
         if trace is not None:
             trace["t_s"].append(world.t)
             trace["paddle_speed_m_s"].append(float(np.linalg.norm(arm.paddle_velocity())))
             trace["stage"].append(getattr(agent, "stage_name", ""))  # type: ignore[arg-type]
-        if landing is not None and t_stop is None:
-            t_stop = world.t + after_landing_s
-        if t_stop is not None and world.t >= t_stop:
-            break
-        if done and landing is None:
-            break
-    rec = agent.record()
-    target = None if target_pL_m is None else [float(x) for x in target_pL_m]
-    landing_xy = None if landing is None else [float(landing.p_m[0]), float(landing.p_m[1])]
-    on_table = landing is not None and 0.0 <= landing.p_m[0] <= cfg.table.length_m and 0.0 <= landing.p_m[1] <= cfg.table.width_m
-    returned = bool(on_table and landing.p_m[0] > half and not rec.get("failure"))
-    err = None
-    if returned and target is not None and landing_xy is not None:
-        err = math.hypot(landing_xy[0] - target[0], landing_xy[1] - target[1])
-    outcome = _outcome(rec, contact, landing, returned, world, half)
-    c = tracker.crossing
-    return EpisodeResult(
-        seed=seed,
-        p0_m=[float(x) for x in p0],
-        v0_m_s=[float(x) for x in v0],
-        target_pL_m=target,
-        # a ball that bounces off a paddle the agent had given up on was not intercepted
-        intercepted=contact is not None and not rec.get("failure"),
-        returned=returned,
-        outcome=outcome,
-        t_contact_s=None if contact is None else float(contact.t_s),
-        p_contact_m=None if contact is None else [float(x) for x in contact.p_m],
-        landing_m=landing_xy,
-        landing_error_m=err,
-        crossing_true_m=None if c is None else [float(x) for x in c.p_m],
-        t_crossing_true_s=None if c is None else float(c.t_s),
-        end_reason="landed" if landing is not None else tracker.end_reason,
-        collisions=[e.kind for e in world.contacts if e.kind in ARM_COLLISION_KINDS],
-        limit_violations=len(arm.violations),
-        violations=[dict(v.__dict__) for v in arm.violations[:5]],
-        agent=rec,
-        duration_s=float(world.t),
-        trace=trace,
-    )
+    return runner.result(agent.record(), trace)
 
 
 def _outcome(rec: dict[str, Any], contact: Any, landing: Any, returned: bool, world: World, half: float) -> str:

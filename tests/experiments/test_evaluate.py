@@ -3,36 +3,19 @@
 from __future__ import annotations
 
 import json
-import tomllib
 from pathlib import Path
 
 import pytest
-import tomli_w
 
 from ttrobot.cli import main
-from ttrobot.config import DEFAULT_CONFIG_PATH
 
 KEYS = {"throws", "intercepted", "interception_rate", "returned", "return_rate", "landing_error_m", "failures",
         "timing_ms", "collisions", "limit_violations"}
 
 
 @pytest.fixture(scope="module")
-def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """A config with small training settings (the world unchanged) and models trained on small data."""
-    d = tmp_path_factory.mktemp("eval")
-    data = tomllib.loads(DEFAULT_CONFIG_PATH.read_text())
-    data["estimation"].update(hidden_widths=[16], lbfgs_iterations=200, test_throws=40)
-    data["strike"]["n_estimators"] = 20
-    cfg_path = d / "small.toml"
-    cfg_path.write_bytes(tomli_w.dumps(data).encode())
-    c = ["--config", str(cfg_path)]
-    m = d / "models"
-    assert main(["collect", "residual", "--throws", "300", "--seed", "0", "--out", str(d / "res.parquet"), *c]) == 0
-    assert main(["train", "residual", "--data", str(d / "res.parquet"), "--out", str(m / "residual"), *c]) == 0
-    assert main(["collect", "strike", "--throws", "60", "--seed", "1", "--out", str(d / "strike.parquet"),
-                 "--strike-point", "estimator", "--estimator", str(m / "residual"), *c]) == 0
-    assert main(["train", "strike", "--data", str(d / "strike.parquet"), "--out", str(m / "strike"), *c]) == 0
-    return cfg_path, m
+def small(small_models: tuple[Path, Path]) -> tuple[Path, Path]:
+    return small_models
 
 
 def _evaluate(small: tuple[Path, Path], tmp_path: Path, workers: int, *extra: str) -> dict:

@@ -565,7 +565,8 @@ def cli_collect(args: argparse.Namespace, cfg: Config) -> int:
     if out.suffix != ".parquet":
         raise DataError(f"--out {out} must end in .parquet")
     source = getattr(args, "strike_point", "auto")
-    models_dir = Path(getattr(args, "estimator", Path("models/residual")))
+    est = getattr(args, "estimator", None)
+    models_dir = Path(est) if est is not None else Path(getattr(args, "models", "models")) / "residual"
     t0 = time.perf_counter()
     table = collect(cfg, args.throws, args.seed, workers=args.workers, source=source, models_dir=models_dir)
     wall = time.perf_counter() - t0

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -184,8 +183,10 @@ def cli_train(args: argparse.Namespace, cfg: Config) -> int:
           f"split train {len(split.train)} / val {len(split.val)} / test {len(split.test)} (seed {args.seed})")
     res = train_residual(cfg, data, split, rng, log=print)
     test = evaluate_test(res.model, data, split)
-    out = Path(args.out)
-    card = build_card(cfg, data, split, res, test, args.seed)
+    from ttrobot.models import RESIDUAL_DIR, created_utc, model_dir  # noqa: PLC0415
+
+    out = model_dir(args, RESIDUAL_DIR)
+    card = {**build_card(cfg, data, split, res, test, args.seed), "created_utc": created_utc()}
     res.model.save(out, card, {"world_hash": cfg.world_hash(), "hidden_width": str(res.hidden_width)})
     a = test["all"]
     print(f"kept hidden width {res.hidden_width}; trained in {res.seconds:.1f} s")

@@ -60,9 +60,13 @@ class Step:
     skipped: bool = False
 
 
-def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None) -> list[Step]:
-    d, m, ev = out / "data", out / "models", out / "evaluation"
+def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, models: Path = Path("models"),
+                backend: str = "local", ray_address: str | None = None) -> list[Step]:
+    """The commands of the reproduction; models go to ``models`` (the one models location every command reads)."""
+    d, m, ev = out / "data", Path(models), out / "evaluation"
     w = ["--workers", str(workers)]
+    if backend != "local":
+        w += ["--backend", backend] + ([] if ray_address is None else ["--ray-address", ray_address])
     steps = [
         Step("collect residual data", ["collect", "residual", "--throws", str(sizes.residual_throws), "--seed", "0",
                                        "--out", str(d / "residual.parquet"), *w], d / "residual.parquet"),
@@ -127,13 +131,14 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
     marker.write_text(json.dumps({"argv": step.argv, "seconds": step.seconds}, indent=2) + "\n")
 
 
-def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path | None, force: bool) -> dict[str, Any]:
+def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path | None, force: bool,
+        models: Path = Path("models"), backend: str = "local", ray_address: str | None = None) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     from ttrobot.config import DEFAULT_CONFIG_PATH  # noqa: PLC0415
 
     shutil.copyfile(config_path or DEFAULT_CONFIG_PATH, out / "config.toml")
     (out / "config.resolved.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
-    steps = build_steps(out, sizes, workers, config_path)
+    steps = build_steps(out, sizes, workers, config_path, models=models, backend=backend, ray_address=ray_address)
     t0 = time.perf_counter()
     for i, s in enumerate(steps, 1):
         print(f"\n[{i}/{len(steps)}] {s.name}", flush=True)
@@ -141,7 +146,8 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
         print(f"    {'done before, skipped' if s.skipped else f'{s.seconds:.1f} s'}", flush=True)
     total = time.perf_counter() - t0
     info = {"total_s": total, "steps": [{"name": s.name, "seconds": s.seconds, "skipped": s.skipped} for s in steps],
-            "sizes": sizes.__dict__, "workers": workers, "version": __version__, "config_hash": cfg.hash()}
+            "sizes": sizes.__dict__, "workers": workers, "models": str(models), "version": __version__,
+            "config_hash": cfg.hash()}
     (out / "run.json").write_text(json.dumps(info, indent=2) + "\n")
     write_report(out, cfg, info)
     return info
@@ -243,9 +249,14 @@ def headline(out: Path) -> str:
     return "\n".join("  " + x for x in s)
 
 
+def _where(args: argparse.Namespace) -> dict[str, Any]:
+    return {"models": Path(getattr(args, "models", "models")), "backend": getattr(args, "backend", "local"),
+            "ray_address": getattr(args, "ray_address", None)}
+
+
 def cli(args: argparse.Namespace, cfg: Config) -> int:
     info = run(cfg, Path(args.out), Sizes.for_throws(args.throws), workers=args.workers, config_path=args.config,
-               force=args.force)
+               force=args.force, **_where(args))
     print(f"\nreproduction finished in {info['total_s'] / 60:.1f} min")
     print(headline(Path(args.out)))
     print(f"report: {Path(args.out) / 'report.md'}")
@@ -255,8 +266,9 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
 def main_job(args: argparse.Namespace, cfg: Config) -> int:
     """`make run`: a short reproduction (a few minutes on two cores) and its headline results."""
     info = run(cfg, Path(args.out), Sizes.for_throws(args.throws, quick=True), workers=args.workers,
-               config_path=args.config, force=False)
+               config_path=args.config, force=False, **_where(args))
     print(f"\nshort reproduction ({args.throws} evaluation throws) finished in {info['total_s'] / 60:.1f} min")
     print(headline(Path(args.out)))
     print(f"report: {Path(args.out) / 'report.md'}  (the full one: ttrobot reproduce --throws 1000)")
+    print(f"models: {Path(getattr(args, 'models', 'models'))}/ (every command reads them from there; `ttrobot models` lists them)")
     return 0

@@ -24,8 +24,12 @@ class FrameGrabber:
     def __call__(self, world: World) -> None:
         if world.step_count % self.every:
             return
+        self.frames.append(self.grab())
+
+    def grab(self) -> np.ndarray:
+        """One RGB frame (height, width, 3) of the world now."""
         _, _, rgba, _, _ = pb.getCameraImage(
             self.width, self.height, self._view, self._proj, renderer=pb.ER_TINY_RENDERER,
-            physicsClientId=world.client,
+            physicsClientId=self.world.client,
         )
-        self.frames.append(np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[:, :, :3].copy())
+        return np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[:, :, :3].copy()

@@ -20,6 +20,7 @@ import numpy as np
 from ttrobot import __version__
 from ttrobot.config import Config
 from ttrobot.errors import DataError
+from ttrobot.models import STRIKE_DIR, created_utc, model_dir
 from ttrobot.strike.baselines import per_output_metrics, random_forest, split_indices
 from ttrobot.strike.features import FEATURES, OUTPUTS, strike_hash, xy
 from ttrobot.strike.planner import CARD_FILE, FORMAT, ONNX_FILE, SKOPS_FILE, file_sha256, onnx_session
@@ -116,6 +117,7 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
         "fit_s": fit_s,
         "files": {"onnx": file_sha256(out / ONNX_FILE), "skops": file_sha256(out / SKOPS_FILE)},
         "version": __version__,
+        "created_utc": created_utc(),
     }
     (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n", encoding="utf-8")
     return card
@@ -123,9 +125,10 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
 
 def cli_train(args: argparse.Namespace, cfg: Config) -> int:
     t0 = time.perf_counter()
-    card = train(cfg, Path(args.data), Path(args.out), args.seed)
+    out = model_dir(args, STRIKE_DIR)
+    card = train(cfg, Path(args.data), out, args.seed)
     m = card["metrics"]
-    print(f"wrote {args.out}: RF-{card['n_estimators']} on {card['train_rows']} strikes "
+    print(f"wrote {out}: RF-{card['n_estimators']} on {card['train_rows']} strikes "
           f"(p_s from {card['dataset']['strike_point_source']}) in {time.perf_counter() - t0:.1f} s")
     for label, r2, mae in zip(("roll", "pitch", "yaw"), m["test_r2"], m["test_mae_rad_s"]):
         r2_text = "   n/a (held constant in the data)" if r2 is None else f"{r2:6.3f}"
