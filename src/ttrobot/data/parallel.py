@@ -15,6 +15,12 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 T = TypeVar("T")
 
 
+def pool_options(args: Any) -> dict[str, Any]:
+    """The parallelism a command was asked for (``--workers``, ``--backend``, ``--ray-address``) as keyword arguments."""
+    return {"workers": int(getattr(args, "workers", 1)), "backend": str(getattr(args, "backend", "local")),
+            "ray_address": getattr(args, "ray_address", None)}
+
+
 def progress_bar(description: str) -> Progress:
     return Progress(
         TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
@@ -31,16 +37,25 @@ def run_tasks(
     description: str = "working",
     chunk: int = 25,
     show_progress: bool = True,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> list[T]:
     """``fn(context, batch) -> results`` over ``items`` in batches; results flattened in item order.
 
     ``context`` (e.g. the config) is sent to every worker; ``fn`` must be a module-level function.
+    ``backend="ray"`` runs the batches as Ray tasks (:mod:`ttrobot.data.ray_backend`; a local Ray
+    with ``workers`` CPUs, or the cluster at ``ray_address``): the same results in the same order.
     """
     batches = [items[i : i + chunk] for i in range(0, len(items), chunk)]
     out: list[list[T]] = [[] for _ in batches]
     with progress_bar(description) as bar:
         task = bar.add_task(description, total=len(items), visible=show_progress)
-        if workers <= 1:
+        if backend == "ray":
+            from ttrobot.data.ray_backend import map_batches  # noqa: PLC0415
+
+            out = map_batches(fn, context, batches, workers=workers, address=ray_address,
+                              on_done=lambda i: bar.advance(task, len(batches[i])))
+        elif workers <= 1:
             for i, b in enumerate(batches):
                 out[i] = fn(context, b)
                 bar.advance(task, len(b))

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.data.parallel import run_tasks
+from ttrobot.data.parallel import pool_options, run_tasks
 from ttrobot.data.parquet import table_with_metadata, write_table
 from ttrobot.errors import DataError
 from ttrobot.estimation.dataset import COLUMNS, KIND
@@ -62,14 +62,15 @@ def collect_batch(cfg: Config, batch: Sequence[tuple[int, int]]) -> list[dict[st
         return [_row(cfg, i, s, world) for i, s in batch]
 
 
-def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, show_progress: bool = True) -> Any:
+def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, show_progress: bool = True,
+            backend: str = "local", ray_address: str | None = None) -> Any:
     """``throws`` launcher throws for run ``seed`` as a pyarrow Table with the file metadata attached."""
     import pyarrow as pa
 
     items = list(enumerate(throw_seeds(seed, throws)))
     rows = run_tasks(
         collect_batch, cfg, items, workers=workers, description="residual throws",
-        chunk=cfg.estimation.collect_batch_throws, show_progress=show_progress,
+        chunk=cfg.estimation.collect_batch_throws, show_progress=show_progress, backend=backend, ray_address=ray_address,
     )
     types = {"throw": pa.int64(), "throw_seed": pa.int64(), "crossed": pa.bool_(), "table_bounces": pa.int64(),
              "net_contacts": pa.int64(), "end_reason": pa.string()}
@@ -82,7 +83,7 @@ def cli_collect(args: argparse.Namespace, cfg: Config) -> int:
     if out.suffix != ".parquet":
         raise DataError(f"--out {out} must end in .parquet")
     t_start = time.perf_counter()
-    table = collect(cfg, args.throws, args.seed, workers=args.workers)
+    table = collect(cfg, args.throws, args.seed, **pool_options(args))
     wall = time.perf_counter() - t_start
     write_table(table, out)
     crossed = np.asarray(table.column("crossed").to_numpy(zero_copy_only=False), dtype=bool)

@@ -513,7 +513,8 @@ def collect_batch(job: CollectJob, batch: Sequence[tuple[int, int]]) -> list[dic
 
 
 def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, source: str = "auto",
-            models_dir: Path = Path("models/residual"), show_progress: bool = True) -> Any:
+            models_dir: Path = Path("models/residual"), show_progress: bool = True,
+            backend: str = "local", ray_address: str | None = None) -> Any:
     """``throws`` random strikes for run ``seed`` as a pyarrow Table with the file metadata attached."""
     from ttrobot.data.parallel import run_tasks
 
@@ -521,7 +522,8 @@ def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, source: st
     job = CollectJob(cfg, resolved.name, models_dir)
     items = list(enumerate(throw_seeds(seed, throws)))
     rows = run_tasks(collect_batch, job, items, workers=workers, description="strike throws",
-                     chunk=cfg.strike.collect_batch_throws, show_progress=show_progress)
+                     chunk=cfg.strike.collect_batch_throws, show_progress=show_progress, backend=backend,
+                     ray_address=ray_address)
     return strike_table(cfg, rows, seed=seed, throws=throws, source=resolved)
 
 
@@ -568,7 +570,9 @@ def cli_collect(args: argparse.Namespace, cfg: Config) -> int:
     est = getattr(args, "estimator", None)
     models_dir = Path(est) if est is not None else Path(getattr(args, "models", "models")) / "residual"
     t0 = time.perf_counter()
-    table = collect(cfg, args.throws, args.seed, workers=args.workers, source=source, models_dir=models_dir)
+    from ttrobot.data.parallel import pool_options  # noqa: PLC0415
+
+    table = collect(cfg, args.throws, args.seed, source=source, models_dir=models_dir, **pool_options(args))
     wall = time.perf_counter() - t0
     write_table(table, out)
     meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.data.parallel import run_tasks
+from ttrobot.data.parallel import pool_options, run_tasks
 from ttrobot.rng import throw_seeds
 
 TIMING_KEYS = ("estimate", "plan", "strike_velocity", "decision_total")
@@ -52,7 +52,8 @@ def _episodes(ctx: EvalContext, seeds: Sequence[int]) -> list[dict[str, Any]]:
 
 
 def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: bool = True, workers: int = 1,
-        show_progress: bool = True) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        show_progress: bool = True, backend: str = "local", ray_address: str | None = None
+        ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Play ``throws`` episodes; return the summary (the JSON of the issue) and every episode's record."""
     ctx = EvalContext(cfg, Path(models_dir), use_residual)
     # fail early, with the message that says which command makes a missing model
@@ -62,7 +63,7 @@ def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: 
     seeds = throw_seeds(seed, throws)
     label = "episodes" + ("" if use_residual else " (physics prior only)")
     episodes = run_tasks(_episodes, ctx, seeds, workers=workers, description=label, chunk=20,
-                         show_progress=show_progress)
+                         show_progress=show_progress, backend=backend, ray_address=ray_address)
     return summarise(episodes), episodes
 
 
@@ -133,7 +134,7 @@ def without_wall_times(summary: dict[str, Any]) -> dict[str, Any]:
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:
     summary, _ = run(cfg, args.seed, args.throws, models_dir=args.models, use_residual=not args.no_residual,
-                     workers=args.workers)
+                     **pool_options(args))
     print(summary_text(summary, title="ttrobot evaluate" + (" --no-residual" if args.no_residual else "")))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

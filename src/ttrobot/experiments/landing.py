@@ -133,7 +133,8 @@ def summarise(cfg: Config, rows: list[dict[str, Any]], envelope: dict[str, list[
 
 
 def run(cfg: Config, throws: int, seed: int, strike_dir: Path, *, workers: int = 1, source: str = "auto",
-        estimator_dir: Path = Path("models/residual"), show_progress: bool = True) -> LandingResult:
+        estimator_dir: Path = Path("models/residual"), show_progress: bool = True,
+        backend: str = "local", ray_address: str | None = None) -> LandingResult:
     """``throws`` aimed strikes for run ``seed`` with the planner in ``strike_dir``."""
     from ttrobot.data.parallel import run_tasks
     from ttrobot.data.strike import resolve_source
@@ -145,7 +146,8 @@ def run(cfg: Config, throws: int, seed: int, strike_dir: Path, *, workers: int =
     items = list(enumerate(throw_seeds(seed, throws)))
     t0 = time.perf_counter()
     rows = run_tasks(landing_batch, job, items, workers=workers, description="aimed strikes",
-                     chunk=cfg.strike.collect_batch_throws, show_progress=show_progress)
+                     chunk=cfg.strike.collect_batch_throws, show_progress=show_progress, backend=backend,
+                     ray_address=ray_address)
     wall = time.perf_counter() - t0
     summary = summarise(cfg, rows, planner.card.get("landing_envelope_m"))
     summary.update({"seed": seed, "strike_point_source": resolved.name, "workers": workers, "wall_s": wall,
@@ -274,8 +276,10 @@ def write(cfg: Config, res: LandingResult, out: Path) -> None:
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:
     models = Path(args.models)
-    res = run(cfg, args.throws, args.seed, models / "strike", workers=args.workers,
-              source=getattr(args, "strike_point", "auto"), estimator_dir=models / "residual")
+    from ttrobot.data.parallel import pool_options  # noqa: PLC0415
+
+    res = run(cfg, args.throws, args.seed, models / "strike", source=getattr(args, "strike_point", "auto"),
+              estimator_dir=models / "residual", **pool_options(args))
     write(cfg, res, Path(args.out))
     print(summary_markdown(res.summary))
     print(f"wrote {args.out}/fig6_landing.png, landing_error_hist.png, landing.csv, landing_summary.json/.md")

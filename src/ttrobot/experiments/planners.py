@@ -179,6 +179,8 @@ def run(
     show_progress: bool = True,
     seed: int = 0,
     workers: int = 1,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> PlannersResult:
     """Plan to the same ``targets`` random reachable targets with each planner (and execute ``executions`` of them)."""
     from ttrobot.data.parallel import run_tasks
@@ -196,7 +198,7 @@ def run(
     # one planner (and mode) per task: every planner plans to the same targets with the same seeds,
     # so the result does not depend on the number of workers (the wall times do, a little)
     per_job = run_tasks(_plan_jobs, ctx, jobs, workers=workers, description="planning", chunk=1,
-                        show_progress=show_progress)
+                        show_progress=show_progress, backend=backend, ray_address=ray_address)
     runs: list[PlannerRun] = list(per_job)
     excluded = {n: r for n, r in EXCLUDED_IN_BUDGET_MODE.items() if n in names and budget_mode}
     res = PlannersResult(seed, limit, P, Qg, draws, runs, names, unavailable_paper_planners(), excluded)
@@ -440,9 +442,11 @@ def _report(res: PlannersResult, rows: list[dict[str, Any]], ex: dict[str, Any],
 
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:
+    from ttrobot.data.parallel import pool_options  # noqa: PLC0415
+
     executions = args.targets if getattr(args, "executions", None) is None else args.executions
     res = run(cfg, make_rng(args.seed), args.targets, time_limit_s=getattr(args, "time_limit", None),
-              executions=min(executions, args.targets), seed=args.seed, workers=getattr(args, "workers", 1))
+              executions=min(executions, args.targets), seed=args.seed, **pool_options(args))
     for p in write(res, args.out, cfg):
         print(f"wrote {p}")
     for r in summary(res):
