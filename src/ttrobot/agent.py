@@ -104,6 +104,11 @@ class Agent:
     def record(self) -> dict[str, Any]:
         return self._rec
 
+    @property
+    def tracking(self) -> Any:
+        """Recording hook (read-only): the tracker the arm follows now, with its ``trajectory`` and start ``t0_s``."""
+        return self._tracker
+
     def control(self, t_s: float, samples: list[Any], joints: Any) -> np.ndarray:
         q, qd = joints.q_rad, joints.qd_rad_s
         st = self.stage_name

@@ -23,8 +23,16 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     video: Path | None = args.video
     if video is not None and video.suffix.lower() not in (".mp4", ".gif"):
         raise InputError(f"--video {video}: give a file ending in .mp4 or .gif")
+    rerun_path: Path | None = getattr(args, "rerun", None)
+    if rerun_path is not None and rerun_path.suffix != ".rrd":
+        raise InputError(f"--rerun {rerun_path}: give a file ending in .rrd")
     player = Player(cfg, Path(args.models), gui=args.gui)
+    recorder = None
     try:
+        if rerun_path is not None:
+            from ttrobot.experiments.recording import EpisodeRecorder  # noqa: PLC0415
+
+            recorder = EpisodeRecorder(cfg, rerun_path, player.agent, name=f"ttrobot demo seed {args.seed}")
         on_step: Any = None
         grabber = None
         if video is not None:
@@ -37,7 +45,9 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
                 time.sleep(player.world.dt)
 
             on_step = pace
-        res = player.play(args.seed, on_step=on_step, after_landing_s=0.5)
+        res = player.play(args.seed, on_step=on_step, after_landing_s=0.5, on_runner_step=recorder)
+        if recorder is not None:
+            print(f"wrote {recorder.finish(res)} (open it with: rerun {rerun_path})")
     finally:
         player.close()
     ag = res.agent

@@ -18,6 +18,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.data.parallel import pool_options, run_tasks
+from ttrobot.errors import InputError
 from ttrobot.rng import throw_seeds
 
 TIMING_KEYS = ("estimate", "plan", "strike_velocity", "decision_total")
@@ -133,11 +134,50 @@ def without_wall_times(summary: dict[str, Any]) -> dict[str, Any]:
 
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:
-    summary, _ = run(cfg, args.seed, args.throws, models_dir=args.models, use_residual=not args.no_residual,
+    if getattr(args, "record", None) is not None:
+        record_indices(str(args.record_episodes), args.throws)  # refuse bad indices before the run
+    summary, episodes = run(cfg, args.seed, args.throws, models_dir=args.models, use_residual=not args.no_residual,
                      **pool_options(args))
     print(summary_text(summary, title="ttrobot evaluate" + (" --no-residual" if args.no_residual else "")))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         print(f"wrote {args.json}")
+    if getattr(args, "record", None) is not None:
+        for p in record(cfg, args, episodes):
+            print(f"wrote {p}")
     return 0
+
+
+def record_indices(text: str, throws: int) -> list[int]:
+    """``--record-episodes`` (``0,3,7``) as indices into the run; InputError naming what is wrong."""
+    try:
+        idx = sorted({int(x) for x in text.split(",") if x.strip()})
+    except ValueError:
+        raise InputError(f"--record-episodes {text!r}: give episode indices separated by commas, e.g. 0,3,7") from None
+    bad = [i for i in idx if not 0 <= i < throws]
+    if bad or not idx:
+        raise InputError(f"--record-episodes {text!r}: indices must lie in 0..{throws - 1} (the run has {throws} episodes)")
+    return idx
+
+
+def record(cfg: Config, args: argparse.Namespace, episodes: Sequence[dict[str, Any]]) -> list[Path]:
+    """Play the chosen episodes again (same seeds: the same episodes) and write a Rerun recording of each."""
+    from ttrobot.agent import Player  # noqa: PLC0415
+    from ttrobot.experiments.recording import record_episode  # noqa: PLC0415
+
+    idx = record_indices(str(getattr(args, "record_episodes", "0")), len(episodes))
+    out_dir = Path(args.record)
+    player = Player(cfg, Path(args.models), use_residual=not args.no_residual)
+    written = []
+    try:
+        for i in idx:
+            seed = int(episodes[i]["seed"])
+            path = out_dir / f"episode_{i:04d}_seed{seed}.rrd"
+            res = record_episode(player, seed, path)
+            if res.outcome != episodes[i]["outcome"]:  # the same seed must replay the same episode
+                raise InputError(f"episode {i} (seed {seed}) replayed as {res.outcome}, not {episodes[i]['outcome']}")
+            written.append(path)
+    finally:
+        player.close()
+    return written
