@@ -45,9 +45,18 @@ def _summary(card: dict[str, Any]) -> tuple[str, str, str]:
         return f"residual MLP (hidden {card.get('hidden_width')})", data, metrics
     data = f"{ds.get('path', '?')} ({ds.get('throws')} strikes, seed {ds.get('seed')}, p_s from {ds.get('strike_point_source')})"
     m = card.get("metrics") or {}
-    r2 = m.get("test_r2")
-    r2_text = ", ".join(f"{x:.3f}" for x in r2) if isinstance(r2, list) else str(r2)
-    return str(card.get("model", fmt or "model")), data, f"test R2 {r2_text}"
+    outputs = card.get("outputs") or []
+
+    def per_output(key: str) -> str:
+        v = m.get(key)
+        if not isinstance(v, list):
+            return str(v)
+        # an output held constant in the data (J6 in the default sampling) has no R2: shown as —
+        return ", ".join(f"{n} {x:.3f}" if isinstance(x, int | float) else f"{n} —"
+                         for n, x in zip(outputs or [f"#{i}" for i in range(len(v))], v))
+
+    return (str(card.get("model", fmt or "model")), data,
+            f"test R2 {per_output('test_r2')}; MAE (rad/s) {per_output('test_mae_rad_s')}")
 
 
 def list_models(models_dir: Path, cfg: Config | None = None) -> list[dict[str, Any]]:

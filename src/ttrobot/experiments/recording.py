@@ -62,14 +62,17 @@ class EpisodeRecorder:
 
         self.kin = ArmKinematics.from_config(cfg.arm)
         self._t: list[float] = []
+        self._ball: list[np.ndarray] = []
         self._q: list[np.ndarray] = []
         self._paddle: list[np.ndarray] = []
         self._n_samples = 0
+        self._samples_seen: list[Any] = []
         self._stage = ""
         self._est: tuple[Any, Any] | None = None
         self._tracker: Any = None
         self._n_plans = 0
         self._static_world()
+        self.rec.send_blueprint(blueprint())
 
     # ------------------------------------------------------------------ static scene
     def _static_world(self) -> None:
@@ -94,6 +97,11 @@ class EpisodeRecorder:
         corners = [[x, w.y_min_m, w.z_min_m], [x, w.y_max_m, w.z_min_m], [x, w.y_max_m, w.z_max_m],
                    [x, w.y_min_m, w.z_max_m], [x, w.y_min_m, w.z_min_m]]
         rec.log("world/strike_window", rr.LineStrips3D([corners], colors=[[255, 220, 0]], radii=0.003), static=True)
+        for name in ("p_s_y_m", "p_s_z_m", "t_s_s"):  # markers: the paper's estimate is one value per throw
+            rec.log(f"estimate/{name}", rr.SeriesPoints(markers="circle", marker_sizes=4.0, names=[name]), static=True)
+        for name in JOINTS:
+            rec.log(f"arm/joints/executed/{name}", rr.SeriesLines(colors=[[40, 90, 200]], names=["executed"]), static=True)
+            rec.log(f"arm/joints/planned/{name}", rr.SeriesLines(colors=[[90, 220, 90]], names=["planned"]), static=True)
 
     # ------------------------------------------------------------------ every step
     def __call__(self, runner: Any) -> None:
@@ -103,7 +111,9 @@ class EpisodeRecorder:
         rec.set_time(TIMELINE, duration=t)
         p_ball = w.ball_truth()[0]
         rec.log("world/ball/truth", rr.Points3D([p_ball], radii=self.cfg.ball.radius_m, colors=[[255, 140, 25]]))
+        self._ball.append(p_ball)
         samples = runner.camera.all_samples
+        self._samples_seen = samples
         for s in samples[self._n_samples:]:
             rec.set_time(TIMELINE, duration=float(s.t_s))
             rec.log("world/ball/camera", rr.Points3D([s.p_m], radii=0.006, colors=[[0, 200, 255]]))
@@ -113,6 +123,9 @@ class EpisodeRecorder:
         self._t.append(t)
         self._q.append(js.q_rad)
         self._paddle.append(runner.arm.paddle_pose()[0])
+        f = self.kin.frames(js.q_rad)
+        rec.log("world/arm", rr.LineStrips3D([[self.kin.base_m, f["shoulder"], f["elbow"], f["wrist"], f["paddle"]]],
+                                             radii=0.015, colors=[[200, 200, 210]]))
         stage = str(getattr(self.agent, "stage_name", ""))
         if stage != self._stage:
             rec.log("agent/stage", rr.TextLog(f"stage {stage}"))
@@ -159,6 +172,11 @@ class EpisodeRecorder:
             rec.set_time(TIMELINE, duration=float(times[-1]))
             rec.log("world/paddle/executed", rr.LineStrips3D([np.asarray(self._paddle)], colors=[[255, 255, 255]], radii=0.003))
         rec.set_time(TIMELINE, duration=0.0)
+        if self._ball:  # the whole flight and every camera sample, to see from any time
+            rec.log("world/ball/truth_path", rr.LineStrips3D([np.asarray(self._ball)], colors=[[255, 140, 25]], radii=0.002))
+            cam = [s_.p_m for s_ in self._samples_seen]
+            if cam:
+                rec.log("world/ball/camera_samples", rr.Points3D(np.asarray(cam), radii=0.004, colors=[[0, 200, 255]]))
         if result.target_pL_m is not None:
             rec.log("world/target", rr.Points3D([[*result.target_pL_m, 0.0]], radii=0.03, colors=[[0, 255, 0]]))
         if result.crossing_true_m is not None and result.t_crossing_true_s is not None:
@@ -175,6 +193,29 @@ class EpisodeRecorder:
         rec.flush()
         rec.disconnect()
         return self.path
+
+
+def blueprint() -> Any:
+    """The viewer's layout: the table in 3D; each joint's planned and executed angle; the estimate; the stages."""
+    import rerun.blueprint as rrb  # noqa: PLC0415
+
+    joints = [rrb.TimeSeriesView(name=f"{n} (rad)", origin="/",
+                                 contents=[f"+ /arm/joints/executed/{n}", f"+ /arm/joints/planned/{n}"]) for n in JOINTS]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="table (world frame)", origin="/world",
+                              eye_controls=rrb.EyeControls3D(position=[-0.9, -0.6, 0.9], look_target=[0.9, 0.75, 0.0],
+                                                             eye_up=[0.0, 0.0, 1.0])),
+            rrb.Vertical(
+                rrb.Grid(*joints, grid_columns=3),
+                rrb.Horizontal(rrb.TimeSeriesView(name="estimate of p_s (m) and t_s (s)", origin="/estimate"),
+                               rrb.TextLogView(name="stages and outcome", origin="/", contents=["+ /agent/**", "+ /episode/**"])),
+                row_shares=[2, 1],
+            ),
+            column_shares=[3, 3],
+        ),
+        collapse_panels=True,
+    )
 
 
 def record_episode(player: Any, seed: int, path: Path, **kw: Any) -> Any:
