@@ -28,7 +28,7 @@ def test_demo_recording_reads_back(small_models: tuple[Path, Path], tmp_path: Pa
     # the ball's truth every physics step of an episode of at least 0.3 s at 960 Hz; the camera at 240 Hz
     assert rows["/world/ball/truth"] >= 0.3 * 960
     assert rows["/world/ball/truth"] / 4 - 2 <= rows["/world/ball/camera"] <= rows["/world/ball/truth"] / 4 + 2
-    assert rows["/arm/joints/executed/J4"] == rows["/world/ball/truth"]
+    assert rows["/arm/joints/executed/J4"] == rows["/world/ball/truth"] + 1  # + the static row of the series' style
     assert rows["/agent/stage"] >= 4  # wait, A, B, C, D, ... as they happen
 
 
