@@ -53,3 +53,23 @@ def test_map_batches_keeps_batch_order_and_reports_unreachable_cluster(small_mod
                  "--ray-address", "127.0.0.1:1"])
     assert code == 2
     assert "--ray-address" in capsys.readouterr().err
+
+
+def test_every_command_with_workers_takes_the_backend_and_address() -> None:
+    import argparse
+
+    from ttrobot.cli import build_parser
+
+    def leaves(p: argparse.ArgumentParser, name: str = "") -> list[tuple[str, argparse.ArgumentParser]]:
+        subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        if not subs:
+            return [(name, p)]
+        return [leaf for s in subs for n, c in s.choices.items() for leaf in leaves(c, f"{name} {n}".strip())]
+
+    with_workers = [(n, p) for n, p in leaves(build_parser()) if any("--workers" in a.option_strings for a in p._actions)]
+    names = {n for n, _ in with_workers}
+    assert {"run", "reproduce", "evaluate", "collect residual", "collect strike", "experiment planners",
+            "experiment landing"} <= names
+    for n, p in with_workers:
+        opts = {o for a in p._actions for o in a.option_strings}
+        assert {"--backend", "--ray-address"} <= opts, n
