@@ -140,3 +140,18 @@ def test_ppo_trains_a_few_thousand_steps(cfg: Config) -> None:
         assert action.shape == (6,) and np.all(np.abs(action) <= 1.0 + 1e-12)
     finally:
         env.close()
+
+
+def test_rgb_array_render_and_bad_arguments_are_refused(cfg: Config) -> None:
+    from ttrobot.errors import InputError
+
+    e = TableTennisEnv(cfg, render_mode="rgb_array")
+    try:
+        e.reset(seed=1)
+        frame = e.render()
+        assert frame is not None and frame.shape == (400, 640, 3) and frame.dtype == np.uint8 and frame.std() > 0
+    finally:
+        e.close()
+    for bad in ({"camera_history": 1}, {"action_repeat": 0}, {"render_mode": "human"}, {"landing_sigma_m": 0.0}):
+        with pytest.raises(InputError):
+            TableTennisEnv(cfg, **bad)
