@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from ttrobot.cli import main
-from ttrobot.data.ray_backend import map_batches
+from ttrobot.data.ray_backend import map_batches, session
 
 pytest.importorskip("ray")
 
@@ -41,13 +41,13 @@ def test_residual_collection_is_byte_identical_and_evaluate_json_equal(small_mod
 def test_map_batches_keeps_batch_order_and_reports_unreachable_cluster(small_models: tuple[Path, Path], capsys) -> None:
     import ray
 
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    try:
+    with session(2):  # one Ray for several maps (as reproduce does): map_batches leaves it running
         done: list[int] = []
         out = map_batches(_square_all, 3, [[1, 2], [3], [4, 5, 6]], on_done=done.append)
         assert out == [[3, 12], [27], [48, 75, 108]] and sorted(done) == [0, 1, 2]
-    finally:
-        ray.shutdown()
+        assert ray.is_initialized()
+        assert map_batches(_square_all, 1, [[2]]) == [[4]]
+    assert not ray.is_initialized()
     cfg_path, models = small_models
     code = main(["evaluate", "--throws", "1", "--models", str(models), "--config", str(cfg_path), "--backend", "ray",
                  "--ray-address", "127.0.0.1:1"])

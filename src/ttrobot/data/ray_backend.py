@@ -11,7 +11,8 @@ have the same ttrobot installed (see the README).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any, TypeVar
 
 from ttrobot.errors import InputError, TTRobotError
@@ -43,6 +44,43 @@ def _call(fn: Callable[[Any, Any], list[Any]], context: Any, batch: Any) -> list
     return fn(context, batch)
 
 
+def _ray() -> Any:
+    try:
+        import ray  # noqa: PLC0415
+    except ImportError:
+        raise InputError("--backend ray needs Ray: pip install 'ttrobot[ray]' (or use --backend local)") from None
+    return ray
+
+
+def _start(ray: Any, workers: int, address: str | None) -> None:
+    try:
+        if address is None:
+            ray.init(num_cpus=workers, include_dashboard=False, object_store_memory=LOCAL_OBJECT_STORE_BYTES,
+                     log_to_driver=False, configure_logging=False)
+        else:
+            _check_reachable(address)
+            ray.init(address=address, log_to_driver=False, configure_logging=False)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        if isinstance(exc, TTRobotError):
+            raise
+        raise InputError(f"could not start or reach Ray at {address or 'a new local instance'} ({exc}); "
+                         "check --ray-address (e.g. auto on a cluster node, or ray://HEAD:10001)") from None
+
+
+@contextmanager
+def session(workers: int = 1, address: str | None = None) -> Iterator[None]:
+    """One Ray for several commands (``reproduce``): started here unless one is running, shut down after."""
+    ray = _ray()
+    started = not ray.is_initialized()
+    if started:
+        _start(ray, workers, address)
+    try:
+        yield
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def map_batches(fn: Callable[[Any, Any], list[T]], context: Any, batches: Sequence[Any], *, workers: int = 1,
                 address: str | None = None, on_done: Callable[[int], None] | None = None) -> list[list[T]]:
     """``[fn(context, b) for b in batches]`` as Ray tasks; ``on_done(i)`` as batch ``i`` finishes.
@@ -50,23 +88,10 @@ def map_batches(fn: Callable[[Any, Any], list[T]], context: Any, batches: Sequen
     Raises InputError when Ray is not installed or the cluster at ``address`` cannot be reached;
     an error of the package's own raised in a task is raised here as it was (its message intact).
     """
-    try:
-        import ray  # noqa: PLC0415
-    except ImportError:
-        raise InputError("--backend ray needs Ray: pip install 'ttrobot[ray]' (or use --backend local)") from None
-    started = False
-    if not ray.is_initialized():
-        try:
-            if address is None:
-                ray.init(num_cpus=workers, include_dashboard=False, object_store_memory=LOCAL_OBJECT_STORE_BYTES,
-                         log_to_driver=False, configure_logging=False)
-            else:
-                _check_reachable(address)
-                ray.init(address=address, log_to_driver=False, configure_logging=False)
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise InputError(f"could not start or reach Ray at {address or 'a new local instance'} ({exc}); "
-                             "check --ray-address (e.g. auto on a cluster node, or ray://HEAD:10001)") from None
-        started = True
+    ray = _ray()
+    started = not ray.is_initialized()
+    if started:
+        _start(ray, workers, address)
     try:
         task = ray.remote(num_cpus=1)(_call)
         ctx_ref = ray.put(context)

@@ -140,10 +140,11 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
     (out / "config.resolved.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     steps = build_steps(out, sizes, workers, config_path, models=models, backend=backend, ray_address=ray_address)
     t0 = time.perf_counter()
-    for i, s in enumerate(steps, 1):
-        print(f"\n[{i}/{len(steps)}] {s.name}", flush=True)
-        run_step(s, cfg, force)
-        print(f"    {'done before, skipped' if s.skipped else f'{s.seconds:.1f} s'}", flush=True)
+    with _backend_session(backend, workers, ray_address):
+        for i, s in enumerate(steps, 1):
+            print(f"\n[{i}/{len(steps)}] {s.name}", flush=True)
+            run_step(s, cfg, force)
+            print(f"    {'done before, skipped' if s.skipped else f'{s.seconds:.1f} s'}", flush=True)
     total = time.perf_counter() - t0
     info = {"total_s": total, "steps": [{"name": s.name, "seconds": s.seconds, "skipped": s.skipped} for s in steps],
             "sizes": sizes.__dict__, "workers": workers, "models": str(models), "version": __version__,
@@ -151,6 +152,17 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
     (out / "run.json").write_text(json.dumps(info, indent=2) + "\n")
     write_report(out, cfg, info)
     return info
+
+
+def _backend_session(backend: str, workers: int, ray_address: str | None) -> Any:
+    """With ``--backend ray``, one Ray for every step (rather than one started per step)."""
+    if backend != "ray":
+        import contextlib  # noqa: PLC0415
+
+        return contextlib.nullcontext()
+    from ttrobot.data.ray_backend import session  # noqa: PLC0415
+
+    return session(workers, ray_address)
 
 
 def _read_json(p: Path) -> Any:
