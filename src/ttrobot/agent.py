@@ -60,7 +60,8 @@ def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) ->
     for sub, command in need:
         d = models_dir / sub
         if not d.is_dir() or not any(d.iterdir()):
-            raise ModelError(f"no trained model in {d}; make it with: {command} (or run `ttrobot reproduce`)")
+            raise ModelError(f"no trained model in {d}; make it with: {command} (or run `make run` or `ttrobot reproduce`, "
+                             "which train into models/; or point --models at the folder that holds them)")
 
 
 class Agent:
@@ -105,6 +106,11 @@ class Agent:
 
     def record(self) -> dict[str, Any]:
         return self._rec
+
+    @property
+    def tracking(self) -> Any:
+        """Recording hook (read-only): the tracker the arm follows now, with its ``trajectory`` and start ``t0_s``."""
+        return self._tracker
 
     def control(self, t_s: float, samples: Sequence[Any], joints: Any) -> np.ndarray:
         q, qd = joints.q_rad, joints.qd_rad_s

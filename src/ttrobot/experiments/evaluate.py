@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.data.parallel import run_tasks
+from ttrobot.data.parallel import pool_options, run_tasks
+from ttrobot.errors import InputError
 from ttrobot.rng import throw_seeds
 
 TIMING_KEYS = ("estimate", "ik", "plan", "strike_velocity", "decision_total", "decision_total_cpu")
@@ -52,7 +53,8 @@ def _episodes(ctx: EvalContext, seeds: Sequence[int]) -> list[dict[str, Any]]:
 
 
 def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: bool = True, workers: int = 1,
-        show_progress: bool = True) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        show_progress: bool = True, backend: str = "local", ray_address: str | None = None
+        ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Play ``throws`` episodes; return the summary (the JSON of the issue) and every episode's record."""
     ctx = EvalContext(cfg, Path(models_dir), use_residual)
     # fail early, with the message that says which command makes a missing model
@@ -62,7 +64,7 @@ def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: 
     seeds = throw_seeds(seed, throws)
     label = "episodes" + ("" if use_residual else " (physics prior only)")
     episodes = run_tasks(_episodes, ctx, seeds, workers=workers, description=label, chunk=20,
-                         show_progress=show_progress)
+                         show_progress=show_progress, backend=backend, ray_address=ray_address)
     return summarise(episodes), episodes
 
 
@@ -127,11 +129,50 @@ def summary_text(summary: dict[str, Any], *, title: str = "evaluation") -> str:
 
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:
-    summary, _ = run(cfg, args.seed, args.throws, models_dir=args.models, use_residual=not args.no_residual,
-                     workers=args.workers)
+    if getattr(args, "record", None) is not None:
+        record_indices(str(args.record_episodes), args.throws)  # refuse bad indices before the run
+    summary, episodes = run(cfg, args.seed, args.throws, models_dir=args.models, use_residual=not args.no_residual,
+                     **pool_options(args))
     print(summary_text(summary, title="ttrobot evaluate" + (" --no-residual" if args.no_residual else "")))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         print(f"wrote {args.json}")
+    if getattr(args, "record", None) is not None:
+        for p in record(cfg, args, episodes):
+            print(f"wrote {p}")
     return 0
+
+
+def record_indices(text: str, throws: int) -> list[int]:
+    """``--record-episodes`` (``0,3,7``) as indices into the run; InputError naming what is wrong."""
+    try:
+        idx = sorted({int(x) for x in text.split(",") if x.strip()})
+    except ValueError:
+        raise InputError(f"--record-episodes {text!r}: give episode indices separated by commas, e.g. 0,3,7") from None
+    bad = [i for i in idx if not 0 <= i < throws]
+    if bad or not idx:
+        raise InputError(f"--record-episodes {text!r}: indices must lie in 0..{throws - 1} (the run has {throws} episodes)")
+    return idx
+
+
+def record(cfg: Config, args: argparse.Namespace, episodes: Sequence[dict[str, Any]]) -> list[Path]:
+    """Play the chosen episodes again (same seeds: the same episodes) and write a Rerun recording of each."""
+    from ttrobot.agent import Player  # noqa: PLC0415
+    from ttrobot.experiments.recording import record_episode  # noqa: PLC0415
+
+    idx = record_indices(str(getattr(args, "record_episodes", "0")), len(episodes))
+    out_dir = Path(args.record)
+    player = Player(cfg, Path(args.models), use_residual=not args.no_residual)
+    written = []
+    try:
+        for i in idx:
+            seed = int(episodes[i]["seed"])
+            path = out_dir / f"episode_{i:04d}_seed{seed}.rrd"
+            res = record_episode(player, seed, path)
+            if res.outcome != episodes[i]["outcome"]:  # the same seed must replay the same episode
+                raise InputError(f"episode {i} (seed {seed}) replayed as {res.outcome}, not {episodes[i]['outcome']}")
+            written.append(path)
+    finally:
+        player.close()
+    return written
