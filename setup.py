@@ -1,11 +1,14 @@
 """Builds csrc/ompl_extra.cpp (four of OMPL's planners the ompl wheel does not bind; see csrc/README.md).
 
-Everything else about the package is in pyproject.toml. The extension is optional: without a C++
-compiler the install goes on and the four planners are reported as unavailable.
+Everything else about the package is in pyproject.toml. The extension is optional: it is built only
+when ``OMPL_INCLUDE_DIR`` names a folder holding OMPL 2.0.1's installed headers (``ompl/config.h``,
+``ompl/base/Planner.h``, ...: the ompl wheel ships none, and ttrobot does not redistribute them); without it, or without a C++ compiler,
+the install goes on and the four planners are reported as unavailable, with how to build them.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -30,10 +33,12 @@ def _boost_include() -> str:
         return _include_dir("boost_headers/include")
 
 
-includes = [d for d in ("csrc/ompl-2.0.1/include", _boost_include(), _include_dir("cmeel.prefix/include/eigen3")) if d]
+_ompl = os.environ.get("OMPL_INCLUDE_DIR", "")
+includes = [d for d in (_ompl, _boost_include(), _include_dir("cmeel.prefix/include/eigen3")) if d]
+_have_ompl = bool(_ompl) and (Path(_ompl) / "ompl" / "base" / "Planner.h").is_file()
 
 setup(
-    ext_modules=[
+    ext_modules=[] if not _have_ompl else [
         Extension(
             "ttrobot.planning._ompl_extra",
             sources=["csrc/ompl_extra.cpp"],

@@ -1,5 +1,5 @@
 // C entry points to four of OMPL's own geometric planners that the ompl 2.0.1 Python bindings leave out
-// (TRRT, BiTRRT, PDST, EST). Built by setup.py against OMPL 2.0.1's headers (csrc/ompl-2.0.1) and left with
+// (TRRT, BiTRRT, PDST, EST). Built by setup.py against OMPL 2.0.1's headers (OMPL_INCLUDE_DIR) and left with
 // its OMPL symbols unresolved: ttrobot/planning/ompl_extra.py loads it after the ompl wheel's libompl.so, so
 // the planners that run are the wheel's compiled ones, the same library the bindings call.
 #include <ompl/base/MotionValidator.h>

@@ -112,6 +112,7 @@ def test_the_shims_planners_go_round_and_repeat_for_a_seed(model: ArmCollisionMo
     np.testing.assert_array_equal(a.path_rad, b.path_rad)
 
 
+@pytest.mark.skipif(ompl_extra.unavailable_reason() is not None, reason=str(ompl_extra.unavailable_reason()))
 def test_the_shim_refuses_an_unknown_planner() -> None:
     with pytest.raises(ValueError, match="not one of"):
         ompl_extra.solve("RRTsharp", np.zeros(6), np.ones(6), np.zeros(6), np.ones(6), 0.1, 0.0,

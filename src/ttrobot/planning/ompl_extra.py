@@ -48,8 +48,9 @@ def _library() -> ctypes.CDLL | str:
     here = Path(__file__).parent
     found = sorted(here.glob("_ompl_extra*.so"))
     if not found:
-        return ("the C shim csrc/ompl_extra.cpp was not built at install time (no C++ compiler?); "
-                "reinstall with `make test` or `pip install -e .` where g++ is available")
+        return ("the C shim csrc/ompl_extra.cpp was not built at install time: it needs OMPL 2.0.1's headers, "
+                "which the ompl wheel does not ship; reinstall with OMPL_INCLUDE_DIR=<folder of OMPL 2.0.1's installed headers> "
+                "pip install -e . (see csrc/README.md)")
     import ompl  # noqa: PLC0415
     from ompl import util as _ou  # noqa: F401, PLC0415 (loads libompl.so)
 
