@@ -332,10 +332,48 @@ class Config:
         return hashlib.sha256(blob).hexdigest()[:16]
 
     def world_hash(self) -> str:
-        """Hash of the world only (not of training or agent settings), for models of the world."""
+        """Hash of the world's *physics* (sim, table, net, ball, air, strike window, arm), for models of the world.
+
+        A model made under another physics is refused. Camera and launcher are *conditions*
+        (:meth:`conditions`), not physics: a model may be used under others, and the caller says so.
+        """
         d = self.to_dict()
-        world = {k: d[k] for k in ("sim", "table", "net", "ball", "air", "camera", "strike_window", "arm", "launcher")}
+        world = {k: d[k] for k in PHYSICS_SECTIONS}
         return hashlib.sha256(json.dumps(world, sort_keys=True).encode()).hexdigest()[:16]
+
+    def conditions(self) -> dict[str, Any]:
+        """The sensing and throwing conditions (``[camera]``, ``[launcher]``) as a plain dict."""
+        d = self.to_dict()
+        return {k: d[k] for k in CONDITION_SECTIONS}
+
+    def conditions_hash(self) -> str:
+        """Hash of :meth:`conditions`; a model's card records it beside its ``world_hash``."""
+        return hashlib.sha256(json.dumps(self.conditions(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+PHYSICS_SECTIONS: tuple[str, ...] = ("sim", "table", "net", "ball", "air", "strike_window", "arm")
+"""Sections a model is made for: another value is another physics, and the model is refused."""
+CONDITION_SECTIONS: tuple[str, ...] = ("camera", "launcher")
+"""Sections a model may be used under other values of (a robustness study): noted, not refused."""
+
+
+def conditions_difference(card_conditions: Any, cfg: Config) -> list[str]:
+    """What differs between the conditions a model's card records and ``cfg``'s, as ``section.key: was -> now``.
+
+    Empty when they agree or when the card records none (a model made before conditions were recorded).
+    """
+    if not isinstance(card_conditions, dict):
+        return []
+    now = cfg.conditions()
+    out = []
+    for sec in CONDITION_SECTIONS:
+        was, cur = card_conditions.get(sec, {}), now[sec]
+        if not isinstance(was, dict):
+            continue
+        for k in sorted(set(was) | set(cur)):
+            if was.get(k) != cur.get(k):
+                out.append(f"{sec}.{k}: {was.get(k)} -> {cur.get(k)}")
+    return out
 
 
 def _to_plain(obj: Any) -> Any:

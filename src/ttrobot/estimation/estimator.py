@@ -72,6 +72,18 @@ class Estimate:
     t_data_s: float
     """Time of the latest sample the estimate uses (the estimate exists from then on)."""
     used_residual: bool
+    p_s_std_m: np.ndarray | None = None
+    """Standard deviation of p_s (3,) (x component 0), from the estimator's own error model; None: not known (the paper's)."""
+    t_s_std_s: float | None = None
+    """Standard deviation of t_s; None: not known."""
+    v_s_m_s: np.ndarray | None = None
+    """The incoming velocity at the crossing (3,); None: not estimated (the paper's)."""
+    n_samples: int = 2
+    """Samples the estimate rests on (after outliers were set aside)."""
+    n_rejected: int = 0
+    """Samples set aside as outliers."""
+    method: str = "paper"
+    """``paper`` (two samples) or ``tracking`` (every sample: the flight fit)."""
 
     ok = True
     """Always True (and False on :class:`NoStrike`), for ``if est.ok`` without isinstance."""

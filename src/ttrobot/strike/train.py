@@ -96,6 +96,8 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
         "features": list(FEATURES),
         "outputs": list(OUTPUTS),
         "world_hash": cfg.world_hash(),
+        "conditions_hash": cfg.conditions_hash(),
+        "conditions": cfg.conditions(),
         "strike_hash": strike_hash(cfg),
         "config_hash": cfg.hash(),
         "dataset": {
