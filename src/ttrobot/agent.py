@@ -46,6 +46,16 @@ class _Hold:
         return self.q, np.zeros(6), np.zeros(6)
 
 
+@dataclass(frozen=True)
+class _LatePlan:
+    """A contact-ready trajectory the planner called too late for its margin but the tracking agent takes."""
+
+    trajectory: Any
+    q_goal_rad: np.ndarray
+    duration_s: float
+    kind: str = "ok"
+
+
 def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) -> None:
     """Raise ModelError, naming the command that makes it, when a model the agent needs is missing."""
     models_dir = Path(models_dir)
@@ -81,6 +91,10 @@ class Agent:
         self.inverse_dynamics = inverse_dynamics
         self.hitting = HittingController(cfg, inverse_dynamics)
         self.q_ready = np.asarray(cfg.agent.ready_q_rad, float)
+        self.tracks = bool(getattr(estimator, "tracks", False))
+        """The estimator reads every sample: decide from its uncertainty and correct the target as it tightens."""
+        self.v_correct = np.array([m.max_velocity_rad_s for m in cfg.arm.motors]) * 0.95
+        self.a_correct = np.asarray(cfg.planning.acceleration_limit_rad_s2, float) * 1.3
         self._rec: dict[str, Any] = {}
         self.stage_name = "wait"
 
@@ -93,12 +107,19 @@ class Agent:
         self._t_strike_ready = 0.0
         self._plan: Any = None
         self._est: Any = None
+        self._n_seen = 0
+        self._t_next_correction = 0.0
+        self._q_goal: np.ndarray | None = None
         self._rec = {
             "failure": None, "failure_detail": "", "over_budget": False,
             "timings_ms": {}, "charged_ms": {}, "stage_start_s": {"wait": 0.0},
             "p_s_est_m": None, "t_s_est_s": None, "v0_est_m_s": None, "omega_rad_s": None,
             "trajectory_s": None,
         }
+        if self.tracks:
+            self._rec.update({"estimator": "tracking", "decision_samples": None, "decision_std_m": None,
+                              "corrections": 0, "correction_ms": [], "corrections_refused": 0,
+                              "p_s_final_m": None, "t_s_final_s": None, "final_samples": None, "rejected_samples": 0})
 
     def record(self) -> dict[str, Any]:
         return self._rec
@@ -106,14 +127,22 @@ class Agent:
     def control(self, t_s: float, samples: list[Any], joints: Any) -> np.ndarray:
         q, qd = joints.q_rad, joints.qd_rad_s
         st = self.stage_name
-        if st == "wait" and len(samples) >= 2 and self._est is None:
-            self._decide(t_s, samples, q)
+        if st == "wait" and self._est is None:
+            if self.tracks:
+                if len(samples) > self._n_seen:
+                    self._n_seen = len(samples)
+                    self._maybe_decide(t_s, samples, q)
+            elif len(samples) >= 2:
+                self._decide(t_s, samples[:2], q)
             st = self.stage_name
         if st == "A" and t_s >= self._t_go:
             self._enter("B", t_s)
             self._tracker = self._track(self._plan.trajectory, self._t_go)
             st = "B"
-        if st == "B" and t_s >= self._tracker.end_time_s:
+        if st == "B" and self.tracks and len(samples) > self._n_seen and t_s >= self._t_next_correction:
+            self._n_seen = len(samples)
+            self._correct(t_s, samples)
+        if st == "B" and t_s >= self._tracker.end_time_s and (not self.tracks or t_s >= self._t_aim()):
             self._aim(t_s, q)
             st = self.stage_name
         if st == "C" and t_s >= self._t_strike_ready and self.hitting.phase != "wait":
@@ -146,14 +175,97 @@ class Agent:
 
         return TrajectoryTracker.from_config(self.cfg, trajectory, self.inverse_dynamics, t0_s)
 
-    def _decide(self, t_s: float, samples: list[Any], q: np.ndarray) -> None:
+    def _maybe_decide(self, t_s: float, samples: list[Any], q: np.ndarray) -> None:
+        """Tracking: estimate from every sample; decide once p_s is known well enough or time runs short."""
+        ag = self.cfg.agent
+        w0 = time.perf_counter()
+        est = self.estimator.estimate(samples)
+        w1 = time.perf_counter()
+        if est.ok:
+            std = float(np.max(est.p_s_std_m[1:])) if est.p_s_std_m is not None else 0.0
+            if std > ag.decide_std_m and float(est.t_s) - t_s > ag.decide_latest_s and self._can_wait(t_s, est, q):
+                return
+        elif est.reason == "too_few_samples" or len(samples) < 3 * self.estimator.s.min_samples:
+            return  # a few noisy samples may look wrong: wait for more before refusing the ball
+        self._rec["decision_samples"] = len(samples)
+        self._rec["decision_std_m"] = None if not est.ok or est.p_s_std_m is None else [float(x) for x in est.p_s_std_m]
+        self._decide(t_s, samples, q, est=est, estimate_s=w1 - w0)
+
+    def _can_wait(self, t_s: float, est: Any, q: np.ndarray) -> bool:
+        """Whether the decision can wait for another sample: the straight move to p_s (timed, plus one more
+        correction period and the decision budget) would still arrive ``tracking_arrival_margin_s`` before the ball."""
+        from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
+        from ttrobot.planning.timing import minimum_duration  # noqa: PLC0415
+
+        ag = self.cfg.agent
+        sol = self.contact_ready.ik(est.p_s_m, q)
+        if not isinstance(sol, IKSolution):
+            return True  # no target to time yet: wait for a better estimate (decide_latest_s still forces it)
+        dur = minimum_duration(np.vstack([q, sol.q_rad]), self.contact_ready.v_max, self.contact_ready.a_max)
+        slack = float(est.t_s) - t_s - ag.decision_budget_s - dur - ag.tracking_arrival_margin_s
+        return slack > 2 * ag.correction_period_s
+
+    def _t_aim(self) -> float:
+        """Tracking: when the strike velocity is fixed from the latest estimate (stage C)."""
+        c, ag = self.cfg.control, self.cfg.agent
+        return float(self._est.t_s) - c.strike_lead_s - ag.strike_budget_s - ag.aim_margin_s
+
+    def _correct(self, t_s: float, samples: list[Any]) -> None:
+        """Tracking, stage B: re-estimate; move the target of the moving trajectory when p_s moved.
+
+        The new tail starts ``correction_budget_s`` after now (the correction's charge); it must stay
+        within the joints' limits, clear the planning scene, and end before the strike velocity is fixed.
+        """
+        from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
+        from ttrobot.planning.retarget import retarget, sample_positions  # noqa: PLC0415
+
+        ag = self.cfg.agent
+        rec = self._rec
+        w0 = time.perf_counter()
+        est = self.estimator.estimate(samples)
+        self._t_next_correction = t_s + ag.correction_period_s
+        if not est.ok:
+            return
+        self._est = est
+        rec["p_s_final_m"], rec["t_s_final_s"] = [float(x) for x in est.p_s_m], float(est.t_s)
+        rec["final_samples"], rec["rejected_samples"] = int(est.n_samples), int(est.n_rejected)
+        if float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
+            return
+        assert self._q_goal is not None
+        sol = self.contact_ready.ik(est.p_s_m, self._q_goal)
+        accepted = False
+        if isinstance(sol, IKSolution):
+            traj = self._tracker.trajectory
+            t_eff = t_s + ag.correction_budget_s - self._tracker.t0_s
+            t_end_max = self._t_aim() - self._tracker.t0_s
+            new = retarget(traj, t_eff, sol.q_rad - self._q_goal, self.v_correct, self.a_correct,
+                           t_max_s=t_end_max - t_eff)
+            if new is not None and new.duration_s <= t_end_max:
+                Q = sample_positions(new, max(t_eff, 0.0), new.duration_s, 0.01)
+                if bool(np.all(self.contact_ready.collision.valid(Q))):
+                    self._tracker.trajectory = new
+                    self._q_goal = sol.q_rad.copy()
+                    self._p_target = np.asarray(est.p_s_m, float).copy()
+                    accepted = True
+        wall = time.perf_counter() - w0
+        rec["correction_ms"].append(1e3 * wall)
+        if accepted:
+            rec["corrections"] += 1
+        else:
+            rec["corrections_refused"] += 1
+        if wall > ag.correction_budget_s:
+            rec["over_budget"] = True
+
+    def _decide(self, t_s: float, samples: list[Any], q: np.ndarray, est: Any = None, estimate_s: float = 0.0) -> None:
         """Stage A: estimate, then contact-ready planning; charged the decision budget."""
         self._enter("A", t_s)
         budget = self.cfg.agent.decision_budget_s
         tm = self._rec["timings_ms"]
         w0 = time.perf_counter()
-        est = self.estimator.estimate(samples[:2])
+        if est is None:
+            est = self.estimator.estimate(samples)
         w1 = time.perf_counter()
+        w0 -= estimate_s
         tm["estimate"] = 1e3 * (w1 - w0)
         self._est = est
         if not est.ok:
@@ -173,6 +285,11 @@ class Agent:
         self._rec["charged_ms"]["A"] = 1e3 * budget
         if (w2 - w0) > budget:
             self._rec["over_budget"] = True
+        if plan.kind == "too_late" and self.tracks and \
+                plan.duration_s <= float(est.t_s) - t_go - self.cfg.agent.tracking_arrival_margin_s:
+            # the tracking agent fixes its strike late from the latest estimate: it needs the arm in place
+            # only tracking_arrival_margin_s before the ball, not the planner's arrival margin
+            plan = _LatePlan(plan.trajectory, plan.trajectory.q_end, plan.duration_s)
         if plan.kind != "ok":
             detail = getattr(plan, "detail", "") or (
                 f"fastest trajectory {plan.duration_s:.3f} s > {plan.budget_s:.3f} s available" if plan.kind == "too_late" else "")
@@ -181,6 +298,9 @@ class Agent:
         self._plan = plan
         self._t_go = t_go
         self._rec["trajectory_s"] = float(plan.duration_s)
+        self._q_goal = np.asarray(plan.q_goal_rad, float).copy()
+        self._p_target = np.asarray(est.p_s_m, float).copy()
+        self._t_next_correction = t_go
 
     def _aim(self, t_s: float, q: np.ndarray) -> None:
         """Stage C: the striking velocity planner, then the strike schedule; charged the strike budget."""
@@ -203,7 +323,8 @@ class Agent:
             return
         from ttrobot.control.hitting import NoStrike as NoSchedule  # noqa: PLC0415
 
-        sched = self.hitting.schedule(self._plan.q_goal_rad, omega, float(est.t_s))
+        q_goal = self._plan.q_goal_rad if self._q_goal is None else self._q_goal
+        sched = self.hitting.schedule(q_goal, omega, float(est.t_s))
         if isinstance(sched, NoSchedule):
             self._fail(t_s, q, "no_strike:" + str(getattr(sched, "reason", "")), str(getattr(sched, "detail", "")))
             return
@@ -212,7 +333,7 @@ class Agent:
         if self._t_strike_ready > sched.t_trigger_s:
             self._rec["over_budget"] = True  # the swing would start late: recorded, the strike goes on
         # until the strike budget has passed, the tracker holds the contact-ready pose
-        self._tracker = self._track(_Hold(self._plan.q_goal_rad), t_s)
+        self._tracker = self._track(_Hold(q_goal), t_s)
 
     def _go_back(self, t_s: float, q: np.ndarray) -> None:
         """After the strike: plan and track back to the ready pose (no ball to meet: no deadline)."""
@@ -226,6 +347,32 @@ class Agent:
         self._tracker = self._track(out.trajectory, t_s)
 
 
+def build_estimator(cfg: Config, models_dir: Path, name: str, *, use_residual: bool) -> Any:
+    """The striking point estimator ``name`` (``paper`` or ``tracking``), with the residual in MODELS/residual if asked."""
+    from ttrobot.errors import InputError  # noqa: PLC0415
+    from ttrobot.estimation.estimator import StrikePointEstimator  # noqa: PLC0415
+    from ttrobot.estimation.model import load_mlp  # noqa: PLC0415
+    from ttrobot.estimation.tracking import TrackingEstimator  # noqa: PLC0415
+
+    if name == "paper":
+        if use_residual:
+            return StrikePointEstimator.load(Path(models_dir) / RESIDUAL_DIR, cfg)
+        return StrikePointEstimator.prior_only(cfg)
+    if name == "tracking":
+        if use_residual:
+            mlp, card = load_mlp(Path(models_dir) / RESIDUAL_DIR, cfg.world_hash())
+            return TrackingEstimator(cfg, mlp, card=card)
+        return TrackingEstimator(cfg)
+    raise InputError(f"estimator {name!r} is not one of 'paper', 'tracking'")
+
+
+def model_condition_notes(cfg: Config, card: dict[str, Any], label: str) -> list[str]:
+    """``label: camera.noise_std_m: 0.0 -> 0.002``-style notes where a model's card records other conditions."""
+    from ttrobot.config import conditions_difference  # noqa: PLC0415
+
+    return [f"{label} model made under {d}" for d in conditions_difference(card.get("conditions"), cfg)]
+
+
 class Player:
     """One world and one agent, built once, playing throws by seed (used by evaluate, demo, Fig. 7).
 
@@ -236,22 +383,24 @@ class Player:
         gui: open PyBullet's window.
     """
 
-    def __init__(self, cfg: Config, models_dir: Path, *, use_residual: bool = True, gui: bool = False) -> None:
-        from ttrobot.estimation.estimator import StrikePointEstimator  # noqa: PLC0415
+    def __init__(self, cfg: Config, models_dir: Path, *, use_residual: bool = True, gui: bool = False,
+                 estimator: str | None = None) -> None:
         from ttrobot.planning.contact_ready import ContactReadyPlanner  # noqa: PLC0415
         from ttrobot.sim.world import World  # noqa: PLC0415
         from ttrobot.strike.planner import StrikeVelocityPlanner  # noqa: PLC0415
 
-        check_models(cfg, Path(models_dir), use_residual=use_residual)
+        self.estimator_name = estimator or cfg.agent.estimator
+        need_residual = use_residual and (self.estimator_name == "paper" or cfg.agent.tracking_residual)
+        check_models(cfg, Path(models_dir), use_residual=need_residual)
         self.cfg = cfg
+        est = build_estimator(cfg, Path(models_dir), self.estimator_name, use_residual=need_residual)
+        strike = StrikeVelocityPlanner.load(Path(models_dir) / STRIKE_DIR, cfg)
+        self.condition_notes = sorted(set(model_condition_notes(cfg, getattr(est, "card", {}), "residual")
+                                          + model_condition_notes(cfg, getattr(strike, "card", {}), "strike")))
+        """What differs between the camera/launcher the models were made under and this config's."""
         self.world = World(cfg, with_arm=True, gui=gui)
         assert self.world.arm is not None
-        if use_residual:
-            estimator = StrikePointEstimator.load(Path(models_dir) / RESIDUAL_DIR, cfg)
-        else:
-            estimator = StrikePointEstimator.prior_only(cfg)
-        strike = StrikeVelocityPlanner.load(Path(models_dir) / STRIKE_DIR, cfg)
-        self.agent = Agent(cfg, estimator, ContactReadyPlanner(cfg), strike, self.world.arm.inverse_dynamics)
+        self.agent = Agent(cfg, est, ContactReadyPlanner(cfg), strike, self.world.arm.inverse_dynamics)
 
     def target_for(self, seed: int) -> np.ndarray:
         """The landing target of episode ``seed``: uniform over the target region of the opponent's half."""

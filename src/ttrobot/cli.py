@@ -131,10 +131,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--models", type=Path, default=Path("models"))
     p.add_argument("--calls", type=_positive_int, default=10000)
 
+    p = _cmd(exp, "noise", "ttrobot.experiments.noise:cli", "paper vs tracking estimator against camera noise (issue 12)")
+    p.add_argument("--throws", type=_positive_int, default=100, help="throws per estimator and noise level")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--models", type=Path, default=Path("models"))
+    p.add_argument("--workers", type=_positive_int, default=1)
+
     p = _cmd(sub, "evaluate", "ttrobot.experiments.evaluate:cli", "run N complete episodes and summarise them")
     p.add_argument("--throws", type=_positive_int, default=1000)
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--no-residual", action="store_true", help="use the physics prior alone (the paper's ablation)")
+    p.add_argument("--estimator", choices=("paper", "tracking"), default=None,
+                   help="striking point estimator: the paper's two samples, or tracking every sample "
+                        "(default: the config's [agent] estimator)")
     p.add_argument("--workers", type=_positive_int, default=1)
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--models", type=Path, default=Path("models"))

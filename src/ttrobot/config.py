@@ -120,6 +120,10 @@ class CameraConfig:
     noise_std_m: float = num(0.0, 1.0, doc="std of Gaussian noise added to each coordinate")
     latency_s: float = num(0.0, 1.0, doc="delay between exposure and delivery of a sample")
     drop_probability: float = num(0.0, 1.0, hi_open=True, doc="chance that a frame is lost")
+    outlier_probability: float = num(0.0, 1.0, hi_open=True, doc="chance that a frame reports a wrong detection far from the ball")
+    outlier_distance_m: tuple[float, float]
+    """A wrong detection lies this far (uniform in [low, high], m) from the ball, in a random direction."""
+    clock_jitter_s: float = num(0.0, 0.01, doc="std of the error of a sample's time stamp (the exposure is on time)")
 
 
 @dataclass(frozen=True)
@@ -300,6 +304,21 @@ class AgentConfig:
     decision_budget_s: float = num(0.0, 1.0, doc="simulated time charged for stage A")
     strike_budget_s: float = num(0.0, 1.0, doc="simulated time charged for stage C")
     ready_q_rad: tuple[float, ...]
+    estimator: str
+    """``tracking`` (every sample, flight fit; commit early, correct late) or ``paper`` (two samples, the paper's)."""
+    tracking_residual: bool
+    """The tracking estimator adds the paper's residual MLP to its pre-bounce prediction."""
+    decide_std_m: float = num(0.0, 1.0, lo_open=True, doc="tracking: move once p_s's std (y and z) is below this")
+    decide_latest_s: float = num(0.0, 2.0, lo_open=True, doc="tracking: move at the latest this long before the predicted t_s")
+    correction_budget_s: float = num(0.0, 1.0, doc="simulated time charged for each correction of the moving target")
+    correction_period_s: float = num(0.0, 1.0, doc="at most one correction per this long")
+    correction_min_shift_m: float = num(0.0, 1.0, doc="a new estimate moves the target only when p_s moved this far")
+    aim_margin_s: float = num(0.0, 1.0, doc="tracking: the strike velocity is fixed this long before the strike budget ends at the trigger")
+    tracking_arrival_margin_s: float = num(0.0, 1.0, doc="tracking: the arm must be in place this long before the ball (the plan's margin is planning.arrival_margin_s)")
+
+    def __post_init__(self) -> None:
+        if self.estimator not in ("tracking", "paper"):
+            raise ConfigError(f"agent.estimator = {self.estimator!r} must be 'tracking' or 'paper'")
 
 
 @dataclass(frozen=True)
@@ -370,8 +389,8 @@ def conditions_difference(card_conditions: Any, cfg: Config) -> list[str]:
         was, cur = card_conditions.get(sec, {}), now[sec]
         if not isinstance(was, dict):
             continue
-        for k in sorted(set(was) | set(cur)):
-            if was.get(k) != cur.get(k):
+        for k in sorted(set(was) & set(cur)):  # a key the card lacks did not exist when the model was made
+            if was[k] != cur[k]:
                 out.append(f"{sec}.{k}: {was.get(k)} -> {cur.get(k)}")
     return out
 
@@ -505,6 +524,10 @@ def _check_cross(c: Config) -> None:
         raise ConfigError(f"planning.same_turn_joints = {list(c.planning.same_turn_joints)} must be joint indices 0-5")
     if len(c.agent.ready_q_rad) != 6:
         raise ConfigError(f"agent.ready_q_rad = {list(c.agent.ready_q_rad)} must hold 6 joint angles")
+    lo, hi = c.camera.outlier_distance_m
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi <= 10.0):
+        raise ConfigError(f"camera.outlier_distance_m = {list(c.camera.outlier_distance_m)} must be [low, high] "
+                          "with 0 <= low <= high <= 10 (m)")
     if c.camera.rate_hz > c.sim.physics_hz:
         raise ConfigError(
             f"camera.rate_hz = {c.camera.rate_hz} exceeds sim.physics_hz = {c.sim.physics_hz}; "

@@ -28,6 +28,8 @@ class EvalContext:
     cfg: Config
     models_dir: Path
     use_residual: bool
+    estimator: str | None = None
+    """``paper`` or ``tracking``; None: the config's ``[agent] estimator``."""
 
 
 _WORKER: dict[str, Any] = {}
@@ -35,35 +37,75 @@ _WORKER: dict[str, Any] = {}
 
 def _worker_player(ctx: EvalContext) -> Any:
     """One world and one agent per process, built on first use (and rebuilt for another context)."""
-    key = (ctx.cfg.hash(), str(ctx.models_dir), ctx.use_residual)
+    key = (ctx.cfg.hash(), str(ctx.models_dir), ctx.use_residual, ctx.estimator)
     if _WORKER.get("key") != key:
         from ttrobot.agent import Player  # noqa: PLC0415
 
         if "player" in _WORKER:
             _WORKER["player"].close()
-        _WORKER["player"] = Player(ctx.cfg, ctx.models_dir, use_residual=ctx.use_residual)
+        _WORKER["player"] = Player(ctx.cfg, ctx.models_dir, use_residual=ctx.use_residual, estimator=ctx.estimator)
         _WORKER["key"] = key
     return _WORKER["player"]
 
 
+def _true_crossing(cfg: Config, seed: int) -> list[float] | None:
+    """Where the episode's ball crosses x = a with no arm in the way (a ball-only world per worker): the estimate's truth."""
+    from ttrobot.rng import episode_streams  # noqa: PLC0415
+    from ttrobot.sim.launcher import Launcher  # noqa: PLC0415
+    from ttrobot.sim.throw import FlightTracker  # noqa: PLC0415
+    from ttrobot.sim.world import World  # noqa: PLC0415
+
+    if _WORKER.get("ball_key") != cfg.hash():
+        if "ball_world" in _WORKER:
+            _WORKER["ball_world"].close()
+        _WORKER["ball_world"] = World(cfg, with_arm=False)
+        _WORKER["ball_key"] = cfg.hash()
+    w = _WORKER["ball_world"]
+    p0, v0 = Launcher(cfg.launcher).sample(episode_streams(seed)[0])
+    w.launch_ball(p0, v0)
+    tr = FlightTracker(cfg, 0.0)
+    done = tr.update(w)
+    while tr.crossing is None and not done:
+        w.step()
+        done = tr.update(w)
+    return None if tr.crossing is None else [float(x) for x in tr.crossing.p_m]
+
+
 def _episodes(ctx: EvalContext, seeds: Sequence[int]) -> list[dict[str, Any]]:
     player = _worker_player(ctx)
-    return [player.play(s).to_json() for s in seeds]
+    out = []
+    for s in seeds:
+        e = player.play(s).to_json()
+        e["crossing_no_arm_m"] = _true_crossing(ctx.cfg, s)
+        out.append(e)
+    return out
 
 
 def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: bool = True, workers: int = 1,
-        show_progress: bool = True) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        show_progress: bool = True, estimator: str | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Play ``throws`` episodes; return the summary (the JSON of the issue) and every episode's record."""
-    ctx = EvalContext(cfg, Path(models_dir), use_residual)
+    name = estimator or cfg.agent.estimator
+    ctx = EvalContext(cfg, Path(models_dir), use_residual, name)
     # fail early, with the message that says which command makes a missing model
-    from ttrobot.agent import check_models  # noqa: PLC0415
+    from ttrobot.agent import build_estimator, check_models, model_condition_notes  # noqa: PLC0415
+    from ttrobot.strike.planner import read_card  # noqa: PLC0415
 
-    check_models(cfg, ctx.models_dir, use_residual=use_residual)
+    need_residual = use_residual and (name == "paper" or cfg.agent.tracking_residual)
+    check_models(cfg, ctx.models_dir, use_residual=need_residual)
+    est = build_estimator(cfg, ctx.models_dir, name, use_residual=need_residual)  # refuses another physics, here
+    notes = model_condition_notes(cfg, getattr(est, "card", {}), "residual") if need_residual else []
+    notes += model_condition_notes(cfg, read_card(ctx.models_dir / "strike"), "strike")
+    for n in notes:
+        print(f"note: {n}")
     seeds = throw_seeds(seed, throws)
-    label = "episodes" + ("" if use_residual else " (physics prior only)")
+    label = f"episodes ({name} estimator" + ("" if need_residual or name == "tracking" else ", physics prior only") + ")"
     episodes = run_tasks(_episodes, ctx, seeds, workers=workers, description=label, chunk=20,
                          show_progress=show_progress)
-    return summarise(episodes), episodes
+    summary = summarise(episodes)
+    summary["estimator"] = name
+    summary["residual"] = need_residual
+    summary["condition_notes"] = notes
+    return summary, episodes
 
 
 def _pct(values: list[float]) -> dict[str, float | None]:
@@ -71,6 +113,10 @@ def _pct(values: list[float]) -> dict[str, float | None]:
         return {"p50": None, "p99": None}
     a = np.asarray(values, float)
     return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99))}
+
+
+def _q(values: list[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
 
 
 def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -82,8 +128,24 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     failures = Counter(e["outcome"] for e in episodes if e["outcome"] != "returned")
     timing = {k: _pct([e["agent"]["timings_ms"][k] for e in episodes if e["agent"]["timings_ms"].get(k) is not None])
               for k in TIMING_KEYS}
+    dec_err, fin_err, corr_ms, n_corr = [], [], [], []
+    for e in episodes:
+        a, c = e["agent"], e.get("crossing_no_arm_m") or e.get("crossing_true_m")
+        if c is not None and a.get("p_s_est_m") is not None:
+            dec_err.append(float(np.linalg.norm(np.subtract(a["p_s_est_m"][1:], c[1:]))))
+            final = a.get("p_s_final_m") or a["p_s_est_m"]
+            fin_err.append(float(np.linalg.norm(np.subtract(final[1:], c[1:]))))
+        corr_ms.extend(a.get("correction_ms", []))
+        n_corr.append(int(a.get("corrections", 0)))
+    timing_extra = {"correction": _pct(corr_ms)}
     return {
         "throws": n,
+        "hitting_point_error_m": {
+            "at_decision": {"median": _q(dec_err, 50), "p95": _q(dec_err, 95)},
+            "at_strike": {"median": _q(fin_err, 50), "p95": _q(fin_err, 95)},
+        },
+        "corrections_per_throw": float(np.mean(n_corr)) if n_corr else 0.0,
+        "timing_ms_extra": timing_extra,
         "intercepted": inter,
         "interception_rate": inter / n if n else 0.0,
         "returned": ret,
@@ -113,9 +175,15 @@ def summary_text(summary: dict[str, Any], *, title: str = "evaluation") -> str:
     le = summary["landing_error_m"]
     if le["median"] is not None:
         t.add_row("landing error median / p90", f"{100 * le['median']:.1f} / {100 * le['p90']:.1f} cm")
-    for k, v in summary["timing_ms"].items():
+    hp = summary["hitting_point_error_m"]
+    for k in ("at_decision", "at_strike"):
+        if hp[k]["median"] is not None:
+            t.add_row(f"hitting-point error {k.replace('_', ' ')} median / p95",
+                      f"{1e3 * hp[k]['median']:.1f} / {1e3 * hp[k]['p95']:.1f} mm")
+    for k, v in {**summary["timing_ms"], **summary.get("timing_ms_extra", {})}.items():
         if v["p50"] is not None:
             t.add_row(f"{k} p50 / p99", f"{v['p50']:.3f} / {v['p99']:.3f} ms")
+    t.add_row("corrections per throw", f"{summary.get('corrections_per_throw', 0.0):.1f}")
     t.add_row("arm collisions", str(summary["collisions"]))
     t.add_row("limit violations", str(summary["limit_violations"]))
     for reason, count in summary["failures"].items():
@@ -128,13 +196,14 @@ def summary_text(summary: dict[str, Any], *, title: str = "evaluation") -> str:
 
 def without_wall_times(summary: dict[str, Any]) -> dict[str, Any]:
     """The summary less the wall-clock timings (what must not depend on the number of workers)."""
-    return {k: v for k, v in summary.items() if k != "timing_ms"}
+    return {k: v for k, v in summary.items() if k not in ("timing_ms", "timing_ms_extra")}
 
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:
     summary, _ = run(cfg, args.seed, args.throws, models_dir=args.models, use_residual=not args.no_residual,
-                     workers=args.workers)
-    print(summary_text(summary, title="ttrobot evaluate" + (" --no-residual" if args.no_residual else "")))
+                     workers=args.workers, estimator=args.estimator)
+    title = f"ttrobot evaluate --estimator {summary['estimator']}" + (" --no-residual" if args.no_residual else "")
+    print(summary_text(summary, title=title))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")

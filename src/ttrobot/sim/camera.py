@@ -1,4 +1,4 @@
-"""The camera: ball positions at F_s with configurable noise, latency and dropped frames.
+"""The camera: ball positions at F_s with configurable noise, latency, dropped frames, outliers and clock jitter.
 
 Its samples ``(t, p)`` are the only ball information any robot code may receive.
 """
@@ -52,7 +52,15 @@ class Camera:
         p = np.array(p_true, dtype=float)
         if self.cfg.noise_std_m > 0.0:
             p = p + self._rng.normal(0.0, self.cfg.noise_std_m, size=3)
-        self._taken.append(Sample(float(t), p))
+        # each draw only when its effect is on, so the paper's world keeps its random streams
+        if self.cfg.outlier_probability > 0.0 and self._rng.random() < self.cfg.outlier_probability:
+            u = self._rng.normal(size=3)
+            lo, hi = self.cfg.outlier_distance_m
+            p = np.asarray(p_true, float) + u / np.linalg.norm(u) * self._rng.uniform(lo, hi)
+        stamp = float(t)
+        if self.cfg.clock_jitter_s > 0.0:
+            stamp += float(self._rng.normal(0.0, self.cfg.clock_jitter_s))
+        self._taken.append(Sample(stamp, p))
 
     def delivered(self, t_now: float) -> list[Sample]:
         """Samples whose delivery time (exposure + latency) has come by ``t_now``."""
