@@ -314,7 +314,7 @@ class AgentConfig:
     correction_period_s: float = num(0.0, 1.0, doc="at most one correction per this long")
     correction_min_shift_m: float = num(0.0, 1.0, doc="a new estimate moves the target only when p_s moved this far")
     aim_margin_s: float = num(0.0, 1.0, doc="tracking: the strike velocity is fixed this long before the strike budget ends at the trigger")
-    tracking_arrival_margin_s: float = num(0.0, 1.0, doc="tracking: the arm must be in place this long before the ball (the plan's margin is planning.arrival_margin_s)")
+    tracking_arrival_margin_s: float = num(0.0, 1.0, doc="tracking: the arm is in place this long before the ball")
 
     def __post_init__(self) -> None:
         if self.estimator not in ("tracking", "paper"):
