@@ -155,3 +155,40 @@ def test_episode_is_deterministic(cfg: Config, world: World) -> None:
         r["agent"].pop("timings_ms")
         r["agent"].pop("over_budget")
     assert a == b
+
+
+class TighteningEstimator:
+    """A tracking estimator stand-in: the true crossing plus an error that shrinks as samples arrive (3 cm at 6 samples)."""
+
+    tracks = True
+
+    class s:  # noqa: N801 - the TrackingEstimator's settings attribute
+        min_samples = 6
+
+    def __init__(self, truth: OracleEstimator) -> None:
+        self.truth = truth
+
+    def estimate(self, samples: list) -> Estimate | NoStrike:
+        n = len(samples)
+        if n < 6:
+            return NoStrike("too_few_samples", f"{n}")
+        off = np.array([0.0, 0.03, -0.02]) * 6.0 / n  # 36 mm at 6 samples, 3.6 mm at 60
+        p = self.truth.p_s + off
+        std = np.array([0.0, 0.2, 0.2]) / n
+        zero = np.zeros(3)
+        return Estimate(p, self.truth.t_s, self.truth.v0, self.truth.v0, p, self.truth.t_s, zero, 0.0, samples[-1].t_s,
+                        False, p_s_std_m=std, t_s_std_s=0.001, n_samples=n, method="tracking")
+
+
+def test_tracking_commits_early_and_corrects_the_moving_target(cfg: Config, world: World) -> None:
+    truth = _truth(cfg, SEED)
+    agent, res = _play(cfg, world, TighteningEstimator(truth))
+    rec = res.agent
+    # moved before the error was small (std 0.2 m / n <= decide_std_m = 1 cm needs n >= 20), then corrected
+    assert rec["decision_samples"] is not None and rec["corrections"] >= 3, rec
+    final = np.asarray(rec["p_s_final_m"])
+    assert np.linalg.norm(final - truth.p_s) < 0.006  # the last estimate the arm followed (6 mm: the stand-in's error)
+    assert res.intercepted
+    assert res.limit_violations == 0 and res.collisions == []
+    # the corrections are charged: every one took effect correction_budget_s after it was computed
+    assert all(ms >= 0 for ms in rec["correction_ms"])

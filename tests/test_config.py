@@ -94,3 +94,19 @@ def test_console_script_exit_code_for_bad_config(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert "ball.mass_kg = -1.0 is out of range" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_models_are_of_the_physics_not_the_sensing(cfg) -> None:
+    import dataclasses
+
+    from ttrobot.config import conditions_difference, replace
+
+    noisy = replace(cfg, camera=dataclasses.replace(cfg.camera, noise_std_m=0.002),
+                    launcher=dataclasses.replace(cfg.launcher, vx_m_s=(-6.5, -5.5)))
+    assert noisy.world_hash() == cfg.world_hash()  # camera and launcher are conditions
+    assert noisy.conditions_hash() != cfg.conditions_hash()
+    diff = conditions_difference(cfg.conditions(), noisy)
+    assert "camera.noise_std_m: 0.0 -> 0.002" in diff and any(d.startswith("launcher.vx_m_s") for d in diff)
+    assert conditions_difference(None, noisy) == []
+    bouncier = replace(cfg, table=dataclasses.replace(cfg.table, restitution=0.8))
+    assert bouncier.world_hash() != cfg.world_hash()  # physics: a model is refused

@@ -110,6 +110,7 @@ class Agent:
         self._n_seen = 0
         self._t_next_correction = 0.0
         self._q_goal: np.ndarray | None = None
+        self._p_target: np.ndarray = np.zeros(3)
         self._rec = {
             "failure": None, "failure_detail": "", "over_budget": False,
             "timings_ms": {}, "charged_ms": {}, "stage_start_s": {"wait": 0.0},

@@ -13,7 +13,9 @@ from ttrobot.cli import main
 from ttrobot.config import DEFAULT_CONFIG_PATH
 
 KEYS = {"throws", "intercepted", "interception_rate", "returned", "return_rate", "landing_error_m", "failures",
-        "timing_ms", "collisions", "limit_violations"}
+        "timing_ms", "collisions", "limit_violations",
+        # issue 12: which estimator, the estimate's error against the true crossing, corrections, model conditions
+        "estimator", "residual", "hitting_point_error_m", "corrections_per_throw", "timing_ms_extra", "condition_notes"}
 
 
 @pytest.fixture(scope="module")
@@ -59,8 +61,9 @@ def test_evaluate_json_has_exactly_the_issue_keys(small: tuple[Path, Path], tmp_
 def test_one_worker_and_two_give_the_same_summary(small: tuple[Path, Path], tmp_path: Path) -> None:
     a = _evaluate(small, tmp_path, 1)
     b = _evaluate(small, tmp_path, 2)
-    a.pop("timing_ms")
-    b.pop("timing_ms")
+    for s in (a, b):
+        s.pop("timing_ms")
+        s.pop("timing_ms_extra")
     assert a == b
 
 
@@ -68,6 +71,28 @@ def test_no_residual_ablation_runs_and_missing_models_are_named(small: tuple[Pat
     s = _evaluate(small, tmp_path, 1, "--no-residual")
     assert s["throws"] == 8
     cfg_path, _ = small
-    code = main(["evaluate", "--throws", "2", "--models", str(tmp_path / "none"), "--config", str(cfg_path)])
+    code = main(["evaluate", "--throws", "2", "--models", str(tmp_path / "none"), "--config", str(cfg_path),
+                 "--estimator", "paper"])
     assert code == 2
     assert "ttrobot train residual" in capsys.readouterr().err
+    # the tracking estimator needs no residual (tracking_residual = false): the strike planner is what is missing
+    code = main(["evaluate", "--throws", "2", "--models", str(tmp_path / "none"), "--config", str(cfg_path)])
+    assert code == 2
+    assert "ttrobot train strike" in capsys.readouterr().err
+
+
+def test_a_model_serves_under_another_camera_and_says_so(small: tuple[Path, Path], tmp_path: Path) -> None:
+    cfg_path, models = small
+    data = tomllib.loads(cfg_path.read_text())
+    data["camera"].update(noise_std_m=0.001, latency_s=0.01)
+    noisy = tmp_path / "noisy.toml"
+    noisy.write_bytes(tomli_w.dumps(data).encode())
+    out = tmp_path / "noisy.json"
+    assert main(["evaluate", "--throws", "2", "--seed", "3", "--models", str(models), "--json", str(out),
+                 "--config", str(noisy), "--estimator", "paper"]) == 0
+    notes = json.loads(out.read_text())["condition_notes"]
+    assert "residual model made under camera.noise_std_m: 0.0 -> 0.001" in notes
+    assert "strike model made under camera.latency_s: 0.0 -> 0.01" in notes
+    data["table"]["restitution"] = 0.8  # physics: refused
+    noisy.write_bytes(tomli_w.dumps(data).encode())
+    assert main(["evaluate", "--throws", "2", "--models", str(models), "--config", str(noisy)]) == 2

@@ -26,7 +26,7 @@ def run(cfg: Config, seed: int, models_dir: Path, *, after_landing_s: float = 0.
     """Play episodes from ``seed`` on until one is struck; returns (EpisodeResult with trace, seed)."""
     from ttrobot.agent import Player
 
-    player = Player(cfg, models_dir)
+    player = Player(cfg, models_dir, estimator="paper")  # the paper's figure: the paper's stages A-D
     try:
         res = None
         for s in range(seed, seed + MAX_TRIES):

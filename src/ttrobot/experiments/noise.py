@@ -64,8 +64,6 @@ def _fmt(x: Any, f: str) -> str:
 def markdown(rows: list[dict[str, Any]], cfg: Config) -> str:
     cam = cfg.camera
     lines = [
-        "## Camera noise: the paper's estimator against tracking (issue 12)",
-        "",
         f"Camera: σ per axis as below, latency {1e3 * cam.latency_s:.0f} ms, drops {100 * cam.drop_probability:.1f}%, "
         f"outliers {100 * cam.outlier_probability:.1f}%; {rows[0]['throws'] if rows else 0} throws per row.",
         "",
@@ -124,6 +122,7 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     plot(rows, out / "noise.png")
     (out / "noise.md").write_text(markdown(rows, cfg), encoding="utf-8")
     (out / "noise.json").write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
+    print("Camera noise: the paper's estimator against tracking (issue 12)\n")
     print(markdown(rows, cfg))
     print(f"wrote {out}/noise.csv, noise.png, noise.md")
     return 0

@@ -39,14 +39,16 @@ class Sizes:
     planner_executions: int
     landing_throws: int
     timing_calls: int
+    noise_throws: int = 40
+    """Throws per estimator and camera noise level (``experiment noise``: 2 x 5 rows)."""
 
     @staticmethod
     def for_throws(throws: int, *, quick: bool = False) -> Sizes:
         if quick:
             return Sizes(throws, residual_throws=3000, strike_throws=600, planner_targets=100, planner_executions=20,
-                         landing_throws=min(throws, 200), timing_calls=2000)
+                         landing_throws=min(throws, 200), timing_calls=2000, noise_throws=10)
         return Sizes(throws, residual_throws=12000, strike_throws=2000, planner_targets=1000, planner_executions=200,
-                     landing_throws=throws, timing_calls=10000)
+                     landing_throws=throws, timing_calls=10000, noise_throws=max(40, throws // 5))
 
 
 @dataclass
@@ -85,11 +87,19 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None) -> l
              out / "fig7"),
         Step("Fig. 8 inference times", ["experiment", "timing", "--out", str(out / "fig8"), "--models", str(m),
                                         "--calls", str(sizes.timing_calls)], out / "fig8"),
+        # the paper's figures with the paper's estimator; the robot's own (tracking) beside them
         Step("evaluate with the residual", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(m),
-                                            "--json", str(ev / "residual.json"), *w], ev / "residual.json"),
+                                            "--estimator", "paper", "--json", str(ev / "residual.json"), *w],
+             ev / "residual.json"),
         Step("evaluate, physics prior only", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--no-residual",
-                                              "--models", str(m), "--json", str(ev / "prior_only.json"), *w],
+                                              "--estimator", "paper", "--models", str(m),
+                                              "--json", str(ev / "prior_only.json"), *w],
              ev / "prior_only.json"),
+        Step("evaluate, tracking estimator", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(m),
+                                              "--estimator", "tracking", "--json", str(ev / "tracking.json"), *w],
+             ev / "tracking.json"),
+        Step("camera noise", ["experiment", "noise", "--throws", str(sizes.noise_throws), "--seed", "8", "--models", str(m),
+                              "--out", str(out / "noise"), *w], out / "noise"),
     ]
     if config is not None:
         for s in steps:
@@ -154,6 +164,10 @@ def _read_json(p: Path) -> Any:
         return None
 
 
+def _mm(x: float | None) -> str:
+    return "n/a" if x is None else f"{1e3 * x:.1f} mm"
+
+
 def _section(out: Path, folder: str, title: str, lines: list[str]) -> None:
     d = out / folder
     lines.append(f"\n## {title}\n")
@@ -202,8 +216,18 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
         lines.append(f"| limit violations | {ev['limit_violations']} | {pr['limit_violations'] if pr else '—'} | — |")
         lines.append(f"\nWhy balls were not returned (with the residual): `{json.dumps(ev['failures'])}`; "
                      f"physics prior only: `{json.dumps(pr['failures']) if pr else '—'}`.\n")
+        tr = _read_json(out / "evaluation" / "tracking.json")
+        if tr:
+            hp = tr["hitting_point_error_m"]["at_strike"]
+            lines.append("The robot's own estimator (`--estimator tracking`, issue 12: every camera sample fitted, the "
+                         "target corrected while the arm moves), same throws: "
+                         f"interception {100 * tr['interception_rate']:.1f}%, return {100 * tr['return_rate']:.1f}%, "
+                         f"hitting-point error at the strike median {_mm(hp['median'])}, "
+                         f"{tr['corrections_per_throw']:.1f} corrections per throw, "
+                         f"{tr['collisions']} collisions, {tr['limit_violations']} limit violations.\n")
     else:
         lines.append("_evaluation not produced_\n")
+    _section(out, "noise", "Camera noise: paper vs tracking estimator (issue 12)", lines)
     _section(out, "table1", "Table I: striking point estimation", lines)
     _section(out, "fig5", "Fig. 5: planning times", lines)
     _section(out, "table2", "Table II: striking velocity planner", lines)

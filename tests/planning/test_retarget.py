@@ -1,0 +1,45 @@
+"""Online re-targeting: a quintic shift added to a moving trajectory keeps it continuous and within its limits."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ttrobot.planning.retarget import Retargeted, retarget
+from ttrobot.planning.timing import time_parameterize
+
+V = np.full(6, 10.0)
+A = np.full(6, 60.0)
+
+
+def _base():
+    return time_parameterize(np.array([np.zeros(6), np.full(6, 0.5)]), V * 0.9, A / 1.3)
+
+
+def test_the_shift_is_continuous_and_reaches_the_new_goal() -> None:
+    base = _base()
+    dq = np.array([0.02, -0.01, 0.0, 0.03, 0.0, -0.02])
+    t0 = 0.4 * base.duration_s
+    r = retarget(base, t0, dq, V, A)
+    assert r is not None
+    for k in range(3):  # position, velocity, acceleration equal at the switch (to rounding)
+        assert np.allclose(r.sample(t0)[k], base.sample(t0)[k], atol=1e-12)
+    assert np.allclose(r.sample(r.duration_s + 1.0)[0], base.q_end + dq, atol=1e-12)
+    assert np.allclose(r.q_end, base.q_end + dq)
+    ts = np.linspace(0, r.duration_s, 400)
+    qd = np.array([r.sample(float(t))[1] for t in ts])
+    qdd = np.array([r.sample(float(t))[2] for t in ts])
+    # within the limits (1% over allowed: the check samples 24 points and the peak may fall between them)
+    assert np.all(np.abs(qd) <= V * 1.01) and np.all(np.abs(qdd) <= A * 1.01)
+
+
+def test_corrections_compose_on_one_base() -> None:
+    base = _base()
+    r1 = retarget(base, 0.1, np.full(6, 0.01), V, A)
+    assert r1 is not None
+    r2 = retarget(r1, 0.15, np.full(6, -0.004), V, A)
+    assert isinstance(r2, Retargeted) and r2.base is base and len(r2.T_s) == 2
+    assert np.allclose(r2.q_end, base.q_end + 0.006)
+
+
+def test_a_shift_beyond_the_limits_is_refused() -> None:
+    assert retarget(_base(), 0.1, np.full(6, 100.0), V, A, t_max_s=0.3) is None
