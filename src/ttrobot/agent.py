@@ -108,6 +108,8 @@ class Agent:
         self._plan: Any = None
         self._est: Any = None
         self._n_seen = 0
+        self._replans = 0
+        self._t_next_decision = 0.0
         self._t_next_correction = 0.0
         self._q_goal: np.ndarray | None = None
         self._p_target: np.ndarray = np.zeros(3)
@@ -130,7 +132,7 @@ class Agent:
         st = self.stage_name
         if st == "wait" and self._est is None:
             if self.tracks:
-                if len(samples) > self._n_seen:
+                if len(samples) > self._n_seen and t_s >= self._t_next_decision:
                     self._n_seen = len(samples)
                     self._maybe_decide(t_s, samples, q)
             elif len(samples) >= 2:
@@ -203,6 +205,7 @@ class Agent:
         if not isinstance(sol, IKSolution):
             return True  # no target to time yet: wait for a better estimate (decide_latest_s still forces it)
         dur = minimum_duration(np.vstack([q, sol.q_rad]), self.contact_ready.v_max, self.contact_ready.a_max)
+        dur = 1.25 * dur + 0.02  # the planned path may detour round the scene (measured: 0.28 s against 0.21 straight)
         slack = float(est.t_s) - t_s - ag.decision_budget_s - dur - ag.tracking_arrival_margin_s
         return slack > 2 * ag.correction_period_s
 
@@ -291,6 +294,14 @@ class Agent:
             # the tracking agent fixes its strike late from the latest estimate: it needs the arm in place
             # only tracking_arrival_margin_s before the ball, not the planner's arrival margin
             plan = _LatePlan(plan.trajectory, plan.trajectory.q_end, plan.duration_s)
+        if plan.kind == "plan_failed" and self.tracks and self._replans < 3 and float(est.t_s) - t_s > self.cfg.agent.decide_latest_s:
+            # the tracking agent has time: a planner that ran out of (wall) time tries again at the next sample
+            self._replans += 1
+            self._rec["replans"] = self._replans
+            self._est = None
+            self.stage_name = "wait"
+            self._t_next_decision = t_s + max(w2 - w0, budget)  # the failed attempt's time is spent on the clock
+            return
         if plan.kind != "ok":
             detail = getattr(plan, "detail", "") or (
                 f"fastest trajectory {plan.duration_s:.3f} s > {plan.budget_s:.3f} s available" if plan.kind == "too_late" else "")
