@@ -6,7 +6,8 @@ First p50 / p99 of one ``TrackingEstimator.estimate`` over 12, 24, 48 and 96 sam
 throws (camera noise ``--sigma-mm``), beside the paper's two-sample estimate; then, in episodes with
 the default agent, the wall time of the decision and of each correction against their budgets
 (``[agent] decision_budget_s``, ``correction_budget_s``). The machine is shared: run on an idle
-machine for the record, and read medians and p99 side by side from one run.
+machine for the record, and read medians and p99 side by side from one run; the estimator's CPU time
+(``time.process_time``, 10 ms ticks on some kernels) is printed beside its wall time, as a load-free reading.
 """
 
 from __future__ import annotations
@@ -41,19 +42,21 @@ def main() -> None:
     track, paper = TrackingEstimator(cfg), StrikePointEstimator.prior_only(cfg)
     rng = np.random.default_rng(0)
     times: dict[int, list[float]] = {12: [], 24: [], 48: [], 96: []}
+    cpu: dict[int, list[float]] = {12: [], 24: [], 48: [], 96: []}
     two: list[float] = []
     with World(cfg, with_arm=False) as w:
         for _ in range(args.throws):
             S = run_throw(cfg, rng, w, stop_after_crossing=True).samples
             for n in times:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 track.estimate(S[:n])
                 times[n].append(time.perf_counter() - t0)
+                cpu[n].append(time.process_time() - c0)
             t0 = time.perf_counter()
             paper.estimate(S[:2])
             two.append(time.perf_counter() - t0)
     for n, v in times.items():
-        print(f"tracking estimate, {n:3d} samples: {_pct(v)}")
+        print(f"tracking estimate, {n:3d} samples: wall {_pct(v)} | CPU {_pct(cpu[n])}")
     print(f"paper estimate (prior),  2 samples: {_pct(two)}")
     if (args.models / "strike").is_dir():
         from ttrobot.agent import Player

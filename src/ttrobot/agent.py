@@ -109,6 +109,7 @@ class Agent:
         self._est: Any = None
         self._n_seen = 0
         self._replans = 0
+        self._pending: tuple[float, Any] | None = None
         self._t_next_decision = 0.0
         self._t_next_correction = 0.0
         self._q_goal: np.ndarray | None = None
@@ -142,6 +143,9 @@ class Agent:
             self._enter("B", t_s)
             self._tracker = self._track(self._plan.trajectory, self._t_go)
             st = "B"
+        if self._pending is not None and t_s >= self._pending[0]:
+            self._est = self._pending[1]  # a correction's estimate counts from when its budget has passed
+            self._pending = None
         if st == "B" and self.tracks and len(samples) > self._n_seen and t_s >= self._t_next_correction:
             self._n_seen = len(samples)
             self._correct(t_s, samples)
@@ -230,7 +234,7 @@ class Agent:
         self._t_next_correction = t_s + ag.correction_period_s
         if not est.ok:
             return
-        self._est = est
+        self._pending = (t_s + ag.correction_budget_s, est)
         rec["p_s_final_m"], rec["t_s_final_s"] = [float(x) for x in est.p_s_m], float(est.t_s)
         rec["final_samples"], rec["rejected_samples"] = int(est.n_samples), int(est.n_rejected)
         if float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
