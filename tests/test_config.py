@@ -26,8 +26,8 @@ def test_default_config_loads_and_hash_is_stable() -> None:
     # Pinned, so that a hash that changed between processes or versions (set ordering, float
     # formatting) is caught, not only one that changed within a process. Update these two literals
     # when configs/paper.toml (or a Config field) is changed on purpose.
-    assert a.hash() == "ee17a4715587ceac"
-    assert a.world_hash() == "aae49726f999dea4"
+    assert a.hash() == "78e7017bbac97e61"
+    assert a.world_hash() == "62154dc8a1a1b03d"
     assert a.strike_window.plane_x_m == 0.40
     assert a.ball.mass_kg == 0.0027
 
@@ -99,3 +99,19 @@ def test_console_script_exit_code_for_bad_config(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert "ball.mass_kg = -1.0 is out of range" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_models_are_of_the_physics_not_the_sensing(cfg) -> None:
+    import dataclasses
+
+    from ttrobot.config import conditions_difference, replace
+
+    noisy = replace(cfg, camera=dataclasses.replace(cfg.camera, noise_std_m=0.002),
+                    launcher=dataclasses.replace(cfg.launcher, vx_m_s=(-6.5, -5.5)))
+    assert noisy.world_hash() == cfg.world_hash()  # camera and launcher are conditions
+    assert noisy.conditions_hash() != cfg.conditions_hash()
+    diff = conditions_difference(cfg.conditions(), noisy)
+    assert "camera.noise_std_m: 0.0 -> 0.002" in diff and any(d.startswith("launcher.vx_m_s") for d in diff)
+    assert conditions_difference(None, noisy) == []
+    bouncier = replace(cfg, table=dataclasses.replace(cfg.table, restitution=0.8))
+    assert bouncier.world_hash() != cfg.world_hash()  # physics: a model is refused

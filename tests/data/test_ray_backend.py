@@ -33,8 +33,9 @@ def test_residual_collection_is_byte_identical_and_evaluate_json_equal(small_mod
     assert main([*ev, "--workers", "1", "--json", str(ja)]) == 0
     assert main([*ev, "--workers", "2", "--backend", "ray", "--json", str(jb)]) == 0
     sa, sb = json.loads(ja.read_text()), json.loads(jb.read_text())
-    sa.pop("timing_ms")
-    sb.pop("timing_ms")
+    for k in ("timing_ms", "timing_ms_extra"):  # wall times: the only keys that may differ
+        sa.pop(k)
+        sb.pop(k)
     assert sa == sb and sa["throws"] == 6
 
 

@@ -1,8 +1,12 @@
-"""Nakashima's slide/roll bounce: each regime against its formula, the switch, frames, and a moving surface."""
+"""The bounce: Nakashima's slide/roll law (each regime against its formula, the switch, frames, a moving
+surface), and the table law the estimators use, with the simulated table held to it."""
+
+from __future__ import annotations
 
 import numpy as np
 
-from ttrobot.physics.bounce import nakashima_bounce
+from ttrobot.config import Config
+from ttrobot.physics.bounce import TableBounce, nakashima_bounce
 
 R = 0.02
 
@@ -60,3 +64,44 @@ def test_any_normal_and_a_moving_surface_are_the_table_case_rotated_and_shifted(
     e_in = 0.5 * (v**2).sum(1) + 0.5 * (2 / 3) * R**2 * (w**2).sum(1)
     e_out = 0.5 * (vo**2).sum(1) + 0.5 * (2 / 3) * R**2 * (wo**2).sum(1)
     assert np.all(e_out <= e_in + 1e-9)
+
+
+def test_restitution_and_coulomb_friction() -> None:
+    b = TableBounce(0.75, 0.5, 0.02, rolling_cap=False)
+    v, _ = b.apply(np.array([-5.0, 0.0, -3.0]))
+    assert np.allclose(v, [-5.0 + 0.5 * 1.75 * 3.0, 0.0, 2.25])
+    # with the rolling cap (a real table), the slip stops where the contact point rolls: v_t / kappa off
+    v, w = TableBounce(0.75, 0.5, 0.02).apply(np.array([-5.0, 0.0, -3.0]))
+    assert np.allclose(v[0], -5.0 + 5.0 / 2.5)
+    assert np.isclose(v[0] - 0.02 * w[1], 0.0)  # rolling: the contact point at rest
+
+
+def test_the_simulated_table_bounces_by_the_model(cfg: Config) -> None:
+    from ttrobot.sim.world import World
+
+    model = TableBounce.from_config(cfg)
+    with World(cfg, with_arm=False) as w:
+        for v0 in (np.array([-5.0, 0.2, -2.5]), np.array([-4.0, -0.3, -3.2])):
+            w.launch_ball(np.array([1.0, 0.7, 0.25]), v0)
+            hist = []
+            while w.t < 0.2:
+                w.step()
+                hist.append(w.ball_truth())
+            j = int(np.argmin([p[2] for p, _ in hist]))
+            g = cfg.sim.gravity_m_s2 / cfg.sim.physics_hz
+            v_in, v_out = hist[j - 3][1].copy(), hist[j + 3][1].copy()
+            v_in[2] -= 3 * g
+            v_out[2] += 3 * g
+            # 0.05 m/s: linear drag over the 6 steps and the contact's step phase (measured spread 0.02)
+            assert np.allclose(model.apply(v_in)[0], v_out, atol=0.05), (model.apply(v_in)[0], v_out)
+
+
+def test_the_table_law_with_its_rolling_cap_is_nakashimas(cfg: Config) -> None:
+    rng = np.random.default_rng(0)
+    v = np.column_stack([rng.uniform(-7, -2, 200), rng.uniform(-1, 1, 200), rng.uniform(-4, -0.5, 200)])
+    w = rng.uniform(-300, 300, (200, 3))
+    vo, wo = TableBounce(0.87, 0.3, 0.02).apply(v, w)
+    vn, wn, _ = nakashima_bounce(v, w, restitution=0.87, friction=0.3, radius_m=0.02)
+    np.testing.assert_allclose(vo, vn, atol=1e-9)  # the same law written twice: only rounding differs
+    np.testing.assert_allclose(wo, wn, atol=1e-6)  # rad/s: spins of 100s of rad/s, rounding of 1/r
+    assert not TableBounce.from_config(cfg).rolling_cap  # the paper's ball brakes its spin (rolling friction 1.0)

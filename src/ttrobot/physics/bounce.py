@@ -11,9 +11,16 @@ by ``κ = 1 + 1/f`` times the tangential velocity change, so the ball rolls when
 is unchanged (no spinning friction). Written here because no maintained library has it; tt3d's
 version is CasADi-symbolic and table-only, and this one takes any surface normal and a moving
 surface (the paddle).
+
+:class:`TableBounce` is the same law for the table alone, as the estimators predict with it: with
+``rolling_cap`` it is Nakashima's switch (rolling once friction can stop the slip); without it, the
+tangential impulse is always Coulomb's bound, as the paper's simulated table gives (see
+:meth:`TableBounce.from_config`).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -64,3 +71,67 @@ def nakashima_bounce(
     if np.ndim(v_m_s) == 1:
         return v_out[0], w_out[0], rolling[0]
     return v_out, w_out, rolling
+
+
+@dataclass(frozen=True)
+class TableBounce:
+    """Restitution ``e``, friction ``mu`` (the product of ball and table, as Bullet combines them), ball radius and κ."""
+
+    restitution: float
+    friction: float
+    radius_m: float
+    kappa: float = 2.5
+    """1 + m r² / I: 2.5 for a hollow shell (I = 2/3 m r²)."""
+    rolling_cap: bool = True
+    """The tangential impulse stops where the contact point would roll (physics); False: always Coulomb's bound."""
+
+    @classmethod
+    def from_config(cls, cfg: object) -> TableBounce:
+        """From a :class:`ttrobot.config.Config`, as the simulated table bounces.
+
+        ``table.restitution × ball.restitution`` and the frictions likewise (Bullet multiplies them).
+        Bullet combines rolling friction as ``rf_ball μ_table + rf_table μ_ball``: where that is zero
+        (``configs/lab.toml``) the spin develops during the contact and the ball leaves rolling when
+        friction can stop its slip, Nakashima's switch (measured in ``sim/validation.py``); where it is
+        not (the paper's ball, rolling friction 1.0) the spin is braked and the slip never stops, so the
+        tangential impulse is the full Coulomb bound (measured here: Δv_x 2.63 m/s where rolling would
+        cap it at 1.96).
+        """
+        t, b = cfg.table, cfg.ball  # type: ignore[attr-defined]
+        rolling = float(b.rolling_friction) * float(t.lateral_friction) + float(t.rolling_friction) * float(b.lateral_friction)
+        return cls(float(t.restitution) * float(b.restitution), float(t.lateral_friction) * float(b.lateral_friction),
+                   float(b.radius_m), rolling_cap=rolling == 0.0)
+
+    def apply(self, v_m_s: np.ndarray, w_rad_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity and spin just after the bounce, from those just before (shapes (3,) or (N, 3))."""
+        v = np.array(v_m_s, float)
+        w = np.zeros_like(v) if w_rad_s is None else np.array(w_rad_s, float)
+        r = self.radius_m
+        vz = v[..., 2].copy()
+        # slip of the contact point (the ball's bottom, at -r z): v_t + w x (-r z) = (vx - r wy, vy + r wx)
+        ux = v[..., 0] - r * w[..., 1]
+        uy = v[..., 1] + r * w[..., 0]
+        u = np.hypot(ux, uy)
+        slide = self.friction * (1.0 + self.restitution) * np.abs(vz)
+        roll = u / self.kappa
+        mag = np.minimum(slide, roll) if self.rolling_cap else np.minimum(slide, u)
+        scale = np.divide(mag, u, out=np.zeros_like(u), where=u > 0.0)
+        jx, jy = -scale * ux, -scale * uy  # tangential impulse per unit mass
+        v[..., 0] += jx
+        v[..., 1] += jy
+        v[..., 2] = -self.restitution * vz
+        # angular impulse: (-r z) x J / I, with m r^2 / I = kappa - 1
+        k = (self.kappa - 1.0) / r
+        w[..., 0] += k * jy
+        w[..., 1] -= k * jx
+        return v, w
+
+    def jacobian_v(self, v_m_s: np.ndarray, w_rad_s: np.ndarray | None = None, eps: float = 1e-6) -> np.ndarray:
+        """d(v_after)/d(v_before) (3, 3) by central differences (the law is piecewise smooth)."""
+        v = np.asarray(v_m_s, float)
+        J = np.empty((3, 3))
+        for i in range(3):
+            d = np.zeros(3)
+            d[i] = eps
+            J[:, i] = (self.apply(v + d, w_rad_s)[0] - self.apply(v - d, w_rad_s)[0]) / (2 * eps)
+        return J
