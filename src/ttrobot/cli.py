@@ -3,18 +3,22 @@
 Each command names its implementation as ``"module:function"``, imported only when that command
 runs (torch, OMPL and scikit-learn load only where used). A function takes ``(args, cfg)`` and
 returns the exit code. Errors the package raises on purpose (:class:`TTRobotError`) print one
-line saying what is wrong and what to do, and exit with code 2.
+line saying what is wrong and what to do, and exit with code 2. Output paths are checked for
+writability while the arguments are parsed, before any work. SIGTERM stops a command as Ctrl-C
+does (exit 143; Ctrl-C 130).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ttrobot.errors import TTRobotError
+from ttrobot.files import check_output_dir, check_output_file
 
 Handler = Callable[[argparse.Namespace, object], int]
 
@@ -39,6 +43,34 @@ def _seed(text: str) -> int:
     return n
 
 
+def _out_file(suffix: str | None = None) -> Callable[[str], Path]:
+    """An argparse type: a file path that can be written (checked now, before any work)."""
+
+    def parse(text: str) -> Path:
+        try:
+            return check_output_file(text, flag="", suffix=suffix)
+        except TTRobotError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    return parse
+
+
+def _out_dir(text: str) -> Path:
+    """An argparse type: a folder that can be written (checked now, before any work)."""
+    try:
+        return check_output_dir(text, flag="")
+    except TTRobotError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C, so every command stops and cleans up the same way."""
+
+
+def _on_sigterm(signum: int, _frame: object) -> None:
+    raise Terminated(signum)
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, default=None, help="TOML config (default: the packaged configs/paper.toml)")
 
@@ -60,11 +92,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = _cmd(sub, "throw", "ttrobot.experiments.throw:cli", "throw one ball with the arm idle and report what it did")
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--gui", action="store_true", help="open PyBullet's window (real time)")
-    p.add_argument("--json", type=Path, default=None, help="also write the summary as JSON")
+    p.add_argument("--json", type=_out_file(), default=None, help="also write the summary as JSON")
 
     p = _cmd(sub, "run", "ttrobot.experiments.reproduce:main_job", "the main job: a short reproduction with headline results")
     p.add_argument("--throws", type=_positive_int, default=300)
-    p.add_argument("--out", type=Path, default=Path("results/quick"))
+    p.add_argument("--out", type=_out_dir, default="results/quick")
     p.add_argument("--workers", type=_positive_int, default=2)
 
     collect = sub.add_parser("collect", help="collect a dataset (Parquet)").add_subparsers(dest="what", required=True)
@@ -75,8 +107,10 @@ def build_parser() -> argparse.ArgumentParser:
         p = _cmd(collect, what, target, help_)
         p.add_argument("--throws", type=_positive_int, required=True)
         p.add_argument("--seed", type=_seed, default=0)
-        p.add_argument("--out", type=Path, required=True)
+        p.add_argument("--out", type=_out_file(".parquet"), required=True)
         p.add_argument("--workers", type=_positive_int, default=1)
+        p.add_argument("--resume", action="store_true",
+                       help="continue an interrupted collection (same arguments); the file is the same bytes as an uninterrupted run's")
         if what == "strike":
             p.add_argument("--strike-point", choices=("auto", "estimator", "truth"), default="auto",
                            help="where p_s and t_s come from: the trained estimator, the simulator's true crossing, "
@@ -91,23 +125,23 @@ def build_parser() -> argparse.ArgumentParser:
     ):
         p = _cmd(train, what, target, help_)
         p.add_argument("--data", type=Path, required=True)
-        p.add_argument("--out", type=Path, required=True)
+        p.add_argument("--out", type=_out_dir, required=True)
         p.add_argument("--seed", type=_seed, default=0)
 
     exp = sub.add_parser("experiment", help="regenerate a table or figure of the paper").add_subparsers(dest="what", required=True)
     p = _cmd(exp, "table1", "ttrobot.experiments.table1:cli", "Table I: residual predictor against baselines")
     p.add_argument("--data", type=Path, required=True)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=_out_dir, required=True)
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--model", type=Path, default=None,
                    help="use the residual MLP trained in this folder (same data and --seed) instead of training it here")
     p = _cmd(exp, "table2", "ttrobot.experiments.table2:cli", "Table II: striking velocity planner against baselines")
     p.add_argument("--data", type=Path, required=True)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=_out_dir, required=True)
     p.add_argument("--seed", type=_seed, default=0)
     p = _cmd(exp, "planners", "ttrobot.experiments.planners:cli", "Fig. 5: planning times of OMPL's planners")
     p.add_argument("--targets", type=_positive_int, default=1000)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=_out_dir, required=True)
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--executions", type=int, default=None,
                    help="how many of the targets to execute in PyBullet (default: all; 0: none)")
@@ -116,18 +150,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=None, help="planning time limit in s (default: [planning] planning_time_s)")
     p = _cmd(exp, "landing", "ttrobot.experiments.landing:cli", "Fig. 6: landing targets against landings")
     p.add_argument("--throws", type=_positive_int, default=1000)
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=_out_dir, required=True)
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--models", type=Path, default=Path("models"))
     p.add_argument("--workers", type=_positive_int, default=1)
     p.add_argument("--strike-point", choices=("auto", "estimator", "truth"), default="auto",
                    help="where p_s and t_s come from (auto: the estimator in MODELS/residual if trained for this config)")
     p = _cmd(exp, "fig7", "ttrobot.experiments.fig7:cli", "Fig. 7: paddle speed over one episode, stages A-D")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=_out_dir, required=True)
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--models", type=Path, default=Path("models"))
     p = _cmd(exp, "timing", "ttrobot.experiments.timing:cli", "Fig. 8: inference times of both models")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=_out_dir, required=True)
     p.add_argument("--models", type=Path, default=Path("models"))
     p.add_argument("--calls", type=_positive_int, default=10000)
 
@@ -136,25 +170,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--no-residual", action="store_true", help="use the physics prior alone (the paper's ablation)")
     p.add_argument("--workers", type=_positive_int, default=1)
-    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--json", type=_out_file(), default=None)
     p.add_argument("--models", type=Path, default=Path("models"))
 
     p = _cmd(sub, "reproduce", "ttrobot.experiments.reproduce:cli", "everything from nothing: data, models, tables, figures, report")
     p.add_argument("--throws", type=_positive_int, default=1000)
-    p.add_argument("--out", type=Path, default=Path("results/paper"))
+    p.add_argument("--out", type=_out_dir, default="results/paper")
     p.add_argument("--workers", type=_positive_int, default=2)
     p.add_argument("--force", action="store_true", help="redo finished steps")
 
     p = _cmd(sub, "demo", "ttrobot.experiments.demo:cli", "watch one episode (window, or MP4/GIF rendered headless)")
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--gui", action="store_true")
-    p.add_argument("--video", type=Path, default=None)
+    p.add_argument("--video", type=_out_file(), default=None)
     p.add_argument("--models", type=Path, default=Path("models"))
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse's own refusal (exit 2, message printed) or --help (exit 0)
+        return exc.code if isinstance(exc.code, int) else 2
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         from ttrobot.config import load_config
 
@@ -165,9 +203,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TTRobotError as exc:
         print(f"ttrobot: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("ttrobot: terminated (SIGTERM); workers stopped, nothing half-written left under an output's name",
+              file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
-        print("ttrobot: interrupted", file=sys.stderr)
+        print("ttrobot: interrupted; workers stopped, nothing half-written left under an output's name", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -45,7 +45,8 @@ def _range_text(md: typing.Mapping[str, Any]) -> str:
 def _check_range(key: str, value: float, md: typing.Mapping[str, Any]) -> None:
     lo, hi = md.get("lo"), md.get("hi")
     if not math.isfinite(value):
-        raise ConfigError(f"{key} = {value!r} is not a finite number; allowed: {_range_text(md)}")
+        allowed = "" if lo is None and hi is None else f"; allowed: {_range_text(md)}"
+        raise ConfigError(f"{key} = {value!r} is not allowed: it must be a finite number{allowed}")
     bad = (
         (lo is not None and (value < lo or (md.get("lo_open") and value == lo)))
         or (hi is not None and (value > hi or (md.get("hi_open") and value == hi)))
@@ -54,12 +55,56 @@ def _check_range(key: str, value: float, md: typing.Mapping[str, Any]) -> None:
         raise ConfigError(f"{key} = {value!r} is out of range; allowed: {_range_text(md)}")
 
 
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
+def _check_fields(obj: Any, section: str) -> None:
+    """Type and range of every :func:`num` field of the section ``obj`` (the TOML path checks them too, with the exact key)."""
+    cls = type(obj)
+    hints = _HINTS.get(cls)
+    if hints is None:
+        hints = _HINTS[cls] = typing.get_type_hints(cls)
+    name = getattr(obj, "name", None)
+    where = f"{section} ({name})" if isinstance(name, str) else section
+    for f in dataclasses.fields(obj):
+        if "lo" not in f.metadata:
+            continue
+        key, value, tp = f"{where}.{f.name}", getattr(obj, f.name), hints[f.name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (tp is int and not isinstance(value, int)):
+            kind = "an integer" if tp is int else "a number"
+            raise ConfigError(f"{key} = {value!r} must be {kind}; allowed: {_range_text(f.metadata)}")
+        _check_range(key, float(value), f.metadata)
+
+
+def _checked(section: str) -> Any:
+    """Class decorator (put it under ``@dataclass``): the section checks its own fields when it is built.
+
+    So a section made in code, or swapped in with :func:`replace`, is refused like a bad TOML value.
+    A ``__post_init__`` of the class's own runs after the field checks.
+    """
+
+    def wrap(cls: Any) -> Any:
+        own = cls.__dict__.get("__post_init__")
+
+        def __post_init__(self: Any) -> None:
+            _check_fields(self, section)
+            if own is not None:
+                own(self)
+
+        cls.__post_init__ = __post_init__
+        cls._section = section
+        return cls
+
+    return wrap
+
+
 # --------------------------------------------------------------------------------------------
 # The world (paper IV-A, DESIGN.md's table)
 # --------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
+@_checked("sim")
 class SimConfig:
     """Physics stepping."""
 
@@ -70,6 +115,7 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+@_checked("table")
 class TableConfig:
     length_m: float = num(0.5, 10.0)
     width_m: float = num(0.3, 5.0)
@@ -82,6 +128,7 @@ class TableConfig:
 
 
 @dataclass(frozen=True)
+@_checked("net")
 class NetConfig:
     enabled: bool
     height_m: float = num(0.0, 1.0, lo_open=True)
@@ -91,6 +138,7 @@ class NetConfig:
 
 
 @dataclass(frozen=True)
+@_checked("ball")
 class BallConfig:
     radius_m: float = num(0.001, 0.2, lo_open=True)
     mass_kg: float = num(0.0, 1.0, lo_open=True)
@@ -101,6 +149,7 @@ class BallConfig:
 
 
 @dataclass(frozen=True)
+@_checked("air")
 class AirConfig:
     """The ball's air forces: ``m dv/dt = m g - c_air v - ½ρ C_D A |v| v + ½ρ C_L A r (ω × v)``, ``dω/dt = -k_w ω``.
 
@@ -115,6 +164,7 @@ class AirConfig:
 
 
 @dataclass(frozen=True)
+@_checked("camera")
 class CameraConfig:
     rate_hz: float = num(0.0, 10000.0, lo_open=True)
     noise_std_m: float = num(0.0, 1.0, doc="std of Gaussian noise added to each coordinate")
@@ -123,6 +173,7 @@ class CameraConfig:
 
 
 @dataclass(frozen=True)
+@_checked("strike_window")
 class StrikeWindowConfig:
     """The striking plane x = a and the rectangle of (y, z) on it where balls are met (paper III)."""
 
@@ -134,6 +185,7 @@ class StrikeWindowConfig:
 
 
 @dataclass(frozen=True)
+@_checked("arm.motors")
 class MotorConfig:
     """One joint's motor (paper II-A): limits the URDF carries and the arm handle enforces."""
 
@@ -147,6 +199,7 @@ class MotorConfig:
 
 
 @dataclass(frozen=True)
+@_checked("arm.links")
 class LinkConfig:
     """Mass of one link: a tube (or box) plus the motor it carries; inertia follows from the shape."""
 
@@ -155,6 +208,7 @@ class LinkConfig:
 
 
 @dataclass(frozen=True)
+@_checked("arm")
 class ArmConfig:
     """The 6-DOF arm of the paper's Fig. 1: J1 yaw, J2 shoulder, J3 elbow, J4-J6 paddle roll/pitch/yaw.
 
@@ -179,6 +233,7 @@ class ArmConfig:
 
 
 @dataclass(frozen=True)
+@_checked("launcher")
 class LauncherConfig:
     """Uniform ranges of the launch position p0 and velocity v0 (world frame)."""
 
@@ -194,6 +249,7 @@ class LauncherConfig:
 
 
 @dataclass(frozen=True)
+@_checked("estimation")
 class EstimationConfig:
     """Striking point estimation (paper III-A): the residual MLP, its training, its data, Table I."""
 
@@ -225,6 +281,7 @@ class EstimationConfig:
 
 
 @dataclass(frozen=True)
+@_checked("planning")
 class PlanningConfig:
     planner: str
     pre_strike_normal: tuple[float, float, float]
@@ -246,6 +303,7 @@ class PlanningConfig:
 
 
 @dataclass(frozen=True)
+@_checked("control")
 class ControlConfig:
     kp: tuple[float, ...]
     """Trajectory tracking (control/tracking.py, computed torque): stiffness per joint (1/s^2)."""
@@ -271,6 +329,7 @@ class ControlConfig:
 
 
 @dataclass(frozen=True)
+@_checked("strike")
 class StrikeConfig:
     n_estimators: int = num(1, 100000)
     omega_fraction: float = num(0.0, 1.0, lo_open=True, doc="random strike velocities span this share of limits")
@@ -296,6 +355,7 @@ class StrikeConfig:
 
 
 @dataclass(frozen=True)
+@_checked("agent")
 class AgentConfig:
     decision_budget_s: float = num(0.0, 1.0, doc="simulated time charged for stage A")
     strike_budget_s: float = num(0.0, 1.0, doc="simulated time charged for stage C")
@@ -320,7 +380,12 @@ class Config:
     agent: AgentConfig
 
     def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # sections another module adds without @_checked are checked here
+            section = getattr(self, f.name)
+            if dataclasses.is_dataclass(section) and not hasattr(type(section), "_section"):
+                _check_fields(section, f.name)
         _check_cross(self)
+        _check_semantics(self)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists), the same shape as the TOML."""
@@ -474,6 +539,92 @@ def _check_cross(c: Config) -> None:
         )
 
 
+def _check_semantics(c: Config) -> None:
+    """Configs whose every value is in range but whose world cannot work: each refused with what to change."""
+    _check_pre_strike(c.planning)
+    _check_camera_in_time(c)
+    _check_reach(c)
+    _check_omega_family(c)
+
+
+def _norm(v: tuple[float, ...]) -> float:
+    return math.sqrt(sum(x * x for x in v))
+
+
+def _check_pre_strike(p: PlanningConfig) -> None:
+    n, h = p.pre_strike_normal, p.pre_strike_handle
+    for key, v in (("pre_strike_normal", n), ("pre_strike_handle", h)):
+        if not all(math.isfinite(x) for x in v) or _norm(v) < 1e-9:
+            raise ConfigError(f"planning.{key} = {list(v)} has no direction (zero or not finite); give a non-zero "
+                              "vector (the paddle's face normal / handle direction in the world frame)")
+    cos = abs(sum(a * b for a, b in zip(n, h))) / (_norm(n) * _norm(h))
+    if cos > 1.0 - 1e-9:
+        raise ConfigError(f"planning.pre_strike_handle = {list(h)} is parallel to planning.pre_strike_normal = {list(n)}; "
+                          "the handle must lie across the face: give a handle at right angles to the normal")
+
+
+def fastest_arrival_s(c: Config) -> float | None:
+    """A lower bound on the time from the launch to the striking plane over the launcher's ranges (s).
+
+    The drag-free straight run from the nearest launch x at the fastest vx: drag only slows the
+    ball, so no throw arrives earlier. None when no throw comes toward the robot (vx >= 0).
+    """
+    vx = c.launcher.vx_m_s[0]
+    if vx >= 0.0:
+        return None
+    return (c.launcher.x_m[0] - c.strike_window.plane_x_m) / -vx
+
+
+def _check_camera_in_time(c: Config) -> None:
+    """The robot needs two camera samples delivered before the ball reaches the plane."""
+    t_arrive = fastest_arrival_s(c)
+    if t_arrive is None:
+        return
+    cam = c.camera
+    t_second = 1.0 / cam.rate_hz + cam.latency_s
+    if t_second < t_arrive:
+        return
+    if cam.latency_s >= t_arrive:
+        todo = f"lower camera.latency_s below {t_arrive:.3g} s"
+    else:
+        todo = f"raise camera.rate_hz above {1.0 / (t_arrive - cam.latency_s):.3g} Hz (or lower camera.latency_s)"
+    raise ConfigError(
+        f"camera.rate_hz = {cam.rate_hz:g} with camera.latency_s = {cam.latency_s:g} delivers the second camera sample "
+        f"{t_second:.3g} s after the launch, but the fastest throw of [launcher] reaches the striking plane "
+        f"x = {c.strike_window.plane_x_m:g} m after {t_arrive:.3g} s: the robot could never estimate it; {todo}"
+    )
+
+
+def _check_reach(c: Config) -> None:
+    """Every corner of the strike window must lie within the arm's reach of its shoulder (J2 axis)."""
+    a, sw = c.arm, c.strike_window
+    shoulder = (a.base_xyz_m[0], a.base_xyz_m[1], a.base_xyz_m[2] + a.base_height_m)
+    reach = a.upper_arm_m + a.forearm_m + a.paddle_offset_m
+    for y in (sw.y_min_m, sw.y_max_m):
+        for z in (sw.z_min_m, sw.z_max_m):
+            d = _norm((sw.plane_x_m - shoulder[0], y - shoulder[1], z - shoulder[2]))
+            if d > reach:
+                raise ConfigError(
+                    f"the arm cannot reach the strike window: its corner (x {sw.plane_x_m:g}, y {y:g}, z {z:g}) m is "
+                    f"{d:.3f} m from the shoulder, beyond the arm's reach arm.upper_arm_m + arm.forearm_m + "
+                    f"arm.paddle_offset_m = {reach:.3f} m; lengthen the arm, move arm.base_xyz_m closer, "
+                    "or shrink [strike_window]"
+                )
+
+
+def _check_omega_family(c: Config) -> None:
+    """``family`` random strikes must stay within J4-J6's top speeds."""
+    if c.strike.omega_sampling != "family":
+        return
+    for i, m in enumerate(c.arm.motors[3:6]):
+        lo, hi = c.strike.omega_low_rad_s[i], c.strike.omega_high_rad_s[i]
+        if max(abs(lo), abs(hi)) > m.max_velocity_rad_s:
+            raise ConfigError(
+                f"strike.omega_low_rad_s[{i}] = {lo:g} / strike.omega_high_rad_s[{i}] = {hi:g} rad/s exceed "
+                f"{m.name}'s top speed {m.max_velocity_rad_s:g} rad/s; keep both within it"
+            )
+
+
 def config_from_dict(data: dict[str, Any]) -> Config:
     """Build and validate a :class:`Config` from a nested dict (the parsed TOML)."""
     cfg: Config = _build(Config, data, "")
@@ -483,6 +634,8 @@ def config_from_dict(data: dict[str, Any]) -> Config:
 def load_config(path: str | Path | None = None) -> Config:
     """Load a TOML config (the packaged ``paper.toml`` when ``path`` is None)."""
     p = Path(path) if path is not None else DEFAULT_CONFIG_PATH
+    if p.is_dir():
+        raise ConfigError(f"config {p} is a directory; pass --config with a TOML file such as configs/paper.toml")
     if not p.is_file():
         raise ConfigError(f"config file {p} does not exist; pass --config with a TOML file such as configs/paper.toml")
     try:

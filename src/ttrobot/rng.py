@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import overload
+
 import numpy as np
 
 
@@ -12,14 +15,50 @@ def make_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed))
 
 
-def throw_seeds(seed: int, n: int) -> list[int]:
-    """Independent per-throw seeds derived from one run seed.
+def throw_seed(seed: int, index: int) -> int:
+    """The seed of throw ``index`` of run ``seed``: child ``index`` of ``SeedSequence(seed)``, made on demand.
+
+    Equal to ``SeedSequence(seed).spawn(n)[index]``'s first word for any n > index, without making
+    the other n - 1 children: a run of 10^9 throws costs no memory up front.
+    """
+    if index < 0:
+        raise ValueError(f"throw index must be non-negative, got {index}")
+    child = np.random.SeedSequence(seed, spawn_key=(index,))
+    return int(child.generate_state(1, dtype=np.uint32)[0])
+
+
+class ThrowSeeds(Sequence[int]):
+    """The per-throw seeds of a run as a lazy sequence: ``ThrowSeeds(seed, n)[i] == throw_seed(seed, i)``.
 
     Throw ``i`` of a run always gets the same seed whatever the number of workers, which is what
     makes a parallel collection byte-identical to a serial one.
     """
-    children = np.random.SeedSequence(seed).spawn(n)
-    return [int(c.generate_state(1, dtype=np.uint32)[0]) for c in children]
+
+    def __init__(self, seed: int, n: int) -> None:
+        if n < 0:
+            raise ValueError(f"number of throws must be non-negative, got {n}")
+        self.seed, self.n = seed, n
+
+    def __len__(self) -> int:
+        return self.n
+
+    @overload
+    def __getitem__(self, i: int) -> int: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[int]: ...
+
+    def __getitem__(self, i: int | slice) -> int | list[int]:
+        if isinstance(i, slice):
+            return [throw_seed(self.seed, k) for k in range(*i.indices(self.n))]
+        k = i + self.n if i < 0 else i
+        if not 0 <= k < self.n:
+            raise IndexError(f"throw {i} of {self.n}")
+        return throw_seed(self.seed, k)
+
+
+def throw_seeds(seed: int, n: int) -> ThrowSeeds:
+    """Independent per-throw seeds derived from one run seed, made lazily (see :class:`ThrowSeeds`)."""
+    return ThrowSeeds(seed, n)
 
 
 def episode_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:

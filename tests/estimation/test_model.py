@@ -103,7 +103,7 @@ def test_truncated_weights_with_a_matching_card_are_refused(tmp_path):
     w = tmp_path / WEIGHTS_FILE
     w.write_bytes(w.read_bytes()[:100])
     card = json.loads((tmp_path / CARD_FILE).read_text())
-    card["weights_sha256"] = hashlib.sha256(w.read_bytes()).hexdigest()
+    card["files"][WEIGHTS_FILE] = hashlib.sha256(w.read_bytes()).hexdigest()
     (tmp_path / CARD_FILE).write_text(json.dumps(card))
     with pytest.raises(ModelError, match="damaged"):
         load_mlp(tmp_path, "abc")

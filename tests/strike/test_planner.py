@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -103,7 +104,7 @@ def test_skops_file_must_hold_a_forest(small_cfg: Config, planner_dir: Path, tmp
     shutil.copytree(planner_dir, d)
     sio.dump(make_pipeline(StandardScaler()), d / SKOPS_FILE)
     card = json.loads((d / CARD_FILE).read_text())
-    card["files"].pop("skops")
+    card["files"][SKOPS_FILE] = hashlib.sha256((d / SKOPS_FILE).read_bytes()).hexdigest()  # a card that vouches for it
     (d / CARD_FILE).write_text(json.dumps(card))
     with pytest.raises(ModelError, match="not a random forest"):
         load_sklearn_forest(d, small_cfg)

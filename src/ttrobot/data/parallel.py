@@ -1,18 +1,31 @@
-"""Runs one function over many throw indices in worker processes, with a progress bar.
+"""Runs one function over batches of throws, in this process or in worker processes, with a progress bar.
 
-Each task gets its own seed from :func:`ttrobot.rng.throw_seeds`, so results do not depend on the
-number of workers or on the order in which they finish; results come back in task order.
+The parallel map sits behind one small interface, :class:`Backend` (``imap`` over numbered
+batches, results in completion order), so another backend (e.g. Ray) can slot in beside
+:class:`LocalPool`. Each task carries its own seeds (:func:`ttrobot.rng.throw_seeds`), so results do
+not depend on the number of workers or on the order in which they finish.
+
+:class:`LocalPool` is ``concurrent.futures.ProcessPoolExecutor`` plus what it lacks for long runs:
+a bounded number of batches in flight (memory stays flat however many throws), workers that ignore
+Ctrl-C and die with their parent, and on an interrupt (Ctrl-C, SIGTERM) the queued batches
+cancelled and the workers terminated at once rather than waited for.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from typing import Any, TypeVar
+import contextlib
+import os
+import signal
+import sys
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any, Protocol, TypeVar
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 T = TypeVar("T")
+BatchFn = Callable[[Any, Any], Any]
+"""``fn(context, batch) -> result``: a module-level function (it is sent to worker processes)."""
 
 
 def progress_bar(description: str) -> Progress:
@@ -20,6 +33,119 @@ def progress_bar(description: str) -> Progress:
         TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
         TimeElapsedColumn(), TimeRemainingColumn(), transient=False,
     )
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity, not the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def capped_workers(workers: int) -> int:
+    """``workers``, or the number of cores with a warning on stderr when more were asked for.
+
+    More processes than cores only share the same cores (and memory: each worker holds a world);
+    results do not depend on the number of workers, so capping changes nothing but the wall time.
+    """
+    cores = available_cores()
+    if workers > cores:
+        print(f"ttrobot: warning: --workers {workers} is more than the {cores} core(s) available; using {cores}",
+              file=sys.stderr)
+        return cores
+    return max(1, workers)
+
+
+class Backend(Protocol):
+    """A parallel map over numbered batches."""
+
+    workers: int
+
+    def imap(self, fn: BatchFn, context: Any, batches: Iterable[tuple[int, Any]]) -> Generator[tuple[int, Any], None, None]:
+        """``(index, fn(context, batch))`` for every ``(index, batch)``, in completion order.
+
+        ``batches`` is consumed lazily. If the caller stops early or an exception (including
+        KeyboardInterrupt) passes through, queued work is cancelled and running work stopped.
+        """
+        ...
+
+
+def _worker_init() -> None:
+    """In each worker: Ctrl-C is the parent's to handle; SIGTERM kills; die when the parent dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    with contextlib.suppress(Exception):  # Linux only: PR_SET_PDEATHSIG, so a killed parent leaves no orphan
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)
+
+
+class LocalPool:
+    """Batches in this process (``workers == 1``) or in ``workers`` processes of this machine."""
+
+    def __init__(self, workers: int = 1) -> None:
+        self.workers = capped_workers(workers)
+
+    def imap(self, fn: BatchFn, context: Any, batches: Iterable[tuple[int, Any]]) -> Generator[tuple[int, Any], None, None]:
+        if self.workers <= 1:
+            for i, b in batches:
+                yield i, fn(context, b)
+            return
+        yield from self._imap_processes(fn, context, batches)
+
+    def _imap_processes(self, fn: BatchFn, context: Any, batches: Iterable[tuple[int, Any]]) -> Generator[tuple[int, Any], None, None]:
+        pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_worker_init)
+        pending: dict[Future[Any], int] = {}
+        source = iter(batches)
+        in_flight = 2 * self.workers  # enough to keep every worker busy; bounded, so memory is flat
+        finished = False
+        try:
+            for i, b in source:
+                pending[pool.submit(fn, context, b)] = i
+                if len(pending) >= in_flight:
+                    break
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    i = pending.pop(f)
+                    result = f.result()
+                    for j, b in source:
+                        pending[pool.submit(fn, context, b)] = j
+                        break
+                    yield i, result
+            finished = True
+        finally:
+            if finished:
+                pool.shutdown(wait=True)
+            else:
+                _terminate(pool)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Cancel queued batches and end the workers now (Python 3.14 has ``terminate_workers``; 3.11 does not)."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(timeout=2.0)
+            if p.is_alive():
+                p.kill()
+                p.join(timeout=1.0)
+
+
+def make_backend(workers: int = 1) -> Backend:
+    """The backend for ``workers`` (today always :class:`LocalPool`)."""
+    return LocalPool(workers)
+
+
+def batched(items: Sequence[Any], chunk: int) -> Iterator[tuple[int, Sequence[Any]]]:
+    """``(index, items[index * chunk : (index + 1) * chunk])``, made lazily (``items`` may be lazy too)."""
+    for k, start in enumerate(range(0, len(items), chunk)):
+        yield k, items[start : start + chunk]
 
 
 def run_tasks(
@@ -31,26 +157,20 @@ def run_tasks(
     description: str = "working",
     chunk: int = 25,
     show_progress: bool = True,
+    backend: Backend | None = None,
 ) -> list[T]:
     """``fn(context, batch) -> results`` over ``items`` in batches; results flattened in item order.
 
     ``context`` (e.g. the config) is sent to every worker; ``fn`` must be a module-level function.
+    ``items`` may be a lazy sequence (e.g. :class:`ttrobot.rng.ThrowSeeds`): batches are cut as the
+    workers take them.
     """
-    batches = [items[i : i + chunk] for i in range(0, len(items), chunk)]
-    out: list[list[T]] = [[] for _ in batches]
+    be = backend if backend is not None else make_backend(workers)
+    out: dict[int, list[T]] = {}
     with progress_bar(description) as bar:
         task = bar.add_task(description, total=len(items), visible=show_progress)
-        if workers <= 1:
-            for i, b in enumerate(batches):
-                out[i] = fn(context, b)
-                bar.advance(task, len(b))
-        else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = {pool.submit(fn, context, b): i for i, b in enumerate(batches)}
-                from concurrent.futures import as_completed
-
-                for f in as_completed(futures):
-                    i = futures[f]
-                    out[i] = f.result()
-                    bar.advance(task, len(batches[i]))
-    return [r for b in out for r in b]
+        with contextlib.closing(be.imap(fn, context, batched(items, chunk))) as results:
+            for i, res in results:
+                out[i] = res
+                bar.advance(task, len(res))
+    return [r for i in sorted(out) for r in out[i]]

@@ -1,4 +1,4 @@
-"""Datasets as Parquet: one writer for every collection command (atomic: a crash leaves no half file) and one checked reader."""
+"""Datasets as Parquet: the schema and metadata of every data set, an atomic writer and one checked reader."""
 
 from __future__ import annotations
 
@@ -10,14 +10,13 @@ from typing import Any
 from ttrobot import __version__
 from ttrobot.config import Config
 from ttrobot.errors import DataError
+from ttrobot.files import atomic_path
 
 
-def table_with_metadata(arrays: Sequence[Any], columns: Mapping[str, str], cfg: Config, *, kind: str, seed: int,
-                        throws: int, extra: dict[str, str] | None = None) -> Any:
-    """A pyarrow table of ``arrays`` named by ``columns`` (name -> unit and meaning) carrying what made it."""
-    import pyarrow as pa  # noqa: PLC0415
-
-    meta = {
+def dataset_metadata(columns: Mapping[str, str], cfg: Config, *, kind: str, seed: int, throws: int,
+                     extra: dict[str, str] | None = None) -> dict[str, str]:
+    """The ``ttrobot.*`` file metadata of a data set: what made it (config, seed, throws) and its columns."""
+    return {
         "ttrobot.kind": kind,
         "ttrobot.seed": str(seed),
         "ttrobot.throws": str(throws),
@@ -28,20 +27,35 @@ def table_with_metadata(arrays: Sequence[Any], columns: Mapping[str, str], cfg: 
         "ttrobot.columns": json.dumps(dict(columns)),
         "ttrobot.version": __version__,
     }
+
+
+def dataset_schema(types: Mapping[str, Any], columns: Mapping[str, str], cfg: Config, *, kind: str, seed: int,
+                   throws: int, extra: dict[str, str] | None = None) -> Any:
+    """The pyarrow schema of a data set: ``columns`` (name -> meaning) typed by ``types`` (name -> pyarrow type)."""
+    import pyarrow as pa  # noqa: PLC0415
+
+    meta = dataset_metadata(columns, cfg, kind=kind, seed=seed, throws=throws, extra=extra)
+    return pa.schema([pa.field(c, types[c]) for c in columns], metadata=meta)
+
+
+def table_with_metadata(arrays: Sequence[Any], columns: Mapping[str, str], cfg: Config, *, kind: str, seed: int,
+                        throws: int, extra: dict[str, str] | None = None) -> Any:
+    """A pyarrow table of ``arrays`` named by ``columns`` (name -> unit and meaning) carrying what made it."""
+    import pyarrow as pa  # noqa: PLC0415
+
+    meta = dataset_metadata(columns, cfg, kind=kind, seed=seed, throws=throws, extra=extra)
     schema = pa.schema([pa.field(c, a.type) for c, a in zip(columns, arrays)], metadata=meta)
     return pa.Table.from_arrays(list(arrays), schema=schema)
 
 
 def write_table(table: Any, out: Path) -> None:
-    """Write the pyarrow ``table`` to ``out`` (a .parquet path; parents are made), atomically."""
+    """Write the pyarrow ``table`` to ``out`` (a .parquet path; parents are made), atomically and uniquely."""
     import pyarrow.parquet as pq  # noqa: PLC0415
 
-    if out.suffix != ".parquet":
+    if Path(out).suffix != ".parquet":
         raise DataError(f"--out {out} must end in .parquet")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".parquet.tmp")
-    pq.write_table(table, tmp)
-    tmp.replace(out)
+    with atomic_path(out) as tmp:
+        pq.write_table(table, str(tmp))
 
 
 def read_dataset(path: str | Path, cfg: Config, *, kind: str, what: str, columns: Sequence[str],
@@ -55,6 +69,8 @@ def read_dataset(path: str | Path, cfg: Config, *, kind: str, what: str, columns
     import pyarrow.parquet as pq  # noqa: PLC0415
 
     p = Path(path)
+    if p.is_dir():
+        raise DataError(f"{what} {p} is a directory; pass the .parquet file made by `{command} --out FILE.parquet`")
     if not p.is_file():
         raise DataError(f"{what} {p} does not exist; make it with `{command} --throws N --out {p}`")
     try:

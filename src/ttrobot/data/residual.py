@@ -4,26 +4,25 @@ One row per throw in a Parquet file (schema in :mod:`ttrobot.estimation.dataset`
 the run seed and the column descriptions in the file's metadata. Throws run in fixed batches of
 ``estimation.collect_batch_throws``, each batch in a fresh ball-only world, and every throw draws
 from its own seed (:func:`ttrobot.rng.throw_seeds`): the file is the same with any number of
-workers, byte for byte.
+workers, byte for byte, and after ``--resume`` (streamed in row groups: :mod:`ttrobot.data.collection`).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ttrobot.config import Config
-from ttrobot.data.parallel import run_tasks
-from ttrobot.data.parquet import table_with_metadata, write_table
-from ttrobot.errors import DataError
+from ttrobot.data.collection import CollectionSpec, collect_to_parquet, column_counts
+from ttrobot.data.parquet import dataset_schema, write_table  # noqa: F401  (callers write tables through here)
 from ttrobot.estimation.dataset import COLUMNS, KIND
-from ttrobot.rng import make_rng, throw_seeds
+from ttrobot.rng import make_rng
 from ttrobot.sim.throw import run_throw
 from ttrobot.sim.world import World
 
@@ -62,33 +61,58 @@ def collect_batch(cfg: Config, batch: Sequence[tuple[int, int]]) -> list[dict[st
         return [_row(cfg, i, s, world) for i, s in batch]
 
 
-def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, show_progress: bool = True) -> Any:
-    """``throws`` launcher throws for run ``seed`` as a pyarrow Table with the file metadata attached."""
+_TYPES_SPECIAL = {"throw": "int64", "throw_seed": "int64", "crossed": "bool_", "table_bounces": "int64",
+                  "net_contacts": "int64", "end_reason": "string"}
+
+
+def schema(cfg: Config, throws: int, seed: int) -> Any:
+    """The data set's pyarrow schema with its file metadata."""
     import pyarrow as pa
 
-    items = list(enumerate(throw_seeds(seed, throws)))
-    rows = run_tasks(
-        collect_batch, cfg, items, workers=workers, description="residual throws",
-        chunk=cfg.estimation.collect_batch_throws, show_progress=show_progress,
-    )
-    types = {"throw": pa.int64(), "throw_seed": pa.int64(), "crossed": pa.bool_(), "table_bounces": pa.int64(),
-             "net_contacts": pa.int64(), "end_reason": pa.string()}
-    arrays = [pa.array([r[c] for r in rows], type=types.get(c, pa.float64())) for c in COLUMNS]
-    return table_with_metadata(arrays, COLUMNS, cfg, kind=KIND, seed=seed, throws=throws)
+    types = {c: getattr(pa, _TYPES_SPECIAL.get(c, "float64"))() for c in COLUMNS}
+    return dataset_schema(types, COLUMNS, cfg, kind=KIND, seed=seed, throws=throws)
+
+
+def spec(cfg: Config, throws: int, seed: int, out: Path) -> CollectionSpec:
+    """What ``ttrobot collect residual --throws throws --seed seed --out out`` writes."""
+    return CollectionSpec(out=Path(out), schema=schema(cfg, throws, seed), throws=throws, seed=seed,
+                          batch_throws=cfg.estimation.collect_batch_throws, command="ttrobot collect residual")
+
+
+def collect_file(cfg: Config, throws: int, seed: int, out: Path, *, workers: int = 1, resume: bool = False,
+                 show_progress: bool = True) -> None:
+    """Collect ``throws`` throws of run ``seed`` into the Parquet file ``out``, streamed and resumable."""
+    s = spec(cfg, throws, seed, out)
+    flags = f"--throws {throws} --seed {seed} --out {out}"
+
+    def interrupted(done: int, total: int) -> None:
+        print(f"interrupted: {done} of {total} throws are kept in {s.partial}; continue with "
+              f"`ttrobot collect residual {flags} --resume`", file=sys.stderr)
+
+    collect_to_parquet(s, collect_batch, cfg, workers=workers, resume=resume, description="residual throws",
+                       show_progress=show_progress, resume_flags=flags, on_interrupt=interrupted)
+
+
+def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, show_progress: bool = True) -> Any:
+    """``throws`` launcher throws for run ``seed`` as a pyarrow Table (the file :func:`collect_file` writes, read back)."""
+    import pyarrow.parquet as pq
+
+    with tempfile.TemporaryDirectory(prefix="ttrobot_collect_") as d:
+        out = Path(d) / "residual.parquet"
+        collect_file(cfg, throws, seed, out, workers=workers, show_progress=show_progress)
+        return pq.read_table(str(out))
 
 
 def cli_collect(args: argparse.Namespace, cfg: Config) -> int:
     out = Path(args.out)
-    if out.suffix != ".parquet":
-        raise DataError(f"--out {out} must end in .parquet")
     t_start = time.perf_counter()
-    table = collect(cfg, args.throws, args.seed, workers=args.workers)
+    collect_file(cfg, args.throws, args.seed, out, workers=args.workers, resume=getattr(args, "resume", False))
     wall = time.perf_counter() - t_start
-    write_table(table, out)
-    crossed = np.asarray(table.column("crossed").to_numpy(zero_copy_only=False), dtype=bool)
+    crossed = column_counts(out, "crossed")
+    n = sum(crossed.values())
     print(
-        f"wrote {out}: {table.num_rows} throws (seed {args.seed}), {int(crossed.sum())} crossed x = "
-        f"{cfg.strike_window.plane_x_m} m, {int((~crossed).sum())} did not (kept, crossed = false)"
+        f"wrote {out}: {n} throws (seed {args.seed}), {crossed.get(True, 0)} crossed x = "
+        f"{cfg.strike_window.plane_x_m} m, {crossed.get(False, 0)} did not (kept, crossed = false)"
     )
-    print(f"collection: {wall:.1f} s with {args.workers} worker(s), {table.num_rows / wall:.1f} throws/s")
+    print(f"collection: {wall:.1f} s with {args.workers} worker(s), {n / wall:.1f} throws/s")
     return 0

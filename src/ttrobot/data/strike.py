@@ -17,7 +17,7 @@ deterministic and the look-ahead touches nothing, so the two flights are identic
 ``ttrobot collect strike`` runs :func:`strike_episode` with random wrist velocities and writes one
 Parquet row per throw (columns below, units in the names). Throws run in fixed batches of
 ``[strike] collect_batch_throws``, each in a fresh world, and every throw draws from its own seed:
-the file is the same with any number of workers.
+the file is the same with any number of workers, and after ``--resume``.
 """
 
 from __future__ import annotations
@@ -25,6 +25,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -34,9 +36,10 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.data.parquet import read_dataset, table_with_metadata, write_table
+from ttrobot.data.collection import CollectionSpec, collect_to_parquet, column_counts
+from ttrobot.data.parquet import dataset_schema, read_dataset, write_table  # noqa: F401  (callers write tables through here)
 from ttrobot.errors import DataError, InputError, ModelError
-from ttrobot.rng import episode_streams, throw_seeds
+from ttrobot.rng import episode_streams
 from ttrobot.strike.features import strike_hash
 
 if TYPE_CHECKING:
@@ -394,7 +397,8 @@ def omega_bounds(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
         return -sc.omega_fraction * vmax, sc.omega_fraction * vmax
     lo, hi = np.array(sc.omega_low_rad_s), np.array(sc.omega_high_rad_s)
     if np.any(np.abs(lo) > vmax) or np.any(np.abs(hi) > vmax):
-        raise ConfigError(f"strike.omega_low_rad_s {list(lo)} / omega_high_rad_s {list(hi)} exceed the J4-J6 top speeds {list(vmax)}")
+        raise ConfigError(f"strike.omega_low_rad_s {lo.tolist()} / omega_high_rad_s {hi.tolist()} exceed the J4-J6 "
+                          f"top speeds {vmax.tolist()} rad/s; keep every |omega| within them")
     return lo, hi
 
 
@@ -512,35 +516,70 @@ def collect_batch(job: CollectJob, batch: Sequence[tuple[int, int]]) -> list[dic
     return rows
 
 
-def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, source: str = "auto",
-            models_dir: Path = Path("models/residual"), show_progress: bool = True) -> Any:
-    """``throws`` random strikes for run ``seed`` as a pyarrow Table with the file metadata attached."""
-    from ttrobot.data.parallel import run_tasks
+def spec(cfg: Config, throws: int, seed: int, out: Path, source: StrikePointSource) -> CollectionSpec:
+    """What ``ttrobot collect strike`` writes for these arguments (p_s from ``source``)."""
+    return CollectionSpec(out=Path(out), schema=strike_schema(cfg, seed=seed, throws=throws, source=source),
+                          throws=throws, seed=seed, batch_throws=cfg.strike.collect_batch_throws,
+                          command="ttrobot collect strike")
 
+
+def collect_file(cfg: Config, throws: int, seed: int, out: Path, *, workers: int = 1, source: str = "auto",
+                 models_dir: Path = Path("models/residual"), resume: bool = False, show_progress: bool = True) -> None:
+    """``throws`` random strikes of run ``seed`` into the Parquet file ``out``, streamed and resumable."""
     resolved = resolve_source(source, models_dir, cfg)  # fail here, not in a worker
     job = CollectJob(cfg, resolved.name, models_dir)
-    items = list(enumerate(throw_seeds(seed, throws)))
-    rows = run_tasks(collect_batch, job, items, workers=workers, description="strike throws",
-                     chunk=cfg.strike.collect_batch_throws, show_progress=show_progress)
-    return strike_table(cfg, rows, seed=seed, throws=throws, source=resolved)
+    s = spec(cfg, throws, seed, out, resolved)
+    flags = f"--throws {throws} --seed {seed} --out {out} --strike-point {resolved.name}"
+
+    def interrupted(done: int, total: int) -> None:
+        print(f"interrupted: {done} of {total} strikes are kept in {s.partial}; continue with "
+              f"`ttrobot collect strike {flags} --resume`", file=sys.stderr)
+
+    collect_to_parquet(s, collect_batch, job, workers=workers, resume=resume, description="strike throws",
+                       show_progress=show_progress, resume_flags=flags, on_interrupt=interrupted)
+
+
+def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, source: str = "auto",
+            models_dir: Path = Path("models/residual"), show_progress: bool = True) -> Any:
+    """``throws`` random strikes for run ``seed`` as a pyarrow Table (the file :func:`collect_file` writes, read back)."""
+    import pyarrow.parquet as pq
+
+    with tempfile.TemporaryDirectory(prefix="ttrobot_collect_") as d:
+        out = Path(d) / "strike.parquet"
+        collect_file(cfg, throws, seed, out, workers=workers, source=source, models_dir=models_dir,
+                     show_progress=show_progress)
+        return pq.read_table(str(out))
+
+
+def _types() -> dict[str, Any]:
+    import pyarrow as pa
+
+    def typ(c: str) -> Any:
+        return pa.int64() if c in _INT else pa.bool_() if c in _BOOL else pa.string() if c in _STR else pa.float64()
+
+    return {c: typ(c) for c in COLUMNS}
+
+
+def _extra(cfg: Config, source: StrikePointSource) -> dict[str, str]:
+    lo, hi = omega_bounds(cfg)
+    return {
+        "ttrobot.strike_point_source": source.name,
+        "ttrobot.strike_point_detail": source.detail,
+        "ttrobot.omega_sampling": json.dumps({"mode": cfg.strike.omega_sampling, "low_rad_s": lo.tolist(), "high_rad_s": hi.tolist()}),
+        "ttrobot.strike_hash": strike_hash(cfg),
+    }
+
+
+def strike_schema(cfg: Config, *, seed: int, throws: int, source: StrikePointSource) -> Any:
+    """The strike data set's pyarrow schema with its metadata (config, seed, p_s source)."""
+    return dataset_schema(_types(), COLUMNS, cfg, kind=KIND, seed=seed, throws=throws, extra=_extra(cfg, source))
 
 
 def strike_table(cfg: Config, rows: list[dict[str, Any]], *, seed: int, throws: int, source: StrikePointSource) -> Any:
     """Rows (see :data:`COLUMNS`) as a pyarrow Table with the data set's metadata (config, seed, p_s source)."""
     import pyarrow as pa
 
-    def typ(c: str) -> Any:
-        return pa.int64() if c in _INT else pa.bool_() if c in _BOOL else pa.string() if c in _STR else pa.float64()
-
-    lo, hi = omega_bounds(cfg)
-    arrays = [pa.array([r[c] for r in rows], type=typ(c)) for c in COLUMNS]
-    extra = {
-        "ttrobot.strike_point_source": source.name,
-        "ttrobot.strike_point_detail": source.detail,
-        "ttrobot.omega_sampling": json.dumps({"mode": cfg.strike.omega_sampling, "low_rad_s": lo.tolist(), "high_rad_s": hi.tolist()}),
-        "ttrobot.strike_hash": strike_hash(cfg),
-    }
-    return table_with_metadata(arrays, COLUMNS, cfg, kind=KIND, seed=seed, throws=throws, extra=extra)
+    return pa.Table.from_pylist(rows, schema=strike_schema(cfg, seed=seed, throws=throws, source=source))
 
 
 def read_strike_data(path: Path, cfg: Config) -> tuple[Any, dict[str, str]]:
@@ -562,21 +601,19 @@ def read_strike_data(path: Path, cfg: Config) -> tuple[Any, dict[str, str]]:
 
 def cli_collect(args: argparse.Namespace, cfg: Config) -> int:
     out = Path(args.out)
-    if out.suffix != ".parquet":
-        raise DataError(f"--out {out} must end in .parquet")
     source = getattr(args, "strike_point", "auto")
     models_dir = Path(getattr(args, "estimator", Path("models/residual")))
     t0 = time.perf_counter()
-    table = collect(cfg, args.throws, args.seed, workers=args.workers, source=source, models_dir=models_dir)
+    collect_file(cfg, args.throws, args.seed, out, workers=args.workers, source=source, models_dir=models_dir,
+                 resume=getattr(args, "resume", False))
     wall = time.perf_counter() - t0
-    write_table(table, out)
-    meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
-    contact = np.asarray(table.column("contact").to_numpy(zero_copy_only=False), bool)
-    kind = np.asarray(table.column("landing_kind").to_numpy(zero_copy_only=False))
-    opp = np.asarray(table.column("on_opponent_half").to_numpy(zero_copy_only=False), bool)
-    n = table.num_rows
+    import pyarrow.parquet as pq
+
+    meta = {k.decode(): v.decode() for k, v in (pq.read_schema(str(out)).metadata or {}).items()}
+    contact, kind, opp = column_counts(out, "contact"), column_counts(out, "landing_kind"), column_counts(out, "on_opponent_half")
+    n = sum(contact.values())
     print(f"wrote {out}: {n} strikes (seed {args.seed}), p_s from {meta['ttrobot.strike_point_source']}")
-    print(f"  paddle contact {contact.mean():.1%}, landed on the table {(kind == 'table').mean():.1%}, "
-          f"on the opponent's half {opp.mean():.1%}")
+    print(f"  paddle contact {contact.get(True, 0) / n:.1%}, landed on the table {kind.get('table', 0) / n:.1%}, "
+          f"on the opponent's half {opp.get(True, 0) / n:.1%}")
     print(f"collection: {wall:.1f} s with {args.workers} worker(s), {n / wall:.1f} strikes/s")
     return 0

@@ -17,7 +17,6 @@ Normalisation, stored with the weights:
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.errors import ModelError
+from ttrobot.files import atomic_path, card_files, check_card_files, write_json
 
 WEIGHTS_FILE = "residual.safetensors"
 CARD_FILE = "card.json"
@@ -146,19 +146,15 @@ class ResidualMLP:
                 "x_mean": n.x_mean, "x_scale": n.x_scale, "y_center": n.y_center, "y_scale": n.y_scale}
 
     def save(self, out_dir: Path, card: dict[str, Any], header: dict[str, str]) -> None:
-        """Write the weights (safetensors, float64) and ``card`` (JSON, with the weights' sha256) into ``out_dir``."""
+        """Write the weights (safetensors, float64) and ``card`` (JSON, listing every file with its sha256) into ``out_dir``."""
         from safetensors.numpy import save_file
 
         out_dir.mkdir(parents=True, exist_ok=True)
-        wpath = out_dir / WEIGHTS_FILE
-        save_file({k: np.ascontiguousarray(v, dtype=np.float64) for k, v in self.tensors().items()}, str(wpath),
-                  metadata={"format": FORMAT, **header})
-        card = {**card, "format": FORMAT, "weights_file": WEIGHTS_FILE, "weights_sha256": _sha256(wpath)}
-        (out_dir / CARD_FILE).write_text(json.dumps(card, indent=2, sort_keys=False) + "\n", encoding="utf-8")
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+        with atomic_path(out_dir / WEIGHTS_FILE) as tmp:
+            save_file({k: np.ascontiguousarray(v, dtype=np.float64) for k, v in self.tensors().items()}, str(tmp),
+                      metadata={"format": FORMAT, **header})
+        card = {**card, "format": FORMAT, "weights_file": WEIGHTS_FILE, "files": card_files(out_dir, [WEIGHTS_FILE])}
+        write_json(out_dir / CARD_FILE, card)  # last: a card names only files already in place
 
 
 def read_card(model_dir: str | Path) -> dict[str, Any]:
@@ -181,8 +177,8 @@ def read_card(model_dir: str | Path) -> dict[str, Any]:
 def load_mlp(model_dir: str | Path, world_hash: str) -> tuple[ResidualMLP, dict[str, Any]]:
     """Load the network in ``model_dir`` made for the world with ``world_hash``; returns it and its card.
 
-    Raises ModelError when the card or weights are missing or damaged (the weights' sha256 must
-    match the card's) or the model was made for another world config.
+    Raises ModelError when the card or weights are missing or damaged (every file the card lists
+    must match its sha256; a card without the list is refused) or the model was made for another world config.
     """
     d = Path(model_dir)
     card = read_card(d)
@@ -191,11 +187,8 @@ def load_mlp(model_dir: str | Path, world_hash: str) -> tuple[ResidualMLP, dict[
             f"the residual model in {d} was made for world config {card.get('world_hash')}, but the config in use is "
             f"{world_hash}; train it again for this config (`ttrobot train residual --data ... --out {d}`)"
         )
-    wpath = d / str(card.get("weights_file", WEIGHTS_FILE))
-    if not wpath.is_file():
-        raise ModelError(f"{wpath} is missing; train the model again")
-    if _sha256(wpath) != card.get("weights_sha256"):
-        raise ModelError(f"{wpath} is damaged (its sha256 differs from the card's); train the model again")
+    wpath = d / WEIGHTS_FILE
+    check_card_files(card, d, [wpath.name], retrain=f"`ttrobot train residual --data ... --out {d}`")
     from safetensors import SafetensorError
     from safetensors.numpy import load_file
 

@@ -9,6 +9,7 @@ from typing import Any
 
 from ttrobot.config import Config
 from ttrobot.errors import InputError
+from ttrobot.files import atomic_path
 
 # Frames are grabbed at this rate of simulated time and written at VIDEO_FPS: 4x slow motion,
 # so that a 0.6 s rally is a few seconds long and the 30 ms swing spans several frames.
@@ -56,9 +57,10 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
 
         video.parent.mkdir(parents=True, exist_ok=True)
         frames: Any = grabber.frames
-        if video.suffix.lower() == ".gif":
-            imageio.mimsave(video, frames, duration=1.0 / VIDEO_FPS, loop=0)
-        else:
-            imageio.mimsave(video, frames, fps=VIDEO_FPS, macro_block_size=8)
+        with atomic_path(video) as tmp:
+            if video.suffix.lower() == ".gif":
+                imageio.mimsave(tmp, frames, duration=1.0 / VIDEO_FPS, loop=0)
+            else:
+                imageio.mimsave(tmp, frames, fps=VIDEO_FPS, macro_block_size=8)
         print(f"wrote {video} ({len(grabber.frames)} frames, {GRAB_HZ / VIDEO_FPS:.0f}x slow motion)")
     return 0

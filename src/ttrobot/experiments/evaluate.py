@@ -18,6 +18,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.data.parallel import run_tasks
+from ttrobot.files import write_text
 from ttrobot.rng import throw_seeds
 
 TIMING_KEYS = ("estimate", "plan", "strike_velocity", "decision_total")
@@ -137,6 +138,6 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     print(summary_text(summary, title="ttrobot evaluate" + (" --no-residual" if args.no_residual else "")))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        write_text(args.json, json.dumps(summary, indent=2) + "\n")
         print(f"wrote {args.json}")
     return 0

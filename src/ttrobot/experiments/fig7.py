@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.files import atomic_path, write_text
 
 MAX_TRIES = 20
 STAGE_COLOURS = {"wait": "#eeeeee", "A": "#ffe0b2", "B": "#c8e6c9", "C": "#bbdefb", "D": "#f8bbd0",
@@ -73,7 +74,8 @@ def plot(res: Any, seed: int, path: Path) -> list[tuple[str, float, float]]:
     ax.set_xlim(t[0], t[-1])
     ax.set_title(f"Fig. 7: paddle speed over episode {seed} ({res.outcome})", pad=18)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=130)
     plt.close(fig)
     return spans
 
@@ -87,7 +89,7 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
                "target_pL_m": res.target_pL_m, "landing_error_m": res.landing_error_m,
                "peak_paddle_speed_m_s": float(np.max(res.trace["paddle_speed_m_s"])),
                "stages": [{"stage": s, "t_start_s": a, "t_end_s": b} for s, a, b in spans]}
-    (out / "fig7.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    write_text(out / "fig7.json", json.dumps(summary, indent=2) + "\n")
     for s, a, b in spans:
         print(f"  {s:6s} {a:7.3f} - {b:7.3f} s")
     print(f"episode {seed}: {res.outcome}; wrote {out}/fig7_paddle_speed.png and fig7.json")

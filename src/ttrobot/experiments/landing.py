@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.files import atomic_open, atomic_path, write_text
 from ttrobot.rng import throw_seeds
 
 
@@ -189,7 +190,8 @@ def plot_fig6(cfg: Config, rows: list[dict[str, Any]], path: Path) -> None:
     ax.set_title(f"Fig. 6: {len(rows)} strikes aimed by the striking velocity planner")
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=130)
     plt.close(fig)
 
 
@@ -211,7 +213,8 @@ def plot_hist(rows: list[dict[str, Any]], summary: dict[str, Any], path: Path) -
     ax.set_title("Distance from target to landing")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=130)
     plt.close(fig)
 
 
@@ -262,12 +265,12 @@ def summary_markdown(s: dict[str, Any]) -> str:
 def write(cfg: Config, res: LandingResult, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     keys = list(res.rows[0])
-    with open(out / "landing.csv", "w", newline="", encoding="utf-8") as f:
+    with atomic_open(out / "landing.csv", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(res.rows)
-    (out / "landing_summary.json").write_text(json.dumps(res.summary, indent=2) + "\n", encoding="utf-8")
-    (out / "landing_summary.md").write_text(summary_markdown(res.summary), encoding="utf-8")
+    write_text(out / "landing_summary.json", json.dumps(res.summary, indent=2) + "\n")
+    write_text(out / "landing_summary.md", summary_markdown(res.summary))
     plot_fig6(cfg, res.rows, out / "fig6_landing.png")
     plot_hist(res.rows, res.summary, out / "landing_error_hist.png")
 

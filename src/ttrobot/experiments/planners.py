@@ -29,6 +29,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.errors import InputError
+from ttrobot.files import atomic_open, atomic_path, write_text
 from ttrobot.planning.contact_ready import ContactReadyPlanner, PlanResult
 from ttrobot.planning.kinematics import IKSolution, rotation_angle
 from ttrobot.planning.planner import (
@@ -339,7 +340,7 @@ def write(res: PlannersResult, out: Path, cfg: Config) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     path = out / "planner_runs.csv"
-    with path.open("w", newline="", encoding="utf-8") as f:
+    with atomic_open(path, newline="") as f:
         w = csv.writer(f)
         w.writerow(["planner", "mode", "target", "p_x_m", "p_y_m", "p_z_m", "status", "setup_s", "solve_s", "simplify_s", "total_s",
                     "first_solution_s", "raw_waypoints", "waypoints", "raw_length_rad", "path_length_rad", "states_checked"])
@@ -352,7 +353,7 @@ def write(res: PlannersResult, out: Path, cfg: Config) -> list[Path]:
     written.append(path)
     rows = summary(res)
     path = out / "planner_summary.csv"
-    with path.open("w", newline="", encoding="utf-8") as f:
+    with atomic_open(path, newline="") as f:
         dw = csv.DictWriter(f, fieldnames=list(rows[0]))
         dw.writeheader()
         dw.writerows(rows)
@@ -360,21 +361,21 @@ def write(res: PlannersResult, out: Path, cfg: Config) -> list[Path]:
     ex_sum = execution_summary(res.executions, cfg) if res.executions else {}
     if res.executions:
         path = out / "executions.csv"
-        with path.open("w", newline="", encoding="utf-8") as f:
+        with atomic_open(path, newline="") as f:
             ew = csv.DictWriter(f, fieldnames=list(asdict(res.executions[0])))
             ew.writeheader()
             ew.writerows(asdict(e) for e in res.executions)
         written.append(path)
     path = out / "planners.json"
-    path.write_text(json.dumps({
+    write_text(path, json.dumps({
         "seed": res.seed, "time_limit_s": res.time_limit_s, "targets": len(res.targets_m), "draws": res.draws,
         "planners": res.planners, "not_available": res.unavailable, "excluded": res.excluded,
         "summary": rows, "execution": ex_sum, "config_hash": cfg.hash(),
-    }, indent=2, default=float) + "\n", encoding="utf-8")
+    }, indent=2, default=float) + "\n")
     written.append(path)
     written.append(_box_plot(res, out / "fig5_planning_times.png"))
     written.append(_report(res, rows, ex_sum, out / "report.md"))
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n", encoding="utf-8")
+    write_text(out / "config.json", json.dumps(cfg.to_dict(), indent=2) + "\n")
     return written
 
 
@@ -406,7 +407,8 @@ def _box_plot(res: PlannersResult, path: Path) -> Path:
                  "success rate under each name", fontsize=9)
     ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=130)
     plt.close(fig)
     return path
 
@@ -435,7 +437,7 @@ def _report(res: PlannersResult, rows: list[dict[str, Any]], ex: dict[str, Any],
         lines += ["", "Notes:"] + [f"- {n}: {t}" for n, t in notes.items()]
     if ex:
         lines += ["", "## Execution in PyBullet (computed-torque tracking)", "", "```", json.dumps(ex, indent=2, default=float), "```"]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_text(path, "\n".join(lines) + "\n")
     return path
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import Any
 
 from ttrobot import __version__
 from ttrobot.config import Config
+from ttrobot.files import write_bytes, write_text
 
 PAPER: dict[str, Any] = {
     "interception_rate": 0.985,
@@ -124,15 +124,15 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
     if code != 0:
         raise TTRobotError(f"step '{step.name}' (ttrobot {' '.join(step.argv)}) exited with code {code}; see its output above")
     marker.parent.mkdir(parents=True, exist_ok=True)
-    marker.write_text(json.dumps({"argv": step.argv, "seconds": step.seconds}, indent=2) + "\n")
+    write_text(marker, json.dumps({"argv": step.argv, "seconds": step.seconds}, indent=2) + "\n")
 
 
 def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path | None, force: bool) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     from ttrobot.config import DEFAULT_CONFIG_PATH  # noqa: PLC0415
 
-    shutil.copyfile(config_path or DEFAULT_CONFIG_PATH, out / "config.toml")
-    (out / "config.resolved.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    write_bytes(out / "config.toml", Path(config_path or DEFAULT_CONFIG_PATH).read_bytes())
+    write_text(out / "config.resolved.json", json.dumps(cfg.to_dict(), indent=2) + "\n")
     steps = build_steps(out, sizes, workers, config_path)
     t0 = time.perf_counter()
     for i, s in enumerate(steps, 1):
@@ -142,7 +142,7 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
     total = time.perf_counter() - t0
     info = {"total_s": total, "steps": [{"name": s.name, "seconds": s.seconds, "skipped": s.skipped} for s in steps],
             "sizes": sizes.__dict__, "workers": workers, "version": __version__, "config_hash": cfg.hash()}
-    (out / "run.json").write_text(json.dumps(info, indent=2) + "\n")
+    write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
     write_report(out, cfg, info)
     return info
 
@@ -220,7 +220,7 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
         took = "skipped (done before)" if s["skipped"] else f"{s['seconds']:.1f}"
         lines.append(f"| {s['name']} | {took} |")
     p = out / "report.md"
-    p.write_text("\n".join(lines) + "\n")
+    write_text(p, "\n".join(lines) + "\n")
     return p
 
 

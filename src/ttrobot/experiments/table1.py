@@ -27,6 +27,7 @@ from ttrobot.errors import ModelError
 from ttrobot.estimation.dataset import ResidualData, Split, load_residual_data, split_data
 from ttrobot.estimation.model import Normaliser, ResidualMLP, load_mlp
 from ttrobot.estimation.train import evaluate_test, metrics, train_residual, training_rows
+from ttrobot.files import write_text
 from ttrobot.rng import make_rng
 
 # Table I of the paper (MSE in m^2, MAE in m): name -> (MSE y, MAE y, R2 y, MSE z, MAE z, R2 z).
@@ -258,14 +259,14 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     model_dir = getattr(args, "model", None)
     res = run(cfg, args.data, make_rng(args.seed), model_dir=model_dir, log=print)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table1.csv").write_text(to_csv(res), encoding="utf-8")
+    write_text(out / "table1.csv", to_csv(res))
     md = to_markdown(res)
-    (out / "table1.md").write_text(md, encoding="utf-8")
-    (out / "table1.json").write_text(json.dumps({
+    write_text(out / "table1.md", md)
+    write_text(out / "table1.json", json.dumps({
         "rows": res.rows, "hidden_width": res.hidden_width, "test_throws": res.test_throws,
         "test_net_hits": res.test_net_hits, "train_rows": res.train_rows, "mlp_test": res.mlp_test,
         "notes": res.notes, "seed": args.seed, "data": str(args.data), "world_hash": cfg.world_hash(),
-    }, indent=2) + "\n", encoding="utf-8")
+    }, indent=2) + "\n")
     print(md)
     print(f"wrote {out}/table1.csv, table1.md, table1.json")
     return 0

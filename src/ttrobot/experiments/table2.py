@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.files import atomic_open, write_text
 from ttrobot.strike.baselines import per_output_metrics, split_indices, table2_models
 from ttrobot.strike.features import OUTPUT_LABELS
 
@@ -91,16 +92,16 @@ def markdown(res: Table2Result) -> str:
 
 def write(res: Table2Result, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "table2.csv", "w", newline="", encoding="utf-8") as f:
+    with atomic_open(out / "table2.csv", newline="") as f:
         w = csv.writer(f)
         w.writerow(["source", "model"] + [f"{lab}_{m}" for lab in OUTPUT_LABELS for m in ("r2", "mae_rad_s", "mse_rad2_s2")] + ["fit_s"])
         for r in res.rows:
             w.writerow(["ours", r["model"]] + [r[m][i] for i in range(3) for m in ("r2", "mae", "mse")] + [r["fit_s"]])
         for name, vals in PAPER_TABLE2.items():
             w.writerow(["paper", name, *vals, ""])
-    (out / "table2.md").write_text(markdown(res), encoding="utf-8")
-    (out / "table2.json").write_text(json.dumps({"rows": res.rows, "n_train": res.n_train, "n_test": res.n_test,
-                                                 "data": res.data}, indent=2) + "\n", encoding="utf-8")
+    write_text(out / "table2.md", markdown(res))
+    write_text(out / "table2.json", json.dumps({"rows": res.rows, "n_train": res.n_train, "n_test": res.n_test,
+                                                 "data": res.data}, indent=2) + "\n")
 
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:

@@ -6,6 +6,7 @@ import argparse
 import json
 
 from ttrobot.config import Config
+from ttrobot.files import write_text
 from ttrobot.rng import make_rng
 from ttrobot.sim.throw import ThrowResult, run_throw
 from ttrobot.sim.world import World
@@ -45,6 +46,6 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     print(summary_text(res, args.seed))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(res.to_json(), indent=2) + "\n", encoding="utf-8")
+        write_text(args.json, json.dumps(res.to_json(), indent=2) + "\n")
         print(f"wrote {args.json}")
     return 0

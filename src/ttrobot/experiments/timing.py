@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.files import atomic_open, atomic_path, write_text
 from ttrobot.physics.projectile import drag_state
 from ttrobot.rng import make_rng
 from ttrobot.sim.camera import Sample
@@ -97,15 +98,16 @@ def write(result: dict[str, Any], out: Path) -> None:
         ax.annotate(f"p50 {s['p50_ms'] * 1e3:.1f} µs\npaper {PAPER_MS[n]['median']} ms", (i, s["p50_ms"] * 1e3),
                     xytext=(8, 8), textcoords="offset points", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "fig8_inference_times.png", dpi=130)
+    with atomic_path(out / "fig8_inference_times.png") as tmp:
+        fig.savefig(tmp, dpi=130)
     plt.close(fig)
-    with (out / "fig8_inference_times.csv").open("w", newline="") as f:
+    with atomic_open(out / "fig8_inference_times.csv", newline="") as f:
         w = csv.writer(f)
         w.writerow(["model", "call", "time_ms"])
         for n in names:
             for i, v in enumerate(result["ms"][n]):
                 w.writerow([n, i, f"{v:.6f}"])
-    (out / "fig8_summary.json").write_text(json.dumps(result["summary"], indent=2) + "\n")
+    write_text(out / "fig8_summary.json", json.dumps(result["summary"], indent=2) + "\n")
 
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:

@@ -8,7 +8,8 @@ microseconds. Files of a model directory, none of which runs code when loaded:
 * ``forest.onnx`` -- the forest for inference (float32 inputs and outputs);
 * ``forest.skops`` -- the scikit-learn forest itself (loaded only with its types checked
   against an allow-list), for analysis and for the ONNX-equals-scikit-learn test;
-* ``card.json`` -- what it was trained on and for which config (see :mod:`ttrobot.strike.train`).
+* ``card.json`` -- what it was trained on, for which config, and every file above with its SHA-256
+  (checked on load; a card without that list is refused), see :mod:`ttrobot.strike.train`.
 
 ONNX Runtime's tree ensemble keeps thresholds and leaf values in float32, while scikit-learn
 keeps leaf values in float64 (it compares float32 inputs too): the two agree to float32
@@ -17,7 +18,6 @@ rounding of a mean of 160 leaves, ~1e-6 rad/s on velocities of a few rad/s.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -29,6 +29,7 @@ import numpy as np
 from ttrobot import __version__
 from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError
+from ttrobot.files import check_card_files, sha256_file
 from ttrobot.strike.features import FEATURES, OUTPUTS, strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
 
@@ -58,11 +59,7 @@ class NoStrikePlan:
 
 
 def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    return sha256_file(path)
 
 
 def read_card(model_dir: Path) -> dict[str, Any]:
@@ -103,12 +100,10 @@ def check_card(card: dict[str, Any], cfg: Config, where: Path) -> None:
                          f"expected {list(FEATURES)} / {list(OUTPUTS)}; train it again with this version")
 
 
-def _check_file(path: Path, card: dict[str, Any], key: str) -> None:
-    if not path.is_file():
-        raise ModelError(f"{path} is missing; train the striking velocity planner again")
-    want = card.get("files", {}).get(key)
-    if want is not None and file_sha256(path) != want:
-        raise ModelError(f"{path} is damaged (its SHA-256 is not the one in {CARD_FILE}); train the planner again")
+def _check_files(d: Path, card: dict[str, Any], needed: str) -> Path:
+    """``d / needed`` after checking every file the card lists (all of the model's files, each by SHA-256)."""
+    check_card_files(card, d, [ONNX_FILE, SKOPS_FILE], retrain=f"`ttrobot train strike --data ... --out {d}`")
+    return d / needed
 
 
 def onnx_session(path: Path) -> Any:
@@ -135,8 +130,7 @@ def load_sklearn_forest(model_dir: Path, cfg: Config | None = None) -> Any:
     card = read_card(d)
     if cfg is not None:
         check_card(card, cfg, d)
-    path = d / SKOPS_FILE
-    _check_file(path, card, "skops")
+    path = _check_files(d, card, SKOPS_FILE)
     try:
         untrusted = sio.get_untrusted_types(file=path)
     except Exception as exc:
@@ -193,8 +187,7 @@ class StrikeVelocityPlanner:
         d = Path(model_dir)
         card = read_card(d)
         check_card(card, cfg, d)
-        path = d / ONNX_FILE
-        _check_file(path, card, "onnx")
+        path = _check_files(d, card, ONNX_FILE)
         return cls(cfg, onnx_session(path), card, d)
 
     def predict(self, X: np.ndarray) -> np.ndarray:

@@ -20,6 +20,7 @@ import numpy as np
 from ttrobot import __version__
 from ttrobot.config import Config
 from ttrobot.errors import DataError
+from ttrobot.files import atomic_path, card_files, write_bytes, write_json
 from ttrobot.strike.baselines import per_output_metrics, random_forest, split_indices
 from ttrobot.strike.features import FEATURES, OUTPUTS, strike_hash, xy
 from ttrobot.strike.planner import CARD_FILE, FORMAT, ONNX_FILE, SKOPS_FILE, file_sha256, onnx_session
@@ -63,7 +64,7 @@ def export_onnx(forest: Any, path: Path) -> None:
         final_types=[("omega", FloatTensorType([None, len(OUTPUTS)]))],
         target_opset={"": 17, "ai.onnx.ml": 3},
     )
-    path.write_bytes(onx.SerializeToString())
+    write_bytes(path, onx.SerializeToString())
 
 
 def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
@@ -82,7 +83,8 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
     forest = random_forest(n, seed, leaf).fit(X, Y)
     fit_s = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
-    sio.dump(forest, out / SKOPS_FILE)
+    with atomic_path(out / SKOPS_FILE) as tmp:
+        sio.dump(forest, tmp)
     export_onnx(forest, out / ONNX_FILE)
     # the exported graph must give the forest's answers (float32 rounding: see strike/planner.py)
     sess = onnx_session(out / ONNX_FILE)
@@ -114,10 +116,10 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
             "onnx_vs_sklearn_max_abs_rad_s": onnx_err,
         },
         "fit_s": fit_s,
-        "files": {"onnx": file_sha256(out / ONNX_FILE), "skops": file_sha256(out / SKOPS_FILE)},
+        "files": card_files(out, [ONNX_FILE, SKOPS_FILE]),
         "version": __version__,
     }
-    (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n", encoding="utf-8")
+    write_json(out / CARD_FILE, card)  # last: a card names only files already in place
     return card
 
 
