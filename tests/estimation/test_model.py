@@ -129,3 +129,17 @@ def test_non_finite_or_misshapen_tensors_are_refused():
         ResidualMLP(np.full((4, 10), np.nan), b1, W2, b2, norm)
     with pytest.raises(ModelError, match="shapes"):
         ResidualMLP(W1, b1, np.ones((3, 5)), b2, norm)
+
+
+def test_a_card_without_the_file_list_is_refused(tmp_path):
+    _saved(tmp_path)
+    card = json.loads((tmp_path / CARD_FILE).read_text())
+    assert list(card["files"]) == [WEIGHTS_FILE]
+    for files in (None, [], {}):
+        if files is None:
+            card.pop("files")
+        else:
+            card["files"] = files
+        (tmp_path / CARD_FILE).write_text(json.dumps(card))
+        with pytest.raises(ModelError, match="does not list the model's files"):
+            load_mlp(tmp_path, "abc")

@@ -108,7 +108,7 @@ def _batch_path(spec: CollectionSpec, k: int) -> Path:
     return spec.partial / f"batch-{k:09d}.arrow"
 
 
-def _prepare(spec: CollectionSpec, resume: bool, flags: str) -> set[int]:
+def _prepare(spec: CollectionSpec, resume: bool) -> set[int]:
     """Check (or write) ``run.json`` in the partial folder; the batches already done."""
     run = spec.partial / "run.json"
     ident = spec.identity()
@@ -121,7 +121,7 @@ def _prepare(spec: CollectionSpec, resume: bool, flags: str) -> set[int]:
         if not resume:
             raise DataError(
                 f"{spec.partial} holds an interrupted collection ({len(done)} of {spec.n_batches} batches done); "
-                f"continue it with `{spec.command} {flags} --resume`, or delete {spec.partial} to start over"
+                f"continue it by running the same `{spec.command}` again with --resume, or delete {spec.partial} to start over"
             )
         if old != ident:
             what = "damaged" if old is None else _difference(old, ident)
@@ -193,7 +193,6 @@ def collect_to_parquet(
     resume: bool = False,
     description: str = "throws",
     show_progress: bool = True,
-    resume_flags: str = "",
     on_interrupt: Callable[[int, int], None] | None = None,
 ) -> int:
     """Run ``fn(context, [(index, seed), ...]) -> rows`` over every batch and write ``spec.out``; its rows.
@@ -203,7 +202,7 @@ def collect_to_parquet(
     """
     spec.out.parent.mkdir(parents=True, exist_ok=True)
     with _locked(spec):
-        done = _prepare(spec, resume, resume_flags)
+        done = _prepare(spec, resume)
         seeds = ThrowSeeds(spec.seed, spec.throws)
         items = _IndexedSeeds(seeds)
         todo = ((k, b) for k, b in batched(items, spec.batch_throws) if k not in done)

@@ -83,14 +83,13 @@ def collect_file(cfg: Config, throws: int, seed: int, out: Path, *, workers: int
                  show_progress: bool = True) -> None:
     """Collect ``throws`` throws of run ``seed`` into the Parquet file ``out``, streamed and resumable."""
     s = spec(cfg, throws, seed, out)
-    flags = f"--throws {throws} --seed {seed} --out {out}"
 
     def interrupted(done: int, total: int) -> None:
-        print(f"interrupted: {done} of {total} throws are kept in {s.partial}; continue with "
-              f"`ttrobot collect residual {flags} --resume`", file=sys.stderr)
+        print(f"interrupted: {done} of {total} throws are kept in {s.partial}; continue by running the same "
+              f"`ttrobot collect residual` again with --resume", file=sys.stderr)
 
     collect_to_parquet(s, collect_batch, cfg, workers=workers, resume=resume, description="residual throws",
-                       show_progress=show_progress, resume_flags=flags, on_interrupt=interrupted)
+                       show_progress=show_progress, on_interrupt=interrupted)
 
 
 def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, show_progress: bool = True) -> Any:

@@ -529,14 +529,13 @@ def collect_file(cfg: Config, throws: int, seed: int, out: Path, *, workers: int
     resolved = resolve_source(source, models_dir, cfg)  # fail here, not in a worker
     job = CollectJob(cfg, resolved.name, models_dir)
     s = spec(cfg, throws, seed, out, resolved)
-    flags = f"--throws {throws} --seed {seed} --out {out} --strike-point {resolved.name}"
 
     def interrupted(done: int, total: int) -> None:
-        print(f"interrupted: {done} of {total} strikes are kept in {s.partial}; continue with "
-              f"`ttrobot collect strike {flags} --resume`", file=sys.stderr)
+        print(f"interrupted: {done} of {total} strikes are kept in {s.partial}; continue by running the same "
+              f"`ttrobot collect strike` again with --resume", file=sys.stderr)
 
     collect_to_parquet(s, collect_batch, job, workers=workers, resume=resume, description="strike throws",
-                       show_progress=show_progress, resume_flags=flags, on_interrupt=interrupted)
+                       show_progress=show_progress, on_interrupt=interrupted)
 
 
 def collect(cfg: Config, throws: int, seed: int, *, workers: int = 1, source: str = "auto",
