@@ -21,3 +21,7 @@ class DataError(TTRobotError):
 
 class InputError(TTRobotError):
     """An argument to a public function is outside what it accepts (e.g. a landing target off the table)."""
+
+
+class WorkerError(TTRobotError):
+    """A worker process of a parallel run died (killed, out of memory, crashed)."""

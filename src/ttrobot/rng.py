@@ -56,6 +56,27 @@ class ThrowSeeds(Sequence[int]):
         return throw_seed(self.seed, k)
 
 
+class IndexedSeeds(Sequence[tuple[int, int]]):
+    """``(i, seed_i)`` for every throw of a run, lazily: what a batch of a collection or an experiment gets."""
+
+    def __init__(self, seeds: ThrowSeeds) -> None:
+        self._seeds = seeds
+
+    def __len__(self) -> int:
+        return len(self._seeds)
+
+    @overload
+    def __getitem__(self, i: int) -> tuple[int, int]: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[tuple[int, int]]: ...
+
+    def __getitem__(self, i: int | slice) -> tuple[int, int] | list[tuple[int, int]]:
+        if isinstance(i, slice):
+            return list(zip(range(*i.indices(len(self))), self._seeds[i]))
+        k = i + len(self) if i < 0 else i
+        return (k, self._seeds[k])
+
+
 def throw_seeds(seed: int, n: int) -> ThrowSeeds:
     """Independent per-throw seeds derived from one run seed, made lazily (see :class:`ThrowSeeds`)."""
     return ThrowSeeds(seed, n)

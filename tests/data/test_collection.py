@@ -79,3 +79,14 @@ def test_a_second_collection_to_the_same_output_is_refused_while_the_first_runs(
         residual.collect_file(small, 4, 0, out, show_progress=False)
     residual.collect_file(small, 4, 0, out, show_progress=False)  # free again once the first is done
     assert pq.read_table(out).num_rows == 4
+
+
+def test_a_run_stopped_before_any_batch_leaves_nothing_to_resume(small: Config, tmp_path: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "r.parquet"
+    with monkeypatch.context() as m:
+        _interrupt_after(m, 0)
+        with pytest.raises(KeyboardInterrupt):
+            residual.collect_file(small, 4, 0, out, show_progress=False)
+    residual.collect_file(small, 4, 0, out, show_progress=False)  # no --resume needed: nothing was finished
+    assert pq.read_table(out).num_rows == 4

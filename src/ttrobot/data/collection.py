@@ -21,7 +21,7 @@ import json
 import os
 import re
 import shutil
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +29,7 @@ from typing import Any
 from ttrobot.data.parallel import BatchFn, batched, make_backend, progress_bar
 from ttrobot.errors import DataError
 from ttrobot.files import atomic_path, write_json
-from ttrobot.rng import ThrowSeeds
+from ttrobot.rng import IndexedSeeds, ThrowSeeds
 
 ROW_GROUP_THROWS = 2000
 """Throws per Parquet row group, rounded to whole batches (fixes the file's bytes with the batch size)."""
@@ -118,6 +118,9 @@ def _prepare(spec: CollectionSpec, resume: bool) -> set[int]:
         except (json.JSONDecodeError, OSError, UnicodeDecodeError):
             old = None
         done = _done_batches(spec)
+        if not resume and not done:  # a run that stopped before finishing any batch: nothing to keep
+            run.unlink()
+            return _prepare(spec, resume)
         if not resume:
             raise DataError(
                 f"{spec.partial} holds an interrupted collection ({len(done)} of {spec.n_batches} batches done); "
@@ -204,7 +207,7 @@ def collect_to_parquet(
     with _locked(spec):
         done = _prepare(spec, resume)
         seeds = ThrowSeeds(spec.seed, spec.throws)
-        items = _IndexedSeeds(seeds)
+        items = IndexedSeeds(seeds)
         todo = ((k, b) for k, b in batched(items, spec.batch_throws) if k not in done)
         n_done = sum(min(spec.batch_throws, spec.throws - k * spec.batch_throws) for k in done)
         backend = make_backend(workers)
@@ -222,22 +225,6 @@ def collect_to_parquet(
         _merge(spec)
         shutil.rmtree(spec.partial, ignore_errors=True)
     return spec.throws
-
-
-class _IndexedSeeds(Sequence[tuple[int, int]]):
-    """``(i, seed_i)`` for every throw of a run, lazily (what :func:`collect_to_parquet`'s ``fn`` gets)."""
-
-    def __init__(self, seeds: ThrowSeeds) -> None:
-        self._seeds = seeds
-
-    def __len__(self) -> int:
-        return len(self._seeds)
-
-    def __getitem__(self, i: Any) -> Any:
-        if isinstance(i, slice):
-            r = range(*i.indices(len(self)))
-            return list(zip(r, self._seeds[i]))
-        return (i, self._seeds[i])
 
 
 def column_counts(path: Path, column: str) -> dict[Any, int]:

@@ -19,9 +19,12 @@ import signal
 import sys
 from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol, TypeVar
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from ttrobot.errors import WorkerError
 
 T = TypeVar("T")
 BatchFn = Callable[[Any, Any], Any]
@@ -109,7 +112,12 @@ class LocalPool:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
                     i = pending.pop(f)
-                    result = f.result()
+                    try:
+                        result = f.result()
+                    except BrokenProcessPool as exc:
+                        raise WorkerError(f"a worker process died ({exc}); this is often the kernel ending it for want "
+                                          "of memory: try fewer --workers (a collection keeps its finished batches: "
+                                          "run it again with --resume)") from None
                     for j, b in source:
                         pending[pool.submit(fn, context, b)] = j
                         break

@@ -31,7 +31,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.files import atomic_open, atomic_path, write_text
-from ttrobot.rng import throw_seeds
+from ttrobot.rng import IndexedSeeds, throw_seeds
 
 
 @dataclass(frozen=True)
@@ -143,7 +143,7 @@ def run(cfg: Config, throws: int, seed: int, strike_dir: Path, *, workers: int =
     planner = StrikeVelocityPlanner.load(strike_dir, cfg)  # refuse a bad model before starting workers
     resolved = resolve_source(source, estimator_dir, cfg)
     job = LandingJob(cfg, strike_dir, resolved.name, estimator_dir)
-    items = list(enumerate(throw_seeds(seed, throws)))
+    items = IndexedSeeds(throw_seeds(seed, throws))  # lazy: no list of every seed up front
     t0 = time.perf_counter()
     rows = run_tasks(landing_batch, job, items, workers=workers, description="aimed strikes",
                      chunk=cfg.strike.collect_batch_throws, show_progress=show_progress)

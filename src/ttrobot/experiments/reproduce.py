@@ -65,7 +65,7 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None) -> l
     w = ["--workers", str(workers)]
     steps = [
         Step("collect residual data", ["collect", "residual", "--throws", str(sizes.residual_throws), "--seed", "0",
-                                       "--out", str(d / "residual.parquet"), *w], d / "residual.parquet"),
+                                       "--out", str(d / "residual.parquet"), "--resume", *w], d / "residual.parquet"),
         Step("train residual predictor", ["train", "residual", "--data", str(d / "residual.parquet"),
                                           "--out", str(m / "residual")], m / "residual"),
         Step("Table I", ["experiment", "table1", "--data", str(d / "residual.parquet"), "--out", str(out / "table1"),
@@ -74,7 +74,7 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None) -> l
                                  "--executions", str(sizes.planner_executions), *w], out / "fig5"),
         Step("collect strike data", ["collect", "strike", "--throws", str(sizes.strike_throws), "--seed", "1",
                                      "--out", str(d / "strike.parquet"), "--strike-point", "estimator",
-                                     "--estimator", str(m / "residual"), *w], d / "strike.parquet"),
+                                     "--estimator", str(m / "residual"), "--resume", *w], d / "strike.parquet"),
         Step("train strike planner", ["train", "strike", "--data", str(d / "strike.parquet"), "--out", str(m / "strike")],
              m / "strike"),
         Step("Table II", ["experiment", "table2", "--data", str(d / "strike.parquet"), "--out", str(out / "table2")],
