@@ -14,6 +14,7 @@ import argparse
 import importlib
 import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -192,7 +193,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse's own refusal (exit 2, message printed) or --help (exit 0)
         return exc.code if isinstance(exc.code, int) else 2
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    in_main = threading.current_thread() is threading.main_thread()  # only there may a handler be set
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
     try:
         from ttrobot.config import load_config
 
@@ -211,7 +213,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("ttrobot: interrupted; workers stopped, nothing half-written left under an output's name", file=sys.stderr)
         return 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

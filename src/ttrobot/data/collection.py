@@ -67,6 +67,9 @@ class CollectionSpec:
 @contextlib.contextmanager
 def _locked(spec: CollectionSpec) -> Iterator[int]:
     """Hold ``<out>.partial/lock`` or refuse: another collection to the same output is running."""
+    if spec.partial.exists() and not spec.partial.is_dir():
+        raise DataError(f"{spec.partial} is a file, but a collection to {spec.out} keeps its work there; "
+                        "move it away or choose another --out")
     for _ in range(20):  # the folder may be removed by a run finishing just now: take the lock anew
         spec.partial.mkdir(parents=True, exist_ok=True)
         lock = spec.partial / "lock"
