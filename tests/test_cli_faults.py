@@ -180,3 +180,23 @@ def test_paired_collections_to_one_output_never_corrupt_it(tmp_path: Path) -> No
         assert sorted(x.name for x in out.parent.iterdir()) == ["r.parquet"]
     assert codes.count(0) >= 4  # at least one of each pair wrote it
     assert pq.read_table(ref).num_rows == 6
+
+
+def test_sigterm_stops_the_workers_of_an_experiment_too(tmp_path: Path) -> None:
+    """`experiment planners` shares the pool with `evaluate` and `experiment landing` (which need trained models)."""
+    p = subprocess.Popen([*TTROBOT, "experiment", "planners", "--targets", "300", "--workers", "2", "--executions", "20",
+                          "--out", str(tmp_path / "fig5")], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while len(_session_processes(p.pid)) < 3 and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert p.poll() is None
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 143 and "Traceback" not in err, err
+    for _ in range(50):
+        if not _session_processes(p.pid):
+            break
+        time.sleep(0.02)
+    assert _session_processes(p.pid) == []
+    assert not (tmp_path / "fig5").exists() or not any((tmp_path / "fig5").iterdir())
