@@ -20,6 +20,7 @@ from typing import Any
 
 from ttrobot.config import Config
 from ttrobot.data.collection import CollectionSpec, collect_to_parquet, column_counts
+from ttrobot.data.parallel import available_cores
 from ttrobot.data.parquet import dataset_schema, write_table  # noqa: F401  (callers write tables through here)
 from ttrobot.estimation.dataset import COLUMNS, KIND
 from ttrobot.rng import make_rng
@@ -113,5 +114,5 @@ def cli_collect(args: argparse.Namespace, cfg: Config) -> int:
         f"wrote {out}: {n} throws (seed {args.seed}), {crossed.get(True, 0)} crossed x = "
         f"{cfg.strike_window.plane_x_m} m, {crossed.get(False, 0)} did not (kept, crossed = false)"
     )
-    print(f"collection: {wall:.1f} s with {args.workers} worker(s), {n / wall:.1f} throws/s")
+    print(f"collection: {wall:.1f} s with {min(args.workers, available_cores())} worker(s), {n / wall:.1f} throws/s")
     return 0

@@ -37,6 +37,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.data.collection import CollectionSpec, collect_to_parquet, column_counts
+from ttrobot.data.parallel import available_cores
 from ttrobot.data.parquet import dataset_schema, read_dataset, write_table  # noqa: F401  (callers write tables through here)
 from ttrobot.errors import DataError, InputError, ModelError
 from ttrobot.rng import episode_streams
@@ -614,5 +615,5 @@ def cli_collect(args: argparse.Namespace, cfg: Config) -> int:
     print(f"wrote {out}: {n} strikes (seed {args.seed}), p_s from {meta['ttrobot.strike_point_source']}")
     print(f"  paddle contact {contact.get(True, 0) / n:.1%}, landed on the table {kind.get('table', 0) / n:.1%}, "
           f"on the opponent's half {opp.get(True, 0) / n:.1%}")
-    print(f"collection: {wall:.1f} s with {args.workers} worker(s), {n / wall:.1f} strikes/s")
+    print(f"collection: {wall:.1f} s with {min(args.workers, available_cores())} worker(s), {n / wall:.1f} strikes/s")
     return 0
