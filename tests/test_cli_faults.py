@@ -200,3 +200,28 @@ def test_sigterm_stops_the_workers_of_an_experiment_too(tmp_path: Path) -> None:
         time.sleep(0.02)
     assert _session_processes(p.pid) == []
     assert not (tmp_path / "fig5").exists() or not any((tmp_path / "fig5").iterdir())
+
+
+def test_a_killed_main_process_leaves_no_workers_and_its_work_resumes(tmp_path: Path) -> None:
+    """SIGKILL cannot be handled: the workers go with their parent (PR_SET_PDEATHSIG), finished batches stay."""
+    cfg = _small_config(tmp_path, 8)
+    out = tmp_path / "r.parquet"
+    args = ["collect", "residual", "--throws", "80", "--workers", "2", "--config", str(cfg), "--out", str(out)]
+    p = subprocess.Popen([*TTROBOT, *args], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+    partial = tmp_path / "r.parquet.partial"
+    deadline = time.monotonic() + 120
+    while not list(partial.glob("batch-*.arrow")) and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert p.poll() is None and len(_session_processes(p.pid)) >= 3
+    p.kill()
+    p.wait(timeout=30)
+    for _ in range(100):  # the kernel signals the orphans at once; give them 2 s to exit
+        if not _session_processes(p.pid):
+            break
+        time.sleep(0.02)
+    assert _session_processes(p.pid) == []
+    assert not out.exists()
+    r = _run(*args, "--resume", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert pq.read_table(out).num_rows == 80
