@@ -225,3 +225,22 @@ def test_a_killed_main_process_leaves_no_workers_and_its_work_resumes(tmp_path: 
     r = _run(*args, "--resume", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert pq.read_table(out).num_rows == 80
+
+
+def test_a_signal_while_the_workers_are_forked_is_not_lost(tmp_path: Path) -> None:
+    """Raised inside fork's at-fork hooks, a handler's exception is swallowed and the run went on (seen: 7 of 15)."""
+    for k in range(5):
+        p = subprocess.Popen([*TTROBOT, "collect", "residual", "--throws", "3000", "--workers", "2",
+                              "--out", str(tmp_path / f"r{k}.parquet")], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+        deadline = time.monotonic() + 120
+        while len(_session_processes(p.pid)) < 2 and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.001)  # the first worker exists: the second is being forked
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60)  # 3000 throws take minutes: returning at all means the signal acted
+        assert p.returncode == 143 and "Traceback" not in err, err
+        for _ in range(50):
+            if not _session_processes(p.pid):
+                break
+            time.sleep(0.02)
+        assert _session_processes(p.pid) == []

@@ -17,6 +17,7 @@ import contextlib
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -74,14 +75,57 @@ class Backend(Protocol):
         ...
 
 
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
 def _worker_init() -> None:
-    """In each worker: Ctrl-C is the parent's to handle; SIGTERM kills; die when the parent dies."""
+    """In each worker: Ctrl-C is the parent's to handle; SIGTERM kills; die when the parent dies.
+
+    The worker was forked with SIGINT and SIGTERM blocked (see :meth:`LocalPool._imap_processes`);
+    they are unblocked once its own handlers are set, so a signal sent meanwhile acts now.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     with contextlib.suppress(Exception):  # Linux only: PR_SET_PDEATHSIG, so a killed parent leaves no orphan
         import ctypes
 
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+
+
+@contextlib.contextmanager
+def _stop_signals_held() -> Iterator[None]:
+    """Hold Ctrl-C and SIGTERM while workers are forked; act on them once the block ends.
+
+    An exception raised by a signal handler inside ``fork``'s at-fork hooks is swallowed ("Exception
+    ignored in _releaseLock") and leaves logging's lock held: the signal is lost and the run goes on.
+    Python runs handlers in the main thread, but the kernel may hand the signal to any thread (the
+    progress bar's), so blocking it in this thread alone is not enough: the handlers only note it
+    here. The mask is blocked too, so the forked workers start with both signals pending until
+    :func:`_worker_init` has set their own handlers.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[signal.Signals] = []
+
+    def note(signum: int, _frame: object) -> None:
+        caught.append(signal.Signals(signum))
+
+    old = {s: signal.signal(s, note) for s in _STOP_SIGNALS}
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        for s, h in old.items():
+            signal.signal(s, h)
+        if caught:
+            handler = old[caught[0]]
+            if callable(handler):
+                handler(caught[0], None)  # KeyboardInterrupt, or the CLI's Terminated
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), caught[0])
 
 
 class LocalPool:
@@ -98,16 +142,18 @@ class LocalPool:
         yield from self._imap_processes(fn, context, batches)
 
     def _imap_processes(self, fn: BatchFn, context: Any, batches: Iterable[tuple[int, Any]]) -> Generator[tuple[int, Any], None, None]:
-        pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_worker_init)
         pending: dict[Future[Any], int] = {}
         source = iter(batches)
         in_flight = 2 * self.workers  # enough to keep every worker busy; bounded, so memory is flat
         finished = False
+        pool: ProcessPoolExecutor | None = None
         try:
-            for i, b in source:
-                pending[pool.submit(fn, context, b)] = i
-                if len(pending) >= in_flight:
-                    break
+            with _stop_signals_held():  # the workers are forked at the first submit
+                pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_worker_init)
+                for i, b in source:
+                    pending[pool.submit(fn, context, b)] = i
+                    if len(pending) >= in_flight:
+                        break
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
@@ -124,10 +170,11 @@ class LocalPool:
                     yield i, result
             finished = True
         finally:
-            if finished:
-                pool.shutdown(wait=True)
-            else:
-                _terminate(pool)
+            if pool is not None:
+                if finished:
+                    pool.shutdown(wait=True)
+                else:
+                    _terminate(pool)
 
 
 def _terminate(pool: ProcessPoolExecutor) -> None:
