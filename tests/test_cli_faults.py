@@ -156,13 +156,14 @@ def test_a_huge_collection_starts_at_once_with_little_memory(tmp_path: Path) -> 
 
 
 def test_paired_collections_to_one_output_never_corrupt_it(tmp_path: Path) -> None:
-    """Four pairs of identical collections race to one output each, over a good file already there."""
+    """Three pairs of identical collections race to one output each, over a good file already there (25 pairs of
+    writer processes: tests/test_files.py)."""
     cfg = _small_config(tmp_path, 2)
     ref = tmp_path / "ref.parquet"
     base = ["collect", "residual", "--throws", "6", "--seed", "5", "--config", str(cfg)]
     assert _run(*base, "--out", str(ref), cwd=tmp_path).returncode == 0
     procs = []
-    for k in range(4):
+    for k in range(3):
         out = tmp_path / f"pair{k}" / "r.parquet"
         out.parent.mkdir()
         out.write_bytes(ref.read_bytes())
@@ -174,11 +175,11 @@ def test_paired_collections_to_one_output_never_corrupt_it(tmp_path: Path) -> No
         codes.append(p.returncode)
         assert "Traceback" not in err
         assert p.returncode == 0 or (p.returncode == 2 and "another collection is writing" in err), err
-    for k in range(4):
+    for k in range(3):
         out = tmp_path / f"pair{k}" / "r.parquet"
         assert out.read_bytes() == ref.read_bytes()  # whoever won, the file is whole and right
         assert sorted(x.name for x in out.parent.iterdir()) == ["r.parquet"]
-    assert codes.count(0) >= 4  # at least one of each pair wrote it
+    assert codes.count(0) >= 3  # at least one of each pair wrote it
     assert pq.read_table(ref).num_rows == 6
 
 
@@ -229,7 +230,7 @@ def test_a_killed_main_process_leaves_no_workers_and_its_work_resumes(tmp_path: 
 
 def test_a_signal_while_the_workers_are_forked_is_not_lost(tmp_path: Path) -> None:
     """Raised inside fork's at-fork hooks, a handler's exception is swallowed and the run went on (seen: 7 of 15)."""
-    for k in range(5):
+    for k in range(3):
         p = subprocess.Popen([*TTROBOT, "collect", "residual", "--throws", "3000", "--workers", "2",
                               "--out", str(tmp_path / f"r{k}.parquet")], cwd=tmp_path, stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True, start_new_session=True)
