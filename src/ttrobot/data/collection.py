@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ttrobot.data.parallel import BatchFn, batched, make_backend, progress_bar
+from ttrobot.data.parallel import Backend, BatchFn, batched, make_backend, progress_bar
 from ttrobot.errors import DataError
 from ttrobot.files import atomic_path, write_json
 from ttrobot.rng import IndexedSeeds, ThrowSeeds
@@ -200,11 +200,13 @@ def collect_to_parquet(
     description: str = "throws",
     show_progress: bool = True,
     on_interrupt: Callable[[int, int], None] | None = None,
+    backend: Backend | None = None,
 ) -> int:
     """Run ``fn(context, [(index, seed), ...]) -> rows`` over every batch and write ``spec.out``; its rows.
 
     Batches finished earlier (``resume``) are not run again. On an interrupt the finished batches
     stay in ``spec.partial`` and the KeyboardInterrupt goes on (after ``on_interrupt(done, total)``).
+    ``backend`` runs the batches (default: :func:`~ttrobot.data.parallel.make_backend` for ``workers``).
     """
     spec.out.parent.mkdir(parents=True, exist_ok=True)
     with _locked(spec):
@@ -213,11 +215,11 @@ def collect_to_parquet(
         items = IndexedSeeds(seeds)
         todo = ((k, b) for k, b in batched(items, spec.batch_throws) if k not in done)
         n_done = sum(min(spec.batch_throws, spec.throws - k * spec.batch_throws) for k in done)
-        backend = make_backend(workers)
+        be = backend if backend is not None else make_backend(workers)
         try:
             with progress_bar(description) as bar:
                 task = bar.add_task(description, total=spec.throws, completed=n_done, visible=show_progress)
-                with contextlib.closing(backend.imap(fn, context, todo)) as results:
+                with contextlib.closing(be.imap(fn, context, todo)) as results:
                     for k, rows in results:
                         n_done += _write_batch(spec, k, rows)
                         bar.advance(task, len(rows))
