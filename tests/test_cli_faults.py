@@ -99,7 +99,7 @@ def test_a_signal_stops_the_workers_keeps_finished_work_and_resume_gives_the_sam
     cfg = _small_config(tmp_path, 8)
     out = tmp_path / "r.parquet"
     partial = tmp_path / "r.parquet.partial"
-    args = ["collect", "residual", "--throws", "80", "--seed", "3", "--workers", "2", "--config", str(cfg), "--out", str(out)]
+    args = ["collect", "residual", "--throws", "160", "--seed", "3", "--workers", "2", "--config", str(cfg), "--out", str(out)]
     p = subprocess.Popen([*TTROBOT, *args], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
     deadline = time.monotonic() + 120
@@ -125,7 +125,7 @@ def test_a_signal_stops_the_workers_keeps_finished_work_and_resume_gives_the_sam
     assert list(partial.glob("batch-*.arrow"))  # finished batches kept
     r = _run(*args, "--resume", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert pq.read_table(out).num_rows == 80
+    assert pq.read_table(out).num_rows == 160  # 20 batches: on a fast machine the signal still lands with most of them queued
     if not how.startswith("SIGTERM"):
         return  # one uninterrupted reference run is enough to show the bytes are the same
     whole = tmp_path / "whole.parquet"
@@ -207,7 +207,7 @@ def test_a_killed_main_process_leaves_no_workers_and_its_work_resumes(tmp_path: 
     """SIGKILL cannot be handled: the workers go with their parent (PR_SET_PDEATHSIG), finished batches stay."""
     cfg = _small_config(tmp_path, 8)
     out = tmp_path / "r.parquet"
-    args = ["collect", "residual", "--throws", "80", "--workers", "2", "--config", str(cfg), "--out", str(out)]
+    args = ["collect", "residual", "--throws", "160", "--workers", "2", "--config", str(cfg), "--out", str(out)]
     p = subprocess.Popen([*TTROBOT, *args], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          start_new_session=True)
     partial = tmp_path / "r.parquet.partial"
@@ -225,7 +225,7 @@ def test_a_killed_main_process_leaves_no_workers_and_its_work_resumes(tmp_path: 
     assert not out.exists()
     r = _run(*args, "--resume", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert pq.read_table(out).num_rows == 80
+    assert pq.read_table(out).num_rows == 160
 
 
 def test_a_signal_while_the_workers_are_forked_is_not_lost(tmp_path: Path) -> None:

@@ -158,17 +158,16 @@ class LocalPool:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
                     i = pending.pop(f)
-                    try:
-                        result = f.result()
-                    except BrokenProcessPool as exc:
-                        raise WorkerError(f"a worker process died ({exc}); this is often the kernel ending it for want "
-                                          "of memory: try fewer --workers (a collection keeps its finished batches: "
-                                          "run it again with --resume)") from None
+                    result = f.result()
                     for j, b in source:
                         pending[pool.submit(fn, context, b)] = j
                         break
                     yield i, result
             finished = True
+        except BrokenProcessPool as exc:  # from a result or from the next submit, whichever comes first
+            raise WorkerError(f"a worker process died ({exc}); this is often the kernel ending it for want "
+                              "of memory: try fewer --workers (a collection keeps its finished batches: "
+                              "run it again with --resume)") from None
         finally:
             if pool is not None:
                 if finished:
