@@ -11,7 +11,7 @@ have the same ttrobot installed (see the README).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
@@ -88,31 +88,61 @@ def map_batches(fn: Callable[[Any, Any], list[T]], context: Any, batches: Sequen
     Raises InputError when Ray is not installed or the cluster at ``address`` cannot be reached;
     an error of the package's own raised in a task is raised here as it was (its message intact).
     """
-    ray = _ray()
-    started = not ray.is_initialized()
-    if started:
-        _start(ray, workers, address)
-    try:
-        task = ray.remote(num_cpus=1)(_call)
-        ctx_ref = ray.put(context)
-        refs = [task.remote(fn, ctx_ref, b) for b in batches]
-        where = {r: i for i, r in enumerate(refs)}
-        out: list[list[T]] = [[] for _ in batches]
-        pending = list(refs)
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            for r in ready:
-                i = where[r]
-                try:
-                    out[i] = ray.get(r)
-                except ray.exceptions.RayTaskError as exc:
-                    cause = getattr(exc, "cause", None)
-                    if isinstance(cause, TTRobotError):
-                        raise cause from None
-                    raise
-                if on_done is not None:
-                    on_done(i)
-        return out
-    finally:
+    out: list[list[T]] = [[] for _ in batches]
+    for i, res in RayBackend(workers, address).imap(fn, context, enumerate(batches)):
+        out[i] = res
+        if on_done is not None:
+            on_done(i)
+    return out
+
+
+class RayBackend:
+    """:class:`ttrobot.data.parallel.Backend` over Ray tasks: ``imap`` with at most ``2 × workers`` batches in flight.
+
+    Batches are consumed lazily, so memory stays flat however many throws; stopping early (an
+    interrupt, an error) cancels the tasks still in flight, and a Ray started here is shut down.
+    """
+
+    def __init__(self, workers: int = 1, address: str | None = None) -> None:
+        self.workers = max(1, int(workers))
+        self.address = address
+
+    def imap(self, fn: Callable[[Any, Any], Any], context: Any,
+             batches: Iterable[tuple[int, Any]]) -> Generator[tuple[int, Any], None, None]:
+        ray = _ray()
+        started = not ray.is_initialized()
         if started:
-            ray.shutdown()
+            _start(ray, self.workers, self.address)
+        pending: dict[Any, int] = {}
+        try:
+            task = ray.remote(num_cpus=1)(_call)
+            ctx_ref = ray.put(context)
+            source = iter(batches)
+            in_flight = 2 * self.workers
+            for i, b in source:
+                pending[task.remote(fn, ctx_ref, b)] = i
+                if len(pending) >= in_flight:
+                    break
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1)
+                for r in ready:
+                    i = pending.pop(r)
+                    try:
+                        result = ray.get(r)
+                    except ray.exceptions.RayTaskError as exc:
+                        cause = getattr(exc, "cause", None)
+                        if isinstance(cause, TTRobotError):
+                            raise cause from None
+                        raise
+                    for j, b in source:
+                        pending[task.remote(fn, ctx_ref, b)] = j
+                        break
+                    yield i, result
+        finally:
+            for r in pending:
+                try:
+                    ray.cancel(r, force=True)
+                except Exception:  # noqa: BLE001 (a task that has finished meanwhile cannot be cancelled)
+                    pass
+            if started:
+                ray.shutdown()

@@ -19,6 +19,7 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.data.parallel import pool_options, run_tasks
 from ttrobot.errors import InputError
+from ttrobot.files import write_text
 from ttrobot.rng import throw_seeds
 
 TIMING_KEYS = ("estimate", "ik", "plan", "strike_velocity", "decision_total", "decision_total_cpu")
@@ -205,7 +206,7 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     print(summary_text(summary, title=title))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        write_text(args.json, json.dumps(summary, indent=2) + "\n")
         print(f"wrote {args.json}")
     if getattr(args, "record", None) is not None:
         for p in record(cfg, args, episodes):

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 
 from ttrobot import __version__
 from ttrobot.config import Config
+from ttrobot.files import write_bytes, write_text
 
 PAPER: dict[str, Any] = {
     "interception_rate": 0.985,
@@ -74,7 +74,7 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
         w += ["--backend", backend] + ([] if ray_address is None else ["--ray-address", ray_address])
     steps = [
         Step("collect residual data", ["collect", "residual", "--throws", str(sizes.residual_throws), "--seed", "0",
-                                       "--out", str(d / "residual.parquet"), *w], d / "residual.parquet"),
+                                       "--out", str(d / "residual.parquet"), "--resume", *w], d / "residual.parquet"),
         Step("train residual predictor", ["train", "residual", "--data", str(d / "residual.parquet"),
                                           "--out", str(m / "residual")], m / "residual"),
         Step("Table I", ["experiment", "table1", "--data", str(d / "residual.parquet"), "--out", str(out / "table1"),
@@ -83,7 +83,7 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
                                  "--executions", str(sizes.planner_executions), *w], out / "fig5"),
         Step("collect strike data", ["collect", "strike", "--throws", str(sizes.strike_throws), "--seed", "1",
                                      "--out", str(d / "strike.parquet"), "--strike-point", "estimator",
-                                     "--estimator", str(m / "residual"), *w], d / "strike.parquet"),
+                                     "--estimator", str(m / "residual"), "--resume", *w], d / "strike.parquet"),
         Step("train strike planner", ["train", "strike", "--data", str(d / "strike.parquet"), "--out", str(m / "strike")],
              m / "strike"),
         Step("Table II", ["experiment", "table2", "--data", str(d / "strike.parquet"), "--out", str(out / "table2")],
@@ -149,7 +149,7 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
     if code != 0:
         raise TTRobotError(f"step '{step.name}' (ttrobot {' '.join(step.argv)}) exited with code {code}; see its output above")
     marker.parent.mkdir(parents=True, exist_ok=True)
-    marker.write_text(json.dumps({"argv": step.argv, "config_hash": cfg.hash(), "seconds": step.seconds}, indent=2) + "\n")
+    write_text(marker, json.dumps({"argv": step.argv, "config_hash": cfg.hash(), "seconds": step.seconds}, indent=2) + "\n")
 
 
 def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path | None, force: bool,
@@ -157,8 +157,8 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
     out.mkdir(parents=True, exist_ok=True)
     from ttrobot.config import DEFAULT_CONFIG_PATH  # noqa: PLC0415
 
-    shutil.copyfile(config_path or DEFAULT_CONFIG_PATH, out / "config.toml")
-    (out / "config.resolved.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    write_bytes(out / "config.toml", Path(config_path or DEFAULT_CONFIG_PATH).read_bytes())
+    write_text(out / "config.resolved.json", json.dumps(cfg.to_dict(), indent=2) + "\n")
     steps = build_steps(out, sizes, workers, config_path, models=models, backend=backend, ray_address=ray_address)
     t0 = time.perf_counter()
     ran: set[str] = set()
@@ -174,7 +174,7 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
     info = {"total_s": total, "steps": [{"name": s.name, "seconds": s.seconds, "skipped": s.skipped} for s in steps],
             "sizes": sizes.__dict__, "workers": workers, "models": str(models), "version": __version__,
             "config_hash": cfg.hash()}
-    (out / "run.json").write_text(json.dumps(info, indent=2) + "\n")
+    write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
     write_report(out, cfg, info)
     return info
 
@@ -278,7 +278,7 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
         took = "skipped (done before)" if s["skipped"] else f"{s['seconds']:.1f}"
         lines.append(f"| {s['name']} | {took} |")
     p = out / "report.md"
-    p.write_text("\n".join(lines) + "\n")
+    write_text(p, "\n".join(lines) + "\n")
     return p
 
 
