@@ -54,8 +54,10 @@ def run(cfg: Config, *, throws: int, seed: int, models_dir: Path, workers: int, 
                 "collisions": summ["collisions"], "limit_violations": summ["limit_violations"],
             })
             r = rows[-1]
+            hit = r["hit_error_strike_median_mm"]
             print(f"{name:8s} sigma {s:.1f} mm: intercepted {100 * r['interception_rate']:.1f}%, returned "
-                  f"{100 * r['return_rate']:.1f}%, hit error at strike median {r['hit_error_strike_median_mm']}")
+                  f"{100 * r['return_rate']:.1f}%, hit error at strike median "
+                  + ("n/a" if hit is None else f"{hit:.1f} mm"))
     return rows
 
 
