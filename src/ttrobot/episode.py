@@ -201,20 +201,64 @@ def run_episode(
     """
     runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_start_rad, target_pL_m=target_pL_m,
                            after_landing_s=after_landing_s)
-    agent.begin(np.asarray(q_start_rad, float), target_pL_m)
     arm = runner.arm
     trace: dict[str, list[float]] | None = {"t_s": [], "paddle_speed_m_s": [], "stage": []} if record_trace else None
-    while not runner.done:
-        runner.step(agent.control(*runner.observe()))
+
+    def each_step(r: EpisodeRunner) -> None:
         if on_step is not None:
             on_step(world)
         if on_runner_step is not None:
-            on_runner_step(runner)
+            on_runner_step(r)
         if trace is not None:
             trace["t_s"].append(world.t)
             trace["paddle_speed_m_s"].append(float(np.linalg.norm(arm.paddle_velocity())))
             trace["stage"].append(getattr(agent, "stage_name", ""))  # type: ignore[arg-type]
+
+    play(runner, agent, np.asarray(q_start_rad, float), on_step=each_step)
     return runner.result(agent.record(), trace)
+
+
+def play(runner: EpisodeRunner, agent: EpisodeAgent, q_start_rad: np.ndarray, *,
+         on_step: Callable[[EpisodeRunner], None] | None = None,
+         stop: Callable[[EpisodeRunner], bool] | None = None) -> None:
+    """The one control loop: ``agent`` commands the motors every physics step until the episode is over.
+
+    Every command that plays a throw runs it (``evaluate``, ``demo``, Fig. 7, ``throw``, the strike
+    data and Fig. 6). The episode is over when ``runner.done`` says so, or, when a caller gives its own
+    end ``stop(runner)`` (the strike data's: its give-up after the predicted crossing, its off-table
+    landing at z = r), when that does. ``on_step(runner)`` is called after every physics step.
+    """
+    agent.begin(np.asarray(q_start_rad, float), runner.target_pL_m)
+    while not runner.done or stop is not None:
+        runner.step(agent.control(*runner.observe()))
+        if on_step is not None:
+            on_step(runner)
+        if stop is not None and stop(runner):
+            break
+
+
+class HoldPose:
+    """The parked arm (or any arm that only holds a pose) as an :class:`EpisodeAgent`: torques that hold ``q_rad``.
+
+    The hold is the hitting controller's pose-holding PD with the arm's own dynamics model (the same
+    law that holds the arm in play), so the arm is held by its motors, never by the simulator.
+    """
+
+    def __init__(self, cfg: Config, world: World, q_rad: np.ndarray | None = None) -> None:
+        from ttrobot.control.hitting import HittingController
+
+        assert world.arm is not None, "holding a pose needs the arm"
+        self.q_rad = None if q_rad is None else np.asarray(q_rad, float)
+        self.ctrl = HittingController(cfg, world.arm.inverse_dynamics)
+
+    def begin(self, q_rad: np.ndarray, target_pL_m: np.ndarray | None) -> None:
+        self.ctrl.hold(q_rad if self.q_rad is None else self.q_rad)
+
+    def control(self, t_s: float, samples: Sequence[Sample], joints: JointState) -> np.ndarray:
+        return self.ctrl.torques(t_s, joints.q_rad, joints.qd_rad_s)
+
+    def record(self) -> dict[str, Any]:
+        return {}
 
 
 def _outcome(rec: dict[str, Any], contact: Any, landing: Any, returned: bool, world: World, half: float) -> str:

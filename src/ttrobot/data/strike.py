@@ -9,10 +9,14 @@ at the landing: the first ball-table contact after the paddle, or where the ball
 through the playing surface's plane z = r away from the table.
 
 The world has no way to know the striking point before the launch, so an episode runs the
-launch twice in the same world: a short look-ahead with the arm parked, which takes the camera
-samples (and, when the strike point comes from the simulator, the true crossing), then the
-real throw from the same p0 and v0 with the arm at its contact-ready pose. The ball's flight is
-deterministic and the look-ahead touches nothing, so the two flights are identical.
+launch twice in the same world, both times through the one episode loop
+(:class:`ttrobot.episode.EpisodeRunner` and :func:`ttrobot.episode.play`): a short look-ahead with
+the arm parked (a :class:`~ttrobot.episode.HoldPose` controller), which takes the first two camera
+samples as delivered (latency honoured, as in play) and, when the strike point comes from the
+simulator, the true crossing; then the real throw of the same seed (the same p0, v0, spin and
+camera) with the arm set up at its contact-ready pose and the random striker (:class:`Striker`) as
+the controller. The ball's flight is deterministic and the look-ahead touches nothing, so the two
+flights are identical.
 
 ``ttrobot collect strike`` runs :func:`strike_episode` with random wrist velocities and writes one
 Parquet row per throw (columns below, units in the names). Throws run in fixed batches of
@@ -183,36 +187,28 @@ class _Lookahead(NamedTuple):
     w0: np.ndarray
 
 
-def _look_ahead(cfg: Config, world: World, rng_launch: np.random.Generator, rng_camera: np.random.Generator,
-                need_truth: bool) -> _Lookahead:
-    """Launch (p0, v0 from ``rng_launch``) with the arm parked; take the first camera samples.
+def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool) -> _Lookahead:
+    """Throw ``seed`` through the episode runner with the arm parked; take the first camera samples.
 
-    Runs until the second camera sample, or to the true plane crossing when ``need_truth``.
+    Runs until two camera samples are delivered (latency honoured, as in play), or to the true
+    plane crossing when ``need_truth``.
     """
-    from ttrobot.sim.camera import Camera
-    from ttrobot.sim.launcher import Launcher
-    from ttrobot.sim.throw import FlightTracker, park_configuration
+    from ttrobot.episode import EpisodeRunner, HoldPose, play
+    from ttrobot.sim.throw import park_configuration
 
-    p0, v0, w0 = Launcher(cfg.launcher).sample(rng_launch)
-    camera = Camera(cfg.camera, rng_camera)
-    assert world.arm is not None
-    world.arm.reset(park_configuration())
-    world.arm.hold(park_configuration())
-    world.launch_ball(p0, v0, w0)
-    camera.start(world.t)
-    camera.observe(world.t, world.ball_truth()[0], world.dt)
-    tracker = FlightTracker(cfg, world.t, len(world.contacts))
-    tracker.update(world)
-    while True:
-        if len(camera.all_samples) >= 2 and (not need_truth or tracker.crossing is not None):
-            break
-        world.step()
-        camera.observe(world.t, world.ball_truth()[0], world.dt)
-        if tracker.update(world) and need_truth:
-            break
-    c = tracker.crossing
+    park = park_configuration()
+    runner = EpisodeRunner(cfg, world, seed, q_start_rad=park, target_pL_m=None)
+
+    def enough(r: EpisodeRunner) -> bool:
+        if need_truth:
+            return (len(r.camera.delivered(r.world.t)) >= 2 and r.tracker.crossing is not None) or r.tracker.end is not None
+        return len(r.camera.delivered(r.world.t)) >= 2 or r.done
+
+    if not enough(runner):
+        play(runner, HoldPose(cfg, world), park, stop=enough)
+    c = runner.tracker.crossing
     truth = None if c is None else StrikePoint(np.asarray(c.p_m, float), float(c.t_s))
-    return _Lookahead(p0, v0, camera.all_samples, truth, w0)
+    return _Lookahead(runner.p0_m, runner.v0_m_s, list(runner.camera.delivered(world.t)), truth, runner.w0_rad_s)
 
 
 def finite_difference_v0(samples: list[Sample]) -> np.ndarray:
@@ -264,8 +260,7 @@ def strike_episode(
     if arm is None:
         raise InputError("strike_episode needs a World built with with_arm=True")
     contact_ready = contact_ready if contact_ready is not None else ContactReadyPlanner(cfg)
-    rng_launch, rng_camera, _ = strike_streams(seed)
-    look = _look_ahead(cfg, world, rng_launch, rng_camera, source.needs_truth)
+    look = _look_ahead(cfg, world, seed, source.needs_truth)
     v0_est = finite_difference_v0(look.samples)
     nan3 = np.full(3, _NAN)
     truth = look.truth
@@ -297,55 +292,75 @@ def strike_episode(
     out.omega_cmd_rad_s = sched.omega_rad_s  # type: ignore[union-attr]
     out.omega_limited = sched.limited  # type: ignore[union-attr]
     out.status = "ok"
-    _run_strike(cfg, world, ctrl, look.p0, look.v0, look.w0, q_ready, out, record_trace)
+    _run_strike(cfg, world, seed, ctrl, q_ready, out, record_trace)
     return out
 
 
-def _run_strike(
-    cfg: Config, world: World, ctrl: Any, p0: np.ndarray, v0: np.ndarray, w0: np.ndarray, q_ready: np.ndarray,
-    out: StrikeOutcome, record_trace: bool,
-) -> None:
-    arm = world.arm
-    assert arm is not None
-    arm.reset(q_ready)
-    world.launch_ball(p0, v0, w0)
-    r = cfg.ball.radius_m
-    tab = cfg.table
-    plane_x = cfg.strike_window.plane_x_m
-    # a ball that has not met the paddle this long after the predicted crossing has gone past it
-    give_up_s = out.t_s_est_s + cfg.control.strike_lead_s
-    trace: dict[str, list[float]] | None = {"t_s": [], "paddle_speed_m_s": [], "phase": []} if record_trace else None
-    phases = {"wait": 0.0, "swing": 1.0, "brake": 2.0, "rest": 3.0}
-    n_seen = 0
-    t_contact = None
-    max_q = np.abs(arm.state().q_rad)
-    prev_ball = world.ball_truth()[0]
-    while True:
-        before = arm.state()
-        arm.command_torques(ctrl.torques(world.t, before.q_rad, before.qd_rad_s))
-        world.step()
+class Striker:
+    """The random striker (or any fixed strike) as an :class:`ttrobot.episode.EpisodeAgent`.
+
+    It waits at the contact-ready pose and swings J4-J6 by the hitting controller's schedule (made
+    before the launch): the controller of the agent's stage D, run on the same loop as the agent.
+    """
+
+    def __init__(self, ctrl: Any) -> None:
+        self.ctrl = ctrl
+        self.joints: Any = None
+        """The encoders' reading this step's torques were computed from."""
+
+    def begin(self, q_rad: np.ndarray, target_pL_m: np.ndarray | None) -> None:
+        self.joints = None  # the schedule is already set (HittingController.schedule holds q_ready)
+
+    def control(self, t_s: float, samples: Sequence[Sample], joints: Any) -> np.ndarray:
+        self.joints = joints
+        return np.asarray(self.ctrl.torques(t_s, joints.q_rad, joints.qd_rad_s))
+
+    def record(self) -> dict[str, Any]:
+        return {"guard_tripped": bool(self.ctrl.guard_tripped.any())}
+
+
+class _StrikeScore:
+    """The strike data's own record of one episode, step by step; its ``__call__`` says when the strike is over."""
+
+    _PHASES = {"wait": 0.0, "swing": 1.0, "brake": 2.0, "rest": 3.0}
+
+    def __init__(self, cfg: Config, runner: Any, striker: Striker, out: StrikeOutcome, record_trace: bool) -> None:
+        self.cfg, self.striker, self.out = cfg, striker, out
+        self.arm = runner.arm
+        self.r = cfg.ball.radius_m
+        self.plane_x = cfg.strike_window.plane_x_m
+        # a ball that has not met the paddle this long after the predicted crossing has gone past it
+        self.give_up_s = out.t_s_est_s + cfg.control.strike_lead_s
+        self.trace: dict[str, list[float]] | None = {"t_s": [], "paddle_speed_m_s": [], "phase": []} if record_trace else None
+        self.n_seen = len(runner.world.contacts)
+        self.t_contact: float | None = None
+        self.max_q = np.abs(self.arm.state().q_rad)
+        self.prev_ball = runner.world.ball_truth()[0]
+
+    def __call__(self, runner: Any) -> bool:
+        world, arm, out, r, tab = runner.world, self.arm, self.out, self.r, self.cfg.table
         st = arm.state()
-        max_q = np.maximum(max_q, np.abs(st.q_rad))
-        if trace is not None:
-            trace["t_s"].append(world.t)
-            trace["paddle_speed_m_s"].append(float(np.linalg.norm(arm.paddle_velocity())))
-            trace["phase"].append(phases[ctrl.phase])
+        self.max_q = np.maximum(self.max_q, np.abs(st.q_rad))
+        if self.trace is not None:
+            self.trace["t_s"].append(world.t)
+            self.trace["paddle_speed_m_s"].append(float(np.linalg.norm(arm.paddle_velocity())))
+            self.trace["phase"].append(self._PHASES[self.striker.ctrl.phase])
         p_ball = world.ball_truth()[0]
-        new = world.contacts[n_seen:]
-        n_seen = len(world.contacts)
+        new = world.contacts[self.n_seen:]
+        self.n_seen = len(world.contacts)
         done = False
         for e in new:
             if e.kind == "ball-paddle":
                 out.paddle_contacts += 1
-                if t_contact is None:
-                    t_contact = e.t_s
+                if self.t_contact is None:
+                    self.t_contact = e.t_s
                     out.contact = True
                     out.t_contact_s = e.t_s
                     # the encoders' last reading before the impact (the ball's impulse slows the
                     # light wrist by up to ~0.7 rad/s within the contact step)
-                    out.qd_contact_rad_s = before.qd_rad_s.copy()
+                    out.qd_contact_rad_s = self.striker.joints.qd_rad_s.copy()
                     out.paddle_speed_contact_m_s = float(np.linalg.norm(arm.paddle_velocity()))
-            elif t_contact is None:
+            elif self.t_contact is None:
                 if e.kind in ("ball-arm", "ball-floor", "ball-pedestal"):
                     out.end_reason, done = "no_contact_" + e.kind[5:], True
                     break
@@ -359,25 +374,37 @@ def _run_strike(
                 elif e.kind in ("ball-arm", "ball-floor", "ball-pedestal"):
                     out.end_reason, done = "hit_" + e.kind[5:], True
                     break
-        if not done and t_contact is not None and prev_ball[2] >= r > p_ball[2]:
+        prev = self.prev_ball
+        if not done and self.t_contact is not None and prev[2] >= r > p_ball[2]:
             on_table = 0.0 <= p_ball[0] <= tab.length_m and 0.0 <= p_ball[1] <= tab.width_m
             if not on_table:
-                s = (prev_ball[2] - r) / (prev_ball[2] - p_ball[2])
-                out.p_landing_m = prev_ball + s * (p_ball - prev_ball)
+                s = (prev[2] - r) / (prev[2] - p_ball[2])
+                out.p_landing_m = prev + s * (p_ball - prev)
                 out.t_landing_s = world.t - (1.0 - s) * world.dt
                 out.landing_kind, out.end_reason, done = "off_table", "off_table", True
-        if not done and t_contact is None and (world.t > give_up_s or p_ball[0] < plane_x - 2 * r):
+        if not done and self.t_contact is None and (world.t > self.give_up_s or p_ball[0] < self.plane_x - 2 * r):
             out.end_reason, done = "no_contact", True
-        if not done and world.t >= cfg.sim.max_episode_s:
+        if not done and world.t >= self.cfg.sim.max_episode_s:
             out.end_reason, done = "timeout", True
-        prev_ball = p_ball
-        if done:
-            break
-    out.on_opponent_half = out.landing_kind == "table" and bool(out.p_landing_m[0] > tab.length_m / 2)
+        self.prev_ball = p_ball
+        return done
+
+
+def _run_strike(cfg: Config, world: World, seed: int, ctrl: Any, q_ready: np.ndarray, out: StrikeOutcome,
+                record_trace: bool) -> None:
+    """Throw ``seed`` again through the episode runner, the arm set up at ``q_ready``, the striker playing."""
+    from ttrobot.episode import EpisodeRunner, play
+
+    runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_ready, target_pL_m=None)
+    striker = Striker(ctrl)
+    score = _StrikeScore(cfg, runner, striker, out, record_trace)
+    play(runner, striker, q_ready, stop=score)
+    arm = runner.arm
+    out.on_opponent_half = out.landing_kind == "table" and bool(out.p_landing_m[0] > cfg.table.length_m / 2)
     out.violations = len(arm.violations)
     out.guard_tripped = bool(ctrl.guard_tripped.any())
-    out.max_abs_q_rad = max_q
-    out.trace = trace
+    out.max_abs_q_rad = score.max_q
+    out.trace = score.trace
 
 
 # ------------------------------------------------------------------------------------------------

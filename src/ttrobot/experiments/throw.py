@@ -1,21 +1,52 @@
-"""`ttrobot throw`: one ball from the launcher with the arm parked, summarised from the simulator."""
+"""`ttrobot throw`: one ball from the launcher with the arm parked, summarised from the simulator.
+
+It plays throw seed N through the one episode loop (:func:`ttrobot.episode.play`, the parked arm a
+:class:`~ttrobot.episode.HoldPose` controller), so ``throw --seed N`` throws the ball of
+``demo --seed N`` and of the ``evaluate`` episode whose throw seed is N.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
+from dataclasses import replace
+
+import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.episode import EpisodeRunner, HoldPose, play
 from ttrobot.files import write_text
-from ttrobot.rng import make_rng
-from ttrobot.sim.throw import ThrowResult, run_throw
+from ttrobot.sim.camera import Sample
+from ttrobot.sim.throw import ThrowResult, TimedPoint, park_configuration
 from ttrobot.sim.world import World
 
 
 def throw(cfg: Config, seed: int, *, gui: bool = False) -> ThrowResult:
-    """Throw one ball for ``seed`` in a fresh world (the arm present and parked)."""
+    """Throw ball ``seed`` (the launch and camera of episode ``seed``) in a fresh world, the arm parked."""
     with World(cfg, with_arm=True, gui=gui) as world:
-        return run_throw(cfg, make_rng(seed), world, realtime=gui)
+        park = park_configuration()
+        runner = EpisodeRunner(cfg, world, seed, q_start_rad=park, target_pL_m=None)
+
+        def pace(_r: EpisodeRunner) -> None:
+            time.sleep(world.dt)
+
+        play(runner, HoldPose(cfg, world), park, on_step=pace if gui else None)
+        return throw_result(runner)
+
+
+def throw_result(runner: EpisodeRunner) -> ThrowResult:
+    """What the ball did in ``runner``'s episode (ground truth; times from the launch)."""
+    world, tr = runner.world, runner.tracker
+    t0 = tr.t0
+    contacts = [replace(e, t_s=e.t_s - t0) for e in world.contacts]
+    table = [e for e in contacts if e.kind == "ball-table"]
+    bounce = TimedPoint(table[0].t_s, np.array(table[0].p_m)) if table else None
+    samples = [Sample(s.t_s - t0, s.p_m) for s in runner.camera.all_samples]
+    end, reason = tr.end, tr.end_reason
+    if end is None:  # the ball met the parked paddle and came down on the table: the episode ended there
+        end, reason = TimedPoint(world.t - t0, world.ball_truth()[0]), runner.end_reason
+    return ThrowResult(runner.p0_m, runner.v0_m_s, samples, bounce, tr.crossing, end, reason, contacts, runner.w0_rad_s)
 
 
 def _fmt(p: list[float]) -> str:

@@ -1,0 +1,45 @@
+"""One loop: `throw --seed N`, `demo --seed N` and evaluate's episode of throw seed N throw the same ball."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ttrobot.agent import Player
+from ttrobot.config import load_config
+from ttrobot.experiments import evaluate
+from ttrobot.experiments.throw import throw
+
+
+def test_throw_demo_and_evaluate_throw_the_same_ball(small_models: tuple[Path, Path]) -> None:
+    cfg_path, models = small_models
+    cfg = load_config(cfg_path)
+    _, episodes = evaluate.run(cfg, 11, 2, models_dir=models, show_progress=False)
+    player = Player(cfg, models)  # what `ttrobot demo --seed N` plays
+    try:
+        for e in episodes:
+            n = int(e["seed"])
+            t = throw(cfg, n)
+            d = player.play(n)
+            # the same seed draws the same launch: equal to the last bit, no tolerance needed
+            assert t.p0.tolist() == e["p0_m"] == d.p0_m
+            assert t.v0.tolist() == e["v0_m_s"] == d.v0_m_s
+        # and another throw seed is another ball (the test could fail)
+        assert throw(cfg, int(episodes[0]["seed"])).p0.tolist() != throw(cfg, int(episodes[1]["seed"])).p0.tolist()
+    finally:
+        player.close()
+
+
+def test_throw_samples_are_the_episode_camera(cfg) -> None:  # type: ignore[no-untyped-def]
+    from ttrobot.episode import EpisodeRunner
+    from ttrobot.sim.throw import park_configuration
+    from ttrobot.sim.world import World
+
+    with World(cfg, with_arm=True) as w:
+        r = EpisodeRunner(cfg, w, 5, q_start_rad=park_configuration(), target_pL_m=None)
+        first = r.camera.all_samples[0]
+    t = throw(cfg, 5)
+    # the first camera sample is at the launch with the episode's own camera noise: the same draw
+    assert np.array_equal(np.asarray(t.samples[0].p_m), np.asarray(first.p_m))
+    assert t.end_reason in {"left_table_area", "hit_floor", "hit_arm", "hit_pedestal", "at_rest", "below_floor", "timeout"}
