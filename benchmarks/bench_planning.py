@@ -115,7 +115,7 @@ def _torque_check(cfg, crp: ContactReadyPlanner, Qg: np.ndarray) -> None:  # typ
     from ttrobot.sim.world import World
 
     q_ready = np.asarray(cfg.agent.ready_q_rad, float)
-    tau_max = np.array([m.max_torque_n_m for m in cfg.arm.motors])
+    tau_max = cfg.arm.max_torque_n_m
     with World(cfg, with_arm=True) as w:
         arm = w.arm
         assert arm is not None

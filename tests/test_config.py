@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 import subprocess
 import sys
@@ -115,3 +116,18 @@ def test_models_are_of_the_physics_not_the_sensing(cfg) -> None:
     assert conditions_difference(None, noisy) == []
     bouncier = replace(cfg, table=dataclasses.replace(cfg.table, restitution=0.8))
     assert bouncier.world_hash() != cfg.world_hash()  # physics: a model is refused
+
+
+def test_arm_limit_vectors_are_derived_in_one_place() -> None:
+    arm = load_config().arm
+    m = arm.motors
+    assert arm.max_velocity_rad_s.tolist() == [x.max_velocity_rad_s for x in m]
+    assert arm.max_torque_n_m.tolist() == [x.max_torque_n_m for x in m]
+    assert arm.damping_n_m_s.tolist() == [x.damping_n_m_s for x in m]
+    for i, x in enumerate(m):  # a continuous joint has no position limit; the others keep their own
+        assert arm.lower_rad[i] == (-math.inf if x.continuous else x.lower_rad)
+        assert arm.upper_rad[i] == (math.inf if x.continuous else x.upper_rad)
+    assert arm.continuous.any() and not arm.continuous.all()  # the paper's arm has both kinds: the test can fail
+    v = arm.max_velocity_rad_s
+    v *= 0  # each read is a fresh array: scaling one never changes the config
+    assert arm.max_velocity_rad_s.tolist() == [x.max_velocity_rad_s for x in m]

@@ -97,7 +97,7 @@ class Agent:
         self.q_ready = np.asarray(cfg.agent.ready_q_rad, float)
         self.tracks = bool(getattr(estimator, "tracks", False))
         """The estimator reads every sample: decide from its uncertainty and correct the target as it tightens."""
-        self.v_correct = np.array([m.max_velocity_rad_s for m in cfg.arm.motors]) * 0.95
+        self.v_correct = cfg.arm.max_velocity_rad_s * 0.95
         self.a_correct = np.asarray(cfg.planning.acceleration_limit_rad_s2, float) * 1.3
         self._rec: dict[str, Any] = {}
         self.stage_name = "wait"

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ttrobot.errors import ConfigError
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent / "configs" / "paper.toml"
@@ -234,6 +236,38 @@ class ArmConfig:
     paddle_lateral_friction: float = num(0.0, 10.0)
     links: tuple[LinkConfig, ...]
     motors: tuple[MotorConfig, ...]
+
+    # The arm's limit vectors, derived here once (every module reads them from these, shape (6,) each,
+    # in chain order J1..J6; fresh arrays, so a caller may scale them).
+    @property
+    def max_velocity_rad_s(self) -> np.ndarray:
+        """Each motor's top speed (rad/s), as a numpy array (6,)."""
+        return np.array([m.max_velocity_rad_s for m in self.motors])
+
+    @property
+    def max_torque_n_m(self) -> np.ndarray:
+        """Each motor's peak torque (N m), as a numpy array (6,)."""
+        return np.array([m.max_torque_n_m for m in self.motors])
+
+    @property
+    def lower_rad(self) -> np.ndarray:
+        """Each joint's lower position limit (rad); -inf for a continuous joint."""
+        return np.array([-np.inf if m.continuous else m.lower_rad for m in self.motors])
+
+    @property
+    def upper_rad(self) -> np.ndarray:
+        """Each joint's upper position limit (rad); +inf for a continuous joint."""
+        return np.array([np.inf if m.continuous else m.upper_rad for m in self.motors])
+
+    @property
+    def damping_n_m_s(self) -> np.ndarray:
+        """Each joint's viscous friction (N m s/rad)."""
+        return np.array([m.damping_n_m_s for m in self.motors])
+
+    @property
+    def continuous(self) -> np.ndarray:
+        """Which joints turn without end (bool array (6,))."""
+        return np.array([m.continuous for m in self.motors])
 
 
 @dataclass(frozen=True)

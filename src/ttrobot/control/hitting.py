@@ -67,13 +67,8 @@ class JointLimits:
 
     @staticmethod
     def from_config(cfg: Config) -> JointLimits:
-        m = cfg.arm.motors
-        return JointLimits(
-            np.array([x.max_velocity_rad_s for x in m]),
-            np.array([x.max_torque_n_m for x in m]),
-            np.array([-np.inf if x.continuous else x.lower_rad for x in m]),
-            np.array([np.inf if x.continuous else x.upper_rad for x in m]),
-        )
+        a = cfg.arm
+        return JointLimits(a.max_velocity_rad_s, a.max_torque_n_m, a.lower_rad, a.upper_rad)
 
     @staticmethod
     def for_strike(cfg: Config) -> JointLimits:
@@ -189,7 +184,7 @@ class HittingController:
         self.c = cfg.control
         self.limits = JointLimits.for_strike(cfg)
         self._id = inverse_dynamics
-        self._damping = np.array([m.damping_n_m_s for m in cfg.arm.motors])
+        self._damping = cfg.arm.damping_n_m_s
         self.schedule_: StrikeSchedule | None = None
         self._q_hold = np.zeros(N_JOINTS)
         self._phase = np.array([WAIT] * 3, dtype=object)

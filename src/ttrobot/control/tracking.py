@@ -81,8 +81,8 @@ class TrajectoryTracker:
         cls, cfg: Config, trajectory: TimedTrajectory, inverse_dynamics: InverseDynamics, t0_s: float = 0.0
     ) -> TrajectoryTracker:
         c = cfg.control
-        tau_max = np.array([m.max_torque_n_m for m in cfg.arm.motors])
-        friction = np.array([m.damping_n_m_s for m in cfg.arm.motors])
+        tau_max = cfg.arm.max_torque_n_m
+        friction = cfg.arm.damping_n_m_s
         return cls(trajectory, inverse_dynamics, np.array(c.kp), np.array(c.kd), np.array(c.ki), tau_max,
                    c.track_integral_limit_rad_s, friction, t0_s)
 

@@ -421,7 +421,7 @@ def omega_bounds(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     from ttrobot.errors import ConfigError
 
     sc = cfg.strike
-    vmax = np.array([m.max_velocity_rad_s for m in cfg.arm.motors[3:6]])
+    vmax = cfg.arm.max_velocity_rad_s[3:6]
     if sc.omega_sampling == "uniform":
         return -sc.omega_fraction * vmax, sc.omega_fraction * vmax
     lo, hi = np.array(sc.omega_low_rad_s), np.array(sc.omega_high_rad_s)

@@ -115,7 +115,7 @@ class ContactReadyPlanner:
         # the straight motion first (the answer any planner's shortcut path would give when it is free)
         self.joint_planner = JointPlanner(self.collision, self.kin.lower_rad, self.kin.upper_rad,
                                           planner or pc.planner, range_rad=pc.range_rad, try_direct=True)
-        self.v_max = np.array([m.max_velocity_rad_s for m in cfg.arm.motors]) * pc.velocity_scale
+        self.v_max = cfg.arm.max_velocity_rad_s * pc.velocity_scale
         self.a_max = np.asarray(pc.acceleration_limit_rad_s2, float)
 
     def ik(self, p_s: np.ndarray, q_ref: np.ndarray) -> IKSolution | IKUnreachable:

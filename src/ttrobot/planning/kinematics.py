@@ -111,16 +111,15 @@ class ArmKinematics:
 
     @classmethod
     def from_config(cls, arm: ArmConfig) -> ArmKinematics:
-        cont = np.array([m.continuous for m in arm.motors])
         return cls(
             base_m=np.asarray(arm.base_xyz_m, float),
             base_height_m=arm.base_height_m,
             upper_arm_m=arm.upper_arm_m,
             forearm_m=arm.forearm_m,
             paddle_offset_m=arm.paddle_offset_m,
-            lower_rad=np.array([-np.inf if m.continuous else m.lower_rad for m in arm.motors]),
-            upper_rad=np.array([np.inf if m.continuous else m.upper_rad for m in arm.motors]),
-            continuous=cont,
+            lower_rad=arm.lower_rad,
+            upper_rad=arm.upper_rad,
+            continuous=arm.continuous,
         )
 
     @property

@@ -133,10 +133,10 @@ class ArmHandle:
         self.paddle_link = links[PADDLE_LINK]
         self.center_link = links[PADDLE_CENTER_LINK]
         self.paddle_links = {self.paddle_link, self.center_link}
-        self.max_velocity = np.array([m.max_velocity_rad_s for m in cfg.motors])
-        self.max_torque = np.array([m.max_torque_n_m for m in cfg.motors])
-        self.lower = np.array([-np.inf if m.continuous else m.lower_rad for m in cfg.motors])
-        self.upper = np.array([np.inf if m.continuous else m.upper_rad for m in cfg.motors])
+        self.max_velocity = cfg.max_velocity_rad_s
+        self.max_torque = cfg.max_torque_n_m
+        self.lower = cfg.lower_rad
+        self.upper = cfg.upper_rad
         self._v_violation = self.max_velocity * (1 + VELOCITY_TOLERANCE)
         self._q_low_violation = self.lower - POSITION_TOLERANCE_RAD
         self._q_high_violation = self.upper + POSITION_TOLERANCE_RAD

@@ -168,7 +168,7 @@ class StrikeVelocityPlanner:
         self._input = session.get_inputs()[0].name
         self._output = session.get_outputs()[0].name
         self._x = np.zeros((1, len(FEATURES)), dtype=np.float32)
-        vmax = np.array([m.max_velocity_rad_s for m in cfg.arm.motors[3:6]])
+        vmax = cfg.arm.max_velocity_rad_s[3:6]
         self._vmax = vmax
         self._half_x = opponent_half(cfg).x_min_m
         env = card.get("landing_envelope_m")
