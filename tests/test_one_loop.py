@@ -43,3 +43,20 @@ def test_throw_samples_are_the_episode_camera(cfg) -> None:  # type: ignore[no-u
     # the first camera sample is at the launch with the episode's own camera noise: the same draw
     assert np.array_equal(np.asarray(t.samples[0].p_m), np.asarray(first.p_m))
     assert t.end_reason in {"left_table_area", "hit_floor", "hit_arm", "hit_pedestal", "at_rest", "below_floor", "timeout"}
+
+
+def test_fig6_scores_the_agents_episodes_like_evaluate(small_models: tuple[Path, Path]) -> None:
+    from ttrobot.experiments import landing
+
+    cfg_path, models = small_models
+    cfg = load_config(cfg_path)
+    res = landing.run(cfg, 3, 13, models, show_progress=False)
+    _, episodes = evaluate.run(cfg, 13, 3, models_dir=models, show_progress=False)
+    assert [r["throw_seed"] for r in res.rows] == [e["seed"] for e in episodes]
+    for r, e in zip(res.rows, episodes):
+        # the same episode of the same agent: the same outcome and landing, to the last bit
+        assert r["outcome"] == e["outcome"] and r["on_opponent_half"] == e["returned"] and r["contact"] == e["intercepted"]
+        assert [r["target_x_m"], r["target_y_m"]] == e["target_pL_m"]
+        err = e["landing_error_m"]
+        assert (err is None and np.isnan(r["landing_error_m"])) or r["landing_error_m"] == err
+    assert res.summary["on_opponent_half_share"] == sum(e["returned"] for e in episodes) / 3

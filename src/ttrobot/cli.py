@@ -170,8 +170,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0)
     _models(p)
     _pool(p)
-    p.add_argument("--strike-point", choices=("auto", "estimator", "truth"), default="auto",
-                   help="where p_s and t_s come from (auto: the estimator in MODELS/residual if trained for this config)")
     p = _cmd(exp, "fig7", "ttrobot.experiments.fig7:cli", "Fig. 7: paddle speed over one episode, stages A-D")
     p.add_argument("--out", type=_out_dir, required=True)
     p.add_argument("--seed", type=_seed, default=0)

@@ -1,18 +1,20 @@
-"""Fig. 6 of the paper and the landing accuracy behind it: strikes aimed by the planner at targets on the opponent's half.
+"""Fig. 6 of the paper and the landing accuracy behind it: full episodes of the agent, aimed at targets on the opponent's half.
 
 Each throw draws a target p_L over the opponent's half, ``[strike] target_margin_m`` inside its
-edges and the net; the robot estimates p_s from its first two camera samples, waits at the
-contact-ready pose, asks the striking velocity planner for omega4..6 and strikes
-(:func:`ttrobot.data.strike.strike_episode`, the loop the data were collected with). Outputs:
+edges and the net (the target ``evaluate`` draws for that throw seed), and the real agent plays the
+whole episode (:meth:`ttrobot.agent.Player.play`, so :func:`ttrobot.episode.run_episode`): it
+estimates p_s, moves from the ready pose to the contact-ready pose by its motors, asks the
+striking velocity planner for omega4..6 and strikes, exactly as in ``evaluate``. Outputs:
 
 * ``fig6_landing.png`` -- targets (red x) and landings (green dots), like the paper's Fig. 6;
 * ``landing_error_hist.png`` and ``landing.csv`` (one row per throw), ``landing_summary.json`` / ``.md``.
 
-The landing error is the distance from the target to where the ball came down (its first table
-contact after the paddle, or where it fell through z = r off the table); balls that touched the
-net or were not met have none and count as failures of the "on the opponent's half" share.
-Three velocities map to a two-dimensional landing point, so many omega land in the same place:
-this error, not R^2 on omega (Table II), says whether the planner works.
+Scoring is the episode's (:meth:`ttrobot.episode.EpisodeRunner.result`, the one definition): the
+landing is the first table contact after the paddle; a ball is on the opponent's half when it is
+*returned*; the landing error is that landing's distance from the target, for returned balls (a
+ball off the table, into the net or back onto the robot's half has none). Three velocities map to
+a two-dimensional landing point, so many omega land in the same place: this error, not R^2 on
+omega (Table II), says whether the planner works.
 """
 
 from __future__ import annotations
@@ -37,44 +39,84 @@ from ttrobot.rng import IndexedSeeds, throw_seeds
 @dataclass(frozen=True)
 class LandingJob:
     cfg: Config
-    strike_dir: Path
-    source_choice: str
-    estimator_dir: Path
+    models_dir: Path
+
+
+class _ContactWatch:
+    """Per step of an episode: the encoders the controller saw on the step of the paddle contact, and |q|'s peaks."""
+
+    def __init__(self) -> None:
+        nan6 = np.full(6, math.nan)
+        self.qd_before, self.qd_contact, self.paddle_speed_contact = nan6, nan6, math.nan
+        self.max_abs_q: np.ndarray | None = None
+        self._met = False
+
+    def __call__(self, runner: Any) -> None:
+        st = runner.arm.state()
+        aq = np.abs(st.q_rad)
+        self.max_abs_q = aq if self.max_abs_q is None else np.maximum(self.max_abs_q, aq)
+        if runner.contact is None:
+            self.qd_before = np.array(st.qd_rad_s)  # what the controller reads on the next step
+        elif not self._met:
+            self._met = True
+            self.qd_contact = self.qd_before
+            self.paddle_speed_contact = float(np.linalg.norm(runner.arm.paddle_velocity()))
+
+
+def episode_row(index: int, seed: int, e: Any, hitting: Any, watch: _ContactWatch) -> dict[str, Any]:
+    """One ``landing.csv`` row from the agent's episode ``e`` (a :class:`ttrobot.episode.EpisodeResult`)."""
+    nan = math.nan
+    rec = e.agent
+    struck = rec.get("omega_rad_s") is not None  # the hitting controller was given this episode's schedule
+    sched = hitting.schedule_ if struck else None
+    omega = np.asarray(rec["omega_rad_s"], float) if struck else np.full(3, nan)
+    p_s = rec.get("p_s_est_m") or [nan] * 3
+    t_s = rec.get("t_s_est_s")
+    t_s = nan if t_s is None else float(t_s)
+    row: dict[str, Any] = {"throw": index, "throw_seed": seed, "status": "ok" if not rec.get("failure") else str(rec["failure"]),
+                           "outcome": e.outcome}
+    target = e.target_pL_m
+    row["target_x_m"], row["target_y_m"] = float(target[0]), float(target[1])
+    for a, x in zip("xyz", p_s):
+        row[f"ps_{a}_m"] = float(x)
+    row["ts_s"] = t_s
+    for i, j in enumerate((4, 5, 6)):
+        row[f"omega{j}_rad_s"] = float(omega[i])
+        row[f"qd{j}_contact_rad_s"] = float(watch.qd_contact[3 + i])
+    row["omega_limited"] = bool(sched is not None and sched.limited.any())
+    row["contact"] = bool(e.intercepted)
+    row["t_contact_s"] = nan if e.t_contact_s is None else float(e.t_contact_s)
+    row["contact_minus_ts_s"] = row["t_contact_s"] - t_s
+    row["paddle_speed_contact_m_s"] = watch.paddle_speed_contact
+    row["landing_kind"] = "table" if e.landing_m is not None else ("off_table" if e.outcome == "off_table" else "none")
+    row["pL_x_m"], row["pL_y_m"] = (float(e.landing_m[0]), float(e.landing_m[1])) if e.landing_m is not None else (nan, nan)
+    row["net"] = e.outcome == "net"
+    row["on_opponent_half"] = bool(e.returned)
+    row["landing_error_m"] = nan if e.landing_error_m is None else float(e.landing_error_m)
+    row["end_reason"] = e.end_reason
+    row["violations"] = int(e.limit_violations)
+    row["collisions"] = len(e.collisions)
+    row["guard_tripped"] = bool(sched is not None and hitting.guard_tripped.any())
+    mq = watch.max_abs_q if watch.max_abs_q is not None else np.full(6, nan)
+    row["max_abs_q5_rad"], row["max_abs_q6_rad"] = float(mq[4]), float(mq[5])
+    sv = rec.get("timings_ms", {}).get("strike_velocity")
+    row["plan_wall_s"] = nan if sv is None else 1e-3 * float(sv)
+    return row
 
 
 def landing_batch(job: LandingJob, batch: Sequence[tuple[int, int]]) -> list[dict[str, Any]]:
-    """Aimed strikes ``(index, seed)`` of one batch in a fresh world (runs in a worker process)."""
-    from ttrobot.data.strike import outcome_row, resolve_source, strike_episode, strike_streams
-    from ttrobot.planning.contact_ready import ContactReadyPlanner
-    from ttrobot.sim.world import World
-    from ttrobot.strike.planner import StrikeVelocityPlanner
-    from ttrobot.strike.targets import target_region
+    """Full agent episodes ``(index, seed)`` of one batch in one player's world (runs in a worker process)."""
+    from ttrobot.agent import Player
 
-    cfg = job.cfg
-    planner = StrikeVelocityPlanner.load(job.strike_dir, cfg)
-    source = resolve_source(job.source_choice, job.estimator_dir, cfg)
-    crp = ContactReadyPlanner(cfg)
-    region = target_region(cfg)
+    player = Player(job.cfg, job.models_dir)
     rows = []
-    with World(cfg, with_arm=True) as world:
+    try:
         for i, s in batch:
-            target = region.sample(strike_streams(s)[2], 1)[0]
-            wall: list[float] = []
-
-            def rule(v0: np.ndarray, p_s: np.ndarray, target: np.ndarray = target, wall: list[float] = wall) -> Any:
-                t0 = time.perf_counter()
-                w = planner.try_plan(v0, p_s, target)
-                wall.append(time.perf_counter() - t0)
-                return w if isinstance(w, np.ndarray) else None
-
-            o = strike_episode(cfg, world, s, rule, source, contact_ready=crp)
-            row = outcome_row(i, s, o)
-            row["target_x_m"], row["target_y_m"] = float(target[0]), float(target[1])
-            landed = o.landing_kind in ("table", "off_table") and not o.net
-            row["landing_error_m"] = (float(math.hypot(o.p_landing_m[0] - target[0], o.p_landing_m[1] - target[1]))
-                                      if landed else math.nan)
-            row["plan_wall_s"] = wall[0] if wall else math.nan
-            rows.append(row)
+            watch = _ContactWatch()
+            e = player.play(s, on_runner_step=watch)
+            rows.append(episode_row(i, s, e, player.agent.hitting, watch))
+    finally:
+        player.close()
     return rows
 
 
@@ -133,26 +175,25 @@ def summarise(cfg: Config, rows: list[dict[str, Any]], envelope: dict[str, list[
     return s
 
 
-def run(cfg: Config, throws: int, seed: int, strike_dir: Path, *, workers: int = 1, source: str = "auto",
-        estimator_dir: Path = Path("models/residual"), show_progress: bool = True,
+def run(cfg: Config, throws: int, seed: int, models_dir: Path, *, workers: int = 1, show_progress: bool = True,
         backend: str = "local", ray_address: str | None = None) -> LandingResult:
-    """``throws`` aimed strikes for run ``seed`` with the planner in ``strike_dir``."""
+    """``throws`` full agent episodes for run ``seed`` with the models in ``models_dir`` (residual and strike)."""
+    from ttrobot.agent import check_models
     from ttrobot.data.parallel import run_tasks
-    from ttrobot.data.strike import resolve_source
     from ttrobot.strike.planner import StrikeVelocityPlanner
 
-    planner = StrikeVelocityPlanner.load(strike_dir, cfg)  # refuse a bad model before starting workers
-    resolved = resolve_source(source, estimator_dir, cfg)
-    job = LandingJob(cfg, strike_dir, resolved.name, estimator_dir)
+    check_models(cfg, Path(models_dir), use_residual=True)  # refuse a missing or bad model before starting workers
+    planner = StrikeVelocityPlanner.load(Path(models_dir) / "strike", cfg)
+    job = LandingJob(cfg, Path(models_dir))
     items = IndexedSeeds(throw_seeds(seed, throws))  # lazy: no list of every seed up front
     t0 = time.perf_counter()
-    rows = run_tasks(landing_batch, job, items, workers=workers, description="aimed strikes",
+    rows = run_tasks(landing_batch, job, items, workers=workers, description="agent episodes",
                      chunk=cfg.strike.collect_batch_throws, show_progress=show_progress, backend=backend,
                      ray_address=ray_address)
     wall = time.perf_counter() - t0
     summary = summarise(cfg, rows, planner.card.get("landing_envelope_m"))
-    summary.update({"seed": seed, "strike_point_source": resolved.name, "workers": workers, "wall_s": wall,
-                    "strikes_per_s": throws / wall, "planner": str(strike_dir),
+    summary.update({"seed": seed, "strike_point_source": f"the agent's estimator ({cfg.agent.estimator})",
+                    "workers": workers, "wall_s": wall, "strikes_per_s": throws / wall, "planner": str(Path(models_dir) / "strike"),
                     "target_region_m": vars_region(cfg)})
     return LandingResult(rows, summary)
 
@@ -189,7 +230,7 @@ def plot_fig6(cfg: Config, rows: list[dict[str, Any]], path: Path) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x (m), toward the opponent")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"Fig. 6: {len(rows)} strikes aimed by the striking velocity planner")
+    ax.set_title(f"Fig. 6: {len(rows)} episodes of the agent, aimed by the striking velocity planner")
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     with atomic_path(path) as tmp:
@@ -227,7 +268,8 @@ def summary_markdown(s: dict[str, Any]) -> str:
     lines = [
         "# Landing accuracy (Fig. 6)",
         "",
-        f"{s['throws']} throws, targets uniform over x in [{s['target_region_m']['x_min']:.2f}, {s['target_region_m']['x_max']:.2f}], "
+        f"{s['throws']} full agent episodes, targets uniform over x in "
+        f"[{s['target_region_m']['x_min']:.2f}, {s['target_region_m']['x_max']:.2f}], "
         f"y in [{s['target_region_m']['y_min']:.2f}, {s['target_region_m']['y_max']:.2f}] m; p_s from {s['strike_point_source']}.",
         "",
         "| measure | value |",
@@ -258,7 +300,7 @@ def summary_markdown(s: dict[str, Any]) -> str:
         "| contact time - predicted t_s, p5 / p50 / p95 | "
         + " / ".join(f"{v:.1f}" for v in s["contact_minus_ts_ms_p5_p50_p95"]) + " ms |",
         f"| planner call (ONNX), median wall time | {s['plan_wall_us_median']:.0f} us |",
-        f"| throughput | {s['strikes_per_s']:.1f} strikes/s with {s['workers']} worker(s) |",
+        f"| throughput | {s['strikes_per_s']:.1f} episodes/s with {s['workers']} worker(s) |",
         "",
     ]
     return "\n".join(lines)
@@ -281,8 +323,7 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     models = Path(args.models)
     from ttrobot.data.parallel import pool_options  # noqa: PLC0415
 
-    res = run(cfg, args.throws, args.seed, models / "strike", source=getattr(args, "strike_point", "auto"),
-              estimator_dir=models / "residual", **pool_options(args))
+    res = run(cfg, args.throws, args.seed, models, **pool_options(args))
     write(cfg, res, Path(args.out))
     print(summary_markdown(res.summary))
     print(f"wrote {args.out}/fig6_landing.png, landing_error_hist.png, landing.csv, landing_summary.json/.md")
