@@ -60,3 +60,17 @@ def test_fig6_scores_the_agents_episodes_like_evaluate(small_models: tuple[Path,
         err = e["landing_error_m"]
         assert (err is None and np.isnan(r["landing_error_m"])) or r["landing_error_m"] == err
     assert res.summary["on_opponent_half_share"] == sum(e["returned"] for e in episodes) / 3
+
+
+def test_one_refusal_type(cfg) -> None:  # type: ignore[no-untyped-def]
+    from ttrobot.control.hitting import HittingController
+    from ttrobot.errors import Refusal
+    from ttrobot.estimation.estimator import StrikePointEstimator
+    from ttrobot.strike.planner import NoStrikePlan
+
+    est = StrikePointEstimator.prior_only(cfg).estimate([])
+    sched = HittingController(cfg, lambda q, qd, qdd: np.zeros(6)).schedule(np.full(6, np.nan), np.zeros(3), 0.5)
+    # the estimator's, the hitting controller's and the planner's "no" are one type, with a reason and a detail
+    for no in (est, sched, NoStrikePlan("bad_target", "off the table")):
+        assert type(no) is Refusal and not no.ok and no.reason and isinstance(no.detail, str)
+    assert est.reason == "too_few_samples" and sched.reason == "bad_input"

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.errors import ModelError
+from ttrobot.errors import ModelError, Refusal
 
 _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False  # shared by every hold: read-only
@@ -349,11 +349,9 @@ class Agent:
         if not isinstance(omega, np.ndarray):
             self._fail(t_s, q, "no_strike_velocity:" + str(getattr(omega, "reason", "")), str(getattr(omega, "detail", "")))
             return
-        from ttrobot.control.hitting import NoStrike as NoSchedule  # noqa: PLC0415
-
         q_goal = self._plan.q_goal_rad if self._q_goal is None else self._q_goal
         sched = self.hitting.schedule(q_goal, omega, float(est.t_s))
-        if isinstance(sched, NoSchedule):
+        if isinstance(sched, Refusal):
             self._fail(t_s, q, "no_strike:" + str(getattr(sched, "reason", "")), str(getattr(sched, "detail", "")))
             return
         self._rec["omega_rad_s"] = [float(x) for x in sched.omega_rad_s]

@@ -2,6 +2,24 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class Refusal:
+    """The one typed "no" inside the control loop, returned, never raised: the estimator's "no strike",
+    the striking velocity planner's, the hitting controller's.
+
+    ``reason`` is a short code the caller may branch on and record (``too_few_samples``, ``bad_target``,
+    ``bad_input``, ...); ``detail`` says what exactly was wrong, with the values.
+    """
+
+    reason: str
+    detail: str = ""
+
+    ok = False
+    """Always False (an answer's ``ok`` is True), for ``if answer.ok`` without isinstance."""
+
 
 class TTRobotError(Exception):
     """Base class of every error ttrobot raises on purpose (the CLI turns these into exit code 2)."""

@@ -14,11 +14,11 @@ from ttrobot.control.hitting import (
     SWING,
     WAIT,
     HittingController,
-    NoStrike,
     StrikeSchedule,
     joint_inertia_diagonal,
     max_speed_within_range,
 )
+from ttrobot.errors import Refusal
 
 DT = 1.0 / 960.0
 
@@ -143,7 +143,7 @@ def test_bad_input_is_no_strike_and_holds(cfg: Config) -> None:
     arm = CoupledArm(cfg)
     ctrl = HittingController(cfg, arm.inverse_dynamics)
     out = ctrl.schedule(Q_READY, np.array([np.nan, 0.0, 0.0]), 0.5)
-    assert isinstance(out, NoStrike) and out.reason == "bad_input"
+    assert isinstance(out, Refusal) and out.reason == "bad_input"
     tau = ctrl.torques(0.6, Q_READY, np.zeros(6))
     assert np.all(np.isfinite(tau)) and ctrl.phase == WAIT
 

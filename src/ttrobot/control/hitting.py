@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.errors import Refusal
 
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """``(q, qd, qdd) -> tau``: joint torques (N m) the arm's model needs, all shapes (6,)."""
@@ -108,13 +109,6 @@ class StrikeSchedule:
     """Deceleration of J4-J6 the range check and the guard count on, shape (3,)."""
 
 
-@dataclass(frozen=True)
-class NoStrike:
-    """The controller was given something it cannot execute; it keeps holding its pose."""
-
-    reason: str
-    """``bad_input``."""
-    detail: str = ""
 
 
 def joint_inertia_diagonal(inverse_dynamics: InverseDynamics, q: np.ndarray) -> np.ndarray:
@@ -177,7 +171,7 @@ class HittingController:
         inverse_dynamics: the arm's model, ``(q, qd, qdd) -> tau``.
 
     Usage: :meth:`schedule` once per throw (stage C), then :meth:`torques` every control step.
-    Before a schedule, and after a :class:`NoStrike`, it holds the pose it was last given.
+    Before a schedule, and after a refusal, it holds the pose it was last given.
     """
 
     def __init__(self, cfg: Config, inverse_dynamics: InverseDynamics) -> None:
@@ -198,17 +192,17 @@ class HittingController:
         (e.g. the arm reached the contact-ready pose late); then the paddle's turn at contact is smaller than in the data."""
 
     # ------------------------------------------------------------------ planning (stage C)
-    def schedule(self, q_ready_rad: np.ndarray, omega_rad_s: np.ndarray, t_strike_s: float) -> StrikeSchedule | NoStrike:
+    def schedule(self, q_ready_rad: np.ndarray, omega_rad_s: np.ndarray, t_strike_s: float) -> StrikeSchedule | Refusal:
         """Plan the strike at ``omega_rad_s`` (J4-J6, rad/s) from ``q_ready_rad`` for a crossing at ``t_strike_s``.
 
-        Never raises: bad input gives :class:`NoStrike` and the controller keeps holding.
+        Never raises: bad input gives a :class:`~ttrobot.errors.Refusal` (``bad_input``) and the controller keeps holding.
         """
         q = np.asarray(q_ready_rad, float)
         w = np.asarray(omega_rad_s, float)
         if q.shape != (6,) or w.shape != (3,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))
                                                         and math.isfinite(t_strike_s)):
             self.schedule_ = None
-            return NoStrike("bad_input", f"q_ready {q!r}, omega {w!r}, t_s {t_strike_s!r} must be finite of shapes (6,), (3,)")
+            return Refusal("bad_input", f"q_ready {q!r}, omega {w!r}, t_s {t_strike_s!r} must be finite of shapes (6,), (3,)")
         c, lim = self.c, self.limits
         t_trig = t_strike_s - c.strike_lead_s
         t_brake = t_trig + c.strike_swing_s

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.errors import InputError
+from ttrobot.errors import InputError, Refusal
 from ttrobot.estimation.model import ResidualMLP, load_mlp
 from ttrobot.physics.prior import prior_scalar
 
@@ -89,16 +89,9 @@ class Estimate:
     """Always True (and False on :class:`NoStrike`), for ``if est.ok`` without isinstance."""
 
 
-@dataclass(frozen=True, slots=True)
-class NoStrike:
-    """The estimator's answer when it cannot or should not predict a strike."""
-
-    reason: str
-    """One of :data:`REASONS`."""
-    detail: str
-    """What exactly was wrong, with the values."""
-
-    ok = False
+NoStrike = Refusal
+"""The estimator's answer when it cannot or should not predict a strike: the one refusal type
+(:class:`ttrobot.errors.Refusal`) with ``reason`` one of :data:`REASONS`."""
 
 
 class StrikePointEstimator:

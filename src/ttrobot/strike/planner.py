@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.errors import InputError, ModelError
+from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files, sha256_file
 from ttrobot.strike.features import FEATURES, OUTPUTS, strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
@@ -48,13 +47,10 @@ SKOPS_TRUSTED = (
 before it is built, and what is built must be a ``RandomForestRegressor``."""
 
 
-@dataclass(frozen=True)
-class NoStrikePlan:
-    """The planner's typed refusal inside the control loop (the caller then does not strike)."""
-
-    reason: str
-    """``bad_target`` (off the table / robot's half) or ``bad_input`` (non-finite v0 or p_s)."""
-    detail: str
+NoStrikePlan = Refusal
+"""The planner's typed refusal inside the control loop (the caller then does not strike): the one refusal
+type, :class:`ttrobot.errors.Refusal`, with ``reason`` ``bad_target`` (off the table / robot's half) or
+``bad_input`` (non-finite v0 or p_s)."""
 
 
 def file_sha256(path: Path) -> str:
