@@ -74,3 +74,13 @@ def test_one_refusal_type(cfg) -> None:  # type: ignore[no-untyped-def]
     for no in (est, sched, NoStrikePlan("bad_target", "off the table")):
         assert type(no) is Refusal and not no.ok and no.reason and isinstance(no.detail, str)
     assert est.reason == "too_few_samples" and sched.reason == "bad_input"
+
+
+def test_agent_stages_are_an_enum_that_records_as_its_strings() -> None:
+    import json
+
+    from ttrobot.agent import Stage
+
+    assert [s.value for s in Stage] == ["wait", "A", "B", "C", "D", "return", "safe"]
+    # records and traces keep the strings they carried before (same-seed JSON unchanged)
+    assert json.dumps({Stage.B: [Stage.D, Stage.RETURN]}) == '{"B": ["D", "return"]}'

@@ -24,6 +24,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,25 @@ def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) ->
                              "which train into models/; or point --models at the folder that holds them)")
 
 
+class Stage(StrEnum):
+    """The agent's stages (the paper's Fig. 7). Values are the strings the records and traces carry."""
+
+    WAIT = "wait"
+    """holding the ready pose until the camera's samples allow a decision"""
+    A = "A"
+    """decided (estimate, IK, plan): holding until the decision's charged time has passed"""
+    B = "B"
+    """moving to the contact-ready pose along the planned trajectory"""
+    C = "C"
+    """at the contact-ready pose, the strike velocity planned: holding until its charged time has passed"""
+    D = "D"
+    """the strike (the hitting controller's swing and brake)"""
+    RETURN = "return"
+    """moving back to the ready pose"""
+    SAFE = "safe"
+    """a failure: holding where the arm is"""
+
+
 class Agent:
     """The state machine. Build with :meth:`from_models`; one per process, reused across throws.
 
@@ -100,11 +120,11 @@ class Agent:
         self.v_correct = cfg.arm.max_velocity_rad_s * 0.95
         self.a_correct = np.asarray(cfg.planning.acceleration_limit_rad_s2, float) * 1.3
         self._rec: dict[str, Any] = {}
-        self.stage_name = "wait"
+        self.stage_name = Stage.WAIT
 
     # ------------------------------------------------------------------ episode interface
     def begin(self, q_rad: np.ndarray, target_pL_m: np.ndarray | None) -> None:
-        self.stage_name = "wait"
+        self.stage_name = Stage.WAIT
         self.target = None if target_pL_m is None else np.asarray(target_pL_m, float)
         self._tracker = self._track(_Hold(np.asarray(q_rad, float)), 0.0)
         self._t_go = 0.0
@@ -120,7 +140,7 @@ class Agent:
         self._p_target: np.ndarray = np.zeros(3)
         self._rec = {
             "failure": None, "failure_detail": "", "over_budget": False,
-            "timings_ms": {}, "charged_ms": {}, "stage_start_s": {"wait": 0.0},
+            "timings_ms": {}, "charged_ms": {}, "stage_start_s": {Stage.WAIT: 0.0},
             "p_s_est_m": None, "t_s_est_s": None, "v0_est_m_s": None, "omega_rad_s": None,
             "trajectory_s": None,
         }
@@ -140,7 +160,7 @@ class Agent:
     def control(self, t_s: float, samples: Sequence[Any], joints: Any) -> np.ndarray:
         q, qd = joints.q_rad, joints.qd_rad_s
         st = self.stage_name
-        if st == "wait" and self._est is None:
+        if st is Stage.WAIT and self._est is None:
             if self.tracks:
                 if len(samples) > self._n_seen and t_s >= self._t_next_decision:
                     self._n_seen = len(samples)
@@ -148,34 +168,34 @@ class Agent:
             elif len(samples) >= 2:
                 self._decide(t_s, samples[:2], q)
             st = self.stage_name
-        if st == "A" and t_s >= self._t_go:
-            self._enter("B", t_s)
+        if st is Stage.A and t_s >= self._t_go:
+            self._enter(Stage.B, t_s)
             self._tracker = self._track(self._plan.trajectory, self._t_go)
-            st = "B"
+            st = Stage.B
         if self._pending is not None and t_s >= self._pending[0]:
             self._est = self._pending[1]  # a correction's estimate counts from when its budget has passed
             self._pending = None
-        if st == "B" and self.tracks and len(samples) > self._n_seen and t_s >= self._t_next_correction:
+        if st is Stage.B and self.tracks and len(samples) > self._n_seen and t_s >= self._t_next_correction:
             self._n_seen = len(samples)
             self._correct(t_s, samples)
-        if st == "B" and t_s >= self._tracker.end_time_s and (not self.tracks or t_s >= self._t_aim()):
+        if st is Stage.B and t_s >= self._tracker.end_time_s and (not self.tracks or t_s >= self._t_aim()):
             self._aim(t_s, q)
             st = self.stage_name
-        if st == "C" and t_s >= self._t_strike_ready and self.hitting.phase != "wait":
-            self._enter("D", t_s)
-            st = "D"
-        if st == "D" and self.hitting.phase == "rest":
+        if st is Stage.C and t_s >= self._t_strike_ready and self.hitting.phase != "wait":
+            self._enter(Stage.D, t_s)
+            st = Stage.D
+        if st is Stage.D and self.hitting.phase == "rest":
             self._go_back(t_s, q)
             st = self.stage_name
-        if st == "return" and t_s >= self._tracker.end_time_s:
-            self.stage_name = "wait"  # ready for the next ball
+        if st is Stage.RETURN and t_s >= self._tracker.end_time_s:
+            self.stage_name = Stage.WAIT  # ready for the next ball
             self._rec["stage_start_s"]["ready"] = float(t_s)
-        if st in ("C", "D") and t_s >= self._t_strike_ready:
+        if (st is Stage.C or st is Stage.D) and t_s >= self._t_strike_ready:
             return self.hitting.torques(t_s, q, qd)
         return self._tracker.torque(t_s, q, qd)
 
     # ------------------------------------------------------------------ stages
-    def _enter(self, stage: str, t_s: float) -> None:
+    def _enter(self, stage: Stage, t_s: float) -> None:
         self.stage_name = stage
         self._rec["stage_start_s"][stage] = float(t_s)
 
@@ -184,7 +204,7 @@ class Agent:
         self._rec["failure_detail"] = detail
         self._rec["q_at_failure_rad"] = [float(x) for x in q]
         self._tracker = self._track(_Hold(np.asarray(q, float).copy()), t_s)
-        self._enter("safe", t_s)
+        self._enter(Stage.SAFE, t_s)
 
     def _track(self, trajectory: Any, t0_s: float) -> Any:
         from ttrobot.control.tracking import TrajectoryTracker  # noqa: PLC0415
@@ -275,7 +295,7 @@ class Agent:
 
     def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray, est: Any = None, estimate_s: float = 0.0) -> None:
         """Stage A: estimate, then contact-ready planning; charged the decision budget."""
-        self._enter("A", t_s)
+        self._enter(Stage.A, t_s)
         budget = self.cfg.agent.decision_budget_s
         tm = self._rec["timings_ms"]
         w0, c0 = time.perf_counter(), time.thread_time()
@@ -314,7 +334,7 @@ class Agent:
             self._replans += 1
             self._rec["replans"] = self._replans
             self._est = None
-            self.stage_name = "wait"
+            self.stage_name = Stage.WAIT
             self._t_next_decision = t_s + max(w2 - w0, budget)  # the failed attempt's time is spent on the clock
             return
         if plan.kind != "ok":
@@ -331,7 +351,7 @@ class Agent:
 
     def _aim(self, t_s: float, q: np.ndarray) -> None:
         """Stage C: the striking velocity planner, then the strike schedule; charged the strike budget."""
-        self._enter("C", t_s)
+        self._enter(Stage.C, t_s)
         est, tm = self._est, self._rec["timings_ms"]
         budget = self.cfg.agent.strike_budget_s
         w0, c0 = time.perf_counter(), time.thread_time()
@@ -363,12 +383,12 @@ class Agent:
 
     def _go_back(self, t_s: float, q: np.ndarray) -> None:
         """After the strike: plan and track back to the ready pose (no ball to meet: no deadline)."""
-        self._enter("return", t_s)
+        self._enter(Stage.RETURN, t_s)
         out = self.contact_ready.plan_to_configuration(q, self.q_ready)
         if out.kind != "ok":
             self._tracker = self._track(_Hold(np.asarray(q, float).copy()), t_s)
             self._rec["return_failure"] = f"{out.kind}: {getattr(out, 'detail', '')}"
-            self.stage_name = "safe"
+            self.stage_name = Stage.SAFE
             return
         self._tracker = self._track(out.trajectory, t_s)
 
