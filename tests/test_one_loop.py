@@ -1,0 +1,86 @@
+"""One loop: `throw --seed N`, `demo --seed N` and evaluate's episode of throw seed N throw the same ball."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ttrobot.agent import Player
+from ttrobot.config import load_config
+from ttrobot.experiments import evaluate
+from ttrobot.experiments.throw import throw
+
+
+def test_throw_demo_and_evaluate_throw_the_same_ball(small_models: tuple[Path, Path]) -> None:
+    cfg_path, models = small_models
+    cfg = load_config(cfg_path)
+    _, episodes = evaluate.run(cfg, 11, 2, models_dir=models, show_progress=False)
+    player = Player(cfg, models)  # what `ttrobot demo --seed N` plays
+    try:
+        for e in episodes:
+            n = int(e["seed"])
+            t = throw(cfg, n)
+            d = player.play(n)
+            # the same seed draws the same launch: equal to the last bit, no tolerance needed
+            assert t.p0.tolist() == e["p0_m"] == d.p0_m
+            assert t.v0.tolist() == e["v0_m_s"] == d.v0_m_s
+        # and another throw seed is another ball (the test could fail)
+        assert throw(cfg, int(episodes[0]["seed"])).p0.tolist() != throw(cfg, int(episodes[1]["seed"])).p0.tolist()
+    finally:
+        player.close()
+
+
+def test_throw_samples_are_the_episode_camera(cfg) -> None:  # type: ignore[no-untyped-def]
+    from ttrobot.episode import EpisodeRunner
+    from ttrobot.sim.throw import park_configuration
+    from ttrobot.sim.world import World
+
+    with World(cfg, with_arm=True) as w:
+        r = EpisodeRunner(cfg, w, 5, q_start_rad=park_configuration(), target_pL_m=None)
+        first = r.camera.all_samples[0]
+    t = throw(cfg, 5)
+    # the first camera sample is at the launch with the episode's own camera noise: the same draw
+    assert np.array_equal(np.asarray(t.samples[0].p_m), np.asarray(first.p_m))
+    assert t.end_reason in {"left_table_area", "hit_floor", "hit_arm", "hit_pedestal", "at_rest", "below_floor", "timeout"}
+
+
+def test_fig6_scores_the_agents_episodes_like_evaluate(small_models: tuple[Path, Path]) -> None:
+    from ttrobot.experiments import landing
+
+    cfg_path, models = small_models
+    cfg = load_config(cfg_path)
+    res = landing.run(cfg, 3, 13, models, show_progress=False)
+    _, episodes = evaluate.run(cfg, 13, 3, models_dir=models, show_progress=False)
+    assert [r["throw_seed"] for r in res.rows] == [e["seed"] for e in episodes]
+    for r, e in zip(res.rows, episodes):
+        # the same episode of the same agent: the same outcome and landing, to the last bit
+        assert r["outcome"] == e["outcome"] and r["on_opponent_half"] == e["returned"] and r["contact"] == e["intercepted"]
+        assert [r["target_x_m"], r["target_y_m"]] == e["target_pL_m"]
+        err = e["landing_error_m"]
+        assert (err is None and np.isnan(r["landing_error_m"])) or r["landing_error_m"] == err
+    assert res.summary["on_opponent_half_share"] == sum(e["returned"] for e in episodes) / 3
+
+
+def test_one_refusal_type(cfg) -> None:  # type: ignore[no-untyped-def]
+    from ttrobot.control.hitting import HittingController
+    from ttrobot.errors import Refusal
+    from ttrobot.estimation.estimator import StrikePointEstimator
+    from ttrobot.strike.planner import NoStrikePlan
+
+    est = StrikePointEstimator.prior_only(cfg).estimate([])
+    sched = HittingController(cfg, lambda q, qd, qdd: np.zeros(6)).schedule(np.full(6, np.nan), np.zeros(3), 0.5)
+    # the estimator's, the hitting controller's and the planner's "no" are one type, with a reason and a detail
+    for no in (est, sched, NoStrikePlan("bad_target", "off the table")):
+        assert type(no) is Refusal and not no.ok and no.reason and isinstance(no.detail, str)
+    assert est.reason == "too_few_samples" and sched.reason == "bad_input"
+
+
+def test_agent_stages_are_an_enum_that_records_as_its_strings() -> None:
+    import json
+
+    from ttrobot.agent import Stage
+
+    assert [s.value for s in Stage] == ["wait", "A", "B", "C", "D", "return", "safe"]
+    # records and traces keep the strings they carried before (same-seed JSON unchanged)
+    assert json.dumps({Stage.B: [Stage.D, Stage.RETURN]}) == '{"B": ["D", "return"]}'
