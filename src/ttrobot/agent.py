@@ -214,9 +214,9 @@ class Agent:
     def _maybe_decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
         """Tracking: estimate from every sample; decide once p_s is known well enough or time runs short."""
         ag = self.cfg.agent
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         est = self.estimator.estimate(samples)
-        w1 = time.perf_counter()
+        w1, c1 = time.perf_counter(), time.thread_time()
         if est.ok:
             std = float(np.max(est.p_s_std_m[1:])) if est.p_s_std_m is not None else 0.0
             if std > ag.decide_std_m and float(est.t_s) - t_s > ag.decide_latest_s and self._can_wait(t_s, est, q):
@@ -225,7 +225,7 @@ class Agent:
             return  # a few noisy samples may look wrong: wait for more before refusing the ball
         self._rec["decision_samples"] = len(samples)
         self._rec["decision_std_m"] = None if not est.ok or est.p_s_std_m is None else [float(x) for x in est.p_s_std_m]
-        self._decide(t_s, samples, q, est=est, estimate_s=w1 - w0)
+        self._decide(t_s, samples, q, est=est, estimate_s=w1 - w0, estimate_cpu_s=c1 - c0)
 
     def _can_wait(self, t_s: float, est: Any, q: np.ndarray) -> bool:
         """Whether the decision can wait for another sample: the straight move to p_s (timed, plus one more
@@ -293,7 +293,8 @@ class Agent:
         if wall > ag.correction_budget_s:
             rec["over_budget"] = True
 
-    def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray, est: Any = None, estimate_s: float = 0.0) -> None:
+    def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray, est: Any = None, estimate_s: float = 0.0,
+                estimate_cpu_s: float = 0.0) -> None:
         """Stage A: estimate, then contact-ready planning; charged the decision budget."""
         self._enter(Stage.A, t_s)
         budget = self.cfg.agent.decision_budget_s
@@ -302,7 +303,9 @@ class Agent:
         if est is None:
             est = self.estimator.estimate(samples)
         w1 = time.perf_counter()
+        # an estimate made before this call (the tracking agent's) counts in the decision's wall and CPU time alike
         w0 -= estimate_s
+        c0 -= estimate_cpu_s
         tm["estimate"] = 1e3 * (w1 - w0)
         self._est = est
         if not est.ok:
