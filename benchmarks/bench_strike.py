@@ -25,7 +25,8 @@ def _synthetic_planner(cfg: Config, rows: int, out: Path) -> Path:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "strike"))
     from conftest import synthetic_rows  # type: ignore[import-not-found]
 
-    from ttrobot.data.strike import strike_table, truth_source, write_table
+    from ttrobot.data.strike import strike_table, write_table
+    from ttrobot.strike.striker import truth_source
     from ttrobot.strike.train import train
 
     data = out / "synthetic.parquet"
@@ -78,10 +79,11 @@ def bench_inference(cfg: Config, model_dir: Path, calls: int) -> None:
 
 
 def bench_episodes(cfg: Config, episodes: int, source: str) -> None:
-    from ttrobot.data.strike import random_omega_rule, resolve_source, strike_episode, strike_streams
+    from ttrobot.episode import strike_episode
     from ttrobot.planning.contact_ready import ContactReadyPlanner
     from ttrobot.rng import throw_seeds
     from ttrobot.sim.world import World
+    from ttrobot.strike.striker import random_omega_rule, resolve_source, strike_streams
 
     src = resolve_source(source, Path("models/residual"), cfg)
     crp = ContactReadyPlanner(cfg)

@@ -37,6 +37,7 @@ _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False  # shared by every hold: read-only
 RESIDUAL_DIR = "residual"
 STRIKE_DIR = "strike"
+AIM_DIR = "aim"
 
 
 @dataclass(frozen=True)
@@ -63,8 +64,9 @@ class _LatePlan:
 def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) -> None:
     """Raise ModelError, naming the command that makes it, when a model the agent needs is missing."""
     models_dir = Path(models_dir)
-    need = [(STRIKE_DIR, "ttrobot collect strike --throws 2000 --out data/strike.parquet && "
-             f"ttrobot train strike --data data/strike.parquet --out {models_dir / STRIKE_DIR}")]
+    sub = AIM_DIR if cfg.strike.planner == "aim" else STRIKE_DIR
+    need = [(sub, "ttrobot collect strike --throws 2000 --out data/strike.parquet && "
+             f"ttrobot train {sub} --data data/strike.parquet --out {models_dir / sub}")]
     if use_residual:
         need.insert(0, (RESIDUAL_DIR, "ttrobot collect residual --throws 12000 --out data/residual.parquet && "
                         f"ttrobot train residual --data data/residual.parquet --out {models_dir / RESIDUAL_DIR}"))
@@ -101,7 +103,8 @@ class Agent:
         cfg: the config.
         estimator: ``estimate(samples) -> Estimate | NoStrike`` (:class:`StrikePointEstimator`).
         contact_ready: :class:`ttrobot.planning.contact_ready.ContactReadyPlanner`.
-        strike_planner: :class:`ttrobot.strike.planner.StrikeVelocityPlanner`.
+        strike_planner: :class:`ttrobot.strike.aim.AimPlanner` (chooses the paddle's orientation at stage A and
+            omega at stage C) or the paper's :class:`ttrobot.strike.planner.StrikeVelocityPlanner` (omega only).
         inverse_dynamics: the arm's model of itself, ``(q, qd, qdd) -> tau``.
     """
 
@@ -138,6 +141,9 @@ class Agent:
         self._t_next_correction = 0.0
         self._q_goal: np.ndarray | None = None
         self._p_target: np.ndarray = np.zeros(3)
+        self._offset: tuple[float, float] | None = None
+        """The aim planner's orientation offset (yaw, tilt) chosen at stage A; None: the base pre-strike rotation."""
+        self._rotation: np.ndarray | None = None
         self._rec = {
             "failure": None, "failure_detail": "", "over_budget": False,
             "timings_ms": {}, "charged_ms": {}, "stage_start_s": {Stage.WAIT: 0.0},
@@ -269,7 +275,7 @@ class Agent:
         if float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
             return
         assert self._q_goal is not None
-        sol = self.contact_ready.ik(est.p_s_m, self._q_goal)
+        sol = self.contact_ready.ik(est.p_s_m, self._q_goal, rotation=self._rotation)
         accepted = False
         if isinstance(sol, IKSolution):
             traj = self._tracker.trajectory
@@ -316,7 +322,7 @@ class Agent:
         self._rec["t_s_est_s"] = float(est.t_s)
         self._rec["v0_est_m_s"] = [float(x) for x in est.v0_m_s]
         t_go = t_s + budget
-        plan = self.contact_ready.plan(q, est.p_s_m, float(est.t_s) - t_go)
+        plan = self._plan_with_aim(q, est, float(est.t_s) - t_go)
         w2 = time.perf_counter()
         times = plan.times
         tm["ik"], tm["ompl"], tm["timing"] = 1e3 * times.ik_s, 1e3 * times.plan_s, 1e3 * times.timing_s
@@ -352,6 +358,37 @@ class Agent:
         self._p_target = np.asarray(est.p_s_m, float).copy()
         self._t_next_correction = t_go
 
+    def _plan_with_aim(self, q: np.ndarray, est: Any, t_budget_s: float) -> Any:
+        """Stage A's plan: to the pre-strike pose at p_s, turned by the aim planner's orientation for the target.
+
+        With an orientation-aiming strike planner the actions are tried best first, each orientation
+        through IK and the planning scene (:meth:`ContactReadyPlanner.plan` with its rotation), until one
+        is reachable; the first plan that is not ``unreachable`` is the answer. Otherwise (the paper's
+        forest, or no target) the base pre-strike rotation.
+        """
+        from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
+
+        self._offset = None
+        self._rotation = None
+        if self.target is None or not getattr(self.strike_planner, "aims_orientation", False):
+            return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+        w0 = time.perf_counter()
+        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target)
+        self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
+        if isinstance(aims, Refusal):
+            return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+        plan: Any = None
+        for i, a in enumerate(aims):
+            R = offset_rotation(self.contact_ready.R_pre, a.yaw_rad, a.tilt_rad)
+            plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, rotation=R)
+            if plan.kind != "unreachable":
+                self._offset, self._rotation = a.offset, R
+                self._rec["aim_offset_rad"] = [float(a.yaw_rad), float(a.tilt_rad)]
+                self._rec["aim_tries"] = i + 1
+                self._rec["aim_predicted_pL_m"] = [float(x) for x in a.predicted_pL_m]
+                return plan
+        return plan if plan is not None else self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+
     def _aim(self, t_s: float, q: np.ndarray) -> None:
         """Stage C: the striking velocity planner, then the strike schedule; charged the strike budget."""
         self._enter(Stage.C, t_s)
@@ -360,6 +397,8 @@ class Agent:
         w0, c0 = time.perf_counter(), time.thread_time()
         if self.target is None:
             omega: Any = np.zeros(3)
+        elif self._offset is not None:  # the orientation chosen at stage A is held; omega for the latest estimate
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset)
         else:
             omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target)
         w1 = time.perf_counter()
@@ -443,7 +482,13 @@ class Player:
         check_models(cfg, Path(models_dir), use_residual=need_residual)
         self.cfg = cfg
         est = build_estimator(cfg, Path(models_dir), self.estimator_name, use_residual=need_residual)
-        strike = StrikeVelocityPlanner.load(Path(models_dir) / STRIKE_DIR, cfg)
+        strike: Any
+        if cfg.strike.planner == "aim":
+            from ttrobot.strike.aim import AimPlanner  # noqa: PLC0415
+
+            strike = AimPlanner.load(Path(models_dir) / AIM_DIR, cfg)
+        else:
+            strike = StrikeVelocityPlanner.load(Path(models_dir) / STRIKE_DIR, cfg)
         self.condition_notes = sorted(set(model_condition_notes(cfg, getattr(est, "card", {}), "residual")
                                           + model_condition_notes(cfg, getattr(strike, "card", {}), "strike")))
         """What differs between the camera/launcher the models were made under and this config's."""

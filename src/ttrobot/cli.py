@@ -138,6 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     for what, target, help_ in (
         ("residual", "ttrobot.estimation.train:cli_train", "train the residual striking-point predictor (PyTorch)"),
         ("strike", "ttrobot.strike.train:cli_train", "train the striking velocity planner (random forest)"),
+        ("aim", "ttrobot.strike.aim_train:cli_train", "train the aim planner's landing model (orientation and omega; PyTorch)"),
     ):
         p = _cmd(train, what, target, help_)
         p.add_argument("--data", type=Path, required=True)
@@ -154,6 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use the residual MLP trained in this folder (same data and --seed) instead of training it here")
     p = _cmd(exp, "table2", "ttrobot.experiments.table2:cli", "Table II: striking velocity planner against baselines")
     p.add_argument("--data", type=Path, required=True)
+    p.add_argument("--aim-model", type=Path, default=None,
+                   help="also show the aim planner trained in this folder (its landing model's held-out error)")
     p.add_argument("--out", type=_out_dir, required=True)
     p.add_argument("--seed", type=_seed, default=0)
     p = _cmd(exp, "planners", "ttrobot.experiments.planners:cli", "Fig. 5: planning times of OMPL's planners")
@@ -166,6 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=None, help="planning time limit in s (default: [planning] planning_time_s)")
     p = _cmd(exp, "landing", "ttrobot.experiments.landing:cli", "Fig. 6: landing targets against landings")
     p.add_argument("--throws", type=_positive_int, default=1000)
+    p.add_argument("--strike-planner", choices=("aim", "forest"), default=None,
+                   help="aim with the aim planner (orientation and omega) or the paper's forest (default: [strike] planner)")
     p.add_argument("--out", type=_out_dir, required=True)
     p.add_argument("--seed", type=_seed, default=0)
     _models(p)

@@ -379,7 +379,8 @@ class ControlConfig:
 class StrikeConfig:
     n_estimators: int = num(1, 100000)
     omega_fraction: float = num(0.0, 1.0, lo_open=True, doc="random strike velocities span this share of limits")
-    target_margin_m: float = num(0.0, 1.0, doc="landing targets keep this far from the table's edges and net")
+    target_margin_m: float = num(0.0, 1.0, doc="landing targets keep this far inside the table's edges")
+    target_net_margin_m: float = num(0.0, 1.0, doc="landing targets keep this far beyond the net")
     collect_batch_throws: int = num(1, 100000, doc="strikes per fresh world in a collection (fixes the file's bits)")
     test_fraction: float = num(0.0, 1.0, lo_open=True, hi_open=True, doc="held-out share of strikes for metrics and Table II")
     min_samples_leaf: int = num(1, 1000, doc="the forest's smallest leaf (1 = scikit-learn's default, fully grown trees)")
@@ -389,10 +390,25 @@ class StrikeConfig:
     """``family`` sampling: lower ends of the uniform J4-J6 velocity draws (rad/s)."""
     omega_high_rad_s: tuple[float, float, float]
     """``family`` sampling: upper ends (rad/s)."""
+    aim_yaw_rad: tuple[float, float]
+    """Random strikes: the range of the paddle's yaw offset (about the world's z) from the base pre-strike rotation."""
+    aim_tilt_rad: tuple[float, float]
+    """Random strikes: the range of the paddle's tilt offset (about its handle) from the base pre-strike rotation."""
+    aim_base_share: float = num(0.0, 1.0, doc="share of random strikes at the base pre-strike rotation (the paper's fixed θ_d)")
+    planner: str
+    """What the robot aims with: ``aim`` (orientation and ω, :mod:`ttrobot.strike.aim`) or ``forest`` (the paper's RF over ω)."""
+    aim_hidden: int = num(4, 1024, doc="the aim model's hidden width (two tanh layers)")
+    aim_epochs: int = num(1, 100000, doc="the aim model's full-batch Adam steps")
+    aim_candidates: int = num(16, 100000, doc="actions the aim search scores per decision")
 
     def __post_init__(self) -> None:
         if self.omega_sampling not in ("uniform", "family"):
             raise ConfigError(f"strike.omega_sampling = {self.omega_sampling!r} must be 'uniform' or 'family'")
+        if self.planner not in ("aim", "forest"):
+            raise ConfigError(f"strike.planner = {self.planner!r} must be 'aim' or 'forest'")
+        for key, (lo, hi) in (("aim_yaw_rad", self.aim_yaw_rad), ("aim_tilt_rad", self.aim_tilt_rad)):
+            if not (math.isfinite(lo) and math.isfinite(hi) and -1.0 <= lo <= hi <= 1.0):
+                raise ConfigError(f"strike.{key} = [{lo!r}, {hi!r}] must be finite, low <= high, within [-1, 1] rad")
         for i, (lo, hi) in enumerate(zip(self.omega_low_rad_s, self.omega_high_rad_s)):
             if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
                 raise ConfigError(

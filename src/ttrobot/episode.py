@@ -8,6 +8,10 @@ through its motors. The arm is placed at the ready pose before the launch (setti
 What happened is scored from the simulator's ground truth: the ball was *intercepted* when it
 touched the paddle; it was *returned* when its first table contact after the paddle lies on the
 opponent's half (over the net); the landing error is the distance of that contact from the target.
+
+This module holds the one definition of where a struck ball *landed* (:meth:`EpisodeRunner.landing_point`):
+its first table contact after the paddle or, when it misses the table, where its centre first comes
+down through the playing surface's plane z = r after the paddle (the strike data learn from both).
 """
 
 from __future__ import annotations
@@ -15,19 +19,32 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.errors import InputError
 from ttrobot.rng import episode_streams
 from ttrobot.sim.arm import JointState
 from ttrobot.sim.camera import Camera, Sample
 from ttrobot.sim.launcher import Launcher
 from ttrobot.sim.throw import FlightTracker
 from ttrobot.sim.world import World
+from ttrobot.strike.striker import (
+    OFFSET_TRIES,
+    OffsetRule,
+    OmegaRule,
+    StrikeOutcome,
+    StrikePoint,
+    StrikePointSource,
+    Striker,
+    contact_ready_q,
+    finite_difference_v0,
+)
 
 ARM_COLLISION_KINDS = ("arm-table", "arm-net", "arm-self", "arm-pedestal")
+_NAN = float("nan")
 
 
 class EpisodeAgent(Protocol):
@@ -111,6 +128,10 @@ class EpisodeRunner:
         """The first ball-paddle contact (a :class:`ttrobot.sim.world.ContactEvent`), once there is one."""
         self.landing: Any = None
         """The first ball-table contact after the paddle, once there is one."""
+        self.off_table: tuple[np.ndarray, float] | None = None
+        """Where (p, t) the ball's centre first came down through z = r beside the table after the paddle (no table contact)."""
+        self._r = cfg.ball.radius_m
+        self._prev_ball = np.asarray(world.ball_truth()[0], float)
         self.done = False
         self._t_stop: float | None = None
         self._n_seen = 0
@@ -125,7 +146,8 @@ class EpisodeRunner:
         w = self.world
         self.arm.command_torques(tau_n_m)
         w.step()
-        self.camera.observe(w.t, w.ball_truth()[0], w.dt)
+        p_ball = w.ball_truth()[0]
+        self.camera.observe(w.t, p_ball, w.dt)
         flight_over = self.tracker.update(w)
         for e in w.contacts[self._n_seen:]:
             if e.kind == "ball-paddle" and self.contact is None:
@@ -133,9 +155,27 @@ class EpisodeRunner:
             elif e.kind == "ball-table" and self.contact is not None and self.landing is None:
                 self.landing = e
         self._n_seen = len(w.contacts)
+        if self.contact is not None and self.landing is None and self.off_table is None:
+            self._watch_off_table(np.asarray(p_ball, float))
+        self._prev_ball = p_ball
         if self.landing is not None and self._t_stop is None:
             self._t_stop = w.t + self.after_landing_s
         self.done = (self._t_stop is not None and w.t >= self._t_stop) or (flight_over and self.landing is None)
+
+    def _watch_off_table(self, p: np.ndarray) -> None:
+        prev, r, tab = self._prev_ball, self._r, self.cfg.table
+        if prev[2] >= r > p[2] and not (0.0 <= p[0] <= tab.length_m and 0.0 <= p[1] <= tab.width_m):
+            s = (prev[2] - r) / (prev[2] - p[2])
+            self.off_table = (prev + s * (p - prev), self.world.t - (1.0 - s) * self.world.dt)
+
+    def landing_point(self) -> tuple[str, np.ndarray, float] | None:
+        """Where the struck ball landed: ``("table", p, t)`` (its first table contact after the paddle),
+        ``("off_table", p, t)`` (its centre came down through z = r beside the table first), or None (not yet)."""
+        if self.landing is not None:
+            return "table", np.asarray(self.landing.p_m, float), float(self.landing.t_s)
+        if self.off_table is not None:
+            return "off_table", self.off_table[0], self.off_table[1]
+        return None
 
     @property
     def end_reason(self) -> str:
@@ -272,3 +312,192 @@ def _outcome(rec: dict[str, Any], contact: Any, landing: Any, returned: bool, wo
     if short and any(e.kind == "ball-net" for e in world.contacts if e.t_s >= contact.t_s):
         return "net"
     return "own_half" if landing is not None and landing.p_m[0] <= half else "off_table"
+
+
+# ------------------------------------------------------------------------------------------------
+# One strike of the strike data: the random striker on this loop
+# ------------------------------------------------------------------------------------------------
+
+class _Lookahead(NamedTuple):
+    p0: np.ndarray
+    v0: np.ndarray
+    samples: list[Sample]
+    truth: StrikePoint | None
+    w0: np.ndarray
+
+
+def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool) -> _Lookahead:
+    """Throw ``seed`` through the episode runner with the arm parked; take the first camera samples.
+
+    Runs until two camera samples are delivered (latency honoured, as in play), or to the true
+    plane crossing when ``need_truth``.
+    """
+    from ttrobot.sim.throw import park_configuration
+
+    park = park_configuration()
+    runner = EpisodeRunner(cfg, world, seed, q_start_rad=park, target_pL_m=None)
+
+    def enough(r: EpisodeRunner) -> bool:
+        if need_truth:
+            return (len(r.camera.delivered(r.world.t)) >= 2 and r.tracker.crossing is not None) or r.tracker.end is not None
+        return len(r.camera.delivered(r.world.t)) >= 2 or r.done
+
+    if not enough(runner):
+        play(runner, HoldPose(cfg, world), park, stop=enough)
+    c = runner.tracker.crossing
+    truth = None if c is None else StrikePoint(np.asarray(c.p_m, float), float(c.t_s))
+    return _Lookahead(runner.p0_m, runner.v0_m_s, list(runner.camera.delivered(world.t)), truth, runner.w0_rad_s)
+
+
+def strike_episode(
+    cfg: Config,
+    world: World,
+    seed: int,
+    choose_omega: OmegaRule,
+    source: StrikePointSource,
+    *,
+    contact_ready: Any = None,
+    choose_offset: OffsetRule | None = None,
+    record_trace: bool = False,
+) -> StrikeOutcome:
+    """One strike: launch, estimate p_s, wait at the contact-ready pose, swing at ``choose_omega``'s velocities.
+
+    Args:
+        cfg: the config.
+        world: a world with the arm (reused across episodes; one per process).
+        seed: the throw's seed: launch and camera come from :func:`strike_streams`.
+        choose_omega: the wrist velocities for the robot's own v0 and p_s estimates (random ones
+            for data, the striking velocity planner's in use); None means do not strike. It draws
+            any randomness from its own generator (e.g. the third of :func:`strike_streams`).
+        source: where p_s and t_s come from (:func:`truth_source` or :func:`estimator_source`).
+        contact_ready: the issue-4 ``ContactReadyPlanner`` used for the IK (made when None).
+        choose_offset: the paddle's (yaw, tilt) offset from the base pre-strike rotation; asked
+            again (up to :data:`OFFSET_TRIES` times) while the arm cannot reach p_s with it. None: no offset.
+        record_trace: keep per-step time, paddle speed and phase (for Fig. 7; slower).
+
+    The loop, step by step, is the control loop of the agent's stage D: read the encoders,
+    ask :class:`~ttrobot.control.hitting.HittingController` for torques, command them, step.
+    """
+    from ttrobot.control.hitting import HittingController
+    from ttrobot.planning.contact_ready import ContactReadyPlanner
+    from ttrobot.planning.kinematics import offset_rotation
+
+    arm = world.arm
+    if arm is None:
+        raise InputError("strike_episode needs a World built with with_arm=True")
+    contact_ready = contact_ready if contact_ready is not None else ContactReadyPlanner(cfg)
+    look = _look_ahead(cfg, world, seed, source.needs_truth)
+    v0_est = finite_difference_v0(look.samples)
+    nan3 = np.full(3, _NAN)
+    truth = look.truth
+    out = StrikeOutcome(
+        status="no_estimate", p0_true_m=look.p0, v0_true_m_s=look.v0, samples=look.samples[:2], v0_est_m_s=v0_est,
+        p_s_est_m=nan3, t_s_est_s=_NAN, p_s_true_m=truth.p_s_m if truth else nan3,
+        t_s_true_s=truth.t_s_s if truth else _NAN, q_ready_rad=np.full(6, _NAN),
+        omega_requested_rad_s=nan3, omega_cmd_rad_s=nan3, omega_limited=np.zeros(3, bool),
+    )
+    est = source.fn(look.samples[:2], truth)
+    if est is None or not np.all(np.isfinite(est.p_s_m)) or not math.isfinite(est.t_s_s):
+        return out
+    out.p_s_est_m, out.t_s_est_s = np.asarray(est.p_s_m, float), float(est.t_s_s)
+    q_ready = None
+    for _ in range(OFFSET_TRIES if choose_offset is not None else 1):
+        offset = (0.0, 0.0) if choose_offset is None else choose_offset(v0_est, out.p_s_est_m)
+        R = None if offset == (0.0, 0.0) else offset_rotation(contact_ready.R_pre, offset[0], offset[1])
+        q_ready = contact_ready_q(cfg, contact_ready, out.p_s_est_m, R)
+        if q_ready is not None:
+            out.aim_offset_rad = (float(offset[0]), float(offset[1]))
+            break
+    if q_ready is None:
+        out.status = "unreachable"
+        return out
+    out.q_ready_rad = q_ready
+    omega = choose_omega(v0_est, out.p_s_est_m)
+    if omega is None:
+        out.status = "no_strike"
+        return out
+    out.omega_requested_rad_s = np.asarray(omega, float)
+    ctrl = HittingController(cfg, arm.inverse_dynamics)
+    sched = ctrl.schedule(q_ready, out.omega_requested_rad_s, out.t_s_est_s)
+    if not hasattr(sched, "omega_rad_s"):
+        out.status = "no_strike"
+        return out
+    out.omega_cmd_rad_s = sched.omega_rad_s  # type: ignore[union-attr]
+    out.omega_limited = sched.limited  # type: ignore[union-attr]
+    out.status = "ok"
+    _run_strike(cfg, world, seed, ctrl, q_ready, out, record_trace)
+    return out
+
+
+class _StrikeWatch:
+    """When a strike is over, and what it did that the episode's scoring does not record; its ``__call__`` is the stop rule.
+
+    Where the ball landed is the runner's (:meth:`ttrobot.episode.EpisodeRunner.landing_point`, the one
+    definition). This adds the strike data's own end (a ball that has not met the paddle
+    ``strike_lead_s`` after the predicted crossing has gone past it; a ball that meets the arm, the
+    floor or the pedestal), the encoders' reading at the contact, |q|'s peaks and the optional trace.
+    """
+
+    _PHASES = {"wait": 0.0, "swing": 1.0, "brake": 2.0, "rest": 3.0}
+
+    def __init__(self, cfg: Config, runner: Any, striker: Striker, out: StrikeOutcome, record_trace: bool) -> None:
+        self.cfg, self.striker, self.out = cfg, striker, out
+        self.arm = runner.arm
+        self.plane_x = cfg.strike_window.plane_x_m
+        self.r = cfg.ball.radius_m
+        self.give_up_s = out.t_s_est_s + cfg.control.strike_lead_s
+        self.trace: dict[str, list[float]] | None = {"t_s": [], "paddle_speed_m_s": [], "phase": []} if record_trace else None
+        self.n_seen = len(runner.world.contacts)
+        self.max_q = np.abs(self.arm.state().q_rad)
+
+    def __call__(self, runner: Any) -> bool:
+        world, arm, out = runner.world, self.arm, self.out
+        st = arm.state()
+        self.max_q = np.maximum(self.max_q, np.abs(st.q_rad))
+        if self.trace is not None:
+            self.trace["t_s"].append(world.t)
+            self.trace["paddle_speed_m_s"].append(float(np.linalg.norm(arm.paddle_velocity())))
+            self.trace["phase"].append(self._PHASES[self.striker.ctrl.phase])
+        new = world.contacts[self.n_seen:]
+        self.n_seen = len(world.contacts)
+        met = runner.contact is not None
+        for e in new:
+            if e.kind == "ball-paddle":
+                out.paddle_contacts += 1
+                if not out.contact:
+                    out.contact, out.t_contact_s = True, e.t_s
+                    # the encoders' last reading before the impact (the ball's impulse slows the
+                    # light wrist by up to ~0.7 rad/s within the contact step)
+                    out.qd_contact_rad_s = self.striker.joints.qd_rad_s.copy()
+                    out.paddle_speed_contact_m_s = float(np.linalg.norm(arm.paddle_velocity()))
+            elif e.kind == "ball-net" and met:
+                out.net = True
+            elif e.kind in ("ball-arm", "ball-floor", "ball-pedestal") and runner.landing_point() is None:
+                out.end_reason = ("hit_" if met else "no_contact_") + e.kind[5:]
+                return True
+        landed = runner.landing_point()
+        if landed is not None:
+            out.landing_kind, out.p_landing_m, out.t_landing_s = landed[0], landed[1], landed[2]
+            out.end_reason = "landed" if landed[0] == "table" else "off_table"
+            return True
+        if not met and (world.t > self.give_up_s or world.ball_truth()[0][0] < self.plane_x - 2 * self.r):
+            out.end_reason = "no_contact"
+            return True
+        if world.t >= self.cfg.sim.max_episode_s or (runner.done and met):
+            out.end_reason = "timeout" if world.t >= self.cfg.sim.max_episode_s else runner.end_reason
+            return True
+        return False
+
+
+def _run_strike(cfg: Config, world: World, seed: int, ctrl: Any, q_ready: np.ndarray, out: StrikeOutcome,
+                record_trace: bool) -> None:
+    """Throw ``seed`` again through the episode runner, the arm set up at ``q_ready``, the striker playing."""
+    runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_ready, target_pL_m=None)
+    striker = Striker(ctrl)
+    watch = _StrikeWatch(cfg, runner, striker, out, record_trace)
+    play(runner, striker, q_ready, stop=watch)
+    out.on_opponent_half = out.landing_kind == "table" and bool(out.p_landing_m[0] > cfg.table.length_m / 2)
+    out.violations = len(runner.arm.violations)
+    out.guard_tripped = bool(ctrl.guard_tripped.any())
+    out.max_abs_q_rad = watch.max_q
+    out.trace = watch.trace

@@ -18,6 +18,7 @@ from ttrobot.config import Config
 DEFAULT_MODELS_DIR = Path("models")
 RESIDUAL_DIR = "residual"
 STRIKE_DIR = "strike"
+AIM_DIR = "aim"
 CARD_FILE = "card.json"
 
 
@@ -45,6 +46,11 @@ def _summary(card: dict[str, Any]) -> tuple[str, str, str]:
         return f"residual MLP (hidden {card.get('hidden_width')})", data, metrics
     data = f"{ds.get('path', '?')} ({ds.get('throws')} strikes, seed {ds.get('seed')}, p_s from {ds.get('strike_point_source')})"
     m = card.get("metrics") or {}
+    if "aim" in fmt:
+        te = m.get("test") or {}
+        metrics = (f"held-out landing prediction error median {100 * te['median_m']:.1f} cm, p90 {100 * te['p90_m']:.1f} cm"
+                   if {"median_m", "p90_m"} <= set(te) else "—")
+        return str(card.get("model", fmt)), data, metrics
     outputs = card.get("outputs") or []
 
     def per_output(key: str) -> str:

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from ttrobot.config import Config
-from ttrobot.data.strike import strike_episode, truth_source
+from ttrobot.episode import strike_episode
 from ttrobot.sim.world import World
+from ttrobot.strike.striker import truth_source
 
 
 @pytest.mark.parametrize("omega", [(0.0, -7.0, 4.0), (3.0, -6.5, -5.0)], ids=["pitch-yaw", "all-three"])

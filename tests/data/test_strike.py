@@ -10,17 +10,11 @@ import pyarrow.parquet as pq
 import pytest
 
 from ttrobot.config import Config
-from ttrobot.data.strike import (
-    COLUMNS,
-    collect,
-    omega_bounds,
-    read_strike_data,
-    strike_episode,
-    truth_source,
-    write_table,
-)
+from ttrobot.data.strike import COLUMNS, collect, read_strike_data, write_table
+from ttrobot.episode import strike_episode
 from ttrobot.errors import DataError
 from ttrobot.sim.world import World
+from ttrobot.strike.striker import offset_bounds, omega_bounds, truth_source
 
 
 @pytest.fixture(scope="module")
@@ -41,6 +35,19 @@ def test_one_strike_episode(cfg: Config) -> None:
     assert np.isfinite(o.v0_est_m_s).all() and o.v0_est_m_s[0] < 0
 
 
+def test_a_strike_at_an_offset_orientation_lands_elsewhere(cfg: Config) -> None:
+    """The same throw and swing with the paddle yawed left lands further left (+y): the orientation aims."""
+    w = np.array([13.0, -1.0, 0.0])
+    with World(cfg, with_arm=True) as world:
+        base = strike_episode(cfg, world, 12345, lambda v0, ps: w, truth_source())
+        left = strike_episode(cfg, world, 12345, lambda v0, ps: w, truth_source(), choose_offset=lambda v0, ps: (0.4, 0.0))
+    assert base.status == left.status == "ok" and base.contact and left.contact
+    assert left.aim_offset_rad == (0.4, 0.0) and base.aim_offset_rad == (0.0, 0.0)
+    # 0.4 rad of yaw turns the return by ~0.5-0.8 rad: the landing moves ~0.5 m left; 0.2 m leaves room for the swing's own turn
+    assert left.p_landing_m[1] > base.p_landing_m[1] + 0.2
+    assert left.violations == 0
+
+
 def test_same_file_with_one_or_two_workers(tiny_cfg: Config, tmp_path: Path) -> None:
     a, b = tmp_path / "a.parquet", tmp_path / "b.parquet"
     write_table(collect(tiny_cfg, 4, 7, workers=1, source="truth", show_progress=False), a)
@@ -53,6 +60,11 @@ def test_same_file_with_one_or_two_workers(tiny_cfg: Config, tmp_path: Path) -> 
     ok = cols["status"] == "ok"
     w = np.column_stack([cols[f"omega_req{j}_rad_s"] for j in (4, 5, 6)])[ok]
     assert np.all(w >= lo) and np.all(w <= hi)
+    # every strike's orientation offset is either the base pose's (0, 0) or drawn inside the configured box
+    olo, ohi = offset_bounds(tiny_cfg)
+    off = np.column_stack([cols["aim_yaw_rad"], cols["aim_tilt_rad"]])[ok]
+    base = np.all(off == 0.0, axis=1)
+    assert np.all((off[~base] >= olo) & (off[~base] <= ohi))
     assert set(cols["landing_kind"]) <= {"table", "off_table", "none"}
 
 

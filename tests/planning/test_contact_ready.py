@@ -38,6 +38,38 @@ def test_window_targets_plan_to_the_pre_strike_pose(cfg: Config, crp: ContactRea
         assert out.times.total_s == pytest.approx(out.times.ik_s + out.times.plan_s + out.times.timing_s)
 
 
+def test_a_per_ball_rotation_is_planned_to(cfg: Config, crp: ContactReadyPlanner) -> None:
+    """plan(..., rotation=R) reaches R (an aim offset of the base pose), collision-free, and not the base pose."""
+    from ttrobot.planning.kinematics import offset_rotation
+
+    p = np.array([cfg.strike_window.plane_x_m, 0.8, 0.25])
+    for yaw, tilt in ((0.4, 0.0), (-0.4, 0.2), (0.2, -0.3)):
+        R = offset_rotation(crp.R_pre, yaw, tilt)
+        out = crp.plan(_ready(cfg), p, t_budget_s=0.6, rotation=R)
+        assert isinstance(out, PlanResult), out
+        p_end, R_end = crp.kin.fk(out.trajectory.sample(out.duration_s)[0])
+        assert np.linalg.norm(p_end - p) <= cfg.planning.ik_tolerance_m
+        assert rotation_angle(R_end, R) <= cfg.planning.ik_tolerance_rad
+        # the offset is really there: the pose is as far from the base as the offset says (to the IK tolerance)
+        assert rotation_angle(R_end, crp.R_pre) > 0.9 * max(abs(yaw), abs(tilt))
+        assert crp.collision.path_valid(out.path_rad)
+
+
+def test_offset_rotation_turns_about_the_world_vertical_and_the_handle(cfg: Config, crp: ContactReadyPlanner) -> None:
+    from ttrobot.planning.kinematics import offset_rotation
+
+    R0 = crp.R_pre
+    Ry = offset_rotation(R0, 0.3, 0.0)
+    # yaw: every axis turned about z by 0.3 rad (their heights unchanged); the face looks further toward +y
+    assert np.allclose(Ry[2], R0[2], atol=1e-12)
+    assert Ry[1, 2] > R0[1, 2]
+    Rt = offset_rotation(R0, 0.0, 0.3)
+    # tilt: the handle (first column) stays, the normal turns by 0.3 rad
+    assert np.allclose(Rt[:, 0], R0[:, 0], atol=1e-12)
+    assert float(np.arccos(np.clip(Rt[:, 2] @ R0[:, 2], -1, 1))) == pytest.approx(0.3, abs=1e-9)
+    assert np.allclose(offset_rotation(R0, 0.0, 0.0), R0, atol=1e-15)
+
+
 def test_a_target_outside_reach_is_unreachable(cfg: Config, crp: ContactReadyPlanner) -> None:
     out = crp.plan(_ready(cfg), np.array([1.6, 0.765, 0.3]), t_budget_s=0.6)
     assert isinstance(out, Unreachable) and out.reason == "out_of_reach"

@@ -1,444 +1,45 @@
-"""Strike episodes and `ttrobot collect strike`: throw, wait at p_s, swing the wrist, see where the ball lands.
+"""The strike data set and `ttrobot collect strike`: its schema (one Parquet row per random strike) and its collection.
 
-:func:`strike_episode` is the reusable loop of one strike (paper III-C, Algorithm 2's data): the
-ball is launched, the robot estimates the striking point from the first two camera samples, the
-arm is set at the contact-ready pose for it (allowed: before the launch, as if the contact-ready
-module had already brought it there), a caller-supplied rule chooses the wrist velocities, and
-from the launch on the arm moves only through the hitting controller's torques. The episode ends
-at the landing: the first ball-table contact after the paddle, or where the ball's centre falls
-through the playing surface's plane z = r away from the table.
-
-The world has no way to know the striking point before the launch, so an episode runs the
-launch twice in the same world, both times through the one episode loop
-(:class:`ttrobot.episode.EpisodeRunner` and :func:`ttrobot.episode.play`): a short look-ahead with
-the arm parked (a :class:`~ttrobot.episode.HoldPose` controller), which takes the first two camera
-samples as delivered (latency honoured, as in play) and, when the strike point comes from the
-simulator, the true crossing; then the real throw of the same seed (the same p0, v0, spin and
-camera) with the arm set up at its contact-ready pose and the random striker (:class:`Striker`) as
-the controller. The ball's flight is deterministic and the look-ahead touches nothing, so the two
-flights are identical.
-
-``ttrobot collect strike`` runs :func:`strike_episode` with random wrist velocities and writes one
-Parquet row per throw (columns below, units in the names). Throws run in fixed batches of
-``[strike] collect_batch_throws``, each in a fresh world, and every throw draws from its own seed:
-the file is the same with any number of workers, and after ``--resume``.
+A strike is :func:`ttrobot.episode.strike_episode` with the random striker of
+:mod:`ttrobot.strike.striker`: random wrist velocities and, for all but a
+``[strike] aim_base_share`` of the throws (which keep the paper's fixed θ_d, for the paper's forest),
+a random orientation offset (yaw, tilt) of the paddle from the base pre-strike rotation. Where the
+ball landed is the episode's one definition (:meth:`ttrobot.episode.EpisodeRunner.landing_point`).
+Throws run in fixed batches of ``[strike] collect_batch_throws``, each in a fresh world, and every
+throw draws from its own seed: the file is the same with any number of workers, and after ``--resume``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
-
-import numpy as np
+from typing import Any
 
 from ttrobot.config import Config
 from ttrobot.data.collection import CollectionSpec, collect_to_parquet, column_counts
 from ttrobot.data.parallel import available_cores
 from ttrobot.data.parquet import dataset_schema, read_dataset, write_table  # noqa: F401  (callers write tables through here)
-from ttrobot.errors import DataError, InputError, ModelError
-from ttrobot.rng import episode_streams
+from ttrobot.errors import DataError
 from ttrobot.strike.features import strike_hash
+from ttrobot.strike.striker import (
+    StrikeOutcome,
+    StrikePointSource,
+    offset_bounds,
+    omega_bounds,
+    random_offset_rule,
+    random_omega_rule,
+    resolve_source,
+    strike_streams,
+)
 
-if TYPE_CHECKING:
-    from ttrobot.sim.camera import Sample
-    from ttrobot.sim.world import World
-
-KIND = "ttrobot-strike-1"
+KIND = "ttrobot-strike-2"
 _NAN = float("nan")
-
-
-# ------------------------------------------------------------------------------------------------
-# Where the robot thinks the ball will cross the plane
-# ------------------------------------------------------------------------------------------------
-
-
-class StrikePoint(NamedTuple):
-    """A predicted plane crossing: where (m, world frame) and when (s after the launch)."""
-
-    p_s_m: np.ndarray
-    t_s_s: float
-
-
-StrikePointFn = Callable[["list[Sample]", "StrikePoint | None"], "StrikePoint | None"]
-"""``(camera samples so far, true crossing or None) -> predicted crossing or None``."""
-
-
-@dataclass(frozen=True)
-class StrikePointSource:
-    """Where an episode's p_s and t_s come from.
-
-    ``name`` is ``estimator`` (the robot's own estimate from the first two camera samples) or
-    ``truth`` (the simulator's crossing: only for data when no estimator is trained, and flagged
-    in the file's metadata). ``needs_truth``: the look-ahead must run to the true crossing.
-    """
-
-    name: str
-    fn: StrikePointFn
-    needs_truth: bool
-    detail: str = ""
-
-
-def truth_source() -> StrikePointSource:
-    """p_s and t_s from the simulator's true crossing of the striking plane."""
-    return StrikePointSource("truth", lambda _samples, truth: truth, True, "simulator's true plane crossing")
-
-
-def estimator_source(models_dir: Path, cfg: Config) -> StrikePointSource:
-    """p_s and t_s from the trained striking point estimator (issue 3) in ``models_dir``.
-
-    Raises ModelError when there is none (or it is for another config).
-    """
-    from ttrobot.estimation.estimator import Estimate, StrikePointEstimator  # the issue-3 module
-
-    est = StrikePointEstimator.load(models_dir, cfg)
-
-    def fn(samples: list[Sample], _truth: StrikePoint | None) -> StrikePoint | None:
-        out = est.estimate(samples[:2])
-        if not isinstance(out, Estimate):
-            return None
-        return StrikePoint(np.asarray(out.p_s_m, float), float(out.t_s))
-
-    return StrikePointSource("estimator", fn, False, str(models_dir))
-
-
-def resolve_source(choice: str, models_dir: Path, cfg: Config) -> StrikePointSource:
-    """``estimator``, ``truth`` or ``auto`` (the estimator when one is trained for this config, else truth)."""
-    if choice == "truth":
-        return truth_source()
-    if choice == "estimator":
-        return estimator_source(models_dir, cfg)
-    if choice == "auto":
-        try:
-            return estimator_source(models_dir, cfg)
-        except (ModelError, ImportError, AttributeError):
-            return truth_source()
-    raise InputError(f"strike point source {choice!r} is not one of estimator, truth, auto")
-
-
-# ------------------------------------------------------------------------------------------------
-# One strike episode
-# ------------------------------------------------------------------------------------------------
-
-OmegaRule = Callable[[np.ndarray, np.ndarray], "np.ndarray | None"]
-"""``(v0 estimated (3,), p_s estimated (3,)) -> J4-J6 velocities (3,) rad/s``, or None for no strike."""
-
-
-@dataclass
-class StrikeOutcome:
-    """What one strike episode did. Times in s after the launch; positions in the world frame (m)."""
-
-    status: str
-    """``ok`` (the swing ran), ``no_estimate``, ``unreachable`` (no IK for p_s), ``no_strike`` (rule said none)."""
-    p0_true_m: np.ndarray
-    v0_true_m_s: np.ndarray
-    samples: list[Sample]
-    v0_est_m_s: np.ndarray
-    p_s_est_m: np.ndarray
-    t_s_est_s: float
-    p_s_true_m: np.ndarray
-    t_s_true_s: float
-    q_ready_rad: np.ndarray
-    omega_requested_rad_s: np.ndarray
-    omega_cmd_rad_s: np.ndarray
-    omega_limited: np.ndarray
-    contact: bool = False
-    t_contact_s: float = _NAN
-    qd_contact_rad_s: np.ndarray = field(default_factory=lambda: np.full(6, _NAN))
-    paddle_speed_contact_m_s: float = _NAN
-    paddle_contacts: int = 0
-    landing_kind: str = "none"
-    """``table`` (first ball-table contact after the paddle), ``off_table`` (fell through z = r), ``none``."""
-    p_landing_m: np.ndarray = field(default_factory=lambda: np.full(3, _NAN))
-    t_landing_s: float = _NAN
-    net: bool = False
-    end_reason: str = ""
-    violations: int = 0
-    guard_tripped: bool = False
-    max_abs_q_rad: np.ndarray = field(default_factory=lambda: np.full(6, _NAN))
-    on_opponent_half: bool = False
-    """The landing is a table contact beyond the net (x > length / 2)."""
-    trace: dict[str, list[float]] | None = None
-
-
-def contact_ready_q(cfg: Config, planner: Any, p_s: np.ndarray) -> np.ndarray | None:
-    """The contact-ready configuration for ``p_s``, as the agent's contact-ready module chooses it.
-
-    ``planner`` is the issue-4 ``planning.contact_ready.ContactReadyPlanner``: its collision-free
-    IK branch nearest ``[agent] ready_q_rad`` (the pose the agent plans from). None when there is none.
-    """
-    sol = planner.ik(np.asarray(p_s, float), np.asarray(cfg.agent.ready_q_rad, float))
-    q = getattr(sol, "q_rad", None)
-    return None if q is None else np.asarray(q, float)
-
-
-class _Lookahead(NamedTuple):
-    p0: np.ndarray
-    v0: np.ndarray
-    samples: list[Sample]
-    truth: StrikePoint | None
-    w0: np.ndarray
-
-
-def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool) -> _Lookahead:
-    """Throw ``seed`` through the episode runner with the arm parked; take the first camera samples.
-
-    Runs until two camera samples are delivered (latency honoured, as in play), or to the true
-    plane crossing when ``need_truth``.
-    """
-    from ttrobot.episode import EpisodeRunner, HoldPose, play
-    from ttrobot.sim.throw import park_configuration
-
-    park = park_configuration()
-    runner = EpisodeRunner(cfg, world, seed, q_start_rad=park, target_pL_m=None)
-
-    def enough(r: EpisodeRunner) -> bool:
-        if need_truth:
-            return (len(r.camera.delivered(r.world.t)) >= 2 and r.tracker.crossing is not None) or r.tracker.end is not None
-        return len(r.camera.delivered(r.world.t)) >= 2 or r.done
-
-    if not enough(runner):
-        play(runner, HoldPose(cfg, world), park, stop=enough)
-    c = runner.tracker.crossing
-    truth = None if c is None else StrikePoint(np.asarray(c.p_m, float), float(c.t_s))
-    return _Lookahead(runner.p0_m, runner.v0_m_s, list(runner.camera.delivered(world.t)), truth, runner.w0_rad_s)
-
-
-def finite_difference_v0(samples: list[Sample]) -> np.ndarray:
-    """The robot's v0 (paper eq. 1) from its first two camera samples (NaN when it has fewer)."""
-    if len(samples) < 2 or samples[1].t_s <= samples[0].t_s:
-        return np.full(3, _NAN)
-    return (np.asarray(samples[1].p_m) - np.asarray(samples[0].p_m)) / (samples[1].t_s - samples[0].t_s)
-
-
-def strike_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
-    """The launch, camera and action generators of one strike: :func:`ttrobot.rng.episode_streams`.
-
-    Throw ``seed`` of a strike run is the same throw as episode ``seed`` of an evaluation; the
-    third stream draws the random wrist velocities (data) or the landing target (experiments).
-    """
-    return episode_streams(seed)
-
-
-def strike_episode(
-    cfg: Config,
-    world: World,
-    seed: int,
-    choose_omega: OmegaRule,
-    source: StrikePointSource,
-    *,
-    contact_ready: Any = None,
-    record_trace: bool = False,
-) -> StrikeOutcome:
-    """One strike: launch, estimate p_s, wait at the contact-ready pose, swing at ``choose_omega``'s velocities.
-
-    Args:
-        cfg: the config.
-        world: a world with the arm (reused across episodes; one per process).
-        seed: the throw's seed: launch and camera come from :func:`strike_streams`.
-        choose_omega: the wrist velocities for the robot's own v0 and p_s estimates (random ones
-            for data, the striking velocity planner's in use); None means do not strike. It draws
-            any randomness from its own generator (e.g. the third of :func:`strike_streams`).
-        source: where p_s and t_s come from (:func:`truth_source` or :func:`estimator_source`).
-        contact_ready: the issue-4 ``ContactReadyPlanner`` used for the IK (made when None).
-        record_trace: keep per-step time, paddle speed and phase (for Fig. 7; slower).
-
-    The loop, step by step, is the control loop of the agent's stage D: read the encoders,
-    ask :class:`~ttrobot.control.hitting.HittingController` for torques, command them, step.
-    """
-    from ttrobot.control.hitting import HittingController
-    from ttrobot.planning.contact_ready import ContactReadyPlanner
-
-    arm = world.arm
-    if arm is None:
-        raise InputError("strike_episode needs a World built with with_arm=True")
-    contact_ready = contact_ready if contact_ready is not None else ContactReadyPlanner(cfg)
-    look = _look_ahead(cfg, world, seed, source.needs_truth)
-    v0_est = finite_difference_v0(look.samples)
-    nan3 = np.full(3, _NAN)
-    truth = look.truth
-    out = StrikeOutcome(
-        status="no_estimate", p0_true_m=look.p0, v0_true_m_s=look.v0, samples=look.samples[:2], v0_est_m_s=v0_est,
-        p_s_est_m=nan3, t_s_est_s=_NAN, p_s_true_m=truth.p_s_m if truth else nan3,
-        t_s_true_s=truth.t_s_s if truth else _NAN, q_ready_rad=np.full(6, _NAN),
-        omega_requested_rad_s=nan3, omega_cmd_rad_s=nan3, omega_limited=np.zeros(3, bool),
-    )
-    est = source.fn(look.samples[:2], truth)
-    if est is None or not np.all(np.isfinite(est.p_s_m)) or not math.isfinite(est.t_s_s):
-        return out
-    out.p_s_est_m, out.t_s_est_s = np.asarray(est.p_s_m, float), float(est.t_s_s)
-    q_ready = contact_ready_q(cfg, contact_ready, out.p_s_est_m)
-    if q_ready is None:
-        out.status = "unreachable"
-        return out
-    out.q_ready_rad = q_ready
-    omega = choose_omega(v0_est, out.p_s_est_m)
-    if omega is None:
-        out.status = "no_strike"
-        return out
-    out.omega_requested_rad_s = np.asarray(omega, float)
-    ctrl = HittingController(cfg, arm.inverse_dynamics)
-    sched = ctrl.schedule(q_ready, out.omega_requested_rad_s, out.t_s_est_s)
-    if not hasattr(sched, "omega_rad_s"):
-        out.status = "no_strike"
-        return out
-    out.omega_cmd_rad_s = sched.omega_rad_s  # type: ignore[union-attr]
-    out.omega_limited = sched.limited  # type: ignore[union-attr]
-    out.status = "ok"
-    _run_strike(cfg, world, seed, ctrl, q_ready, out, record_trace)
-    return out
-
-
-class Striker:
-    """The random striker (or any fixed strike) as an :class:`ttrobot.episode.EpisodeAgent`.
-
-    It waits at the contact-ready pose and swings J4-J6 by the hitting controller's schedule (made
-    before the launch): the controller of the agent's stage D, run on the same loop as the agent.
-    """
-
-    def __init__(self, ctrl: Any) -> None:
-        self.ctrl = ctrl
-        self.joints: Any = None
-        """The encoders' reading this step's torques were computed from."""
-
-    def begin(self, q_rad: np.ndarray, target_pL_m: np.ndarray | None) -> None:
-        self.joints = None  # the schedule is already set (HittingController.schedule holds q_ready)
-
-    def control(self, t_s: float, samples: Sequence[Sample], joints: Any) -> np.ndarray:
-        self.joints = joints
-        return np.asarray(self.ctrl.torques(t_s, joints.q_rad, joints.qd_rad_s))
-
-    def record(self) -> dict[str, Any]:
-        return {"guard_tripped": bool(self.ctrl.guard_tripped.any())}
-
-
-class _StrikeScore:
-    """The strike data's own record of one episode, step by step; its ``__call__`` says when the strike is over."""
-
-    _PHASES = {"wait": 0.0, "swing": 1.0, "brake": 2.0, "rest": 3.0}
-
-    def __init__(self, cfg: Config, runner: Any, striker: Striker, out: StrikeOutcome, record_trace: bool) -> None:
-        self.cfg, self.striker, self.out = cfg, striker, out
-        self.arm = runner.arm
-        self.r = cfg.ball.radius_m
-        self.plane_x = cfg.strike_window.plane_x_m
-        # a ball that has not met the paddle this long after the predicted crossing has gone past it
-        self.give_up_s = out.t_s_est_s + cfg.control.strike_lead_s
-        self.trace: dict[str, list[float]] | None = {"t_s": [], "paddle_speed_m_s": [], "phase": []} if record_trace else None
-        self.n_seen = len(runner.world.contacts)
-        self.t_contact: float | None = None
-        self.max_q = np.abs(self.arm.state().q_rad)
-        self.prev_ball = runner.world.ball_truth()[0]
-
-    def __call__(self, runner: Any) -> bool:
-        world, arm, out, r, tab = runner.world, self.arm, self.out, self.r, self.cfg.table
-        st = arm.state()
-        self.max_q = np.maximum(self.max_q, np.abs(st.q_rad))
-        if self.trace is not None:
-            self.trace["t_s"].append(world.t)
-            self.trace["paddle_speed_m_s"].append(float(np.linalg.norm(arm.paddle_velocity())))
-            self.trace["phase"].append(self._PHASES[self.striker.ctrl.phase])
-        p_ball = world.ball_truth()[0]
-        new = world.contacts[self.n_seen:]
-        self.n_seen = len(world.contacts)
-        done = False
-        for e in new:
-            if e.kind == "ball-paddle":
-                out.paddle_contacts += 1
-                if self.t_contact is None:
-                    self.t_contact = e.t_s
-                    out.contact = True
-                    out.t_contact_s = e.t_s
-                    # the encoders' last reading before the impact (the ball's impulse slows the
-                    # light wrist by up to ~0.7 rad/s within the contact step)
-                    out.qd_contact_rad_s = self.striker.joints.qd_rad_s.copy()
-                    out.paddle_speed_contact_m_s = float(np.linalg.norm(arm.paddle_velocity()))
-            elif self.t_contact is None:
-                if e.kind in ("ball-arm", "ball-floor", "ball-pedestal"):
-                    out.end_reason, done = "no_contact_" + e.kind[5:], True
-                    break
-            else:
-                if e.kind == "ball-net":
-                    out.net = True
-                elif e.kind == "ball-table":
-                    out.landing_kind, out.p_landing_m, out.t_landing_s = "table", np.asarray(e.p_m, float), e.t_s
-                    out.end_reason, done = "landed", True
-                    break
-                elif e.kind in ("ball-arm", "ball-floor", "ball-pedestal"):
-                    out.end_reason, done = "hit_" + e.kind[5:], True
-                    break
-        prev = self.prev_ball
-        if not done and self.t_contact is not None and prev[2] >= r > p_ball[2]:
-            on_table = 0.0 <= p_ball[0] <= tab.length_m and 0.0 <= p_ball[1] <= tab.width_m
-            if not on_table:
-                s = (prev[2] - r) / (prev[2] - p_ball[2])
-                out.p_landing_m = prev + s * (p_ball - prev)
-                out.t_landing_s = world.t - (1.0 - s) * world.dt
-                out.landing_kind, out.end_reason, done = "off_table", "off_table", True
-        if not done and self.t_contact is None and (world.t > self.give_up_s or p_ball[0] < self.plane_x - 2 * r):
-            out.end_reason, done = "no_contact", True
-        if not done and world.t >= self.cfg.sim.max_episode_s:
-            out.end_reason, done = "timeout", True
-        self.prev_ball = p_ball
-        return done
-
-
-def _run_strike(cfg: Config, world: World, seed: int, ctrl: Any, q_ready: np.ndarray, out: StrikeOutcome,
-                record_trace: bool) -> None:
-    """Throw ``seed`` again through the episode runner, the arm set up at ``q_ready``, the striker playing."""
-    from ttrobot.episode import EpisodeRunner, play
-
-    runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_ready, target_pL_m=None)
-    striker = Striker(ctrl)
-    score = _StrikeScore(cfg, runner, striker, out, record_trace)
-    play(runner, striker, q_ready, stop=score)
-    arm = runner.arm
-    out.on_opponent_half = out.landing_kind == "table" and bool(out.p_landing_m[0] > cfg.table.length_m / 2)
-    out.violations = len(arm.violations)
-    out.guard_tripped = bool(ctrl.guard_tripped.any())
-    out.max_abs_q_rad = score.max_q
-    out.trace = score.trace
-
-
-# ------------------------------------------------------------------------------------------------
-# Random strikes for the data set
-# ------------------------------------------------------------------------------------------------
-
-
-def omega_bounds(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper ends (rad/s, (3,) each) of the uniform draw of J4-J6 velocities (``[strike] omega_sampling``).
-
-    ``uniform``: +-``omega_fraction`` of each top speed (the paper's random actions);
-    ``family``: ``omega_low_rad_s`` .. ``omega_high_rad_s``. ConfigError if beyond a top speed.
-    """
-    from ttrobot.errors import ConfigError
-
-    sc = cfg.strike
-    vmax = cfg.arm.max_velocity_rad_s[3:6]
-    if sc.omega_sampling == "uniform":
-        return -sc.omega_fraction * vmax, sc.omega_fraction * vmax
-    lo, hi = np.array(sc.omega_low_rad_s), np.array(sc.omega_high_rad_s)
-    if np.any(np.abs(lo) > vmax) or np.any(np.abs(hi) > vmax):
-        raise ConfigError(f"strike.omega_low_rad_s {lo.tolist()} / omega_high_rad_s {hi.tolist()} exceed the J4-J6 "
-                          f"top speeds {vmax.tolist()} rad/s; keep every |omega| within them")
-    return lo, hi
-
-
-def random_omega_rule(cfg: Config, rng: np.random.Generator) -> OmegaRule:
-    """Uniform random J4-J6 velocities within :func:`omega_bounds`, drawn from ``rng``."""
-    lo, hi = omega_bounds(cfg)
-
-    def rule(_v0: np.ndarray, _p_s: np.ndarray) -> np.ndarray:
-        return rng.uniform(lo, hi)
-
-    return rule
 
 
 COLUMNS: dict[str, str] = {
@@ -456,6 +57,8 @@ COLUMNS: dict[str, str] = {
     **{f"omega_req{j}_rad_s": f"requested J{j} velocity (rad/s)" for j in (4, 5, 6)},
     **{f"omega{j}_rad_s": f"commanded J{j} velocity after the range check (rad/s): the planner's target" for j in (4, 5, 6)},
     "omega_limited": "the range check reduced a commanded velocity",
+    "aim_yaw_rad": "the paddle's yaw offset from the base pre-strike rotation (rad; 0 for the paper's fixed pose)",
+    "aim_tilt_rad": "the paddle's tilt offset about its handle from the base pre-strike rotation (rad)",
     "contact": "the ball met the paddle",
     "t_contact_s": "first ball-paddle contact (s after launch)",
     "contact_minus_ts_s": "t_contact - t_s (s)",
@@ -496,6 +99,7 @@ def outcome_row(index: int, seed: int, o: StrikeOutcome) -> dict[str, Any]:
         row[f"omega{j}_rad_s"] = float(o.omega_cmd_rad_s[i])
         row[f"qd{j}_contact_rad_s"] = float(o.qd_contact_rad_s[3 + i])
     row["omega_limited"] = bool(o.omega_limited.any())
+    row["aim_yaw_rad"], row["aim_tilt_rad"] = float(o.aim_offset_rad[0]), float(o.aim_offset_rad[1])
     row["contact"] = o.contact
     row["t_contact_s"] = float(o.t_contact_s)
     row["contact_minus_ts_s"] = float(o.t_contact_s - o.t_s_est_s)
@@ -530,6 +134,7 @@ class CollectJob:
 
 def collect_batch(job: CollectJob, batch: Sequence[tuple[int, int]]) -> list[dict[str, Any]]:
     """Random strikes ``(index, seed)`` of one batch in a fresh world (runs in a worker process)."""
+    from ttrobot.episode import strike_episode
     from ttrobot.planning.contact_ready import ContactReadyPlanner
     from ttrobot.sim.world import World
 
@@ -540,7 +145,9 @@ def collect_batch(job: CollectJob, batch: Sequence[tuple[int, int]]) -> list[dic
     with World(cfg, with_arm=True) as world:
         for i, s in batch:
             rng_action = strike_streams(s)[2]
-            o = strike_episode(cfg, world, s, random_omega_rule(cfg, rng_action), source, contact_ready=crp)
+            base = bool(rng_action.random() < cfg.strike.aim_base_share)
+            o = strike_episode(cfg, world, s, random_omega_rule(cfg, rng_action), source, contact_ready=crp,
+                               choose_offset=random_offset_rule(cfg, rng_action, base=base))
             rows.append(outcome_row(i, s, o))
     return rows
 
@@ -592,7 +199,10 @@ def _types() -> dict[str, Any]:
 
 def _extra(cfg: Config, source: StrikePointSource) -> dict[str, str]:
     lo, hi = omega_bounds(cfg)
+    olo, ohi = offset_bounds(cfg)
     return {
+        "ttrobot.aim_sampling": json.dumps({"base_share": cfg.strike.aim_base_share, "low_rad": olo.tolist(),
+                                            "high_rad": ohi.tolist()}),
         "ttrobot.strike_point_source": source.name,
         "ttrobot.strike_point_detail": source.detail,
         "ttrobot.omega_sampling": json.dumps({"mode": cfg.strike.omega_sampling, "low_rad_s": lo.tolist(), "high_rad_s": hi.tolist()}),

@@ -178,12 +178,17 @@ def summarise(cfg: Config, rows: list[dict[str, Any]], envelope: dict[str, list[
 def run(cfg: Config, throws: int, seed: int, models_dir: Path, *, workers: int = 1, show_progress: bool = True,
         backend: str = "local", ray_address: str | None = None) -> LandingResult:
     """``throws`` full agent episodes for run ``seed`` with the models in ``models_dir`` (residual and strike)."""
-    from ttrobot.agent import check_models
+    from ttrobot.agent import AIM_DIR, STRIKE_DIR, check_models
     from ttrobot.data.parallel import run_tasks
+    from ttrobot.strike.aim import AimPlanner
     from ttrobot.strike.planner import StrikeVelocityPlanner
 
     check_models(cfg, Path(models_dir), use_residual=True)  # refuse a missing or bad model before starting workers
-    planner = StrikeVelocityPlanner.load(Path(models_dir) / "strike", cfg)
+    planner: Any
+    if cfg.strike.planner == "aim":
+        planner, where = AimPlanner.load(Path(models_dir) / AIM_DIR, cfg), Path(models_dir) / AIM_DIR
+    else:
+        planner, where = StrikeVelocityPlanner.load(Path(models_dir) / STRIKE_DIR, cfg), Path(models_dir) / STRIKE_DIR
     job = LandingJob(cfg, Path(models_dir))
     items = IndexedSeeds(throw_seeds(seed, throws))  # lazy: no list of every seed up front
     t0 = time.perf_counter()
@@ -193,7 +198,8 @@ def run(cfg: Config, throws: int, seed: int, models_dir: Path, *, workers: int =
     wall = time.perf_counter() - t0
     summary = summarise(cfg, rows, planner.card.get("landing_envelope_m"))
     summary.update({"seed": seed, "strike_point_source": f"the agent's estimator ({cfg.agent.estimator})",
-                    "workers": workers, "wall_s": wall, "strikes_per_s": throws / wall, "planner": str(Path(models_dir) / "strike"),
+                    "workers": workers, "wall_s": wall, "strikes_per_s": throws / wall, "planner": str(where),
+                    "strike_planner": cfg.strike.planner,
                     "target_region_m": vars_region(cfg)})
     return LandingResult(rows, summary)
 
@@ -230,7 +236,8 @@ def plot_fig6(cfg: Config, rows: list[dict[str, Any]], path: Path) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x (m), toward the opponent")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"Fig. 6: {len(rows)} episodes of the agent, aimed by the striking velocity planner")
+    planner = {"aim": "the aim planner (orientation and omega)", "forest": "the paper's RF over omega"}[cfg.strike.planner]
+    ax.set_title(f"Fig. 6: {len(rows)} episodes of the agent, aimed by {planner}", fontsize=10)
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     with atomic_path(path) as tmp:
@@ -299,7 +306,7 @@ def summary_markdown(s: dict[str, Any]) -> str:
         f"{s['guard_tripped']} / {s['omega_limited']} |",
         "| contact time - predicted t_s, p5 / p50 / p95 | "
         + " / ".join(f"{v:.1f}" for v in s["contact_minus_ts_ms_p5_p50_p95"]) + " ms |",
-        f"| planner call (ONNX), median wall time | {s['plan_wall_us_median']:.0f} us |",
+        f"| strike planner ({s.get('strike_planner', 'forest')}), stage C call, median wall time | {s['plan_wall_us_median']:.0f} us |",
         f"| throughput | {s['strikes_per_s']:.1f} episodes/s with {s['workers']} worker(s) |",
         "",
     ]
@@ -321,6 +328,10 @@ def write(cfg: Config, res: LandingResult, out: Path) -> None:
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:
     models = Path(args.models)
+    if getattr(args, "strike_planner", None):
+        import dataclasses  # noqa: PLC0415
+
+        cfg = dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, planner=args.strike_planner))
     from ttrobot.data.parallel import pool_options  # noqa: PLC0415
 
     res = run(cfg, args.throws, args.seed, models, **pool_options(args))

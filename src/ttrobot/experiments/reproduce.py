@@ -41,6 +41,8 @@ class Sizes:
     landing_throws: int
     timing_calls: int
     noise_throws: int = 40
+    landing_forest_throws: int = 0
+    """Fig. 6 again with the paper's forest aiming (the new planner's baseline); 0: not run (the quick mode)."""
     """Throws per estimator and camera noise level (``experiment noise``: 2 x 5 rows)."""
 
     @staticmethod
@@ -49,7 +51,8 @@ class Sizes:
             return Sizes(throws, residual_throws=3000, strike_throws=600, planner_targets=100, planner_executions=20,
                          landing_throws=min(throws, 200), timing_calls=2000, noise_throws=10)
         return Sizes(throws, residual_throws=12000, strike_throws=2000, planner_targets=1000, planner_executions=200,
-                     landing_throws=throws, timing_calls=10000, noise_throws=max(40, throws // 5))
+                     landing_throws=throws, timing_calls=10000, noise_throws=max(40, throws // 5),
+                     landing_forest_throws=max(100, throws // 2))
 
 
 @dataclass
@@ -86,10 +89,16 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
                                      "--estimator", str(m / "residual"), "--resume", *w], d / "strike.parquet"),
         Step("train strike planner", ["train", "strike", "--data", str(d / "strike.parquet"), "--out", str(m / "strike")],
              m / "strike"),
-        Step("Table II", ["experiment", "table2", "--data", str(d / "strike.parquet"), "--out", str(out / "table2")],
-             out / "table2"),
+        Step("train aim planner", ["train", "aim", "--data", str(d / "strike.parquet"), "--out", str(m / "aim")],
+             m / "aim"),
+        Step("Table II", ["experiment", "table2", "--data", str(d / "strike.parquet"), "--out", str(out / "table2"),
+                          "--aim-model", str(m / "aim")], out / "table2"),
         Step("Fig. 6 landing", ["experiment", "landing", "--throws", str(sizes.landing_throws), "--out", str(out / "fig6"),
                                 "--seed", "2", "--models", str(m), *w], out / "fig6"),
+        *([Step("Fig. 6 landing, the paper's forest", ["experiment", "landing", "--throws", str(sizes.landing_forest_throws),
+                                                        "--out", str(out / "fig6_forest"), "--seed", "2", "--models", str(m),
+                                                        "--strike-planner", "forest", *w], out / "fig6_forest")]
+          if sizes.landing_forest_throws > 0 else []),
         Step("Fig. 7 paddle speed", ["experiment", "fig7", "--out", str(out / "fig7"), "--seed", "3", "--models", str(m)],
              out / "fig7"),
         Step("Fig. 8 inference times", ["experiment", "timing", "--out", str(out / "fig8"), "--models", str(m),
@@ -265,6 +274,7 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
     _section(out, "fig5", "Fig. 5: planning times", lines)
     _section(out, "table2", "Table II: striking velocity planner", lines)
     _section(out, "fig6", "Fig. 6: landing targets and landings", lines)
+    _section(out, "fig6_forest", "Fig. 6 with the paper's forest aiming (baseline of the aim planner)", lines)
     _section(out, "fig7", "Fig. 7: paddle speed over one episode", lines)
     _section(out, "fig8", "Fig. 8: inference times", lines)
     f8 = _read_json(out / "fig8" / "fig8_summary.json")

@@ -1,10 +1,16 @@
-"""Table II of the paper: the striking velocity planner (random forests) against a decision tree, KNN and SVR.
+"""Table II of the paper: the striking velocity planner (random forests) against a decision tree, KNN and SVR; and the aim planner.
 
-Every model learns (v0, p_s, p_L) -> omega4..6 on the same training split of a strike data set
-and is scored on the same held-out split (``[strike] test_fraction``): R^2, MAE (rad/s) and
-MSE (rad^2/s^2) for the roll (J4), pitch (J5) and yaw (J6) velocities. The paper's numbers are
-printed beside ours. A J4-J6 velocity that the data set holds constant (``[strike] omega_sampling``)
-has no variance to explain: its metrics are reported as NaN ("n/a").
+Every model learns (v0, p_s, p_L) -> omega4..6 on the same training split of the strike data set's
+base-pose strikes (the paper's fixed θ_d: what these models can learn from) and is scored on the
+same held-out split (``[strike] test_fraction``): R^2, MAE (rad/s) and MSE (rad^2/s^2) for the roll
+(J4), pitch (J5) and yaw (J6) velocities. The paper's numbers are printed beside ours. A J4-J6
+velocity that the data set holds constant (``[strike] omega_sampling``) has no variance to explain:
+its metrics are reported as NaN ("n/a").
+
+The aim planner (:mod:`ttrobot.strike.aim`) chooses orientation and omega from a *forward* landing
+model, so R^2 on omega does not apply to it; beside the table goes its landing model's held-out
+prediction error (from its card, ``--aim-model``). Which lands better in play is Fig. 6
+(``ttrobot experiment landing --strike-planner aim|forest``).
 """
 
 from __future__ import annotations
@@ -45,10 +51,12 @@ class Table2Result:
     n_test: int
     data: str
     meta: dict[str, str]
+    aim_card: dict[str, Any] | None = None
+    """The aim planner's card, when one was given."""
 
 
-def run(cfg: Config, data: Path, seed: int = 0) -> Table2Result:
-    """Fit and score every model of Table II on the strike data set ``data``."""
+def run(cfg: Config, data: Path, seed: int = 0, aim_model: Path | None = None) -> Table2Result:
+    """Fit and score every model of Table II on the strike data set ``data`` (and read the aim planner's card)."""
     from ttrobot.strike.train import load_training_data
 
     X, Y, meta = load_training_data(cfg, data)
@@ -63,7 +71,12 @@ def run(cfg: Config, data: Path, seed: int = 0) -> Table2Result:
         for k in ("r2", "mae", "mse"):
             m[k] = [math.nan if c else v for v, c in zip(m[k], constant)]
         rows.append({"model": name, **m, "fit_s": fit_s})
-    return Table2Result(rows, len(tr), len(te), str(data), meta)
+    aim_card = None
+    if aim_model is not None:
+        from ttrobot.strike.aim import read_card  # noqa: PLC0415
+
+        aim_card = read_card(aim_model)
+    return Table2Result(rows, len(tr), len(te), str(data), meta, aim_card)
 
 
 def _fmt(v: float, digits: int = 4) -> str:
@@ -86,8 +99,21 @@ def markdown(res: Table2Result) -> str:
         "# Table II: striking velocity planner against baselines\n\n"
         f"Ours: {res.n_train} training / {res.n_test} held-out strikes from `{res.data}` "
         f"(p_s from {src}; random velocities {sampling}). Velocities in rad/s; MAE in rad/s, MSE in rad²/s².\n\n"
-        + head + "\n".join(ours) + "\n\nThe paper's Table II:\n\n" + head + "\n".join(paper) + "\n"
+        + head + "\n".join(ours) + "\n\nThe paper's Table II:\n\n" + head + "\n".join(paper) + "\n" + _aim_text(res)
     )
+
+
+def _aim_text(res: Table2Result) -> str:
+    c = res.aim_card
+    if not c:
+        return ""
+    te, tr = c["metrics"]["test"], c["metrics"]["train"]
+    return ("\n**The aim planner** (issue 13: the paddle's orientation offset and omega, from a forward landing model "
+            "searched per target): "
+            f"{c['model']}, trained on {c['split']['train']} strikes of every orientation. Landing prediction error on "
+            f"{c['split']['test']} held-out strikes: median {100 * te['median_m']:.1f} cm, p90 {100 * te['p90_m']:.1f} cm "
+            f"(training: median {100 * tr['median_m']:.1f} cm). R² on omega does not apply (many actions land alike; it "
+            "chooses one); how both planners land in play is Fig. 6.\n")
 
 
 def write(res: Table2Result, out: Path) -> None:
@@ -105,7 +131,8 @@ def write(res: Table2Result, out: Path) -> None:
 
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:
-    res = run(cfg, Path(args.data), args.seed)
+    aim = getattr(args, "aim_model", None)
+    res = run(cfg, Path(args.data), args.seed, None if aim is None else Path(aim))
     write(res, Path(args.out))
     print(markdown(res))
     print(f"wrote {args.out}/table2.csv, table2.md, table2.json")

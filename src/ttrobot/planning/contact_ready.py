@@ -118,9 +118,13 @@ class ContactReadyPlanner:
         self.v_max = cfg.arm.max_velocity_rad_s * pc.velocity_scale
         self.a_max = np.asarray(pc.acceleration_limit_rad_s2, float)
 
-    def ik(self, p_s: np.ndarray, q_ref: np.ndarray) -> IKSolution | IKUnreachable:
-        """The collision-free IK branch nearest ``q_ref`` for the paddle at ``p_s`` with the pre-strike orientation."""
-        sol = self.kin.ik(p_s, self.R_pre, q_ref, accept=self.collision.valid,
+    def ik(self, p_s: np.ndarray, q_ref: np.ndarray, *, rotation: np.ndarray | None = None) -> IKSolution | IKUnreachable:
+        """The collision-free IK branch nearest ``q_ref`` for the paddle at ``p_s`` with the pre-strike orientation.
+
+        ``rotation`` (world<-paddle, (3, 3)) is this ball's pre-strike orientation; default the config's (:attr:`R_pre`).
+        """
+        R = self.R_pre if rotation is None else rotation
+        sol = self.kin.ik(p_s, R, q_ref, accept=self.collision.valid,
                           same_turn=self.cfg.planning.same_turn_joints)
         if isinstance(sol, IKSolution):
             pc = self.cfg.planning
@@ -134,6 +138,8 @@ class ContactReadyPlanner:
         p_s: np.ndarray,
         t_budget_s: float,
         rng: np.random.Generator | None = None,
+        *,
+        rotation: np.ndarray | None = None,
     ) -> ContactReadyOutcome:
         """Plan from the encoders' ``q_now`` to the pre-strike pose at ``p_s``, arriving within ``t_budget_s``.
 
@@ -142,6 +148,7 @@ class ContactReadyPlanner:
             p_s: predicted striking point (m, world frame), shape (3,).
             t_budget_s: time from now until the ball reaches ``p_s``; the trajectory must end
                 ``cfg.planning.arrival_margin_s`` before that.
+            rotation: this ball's pre-strike orientation (world<-paddle, (3, 3)); default the config's.
             rng: seeds OMPL for this plan; without one, ``cfg.planning.ompl_seed`` (a plan is
                 then a pure function of its inputs).
         """
@@ -151,7 +158,7 @@ class ContactReadyPlanner:
         if q0.shape != (6,) or not np.all(np.isfinite(q0)) or not np.isfinite(t_budget_s):
             return Unreachable("bad_input", f"q_now {q0!r} and t_budget_s {t_budget_s!r} must be finite, q_now of shape (6,)",
                                StepTimes(ik_s=time.perf_counter() - t0))
-        sol = self.ik(p, q0)
+        sol = self.ik(p, q0, rotation=rotation)
         t1 = time.perf_counter()
         if isinstance(sol, IKUnreachable):
             return Unreachable(sol.reason, sol.detail, StepTimes(ik_s=t1 - t0))

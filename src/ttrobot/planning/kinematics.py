@@ -63,6 +63,21 @@ def pre_strike_rotation(normal: tuple[float, float, float] | np.ndarray, handle:
     return np.column_stack([h, np.cross(n, h), n])
 
 
+def offset_rotation(R_base: np.ndarray, yaw_rad: float, tilt_rad: float) -> np.ndarray:
+    """``R_base`` turned by an aim offset: ``Rz(yaw) @ R_base @ Rx(tilt)``.
+
+    ``yaw`` turns the whole paddle about the world's vertical (the face looks further left for
+    yaw > 0, toward +y); ``tilt`` turns it about its own handle (the paddle frame's first column),
+    which tips the face up or down. Both are offsets from any base pre-strike rotation (the
+    config's ``[planning] pre_strike_*``, or a forehand/backhand pose), so the aim composes with it.
+    """
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    ct, st = math.cos(tilt_rad), math.sin(tilt_rad)
+    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, ct, -st], [0.0, st, ct]])
+    return Rz @ np.asarray(R_base, float) @ Rx
+
+
 @dataclass(frozen=True)
 class IKSolution:
     """The IK branch chosen: joint angles and how well FK reproduces the target."""

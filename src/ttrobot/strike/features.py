@@ -17,19 +17,23 @@ OUTPUTS: tuple[str, ...] = ("omega4_rad_s", "omega5_rad_s", "omega6_rad_s")
 OUTPUT_LABELS: tuple[str, ...] = ("roll", "pitch", "yaw")
 
 
-def training_mask(cols: dict[str, Any]) -> np.ndarray:
+def training_mask(cols: dict[str, Any], *, base_only: bool = True) -> np.ndarray:
     """Rows a planner learns from: a swing that met the ball, which then came down on z = r without touching the net.
 
     Landings off the table are kept (they are where those velocities send the ball, and they keep
     the forest from pulling targets near the edges inward); net balls are not: their landing
-    says where the net dropped them.
+    says where the net dropped them. ``base_only``: only strikes at the base pre-strike rotation
+    (no aim offset), the paper's fixed θ_d, which is all the paper's forest can learn from.
     """
     ok = np.asarray(cols["status"]) == "ok"
     contact = np.asarray(cols["contact"], bool)
     net = np.asarray(cols["net"], bool)
     landed = np.isin(np.asarray(cols["landing_kind"]), ["table", "off_table"])
     finite = np.all(np.isfinite(np.column_stack([np.asarray(cols[c], float) for c in FEATURES + OUTPUTS])), axis=1)
-    return ok & contact & ~net & landed & finite
+    mask = ok & contact & ~net & landed & finite
+    if base_only and "aim_yaw_rad" in cols:
+        mask &= (np.asarray(cols["aim_yaw_rad"], float) == 0.0) & (np.asarray(cols["aim_tilt_rad"], float) == 0.0)
+    return mask
 
 
 def xy(cols: dict[str, Any], mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

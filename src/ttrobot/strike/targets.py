@@ -37,9 +37,10 @@ def opponent_half(cfg: Config) -> LandingRegion:
 
 
 def target_region(cfg: Config) -> LandingRegion:
-    """Where experiments draw targets: the opponent's half, ``[strike] target_margin_m`` inside its edges and the net."""
+    """Where experiments draw targets: the opponent's half, ``[strike] target_margin_m`` inside its edges
+    and ``target_net_margin_m`` beyond the net."""
     t, m = cfg.table, cfg.strike.target_margin_m
-    return LandingRegion(t.length_m / 2 + m, t.length_m - m, m, t.width_m - m)
+    return LandingRegion(t.length_m / 2 + cfg.strike.target_net_margin_m, t.length_m - m, m, t.width_m - m)
 
 
 def check_target(cfg: Config, p_L: np.ndarray) -> np.ndarray:

@@ -1,0 +1,258 @@
+"""Aim anywhere: choose the paddle's pre-strike orientation and the wrist velocities per target, from a learned landing model.
+
+The paper's planner maps (v0, p_s, p_L) straight to omega4..6 with the paddle's orientation fixed
+(its θ_d), so it reaches only a band of the opponent's half and, asked for the inverse, averages
+strikes that land alike. This planner learns the *forward* map instead, which is a function (one
+action lands in one place), and inverts it by search when it decides:
+
+* the **action** is the paddle's orientation offset from the base pre-strike rotation (yaw about the
+  world's z, tilt about the handle: :func:`ttrobot.planning.kinematics.offset_rotation`) and the
+  wrist velocities omega4..6;
+* the **landing model** is an MLP, (v0, p_s, action) -> landing point p_L (x, y) on z = r, trained
+  in PyTorch on the strike data (which vary both; :mod:`ttrobot.strike.aim_train`) and run in
+  numpy here; its weights are safetensors beside a JSON card (no code runs on load);
+* the **search** (:meth:`AimPlanner.aims`) scores a fixed quasi-random set of actions inside the
+  data's action box for the target, keeps the best, and refines it twice around itself (fixed
+  perturbation sets: a decision is a pure function of its inputs). A small cost on the distance
+  from the box's centre breaks ties toward actions the data cover densely.
+
+Stage A (the agent's decision) takes the best action whose orientation the arm reaches (IK and
+the planning scene, tried in the order :meth:`AimPlanner.aims` yields them); stage C re-chooses
+only omega for the latest estimate, the orientation held (:meth:`AimPlanner.try_plan` with ``offset``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ttrobot.config import Config
+from ttrobot.errors import InputError, ModelError, Refusal
+from ttrobot.files import check_card_files
+from ttrobot.strike.features import strike_hash
+from ttrobot.strike.targets import check_target, opponent_half
+
+WEIGHTS_FILE = "aim.safetensors"
+CARD_FILE = "card.json"
+FORMAT = "ttrobot-strike-aim-1"
+AIM_FEATURES: tuple[str, ...] = ("v0_x_m_s", "v0_y_m_s", "v0_z_m_s", "ps_y_m", "ps_z_m")
+"""What the robot knows of the ball when it decides: its v0 (eq. 1) and the striking point (y, z; x is the plane)."""
+ACTIONS: tuple[str, ...] = ("aim_yaw_rad", "aim_tilt_rad", "omega4_rad_s", "omega5_rad_s", "omega6_rad_s")
+"""The action: the orientation offset (yaw, tilt) and the commanded wrist velocities."""
+AIM_OUTPUTS: tuple[str, ...] = ("pL_x_m", "pL_y_m")
+_TENSORS = ("W1", "b1", "W2", "b2", "W3", "b3", "x_mean", "x_scale", "y_mean", "y_scale")
+_TIE_COST_M2 = 1e-4
+"""Cost (m^2) per unit of squared normalised distance from the action box's centre: 1 cm at the box's edge."""
+
+
+@dataclass(frozen=True)
+class Aim:
+    """One chosen action and the landing the model predicts for it."""
+
+    yaw_rad: float
+    tilt_rad: float
+    omega_rad_s: np.ndarray
+    """J4-J6 velocities (3,)."""
+    predicted_pL_m: np.ndarray
+    """The model's landing for this action (x, y)."""
+
+    @property
+    def offset(self) -> tuple[float, float]:
+        return self.yaw_rad, self.tilt_rad
+
+
+class LandingMLP:
+    """The landing model in numpy: normalised inputs -> tanh -> tanh -> linear -> landing (x, y)."""
+
+    def __init__(self, t: dict[str, np.ndarray]) -> None:
+        self.t = {k: np.asarray(v, dtype=np.float64) for k, v in t.items()}
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        t = self.t
+        h = np.tanh(((X - t["x_mean"]) / t["x_scale"]) @ t["W1"] + t["b1"])
+        h = np.tanh(h @ t["W2"] + t["b2"])
+        return (h @ t["W3"] + t["b3"]) * t["y_scale"] + t["y_mean"]
+
+
+def read_card(model_dir: Path) -> dict[str, Any]:
+    """The JSON card of an aim planner directory; ModelError if it is missing or not an aim card."""
+    d = Path(model_dir)
+    path = d / CARD_FILE
+    if not path.is_file():
+        raise ModelError(f"no aim planner in {d} (no {CARD_FILE}); train one with "
+                         f"`ttrobot train aim --data STRIKES.parquet --out {d}`")
+    try:
+        card = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ModelError(f"{path} is damaged ({exc}); train the aim planner again") from None
+    if not isinstance(card, dict) or card.get("format") != FORMAT:
+        raise ModelError(f"{path} is not an aim planner card (format {card.get('format') if isinstance(card, dict) else None!r}, "
+                         f"expected {FORMAT!r})")
+    return card
+
+
+def load_weights(model_dir: Path, cfg: Config) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The landing model's tensors and card, after checking the card's config hashes and every file's SHA-256."""
+    from safetensors.numpy import load_file
+
+    d = Path(model_dir)
+    card = read_card(d)
+    if card.get("world_hash") != cfg.world_hash() or card.get("strike_hash") != strike_hash(cfg):
+        raise ModelError(f"the aim planner in {d} was trained for another world or other hitting-controller / pre-strike "
+                         f"settings (world {card.get('world_hash')}, strike {card.get('strike_hash')}; this config's: "
+                         f"{cfg.world_hash()}, {strike_hash(cfg)}); collect strike data and train it again with this config")
+    if list(card.get("features", [])) != list(AIM_FEATURES + ACTIONS) or list(card.get("outputs", [])) != list(AIM_OUTPUTS):
+        raise ModelError(f"the aim planner in {d} has inputs {card.get('features')} / outputs {card.get('outputs')}; "
+                         "train it again with this version")
+    check_card_files(card, d, [WEIGHTS_FILE], retrain=f"`ttrobot train aim --data ... --out {d}`")
+    try:
+        t = load_file(str(d / WEIGHTS_FILE))
+    except Exception as exc:  # safetensors raises its own error types for a bad file
+        raise ModelError(f"{d / WEIGHTS_FILE} is not a readable safetensors file ({exc}); train the aim planner again") from None
+    missing = [k for k in _TENSORS if k not in t]
+    if missing:
+        raise ModelError(f"{d / WEIGHTS_FILE} lacks tensors {missing}; train the aim planner again")
+    return t, card
+
+
+def _unit_sobol(n: int, d: int, seed: int) -> np.ndarray:
+    """``n`` Latin-hypercube points in [0, 1)^d (fixed by ``seed``): every dimension's n strata hit once.
+
+    (scipy's ``qmc`` would do it too, but importing it costs seconds on a loaded machine, paid by every worker.)
+    """
+    rng = np.random.default_rng(seed)
+    strata = np.stack([rng.permutation(n) for _ in range(d)], axis=1)
+    return (strata + rng.random((n, d))) / n
+
+
+class AimPlanner:
+    """(v0, p_s, p_L) -> the paddle's orientation offset and omega4..6 (see the module docstring).
+
+    Make one with :meth:`load`; :meth:`aims` (stage A) and :meth:`try_plan` (stage C) never raise
+    inside the control loop: bad input gives a :class:`~ttrobot.errors.Refusal`.
+    """
+
+    aims_orientation = True
+    """The agent chooses the pre-strike orientation with this planner at stage A."""
+
+    def __init__(self, cfg: Config, tensors: dict[str, np.ndarray], card: dict[str, Any], model_dir: Path | None = None) -> None:
+        self.cfg, self.card, self.model_dir = cfg, card, model_dir
+        self.model = LandingMLP(tensors)
+        box = card["action_box"]
+        self.lo = np.array(box["low"], float)
+        self.hi = np.array(box["high"], float)
+        self.center = 0.5 * (self.lo + self.hi)
+        self.half = np.where(self.hi > self.lo, 0.5 * (self.hi - self.lo), 1.0)
+        n = cfg.strike.aim_candidates
+        u = _unit_sobol(n, len(ACTIONS), seed=0)
+        self.coarse = self.lo + u * (self.hi - self.lo)
+        # the refinements: perturbations in [-1, 1]^d of the box's half-widths, at two shrinking scales
+        self.steps = [(2.0 * _unit_sobol(max(16, n // 4), len(ACTIONS), seed=s) - 1.0) * self.half * f
+                      for s, f in ((1, 0.25), (2, 0.08))]
+        self._half_x = opponent_half(cfg).x_min_m
+        self._vmax = cfg.arm.max_velocity_rad_s[3:6]
+
+    @classmethod
+    def load(cls, model_dir: Path | str, cfg: Config) -> AimPlanner:
+        """The aim planner in ``model_dir`` (e.g. ``models/aim``) for ``cfg``; ModelError if missing, damaged or foreign."""
+        t, card = load_weights(Path(model_dir), cfg)
+        return cls(cfg, t, card, Path(model_dir))
+
+    # ------------------------------------------------------------------ the search
+    def _cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray) -> np.ndarray:
+        X = np.empty((len(A), len(AIM_FEATURES) + len(ACTIONS)))
+        X[:, :len(AIM_FEATURES)] = ctx
+        X[:, len(AIM_FEATURES):] = A
+        d = self.model(X) - target
+        reg = np.sum(((A - self.center) / self.half) ** 2, axis=1)
+        return np.sum(d * d, axis=1) + _TIE_COST_M2 * reg
+
+    def _refine(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, free: np.ndarray) -> np.ndarray:
+        best, best_c = a, float(self._cost(ctx, a[None, :], target)[0])
+        for step in self.steps:
+            A = np.clip(best + step * free, self.lo, self.hi)
+            c = self._cost(ctx, A, target)
+            i = int(np.argmin(c))
+            if c[i] < best_c:
+                best, best_c = A[i], float(c[i])
+        return best
+
+    def _aim(self, ctx: np.ndarray, a: np.ndarray) -> Aim:
+        X = np.concatenate([ctx, a])[None, :]
+        w = np.clip(a[2:5], -self._vmax, self._vmax)
+        return Aim(float(a[0]), float(a[1]), w, self.model(X)[0])
+
+    def _check(self, v0: Any, p_s: Any, p_L: Any) -> tuple[np.ndarray, np.ndarray] | Refusal:
+        try:
+            v = np.asarray(v0, float).reshape(3)
+            p = np.asarray(p_s, float).reshape(3)
+        except (TypeError, ValueError):
+            return Refusal("bad_input", f"v0 {v0!r} and p_s {p_s!r} must be finite vectors of 3 (m/s, m)")
+        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(p))):
+            return Refusal("bad_input", f"v0 {v0!r} and p_s {p_s!r} must be finite vectors of 3 (m/s, m)")
+        try:
+            t = np.asarray(p_L, float).reshape(2)
+        except (TypeError, ValueError):
+            return Refusal("bad_target", f"landing target p_L = {p_L!r} must be two finite numbers (x, y) in metres")
+        tab = self.cfg.table
+        if not (self._half_x < t[0] <= tab.length_m and 0.0 <= t[1] <= tab.width_m):  # False for NaN too
+            return Refusal("bad_target", f"landing target p_L = {p_L!r} is not on the opponent's half of the table")
+        return np.array([v[0], v[1], v[2], p[1], p[2]]), t
+
+    def aims(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, k: int = 4) -> Iterator[Aim] | Refusal:
+        """Up to ``k`` actions for the target, best first, each with an orientation at least 0.1 rad from those before.
+
+        Stage A takes the first whose orientation the arm reaches at p_s. A Refusal for bad input.
+        """
+        chk = self._check(v0_m_s, p_s_m, p_L_m)
+        if isinstance(chk, Refusal):
+            return chk
+        ctx, target = chk
+        order = np.argsort(self._cost(ctx, self.coarse, target), kind="stable")
+        free = np.ones(len(ACTIONS))
+
+        def gen() -> Iterator[Aim]:
+            tried: list[np.ndarray] = []
+            for i in order:
+                a = self.coarse[i]
+                if any(float(np.max(np.abs(a[:2] - o))) < 0.1 for o in tried):
+                    continue
+                tried.append(a[:2])
+                yield self._aim(ctx, self._refine(ctx, a, target, free))
+                if len(tried) >= k:
+                    return
+
+        return gen()
+
+    def try_plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, offset: tuple[float, float] | None = None) -> np.ndarray | Refusal:
+        """omega4..6 (3,) for the target with the orientation ``offset`` (yaw, tilt) held; the best action's without one.
+
+        Never raises (for the control loop); bad input gives a Refusal.
+        """
+        chk = self._check(v0_m_s, p_s_m, p_L_m)
+        if isinstance(chk, Refusal):
+            return chk
+        ctx, target = chk
+        A = self.coarse
+        free = np.ones(len(ACTIONS))
+        if offset is not None:
+            A = A.copy()
+            A[:, 0], A[:, 1] = offset
+            free[:2] = 0.0
+        c = self._cost(ctx, A, target)
+        a = self._refine(ctx, A[int(np.argmin(c))], target, free)
+        return self._aim(ctx, a).omega_rad_s
+
+    def plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any) -> Aim:
+        """The best action for the target (outside the control loop: InputError on bad input)."""
+        out = self.aims(v0_m_s, p_s_m, p_L_m, k=1)
+        if isinstance(out, Refusal):
+            if out.reason == "bad_target":
+                check_target(self.cfg, np.asarray(p_L_m, float))
+            raise InputError(out.detail)
+        return next(out)

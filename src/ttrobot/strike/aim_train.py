@@ -1,0 +1,138 @@
+"""`ttrobot train aim`: fit the aim planner's landing model (v0, p_s, orientation offset, omega) -> p_L in PyTorch.
+
+The rows are the strikes that met the ball and came down on z = r without touching the net
+(:func:`ttrobot.strike.features.training_mask` over every orientation, the base pose's rows too).
+An MLP with two tanh layers of ``[strike] aim_hidden`` units learns the landing (x, y) on MSE with
+full-batch Adam (``aim_epochs`` steps, the learning rate cosine-annealed), seeded, on one thread
+with deterministic algorithms. Its metrics (landing prediction error on a held-out
+``[strike] test_fraction``, which the shipped model never saw) go on the card. The
+directory gets ``aim.safetensors`` and ``card.json`` (see :mod:`ttrobot.strike.aim`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ttrobot import __version__
+from ttrobot.config import Config
+from ttrobot.errors import DataError
+from ttrobot.files import atomic_path, card_files, sha256_file, write_json
+from ttrobot.models import AIM_DIR, created_utc, model_dir
+from ttrobot.strike.aim import ACTIONS, AIM_FEATURES, AIM_OUTPUTS, CARD_FILE, FORMAT, WEIGHTS_FILE, LandingMLP
+from ttrobot.strike.baselines import split_indices
+from ttrobot.strike.features import strike_hash, training_mask
+
+MIN_ROWS = 50
+"""Fewer usable strikes than this cannot teach a landing model over five actions."""
+
+
+def aim_xy(cols: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Inputs X (n, 10: :data:`AIM_FEATURES` + :data:`ACTIONS`) and landings Y (n, 2) of the usable rows."""
+    m = training_mask(cols, base_only=False)
+    X = np.column_stack([np.asarray(cols[c], float)[m] for c in AIM_FEATURES + ACTIONS])
+    Y = np.column_stack([np.asarray(cols[c], float)[m] for c in AIM_OUTPUTS])
+    ok = np.all(np.isfinite(X), axis=1) & np.all(np.isfinite(Y), axis=1)
+    return X[ok], Y[ok]
+
+
+def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int) -> dict[str, np.ndarray]:
+    """The landing MLP's tensors (numpy, float32) fitted to ``X`` -> ``Y``."""
+    import torch
+
+    threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    torch.set_num_threads(1)
+    torch.use_deterministic_algorithms(True)
+    try:
+        torch.manual_seed(seed)
+        x_mean, x_scale = X.mean(axis=0), X.std(axis=0)
+        x_scale = np.where(x_scale > 1e-9, x_scale, 1.0)
+        y_mean, y_scale = Y.mean(axis=0), np.maximum(Y.std(axis=0), 1e-3)
+        xt = torch.tensor((X - x_mean) / x_scale, dtype=torch.float32)
+        yt = torch.tensor((Y - y_mean) / y_scale, dtype=torch.float32)
+        net = torch.nn.Sequential(torch.nn.Linear(X.shape[1], hidden), torch.nn.Tanh(), torch.nn.Linear(hidden, hidden),
+                                  torch.nn.Tanh(), torch.nn.Linear(hidden, Y.shape[1]))
+        opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=1e-4)
+        for _ in range(epochs):
+            opt.zero_grad()
+            loss = torch.mean((net(xt) - yt) ** 2)
+            loss.backward()
+            opt.step()
+            sched.step()
+        lin = [m for m in net if isinstance(m, torch.nn.Linear)]
+        t = {f"W{i + 1}": m.weight.detach().numpy().T.copy() for i, m in enumerate(lin)}
+        t.update({f"b{i + 1}": m.bias.detach().numpy().copy() for i, m in enumerate(lin)})
+    finally:
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(det)
+    t.update({"x_mean": x_mean, "x_scale": x_scale, "y_mean": y_mean, "y_scale": y_scale})
+    return {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in t.items()}
+
+
+def landing_errors(t: dict[str, np.ndarray], X: np.ndarray, Y: np.ndarray) -> dict[str, float]:
+    """Median, p90 and max distance (m) between the model's landings and the true ones."""
+    e = np.hypot(*(LandingMLP(t)(X) - Y).T)
+    return {"median_m": float(np.median(e)), "p90_m": float(np.percentile(e, 90)), "max_m": float(np.max(e))}
+
+
+def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
+    """Fit, evaluate on the held-out share, refit on all rows, write; returns the card (also ``out/card.json``)."""
+    from safetensors.numpy import save_file
+
+    from ttrobot.data.strike import read_strike_data
+
+    cols, meta = read_strike_data(data, cfg)
+    X, Y = aim_xy(cols)
+    if len(X) < MIN_ROWS:
+        raise DataError(f"{data} has only {len(X)} usable strikes (paddle contact, landed, no net) of {len(cols['throw'])}; "
+                        f"collect more (at least {MIN_ROWS})")
+    sc = cfg.strike
+    tr, te = split_indices(len(X), sc.test_fraction, seed)
+    t0 = time.perf_counter()
+    tensors = fit(X[tr], Y[tr], sc.aim_hidden, sc.aim_epochs, seed)
+    metrics = {"test": landing_errors(tensors, X[te], Y[te]), "train": landing_errors(tensors, X[tr], Y[tr])}
+    fit_s = time.perf_counter() - t0
+    A = X[:, len(AIM_FEATURES):]
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / WEIGHTS_FILE) as tmp:
+        save_file(tensors, str(tmp))
+    card = {
+        "format": FORMAT,
+        "model": f"MLP {X.shape[1]} -> {sc.aim_hidden} tanh -> {sc.aim_hidden} tanh -> 2 (landing x, y), searched over actions",
+        "features": list(AIM_FEATURES + ACTIONS),
+        "outputs": list(AIM_OUTPUTS),
+        "world_hash": cfg.world_hash(),
+        "conditions_hash": cfg.conditions_hash(),
+        "conditions": cfg.conditions(),
+        "strike_hash": strike_hash(cfg),
+        "config_hash": cfg.hash(),
+        "dataset": {"path": str(data), "sha256": sha256_file(Path(data)), "seed": meta.get("ttrobot.seed"),
+                    "throws": meta.get("ttrobot.throws"), "strike_point_source": meta.get("ttrobot.strike_point_source")},
+        "train_rows": int(len(X)),
+        "action_box": {"names": list(ACTIONS), "low": A.min(axis=0).tolist(), "high": A.max(axis=0).tolist()},
+        "split": {"test_fraction": sc.test_fraction, "seed": seed, "train": int(len(tr)), "test": int(len(te))},
+        "training": {"hidden": sc.aim_hidden, "epochs": sc.aim_epochs, "optimizer": "Adam, lr 1e-2 cosine to 1e-4, full batch"},
+        "metrics": metrics,
+        "fit_s": fit_s,
+        "files": card_files(out, [WEIGHTS_FILE]),
+        "version": __version__,
+        "created_utc": created_utc(),
+    }
+    write_json(out / CARD_FILE, card)  # last: a card names only files already in place
+    return card
+
+
+def cli_train(args: argparse.Namespace, cfg: Config) -> int:
+    t0 = time.perf_counter()
+    out = model_dir(args, AIM_DIR)
+    card = train(cfg, Path(args.data), out, args.seed)
+    m = card["metrics"]["test"]
+    print(f"wrote {out}: landing model on {card['train_rows']} strikes in {time.perf_counter() - t0:.1f} s")
+    print(f"  held-out landing prediction error: median {100 * m['median_m']:.1f} cm, p90 {100 * m['p90_m']:.1f} cm, "
+          f"max {100 * m['max_m']:.1f} cm ({card['split']['test']} strikes)")
+    return 0

@@ -1,0 +1,107 @@
+"""The aim planner: its landing model learns a known forward map, its search inverts it, bad input and foreign cards are refused."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ttrobot.config import Config
+from ttrobot.data.strike import COLUMNS, strike_table, write_table
+from ttrobot.errors import ModelError, Refusal
+from ttrobot.strike.aim import CARD_FILE, AimPlanner
+from ttrobot.strike.striker import truth_source
+
+
+def true_landing(v0: np.ndarray, ps: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """A smooth made-up forward map: yaw moves the landing sideways, tilt and J4 its length."""
+    yaw, tilt, w4, w5 = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    x = 2.0 + 0.12 * (w4 - 13.0) - 1.5 * tilt + 0.05 * v0[..., 2]
+    y = ps[..., 1] + 1.4 * yaw + 0.03 * w5 + 0.2 * v0[..., 1]
+    return np.stack([x, y], axis=-1)
+
+
+def aim_rows(cfg: Config, n: int, seed: int) -> list[dict]:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(n):
+        row = {c: float("nan") for c in COLUMNS}
+        v0 = rng.uniform([-6.0, -0.35, -0.1], [-5.5, 0.35, 0.35])
+        ps = np.array([cfg.strike_window.plane_x_m, rng.uniform(0.5, 1.0), rng.uniform(0.15, 0.30)])
+        a = rng.uniform([-0.5, -0.35, 10.5, -5.0], [0.5, 0.35, 15.5, 3.0])
+        pl = true_landing(v0, ps, a)
+        row.update({"throw": i, "throw_seed": i, "status": "ok", "contact": True, "net": False, "landing_kind": "table",
+                    "on_opponent_half": True, "off_table": False, "omega_limited": False, "guard_tripped": False,
+                    "paddle_contacts": 1, "violations": 0, "end_reason": "landed",
+                    "aim_yaw_rad": float(a[0]), "aim_tilt_rad": float(a[1])})
+        for ax, k in zip("xyz", range(3)):
+            row[f"v0_{ax}_m_s"], row[f"ps_{ax}_m"] = float(v0[k]), float(ps[k])
+        row["pL_x_m"], row["pL_y_m"] = float(pl[0]), float(pl[1])
+        for j, w in zip((4, 5, 6), (a[2], a[3], 0.0)):
+            row[f"omega{j}_rad_s"] = row[f"omega_req{j}_rad_s"] = float(w)
+        rows.append(row)
+    return rows
+
+
+@pytest.fixture(scope="module")
+def aim_cfg(cfg: Config) -> Config:
+    return dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, aim_hidden=24, aim_epochs=400, aim_candidates=512))
+
+
+@pytest.fixture(scope="module")
+def aim_dir(aim_cfg: Config, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from ttrobot.strike.aim_train import train
+
+    d = tmp_path_factory.mktemp("aim")
+    data = d / "strikes.parquet"
+    write_table(strike_table(aim_cfg, aim_rows(aim_cfg, 400, 0), seed=0, throws=400, source=truth_source()), data)
+    train(aim_cfg, data, d / "model", seed=0)
+    return d / "model"
+
+
+def test_the_model_learns_the_map_and_the_search_inverts_it(aim_cfg: Config, aim_dir: Path) -> None:
+    card = json.loads((aim_dir / CARD_FILE).read_text())
+    # a smooth, noise-free map of 400 strikes: the held-out prediction error is a few mm, far under 3 cm
+    assert card["metrics"]["test"]["median_m"] < 0.03
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    v0, ps = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22])
+    errs = []
+    for target in ([1.7, 0.2], [2.5, 1.35], [2.0, 0.8], [1.6, 1.2]):
+        a = planner.plan(v0, ps, np.array(target))
+        got = true_landing(v0, ps, np.array([a.yaw_rad, a.tilt_rad, a.omega_rad_s[0], a.omega_rad_s[1]]))
+        errs.append(float(np.hypot(*(got - target))))
+    # each target is inside what the actions reach; through the true map the search lands within the model's
+    # own error (~1-2 cm here, 400 Adam steps) of it: 5 cm, against 20-60 cm for a wrong or unrefined action
+    assert max(errs) < 0.05, errs
+    # with the orientation held at another offset, omega alone cannot reach a far-off target as well
+    w = planner.try_plan(v0, ps, np.array([2.0, 1.35]), offset=(-0.5, 0.0))
+    assert isinstance(w, np.ndarray)
+    far = true_landing(v0, ps, np.array([-0.5, 0.0, w[0], w[1]]))
+    assert far[1] < 1.0
+
+
+def test_bad_input_is_refused_not_raised(aim_cfg: Config, aim_dir: Path) -> None:
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    v0, ps = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22])
+    r = planner.aims(v0, ps, np.array([1.0, 0.5]))  # robot's own half
+    assert isinstance(r, Refusal) and r.reason == "bad_target"
+    r2 = planner.try_plan(np.array([np.nan, 0, 0]), ps, np.array([2.0, 0.5]))
+    assert isinstance(r2, Refusal) and r2.reason == "bad_input"
+
+
+def test_foreign_or_damaged_model_refused(aim_cfg: Config, aim_dir: Path, tmp_path: Path) -> None:
+    other = dataclasses.replace(aim_cfg, table=dataclasses.replace(aim_cfg.table, restitution=0.7))
+    with pytest.raises(ModelError, match="another world"):
+        AimPlanner.load(aim_dir, other)
+    import shutil
+
+    d = tmp_path / "bad"
+    shutil.copytree(aim_dir, d)
+    (d / "aim.safetensors").write_bytes(b"not weights")
+    with pytest.raises(ModelError):
+        AimPlanner.load(d, aim_cfg)
+    with pytest.raises(ModelError, match="no aim planner"):
+        AimPlanner.load(tmp_path / "none", aim_cfg)
