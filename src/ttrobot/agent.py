@@ -387,7 +387,13 @@ class Agent:
                 self._rec["aim_tries"] = i + 1
                 self._rec["aim_predicted_pL_m"] = [float(x) for x in a.predicted_pL_m]
                 return plan
-        return plan if plan is not None else self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+        # no aimed orientation is reachable here: the base pose (omega then chosen for it at stage C)
+        plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+        if plan.kind != "unreachable":
+            self._offset = (0.0, 0.0)
+            self._rec["aim_offset_rad"] = [0.0, 0.0]
+            self._rec["aim_tries"] = -1
+        return plan
 
     def _aim(self, t_s: float, q: np.ndarray) -> None:
         """Stage C: the striking velocity planner, then the strike schedule; charged the strike budget."""

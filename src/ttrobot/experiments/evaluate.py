@@ -91,13 +91,14 @@ def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: 
     ctx = EvalContext(cfg, Path(models_dir), use_residual, name)
     # fail early, with the message that says which command makes a missing model
     from ttrobot.agent import build_estimator, check_models, model_condition_notes  # noqa: PLC0415
-    from ttrobot.strike.planner import read_card  # noqa: PLC0415
+    from ttrobot.strike import aim, planner  # noqa: PLC0415
 
     need_residual = use_residual and (name == "paper" or cfg.agent.tracking_residual)
     check_models(cfg, ctx.models_dir, use_residual=need_residual)
     est = build_estimator(cfg, ctx.models_dir, name, use_residual=need_residual)  # refuses another physics, here
     notes = model_condition_notes(cfg, getattr(est, "card", {}), "residual") if need_residual else []
-    notes += model_condition_notes(cfg, read_card(ctx.models_dir / "strike"), "strike")
+    strike_card = aim.read_card(ctx.models_dir / "aim") if cfg.strike.planner == "aim" else planner.read_card(ctx.models_dir / "strike")
+    notes += model_condition_notes(cfg, strike_card, "strike")
     for n in notes:
         print(f"note: {n}")
     seeds = throw_seeds(seed, throws)
@@ -140,7 +141,9 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
             fin_err.append(float(np.linalg.norm(np.subtract(final[1:], c[1:]))))
         corr_ms.extend(a.get("correction_ms", []))
         n_corr.append(int(a.get("corrections", 0)))
-    timing_extra = {"correction": _pct(corr_ms)}
+    timing_extra = {"correction": _pct(corr_ms),
+                    "aim_search": _pct([e["agent"]["timings_ms"]["aim_search"] for e in episodes
+                                        if e["agent"]["timings_ms"].get("aim_search") is not None])}
     return {
         "throws": n,
         "hitting_point_error_m": {
@@ -156,6 +159,7 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "landing_error_m": {
             "median": float(np.median(errs)) if errs else None,
             "p90": float(np.percentile(errs, 90)) if errs else None,
+            "within_20cm": float(np.mean(np.asarray(errs) <= 0.20)) if errs else None,
         },
         "failures": dict(sorted(failures.items())),
         "timing_ms": timing,

@@ -183,7 +183,8 @@ def run(cfg: Config, throws: int, seed: int, models_dir: Path, *, workers: int =
     from ttrobot.strike.aim import AimPlanner
     from ttrobot.strike.planner import StrikeVelocityPlanner
 
-    check_models(cfg, Path(models_dir), use_residual=True)  # refuse a missing or bad model before starting workers
+    # refuse a missing or bad model before starting workers (the residual only if the agent's estimator uses it)
+    check_models(cfg, Path(models_dir), use_residual=cfg.agent.estimator == "paper" or cfg.agent.tracking_residual)
     planner: Any
     if cfg.strike.planner == "aim":
         planner, where = AimPlanner.load(Path(models_dir) / AIM_DIR, cfg), Path(models_dir) / AIM_DIR

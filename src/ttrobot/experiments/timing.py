@@ -54,7 +54,8 @@ def _inputs(cfg: Config, n: int, seed: int) -> tuple[list[list[Sample]], np.ndar
 
 def run(cfg: Config, models_dir: Path, calls: int, seed: int = 0) -> dict[str, Any]:
     """Time ``calls`` single inferences of each model; returns the times (ms) and their summary."""
-    from ttrobot.agent import RESIDUAL_DIR, STRIKE_DIR, check_models  # noqa: PLC0415
+    from ttrobot.agent import AIM_DIR, RESIDUAL_DIR, STRIKE_DIR, check_models  # noqa: PLC0415
+    from ttrobot.errors import Refusal  # noqa: PLC0415
     from ttrobot.estimation.estimator import StrikePointEstimator  # noqa: PLC0415
     from ttrobot.strike.planner import StrikeVelocityPlanner  # noqa: PLC0415
 
@@ -82,9 +83,25 @@ def run(cfg: Config, models_dir: Path, calls: int, seed: int = 0) -> dict[str, A
     t_ik, t_plan = _contact_ready_times(cfg, p_s_arr[idx], calls)
     ms = {"residual predictor": 1e3 * np.array(t_res), "striking velocity planner": 1e3 * np.array(t_svp),
           "IK (contact-ready)": 1e3 * t_ik, "planning (contact-ready)": 1e3 * t_plan}
+    if (models_dir / AIM_DIR / "card.json").is_file():
+        from ttrobot.strike.aim import AimPlanner  # noqa: PLC0415
+
+        aim = AimPlanner.load(models_dir / AIM_DIR, cfg)
+        t_a, t_c = [], []
+        for i in range(calls):
+            j = idx[i % len(idx)]
+            w0 = time.perf_counter()
+            a = aim.aims(v0s[j], p_s_arr[j], targets[j])
+            first = next(a) if not isinstance(a, Refusal) else None  # stage A: the best action (one IK try's worth)
+            w1 = time.perf_counter()
+            aim.try_plan(v0s[j], p_s_arr[j], targets[j], offset=None if first is None else first.offset)
+            t_a.append(w1 - w0)
+            t_c.append(time.perf_counter() - w1)
+        ms["aim search (stage A)"] = 1e3 * np.array(t_a)
+        ms["aim omega (stage C)"] = 1e3 * np.array(t_c)
     summary = {
         name: {"calls": len(v), "p50_ms": float(np.percentile(v, 50)), "p99_ms": float(np.percentile(v, 99)),
-               "max_ms": float(v.max()), "paper_median_ms": PAPER_MS[name]["median"]}
+               "max_ms": float(v.max()), "paper_median_ms": PAPER_MS.get(name, {}).get("median")}
         for name, v in ms.items()
     }
     return {"ms": ms, "summary": summary}
@@ -126,7 +143,7 @@ def write(result: dict[str, Any], out: Path) -> None:
     ax.set_title("Fig. 8: inference times, and the contact-ready module's IK and planning (whiskers: min-max)")
     for i, n in enumerate(names, start=1):
         s = result["summary"][n]
-        paper = PAPER_MS[n]["median"]
+        paper = PAPER_MS.get(n, {}).get("median")
         ax.annotate(f"p50 {s['p50_ms'] * 1e3:.1f} µs" + ("" if paper is None else f"\npaper {paper} ms"),
                     (i, s["p50_ms"] * 1e3), xytext=(8, 8), textcoords="offset points", fontsize=8)
     fig.tight_layout()

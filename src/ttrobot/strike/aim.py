@@ -11,9 +11,13 @@ action lands in one place), and inverts it by search when it decides:
 * the **landing model** is an MLP, (v0, p_s, action) -> landing point p_L (x, y) on z = r, trained
   in PyTorch on the strike data (which vary both; :mod:`ttrobot.strike.aim_train`) and run in
   numpy here; its weights are safetensors beside a JSON card (no code runs on load);
-* the **search** (:meth:`AimPlanner.aims`) scores a fixed quasi-random set of actions inside the
-  data's action box for the target, keeps the best, and refines it twice around itself (fixed
-  perturbation sets: a decision is a pure function of its inputs). A small cost on the distance
+* a **net classifier** (the same MLP with one logit, on cross-entropy, over every strike that met
+  the ball) says how likely an action is to put the ball into the net, which the landing model,
+  trained on balls that came down, cannot;
+* the **search** (:meth:`AimPlanner.aims`) scores a fixed Latin-hypercube set of actions inside the
+  data's action box for the target (squared landing error plus a cost on the net's risk), keeps
+  the best, and refines it twice around itself (fixed perturbation sets: a decision is a pure
+  function of its inputs). A small cost on the distance
   from the box's centre breaks ties toward actions the data cover densely.
 
 Stage A (the agent's decision) takes the best action whose orientation the arm reaches (IK and
@@ -46,6 +50,10 @@ ACTIONS: tuple[str, ...] = ("aim_yaw_rad", "aim_tilt_rad", "omega4_rad_s", "omeg
 """The action: the orientation offset (yaw, tilt) and the commanded wrist velocities."""
 AIM_OUTPUTS: tuple[str, ...] = ("pL_x_m", "pL_y_m")
 _TENSORS = ("W1", "b1", "W2", "b2", "W3", "b3", "x_mean", "x_scale", "y_mean", "y_scale")
+_TENSORS = _TENSORS + tuple(f"net_{k}" for k in _TENSORS)
+"""The landing model's tensors, and the net classifier's (same shape, one logit out) under ``net_``."""
+_NET_COST_M2 = 1.0
+"""Cost (m^2) per unit of the net classifier's probability: a 50% risk of the net weighs like 71 cm of aim."""
 _TIE_COST_M2 = 1e-4
 """Cost (m^2) per unit of squared normalised distance from the action box's centre: 1 cm at the box's edge."""
 
@@ -142,7 +150,8 @@ class AimPlanner:
 
     def __init__(self, cfg: Config, tensors: dict[str, np.ndarray], card: dict[str, Any], model_dir: Path | None = None) -> None:
         self.cfg, self.card, self.model_dir = cfg, card, model_dir
-        self.model = LandingMLP(tensors)
+        self.model = LandingMLP({k: v for k, v in tensors.items() if not k.startswith("net_")})
+        self.net = LandingMLP({k[4:]: v for k, v in tensors.items() if k.startswith("net_")})
         box = card["action_box"]
         self.lo = np.array(box["low"], float)
         self.hi = np.array(box["high"], float)
@@ -169,8 +178,9 @@ class AimPlanner:
         X[:, :len(AIM_FEATURES)] = ctx
         X[:, len(AIM_FEATURES):] = A
         d = self.model(X) - target
+        p_net = 1.0 / (1.0 + np.exp(-self.net(X)[:, 0]))
         reg = np.sum(((A - self.center) / self.half) ** 2, axis=1)
-        return np.sum(d * d, axis=1) + _TIE_COST_M2 * reg
+        return np.sum(d * d, axis=1) + _NET_COST_M2 * p_net + _TIE_COST_M2 * reg
 
     def _refine(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, free: np.ndarray) -> np.ndarray:
         best, best_c = a, float(self._cost(ctx, a[None, :], target)[0])

@@ -40,8 +40,18 @@ def aim_xy(cols: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     return X[ok], Y[ok]
 
 
-def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int) -> dict[str, np.ndarray]:
-    """The landing MLP's tensors (numpy, float32) fitted to ``X`` -> ``Y``."""
+def net_xy(cols: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Inputs X (n, 10) and net flags Y (n, 1) of every strike that met the ball (net or not) and came down."""
+    ok = (np.asarray(cols["status"]) == "ok") & np.asarray(cols["contact"], bool)
+    ok &= np.asarray(cols["net"], bool) | np.isin(np.asarray(cols["landing_kind"]), ["table", "off_table"])
+    X = np.column_stack([np.asarray(cols[c], float)[ok] for c in AIM_FEATURES + ACTIONS])
+    Y = np.asarray(cols["net"], bool)[ok].astype(float)[:, None]
+    fin = np.all(np.isfinite(X), axis=1)
+    return X[fin], Y[fin]
+
+
+def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int, *, classify: bool = False) -> dict[str, np.ndarray]:
+    """The landing MLP's tensors (numpy, float32) fitted to ``X`` -> ``Y`` (MSE); ``classify``: a logit on cross-entropy."""
     import torch
 
     threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
@@ -51,7 +61,7 @@ def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int) -> di
         torch.manual_seed(seed)
         x_mean, x_scale = X.mean(axis=0), X.std(axis=0)
         x_scale = np.where(x_scale > 1e-9, x_scale, 1.0)
-        y_mean, y_scale = Y.mean(axis=0), np.maximum(Y.std(axis=0), 1e-3)
+        y_mean, y_scale = (np.zeros(Y.shape[1]), np.ones(Y.shape[1])) if classify else (Y.mean(axis=0), np.maximum(Y.std(axis=0), 1e-3))
         xt = torch.tensor((X - x_mean) / x_scale, dtype=torch.float32)
         yt = torch.tensor((Y - y_mean) / y_scale, dtype=torch.float32)
         net = torch.nn.Sequential(torch.nn.Linear(X.shape[1], hidden), torch.nn.Tanh(), torch.nn.Linear(hidden, hidden),
@@ -60,7 +70,8 @@ def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int) -> di
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=1e-4)
         for _ in range(epochs):
             opt.zero_grad()
-            loss = torch.mean((net(xt) - yt) ** 2)
+            out = net(xt)
+            loss = torch.nn.functional.binary_cross_entropy_with_logits(out, yt) if classify else torch.mean((out - yt) ** 2)
             loss.backward()
             opt.step()
             sched.step()
@@ -95,7 +106,17 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
     tr, te = split_indices(len(X), sc.test_fraction, seed)
     t0 = time.perf_counter()
     tensors = fit(X[tr], Y[tr], sc.aim_hidden, sc.aim_epochs, seed)
-    metrics = {"test": landing_errors(tensors, X[te], Y[te]), "train": landing_errors(tensors, X[tr], Y[tr])}
+    metrics: dict[str, Any] = {"test": landing_errors(tensors, X[te], Y[te]), "train": landing_errors(tensors, X[tr], Y[tr])}
+    # the net's risk: a classifier over every strike that met the ball (the landing model never sees net balls)
+    XN, YN = net_xy(cols)
+    ntr, nte = split_indices(len(XN), sc.test_fraction, seed)
+    net = fit(XN[ntr], YN[ntr], sc.aim_hidden, sc.aim_epochs, seed, classify=True)
+    p = 1.0 / (1.0 + np.exp(-LandingMLP(net)(XN[nte])[:, 0]))
+    yes = YN[nte, 0] > 0.5
+    metrics["net"] = {"test_rows": int(len(nte)), "test_net_rows": int(yes.sum()),
+                      "recall_at_0.5": float(np.mean(p[yes] > 0.5)) if yes.any() else None,
+                      "false_alarm_at_0.5": float(np.mean(p[~yes] > 0.5)) if (~yes).any() else None}
+    tensors.update({f"net_{k}": v for k, v in net.items()})
     fit_s = time.perf_counter() - t0
     A = X[:, len(AIM_FEATURES):]
     out.mkdir(parents=True, exist_ok=True)
