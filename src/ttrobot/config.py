@@ -399,6 +399,8 @@ class StrikeConfig:
     """What the robot aims with: ``aim`` (orientation and ω, :mod:`ttrobot.strike.aim`) or ``forest`` (the paper's RF over ω)."""
     aim_hidden: int = num(4, 1024, doc="the aim model's hidden width (two tanh layers)")
     aim_epochs: int = num(1, 100000, doc="the aim model's full-batch Adam steps")
+    aim_ensemble: int = num(1, 16, doc="landing MLPs averaged (seeds of the same fit)")
+    aim_net_clearance_m: float = num(0.0, 0.5, doc="the aim keeps the ball's centre this far above the net's top + r")
     aim_candidates: int = num(16, 100000, doc="actions the aim search scores per decision")
 
     def __post_init__(self) -> None:

@@ -130,7 +130,11 @@ class EpisodeRunner:
         """The first ball-table contact after the paddle, once there is one."""
         self.off_table: tuple[np.ndarray, float] | None = None
         """Where (p, t) the ball's centre first came down through z = r beside the table after the paddle (no table contact)."""
+        self.z_net_m: float | None = None
+        """The ball centre's height as it first crossed the net's front plane (x = L/2 - r - thickness/2) after the paddle:
+        a ball below the net's top + r there touches it (the aim planner learns this clearance)."""
         self._r = cfg.ball.radius_m
+        self._x_net_front = cfg.table.length_m / 2 - cfg.ball.radius_m - cfg.net.thickness_m / 2
         self._prev_ball = np.asarray(world.ball_truth()[0], float)
         self.done = False
         self._t_stop: float | None = None
@@ -157,6 +161,9 @@ class EpisodeRunner:
         self._n_seen = len(w.contacts)
         if self.contact is not None and self.landing is None and self.off_table is None:
             self._watch_off_table(np.asarray(p_ball, float))
+        if self.contact is not None and self.z_net_m is None and self._prev_ball[0] < self._x_net_front <= p_ball[0]:
+            s = (self._x_net_front - self._prev_ball[0]) / (p_ball[0] - self._prev_ball[0])
+            self.z_net_m = float(self._prev_ball[2] + s * (p_ball[2] - self._prev_ball[2]))
         self._prev_ball = p_ball
         if self.landing is not None and self._t_stop is None:
             self._t_stop = w.t + self.after_landing_s
@@ -501,3 +508,4 @@ def _run_strike(cfg: Config, world: World, seed: int, ctrl: Any, q_ready: np.nda
     out.guard_tripped = bool(ctrl.guard_tripped.any())
     out.max_abs_q_rad = watch.max_q
     out.trace = watch.trace
+    out.z_net_m = _NAN if runner.z_net_m is None else runner.z_net_m

@@ -36,7 +36,7 @@ def aim_rows(cfg: Config, n: int, seed: int) -> list[dict]:
         row.update({"throw": i, "throw_seed": i, "status": "ok", "contact": True, "net": False, "landing_kind": "table",
                     "on_opponent_half": True, "off_table": False, "omega_limited": False, "guard_tripped": False,
                     "paddle_contacts": 1, "violations": 0, "end_reason": "landed",
-                    "aim_yaw_rad": float(a[0]), "aim_tilt_rad": float(a[1])})
+                    "aim_yaw_rad": float(a[0]), "aim_tilt_rad": float(a[1]), "z_net_m": 0.3 + 0.05 * float(a[2] - 13.0)})
         for ax, k in zip("xyz", range(3)):
             row[f"v0_{ax}_m_s"], row[f"ps_{ax}_m"] = float(v0[k]), float(ps[k])
         row["pL_x_m"], row["pL_y_m"] = float(pl[0]), float(pl[1])
@@ -48,7 +48,8 @@ def aim_rows(cfg: Config, n: int, seed: int) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def aim_cfg(cfg: Config) -> Config:
-    return dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, aim_hidden=24, aim_epochs=400, aim_candidates=512))
+    small = dataclasses.replace(cfg.strike, aim_hidden=24, aim_epochs=300, aim_candidates=512, aim_ensemble=1)
+    return dataclasses.replace(cfg, strike=small)
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +75,7 @@ def test_the_model_learns_the_map_and_the_search_inverts_it(aim_cfg: Config, aim
         got = true_landing(v0, ps, np.array([a.yaw_rad, a.tilt_rad, a.omega_rad_s[0], a.omega_rad_s[1]]))
         errs.append(float(np.hypot(*(got - target))))
     # each target is inside what the actions reach; through the true map the search lands within the model's
-    # own error (~1-2 cm here, 400 Adam steps) of it: 5 cm, against 20-60 cm for a wrong or unrefined action
+    # own error (~1-2 cm here, 300 Adam steps) of it: 5 cm, against 20-60 cm for a wrong or unrefined action
     assert max(errs) < 0.05, errs
     # with the orientation held at another offset, omega alone cannot reach a far-off target as well
     w = planner.try_plan(v0, ps, np.array([2.0, 1.35]), offset=(-0.5, 0.0))

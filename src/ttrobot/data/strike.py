@@ -70,6 +70,7 @@ COLUMNS: dict[str, str] = {
     "pL_y_m": "landing point p_L, y (m)",
     "t_landing_s": "time of the landing (s after launch)",
     "net": "the ball touched the net after the paddle",
+    "z_net_m": "height of the ball's centre as it crossed the net's front plane after the paddle (m; NaN if it never did)",
     "off_table": "the ball fell past the table",
     "on_opponent_half": "first table contact after the paddle on the opponent's half",
     "end_reason": "why the episode ended",
@@ -109,6 +110,7 @@ def outcome_row(index: int, seed: int, o: StrikeOutcome) -> dict[str, Any]:
     row["pL_x_m"], row["pL_y_m"] = float(o.p_landing_m[0]), float(o.p_landing_m[1])
     row["t_landing_s"] = float(o.t_landing_s)
     row["net"] = o.net
+    row["z_net_m"] = float(o.z_net_m)
     row["off_table"] = o.landing_kind == "off_table"
     row["on_opponent_half"] = o.on_opponent_half
     row["end_reason"] = o.end_reason

@@ -8,14 +8,15 @@ action lands in one place), and inverts it by search when it decides:
 * the **action** is the paddle's orientation offset from the base pre-strike rotation (yaw about the
   world's z, tilt about the handle: :func:`ttrobot.planning.kinematics.offset_rotation`) and the
   wrist velocities omega4..6;
-* the **landing model** is an MLP, (v0, p_s, action) -> landing point p_L (x, y) on z = r, trained
+* the **landing model** is a small ensemble of MLPs (``[strike] aim_ensemble`` seeds, averaged),
+  (v0, p_s, action) -> landing point p_L (x, y) on z = r, trained
   in PyTorch on the strike data (which vary both; :mod:`ttrobot.strike.aim_train`) and run in
   numpy here; its weights are safetensors beside a JSON card (no code runs on load);
-* a **net classifier** (the same MLP with one logit, on cross-entropy, over every strike that met
-  the ball) says how likely an action is to put the ball into the net, which the landing model,
-  trained on balls that came down, cannot;
+* a **net clearance model** (the same MLP, over every strike that reached the net, those that
+  touched it too) predicts how high the ball's centre passes the net's front plane, which the
+  landing model, trained on balls that came down clear, cannot say;
 * the **search** (:meth:`AimPlanner.aims`) scores a fixed Latin-hypercube set of actions inside the
-  data's action box for the target (squared landing error plus a cost on the net's risk), keeps
+  data's action box for the target (squared landing error plus a cost on passing lower than the net's top + r + a margin), keeps
   the best, and refines it twice around itself (fixed perturbation sets: a decision is a pure
   function of its inputs). A small cost on the distance
   from the box's centre breaks ties toward actions the data cover densely.
@@ -49,11 +50,12 @@ AIM_FEATURES: tuple[str, ...] = ("v0_x_m_s", "v0_y_m_s", "v0_z_m_s", "ps_y_m", "
 ACTIONS: tuple[str, ...] = ("aim_yaw_rad", "aim_tilt_rad", "omega4_rad_s", "omega5_rad_s", "omega6_rad_s")
 """The action: the orientation offset (yaw, tilt) and the commanded wrist velocities."""
 AIM_OUTPUTS: tuple[str, ...] = ("pL_x_m", "pL_y_m")
-_TENSORS = ("W1", "b1", "W2", "b2", "W3", "b3", "x_mean", "x_scale", "y_mean", "y_scale")
-_TENSORS = _TENSORS + tuple(f"net_{k}" for k in _TENSORS)
-"""The landing model's tensors, and the net classifier's (same shape, one logit out) under ``net_``."""
-_NET_COST_M2 = 1.0
-"""Cost (m^2) per unit of the net classifier's probability: a 50% risk of the net weighs like 71 cm of aim."""
+_MLP_TENSORS = ("W1", "b1", "W2", "b2", "W3", "b3", "x_mean", "x_scale", "y_mean", "y_scale")
+_TENSORS: tuple[str, ...] = tuple(f"m0_{k}" for k in _MLP_TENSORS) + tuple(f"net_{k}" for k in _MLP_TENSORS)
+"""The landing models' tensors (member i under ``m{i}_``; at least one), and the net clearance model's under ``net_``."""
+_NET_COST = 400.0
+"""Cost (m^2 per m^2) of the predicted height's shortfall below the net's top + r + ``[strike] aim_net_clearance_m``:
+3 cm too low weighs like 60 cm of aim."""
 _TIE_COST_M2 = 1e-4
 """Cost (m^2) per unit of squared normalised distance from the action box's centre: 1 cm at the box's edge."""
 
@@ -72,6 +74,29 @@ class Aim:
     @property
     def offset(self) -> tuple[float, float]:
         return self.yaw_rad, self.tilt_rad
+
+
+class Ensemble:
+    """The mean of several landing MLPs (seeds of the same fit): their disagreement is most of one net's error tail."""
+
+    def __init__(self, members: list[LandingMLP]) -> None:
+        self.members = members
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        out = self.members[0](X)
+        for m in self.members[1:]:
+            out = out + m(X)
+        return out / len(self.members)
+
+
+def members(tensors: dict[str, np.ndarray]) -> Ensemble:
+    """The landing ensemble of a tensor file (members ``m0_``, ``m1_``, ...)."""
+    out, i = [], 0
+    while f"m{i}_W1" in tensors:
+        pre = f"m{i}_"
+        out.append(LandingMLP({k[len(pre):]: v for k, v in tensors.items() if k.startswith(pre)}))
+        i += 1
+    return Ensemble(out)
 
 
 class LandingMLP:
@@ -150,7 +175,7 @@ class AimPlanner:
 
     def __init__(self, cfg: Config, tensors: dict[str, np.ndarray], card: dict[str, Any], model_dir: Path | None = None) -> None:
         self.cfg, self.card, self.model_dir = cfg, card, model_dir
-        self.model = LandingMLP({k: v for k, v in tensors.items() if not k.startswith("net_")})
+        self.model = members(tensors)
         self.net = LandingMLP({k[4:]: v for k, v in tensors.items() if k.startswith("net_")})
         box = card["action_box"]
         self.lo = np.array(box["low"], float)
@@ -164,6 +189,7 @@ class AimPlanner:
         self.steps = [(2.0 * _unit_sobol(max(16, n // 4), len(ACTIONS), seed=s) - 1.0) * self.half * f
                       for s, f in ((1, 0.25), (2, 0.08))]
         self._half_x = opponent_half(cfg).x_min_m
+        self._z_net_min = cfg.net.height_m + cfg.ball.radius_m + cfg.strike.aim_net_clearance_m
         self._vmax = cfg.arm.max_velocity_rad_s[3:6]
 
     @classmethod
@@ -178,9 +204,9 @@ class AimPlanner:
         X[:, :len(AIM_FEATURES)] = ctx
         X[:, len(AIM_FEATURES):] = A
         d = self.model(X) - target
-        p_net = 1.0 / (1.0 + np.exp(-self.net(X)[:, 0]))
+        low = np.maximum(self._z_net_min - self.net(X)[:, 0], 0.0)
         reg = np.sum(((A - self.center) / self.half) ** 2, axis=1)
-        return np.sum(d * d, axis=1) + _NET_COST_M2 * p_net + _TIE_COST_M2 * reg
+        return np.sum(d * d, axis=1) + _NET_COST * low * low + _TIE_COST_M2 * reg
 
     def _refine(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, free: np.ndarray) -> np.ndarray:
         best, best_c = a, float(self._cost(ctx, a[None, :], target)[0])

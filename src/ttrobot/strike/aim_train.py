@@ -2,10 +2,12 @@
 
 The rows are the strikes that met the ball and came down on z = r without touching the net
 (:func:`ttrobot.strike.features.training_mask` over every orientation, the base pose's rows too).
-An MLP with two tanh layers of ``[strike] aim_hidden`` units learns the landing (x, y) on MSE with
-full-batch Adam (``aim_epochs`` steps, the learning rate cosine-annealed), seeded, on one thread
-with deterministic algorithms. Its metrics (landing prediction error on a held-out
-``[strike] test_fraction``, which the shipped model never saw) go on the card. The
+``[strike] aim_ensemble`` MLPs (seeds in a row) with two tanh layers of ``aim_hidden`` units learn the
+landing (x, y) on MSE with full-batch Adam (``aim_epochs`` steps, the learning rate cosine-annealed),
+on one thread with deterministic algorithms; a regression of the same shape learns how high the
+ball passes the net (``z_net_m``, over every strike that reached it). Their metrics (on a held-out
+``[strike] test_fraction``) go on the card; the shipped
+models are then refit on every row. The
 directory gets ``aim.safetensors`` and ``card.json`` (see :mod:`ttrobot.strike.aim`).
 """
 
@@ -23,7 +25,7 @@ from ttrobot.config import Config
 from ttrobot.errors import DataError
 from ttrobot.files import atomic_path, card_files, sha256_file, write_json
 from ttrobot.models import AIM_DIR, created_utc, model_dir
-from ttrobot.strike.aim import ACTIONS, AIM_FEATURES, AIM_OUTPUTS, CARD_FILE, FORMAT, WEIGHTS_FILE, LandingMLP
+from ttrobot.strike.aim import ACTIONS, AIM_FEATURES, AIM_OUTPUTS, CARD_FILE, FORMAT, WEIGHTS_FILE, LandingMLP, members
 from ttrobot.strike.baselines import split_indices
 from ttrobot.strike.features import strike_hash, training_mask
 
@@ -40,18 +42,18 @@ def aim_xy(cols: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     return X[ok], Y[ok]
 
 
-def net_xy(cols: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """Inputs X (n, 10) and net flags Y (n, 1) of every strike that met the ball (net or not) and came down."""
+def clearance_xy(cols: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Inputs X (n, 10) and the ball's height at the net's front plane Y (n, 1) of every strike that met the ball
+    and reached the net (those that touched it too: their heights say how low is too low)."""
     ok = (np.asarray(cols["status"]) == "ok") & np.asarray(cols["contact"], bool)
-    ok &= np.asarray(cols["net"], bool) | np.isin(np.asarray(cols["landing_kind"]), ["table", "off_table"])
     X = np.column_stack([np.asarray(cols[c], float)[ok] for c in AIM_FEATURES + ACTIONS])
-    Y = np.asarray(cols["net"], bool)[ok].astype(float)[:, None]
-    fin = np.all(np.isfinite(X), axis=1)
+    Y = np.asarray(cols["z_net_m"], float)[ok][:, None]
+    fin = np.all(np.isfinite(X), axis=1) & np.isfinite(Y[:, 0])
     return X[fin], Y[fin]
 
 
-def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int, *, classify: bool = False) -> dict[str, np.ndarray]:
-    """The landing MLP's tensors (numpy, float32) fitted to ``X`` -> ``Y`` (MSE); ``classify``: a logit on cross-entropy."""
+def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int) -> dict[str, np.ndarray]:
+    """An MLP's tensors (numpy, float32) fitted to ``X`` -> ``Y`` on MSE."""
     import torch
 
     threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
@@ -61,7 +63,7 @@ def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int, *, cl
         torch.manual_seed(seed)
         x_mean, x_scale = X.mean(axis=0), X.std(axis=0)
         x_scale = np.where(x_scale > 1e-9, x_scale, 1.0)
-        y_mean, y_scale = (np.zeros(Y.shape[1]), np.ones(Y.shape[1])) if classify else (Y.mean(axis=0), np.maximum(Y.std(axis=0), 1e-3))
+        y_mean, y_scale = Y.mean(axis=0), np.maximum(Y.std(axis=0), 1e-3)
         xt = torch.tensor((X - x_mean) / x_scale, dtype=torch.float32)
         yt = torch.tensor((Y - y_mean) / y_scale, dtype=torch.float32)
         net = torch.nn.Sequential(torch.nn.Linear(X.shape[1], hidden), torch.nn.Tanh(), torch.nn.Linear(hidden, hidden),
@@ -70,8 +72,7 @@ def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int, *, cl
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=1e-4)
         for _ in range(epochs):
             opt.zero_grad()
-            out = net(xt)
-            loss = torch.nn.functional.binary_cross_entropy_with_logits(out, yt) if classify else torch.mean((out - yt) ** 2)
+            loss = torch.mean((net(xt) - yt) ** 2)
             loss.backward()
             opt.step()
             sched.step()
@@ -85,9 +86,17 @@ def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int, *, cl
     return {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in t.items()}
 
 
+def fit_ensemble(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int, n: int) -> dict[str, np.ndarray]:
+    """``n`` landing MLPs of seeds ``seed``, ``seed + 1``, ...; member i's tensors under ``m{i}_``."""
+    out: dict[str, np.ndarray] = {}
+    for i in range(n):
+        out.update({f"m{i}_{k}": v for k, v in fit(X, Y, hidden, epochs, seed + i).items()})
+    return out
+
+
 def landing_errors(t: dict[str, np.ndarray], X: np.ndarray, Y: np.ndarray) -> dict[str, float]:
-    """Median, p90 and max distance (m) between the model's landings and the true ones."""
-    e = np.hypot(*(LandingMLP(t)(X) - Y).T)
+    """Median, p90 and max distance (m) between the ensemble's landings and the true ones."""
+    e = np.hypot(*(members(t)(X) - Y).T)
     return {"median_m": float(np.median(e)), "p90_m": float(np.percentile(e, 90)), "max_m": float(np.max(e))}
 
 
@@ -105,18 +114,18 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
     sc = cfg.strike
     tr, te = split_indices(len(X), sc.test_fraction, seed)
     t0 = time.perf_counter()
-    tensors = fit(X[tr], Y[tr], sc.aim_hidden, sc.aim_epochs, seed)
-    metrics: dict[str, Any] = {"test": landing_errors(tensors, X[te], Y[te]), "train": landing_errors(tensors, X[tr], Y[tr])}
-    # the net's risk: a classifier over every strike that met the ball (the landing model never sees net balls)
-    XN, YN = net_xy(cols)
+    held = fit_ensemble(X[tr], Y[tr], sc.aim_hidden, sc.aim_epochs, seed, sc.aim_ensemble)
+    metrics: dict[str, Any] = {"test": landing_errors(held, X[te], Y[te]), "train": landing_errors(held, X[tr], Y[tr])}
+    # the shipped ensemble learns from every row (the metrics above are of the same fit on the training split)
+    tensors = fit_ensemble(X, Y, sc.aim_hidden, sc.aim_epochs, seed, sc.aim_ensemble)
+    # the net: how high the ball passes it, over every strike that reached it (the landing model never sees net balls)
+    XN, YN = clearance_xy(cols)
     ntr, nte = split_indices(len(XN), sc.test_fraction, seed)
-    net = fit(XN[ntr], YN[ntr], sc.aim_hidden, sc.aim_epochs, seed, classify=True)
-    p = 1.0 / (1.0 + np.exp(-LandingMLP(net)(XN[nte])[:, 0]))
-    yes = YN[nte, 0] > 0.5
-    metrics["net"] = {"test_rows": int(len(nte)), "test_net_rows": int(yes.sum()),
-                      "recall_at_0.5": float(np.mean(p[yes] > 0.5)) if yes.any() else None,
-                      "false_alarm_at_0.5": float(np.mean(p[~yes] > 0.5)) if (~yes).any() else None}
-    tensors.update({f"net_{k}": v for k, v in net.items()})
+    clear = fit(XN[ntr], YN[ntr], sc.aim_hidden, sc.aim_epochs, seed)
+    e = np.abs(LandingMLP(clear)(XN[nte])[:, 0] - YN[nte, 0])
+    metrics["net_clearance"] = {"test_rows": int(len(nte)), "mae_m": float(np.mean(e)), "p90_abs_m": float(np.percentile(e, 90))}
+    clear = fit(XN, YN, sc.aim_hidden, sc.aim_epochs, seed)
+    tensors.update({f"net_{k}": v for k, v in clear.items()})
     fit_s = time.perf_counter() - t0
     A = X[:, len(AIM_FEATURES):]
     out.mkdir(parents=True, exist_ok=True)
@@ -124,7 +133,8 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
         save_file(tensors, str(tmp))
     card = {
         "format": FORMAT,
-        "model": f"MLP {X.shape[1]} -> {sc.aim_hidden} tanh -> {sc.aim_hidden} tanh -> 2 (landing x, y), searched over actions",
+        "model": f"{sc.aim_ensemble} x MLP {X.shape[1]} -> {sc.aim_hidden} tanh -> {sc.aim_hidden} tanh -> 2 (landing x, y), "
+                 "averaged, with a net clearance model; searched over actions",
         "features": list(AIM_FEATURES + ACTIONS),
         "outputs": list(AIM_OUTPUTS),
         "world_hash": cfg.world_hash(),

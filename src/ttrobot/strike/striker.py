@@ -142,6 +142,8 @@ class StrikeOutcome:
     max_abs_q_rad: np.ndarray = field(default_factory=lambda: np.full(6, _NAN))
     on_opponent_half: bool = False
     """The landing is a table contact beyond the net (x > length / 2)."""
+    z_net_m: float = _NAN
+    """The ball centre's height at the net's front plane after the paddle (:attr:`ttrobot.episode.EpisodeRunner.z_net_m`)."""
     aim_offset_rad: tuple[float, float] = (0.0, 0.0)
     """The paddle's orientation offset (yaw, tilt) from the base pre-strike rotation (see :func:`offset_rotation`)."""
     trace: dict[str, list[float]] | None = None
