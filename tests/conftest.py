@@ -24,6 +24,8 @@ def small_models(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     data = tomllib.loads(DEFAULT_CONFIG_PATH.read_text())
     data["estimation"].update(hidden_widths=[16], lbfgs_iterations=200, test_throws=40)
     data["strike"]["n_estimators"] = 20
+    # half the 60 strikes at the base pose (the forest's ~25 rows), the aim planner small and quick to fit
+    data["strike"].update(aim_base_share=0.5, aim_hidden=16, aim_epochs=300, aim_ensemble=1)
     cfg_path = d / "small.toml"
     cfg_path.write_bytes(tomli_w.dumps(data).encode())
     c = ["--config", str(cfg_path)]
@@ -33,4 +35,5 @@ def small_models(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     assert main(["collect", "strike", "--throws", "60", "--seed", "1", "--out", str(d / "strike.parquet"),
                  "--strike-point", "estimator", "--models", str(m), *c]) == 0
     assert main(["train", "strike", "--data", str(d / "strike.parquet"), "--models", str(m), *c]) == 0
+    assert main(["train", "aim", "--data", str(d / "strike.parquet"), "--models", str(m), *c]) == 0
     return cfg_path, m

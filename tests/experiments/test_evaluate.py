@@ -36,7 +36,7 @@ def test_evaluate_json_has_exactly_the_issue_keys(small: tuple[Path, Path], tmp_
     assert set(s) == KEYS
     assert set(s["timing_ms"]) == {"estimate", "ik", "plan", "strike_velocity", "decision_total", "decision_total_cpu"}
     assert all(set(v) == {"p50", "p99"} for v in s["timing_ms"].values())
-    assert set(s["landing_error_m"]) == {"median", "p90"}
+    assert set(s["landing_error_m"]) == {"median", "p90", "within_20cm"}
     assert s["throws"] == 8
     assert s["returned"] <= s["intercepted"] <= s["throws"]
     assert s["returned"] + sum(s["failures"].values()) == s["throws"]  # every throw is returned or has a reason

@@ -29,8 +29,8 @@ from ttrobot.strike.aim import ACTIONS, AIM_FEATURES, AIM_OUTPUTS, CARD_FILE, FO
 from ttrobot.strike.baselines import split_indices
 from ttrobot.strike.features import strike_hash, training_mask
 
-MIN_ROWS = 50
-"""Fewer usable strikes than this cannot teach a landing model over five actions."""
+MIN_ROWS = 30
+"""Fewer usable strikes than this cannot teach a landing model anything (it takes hundreds to aim well: see the card's metrics)."""
 
 
 def aim_xy(cols: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
