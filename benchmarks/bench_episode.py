@@ -1,6 +1,6 @@
 """Episode cost: a full agent episode against PyBullet alone stepping the same scene for the same simulated time.
 
-Run: .venv/bin/python benchmarks/bench_episode.py [--episodes 60] [--models results/quick/models] [--profile]
+Run: .venv/bin/python benchmarks/bench_episode.py [--episodes 60] [--models models] [--profile]
 
 Needs trained models (``make run`` or ``ttrobot reproduce``). One process, one core. For each seed,
 side by side: (1) ``Player.play(seed)``, the whole episode (camera, agent, motor commands, drag,
@@ -31,11 +31,11 @@ def bare_steps(player: Player, seed: int, n_steps: int) -> tuple[float, float]:
     """Wall and CPU time (s) of ``n_steps`` bare physics steps of the same scene and ball."""
     w = player.world
     assert w.arm is not None
-    p0, v0 = Launcher(player.cfg.launcher).sample(episode_streams(seed)[0])
+    p0, v0, w0 = Launcher(player.cfg.launcher).sample(episode_streams(seed)[0])
     q = np.asarray(player.cfg.agent.ready_q_rad, float)
     w.arm.reset(q)
     w.arm.hold(q)
-    w.launch_ball(p0, v0)
+    w.launch_ball(p0, v0, w0)
     c = w.client
     t0, c0 = time.perf_counter(), time.thread_time()
     for _ in range(n_steps):
@@ -46,12 +46,14 @@ def bare_steps(player: Player, seed: int, n_steps: int) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--episodes", type=int, default=60)
-    ap.add_argument("--models", type=Path, default=Path("results/quick/models"))
+    ap.add_argument("--models", type=Path, default=Path("models"))
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--profile", action="store_true", help="also print the top of a cProfile of the episodes")
+    ap.add_argument("--estimator", choices=["paper", "tracking"], default=None,
+                    help="the agent's striking point estimator (default: the config's [agent] estimator)")
     a = ap.parse_args()
     cfg = load_config()
-    player = Player(cfg, a.models)
+    player = Player(cfg, a.models, estimator=a.estimator)
     seeds = throw_seeds(a.seed, a.episodes)
     player.play(seeds[0])  # warm-up (first-use allocations, OMPL's first load)
     ep_ms, bare_ms, steps, ratio, ratio_cpu, ep_cpu_ms, bare_cpu_ms = [], [], [], [], [], [], []
@@ -77,7 +79,8 @@ def main() -> None:
     e, b, r, st = np.array(ep_ms), np.array(bare_ms), np.array(ratio), np.array(steps)
     us_e, us_b = 1e3 * e / st, 1e3 * b / st
     ec, bc, rc = np.array(ep_cpu_ms), np.array(bare_cpu_ms), np.array(ratio_cpu)
-    print(f"{a.episodes} episodes, default world, one process; median {np.median(st):.0f} physics steps per episode; "
+    print(f"{a.episodes} episodes, default world, {player.estimator_name} estimator, one process; "
+          f"median {np.median(st):.0f} physics steps per episode; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print("wall time (perf_counter) and, beside it, this thread's CPU time (thread_time: without the waits of a shared machine)")
     ucpu_e, ucpu_b = 1e3 * ec / st, 1e3 * bc / st

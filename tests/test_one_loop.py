@@ -84,3 +84,27 @@ def test_agent_stages_are_an_enum_that_records_as_its_strings() -> None:
     assert [s.value for s in Stage] == ["wait", "A", "B", "C", "D", "return", "safe"]
     # records and traces keep the strings they carried before (same-seed JSON unchanged)
     assert json.dumps({Stage.B: [Stage.D, Stage.RETURN]}) == '{"B": ["D", "return"]}'
+
+
+def test_a_run_without_a_ball_is_the_arm_alone_on_the_one_loop(cfg) -> None:  # type: ignore[no-untyped-def]
+    """The planners' executions' mode: no camera sample, no contact, the clock from 0, ended by the caller's rule."""
+    import numpy as np
+    import pytest
+
+    from ttrobot.episode import EpisodeRunner, HoldPose, play
+    from ttrobot.errors import InputError
+    from ttrobot.sim.world import World
+
+    q = np.asarray(cfg.agent.ready_q_rad, float)
+    with World(cfg) as w:
+        runner = EpisodeRunner(cfg, w, 3, q_start_rad=q, target_pL_m=None, ball=False)
+        with pytest.raises(InputError, match="stop rule"):
+            play(runner, HoldPose(cfg, w), q)  # without a stop rule it would never end
+        runner = EpisodeRunner(cfg, w, 3, q_start_rad=q, target_pL_m=None, ball=False)
+        assert w.t == 0.0
+        play(runner, HoldPose(cfg, w), q, stop=lambda r: r.world.t >= 0.5)
+        assert w.step_count == round(0.5 * cfg.sim.physics_hz)
+        assert len(runner.camera.delivered(w.t)) == 0 and w.contacts == []
+        assert w.ball_truth()[0][2] > 100.0  # parked far above the scene, falling freely
+        # held by its motors: 1 mrad is ~50x the hold's measured sag, and far below any motion
+        assert float(np.max(np.abs(w.arm.state().q_rad - q))) < 1e-3

@@ -20,6 +20,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.control.tracking import TimedTrajectory, TrajectoryTracker
+from ttrobot.errors import InputError
 from ttrobot.rng import episode_streams
 from ttrobot.sim.arm import JointState
 from ttrobot.sim.camera import Camera, Sample
@@ -91,19 +93,26 @@ class EpisodeRunner:
     """
 
     def __init__(self, cfg: Config, world: World, seed: int, *, q_start_rad: np.ndarray,
-                 target_pL_m: np.ndarray | None, after_landing_s: float = 0.0) -> None:
+                 target_pL_m: np.ndarray | None, after_landing_s: float = 0.0, ball: bool = True) -> None:
         assert world.arm is not None, "an episode needs the arm"
         self.cfg, self.world, self.seed = cfg, world, seed
         self.arm = world.arm
         self.target_pL_m = None if target_pL_m is None else np.asarray(target_pL_m, float)
         self.after_landing_s = after_landing_s
+        self.ball = ball
+        """False: no ball in play (the arm alone, e.g. the planners' executions): the ball is parked far above the
+        scene, the camera takes no sample, and only the caller's ``stop`` rule of :func:`play` ends the run."""
         rng_launch, rng_camera, _ = episode_streams(seed)
         self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg.launcher).sample(rng_launch)
         self.camera = Camera(cfg.camera, rng_camera)
         self.arm.reset(np.asarray(q_start_rad, float))
-        world.launch_ball(self.p0_m, self.v0_m_s, self.w0_rad_s)
+        if ball:
+            world.launch_ball(self.p0_m, self.v0_m_s, self.w0_rad_s)
+        else:
+            world.park_ball()
         self.camera.start(world.t)
-        self.camera.observe(world.t, world.ball_truth()[0], world.dt)
+        if ball:
+            self.camera.observe(world.t, world.ball_truth()[0], world.dt)
         self.tracker = FlightTracker(cfg, world.t)
         self.tracker.update(world)
         self.half_m = cfg.table.length_m / 2
@@ -125,7 +134,9 @@ class EpisodeRunner:
         w = self.world
         self.arm.command_torques(tau_n_m)
         w.step()
-        self.camera.observe(w.t, w.ball_truth()[0], w.dt)
+        if not self.ball:
+            return
+        self.camera.observe(w.t, w.ball_truth_view()[0], w.dt)
         flight_over = self.tracker.update(w)
         for e in w.contacts[self._n_seen:]:
             if e.kind == "ball-paddle" and self.contact is None:
@@ -228,6 +239,8 @@ def play(runner: EpisodeRunner, agent: EpisodeAgent, q_start_rad: np.ndarray, *,
     end ``stop(runner)`` (the strike data's: its give-up after the predicted crossing, its off-table
     landing at z = r), when that does. ``on_step(runner)`` is called after every physics step.
     """
+    if not runner.ball and stop is None:
+        raise InputError("a run without a ball never ends by itself: give play() a stop rule")
     agent.begin(np.asarray(q_start_rad, float), runner.target_pL_m)
     while not runner.done or stop is not None:
         runner.step(agent.control(*runner.observe()))
@@ -256,6 +269,27 @@ class HoldPose:
 
     def control(self, t_s: float, samples: Sequence[Sample], joints: JointState) -> np.ndarray:
         return self.ctrl.torques(t_s, joints.q_rad, joints.qd_rad_s)
+
+    def record(self) -> dict[str, Any]:
+        return {}
+
+
+class FollowTrajectory:
+    """One timed trajectory tracked (computed torque, :class:`ttrobot.control.tracking.TrajectoryTracker`), then its
+    end held, as an :class:`EpisodeAgent`: the planners' executions of Fig. 5 (started at the run's first step)."""
+
+    def __init__(self, cfg: Config, world: World, trajectory: TimedTrajectory) -> None:
+        assert world.arm is not None, "tracking needs the arm"
+        self.cfg, self.trajectory, self._id = cfg, trajectory, world.arm.inverse_dynamics
+        self.tracker: TrajectoryTracker | None = None
+
+    def begin(self, q_rad: np.ndarray, target_pL_m: np.ndarray | None) -> None:
+        self.tracker = None  # started at the first control step, on the run's clock
+
+    def control(self, t_s: float, samples: Sequence[Sample], joints: JointState) -> np.ndarray:
+        if self.tracker is None:
+            self.tracker = TrajectoryTracker.from_config(self.cfg, self.trajectory, self._id, t0_s=t_s)
+        return self.tracker.torque(t_s, joints.q_rad, joints.qd_rad_s)
 
     def record(self) -> dict[str, Any]:
         return {}

@@ -280,7 +280,7 @@ class HittingController:
             shares = _feasible_shares(tau0, D, tmax)
             scale = float(shares[active].min())
             tau = tau0 + D @ shares
-        tau = np.clip(tau, -tmax, tmax)
+        tau = np.minimum(np.maximum(tau, -tmax), tmax)  # np.clip's result, for a third of its time on (6,)
         if name == SWING and s is not None and self._prev is not None:  # (no joint swinging: nothing integrates)
             dt = max(t_s - self._prev[0], 0.0)
             # conditional integration (anti-windup): only near the target speed and while the motors

@@ -75,6 +75,7 @@ class TrajectoryTracker:
         self._t_last: float | None = None
         self._saturated = np.zeros(6, bool)
         self._uses_integral = bool(np.any(self.ki > 0))
+        self._neg_max_torque = -self.max_torque
 
     @classmethod
     def from_config(
@@ -115,6 +116,7 @@ class TrajectoryTracker:
         tau = np.asarray(self.inverse_dynamics(q, qd, a), float) + self.friction * qd
         if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
             return np.zeros(6)
-        clipped = np.minimum(np.maximum(tau, -self.max_torque), self.max_torque)
-        self._saturated = clipped != tau
+        clipped = np.minimum(np.maximum(tau, self._neg_max_torque), self.max_torque)
+        if self._uses_integral:  # (only the integral's anti-windup reads it)
+            self._saturated = clipped != tau
         return clipped

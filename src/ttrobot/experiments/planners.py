@@ -213,12 +213,12 @@ def run_execution(
 ) -> list[ExecutionRun]:
     """Plan from the ready pose to each target and execute it in PyBullet; measure how well the paddle gets there.
 
-    Each target's execution starts from the ready pose at rest (set up with ``ArmHandle.reset``
-    before the move; the move itself is torques only), tracks the trajectory and holds its end for
-    ``control.track_hold_s``. The time budget given to the planner is the latest ball arrival
+    Each target's execution is a run of the one loop (:func:`ttrobot.episode.play`) with no ball in play
+    (``EpisodeRunner(..., ball=False)``): it starts from the ready pose at rest (set up with ``ArmHandle.reset``
+    before the move; the move itself is torques only), tracks the trajectory (:class:`ttrobot.episode.FollowTrajectory`)
+    and holds its end for ``control.track_hold_s``. The time budget given to the planner is the latest ball arrival
     after launch ever seen (0.65 s), so that only plans the arm cannot make in time come back late.
     """
-    from ttrobot.control.tracking import TrajectoryTracker
     from ttrobot.data.parallel import progress_bar
     from ttrobot.sim.world import World
 
@@ -238,7 +238,7 @@ def run_execution(
                                         plan.times.timing_s))
                 bar.advance(task)
                 continue
-            out.append(_execute(cfg, world, crp, plan, p, i, TrajectoryTracker))
+            out.append(_execute(cfg, world, crp, plan, p, i))
             bar.advance(task)
     return out
 
@@ -248,35 +248,38 @@ _LATEST_ARRIVAL_S = 0.65
 _EARLIEST_ARRIVAL_S = 0.43
 
 
-def _execute(cfg: Config, world: Any, crp: ContactReadyPlanner, plan: PlanResult, p: np.ndarray, i: int, tracker_cls: Any) -> ExecutionRun:
-    arm = world.arm
+def _execute(cfg: Config, world: Any, crp: ContactReadyPlanner, plan: PlanResult, p: np.ndarray, i: int) -> ExecutionRun:
+    """One execution through the one loop (:func:`ttrobot.episode.play`), with no ball in play."""
+    from ttrobot.episode import EpisodeRunner, FollowTrajectory, play
+
     traj = plan.trajectory
-    arm.reset(traj.q_start)
-    arm.clear_records()
-    n_contacts = len(world.contacts)
-    trk = tracker_cls.from_config(cfg, traj, arm.inverse_dynamics, t0_s=world.t)
-    t_end = trk.end_time_s
-    hold = cfg.control.track_hold_s
+    runner = EpisodeRunner(cfg, world, i, q_start_rad=traj.q_start, target_pL_m=None, ball=False)
+    arm = runner.arm
+    follow = FollowTrajectory(cfg, world, traj)
+    t_end = traj.duration_s  # the run's clock starts at 0 with the trajectory
+    t_stop = t_end + cfg.control.track_hold_s
     end_err: tuple[float, float] | None = None
     last_out = -math.inf
     max_track = 0.0
     peak = 0.0
-    while world.t < t_end + hold:
-        s = arm.state()
-        arm.command_torques(trk.torque(world.t, s.q_rad, s.qd_rad_s))
-        world.step()
+
+    def watch(r: EpisodeRunner) -> None:
+        nonlocal end_err, last_out, max_track, peak
+        t = r.world.t
         peak = max(peak, float(np.max(np.abs(arm.applied_torque) / arm.max_torque)))
-        q_d = traj.sample(world.t - trk.t0_s)[0]
+        q_d = traj.sample(t)[0]
         max_track = max(max_track, float(np.max(np.abs(q_d - arm.state().q_rad))))
         p_now, R_now = arm.paddle_pose()
         err = float(np.linalg.norm(p_now - p))
-        if end_err is None and world.t >= t_end:
+        if end_err is None and t >= t_end:
             end_err = (err, math.degrees(rotation_angle(R_now, crp.R_pre)))
         if err > cfg.control.track_settle_m:
-            last_out = world.t
+            last_out = t
+
+    play(runner, follow, traj.q_start, on_step=watch, stop=lambda r: r.world.t >= t_stop)
     assert end_err is not None
     settle = max(0.0, last_out - t_end) if math.isfinite(last_out) else 0.0
-    contacts = sum(1 for c in world.contacts[n_contacts:] if c.kind.startswith("arm-"))
+    contacts = sum(1 for c in world.contacts if c.kind.startswith("arm-"))
     return ExecutionRun(i, "ok", traj.duration_s, end_err[0], end_err[1], settle, max_track, peak, len(arm.violations),
                         contacts, plan.times.ik_s, plan.times.plan_s, plan.times.timing_s)
 

@@ -78,7 +78,7 @@ class FlightTracker:
     def update(self, world: World) -> bool:
         """Record what happened in the last step; True when the flight is over."""
         t = world.t - self.t0
-        p, v = world.ball_truth()
+        p, v = world.ball_truth_view()  # read-only, never changed later: kept as the previous step's without a copy
         if self._prev is not None:
             tp, pp, vp = self._prev
             if self.crossing is None and pp[0] >= self.plane_x > p[0]:
@@ -88,7 +88,7 @@ class FlightTracker:
             outside = p[0] < 0.0 or p[0] > tab.length_m or p[1] < 0.0 or p[1] > tab.width_m
             if p[2] < 0.0 and outside and pp[2] >= 0.0:
                 s = pp[2] / (pp[2] - p[2])
-                self.end = TimedPoint(tp + s * (t - tp), pp + s * (p - pp), v)
+                self.end = TimedPoint(tp + s * (t - tp), pp + s * (p - pp), v.copy())
                 self.end_reason = "left_table_area"
         self._prev = (t, p, v)
         if self.end is not None:
@@ -99,13 +99,13 @@ class FlightTracker:
                 return True
         self._n_seen = len(world.contacts)
         if p[2] < -self.cfg.table.height_m:
-            self.end, self.end_reason = TimedPoint(t, p, v), "below_floor"
+            self.end, self.end_reason = TimedPoint(t, p.copy(), v.copy()), "below_floor"
             return True
         if p[2] < 2 * self.cfg.ball.radius_m and float(np.linalg.norm(v)) < 0.05:
-            self.end, self.end_reason = TimedPoint(t, p, v), "at_rest"
+            self.end, self.end_reason = TimedPoint(t, p.copy(), v.copy()), "at_rest"
             return True
         if t >= self.cfg.sim.max_episode_s:
-            self.end, self.end_reason = TimedPoint(t, p, v), "timeout"
+            self.end, self.end_reason = TimedPoint(t, p.copy(), v.copy()), "timeout"
             return True
         return False
 

@@ -64,6 +64,10 @@ class _Bodies:
     names: dict[int, str] = field(default_factory=dict)
 
 
+PARKED_BALL_Z_M = 1000.0
+"""Where :meth:`World.park_ball` puts the ball: in 10 s of free fall it drops 0.5 km, still far above the scene."""
+
+
 def _triple(x: np.ndarray) -> tuple[float, float, float]:
     return (float(x[0]), float(x[1]), float(x[2]))
 
@@ -93,6 +97,8 @@ class World:
         self._build(with_arm)
         self._ball_prev: tuple[np.ndarray, np.ndarray] | None = None
         self._spin_prev = np.zeros(3)
+        self._ball_lists: tuple[list[float], tuple[float, float, float]] = ([0.0] * 3, (0.0, 0.0, 0.0))
+        """The ball's position and velocity now as floats (for the next step's force)."""
         self._ball_now, self._spin_now = self._read_ball()
         self.arm: ArmHandle | None = (ArmHandle(self.client, self._b.arm, cfg.arm, self.dt, lambda: self.t)
                                       if with_arm else None)
@@ -207,12 +213,27 @@ class World:
         self._ball_prev = None
         self._ball_now, self._spin_now = self._read_ball()
 
+    def park_ball(self) -> None:
+        """No ball in play: the ball is set at rest high above the scene (it falls freely, far from every body),
+        and a new episode starts as :meth:`launch_ball` starts one (clock at 0, records cleared).
+
+        For runs of the arm alone (the planners' executions): the scene, the clock and the stepping stay those
+        of a throw, so the arm is moved and checked exactly as in play.
+        """
+        c = self.cfg
+        self.launch_ball(np.array([c.table.length_m / 2, c.table.width_m / 2, PARKED_BALL_Z_M]), np.zeros(3))
+
     def ball_truth(self) -> tuple[np.ndarray, np.ndarray]:
         """Ground-truth ball centre (m) and velocity (m/s) now.
 
         For labels, scoring and the camera model only: robot code never receives this.
         """
         return self._ball_now[0].copy(), self._ball_now[1].copy()
+
+    def ball_truth_view(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`ball_truth` without the copies, for the per-step scoring and the camera model: read-only
+        arrays, never changed later (each step makes new ones)."""
+        return self._ball_now
 
     def ball_spin(self) -> np.ndarray:
         """Ground-truth angular velocity of the ball now (rad/s, world frame); labels and records only."""
@@ -221,10 +242,24 @@ class World:
     def _read_ball(self) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
         pos, _ = pb.getBasePositionAndOrientation(self._b.ball, physicsClientId=self.client)
         vel, ang = pb.getBaseVelocity(self._b.ball, physicsClientId=self.client)
+        if self._aero.linear_only and not self._aero.k_spin_1_s:
+            # the paper's law in floats, the same operations in the same order as the arrays' below (bit for bit):
+            # a = -k v, a_z -= g; v + (dt / 2) a. Three-element numpy ops cost more than the step's physics.
+            h, k, g = 0.5 * self.dt, -self._aero.k_lin_1_s, self._aero.g_m_s2
+            vx, vy, vz = vel
+            v_now = (vx + h * (k * vx), vy + h * (k * vy), vz + h * (k * vz - g))
+            self._ball_lists = (list(pos), v_now)
+            p_a, v_a = np.array(pos), np.array(v_now)
+            p_a.flags.writeable = v_a.flags.writeable = False
+            return (p_a, v_a), np.array(ang)
         v, w = np.array(vel), np.array(ang)
         if self._aero.k_spin_1_s:
             w = w + 0.5 * self.dt * self._aero.spin_rate(w)
-        return (np.array(pos), v + 0.5 * self.dt * self._ball_accel(v, w)), w
+        v = v + 0.5 * self.dt * self._ball_accel(v, w)
+        p = np.array(pos)
+        self._ball_lists = (p.tolist(), tuple(v.tolist()))
+        p.flags.writeable = v.flags.writeable = False
+        return (p, v), w
 
     @property
     def t(self) -> float:
@@ -244,8 +279,13 @@ class World:
         self._ball_prev = (p, v)
         self._spin_prev = w
         # leapfrog: the kick from v(t - dt/2) to v(t + dt/2) uses the air's force at the step time t
-        force = self._aero.force_n(v, w, self._mass)
-        pb.applyExternalForce(b.ball, -1, force.tolist(), p.tolist(), pb.WORLD_FRAME, physicsClientId=c)
+        p_list, v_now = self._ball_lists
+        if self._aero.linear_only:  # -(c_air / m * m) v, in floats as BallAero.force_n computes it (bit for bit)
+            kf = -(self._aero.k_lin_1_s * self._mass)
+            force = [kf * v_now[0], kf * v_now[1], kf * v_now[2]]
+        else:
+            force = self._aero.force_n(v, w, self._mass).tolist()
+        pb.applyExternalForce(b.ball, -1, force, p_list, pb.WORLD_FRAME, physicsClientId=c)
         if self._aero.k_spin_1_s:
             torque = self._inertia * self._aero.spin_rate(w)
             pb.applyExternalTorque(b.ball, -1, torque.tolist(), pb.WORLD_FRAME, physicsClientId=c)
@@ -260,6 +300,8 @@ class World:
 
     def _record_contacts(self) -> None:
         c, b = self.client, self._b
+        if not (self._touching or self._open_ball) and not pb.getContactPoints(physicsClientId=c):
+            return  # nothing touches anything, nor did at the last step: no event starts or ends (most steps)
         now: set[tuple[str, int]] = set()
         events: list[tuple[str, int, tuple[float, float, float]]] = []
         for cp in pb.getContactPoints(bodyA=b.ball, physicsClientId=c):
