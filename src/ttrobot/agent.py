@@ -399,6 +399,7 @@ class Agent:
 def build_estimator(cfg: Config, models_dir: Path, name: str, *, use_residual: bool) -> Any:
     """The striking point estimator ``name`` (``paper`` or ``tracking``), with the residual in MODELS/residual if asked."""
     from ttrobot.errors import InputError  # noqa: PLC0415
+    from ttrobot.estimation.ekf import SpinEKF  # noqa: PLC0415
     from ttrobot.estimation.estimator import StrikePointEstimator  # noqa: PLC0415
     from ttrobot.estimation.model import load_mlp  # noqa: PLC0415
     from ttrobot.estimation.tracking import TrackingEstimator  # noqa: PLC0415
@@ -410,8 +411,8 @@ def build_estimator(cfg: Config, models_dir: Path, name: str, *, use_residual: b
     if name == "tracking":
         if use_residual:
             mlp, card = load_mlp(Path(models_dir) / RESIDUAL_DIR, cfg.world_hash())
-            return TrackingEstimator(cfg, mlp, card=card)
-        return TrackingEstimator(cfg)
+            return TrackingEstimator(cfg, mlp, card=card)  # the batch fit: the residual corrects its pre-bounce flight
+        return SpinEKF(cfg)
     raise InputError(f"estimator {name!r} is not one of 'paper', 'tracking'")
 
 

@@ -127,8 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--resume", action="store_true",
                        help="continue an interrupted collection (same arguments); the file is the same bytes as an uninterrupted run's")
         if what == "strike":
-            p.add_argument("--strike-point", choices=("auto", "estimator", "truth"), default="auto",
-                           help="where p_s and t_s come from: the trained estimator, the simulator's true crossing, "
+            p.add_argument("--strike-point", choices=("auto", "estimator", "tracking", "truth"), default="auto",
+                           help="where p_s and t_s come from: the trained estimator (two samples), the tracking estimator "
+                                "(every sample until the aim, and its v0), the simulator's true crossing, "
                                 "or auto (the estimator if one is trained for this config; recorded in the file)")
             _models(p)
             p.add_argument("--estimator", type=Path, default=None,

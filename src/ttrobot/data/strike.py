@@ -65,6 +65,8 @@ class StrikePoint(NamedTuple):
 
     p_s_m: np.ndarray
     t_s_s: float
+    v0_m_s: np.ndarray | None = None
+    """The estimator's own v0 where it gives one (the tracking estimator's fitted flight); None: eq. 1's."""
 
 
 StrikePointFn = Callable[["list[Sample]", "StrikePoint | None"], "StrikePoint | None"]
@@ -84,6 +86,8 @@ class StrikePointSource:
     fn: StrikePointFn
     needs_truth: bool
     detail: str = ""
+    until: Callable[[list[Sample]], bool] | None = None
+    """The look-ahead runs until this says the samples delivered are enough (None: two samples)."""
 
 
 def truth_source() -> StrikePointSource:
@@ -109,10 +113,38 @@ def estimator_source(models_dir: Path, cfg: Config) -> StrikePointSource:
     return StrikePointSource("estimator", fn, False, str(models_dir))
 
 
+def tracking_source(cfg: Config) -> StrikePointSource:
+    """p_s, t_s and v0 from the tracking estimator (:class:`ttrobot.estimation.ekf.SpinEKF`) over every sample
+    delivered until the tracking agent would fix its strike velocity (``t_s - strike_lead_s - strike_budget_s
+    - aim_margin_s``, as :meth:`ttrobot.agent.Agent._t_aim`): the strike data then sees what the agent sees.
+    """
+    from ttrobot.estimation.ekf import SpinEKF
+    from ttrobot.estimation.estimator import Estimate
+
+    est = SpinEKF(cfg)
+    lead = cfg.control.strike_lead_s + cfg.agent.strike_budget_s + cfg.agent.aim_margin_s
+
+    def until(samples: list[Sample]) -> bool:
+        if len(samples) < est.s.min_samples:
+            return False
+        e = est.estimate(samples)
+        return isinstance(e, Estimate) and float(samples[-1].t_s) >= float(e.t_s) - lead - 1.5 / cfg.camera.rate_hz
+
+    def fn(samples: list[Sample], _truth: StrikePoint | None) -> StrikePoint | None:
+        out = est.estimate(samples)
+        if not isinstance(out, Estimate):
+            return None
+        return StrikePoint(np.asarray(out.p_s_m, float), float(out.t_s), np.asarray(out.v0_m_s, float))
+
+    return StrikePointSource("tracking", fn, False, "tracking estimator (SpinEKF), every sample until the aim", until)
+
+
 def resolve_source(choice: str, models_dir: Path, cfg: Config) -> StrikePointSource:
-    """``estimator``, ``truth`` or ``auto`` (the estimator when one is trained for this config, else truth)."""
+    """``estimator``, ``tracking``, ``truth`` or ``auto`` (the estimator when one is trained for this config, else truth)."""
     if choice == "truth":
         return truth_source()
+    if choice == "tracking":
+        return tracking_source(cfg)
     if choice == "estimator":
         return estimator_source(models_dir, cfg)
     if choice == "auto":
@@ -120,7 +152,7 @@ def resolve_source(choice: str, models_dir: Path, cfg: Config) -> StrikePointSou
             return estimator_source(models_dir, cfg)
         except (ModelError, ImportError, AttributeError):
             return truth_source()
-    raise InputError(f"strike point source {choice!r} is not one of estimator, truth, auto")
+    raise InputError(f"strike point source {choice!r} is not one of estimator, tracking, truth, auto")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -187,7 +219,8 @@ class _Lookahead(NamedTuple):
     w0: np.ndarray
 
 
-def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool) -> _Lookahead:
+def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool,
+                until: Callable[[list[Sample]], bool] | None = None) -> _Lookahead:
     """Throw ``seed`` through the episode runner with the arm parked; take the first camera samples.
 
     Runs until two camera samples are delivered (latency honoured, as in play), or to the true
@@ -202,7 +235,15 @@ def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool) -> _Look
     def enough(r: EpisodeRunner) -> bool:
         if need_truth:
             return (len(r.camera.delivered(r.world.t)) >= 2 and r.tracker.crossing is not None) or r.tracker.end is not None
+        if until is not None:
+            d = r.camera.delivered(r.world.t)
+            if len(d) != seen[0]:
+                seen[0] = len(d)
+                seen[1] = until(list(d))
+            return bool(seen[1]) or r.done
         return len(r.camera.delivered(r.world.t)) >= 2 or r.done
+
+    seen: list[Any] = [-1, False]
 
     if not enough(runner):
         play(runner, HoldPose(cfg, world), park, stop=enough)
@@ -260,7 +301,7 @@ def strike_episode(
     if arm is None:
         raise InputError("strike_episode needs a World built with with_arm=True")
     contact_ready = contact_ready if contact_ready is not None else ContactReadyPlanner(cfg)
-    look = _look_ahead(cfg, world, seed, source.needs_truth)
+    look = _look_ahead(cfg, world, seed, source.needs_truth, source.until)
     v0_est = finite_difference_v0(look.samples)
     nan3 = np.full(3, _NAN)
     truth = look.truth
@@ -270,9 +311,11 @@ def strike_episode(
         t_s_true_s=truth.t_s_s if truth else _NAN, q_ready_rad=np.full(6, _NAN),
         omega_requested_rad_s=nan3, omega_cmd_rad_s=nan3, omega_limited=np.zeros(3, bool),
     )
-    est = source.fn(look.samples[:2], truth)
+    est = source.fn(look.samples if source.until is not None else look.samples[:2], truth)
     if est is None or not np.all(np.isfinite(est.p_s_m)) or not math.isfinite(est.t_s_s):
         return out
+    if est.v0_m_s is not None:
+        v0_est = out.v0_est_m_s = np.asarray(est.v0_m_s, float)
     out.p_s_est_m, out.t_s_est_s = np.asarray(est.p_s_m, float), float(est.t_s_s)
     q_ready = contact_ready_q(cfg, contact_ready, out.p_s_est_m)
     if q_ready is None:

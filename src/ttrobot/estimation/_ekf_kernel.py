@@ -1,0 +1,364 @@
+"""The spin EKF's inner loops compiled with numba: flight (RK4 of BallAero's law), the table bounce, updates, prediction.
+
+Written out in scalar loops because each call is small (a 9-vector, a 9 x 9 covariance) and called
+hundreds of times per throw: numpy's per-call overhead (~1-5 µs a call) was the whole cost of the
+batch fit this replaces. Everything here mirrors :class:`ttrobot.physics.forces.BallAero` and
+:class:`ttrobot.physics.bounce.TableBounce` (tested against both in ``tests/estimation/test_ekf.py``).
+
+``prm`` holds, in order: g, k_lin (1/s), k_drag (1/m), k_lift, k_spin (1/s), table restitution e,
+friction mu, ball radius r, kappa (1 + m r^2 / I), rolling cap (1.0 or 0.0).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+N = 9
+
+
+@numba.njit(cache=True, inline="always")
+def _deriv(x: np.ndarray, prm: np.ndarray, out: np.ndarray) -> None:
+    g, kl, kd, kL, ks = prm[0], prm[1], prm[2], prm[3], prm[4]
+    vx, vy, vz = x[3], x[4], x[5]
+    wx, wy, wz = x[6], x[7], x[8]
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
+    out[0] = vx
+    out[1] = vy
+    out[2] = vz
+    out[3] = -kl * vx - kd * s * vx + kL * (wy * vz - wz * vy)
+    out[4] = -kl * vy - kd * s * vy + kL * (wz * vx - wx * vz)
+    out[5] = -g - kl * vz - kd * s * vz + kL * (wx * vy - wy * vx)
+    out[6] = -ks * wx
+    out[7] = -ks * wy
+    out[8] = -ks * wz
+
+
+@numba.njit(cache=True)
+def rk4(x: np.ndarray, h: float, prm: np.ndarray) -> np.ndarray:
+    """One RK4 step of length ``h`` (may be negative) from state ``x`` (9,)."""
+    k1 = np.empty(N)
+    k2 = np.empty(N)
+    k3 = np.empty(N)
+    k4 = np.empty(N)
+    tmp = np.empty(N)
+    _deriv(x, prm, k1)
+    for i in range(N):
+        tmp[i] = x[i] + 0.5 * h * k1[i]
+    _deriv(tmp, prm, k2)
+    for i in range(N):
+        tmp[i] = x[i] + 0.5 * h * k2[i]
+    _deriv(tmp, prm, k3)
+    for i in range(N):
+        tmp[i] = x[i] + h * k3[i]
+    _deriv(tmp, prm, k4)
+    out = np.empty(N)
+    for i in range(N):
+        out[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return out
+
+
+@numba.njit(cache=True)
+def flow(x: np.ndarray, dt: float, hmax: float, prm: np.ndarray) -> np.ndarray:
+    """The state ``dt`` s on (no bounce), in RK4 steps of at most ``hmax``."""
+    n = max(1, int(math.ceil(abs(dt) / hmax - 1e-9)))
+    h = dt / n
+    y = x.copy()
+    for _ in range(n):
+        y = rk4(y, h, prm)
+    return y
+
+
+@numba.njit(cache=True)
+def _jac_f(x: np.ndarray, prm: np.ndarray) -> np.ndarray:
+    """df/dx (9, 9) of the flight law."""
+    kl, kd, kL, ks = prm[1], prm[2], prm[3], prm[4]
+    vx, vy, vz = x[3], x[4], x[5]
+    wx, wy, wz = x[6], x[7], x[8]
+    A = np.zeros((N, N))
+    A[0, 3] = 1.0
+    A[1, 4] = 1.0
+    A[2, 5] = 1.0
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
+    v = (vx, vy, vz)
+    for i in range(3):
+        for j in range(3):
+            A[3 + i, 3 + j] = -kd * (v[i] * v[j] / s if s > 0.0 else 0.0)
+        A[3 + i, 3 + i] += -kl - kd * s
+    # + kL [w]x on v
+    A[3, 4] += -kL * wz
+    A[3, 5] += kL * wy
+    A[4, 3] += kL * wz
+    A[4, 5] += -kL * wx
+    A[5, 3] += -kL * wy
+    A[5, 4] += kL * wx
+    # d(kL w x v)/dw = -kL [v]x
+    A[3, 7] = kL * vz
+    A[3, 8] = -kL * vy
+    A[4, 6] = -kL * vz
+    A[4, 8] = kL * vx
+    A[5, 6] = kL * vy
+    A[5, 7] = -kL * vx
+    for i in range(3):
+        A[6 + i, 6 + i] = -ks
+    return A
+
+
+@numba.njit(cache=True)
+def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, qw: float) -> np.ndarray:
+    """P after ``h`` s from state ``x``: Phi P Phi^T + Q, Phi = I + A h + (A h)^2 / 2, white acceleration noise.
+
+    Written as loops: numba's ``@`` on 9 x 9 arrays goes through BLAS and cost more than the arithmetic.
+    """
+    A = _jac_f(x, prm)
+    Phi = np.empty((N, N))
+    for i in range(N):
+        for j in range(N):
+            acc = 0.0
+            for k in range(N):
+                acc += A[i, k] * A[k, j]
+            Phi[i, j] = A[i, j] * h + 0.5 * h * h * acc
+        Phi[i, i] += 1.0
+    T = np.empty((N, N))
+    for i in range(N):
+        for j in range(N):
+            acc = 0.0
+            for k in range(N):
+                acc += Phi[i, k] * P[k, j]
+            T[i, j] = acc
+    Pn = np.empty((N, N))
+    for i in range(N):
+        for j in range(i, N):
+            acc = 0.0
+            for k in range(N):
+                acc += T[i, k] * Phi[j, k]
+            Pn[i, j] = acc
+            Pn[j, i] = acc
+    ah = abs(h)
+    for i in range(3):
+        Pn[i, i] += qa * ah * ah * ah / 3.0
+        Pn[i, 3 + i] += qa * ah * ah / 2.0
+        Pn[3 + i, i] += qa * ah * ah / 2.0
+        Pn[3 + i, 3 + i] += qa * ah
+        Pn[6 + i, 6 + i] += qw * ah
+    return Pn
+
+
+@numba.njit(cache=True)
+def bounce(x: np.ndarray, prm: np.ndarray) -> np.ndarray:
+    """The state just after a table bounce (TableBounce.apply on v and w; z set to r)."""
+    e, mu, r, kappa, cap = prm[5], prm[6], prm[7], prm[8], prm[9]
+    y = x.copy()
+    vz = x[5]
+    ux = x[3] - r * x[7]
+    uy = x[4] + r * x[6]
+    u = math.sqrt(ux * ux + uy * uy)
+    slide = mu * (1.0 + e) * abs(vz)
+    roll = u / kappa if cap > 0.5 else u
+    mag = min(slide, roll)
+    scale = mag / u if u > 0.0 else 0.0
+    jx = -scale * ux
+    jy = -scale * uy
+    y[3] = x[3] + jx
+    y[4] = x[4] + jy
+    y[5] = -e * vz
+    k = (kappa - 1.0) / r
+    y[6] = x[6] + k * jy
+    y[7] = x[7] - k * jx
+    y[2] = r
+    return y
+
+
+@numba.njit(cache=True)
+def _saltation(xm: np.ndarray, prm: np.ndarray) -> np.ndarray:
+    """The bounce's saltation matrix at the pre-contact state ``xm`` (z = r): the map's Jacobian plus its timing term."""
+    J = np.eye(N)
+    for j in range(3, 9):
+        hh = 1e-6 * max(1.0, abs(xm[j]))
+        a = xm.copy()
+        b = xm.copy()
+        a[j] += hh
+        b[j] -= hh
+        ya = bounce(a, prm)
+        yb = bounce(b, prm)
+        for i in range(3, 9):
+            J[i, j] = (ya[i] - yb[i]) / (2.0 * hh)
+    fm = np.empty(N)
+    fp = np.empty(N)
+    _deriv(xm, prm, fm)
+    _deriv(bounce(xm, prm), prm, fp)
+    d = fp - J @ fm
+    vz = xm[5] if xm[5] < -1e-6 else -1e-6
+    for i in range(N):
+        J[i, 2] -= d[i] / vz
+    return J
+
+
+@numba.njit(cache=True)
+def advance(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarray, qa: float, qw: float,
+            bounced: bool, Qb: np.ndarray, xm_out: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, float]:
+    """State and covariance ``dt`` s on, through the table bounce if the flight meets z = r on the way down.
+
+    Returns (x, P, bounced, time of the bounce from the start or -1). ``xm_out`` receives the state
+    just before the bounce when there is one.
+    """
+    r = prm[7]
+    n = max(1, int(math.ceil(dt / hmax - 1e-9)))
+    h = dt / n
+    tb = -1.0
+    for i in range(n):
+        x1 = rk4(x, h, prm)
+        if (not bounced) and x1[2] < r and x1[5] < 0.0:
+            tau = h * (x[2] - r) / (x[2] - x1[2]) if x[2] > x1[2] else h
+            tau = min(max(tau, 0.0), h)
+            for _ in range(4):
+                xt = rk4(x, tau, prm)
+                vz = xt[5] if xt[5] < -1e-6 else -1e-6
+                tau = min(max(tau - (xt[2] - r) / vz, 0.0), h)
+            xt = rk4(x, tau, prm)
+            P = _cov_step(P, x, tau, prm, qa, qw)
+            xt[2] = r
+            for j in range(N):
+                xm_out[j] = xt[j]
+            S = _saltation(xt, prm)
+            P = S @ P @ S.T + Qb
+            xp = bounce(xt, prm)
+            bounced = True
+            tb = i * h + tau
+            P = _cov_step(P, xp, h - tau, prm, qa, qw)
+            x = rk4(xp, h - tau, prm)
+        else:
+            P = _cov_step(P, x, h, prm, qa, qw)
+            x = x1
+    return x, P, bounced, tb
+
+
+@numba.njit(cache=True)
+def _inv3(S: np.ndarray) -> np.ndarray:
+    a, b, c = S[0, 0], S[0, 1], S[0, 2]
+    d, e, f = S[1, 0], S[1, 1], S[1, 2]
+    g, h, k = S[2, 0], S[2, 1], S[2, 2]
+    A = e * k - f * h
+    B = -(d * k - f * g)
+    C = d * h - e * g
+    det = a * A + b * B + c * C
+    out = np.empty((3, 3))
+    out[0, 0] = A / det
+    out[1, 0] = B / det
+    out[2, 0] = C / det
+    out[0, 1] = -(b * k - c * h) / det
+    out[1, 1] = (a * k - c * g) / det
+    out[2, 1] = -(a * h - b * g) / det
+    out[0, 2] = (b * f - c * e) / det
+    out[1, 2] = -(a * f - c * d) / det
+    out[2, 2] = (a * e - b * d) / det
+    return out
+
+
+@numba.njit(cache=True)
+def run(T: np.ndarray, Y: np.ndarray, start: int, x: np.ndarray, P: np.ndarray, st: np.ndarray, xm: np.ndarray,
+        prm: np.ndarray, cfg: np.ndarray, Qb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Filter samples ``start:`` (times ``T``, positions ``Y`` (M, 3)) from state ``x``, ``P`` at time ``st[0]``.
+
+    ``st`` (in/out): [time of the state, bounced (0/1), bounce time (or -1), rejected, consecutive rejections].
+    ``xm`` (out): the state just before the bounce (at st[2]).
+    ``cfg``: [measurement variance, gate (Mahalanobis, squared), gate floor (m), qa, qw, hmax, max consecutive
+    rejections, covariance inflation on a lost track].
+    """
+    R, gate2, floor, qa, qw, hmax = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5]
+    max_consec, inflate = int(cfg[6]), cfg[7]
+    for k in range(start, T.shape[0]):
+        dt = T[k] - st[0]
+        if dt > 0.0:
+            x, P, b, tb = advance(x, P, dt, hmax, prm, qa, qw, st[1] > 0.5, Qb, xm)
+            if tb >= 0.0:
+                st[1] = 1.0
+                st[2] = st[0] + tb
+            st[0] = T[k]
+        y0 = Y[k, 0] - x[0]
+        y1 = Y[k, 1] - x[1]
+        y2 = Y[k, 2] - x[2]
+        S = P[0:3, 0:3].copy()
+        for i in range(3):
+            S[i, i] += R
+        Si = _inv3(S)
+        d2 = 0.0
+        yv = (y0, y1, y2)
+        for i in range(3):
+            for j in range(3):
+                d2 += yv[i] * Si[i, j] * yv[j]
+        norm = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+        if d2 > gate2 and norm > floor:
+            st[3] += 1.0
+            st[4] += 1.0
+            if st[4] >= max_consec:  # the track is lost more likely than every sample is wrong: loosen it
+                for i in range(6):
+                    for j in range(6):
+                        P[i, j] *= inflate
+                st[4] = 0.0
+            continue
+        st[4] = 0.0
+        K = P[:, 0:3].copy() @ Si  # (9, 3)
+        for i in range(N):
+            x[i] += K[i, 0] * y0 + K[i, 1] * y1 + K[i, 2] * y2
+        P = P - K @ P[0:3, :].copy()
+        P = 0.5 * (P + P.T)
+    return x, P
+
+
+@numba.njit(cache=True)
+def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: float, t_max: float,
+            prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray) -> np.ndarray:
+    """Where, when and how fast the flight from (x, P) crosses x = plane_x (through the bounce if one is ahead).
+
+    Returns [ok, y, z, t (from now), vx, vy, vz, then the covariance of (y, z, t) row by row (9), bounce time
+    from now or -1]: 17 numbers.
+    """
+    out = np.zeros(17)
+    out[16] = -1.0
+    if x[3] >= 0.0 or x[0] <= plane_x:
+        return out
+    xm = np.empty(N)
+    t = 0.0
+    n = int(math.ceil(t_max / hmax))
+    for _ in range(n):
+        x1, P1, b1, tb = advance(x, P, hmax, hmax, prm, qa, qw, bounced, Qb, xm)
+        if tb >= 0.0:
+            out[16] = t + tb
+        if x1[0] <= plane_x:
+            # Newton for the crossing inside this step (from x, without a bounce in it; a bounce inside the
+            # same step as the crossing is not met: the bounce is ~0.2 s before the plane)
+            tau = hmax * (x[0] - plane_x) / (x[0] - x1[0])
+            xs = x.copy()
+            for _ in range(4):
+                xs = rk4(x, tau, prm)
+                vx = xs[3] if xs[3] < -1e-9 else -1e-9
+                tau = tau - (xs[0] - plane_x) / vx
+            xs = rk4(x, tau, prm)
+            Ps = _cov_step(P, x, tau, prm, qa, qw)
+            vx = xs[3]
+            G = np.zeros((3, N))
+            G[0, 1] = 1.0
+            G[0, 0] = -xs[4] / vx
+            G[1, 2] = 1.0
+            G[1, 0] = -xs[5] / vx
+            G[2, 0] = -1.0 / vx
+            C = G @ Ps @ G.T
+            out[0] = 1.0
+            out[1] = xs[1]
+            out[2] = xs[2]
+            out[3] = t + tau
+            out[4] = xs[3]
+            out[5] = xs[4]
+            out[6] = xs[5]
+            for i in range(3):
+                for j in range(3):
+                    out[7 + 3 * i + j] = C[i, j]
+            return out
+        if x1[3] >= 0.0:
+            return out
+        x, P, bounced = x1, P1, b1
+        t += hmax
+    return out

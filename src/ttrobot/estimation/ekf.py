@@ -1,0 +1,235 @@
+"""The spin EKF: the tracking estimator as a per-sample extended Kalman filter with spin in the state, compiled.
+
+After MPI Tübingen's ``ball_prediction`` (a 9-state EKF with spin, started after ~10 samples) and
+Achterhold et al. 2023 (a gray-box EKF): state (p, v, ω) in the world frame, propagated by the force
+law of :class:`ttrobot.physics.forces.BallAero` (RK4) and through the table bounce of
+:class:`ttrobot.physics.bounce.TableBounce` (with its saltation matrix: the bounce's time moves with
+the state), updated by every camera sample. We wrote our own rather than use filterpy because the
+filter must go through the bounce (an event inside a propagation step) and must cost microseconds
+per sample in the control loop: the loops are in :mod:`ttrobot.estimation._ekf_kernel` (numba).
+
+* **Start**: a robust quadratic fit of the first ``n_init`` samples (median-filtered, then gated)
+  gives p and v at the first sample; ω starts at the launcher's range mean with its spread as
+  prior (the robot knows its launcher's settings, never a throw's spin). Where the air has no lift
+  (the paper's world) the spin has no effect on the flight and is held at zero (no variance).
+* **Outliers**: a sample whose innovation is beyond ``gate_sigmas`` (Mahalanobis) and
+  ``gate_floor_m`` is set aside; after ``max_consecutive`` set aside in a row the track's position
+  and velocity variance are inflated (a lost track, not a run of wrong detections).
+  **Drops** are simply a longer propagation.
+* **Incremental**: the filter keeps its state between calls; called with the samples of the same
+  throw plus new ones, it filters only the new ones (the same arithmetic as from scratch, so the
+  answer is a pure function of the samples). Another throw's samples start it again.
+* **Answer**: the same :class:`~ttrobot.estimation.estimator.Estimate` as the other estimators, with
+  p_s, t_s, the incoming velocity v_s at the plane and the standard deviations of p_s and t_s from
+  the covariance carried to the crossing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ttrobot.config import Config
+from ttrobot.estimation import _ekf_kernel as K
+from ttrobot.estimation.estimator import Estimate, NoStrike, _unpack
+from ttrobot.physics.bounce import TableBounce
+from ttrobot.physics.forces import BallAero
+
+
+@dataclass(frozen=True)
+class EKFSettings:
+    """The filter's own constants (what a real tracker would be configured with)."""
+
+    min_samples: int = 8
+    """Samples of the robust start (fewer: ``too_few_samples``)."""
+    noise_floor_m: float = 0.0003
+    """Smallest per-axis noise σ assumed (the model's own error with a noise-free camera)."""
+    gate_sigmas: float = 6.0
+    gate_floor_m: float = 0.004
+    """Innovations under this are never set aside (a noise-free camera's bounce misfit)."""
+    max_consecutive: int = 6
+    lost_inflation: float = 100.0
+    accel_noise_m2_s3: float = 0.02 ** 2
+    """White acceleration noise's density (m²/s³): the model's error between the physics steps."""
+    spin_noise_rad2_s3: float = 1.0
+    spin_floor_rad_s: float = 2.0
+    """Spin prior's smallest σ per axis where there is lift (a launcher range of zero width)."""
+    init_position_std_m: float = 0.003
+    init_velocity_std_m_s: float = 0.3
+    bounce_position_std_m: float = 0.003
+    """The simulated contact falls on a physics step (1/960 s)."""
+    bounce_velocity_std_m_s: float = 0.015
+    """Outgoing velocity of the bounce model, per axis (measured: the simulator's impact is 0.019 m/s high in v_z)."""
+    bounce_spin_std_rad_s: float = 10.0
+    step_s: float = 1.0 / 480.0
+    """RK4 step between samples."""
+    predict_step_s: float = 1.0 / 120.0
+    """RK4 step of the prediction to the plane (RK4 at 8 ms is within 1 µm of 2 ms on these flights; the bounce is met inside a step)."""
+    horizon_s: float = 2.0
+
+
+class SpinEKF:
+    """Every sample so far, filtered -> p_s, t_s, the incoming velocity and their standard deviations.
+
+    Args:
+        cfg: the config (air, ball, table, camera noise, launcher spin ranges, strike window, gravity).
+        settings: the filter's constants.
+    """
+
+    tracks = True
+    """The agent reads this: decide from the estimate's uncertainty and keep correcting."""
+
+    def __init__(self, cfg: Config, settings: EKFSettings | None = None, card: dict[str, Any] | None = None) -> None:
+        self.cfg = cfg
+        self.card = card or {}
+        self.s = s = settings or EKFSettings()
+        aero, tb = BallAero.from_config(cfg), TableBounce.from_config(cfg)
+        self.prm = np.array([aero.g_m_s2, aero.k_lin_1_s, aero.k_drag_1_m, aero.k_lift, aero.k_spin_1_s,
+                             tb.restitution, tb.friction, tb.radius_m, tb.kappa, 1.0 if tb.rolling_cap else 0.0])
+        self.spin = aero.k_lift != 0.0
+        self.sigma = max(float(cfg.camera.noise_std_m), s.noise_floor_m)
+        self.frame_s = 1.0 / float(cfg.camera.rate_hz)
+        self.qw = s.spin_noise_rad2_s3 if self.spin else 0.0
+        self.kcfg = np.array([self.sigma ** 2, s.gate_sigmas ** 2, s.gate_floor_m, s.accel_noise_m2_s3, self.qw,
+                              s.step_s, float(s.max_consecutive), s.lost_inflation])
+        qb = np.r_[np.full(3, s.bounce_position_std_m ** 2), np.full(3, s.bounce_velocity_std_m_s ** 2),
+                   np.full(3, s.bounce_spin_std_rad_s ** 2 if self.spin else 0.0)]
+        self.Qb = np.diag(qb)
+        la = cfg.launcher
+        lo = np.array([la.spin_x_rad_s[0], la.spin_y_rad_s[0], la.spin_z_rad_s[0]], float)
+        hi = np.array([la.spin_x_rad_s[1], la.spin_y_rad_s[1], la.spin_z_rad_s[1]], float)
+        self.w_mean = 0.5 * (lo + hi) if self.spin else np.zeros(3)
+        self.w_std = np.maximum((hi - lo) / np.sqrt(12.0), s.spin_floor_rad_s) if self.spin else np.zeros(3)
+        sw = cfg.strike_window
+        self._a = float(sw.plane_x_m)
+        self._window = (float(sw.y_min_m), float(sw.y_max_m), float(sw.z_min_m), float(sw.z_max_m))
+        self._key: tuple[float, ...] | None = None
+        self._n = 0
+        self._x = np.zeros(K.N)
+        self._P = np.eye(K.N)
+        self._st = np.zeros(5)
+        self._xm = np.zeros(K.N)
+        self._D = np.zeros((0, 4))
+        self._warm()
+
+    def _warm(self) -> None:
+        """Compile (or load) the kernels now, so that no estimate pays for it in the control loop."""
+        t = np.arange(self.s.min_samples + 2) / 240.0
+        p = np.column_stack([2.7 - 5.8 * t, 0.7 + 0.0 * t, 0.5 - 4.9 * t * t])
+        self.estimate(np.column_stack([t, p]))
+        self._key = None
+
+    # ------------------------------------------------------------------ start
+    def _start(self, T: np.ndarray, Y: np.ndarray) -> None:
+        """The state at the first sample from a robust quadratic fit of the first samples."""
+        n = self.s.min_samples
+        Tn, Yn = T[:n] - T[0], Y[:n]
+        Ym = Yn.copy()
+        Ym[1:-1] = np.median(np.stack([Yn[:-2], Yn[1:-1], Yn[2:]]), axis=0)
+        A = np.column_stack([np.ones_like(Tn), Tn, Tn * Tn])
+        c = np.linalg.lstsq(A, Ym, rcond=None)[0]
+        gate = self.s.gate_sigmas * self.sigma + self.s.gate_floor_m
+        keep = np.linalg.norm(Yn - A @ c, axis=1) <= gate
+        if keep.sum() >= 4:
+            c = np.linalg.lstsq(A[keep], Yn[keep], rcond=None)[0]
+        s = self.s
+        self._x = np.r_[c[0], c[1], self.w_mean]
+        self._P = np.diag(np.r_[np.full(3, max(s.init_position_std_m, 2 * self.sigma) ** 2),
+                                np.full(3, s.init_velocity_std_m_s ** 2), self.w_std ** 2])
+        self._st = np.array([float(T[0]), 0.0, -1.0, 0.0, 0.0])
+        self._xm = np.zeros(K.N)
+        self._n = 0
+        self._D = np.zeros((0, 4))
+
+    # ------------------------------------------------------------------ the estimate
+    def estimate(self, samples: Sequence[Any] | np.ndarray) -> Estimate | NoStrike:
+        """Filter the samples not yet filtered and predict the crossing; never raises on bad samples."""
+        try:
+            n = len(samples)
+            D = self._continued(samples, n)
+            if D is None:
+                D = self._rows(samples, 0, n)
+                self._key = None
+        except (TypeError, ValueError, IndexError) as exc:
+            return NoStrike("malformed", f"a sample must be (t_s, p_m) with a 3-vector p_m: {exc}")
+        if n < self.s.min_samples:
+            return NoStrike("too_few_samples", f"the tracker needs {self.s.min_samples} samples, got {n}")
+        if not np.all(np.isfinite(D)):
+            self._key = None
+            return NoStrike("non_finite", "samples hold NaN or infinity")
+        if np.any(np.diff(D[:, 0]) <= 0.0):
+            D = D[np.argsort(D[:, 0], kind="stable")]
+            if np.any(np.diff(D[:, 0]) <= 0.0):
+                self._key = None
+                return NoStrike("bad_time_step", "two samples carry the same time stamp")
+            self._key = None  # out of order: filter them again in order
+        if self._key is None:
+            self._key = tuple(float(v) for v in D[0])
+            self._start(D[:, 0], D[:, 1:4])
+        T, Y = np.ascontiguousarray(D[:, 0]), np.ascontiguousarray(D[:, 1:4])
+        self._x, self._P = K.run(T, Y, self._n, self._x, self._P, self._st, self._xm, self.prm, self.kcfg, self.Qb)
+        self._n = n
+        self._D = D
+        return self._answer(T)
+
+    @staticmethod
+    def _rows(samples: Sequence[Any] | np.ndarray, i0: int, i1: int) -> np.ndarray:
+        """Samples ``i0:i1`` as rows (t, x, y, z)."""
+        if isinstance(samples, np.ndarray) and samples.ndim == 2 and samples.shape[1] == 4:
+            return np.asarray(samples[i0:i1], float)
+        return np.asarray([_unpack(samples[i]) for i in range(i0, i1)], float).reshape(i1 - i0, 4)
+
+    def _continued(self, samples: Sequence[Any] | np.ndarray, n: int) -> np.ndarray | None:
+        """All rows, when ``samples`` are those filtered so far (same first and last) plus new ones; else None."""
+        k = self._n
+        if self._key is None or k == 0 or n < k:
+            return None
+        first, last = self._rows(samples, 0, 1)[0], self._rows(samples, k - 1, k)[0]
+        if not (np.array_equal(first, self._D[0]) and np.array_equal(last, self._D[k - 1])):
+            return None
+        new = self._rows(samples, k, n)
+        if len(new) and new[0, 0] <= last[0]:
+            return None
+        return np.vstack([self._D, new]) if len(new) else self._D
+
+    def _answer(self, T: np.ndarray) -> Estimate | NoStrike:
+        x, P, st = self._x, self._P, self._st
+        if x[3] >= 0.0:
+            return NoStrike("moving_away", f"filtered v_x = {x[3]:.4g} m/s: the ball does not come toward the robot")
+        if x[0] <= self._a:
+            return NoStrike("past_plane", f"the ball is at x = {x[0]:.4g} m, not beyond the plane x = {self._a} m")
+        s = self.s
+        out = K.predict(x, P, self._a, st[1] > 0.5, s.predict_step_s, s.horizon_s, self.prm, s.accel_noise_m2_s3,
+                        self.qw, self.Qb)
+        if out[0] < 0.5:
+            return NoStrike("past_plane", "the filtered flight does not reach the striking plane")
+        t_now = float(st[0])
+        p_s = np.array([self._a, out[1], out[2]])
+        t_s = t_now + float(out[3])
+        C = out[7:16].reshape(3, 3)
+        std = np.sqrt(np.maximum(np.diag(C), 0.0))
+        y_lo, y_hi, z_lo, z_hi = self._window
+        if not (y_lo <= p_s[1] <= y_hi and z_lo <= p_s[2] <= z_hi):
+            return NoStrike("outside_window", f"predicted p_s = ({p_s[1]:.4f}, {p_s[2]:.4f}) (y, z) m is outside the strike "
+                                              f"window y [{y_lo}, {y_hi}], z [{z_lo}, {z_hi}]")
+        # p0 and v0 as the paper's estimator gives them (the strike planner learnt on them): the filtered
+        # flight before the bounce carried back to the first sample and half a frame after it
+        xb, tb = (self._xm, float(st[2])) if st[1] > 0.5 else (x, t_now)
+        t0 = float(T[0])
+        x0 = K.flow(xb, t0 - tb, s.step_s, self.prm)
+        xv = K.flow(x0, 0.5 * self.frame_s, s.step_s, self.prm)
+        n_rej = int(st[3])
+        return Estimate(
+            p_s_m=p_s, t_s=t_s, v0_m_s=xv[3:6].copy(), p0_m=x0[0:3].copy(), p_k_m=p_s.copy(), t_k=t_s,
+            delta_m=np.zeros(3), delta_t_s=0.0, t_data_s=float(T[-1]), used_residual=False,
+            p_s_std_m=np.array([0.0, std[0], std[1]]), t_s_std_s=float(std[2]), v_s_m_s=out[4:7].copy(),
+            n_samples=int(len(T) - n_rej), n_rejected=n_rej, method="tracking",
+        )
+
+    @property
+    def spin_rad_s(self) -> np.ndarray:
+        """The filter's current spin estimate (3,) (zeros where the air has no lift)."""
+        return self._x[6:9].copy()

@@ -1,0 +1,162 @@
+"""The spin EKF: its compiled flight and bounce against BallAero / TableBounce, and the filter on spinning flights."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from ttrobot.config import Config, load_config, replace
+from ttrobot.estimation import _ekf_kernel as K
+from ttrobot.estimation.ekf import SpinEKF
+from ttrobot.physics.bounce import TableBounce
+from ttrobot.physics.forces import BallAero
+
+RATE = 240.0
+
+
+@pytest.fixture(scope="module")
+def lab() -> Config:
+    return load_config("configs/lab.toml")
+
+
+def _camera(cfg: Config, sigma: float) -> Config:
+    return replace(cfg, camera=dataclasses.replace(cfg.camera, noise_std_m=sigma))
+
+
+def _flight(cfg: Config, x0: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """BallAero integrated by scipy (rtol 1e-10) with TableBounce at z = r: positions at ``t``, crossing (p, t)."""
+    aero, tb, r, a = BallAero.from_config(cfg), TableBounce.from_config(cfg), cfg.ball.radius_m, cfg.strike_window.plane_x_m
+
+    def f(_t: float, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[3:6], aero.acceleration(x[3:6], x[6:9]), aero.spin_rate(x[6:9])])
+
+    def ground(_t: float, x: np.ndarray) -> float:
+        return x[2] - r
+
+    def plane(_t: float, x: np.ndarray) -> float:
+        return x[0] - a
+
+    ground.terminal = plane.terminal = True  # type: ignore[attr-defined]
+    ground.direction = -1  # type: ignore[attr-defined]
+    s1 = solve_ivp(f, (0, 2), x0, rtol=1e-10, atol=1e-12, events=ground, dense_output=True)
+    tb_s = float(s1.t_events[0][0])
+    xb = s1.y_events[0][0].copy()
+    v2, w2 = tb.apply(xb[3:6], xb[6:9])
+    s2 = solve_ivp(f, (tb_s, 3), np.r_[xb[0:3], v2, w2], rtol=1e-10, atol=1e-12, events=plane, dense_output=True)
+    P = np.array([s1.sol(x)[:3] if x < tb_s else s2.sol(x)[:3] for x in t])
+    return P, s2.y_events[0][0][:3], float(s2.t_events[0][0])
+
+
+# a topspin ball with some sidespin, as the lab's launcher throws them (rad/s)
+X0 = np.r_[2.70, 0.75, 0.55, -5.8, 0.1, 0.3, 0.0, -250.0, 80.0]
+
+
+def test_compiled_flight_and_bounce_are_ballaero_and_tablebounce(lab: Config) -> None:
+    ekf = SpinEKF(lab)
+    aero = BallAero.from_config(lab)
+
+    def f(_t: float, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[3:6], aero.acceleration(x[3:6], x[6:9]), aero.spin_rate(x[6:9])])
+
+    ref = solve_ivp(f, (0, 0.3), X0, rtol=1e-11, atol=1e-13).y[:, -1]
+    # RK4 at 1/480 s over 0.3 s: within 1 µm of scipy (the estimator's own step; the camera's noise is 2 mm)
+    assert np.max(np.abs(K.flow(X0, 0.3, 1 / 480, ekf.prm)[:6] - ref[:6])) < 1e-6
+    rng = np.random.default_rng(0)
+    tb = TableBounce.from_config(lab)
+    for _ in range(20):
+        x = np.r_[0.0, 0.0, lab.ball.radius_m, rng.uniform(-7, -3), rng.uniform(-1, 1), rng.uniform(-4, -1),
+                  rng.uniform(-300, 300, 3)]
+        v2, w2 = tb.apply(x[3:6], x[6:9])
+        y = K.bounce(x, ekf.prm)
+        assert np.allclose(y[3:6], v2, atol=1e-12) and np.allclose(y[6:9], w2, atol=1e-9)  # the same law, same arithmetic
+
+
+def test_spinning_flight_through_the_bounce_at_2_mm(lab: Config) -> None:
+    c = _camera(lab, 0.002)
+    t = np.arange(int(0.6 * RATE)) / RATE
+    P, p_s, t_s = _flight(c, X0, t)
+    rng = np.random.default_rng(1)
+    pre, post = [], []
+    for _ in range(8):
+        S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P) if x < t_s - 0.05]
+        e = SpinEKF(c).estimate(S)
+        assert e.ok
+        post.append(np.linalg.norm(e.p_s_m[1:] - p_s[1:]))
+        assert abs(e.t_s - t_s) < 0.002  # 2 ms: the residual's own bar for t_s
+        e1 = SpinEKF(c).estimate([s for s in S if s[0] < 0.12])
+        assert e1.ok
+        pre.append(np.linalg.norm(e1.p_s_m[1:] - p_s[1:]) / max(float(np.max(e1.p_s_std_m)), 1e-9))
+    # 50 ms before the plane, with ~35 post-bounce samples: within the 5 mm aim of issue 12
+    assert np.median(post) < 0.003
+    # early (29 samples, before the bounce) the error is what its uncertainty says (under 3 sigma in 7 of 8)
+    assert np.sum(np.asarray(pre) < 3.0) >= 7
+
+
+def test_spin_is_learnt_from_the_flight(lab: Config) -> None:
+    c = _camera(lab, 0.001)
+    t = np.arange(50) / RATE  # 0.2 s, before the bounce
+    P, _, _ = _flight(c, X0, t)
+    rng = np.random.default_rng(2)
+    ekf = SpinEKF(c)
+    assert ekf.estimate([(float(x), p + rng.normal(0, 0.001, 3)) for x, p in zip(t, P)]).ok
+    # the spin across the flight (y: top/back, z: side) from the Magnus curve: within 25% of the truth,
+    # where the prior (the launcher's range) says 0 +- 181 / 73 rad/s
+    assert abs(ekf.spin_rad_s[1] - X0[7]) < 0.25 * abs(X0[7])
+    assert abs(ekf.spin_rad_s[2] - X0[8]) < 0.25 * abs(X0[8])
+
+
+def test_outliers_and_drops(lab: Config) -> None:
+    c = _camera(lab, 0.001)
+    t = np.arange(60) / RATE
+    P, _, _ = _flight(c, X0, t)
+    rng = np.random.default_rng(3)
+    keep = rng.random(len(t)) > 0.2  # 20% of the frames dropped
+    S = [(float(x), p + rng.normal(0, 0.001, 3)) for x, p, k in zip(t, P, keep) if k]
+    clean = SpinEKF(c).estimate(S)
+    S[12] = (S[12][0], S[12][1] + np.array([0.0, 0.3, -0.2]))  # wrong detections 20-36 cm off
+    S[30] = (S[30][0], S[30][1] + np.array([0.2, 0.0, 0.0]))
+    bad = SpinEKF(c).estimate(S)
+    assert bad.ok and clean.ok and bad.n_rejected >= 2
+    # without the two outliers the filter is the clean one (0.5 mm: a gated sample changes nothing)
+    assert np.linalg.norm(bad.p_s_m - clean.p_s_m) < 0.0005
+
+
+def test_incremental_is_the_same_as_from_scratch(lab: Config) -> None:
+    c = _camera(lab, 0.002)
+    t = np.arange(90) / RATE
+    P, _, _ = _flight(c, X0, t)
+    rng = np.random.default_rng(4)
+    S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]
+    ekf = SpinEKF(c)
+    for k in range(8, len(S)):
+        inc = ekf.estimate(S[:k])
+    fresh = SpinEKF(c).estimate(S)
+    inc = ekf.estimate(S)
+    assert inc.ok and fresh.ok
+    assert np.array_equal(inc.p_s_m, fresh.p_s_m) and inc.t_s == fresh.t_s  # bit for bit: a pure function of the samples
+    # another throw's samples start it again
+    other = [(s[0], s[1] + np.array([0.0, 0.1, 0.0])) for s in S[:40]]
+    assert np.array_equal(ekf.estimate(other).p_s_m, SpinEKF(c).estimate(other).p_s_m)
+
+
+@pytest.mark.parametrize("bad,reason", [([], "too_few_samples"), ([(0.0, [1, 2])] * 10, "malformed"),
+                                        ([(0.0, [np.nan, 0, 0])] * 10, "non_finite"),
+                                        ([(0.0, [2.0, 0.7, 0.3])] * 10, "bad_time_step")])
+def test_bad_input_is_a_typed_no_strike(lab: Config, bad: list, reason: str) -> None:
+    r = SpinEKF(lab).estimate(bad)
+    assert not r.ok and r.reason == reason
+
+
+def test_paper_world_holds_spin_at_zero(cfg: Config) -> None:
+    """No lift: the spin cannot be seen in flight, so it is not a free state (the paper's bounce then stays exact)."""
+    ekf = SpinEKF(_camera(cfg, 0.002))
+    t = np.arange(40) / RATE
+    x0 = X0.copy()
+    x0[6:9] = 0.0
+    P, p_s, _ = _flight(cfg, x0, t)
+    rng = np.random.default_rng(5)
+    assert ekf.estimate([(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]).ok
+    assert np.all(ekf.spin_rad_s == 0.0)
