@@ -64,6 +64,14 @@ def _out_dir(text: str) -> Path:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _in_dir(text: str) -> Path:
+    """An argparse type: an existing folder to read (e.g. another run's results)."""
+    p = Path(text)
+    if not p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a folder (give a results folder, e.g. results/paper)")
+    return p
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread like Ctrl-C, so every command stops and cleans up the same way."""
 
@@ -208,6 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     _pool(p, default=2)
     _models(p, "where the trained models go (default: models/)")
     p.add_argument("--force", action="store_true", help="redo finished steps")
+    p.add_argument("--beside", type=_in_dir, default=None, metavar="DIR",
+                   help="set every headline figure beside those of another results folder (e.g. the paper world's)")
 
     p = _cmd(sub, "demo", "ttrobot.experiments.demo:cli", "watch one episode (window, or MP4/GIF rendered headless)")
     p.add_argument("--seed", type=_seed, default=0)

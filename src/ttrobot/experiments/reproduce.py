@@ -65,9 +65,43 @@ class Step:
     """Names of the earlier steps whose output this one reads (found from its argv by :func:`build_steps`)."""
 
 
+def strike_point_source(cfg: Config) -> str:
+    """Where the strike data's p_s comes from: the paper's two-sample estimator in a world where it places the arm
+    (no lift, a noise-free camera: the paper's), else the tracking estimator the robot plays with (in ``lab.toml``
+    the two samples put p_s 5-30 cm off, and the strike data would learn from strikes that missed)."""
+    from ttrobot.physics.forces import BallAero  # noqa: PLC0415
+
+    two_samples_work = BallAero.from_config(cfg).k_lift == 0.0 and cfg.camera.noise_std_m == 0.0 and \
+        cfg.camera.outlier_probability == 0.0
+    return "estimator" if two_samples_work else "tracking"
+
+
+NOISE_FREE_CAMERA = "config_noise_free_camera.toml"
+"""The config with a noise-free camera (the paper's [camera]: no noise, latency, drops, outliers), for issue 11's aim."""
+
+
+def noise_free_camera_toml(text: str, cfg: Config) -> str:
+    """``text`` (a config file) with its ``[camera]`` section replaced by a noise-free camera at the same rate."""
+    import re  # noqa: PLC0415
+
+    lo, hi = cfg.camera.outlier_distance_m
+    block = ("[camera]\n# noise-free (written by ttrobot reproduce for the noise-free evaluation; only this section differs)\n"
+             f"rate_hz = {cfg.camera.rate_hz!r}\nnoise_std_m = 0.0\nlatency_s = 0.0\ndrop_probability = 0.0\n"
+             f"outlier_probability = 0.0\noutlier_distance_m = [{lo!r}, {hi!r}]\nclock_jitter_s = 0.0\n\n")
+    new, n = re.subn(r"(?ms)^\[camera\]\s*$.*?(?=^\[)", block, text)
+    if n != 1:
+        raise ValueError("the config has no [camera] section followed by another section")
+    return new
+
+
 def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, models: Path = Path("models"),
-                backend: str = "local", ray_address: str | None = None) -> list[Step]:
-    """The commands of the reproduction; models go to ``models`` (the one models location every command reads)."""
+                backend: str = "local", ray_address: str | None = None, strike_point: str = "estimator",
+                noise_free: Path | None = None) -> list[Step]:
+    """The commands of the reproduction; models go to ``models`` (the one models location every command reads).
+
+    ``strike_point``: the strike data's source (:func:`strike_point_source`). ``noise_free``: a config file with a
+    noise-free camera: the tracking estimator is evaluated under it too (the lab world's issue-11 aim).
+    """
     d, m, ev = out / "data", Path(models), out / "evaluation"
     w = ["--workers", str(workers)]
     if backend != "local":
@@ -82,7 +116,7 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
         Step("Fig. 5 planners", ["experiment", "planners", "--targets", str(sizes.planner_targets), "--out", str(out / "fig5"),
                                  "--executions", str(sizes.planner_executions), *w], out / "fig5"),
         Step("collect strike data", ["collect", "strike", "--throws", str(sizes.strike_throws), "--seed", "1",
-                                     "--out", str(d / "strike.parquet"), "--strike-point", "estimator",
+                                     "--out", str(d / "strike.parquet"), "--strike-point", strike_point,
                                      "--estimator", str(m / "residual"), "--resume", *w], d / "strike.parquet"),
         Step("train strike planner", ["train", "strike", "--data", str(d / "strike.parquet"), "--out", str(m / "strike")],
              m / "strike"),
@@ -111,6 +145,11 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
     if config is not None:
         for s in steps:
             s.argv += ["--config", str(config)]
+    if noise_free is not None:
+        steps.insert(len(steps) - 1, Step(
+            "evaluate, tracking estimator, noise-free camera",
+            ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(m), "--estimator", "tracking",
+             "--json", str(ev / "tracking_noise_free.json"), *w, "--config", str(noise_free)], ev / "tracking_noise_free.json"))
     for i, s in enumerate(steps):
         paths = [Path(a) for a in s.argv]
         # an argument that is an earlier step's output, or a folder holding it (``--models m``)
@@ -153,13 +192,21 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
 
 
 def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path | None, force: bool,
-        models: Path = Path("models"), backend: str = "local", ray_address: str | None = None) -> dict[str, Any]:
+        models: Path = Path("models"), backend: str = "local", ray_address: str | None = None,
+        beside: Path | None = None) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     from ttrobot.config import DEFAULT_CONFIG_PATH  # noqa: PLC0415
 
-    write_bytes(out / "config.toml", Path(config_path or DEFAULT_CONFIG_PATH).read_bytes())
+    src_text = Path(config_path or DEFAULT_CONFIG_PATH).read_bytes()
+    write_bytes(out / "config.toml", src_text)
     write_text(out / "config.resolved.json", json.dumps(cfg.to_dict(), indent=2) + "\n")
-    steps = build_steps(out, sizes, workers, config_path, models=models, backend=backend, ray_address=ray_address)
+    noise_free = None
+    cam = cfg.camera
+    if cam.noise_std_m or cam.latency_s or cam.drop_probability or cam.outlier_probability or cam.clock_jitter_s:
+        noise_free = out / NOISE_FREE_CAMERA
+        write_text(noise_free, noise_free_camera_toml(src_text.decode(), cfg))
+    steps = build_steps(out, sizes, workers, config_path, models=models, backend=backend, ray_address=ray_address,
+                        strike_point=strike_point_source(cfg), noise_free=noise_free)
     t0 = time.perf_counter()
     ran: set[str] = set()
     with _backend_session(backend, workers, ray_address):
@@ -175,7 +222,7 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
             "sizes": sizes.__dict__, "workers": workers, "models": str(models), "version": __version__,
             "config_hash": cfg.hash()}
     write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
-    write_report(out, cfg, info)
+    write_report(out, cfg, info, beside=beside)
     return info
 
 
@@ -216,7 +263,62 @@ def _section(out: Path, folder: str, title: str, lines: list[str]) -> None:
         lines.append(f"Data: {csvs}\n")
 
 
-def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
+def _figures(out: Path) -> dict[str, str]:
+    """The headline figures of one results folder, as printable strings by name (missing ones absent)."""
+    f: dict[str, str] = {}
+
+    def pct(x: Any) -> str:
+        return "—" if x is None else f"{100 * x:.1f}%"
+
+    for key, name in (("residual", "paper's estimator + residual"), ("prior_only", "physics prior only"),
+                      ("tracking", "tracking estimator"), ("tracking_noise_free", "tracking estimator, noise-free camera")):
+        d = _read_json(out / "evaluation" / f"{key}.json")
+        if not d:
+            continue
+        f[f"interception, {name}"] = pct(d.get("interception_rate"))
+        f[f"return, {name}"] = pct(d.get("return_rate"))
+        le = d.get("landing_error_m", {})
+        if le.get("median") is not None:
+            f[f"landing error median / p90, {name}"] = f"{100 * le['median']:.1f} / {100 * le['p90']:.1f} cm"
+        hp = d.get("hitting_point_error_m", {}).get("at_strike", {})
+        if hp.get("median") is not None:
+            f[f"hitting-point error at the strike median, {name}"] = _mm(hp["median"])
+        t = d.get("timing_ms", {}).get("decision_total", {})
+        if t.get("p99") is not None:
+            f[f"decision p50 / p99 (wall), {name}"] = f"{t['p50']:.2f} / {t['p99']:.2f} ms"
+        c = d.get("timing_ms_extra", {}).get("correction", {})
+        if c.get("p99") is not None:
+            f[f"correction p50 / p99 (wall), {name}"] = f"{c['p50']:.2f} / {c['p99']:.2f} ms"
+        f[f"collisions / limit violations, {name}"] = f"{d.get('collisions')} / {d.get('limit_violations')}"
+    t1 = _read_json(out / "table1" / "table1.json")
+    if t1:
+        for r in t1.get("rows", []):
+            if str(r.get("model", "")).startswith("Residual MLP") or r.get("model") == "Physics prior":
+                f[f"Table I MAE y / z, {r['model'].split(' (')[0]}"] = f"{_mm(r.get('mae_y'))} / {_mm(r.get('mae_z'))}"
+    t2 = _read_json(out / "table2" / "table2.json")
+    if t2 and t2.get("rows"):
+        r = t2["rows"][0]
+        f[f"Table II R² roll / pitch, {r['model']}"] = " / ".join(f"{x:.2f}" for x in r["r2"][:2])
+    f6 = _read_json(out / "fig6" / "landing_summary.json")
+    if f6 and f6.get("landing_error_median_m") is not None:
+        f["Fig. 6 landing error median"] = f"{100 * f6['landing_error_median_m']:.1f} cm"
+    return f
+
+
+def beside_section(out: Path, other: Path) -> list[str]:
+    """This run's headline figures beside another results folder's (e.g. the paper world's beside the lab's)."""
+    mine, theirs = _figures(out), _figures(other)
+    other_cfg = _read_json(other / "run.json") or {}
+    lines = [f"\n## Beside `{other}`\n",
+             f"This run (config hash `{(_read_json(out / 'run.json') or {}).get('config_hash', '?')}`) and `{other}` "
+             f"(config hash `{other_cfg.get('config_hash', '?')}`), figure by figure; — where one run did not make it.\n",
+             f"| figure | this run | {other} |", "|---|---|---|"]
+    for k in list(mine) + [k for k in theirs if k not in mine]:
+        lines.append(f"| {k} | {mine.get(k, '—')} | {theirs.get(k, '—')} |")
+    return lines
+
+
+def write_report(out: Path, cfg: Config, info: dict[str, Any], beside: Path | None = None) -> Path:
     lines = ["# ttrobot: reproduction of *Learning to Strike for Robotic Table Tennis*\n",
              f"ttrobot {__version__}; config hash `{cfg.hash()}` (resolved config: `config.resolved.json`, "
              f"source: `config.toml`); {info['workers']} worker(s); total {info['total_s'] / 60:.1f} min.\n"]
@@ -258,8 +360,16 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
                          f"hitting-point error at the strike median {_mm(hp['median'])}, "
                          f"{tr['corrections_per_throw']:.1f} corrections per throw, "
                          f"{tr['collisions']} collisions, {tr['limit_violations']} limit violations.\n")
+        nf = _read_json(out / "evaluation" / "tracking_noise_free.json")
+        if nf:
+            lines.append("The tracking estimator with a noise-free camera (`" + NOISE_FREE_CAMERA + "`: only [camera] differs), "
+                         f"same throws: interception {100 * nf['interception_rate']:.1f}%, return "
+                         f"{100 * nf['return_rate']:.1f}%, {nf['collisions']} collisions, "
+                         f"{nf['limit_violations']} limit violations.\n")
     else:
         lines.append("_evaluation not produced_\n")
+    if beside is not None:
+        lines += beside_section(out, beside)
     _section(out, "noise", "Camera noise: paper vs tracking estimator (issue 12)", lines)
     _section(out, "table1", "Table I: striking point estimation", lines)
     _section(out, "fig5", "Fig. 5: planning times", lines)
@@ -310,7 +420,7 @@ def _where(args: argparse.Namespace) -> dict[str, Any]:
 
 def cli(args: argparse.Namespace, cfg: Config) -> int:
     info = run(cfg, Path(args.out), Sizes.for_throws(args.throws), workers=args.workers, config_path=args.config,
-               force=args.force, **_where(args))
+               force=args.force, beside=getattr(args, "beside", None), **_where(args))
     print(f"\nreproduction finished in {info['total_s'] / 60:.1f} min")
     print(headline(Path(args.out)))
     print(f"report: {Path(args.out) / 'report.md'}")
