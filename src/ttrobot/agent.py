@@ -146,7 +146,7 @@ class Agent:
         }
         if self.tracks:
             self._rec.update({"estimator": "tracking", "decision_samples": None, "decision_std_m": None,
-                              "corrections": 0, "correction_ms": [], "corrections_refused": 0,
+                              "corrections": 0, "correction_ms": [], "correction_cpu_ms": [], "corrections_refused": 0,
                               "p_s_final_m": None, "t_s_final_s": None, "final_samples": None, "rejected_samples": 0})
 
     def record(self) -> dict[str, Any]:
@@ -258,7 +258,7 @@ class Agent:
 
         ag = self.cfg.agent
         rec = self._rec
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         est = self.estimator.estimate(samples)
         self._t_next_correction = t_s + ag.correction_period_s
         if not est.ok:
@@ -286,6 +286,7 @@ class Agent:
                     accepted = True
         wall = time.perf_counter() - w0
         rec["correction_ms"].append(1e3 * wall)
+        rec["correction_cpu_ms"].append(1e3 * (time.thread_time() - c0))
         if accepted:
             rec["corrections"] += 1
         else:

@@ -131,7 +131,7 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     failures = Counter(e["outcome"] for e in episodes if e["outcome"] != "returned")
     timing = {k: _pct([e["agent"]["timings_ms"][k] for e in episodes if e["agent"]["timings_ms"].get(k) is not None])
               for k in TIMING_KEYS}
-    dec_err, fin_err, corr_ms, n_corr = [], [], [], []
+    dec_err, fin_err, corr_ms, corr_cpu, n_corr = [], [], [], [], []
     for e in episodes:
         a, c = e["agent"], e.get("crossing_no_arm_m") or e.get("crossing_true_m")
         if c is not None and a.get("p_s_est_m") is not None:
@@ -139,8 +139,9 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
             final = a.get("p_s_final_m") or a["p_s_est_m"]
             fin_err.append(float(np.linalg.norm(np.subtract(final[1:], c[1:]))))
         corr_ms.extend(a.get("correction_ms", []))
+        corr_cpu.extend(a.get("correction_cpu_ms", []))
         n_corr.append(int(a.get("corrections", 0)))
-    timing_extra = {"correction": _pct(corr_ms)}
+    timing_extra = {"correction": _pct(corr_ms), "correction_cpu": _pct(corr_cpu)}
     return {
         "throws": n,
         "hitting_point_error_m": {

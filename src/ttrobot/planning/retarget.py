@@ -59,6 +59,25 @@ class Retargeted:
         sdd = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (T * T)
         return q + s @ self.dq, qd + sd @ self.dq, qdd + sdd @ self.dq
 
+    def sample_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sample` at each of ``t`` (M,): arrays (M, 6), vectorised over the times and the shifts."""
+        t = np.asarray(t, float)
+        q, qd, qdd = _sample_many(self.base, t)
+        T = self.T_s[None, :]
+        u = np.clip((t[:, None] - self.t0_s[None, :]) / T, 0.0, 1.0)
+        s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+        sd = 30.0 * u * u * (1.0 - u) ** 2 / T
+        sdd = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (T * T)
+        return q + s @ self.dq, qd + sd @ self.dq, qdd + sdd @ self.dq
+
+
+def _sample_many(traj: Any, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``traj`` at each of ``t``: its own vectorised ``sample_many`` where it has one."""
+    if hasattr(traj, "sample_many"):
+        return traj.sample_many(t)  # type: ignore[no-any-return]
+    out = [traj.sample(float(x)) for x in t]
+    return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out])
+
 
 def retarget(base: Any, t0_s: float, dq: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, *,
              t_min_s: float = 0.02, t_max_s: float = 0.5, samples: int = 24) -> Retargeted | None:
@@ -73,14 +92,8 @@ def retarget(base: Any, t0_s: float, dq: np.ndarray, v_max: np.ndarray, a_max: n
         T = float(np.max(np.concatenate([[t_min_s], 1.875 * mag / v_max, np.sqrt(5.774 * mag / a_max)])))
     while T <= t_max_s:
         cand = Retargeted.of(base, t0_s, T, dq)
-        ts = t0_s + np.linspace(0.0, T, samples)
-        ok = True
-        for t in ts:
-            _, qd, qdd = cand.sample(float(t))
-            if np.any(np.abs(qd) > v_max) or np.any(np.abs(qdd) > a_max):
-                ok = False
-                break
-        if ok:
+        _, qd, qdd = cand.sample_many(t0_s + np.linspace(0.0, T, samples))
+        if not (np.any(np.abs(qd) > v_max) or np.any(np.abs(qdd) > a_max)):
             return cand
         T *= 1.3
     return None
@@ -89,4 +102,4 @@ def retarget(base: Any, t0_s: float, dq: np.ndarray, v_max: np.ndarray, a_max: n
 def sample_positions(traj: Any, t0_s: float, t1_s: float, step_s: float) -> np.ndarray:
     """Positions (K, 6) of ``traj`` from ``t0_s`` to ``t1_s`` every ``step_s`` (both ends included)."""
     n = max(2, int(np.ceil((t1_s - t0_s) / step_s)) + 1)
-    return np.array([traj.sample(float(t))[0] for t in np.linspace(t0_s, t1_s, n)])
+    return _sample_many(traj, np.linspace(t0_s, t1_s, n))[0]

@@ -68,9 +68,33 @@ class Trajectory:
         return g.q_a + s * g.dq, sd * g.dq, sdd * g.dq
 
     def sample_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``sample`` at each of ``t`` (T,): arrays (T, 6)."""
-        out = [self.sample(float(x)) for x in np.asarray(t, float)]
-        return (np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out]))
+        """``sample`` at each of ``t`` (T,): arrays (T, 6), vectorised (the online re-targeting checks whole tails)."""
+        t = np.asarray(t, float)
+        n = len(t)
+        if not self._segs:
+            return np.repeat(self.waypoints[:1], n, axis=0), np.zeros((n, 6)), np.zeros((n, 6))
+        k = np.clip(np.searchsorted(self._starts, t, side="right") - 1, 0, len(self._segs) - 1)
+        segs = self._segs
+        t0 = self._starts[k]
+        a = np.array([g.s_ddot_max for g in segs])[k]
+        v = np.array([g.s_dot_max for g in segs])[k]
+        ta = np.array([g.t_acc_s for g in segs])[k]
+        tc = np.array([g.t_coast_s for g in segs])[k]
+        dur = np.array([g.duration_s for g in segs])[k]
+        qa = np.array([g.q_a for g in segs])[k]
+        dq = np.array([g.dq for g in segs])[k]
+        tau = t - t0
+        rem = np.maximum(dur - tau, 0.0)
+        acc, coast = tau < ta, (tau >= ta) & (tau < ta + tc)
+        s = np.where(acc, 0.5 * a * tau * tau, np.where(coast, 0.5 * a * ta * ta + v * (tau - ta), 1.0 - 0.5 * a * rem * rem))
+        sd = np.where(acc, a * tau, np.where(coast, v, a * rem))
+        sdd = np.where(acc, a, np.where(coast, 0.0, -a))
+        q, qd, qdd = qa + s[:, None] * dq, sd[:, None] * dq, sdd[:, None] * dq
+        before, after = t <= 0.0, t >= self.duration_s
+        q[before], q[after] = self.waypoints[0], self.waypoints[-1]
+        qd[before | after] = 0.0
+        qdd[before | after] = 0.0
+        return q, qd, qdd
 
 
 def _profile(tau: float, g: _Segment) -> tuple[float, float, float]:
