@@ -43,3 +43,17 @@ def test_corrections_compose_on_one_base() -> None:
 
 def test_a_shift_beyond_the_limits_is_refused() -> None:
     assert retarget(_base(), 0.1, np.full(6, 100.0), V, A, t_max_s=0.3) is None
+
+
+def test_sample_many_is_sample_at_each_time() -> None:
+    """The vectorised tails the corrections check are the trajectory itself (multi-segment base, two shifts)."""
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        base = time_parameterize(rng.uniform(-1, 1, (int(rng.integers(1, 4)), 6)), np.full(6, 20.0), np.full(6, 50.0))
+        traj = Retargeted.of(Retargeted.of(base, 0.1, 0.2, rng.normal(0, 0.01, 6)), 0.15, 0.1, rng.normal(0, 0.01, 6))
+        ts = np.r_[-0.1, 0.0, rng.uniform(-0.05, base.duration_s + 0.1, 40), base.duration_s]
+        for tr in (base, traj):
+            many = tr.sample_many(ts)
+            one = [tr.sample(float(t)) for t in ts]
+            for i in range(3):  # to rounding: the same arithmetic, vectorised
+                assert np.allclose(many[i], np.array([o[i] for o in one]), atol=1e-12)
