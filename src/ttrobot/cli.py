@@ -121,6 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=_out_dir, default="results/quick")
     _pool(p, default=2)
     _models(p, "where the trained models go (default: models/)")
+    p.add_argument("--beside", type=_in_dir, default=None, metavar="DIR",
+                   help="set every headline figure beside those of another results folder (e.g. the paper world's)")
 
     collect = sub.add_parser("collect", help="collect a dataset (Parquet)").add_subparsers(dest="what", required=True)
     for what, target, help_ in (

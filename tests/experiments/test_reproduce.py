@@ -66,3 +66,34 @@ def test_report_shows_what_a_step_wrote_and_says_what_is_missing(cfg: Config, tm
     text = write_report(tmp_path, cfg, info).read_text()
     assert "MAE dz 0.98 mm" in text and "![errors](table1/errors.png)" in text
     assert "## Table I: striking point estimation\n\n_not produced_" not in text
+
+
+def test_the_lab_world_gets_tracking_strike_data_and_a_noise_free_camera_run(cfg: Config, tmp_path: Path) -> None:
+    from ttrobot.config import load_config
+    from ttrobot.experiments.reproduce import noise_free_camera_toml, strike_point_source
+
+    lab = load_config("configs/lab.toml")
+    assert strike_point_source(cfg) == "estimator" and strike_point_source(lab) == "tracking"
+    p = tmp_path / "nf.toml"
+    p.write_text(noise_free_camera_toml(Path("configs/lab.toml").read_text(), lab))
+    nf = load_config(p)
+    a, b = lab.to_dict(), nf.to_dict()
+    assert [k for k in a if a[k] != b[k]] == ["camera"]  # only the camera differs
+    assert nf.camera.noise_std_m == nf.camera.drop_probability == nf.camera.outlier_probability == 0.0
+    steps = build_steps(tmp_path, Sizes.for_throws(10), 1, Path("configs/lab.toml"), strike_point="tracking", noise_free=p)
+    argv = {s.name: s.argv for s in steps}
+    assert "tracking" in argv["collect strike data"]
+    assert str(p) in argv["evaluate, tracking estimator, noise-free camera"]
+
+
+def test_beside_sets_two_runs_figure_by_figure(tmp_path: Path) -> None:
+    import json
+
+    from ttrobot.experiments.reproduce import beside_section
+
+    for name, rate in (("lab", 0.9), ("paper", 0.99)):
+        (tmp_path / name / "evaluation").mkdir(parents=True)
+        (tmp_path / name / "evaluation" / "tracking.json").write_text(json.dumps(
+            {"interception_rate": rate, "return_rate": rate - 0.05, "collisions": 0, "limit_violations": 0}))
+    text = "\n".join(beside_section(tmp_path / "lab", tmp_path / "paper"))
+    assert "| interception, tracking estimator | 90.0% | 99.0% |" in text

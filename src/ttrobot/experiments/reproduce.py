@@ -430,7 +430,7 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
 def main_job(args: argparse.Namespace, cfg: Config) -> int:
     """`make run`: a short reproduction (a few minutes on two cores) and its headline results."""
     info = run(cfg, Path(args.out), Sizes.for_throws(args.throws, quick=True), workers=args.workers,
-               config_path=args.config, force=False, **_where(args))
+               config_path=args.config, force=False, beside=getattr(args, "beside", None), **_where(args))
     print(f"\nshort reproduction ({args.throws} evaluation throws) finished in {info['total_s'] / 60:.1f} min")
     print(headline(Path(args.out)))
     print(f"report: {Path(args.out) / 'report.md'}  (the full one: ttrobot reproduce --throws 1000)")
