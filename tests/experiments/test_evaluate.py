@@ -14,7 +14,9 @@ from ttrobot.cli import main
 KEYS = {"throws", "intercepted", "interception_rate", "returned", "return_rate", "landing_error_m", "failures",
         "timing_ms", "collisions", "limit_violations",
         # issue 12: which estimator, the estimate's error against the true crossing, corrections, model conditions
-        "estimator", "residual", "hitting_point_error_m", "corrections_per_throw", "timing_ms_extra", "condition_notes"}
+        "estimator", "residual", "hitting_point_error_m", "corrections_per_throw", "timing_ms_extra", "condition_notes",
+        # the rates over playable throws (DESIGN.md: one bounce on our half, no net, crossing inside the window)
+        "playable"}
 
 
 @pytest.fixture(scope="module")
@@ -41,6 +43,7 @@ def test_evaluate_json_has_exactly_the_issue_keys(small: tuple[Path, Path], tmp_
     assert s["returned"] <= s["intercepted"] <= s["throws"]
     assert s["returned"] + sum(s["failures"].values()) == s["throws"]  # every throw is returned or has a reason
     assert 0.0 <= s["interception_rate"] <= 1.0 and s["limit_violations"] == 0 and s["collisions"] == 0
+    assert set(s["playable"]) == {"throws", "interception_rate", "return_rate"} and s["playable"]["throws"] <= s["throws"]
 
 
 def test_one_worker_and_two_give_the_same_summary(small: tuple[Path, Path], tmp_path: Path) -> None:

@@ -50,8 +50,12 @@ def _worker_player(ctx: EvalContext) -> Any:
     return _WORKER["player"]
 
 
-def _true_crossing(cfg: Config, seed: int) -> list[float] | None:
-    """Where the episode's ball crosses x = a with no arm in the way (a ball-only world per worker): the estimate's truth."""
+def _true_crossing(cfg: Config, seed: int) -> tuple[list[float] | None, bool]:
+    """Where the episode's ball crosses x = a with no arm in the way (a ball-only world per worker): the estimate's truth.
+
+    And whether the ball is *playable* (DESIGN.md): one bounce, on the robot's half, no net, then a crossing
+    inside the strike window. Rates over playable throws are what a launcher's unplayable balls do not dilute.
+    """
     from ttrobot.rng import episode_streams  # noqa: PLC0415
     from ttrobot.sim.launcher import Launcher  # noqa: PLC0415
     from ttrobot.sim.throw import FlightTracker  # noqa: PLC0415
@@ -70,7 +74,15 @@ def _true_crossing(cfg: Config, seed: int) -> list[float] | None:
     while tr.crossing is None and not done:
         w.step()
         done = tr.update(w)
-    return None if tr.crossing is None else [float(x) for x in tr.crossing.p_m]
+    if tr.crossing is None:
+        return None, False
+    c = [float(x) for x in tr.crossing.p_m]
+    sw, half = cfg.strike_window, 0.5 * cfg.table.length_m
+    table = [e for e in w.contacts if e.kind == "ball-table"]
+    net = any(e.kind == "ball-net" for e in w.contacts)
+    playable = (len(table) == 1 and float(table[0].p_m[0]) < half and not net
+                and sw.y_min_m <= c[1] <= sw.y_max_m and sw.z_min_m <= c[2] <= sw.z_max_m)
+    return c, playable
 
 
 def _episodes(ctx: EvalContext, seeds: Sequence[int]) -> list[dict[str, Any]]:
@@ -78,7 +90,7 @@ def _episodes(ctx: EvalContext, seeds: Sequence[int]) -> list[dict[str, Any]]:
     out = []
     for s in seeds:
         e = player.play(s).to_json()
-        e["crossing_no_arm_m"] = _true_crossing(ctx.cfg, s)
+        e["crossing_no_arm_m"], e["playable"] = _true_crossing(ctx.cfg, s)
         out.append(e)
     return out
 
@@ -127,6 +139,8 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     n = len(episodes)
     inter = sum(1 for e in episodes if e["intercepted"])
     ret = sum(1 for e in episodes if e["returned"])
+    play = [e for e in episodes if e.get("playable", True)]
+    p_inter, p_ret = sum(1 for e in play if e["intercepted"]), sum(1 for e in play if e["returned"])
     errs = [e["landing_error_m"] for e in episodes if e["landing_error_m"] is not None]
     failures = Counter(e["outcome"] for e in episodes if e["outcome"] != "returned")
     timing = {k: _pct([e["agent"]["timings_ms"][k] for e in episodes if e["agent"]["timings_ms"].get(k) is not None])
@@ -154,6 +168,8 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "interception_rate": inter / n if n else 0.0,
         "returned": ret,
         "return_rate": ret / n if n else 0.0,
+        "playable": {"throws": len(play), "interception_rate": p_inter / len(play) if play else 0.0,
+                     "return_rate": p_ret / len(play) if play else 0.0},
         "landing_error_m": {
             "median": float(np.median(errs)) if errs else None,
             "p90": float(np.percentile(errs, 90)) if errs else None,
@@ -176,6 +192,11 @@ def summary_text(summary: dict[str, Any], *, title: str = "evaluation") -> str:
     t.add_row("throws", str(n))
     t.add_row("intercepted", f"{summary['intercepted']} ({100 * summary['interception_rate']:.1f}%)")
     t.add_row("returned to the opponent's half", f"{summary['returned']} ({100 * summary['return_rate']:.1f}%)")
+    pl = summary.get("playable")
+    if pl and pl["throws"] != n:
+        t.add_row("playable throws (one bounce on our half, no net, in the window)", str(pl["throws"]))
+        t.add_row("  of which intercepted / returned",
+                  f"{100 * pl['interception_rate']:.1f}% / {100 * pl['return_rate']:.1f}%")
     le = summary["landing_error_m"]
     if le["median"] is not None:
         t.add_row("landing error median / p90", f"{100 * le['median']:.1f} / {100 * le['p90']:.1f} cm")
