@@ -24,6 +24,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.control.tracking import TimedTrajectory, TrajectoryTracker
 from ttrobot.errors import InputError
 from ttrobot.rng import episode_streams
 from ttrobot.sim.arm import JointState
@@ -108,19 +109,26 @@ class EpisodeRunner:
     """
 
     def __init__(self, cfg: Config, world: World, seed: int, *, q_start_rad: np.ndarray,
-                 target_pL_m: np.ndarray | None, after_landing_s: float = 0.0) -> None:
+                 target_pL_m: np.ndarray | None, after_landing_s: float = 0.0, ball: bool = True) -> None:
         assert world.arm is not None, "an episode needs the arm"
         self.cfg, self.world, self.seed = cfg, world, seed
         self.arm = world.arm
         self.target_pL_m = None if target_pL_m is None else np.asarray(target_pL_m, float)
         self.after_landing_s = after_landing_s
+        self.ball = ball
+        """False: no ball in play (the arm alone, e.g. the planners' executions): the ball is parked far above the
+        scene, the camera takes no sample, and only the caller's ``stop`` rule of :func:`play` ends the run."""
         rng_launch, rng_camera, _ = episode_streams(seed)
         self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg.launcher).sample(rng_launch)
         self.camera = Camera(cfg.camera, rng_camera)
         self.arm.reset(np.asarray(q_start_rad, float))
-        world.launch_ball(self.p0_m, self.v0_m_s, self.w0_rad_s)
+        if ball:
+            world.launch_ball(self.p0_m, self.v0_m_s, self.w0_rad_s)
+        else:
+            world.park_ball()
         self.camera.start(world.t)
-        self.camera.observe(world.t, world.ball_truth()[0], world.dt)
+        if ball:
+            self.camera.observe(world.t, world.ball_truth()[0], world.dt)
         self.tracker = FlightTracker(cfg, world.t)
         self.tracker.update(world)
         self.half_m = cfg.table.length_m / 2
@@ -150,7 +158,9 @@ class EpisodeRunner:
         w = self.world
         self.arm.command_torques(tau_n_m)
         w.step()
-        p_ball = w.ball_truth()[0]
+        if not self.ball:
+            return
+        p_ball = w.ball_truth_view()[0]
         self.camera.observe(w.t, p_ball, w.dt)
         flight_over = self.tracker.update(w)
         for e in w.contacts[self._n_seen:]:
@@ -159,12 +169,14 @@ class EpisodeRunner:
             elif e.kind == "ball-table" and self.contact is not None and self.landing is None:
                 self.landing = e
         self._n_seen = len(w.contacts)
-        if self.contact is not None and self.landing is None and self.off_table is None:
-            self._watch_off_table(np.asarray(p_ball, float))
-        if self.contact is not None and self.z_net_m is None and self._prev_ball[0] < self._x_net_front <= p_ball[0]:
-            s = (self._x_net_front - self._prev_ball[0]) / (p_ball[0] - self._prev_ball[0])
-            self.z_net_m = float(self._prev_ball[2] + s * (p_ball[2] - self._prev_ball[2]))
-        self._prev_ball = p_ball
+        if self.contact is not None:  # after the paddle only
+            prev = self._prev_ball
+            if self.landing is None and self.off_table is None:
+                self._watch_off_table(p_ball)
+            if self.z_net_m is None and prev[0] < self._x_net_front <= p_ball[0]:
+                s = (self._x_net_front - prev[0]) / (p_ball[0] - prev[0])
+                self.z_net_m = float(prev[2] + s * (p_ball[2] - prev[2]))
+        self._prev_ball = p_ball  # (a view the world never changes later: each step makes a new one)
         if self.landing is not None and self._t_stop is None:
             self._t_stop = w.t + self.after_landing_s
         self.done = (self._t_stop is not None and w.t >= self._t_stop) or (flight_over and self.landing is None)
@@ -275,6 +287,8 @@ def play(runner: EpisodeRunner, agent: EpisodeAgent, q_start_rad: np.ndarray, *,
     end ``stop(runner)`` (the strike data's: its give-up after the predicted crossing, its off-table
     landing at z = r), when that does. ``on_step(runner)`` is called after every physics step.
     """
+    if not runner.ball and stop is None:
+        raise InputError("a run without a ball never ends by itself: give play() a stop rule")
     agent.begin(np.asarray(q_start_rad, float), runner.target_pL_m)
     while not runner.done or stop is not None:
         runner.step(agent.control(*runner.observe()))
@@ -308,6 +322,27 @@ class HoldPose:
         return {}
 
 
+class FollowTrajectory:
+    """One timed trajectory tracked (computed torque, :class:`ttrobot.control.tracking.TrajectoryTracker`), then its
+    end held, as an :class:`EpisodeAgent`: the planners' executions of Fig. 5 (started at the run's first step)."""
+
+    def __init__(self, cfg: Config, world: World, trajectory: TimedTrajectory) -> None:
+        assert world.arm is not None, "tracking needs the arm"
+        self.cfg, self.trajectory, self._id = cfg, trajectory, world.arm.inverse_dynamics
+        self.tracker: TrajectoryTracker | None = None
+
+    def begin(self, q_rad: np.ndarray, target_pL_m: np.ndarray | None) -> None:
+        self.tracker = None  # started at the first control step, on the run's clock
+
+    def control(self, t_s: float, samples: Sequence[Sample], joints: JointState) -> np.ndarray:
+        if self.tracker is None:
+            self.tracker = TrajectoryTracker.from_config(self.cfg, self.trajectory, self._id, t0_s=t_s)
+        return self.tracker.torque(t_s, joints.q_rad, joints.qd_rad_s)
+
+    def record(self) -> dict[str, Any]:
+        return {}
+
+
 def _outcome(rec: dict[str, Any], contact: Any, landing: Any, returned: bool, world: World, half: float) -> str:
     if rec.get("failure"):
         return str(rec["failure"])
@@ -333,7 +368,8 @@ class _Lookahead(NamedTuple):
     w0: np.ndarray
 
 
-def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool) -> _Lookahead:
+def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool,
+                until: Callable[[list[Sample]], bool] | None = None) -> _Lookahead:
     """Throw ``seed`` through the episode runner with the arm parked; take the first camera samples.
 
     Runs until two camera samples are delivered (latency honoured, as in play), or to the true
@@ -347,7 +383,15 @@ def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool) -> _Look
     def enough(r: EpisodeRunner) -> bool:
         if need_truth:
             return (len(r.camera.delivered(r.world.t)) >= 2 and r.tracker.crossing is not None) or r.tracker.end is not None
+        if until is not None:
+            d = r.camera.delivered(r.world.t)
+            if len(d) != seen[0]:
+                seen[0] = len(d)
+                seen[1] = until(list(d))
+            return bool(seen[1]) or r.done
         return len(r.camera.delivered(r.world.t)) >= 2 or r.done
+
+    seen: list[Any] = [-1, False]
 
     if not enough(runner):
         play(runner, HoldPose(cfg, world), park, stop=enough)
@@ -393,7 +437,7 @@ def strike_episode(
     if arm is None:
         raise InputError("strike_episode needs a World built with with_arm=True")
     contact_ready = contact_ready if contact_ready is not None else ContactReadyPlanner(cfg)
-    look = _look_ahead(cfg, world, seed, source.needs_truth)
+    look = _look_ahead(cfg, world, seed, source.needs_truth, source.until)
     v0_est = finite_difference_v0(look.samples)
     nan3 = np.full(3, _NAN)
     truth = look.truth
@@ -403,9 +447,11 @@ def strike_episode(
         t_s_true_s=truth.t_s_s if truth else _NAN, q_ready_rad=np.full(6, _NAN),
         omega_requested_rad_s=nan3, omega_cmd_rad_s=nan3, omega_limited=np.zeros(3, bool),
     )
-    est = source.fn(look.samples[:2], truth)
+    est = source.fn(look.samples if source.until is not None else look.samples[:2], truth)
     if est is None or not np.all(np.isfinite(est.p_s_m)) or not math.isfinite(est.t_s_s):
         return out
+    if est.v0_m_s is not None:
+        v0_est = out.v0_est_m_s = np.asarray(est.v0_m_s, float)
     out.p_s_est_m, out.t_s_est_s = np.asarray(est.p_s_m, float), float(est.t_s_s)
     q_ready = None
     for _ in range(OFFSET_TRIES if choose_offset is not None else 1):

@@ -37,6 +37,8 @@ class StrikePoint(NamedTuple):
 
     p_s_m: np.ndarray
     t_s_s: float
+    v0_m_s: np.ndarray | None = None
+    """The estimator's own v0 where it gives one (the tracking estimator's fitted flight); None: eq. 1's."""
 
 
 StrikePointFn = Callable[["list[Sample]", "StrikePoint | None"], "StrikePoint | None"]
@@ -56,6 +58,8 @@ class StrikePointSource:
     fn: StrikePointFn
     needs_truth: bool
     detail: str = ""
+    until: Callable[[list[Sample]], bool] | None = None
+    """The look-ahead runs until this says the samples delivered are enough (None: two samples)."""
 
 
 def truth_source() -> StrikePointSource:
@@ -81,10 +85,38 @@ def estimator_source(models_dir: Path, cfg: Config) -> StrikePointSource:
     return StrikePointSource("estimator", fn, False, str(models_dir))
 
 
+def tracking_source(cfg: Config) -> StrikePointSource:
+    """p_s, t_s and v0 from the tracking estimator (:class:`ttrobot.estimation.ekf.SpinEKF`) over every sample
+    delivered until the tracking agent would fix its strike velocity (``t_s - strike_lead_s - strike_budget_s
+    - aim_margin_s``, as :meth:`ttrobot.agent.Agent._t_aim`): the strike data then sees what the agent sees.
+    """
+    from ttrobot.estimation.ekf import SpinEKF
+    from ttrobot.estimation.estimator import Estimate
+
+    est = SpinEKF(cfg)
+    lead = cfg.control.strike_lead_s + cfg.agent.strike_budget_s + cfg.agent.aim_margin_s
+
+    def until(samples: list[Sample]) -> bool:
+        if len(samples) < est.s.min_samples:
+            return False
+        e = est.estimate(samples)
+        return isinstance(e, Estimate) and float(samples[-1].t_s) >= float(e.t_s) - lead - 1.5 / cfg.camera.rate_hz
+
+    def fn(samples: list[Sample], _truth: StrikePoint | None) -> StrikePoint | None:
+        out = est.estimate(samples)
+        if not isinstance(out, Estimate):
+            return None
+        return StrikePoint(np.asarray(out.p_s_m, float), float(out.t_s), np.asarray(out.v0_m_s, float))
+
+    return StrikePointSource("tracking", fn, False, "tracking estimator (SpinEKF), every sample until the aim", until)
+
+
 def resolve_source(choice: str, models_dir: Path, cfg: Config) -> StrikePointSource:
-    """``estimator``, ``truth`` or ``auto`` (the estimator when one is trained for this config, else truth)."""
+    """``estimator``, ``tracking``, ``truth`` or ``auto`` (the estimator when one is trained for this config, else truth)."""
     if choice == "truth":
         return truth_source()
+    if choice == "tracking":
+        return tracking_source(cfg)
     if choice == "estimator":
         return estimator_source(models_dir, cfg)
     if choice == "auto":
@@ -92,7 +124,7 @@ def resolve_source(choice: str, models_dir: Path, cfg: Config) -> StrikePointSou
             return estimator_source(models_dir, cfg)
         except (ModelError, ImportError, AttributeError):
             return truth_source()
-    raise InputError(f"strike point source {choice!r} is not one of estimator, truth, auto")
+    raise InputError(f"strike point source {choice!r} is not one of estimator, tracking, truth, auto")
 
 
 # ------------------------------------------------------------------------------------------------
