@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -141,10 +142,13 @@ def test_missing_models_name_the_command_that_makes_them(cfg: Config, tmp_path: 
         check_models(cfg, tmp_path)
     (tmp_path / "residual").mkdir()
     (tmp_path / "residual" / "card.json").write_text("{}")
-    with pytest.raises(ModelError, match="ttrobot train strike"):
+    with pytest.raises(ModelError, match="ttrobot train aim"):  # the robot's strike planner ([strike] planner = aim)
         check_models(cfg, tmp_path)
-    with pytest.raises(ModelError, match="ttrobot train strike"):
+    with pytest.raises(ModelError, match="ttrobot train aim"):
         check_models(cfg, tmp_path / "nowhere", use_residual=False)  # the ablation needs only the strike model
+    forest = dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, planner="forest"))
+    with pytest.raises(ModelError, match="ttrobot train strike"):
+        check_models(forest, tmp_path)
 
 
 def test_episode_is_deterministic(cfg: Config, world: World) -> None:

@@ -16,12 +16,13 @@ from ttrobot.models import list_models
 def test_models_lists_both_models_with_their_cards(small_models: tuple[Path, Path], capsys: pytest.CaptureFixture[str]) -> None:
     cfg_path, models = small_models
     entries = list_models(models, load_config(cfg_path))
-    assert [e["name"] for e in entries] == ["residual", "strike"]  # written by `train --models` (the fixture)
+    assert [e["name"] for e in entries] == ["aim", "residual", "strike"]  # written by `train --models` (the fixture)
     for e in entries:
         assert e["world_matches"] and e["created_utc"].startswith("20") and "parquet" in e["data"]
-    assert "MAE z" in entries[0]["metrics"] and "R2" in entries[1]["metrics"]
+    assert "landing prediction error" in entries[0]["metrics"]
+    assert "MAE z" in entries[1]["metrics"] and "R2" in entries[2]["metrics"]
     assert main(["models", "--models", str(models), "--config", str(cfg_path), "--json"]) == 0
-    assert [e["name"] for e in json.loads(capsys.readouterr().out)] == ["residual", "strike"]
+    assert [e["name"] for e in json.loads(capsys.readouterr().out)] == ["aim", "residual", "strike"]
 
 
 def test_models_in_an_empty_folder_says_how_to_make_them(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -32,6 +33,6 @@ def test_models_in_an_empty_folder_says_how_to_make_them(tmp_path: Path, capsys:
 def test_reproduce_trains_into_the_models_folder_that_later_steps_read(tmp_path: Path) -> None:
     steps = build_steps(tmp_path / "out", Sizes.for_throws(100), workers=1, config=None, models=tmp_path / "m")
     train = [s for s in steps if s.argv[:1] == ["train"]]
-    assert [s.output for s in train] == [tmp_path / "m" / "residual", tmp_path / "m" / "strike"]
+    assert [s.output for s in train] == [tmp_path / "m" / "residual", tmp_path / "m" / "strike", tmp_path / "m" / "aim"]
     readers = [s for s in steps if "--models" in s.argv]
     assert readers and all(s.argv[s.argv.index("--models") + 1] == str(tmp_path / "m") for s in readers)

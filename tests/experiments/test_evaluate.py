@@ -66,7 +66,7 @@ def test_no_residual_ablation_runs_and_missing_models_are_named(small: tuple[Pat
     # the tracking estimator needs no residual (tracking_residual = false): the strike planner is what is missing
     code = main(["evaluate", "--throws", "2", "--models", str(tmp_path / "none"), "--config", str(cfg_path)])
     assert code == 2
-    assert "ttrobot train strike" in capsys.readouterr().err
+    assert "ttrobot train aim" in capsys.readouterr().err
 
 
 def test_a_model_serves_under_another_camera_and_says_so(small: tuple[Path, Path], tmp_path: Path) -> None:
