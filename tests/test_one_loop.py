@@ -108,3 +108,35 @@ def test_a_run_without_a_ball_is_the_arm_alone_on_the_one_loop(cfg) -> None:  # 
         assert w.ball_truth()[0][2] > 100.0  # parked far above the scene, falling freely
         # held by its motors: 1 mrad is ~50x the hold's measured sag, and far below any motion
         assert float(np.max(np.abs(w.arm.state().q_rad - q))) < 1e-3
+
+
+def test_contact_ready_failures_say_no_with_the_one_refusal_type(cfg) -> None:  # type: ignore[no-untyped-def]
+    from ttrobot.errors import Refusal
+    from ttrobot.planning.contact_ready import ContactReadyPlanner
+
+    crp = ContactReadyPlanner(cfg)
+    q = np.asarray(cfg.agent.ready_q_rad, float)
+    far = crp.plan(q, np.array([0.40, 5.0, 0.2]), 0.5)  # 5 m to the side: out of reach
+    late = crp.plan(q, np.array([0.40, 1.1, 0.25]), 0.01)  # 10 ms to get there
+    bad = crp.plan(np.full(6, np.nan), np.array([0.40, 0.8, 0.2]), 0.5)
+    assert (far.kind, late.kind, bad.kind) == ("unreachable", "too_late", "unreachable")
+    for out in (far, late, bad):
+        no = out.refusal  # type: ignore[union-attr]
+        assert type(no) is Refusal and not no.ok and no.reason == out.kind
+    assert far.refusal.detail.startswith("out_of_reach")  # type: ignore[union-attr]
+    assert bad.refusal.detail.startswith("bad_input")  # type: ignore[union-attr]
+    assert "s available" in late.refusal.detail  # type: ignore[union-attr]
+
+
+def test_the_agents_collaborators_meet_their_protocols(cfg) -> None:  # type: ignore[no-untyped-def]
+    from ttrobot.estimation.estimator import StrikePointEstimator as PaperEstimator
+    from ttrobot.estimation.tracking import TrackingEstimator
+    from ttrobot.planning.contact_ready import ContactReadyPlanner
+    from ttrobot.seams import ContactReady, StrikePlanner, StrikePointEstimator
+    from ttrobot.strike.planner import StrikeVelocityPlanner
+
+    assert isinstance(PaperEstimator.prior_only(cfg), StrikePointEstimator)
+    assert isinstance(TrackingEstimator(cfg), StrikePointEstimator)
+    assert isinstance(ContactReadyPlanner(cfg), ContactReady)
+    assert not isinstance(PaperEstimator.prior_only(cfg), ContactReady)  # the check can fail
+    assert hasattr(StrikeVelocityPlanner, "try_plan") and "try_plan" in StrikePlanner.__dict__

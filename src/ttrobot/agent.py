@@ -32,6 +32,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.errors import ModelError, Refusal
+from ttrobot.seams import ContactReady, InverseDynamics, StrikePlanner, StrikePointEstimator
 
 _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False  # shared by every hold: read-only
@@ -99,19 +100,22 @@ class Agent:
 
     Args:
         cfg: the config.
-        estimator: ``estimate(samples) -> Estimate | NoStrike`` (:class:`StrikePointEstimator`).
-        contact_ready: :class:`ttrobot.planning.contact_ready.ContactReadyPlanner`.
-        strike_planner: :class:`ttrobot.strike.planner.StrikeVelocityPlanner`.
+        estimator: ``estimate(samples) -> Estimate | Refusal`` (:class:`ttrobot.seams.StrikePointEstimator`).
+        contact_ready: :class:`ttrobot.seams.ContactReady` (``ContactReadyPlanner``).
+        strike_planner: :class:`ttrobot.seams.StrikePlanner` (``StrikeVelocityPlanner``).
         inverse_dynamics: the arm's model of itself, ``(q, qd, qdd) -> tau``.
     """
 
-    def __init__(self, cfg: Config, estimator: Any, contact_ready: Any, strike_planner: Any, inverse_dynamics: Any) -> None:
+    def __init__(self, cfg: Config, estimator: StrikePointEstimator, contact_ready: ContactReady, strike_planner: StrikePlanner,
+                 inverse_dynamics: InverseDynamics) -> None:
         from ttrobot.control.hitting import HittingController  # noqa: PLC0415
 
         self.cfg = cfg
-        self.estimator = estimator
-        self.contact_ready = contact_ready
-        self.strike_planner = strike_planner
+        # The seams are typed where the agent is built (the Protocols above, checked by mypy at every call). Inside,
+        # the stage handlers branch on an answer's ``ok`` / ``kind``, which mypy cannot narrow by: kept untyped there.
+        self.estimator: Any = estimator
+        self.contact_ready: Any = contact_ready
+        self.strike_planner: Any = strike_planner
         self.inverse_dynamics = inverse_dynamics
         self.hitting = HittingController(cfg, inverse_dynamics)
         self.q_ready = np.asarray(cfg.agent.ready_q_rad, float)
@@ -341,9 +345,8 @@ class Agent:
             self._t_next_decision = t_s + max(w2 - w0, budget)  # the failed attempt's time is spent on the clock
             return
         if plan.kind != "ok":
-            detail = getattr(plan, "detail", "") or (
-                f"fastest trajectory {plan.duration_s:.3f} s > {plan.budget_s:.3f} s available" if plan.kind == "too_late" else "")
-            self._fail(t_s, q, plan.kind, f"{getattr(plan, 'reason', '')} {detail}".strip())
+            no = plan.refusal  # the one refusal type (errors.Refusal): reason = unreachable / plan_failed / too_late
+            self._fail(t_s, q, no.reason, no.detail)
             return
         self._plan = plan
         self._t_go = t_go
@@ -396,7 +399,7 @@ class Agent:
         self._tracker = self._track(out.trajectory, t_s)
 
 
-def build_estimator(cfg: Config, models_dir: Path, name: str, *, use_residual: bool) -> Any:
+def build_estimator(cfg: Config, models_dir: Path, name: str, *, use_residual: bool) -> StrikePointEstimator:
     """The striking point estimator ``name`` (``paper`` or ``tracking``), with the residual in MODELS/residual if asked."""
     from ttrobot.errors import InputError  # noqa: PLC0415
     from ttrobot.estimation.estimator import StrikePointEstimator  # noqa: PLC0415

@@ -10,6 +10,9 @@ and the predicted striking point; it answers with one of four typed results and 
 * :class:`PlanFailed` -- the planner found no path (or the arm is not in a valid configuration now);
 * :class:`TooLate` -- a path exists but even its fastest timing arrives after the ball (minus the
   configured margin); said before the arm moves.
+
+Each of the three failures gives the control loop's one typed "no", :class:`ttrobot.errors.Refusal`
+(``reason`` its ``kind``, ``detail`` what exactly), through its ``refusal`` property: what the agent records.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.errors import Refusal
 from ttrobot.planning.collision import ArmCollisionModel
 from ttrobot.planning.kinematics import ArmKinematics, IKSolution, IKUnreachable, pre_strike_rotation
 from ttrobot.planning.planner import JointPlanner, PlannerOutput, path_length
@@ -72,6 +76,11 @@ class Unreachable:
     times: StepTimes
     kind: str = field(default="unreachable", init=False)
 
+    @property
+    def refusal(self) -> Refusal:
+        """This failure as the control loop's one "no": ``Refusal(kind, "reason detail")``."""
+        return Refusal(self.kind, f"{self.reason} {self.detail}".strip())
+
 
 @dataclass(frozen=True)
 class PlanFailed:
@@ -81,6 +90,11 @@ class PlanFailed:
     detail: str
     times: StepTimes
     kind: str = field(default="plan_failed", init=False)
+
+    @property
+    def refusal(self) -> Refusal:
+        """This failure as the control loop's one "no": ``Refusal(kind, "reason detail")``."""
+        return Refusal(self.kind, f"{self.reason} {self.detail}".strip())
 
 
 @dataclass(frozen=True)
@@ -92,6 +106,11 @@ class TooLate:
     trajectory: Trajectory
     times: StepTimes
     kind: str = field(default="too_late", init=False)
+
+    @property
+    def refusal(self) -> Refusal:
+        """This failure as the control loop's one "no": ``Refusal("too_late", the durations)``."""
+        return Refusal(self.kind, f"fastest trajectory {self.duration_s:.3f} s > {self.budget_s:.3f} s available")
 
 
 ContactReadyOutcome = PlanResult | Unreachable | PlanFailed | TooLate

@@ -1,0 +1,77 @@
+"""The agent's collaborators as Protocols: what :class:`ttrobot.agent.Agent` needs of each, and nothing more.
+
+The agent is built from four parts (the paper's three modules and the arm's model of itself); any object with
+these methods will do, which is how the tests and the baselines plug in their own. The concrete classes:
+
+* :class:`StrikePointEstimator` -- :class:`ttrobot.estimation.estimator.StrikePointEstimator` (the paper's two
+  samples) and :class:`ttrobot.estimation.tracking.TrackingEstimator` (every sample);
+* :class:`ContactReady` -- :class:`ttrobot.planning.contact_ready.ContactReadyPlanner`;
+* :class:`StrikePlanner` -- :class:`ttrobot.strike.planner.StrikeVelocityPlanner`;
+* :data:`InverseDynamics` -- ``ArmHandle.inverse_dynamics`` (the robot's rigid-body model).
+
+Every "no" comes back as a value, never an exception: the estimator's and the strike planner's as
+:class:`ttrobot.errors.Refusal`, the contact-ready planner's as one of its typed failures, each of which gives
+the same ``Refusal`` through its ``refusal`` property (what the agent records when it says no).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from ttrobot.control.tracking import InverseDynamics
+from ttrobot.errors import Refusal
+
+if TYPE_CHECKING:
+    from ttrobot.estimation.estimator import Estimate
+    from ttrobot.planning.collision import ArmCollisionModel
+    from ttrobot.planning.contact_ready import ContactReadyOutcome
+    from ttrobot.planning.kinematics import IKSolution, IKUnreachable
+
+__all__ = ["ContactReady", "InverseDynamics", "StrikePlanner", "StrikePointEstimator"]
+
+
+@runtime_checkable
+class StrikePointEstimator(Protocol):
+    """Camera samples ``(t_s, p_m)`` in, the striking point p_s and time t_s out (or a refusal)."""
+
+    def estimate(self, samples: Sequence[Any]) -> Estimate | Refusal:
+        """The estimate from the samples delivered so far; never raises on bad samples."""
+        ...
+
+
+@runtime_checkable
+class ContactReady(Protocol):
+    """IK, planning and timing from the joints now to the pre-strike pose at p_s (paper III-B)."""
+
+    v_max: np.ndarray
+    """Per-joint velocity limit the trajectories are timed with (rad/s), shape (6,)."""
+    a_max: np.ndarray
+    """Per-joint acceleration limit (rad/s^2), shape (6,)."""
+    collision: ArmCollisionModel
+    """The planning scene (``valid(Q) -> bool mask``), used to check a corrected trajectory."""
+
+    def ik(self, p_s: np.ndarray, q_ref: np.ndarray) -> IKSolution | IKUnreachable:
+        """The collision-free pre-strike configuration nearest ``q_ref`` for the paddle at ``p_s``."""
+        ...
+
+    def plan(self, q_now: np.ndarray, p_s: np.ndarray, t_budget_s: float,
+             rng: np.random.Generator | None = None) -> ContactReadyOutcome:
+        """A timed trajectory to the pre-strike pose at ``p_s`` within ``t_budget_s``, or why not."""
+        ...
+
+    def plan_to_configuration(self, q_now: np.ndarray, q_goal: np.ndarray, t_budget_s: float = float("inf"),
+                              rng: np.random.Generator | None = None) -> ContactReadyOutcome:
+        """A timed trajectory to the configuration ``q_goal`` (back to the ready pose), or why not."""
+        ...
+
+
+@runtime_checkable
+class StrikePlanner(Protocol):
+    """The striking velocity planner (paper III-C): the wrist velocities that send the ball to a target."""
+
+    def try_plan(self, v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray) -> np.ndarray | Refusal:
+        """J4-J6 velocities (rad/s, shape (3,)) for the ball's ``v0`` and ``p_s`` and the target ``p_L``; never raises."""
+        ...
