@@ -64,6 +64,14 @@ def _out_dir(text: str) -> Path:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _in_dir(text: str) -> Path:
+    """An argparse type: an existing folder to read (e.g. another run's results)."""
+    p = Path(text)
+    if not p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a folder (give a results folder, e.g. results/paper)")
+    return p
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread like Ctrl-C, so every command stops and cleans up the same way."""
 
@@ -113,6 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=_out_dir, default="results/quick")
     _pool(p, default=2)
     _models(p, "where the trained models go (default: models/)")
+    p.add_argument("--beside", type=_in_dir, default=None, metavar="DIR",
+                   help="set every headline figure beside those of another results folder (e.g. the paper world's)")
 
     collect = sub.add_parser("collect", help="collect a dataset (Parquet)").add_subparsers(dest="what", required=True)
     for what, target, help_ in (
@@ -127,8 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--resume", action="store_true",
                        help="continue an interrupted collection (same arguments); the file is the same bytes as an uninterrupted run's")
         if what == "strike":
-            p.add_argument("--strike-point", choices=("auto", "estimator", "truth"), default="auto",
-                           help="where p_s and t_s come from: the trained estimator, the simulator's true crossing, "
+            p.add_argument("--strike-point", choices=("auto", "estimator", "tracking", "truth"), default="auto",
+                           help="where p_s and t_s come from: the trained estimator (two samples), the tracking estimator "
+                                "(every sample until the aim, and its v0), the simulator's true crossing, "
                                 "or auto (the estimator if one is trained for this config; recorded in the file)")
             _models(p)
             p.add_argument("--estimator", type=Path, default=None,
@@ -207,6 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     _pool(p, default=2)
     _models(p, "where the trained models go (default: models/)")
     p.add_argument("--force", action="store_true", help="redo finished steps")
+    p.add_argument("--beside", type=_in_dir, default=None, metavar="DIR",
+                   help="set every headline figure beside those of another results folder (e.g. the paper world's)")
 
     p = _cmd(sub, "demo", "ttrobot.experiments.demo:cli", "watch one episode (window, or MP4/GIF rendered headless)")
     p.add_argument("--seed", type=_seed, default=0)
