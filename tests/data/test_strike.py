@@ -16,6 +16,7 @@ from ttrobot.data.strike import (
     omega_bounds,
     read_strike_data,
     strike_episode,
+    tracking_source,
     truth_source,
     write_table,
 )
@@ -39,6 +40,23 @@ def test_one_strike_episode(cfg: Config) -> None:
     assert o.p_s_est_m[0] == pytest.approx(cfg.strike_window.plane_x_m, abs=1e-12)
     assert o.t_s_est_s - cfg.control.strike_lead_s < o.t_contact_s < o.t_s_est_s
     assert np.isfinite(o.v0_est_m_s).all() and o.v0_est_m_s[0] < 0
+
+
+def test_a_lab_strike_from_the_tracking_estimator() -> None:
+    """The tracking source: p_s, t_s and v0 from the EKF over the samples until the aim, in the spinning, noisy world."""
+    from ttrobot.config import load_config
+    from ttrobot.experiments.evaluate import _true_crossing
+
+    lab = load_config("configs/lab.toml")
+    with World(lab, with_arm=True) as w:
+        o = strike_episode(lab, w, 3, lambda v0, ps: np.array([6.0, 0.0, 0.0]), tracking_source(lab))
+    truth, playable = _true_crossing(lab, 3)  # the same throw, with no arm
+    assert o.status == "ok" and playable and truth is not None
+    # the EKF's p_s at the aim (~50 ms before the plane, σ 2 mm): within 1 cm of the truth, where two samples miss by
+    # 5-30 cm; the arm met the ball there
+    assert np.linalg.norm(o.p_s_est_m[1:] - np.asarray(truth)[1:]) < 0.01 and o.contact
+    # v0 is the filter's (a finite difference of two samples 4.2 ms apart at σ 2 mm is ~0.7 m/s off)
+    assert np.linalg.norm(o.v0_est_m_s - o.v0_true_m_s) < 0.1
 
 
 def test_same_file_with_one_or_two_workers(tiny_cfg: Config, tmp_path: Path) -> None:
