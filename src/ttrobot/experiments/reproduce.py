@@ -293,7 +293,7 @@ def _figures(out: Path) -> dict[str, str]:
     t1 = _read_json(out / "table1" / "table1.json")
     if t1:
         for r in t1.get("rows", []):
-            if str(r.get("model", "")).startswith("Residual MLP") or r.get("model") == "Physics prior":
+            if str(r.get("model", "")).startswith(("Residual MLP", "Physics prior")):
                 f[f"Table I MAE y / z, {r['model'].split(' (')[0]}"] = f"{_mm(r.get('mae_y'))} / {_mm(r.get('mae_z'))}"
     t2 = _read_json(out / "table2" / "table2.json")
     if t2 and t2.get("rows"):
