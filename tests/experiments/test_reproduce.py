@@ -97,3 +97,22 @@ def test_beside_sets_two_runs_figure_by_figure(tmp_path: Path) -> None:
             {"interception_rate": rate, "return_rate": rate - 0.05, "collisions": 0, "limit_violations": 0}))
     text = "\n".join(beside_section(tmp_path / "lab", tmp_path / "paper"))
     assert "| interception, tracking estimator | 90.0% | 99.0% |" in text
+
+
+def test_a_step_with_its_own_config_runs_under_it(cfg: Config, tmp_path: Path) -> None:
+    """The noise-free camera's evaluation must run under its own config, not the reproduction's (it once did not)."""
+    import json
+
+    from ttrobot.experiments.reproduce import noise_free_camera_toml
+
+    lab_text = Path("configs/lab.toml").read_text()
+    from ttrobot.config import load_config
+
+    lab = load_config("configs/lab.toml")
+    nf = tmp_path / "nf.toml"
+    nf.write_text(noise_free_camera_toml(lab_text, lab))
+    out = tmp_path / "throw.json"
+    step = Step("one throw", ["throw", "--seed", "1", "--json", str(out), "--config", str(nf)], out)
+    run_step(step, lab, force=False)
+    marker = json.loads((tmp_path / ".done-throw.json.json").read_text())
+    assert marker["config_hash"] == load_config(nf).hash() != lab.hash()

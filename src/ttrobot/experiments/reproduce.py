@@ -170,6 +170,11 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
     from ttrobot.cli import build_parser  # noqa: PLC0415
     from ttrobot.errors import TTRobotError  # noqa: PLC0415
 
+    args = build_parser().parse_args(step.argv)
+    if getattr(args, "config", None) is not None:
+        from ttrobot.config import load_config  # noqa: PLC0415
+
+        cfg = load_config(args.config)  # a step with a config of its own (the noise-free camera's) runs under it
     marker = _marker(step)
     if not force and marker.is_file() and step.output.exists():
         try:
@@ -179,7 +184,6 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
                 return
         except (json.JSONDecodeError, OSError, AttributeError):
             pass
-    args = build_parser().parse_args(step.argv)
     module, func = args.target.split(":")
     handler = getattr(importlib.import_module(module), func)
     t0 = time.perf_counter()
