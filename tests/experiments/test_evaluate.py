@@ -38,7 +38,7 @@ def test_evaluate_json_has_exactly_the_issue_keys(small: tuple[Path, Path], tmp_
     assert set(s) == KEYS
     assert set(s["timing_ms"]) == {"estimate", "ik", "plan", "strike_velocity", "decision_total", "decision_total_cpu"}
     assert all(set(v) == {"p50", "p99"} for v in s["timing_ms"].values())
-    assert set(s["landing_error_m"]) == {"median", "p90"}
+    assert set(s["landing_error_m"]) == {"median", "p90", "within_20cm"}
     assert s["throws"] == 8
     assert s["returned"] <= s["intercepted"] <= s["throws"]
     assert s["returned"] + sum(s["failures"].values()) == s["throws"]  # every throw is returned or has a reason
@@ -66,7 +66,7 @@ def test_no_residual_ablation_runs_and_missing_models_are_named(small: tuple[Pat
     # the tracking estimator needs no residual (tracking_residual = false): the strike planner is what is missing
     code = main(["evaluate", "--throws", "2", "--models", str(tmp_path / "none"), "--config", str(cfg_path)])
     assert code == 2
-    assert "ttrobot train strike" in capsys.readouterr().err
+    assert "ttrobot train aim" in capsys.readouterr().err
 
 
 def test_a_model_serves_under_another_camera_and_says_so(small: tuple[Path, Path], tmp_path: Path) -> None:
