@@ -310,7 +310,8 @@ def _figures(out: Path) -> dict[str, str]:
                 f[f"Table I MAE y / z, {r['model'].split(' (')[0]}"] = f"{_mm(r.get('mae_y'))} / {_mm(r.get('mae_z'))}"
     t2 = _read_json(out / "table2" / "table2.json")
     if t2 and t2.get("rows"):
-        r = t2["rows"][0]
+        rows = t2["rows"]
+        r = next((x for x in rows if "160" in str(x.get("model"))), rows[-1])  # the paper's RF-160, not a baseline
         f[f"Table II R² roll / pitch, {r['model']}"] = " / ".join(f"{x:.2f}" for x in r["r2"][:2])
     f6 = _read_json(out / "fig6" / "landing_summary.json")
     if f6 and f6.get("landing_error_median_m") is not None:
