@@ -179,6 +179,11 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
     from ttrobot.cli import build_parser  # noqa: PLC0415
     from ttrobot.errors import TTRobotError  # noqa: PLC0415
 
+    args = build_parser().parse_args(step.argv)
+    if getattr(args, "config", None) is not None:
+        from ttrobot.config import load_config  # noqa: PLC0415
+
+        cfg = load_config(args.config)  # a step with a config of its own (the noise-free camera's) runs under it
     marker = _marker(step)
     if not force and marker.is_file() and step.output.exists():
         try:
@@ -188,7 +193,6 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
                 return
         except (json.JSONDecodeError, OSError, AttributeError):
             pass
-    args = build_parser().parse_args(step.argv)
     module, func = args.target.split(":")
     handler = getattr(importlib.import_module(module), func)
     t0 = time.perf_counter()
@@ -302,11 +306,12 @@ def _figures(out: Path) -> dict[str, str]:
     t1 = _read_json(out / "table1" / "table1.json")
     if t1:
         for r in t1.get("rows", []):
-            if str(r.get("model", "")).startswith("Residual MLP") or r.get("model") == "Physics prior":
+            if str(r.get("model", "")).startswith(("Residual MLP", "Physics prior")):
                 f[f"Table I MAE y / z, {r['model'].split(' (')[0]}"] = f"{_mm(r.get('mae_y'))} / {_mm(r.get('mae_z'))}"
     t2 = _read_json(out / "table2" / "table2.json")
     if t2 and t2.get("rows"):
-        r = t2["rows"][0]
+        rows = t2["rows"]
+        r = next((x for x in rows if "160" in str(x.get("model"))), rows[-1])  # the paper's RF-160, not a baseline
         f[f"Table II R² roll / pitch, {r['model']}"] = " / ".join(f"{x:.2f}" for x in r["r2"][:2])
     f6 = _read_json(out / "fig6" / "landing_summary.json")
     if f6 and f6.get("landing_error_median_m") is not None:
