@@ -46,6 +46,12 @@ def test_a_strike_at_an_offset_orientation_lands_elsewhere(cfg: Config) -> None:
     # 0.4 rad of yaw turns the return by ~0.5-0.8 rad: the landing moves ~0.5 m left; 0.2 m leaves room for the swing's own turn
     assert left.p_landing_m[1] > base.p_landing_m[1] + 0.2
     assert left.violations == 0
+    for o in (base, left):
+        assert o.landing_kind in ("table", "off_table") and np.isfinite(o.z_net_m)
+        if o.on_opponent_half and not o.net:
+            # a ball that passed the net untouched was above its top + r at the net's front plane
+            # (1 cm: the plane lies r + t/2 before the net's centre, where a falling ball is a little higher)
+            assert o.z_net_m > cfg.net.height_m + cfg.ball.radius_m - 0.01
 
 
 def test_same_file_with_one_or_two_workers(tiny_cfg: Config, tmp_path: Path) -> None:
