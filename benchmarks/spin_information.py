@@ -32,7 +32,7 @@ def main() -> None:
     t = pq.read_table(args.data).to_pydict()
     c = {k: np.asarray(v) for k, v in t.items()}
     keep = np.flatnonzero(c["crossed"].astype(bool) & (c["net_contacts"] == 0))
-    launcher = Launcher(cfg.launcher)
+    launcher = Launcher(cfg)
     X, W, Y = [], [], []
     for i in keep:
         p0 = np.array([c["p0_x_m"][i], c["p0_y_m"][i], c["p0_z_m"][i]], float)

@@ -9,12 +9,14 @@ import pytest
 import tomli_w
 
 from ttrobot.cli import main
-from ttrobot.config import DEFAULT_CONFIG_PATH, Config, load_config
+from ttrobot.config import DEFAULT_CONFIG_PATH, Config, load_config, with_launcher
 
 
 @pytest.fixture(scope="session")
 def cfg() -> Config:
-    return load_config()
+    """The paper's world with the paper's narrow launcher (``--launcher ranges``): the suite's pinned flights and
+    episodes were made with it, and it is what the paper's figures use; whole-table tests build their own."""
+    return with_launcher(load_config(), "ranges")
 
 
 @pytest.fixture(scope="session")
@@ -24,6 +26,7 @@ def small_models(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     data = tomllib.loads(DEFAULT_CONFIG_PATH.read_text())
     data["estimation"].update(hidden_widths=[16], lbfgs_iterations=200, test_throws=40)
     data["strike"]["n_estimators"] = 20
+    data["launcher"]["mode"] = "ranges"  # the paper's launcher, as in reproduce's paper steps
     cfg_path = d / "small.toml"
     cfg_path.write_bytes(tomli_w.dumps(data).encode())
     c = ["--config", str(cfg_path)]

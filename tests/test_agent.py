@@ -45,7 +45,7 @@ class FixedOmega:
 
 
 def _truth(cfg: Config, seed: int) -> OracleEstimator:
-    p0, v0, w0 = Launcher(cfg.launcher).sample(episode_streams(seed)[0])
+    p0, v0, w0 = Launcher(cfg).sample(episode_streams(seed)[0])
     with World(cfg, with_arm=False) as w:
         w.launch_ball(p0, v0, w0)
         tr = FlightTracker(cfg, 0.0)

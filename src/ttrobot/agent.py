@@ -32,6 +32,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.errors import ModelError, Refusal
+from ttrobot.planning.hands import Hand
 
 _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False  # shared by every hold: read-only
@@ -57,6 +58,7 @@ class _LatePlan:
     trajectory: Any
     q_goal_rad: np.ndarray
     duration_s: float
+    hand: Hand = Hand.FOREHAND
     kind: str = "ok"
 
 
@@ -137,6 +139,7 @@ class Agent:
         self._t_next_decision = 0.0
         self._t_next_correction = 0.0
         self._q_goal: np.ndarray | None = None
+        self._hand = Hand.FOREHAND
         self._p_target: np.ndarray = np.zeros(3)
         self._rec = {
             "failure": None, "failure_detail": "", "over_budget": False,
@@ -234,7 +237,7 @@ class Agent:
         from ttrobot.planning.timing import time_parameterize  # noqa: PLC0415
 
         ag = self.cfg.agent
-        sol = self.contact_ready.ik(est.p_s_m, q)
+        sol, _hand = self.contact_ready.ik_hand(est.p_s_m, q)
         if not isinstance(sol, IKSolution):
             return True  # no target to time yet: wait for a better estimate (decide_latest_s still forces it)
         dur = time_parameterize(np.vstack([q, sol.q_rad]), self.contact_ready.v_max, self.contact_ready.a_max).duration_s
@@ -269,7 +272,7 @@ class Agent:
         if float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
             return
         assert self._q_goal is not None
-        sol = self.contact_ready.ik(est.p_s_m, self._q_goal)
+        sol = self.contact_ready.ik(est.p_s_m, self._q_goal, hand=self._hand)  # the hand chosen at stage A stays
         accepted = False
         if isinstance(sol, IKSolution):
             traj = self._tracker.trajectory
@@ -331,7 +334,7 @@ class Agent:
                 plan.duration_s <= float(est.t_s) - t_go - self.cfg.agent.tracking_arrival_margin_s:
             # the tracking agent fixes its strike late from the latest estimate: it needs the arm in place
             # only tracking_arrival_margin_s before the ball, not the planner's arrival margin
-            plan = _LatePlan(plan.trajectory, plan.trajectory.q_end, plan.duration_s)
+            plan = _LatePlan(plan.trajectory, plan.trajectory.q_end, plan.duration_s, plan.hand)
         if plan.kind == "plan_failed" and self.tracks and self._replans < 3 and float(est.t_s) - t_s > self.cfg.agent.decide_latest_s:
             # the tracking agent has time: a planner that ran out of (wall) time tries again at the next sample
             self._replans += 1
@@ -346,6 +349,8 @@ class Agent:
             self._fail(t_s, q, plan.kind, f"{getattr(plan, 'reason', '')} {detail}".strip())
             return
         self._plan = plan
+        self._hand = getattr(plan, "hand", self._hand)
+        self._rec["hand"] = str(self._hand)
         self._t_go = t_go
         self._rec["trajectory_s"] = float(plan.duration_s)
         self._q_goal = np.asarray(plan.q_goal_rad, float).copy()
@@ -361,7 +366,7 @@ class Agent:
         if self.target is None:
             omega: Any = np.zeros(3)
         else:
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target)
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand)
         w1 = time.perf_counter()
         tm["strike_velocity"] = 1e3 * (w1 - w0)
         tm["decision_total"] = tm.get("decision_total", 0.0) + tm["strike_velocity"]

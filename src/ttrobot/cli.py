@@ -74,6 +74,9 @@ def _on_sigterm(signum: int, _frame: object) -> None:
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, default=None, help="TOML config (default: the packaged configs/paper.toml)")
+    p.add_argument("--launcher", choices=("whole_table", "ranges"), default=None,
+                   help="override the config's [launcher] mode: whole_table (every ball playable over the whole strike "
+                        "window) or ranges (the paper's narrow launcher, which the paper's figures use)")
 
 
 def _models(p: argparse.ArgumentParser, help_: str = "folder of the trained models (default: models/, where make run, "
@@ -229,9 +232,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     in_main = threading.current_thread() is threading.main_thread()  # only there may a handler be set
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
     try:
-        from ttrobot.config import load_config
+        from ttrobot.config import load_config, with_launcher
 
-        cfg = load_config(args.config)
+        cfg = with_launcher(load_config(args.config), getattr(args, "launcher", None))
         module, func = args.target.split(":")
         handler: Handler = getattr(importlib.import_module(module), func)
         return int(handler(args, cfg) or 0)

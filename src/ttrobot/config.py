@@ -273,13 +273,17 @@ class ArmConfig:
 @dataclass(frozen=True)
 @_checked("launcher")
 class LauncherConfig:
-    """Uniform ranges of the launch position p0, velocity v0 and spin w0 (world frame).
+    """How the launcher draws a throw: ``mode`` ``ranges`` (uniform p0, v0 and w0: the paper's narrow launcher)
+    or ``whole_table`` (the throw is drawn by where it crosses the striking plane and bounces; see ``sim/launcher.py``).
 
     Spin is the ball's angular velocity about the world axes: for a ball flying toward the robot
     (-x), w_y > 0 is backspin (Magnus lifts it), w_y < 0 topspin, w_z sidespin. A spin range of
     zero width is not drawn (the generator's stream is then that of a spinless launcher).
+    ``x_m`` and the spin ranges serve both modes; ``y_m``, ``z_m`` and the velocity ranges only ``ranges``.
     """
 
+    mode: str
+    """``whole_table`` or ``ranges``."""
     x_m: tuple[float, float]
     y_m: tuple[float, float]
     z_m: tuple[float, float]
@@ -289,6 +293,32 @@ class LauncherConfig:
     spin_x_rad_s: tuple[float, float]
     spin_y_rad_s: tuple[float, float]
     spin_z_rad_s: tuple[float, float]
+    whole_y_m: tuple[float, float]
+    """``whole_table``: launch position's y (m), uniform."""
+    whole_z_m: tuple[float, float]
+    """``whole_table``: launch position's z (m), uniform."""
+    whole_bounce_x_m: tuple[float, float]
+    """``whole_table``: x of the bounce on the robot's half (m), uniform."""
+    whole_speed_m_s: tuple[float, float]
+    """``whole_table``: launch speeds kept (m/s); a draw outside is drawn again."""
+    whole_window_margin_m: float = num(0.0, 0.2, doc="whole_table: crossings are drawn this far inside the strike window")
+    whole_net_clearance_m: float = num(0.0, 0.5, doc="whole_table: the ball's bottom passes this far above the net")
+    whole_max_draws: int = num(1, 100000, doc="whole_table: draws tried for one throw before giving up (an error)")
+
+    def __post_init__(self) -> None:
+        if self.mode not in LAUNCHER_MODES:
+            raise ConfigError(f"launcher.mode = {self.mode!r} must be one of {', '.join(map(repr, LAUNCHER_MODES))}")
+
+
+LAUNCHER_MODES: tuple[str, ...] = ("whole_table", "ranges")
+"""``whole_table``: every ball playable over the whole strike window (the default); ``ranges``: the paper's narrow launcher."""
+
+
+def with_launcher(cfg: Config, mode: str | None) -> Config:
+    """``cfg`` with ``[launcher] mode`` set to ``mode`` (None: unchanged); ConfigError for an unknown mode."""
+    if mode is None or mode == cfg.launcher.mode:
+        return cfg
+    return dataclasses.replace(cfg, launcher=dataclasses.replace(cfg.launcher, mode=mode))
 
 
 # Sections used by the modules above the world.  Each module owns its section.
@@ -346,6 +376,7 @@ class PlanningConfig:
     ompl_seed: int = num(1, 2**31 - 2, doc="OMPL's seed when the caller passes no generator")
     ik_tolerance_m: float = num(0.0, 0.1, lo_open=True, doc="an IK answer further than this from p_s is refused")
     ik_tolerance_rad: float = num(0.0, 1.0, lo_open=True, doc="an IK answer turned further than this from theta_d is refused")
+    backhand_below_y_m: float = num(-10.0, 10.0, doc="a striking point left of this y gets the backhand first (planning/hands.py)")
 
 
 @dataclass(frozen=True)
@@ -615,9 +646,18 @@ def _check_cross(c: Config) -> None:
             raise ConfigError(
                 f"arm.motors[{i}] ({m.name}): lower_rad {m.lower_rad} must be below upper_rad {m.upper_rad}"
             )
-    for name, (lo, hi) in dataclasses.asdict(c.launcher).items():
+    for name, val in dataclasses.asdict(c.launcher).items():
+        if not isinstance(val, (list, tuple)):
+            continue
+        lo, hi = val
         if lo > hi:
             raise ConfigError(f"launcher.{name} = [{lo}, {hi}] must be [low, high] with low <= high")
+    lw = c.launcher
+    if not sw.plane_x_m < lw.whole_bounce_x_m[0] and lw.whole_bounce_x_m[1] < t.length_m / 2:
+        raise ConfigError(f"launcher.whole_bounce_x_m = {list(lw.whole_bounce_x_m)} must lie on the robot's half, "
+                          f"beyond the striking plane: within ({sw.plane_x_m}, {t.length_m / 2})")
+    if not 0.0 < lw.whole_speed_m_s[0]:
+        raise ConfigError(f"launcher.whole_speed_m_s = {list(lw.whole_speed_m_s)} must be positive speeds (m/s)")
     if not c.launcher.x_m[0] > t.length_m / 2:
         raise ConfigError(f"launcher.x_m = {list(c.launcher.x_m)} must lie over the opponent's half (x > {t.length_m / 2})")
     for name in ("kp", "kd", "ki"):
@@ -672,7 +712,7 @@ def fastest_arrival_s(c: Config) -> float | None:
     The drag-free straight run from the nearest launch x at the fastest vx: drag only slows the
     ball, so no throw arrives earlier. None when no throw comes toward the robot (vx >= 0).
     """
-    vx = c.launcher.vx_m_s[0]
+    vx = -c.launcher.whole_speed_m_s[1] if c.launcher.mode == "whole_table" else c.launcher.vx_m_s[0]
     if vx >= 0.0:
         return None
     return (c.launcher.x_m[0] - c.strike_window.plane_x_m) / -vx

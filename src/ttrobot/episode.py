@@ -98,7 +98,7 @@ class EpisodeRunner:
         self.target_pL_m = None if target_pL_m is None else np.asarray(target_pL_m, float)
         self.after_landing_s = after_landing_s
         rng_launch, rng_camera, _ = episode_streams(seed)
-        self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg.launcher).sample(rng_launch)
+        self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg).sample(rng_launch)
         self.camera = Camera(cfg.camera, rng_camera)
         self.arm.reset(np.asarray(q_start_rad, float))
         world.launch_ball(self.p0_m, self.v0_m_s, self.w0_rad_s)

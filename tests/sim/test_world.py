@@ -263,7 +263,7 @@ def test_launcher_spin_draws_within_ranges_and_a_spinless_launcher_keeps_its_str
         if hi > lo:  # uniform over the range: 400 draws reach its outer tenths on both sides
             assert w[:, i].min() < lo + 0.1 * (hi - lo) and w[:, i].max() > hi - 0.1 * (hi - lo)
     rng_a, rng_b = make_rng(9), make_rng(9)
-    p0, v0, w0 = Launcher(cfg.launcher).sample(rng_a)
+    p0, v0, w0 = Launcher(cfg).sample(rng_a)
     x = rng_b.uniform(size=6)  # what the spinless launcher took: six draws, no more
     assert w0.tolist() == [0.0, 0.0, 0.0]
     assert rng_a.uniform() == rng_b.uniform()

@@ -44,6 +44,7 @@ from ttrobot.data.collection import CollectionSpec, collect_to_parquet, column_c
 from ttrobot.data.parallel import available_cores
 from ttrobot.data.parquet import dataset_schema, read_dataset, write_table  # noqa: F401  (callers write tables through here)
 from ttrobot.errors import DataError, InputError, ModelError
+from ttrobot.planning.hands import OMEGA_MIRROR, Hand
 from ttrobot.rng import episode_streams
 from ttrobot.strike.features import strike_hash
 
@@ -165,18 +166,21 @@ class StrikeOutcome:
     max_abs_q_rad: np.ndarray = field(default_factory=lambda: np.full(6, _NAN))
     on_opponent_half: bool = False
     """The landing is a table contact beyond the net (x > length / 2)."""
+    hand: Hand = Hand.FOREHAND
+    """The pre-strike pose the arm waited in."""
     trace: dict[str, list[float]] | None = None
 
 
-def contact_ready_q(cfg: Config, planner: Any, p_s: np.ndarray) -> np.ndarray | None:
-    """The contact-ready configuration for ``p_s``, as the agent's contact-ready module chooses it.
+def contact_ready_q(cfg: Config, planner: Any, p_s: np.ndarray) -> tuple[np.ndarray | None, Hand]:
+    """The contact-ready configuration for ``p_s`` and its hand, as the agent's contact-ready module chooses them.
 
-    ``planner`` is the issue-4 ``planning.contact_ready.ContactReadyPlanner``: its collision-free
-    IK branch nearest ``[agent] ready_q_rad`` (the pose the agent plans from). None when there is none.
+    ``planner`` is the issue-4 ``planning.contact_ready.ContactReadyPlanner``: the hand of stage A
+    (``ik_hand``) and its collision-free IK branch nearest ``[agent] ready_q_rad`` (the pose the agent
+    plans from). None when there is none.
     """
-    sol = planner.ik(np.asarray(p_s, float), np.asarray(cfg.agent.ready_q_rad, float))
+    sol, hand = planner.ik_hand(np.asarray(p_s, float), np.asarray(cfg.agent.ready_q_rad, float))
     q = getattr(sol, "q_rad", None)
-    return None if q is None else np.asarray(q, float)
+    return (None if q is None else np.asarray(q, float)), hand
 
 
 class _Lookahead(NamedTuple):
@@ -274,7 +278,7 @@ def strike_episode(
     if est is None or not np.all(np.isfinite(est.p_s_m)) or not math.isfinite(est.t_s_s):
         return out
     out.p_s_est_m, out.t_s_est_s = np.asarray(est.p_s_m, float), float(est.t_s_s)
-    q_ready = contact_ready_q(cfg, contact_ready, out.p_s_est_m)
+    q_ready, out.hand = contact_ready_q(cfg, contact_ready, out.p_s_est_m)
     if q_ready is None:
         out.status = "unreachable"
         return out
@@ -283,7 +287,8 @@ def strike_episode(
     if omega is None:
         out.status = "no_strike"
         return out
-    out.omega_requested_rad_s = np.asarray(omega, float)
+    # the rule's velocities are a forehand's; a backhand swings their mirror (planning/hands.py)
+    out.omega_requested_rad_s = np.asarray(omega, float) * (OMEGA_MIRROR if out.hand is Hand.BACKHAND else 1.0)
     ctrl = HittingController(cfg, arm.inverse_dynamics)
     sched = ctrl.schedule(q_ready, out.omega_requested_rad_s, out.t_s_est_s)
     if not hasattr(sched, "omega_rad_s"):
@@ -473,6 +478,7 @@ COLUMNS: dict[str, str] = {
     "violations": "joint limit violations during the episode (ArmHandle.violations)",
     "guard_tripped": "the hitting controller's range guard braked a joint early",
     **{f"max_abs_q{j}_rad": f"largest |q_{j}| during the episode (rad)" for j in (5, 6)},
+    "hand": "forehand | backhand: the pre-strike pose (planning/hands.py); a backhand's omega is the mirror of a forehand's",
 }
 
 
@@ -511,12 +517,13 @@ def outcome_row(index: int, seed: int, o: StrikeOutcome) -> dict[str, Any]:
     row["violations"] = o.violations
     row["guard_tripped"] = o.guard_tripped
     row["max_abs_q5_rad"], row["max_abs_q6_rad"] = float(o.max_abs_q_rad[4]), float(o.max_abs_q_rad[5])
+    row["hand"] = str(o.hand)
     return row
 
 
 _INT = ("throw", "throw_seed", "paddle_contacts", "violations")
 _BOOL = ("omega_limited", "contact", "net", "off_table", "on_opponent_half", "guard_tripped")
-_STR = ("status", "landing_kind", "end_reason")
+_STR = ("status", "landing_kind", "end_reason", "hand")
 
 
 @dataclass(frozen=True)

@@ -50,11 +50,13 @@ def _worker_player(ctx: EvalContext) -> Any:
     return _WORKER["player"]
 
 
-def _true_crossing(cfg: Config, seed: int) -> list[float] | None:
-    """Where the episode's ball crosses x = a with no arm in the way (a ball-only world per worker): the estimate's truth."""
+def _true_crossing(cfg: Config, seed: int) -> tuple[list[float] | None, str]:
+    """Where the episode's ball crosses x = a with no arm in the way (a ball-only world per worker): the estimate's
+    truth; and whether it is playable (:func:`ttrobot.sim.validation.unplayable_reason`: "" when it is)."""
     from ttrobot.rng import episode_streams  # noqa: PLC0415
     from ttrobot.sim.launcher import Launcher  # noqa: PLC0415
     from ttrobot.sim.throw import FlightTracker  # noqa: PLC0415
+    from ttrobot.sim.validation import unplayable_reason  # noqa: PLC0415
     from ttrobot.sim.world import World  # noqa: PLC0415
 
     if _WORKER.get("ball_key") != cfg.hash():
@@ -63,14 +65,19 @@ def _true_crossing(cfg: Config, seed: int) -> list[float] | None:
         _WORKER["ball_world"] = World(cfg, with_arm=False)
         _WORKER["ball_key"] = cfg.hash()
     w = _WORKER["ball_world"]
-    p0, v0, w0 = Launcher(cfg.launcher).sample(episode_streams(seed)[0])
+    p0, v0, w0 = Launcher(cfg).sample(episode_streams(seed)[0])
     w.launch_ball(p0, v0, w0)
-    tr = FlightTracker(cfg, 0.0)
+    n0 = len(w.contacts)
+    tr = FlightTracker(cfg, 0.0, n0)
     done = tr.update(w)
     while tr.crossing is None and not done:
         w.step()
         done = tr.update(w)
-    return None if tr.crossing is None else [float(x) for x in tr.crossing.p_m]
+    c = tr.crossing
+    kinds = [e for e in w.contacts[n0:] if c is None or e.t_s - tr.t0 <= c.t_s + 1e-12]
+    why = unplayable_reason([e.kind for e in kinds], [e.p_m for e in kinds if e.kind == "ball-table"],
+                            None if c is None else c.p_m, cfg)
+    return (None if c is None else [float(x) for x in c.p_m]), why
 
 
 def _episodes(ctx: EvalContext, seeds: Sequence[int]) -> list[dict[str, Any]]:
@@ -78,7 +85,9 @@ def _episodes(ctx: EvalContext, seeds: Sequence[int]) -> list[dict[str, Any]]:
     out = []
     for s in seeds:
         e = player.play(s).to_json()
-        e["crossing_no_arm_m"] = _true_crossing(ctx.cfg, s)
+        e["crossing_no_arm_m"], why = _true_crossing(ctx.cfg, s)
+        e["playable"] = not why
+        e["unplayable_reason"] = why or None
         out.append(e)
     return out
 
@@ -125,10 +134,14 @@ def _q(values: list[float], q: float) -> float | None:
 def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The evaluation summary with exactly the keys of the issue."""
     n = len(episodes)
-    inter = sum(1 for e in episodes if e["intercepted"])
-    ret = sum(1 for e in episodes if e["returned"])
+    # rates are over the playable throws (by the simulator's truth, DESIGN.md); refusing an unplayable ball is correct
+    play = [e for e in episodes if e.get("playable", True)]
+    n_play = len(play)
+    unplayable = Counter(str(e.get("unplayable_reason")) for e in episodes if not e.get("playable", True))
+    inter = sum(1 for e in play if e["intercepted"])
+    ret = sum(1 for e in play if e["returned"])
     errs = [e["landing_error_m"] for e in episodes if e["landing_error_m"] is not None]
-    failures = Counter(e["outcome"] for e in episodes if e["outcome"] != "returned")
+    failures = Counter(e["outcome"] for e in play if e["outcome"] != "returned")
     timing = {k: _pct([e["agent"]["timings_ms"][k] for e in episodes if e["agent"]["timings_ms"].get(k) is not None])
               for k in TIMING_KEYS}
     dec_err, fin_err, corr_ms, n_corr = [], [], [], []
@@ -149,10 +162,12 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
         },
         "corrections_per_throw": float(np.mean(n_corr)) if n_corr else 0.0,
         "timing_ms_extra": timing_extra,
+        "playable": n_play,
+        "unplayable": dict(sorted(unplayable.items())),
         "intercepted": inter,
-        "interception_rate": inter / n if n else 0.0,
+        "interception_rate": inter / n_play if n_play else 0.0,
         "returned": ret,
-        "return_rate": ret / n if n else 0.0,
+        "return_rate": ret / n_play if n_play else 0.0,
         "landing_error_m": {
             "median": float(np.median(errs)) if errs else None,
             "p90": float(np.percentile(errs, 90)) if errs else None,
@@ -173,6 +188,10 @@ def summary_text(summary: dict[str, Any], *, title: str = "evaluation") -> str:
     t.add_column("value", justify="right")
     n = summary["throws"]
     t.add_row("throws", str(n))
+    n_play = summary.get("playable", n)
+    t.add_row("playable (by the simulator's truth; rates below are of these)", str(n_play))
+    for reason, count in summary.get("unplayable", {}).items():
+        t.add_row(f"  unplayable: {reason}", str(count))
     t.add_row("intercepted", f"{summary['intercepted']} ({100 * summary['interception_rate']:.1f}%)")
     t.add_row("returned to the opponent's half", f"{summary['returned']} ({100 * summary['return_rate']:.1f}%)")
     le = summary["landing_error_m"]

@@ -31,6 +31,7 @@ from ttrobot.config import Config
 from ttrobot.errors import InputError
 from ttrobot.files import atomic_open, atomic_path, write_text
 from ttrobot.planning.contact_ready import ContactReadyPlanner, PlanResult
+from ttrobot.planning.hands import Hand
 from ttrobot.planning.kinematics import IKSolution, rotation_angle
 from ttrobot.planning.planner import (
     OPTIMIZING,
@@ -231,7 +232,7 @@ def run_execution(
         assert arm is not None
         task = bar.add_task("executing", total=len(targets_m), visible=show_progress)
         for i, p in enumerate(np.asarray(targets_m, float)):
-            plan = crp.plan(q_ready, p, budget)
+            plan = crp.plan(q_ready, p, budget, hand=Hand.FOREHAND)  # Fig. 5 is the paper's one pre-strike pose
             if not isinstance(plan, PlanResult):
                 nan = float("nan")
                 out.append(ExecutionRun(i, plan.kind, nan, nan, nan, nan, nan, nan, 0, 0, plan.times.ik_s, plan.times.plan_s,

@@ -39,7 +39,7 @@ def _inputs(cfg: Config, n: int, seed: int) -> tuple[list[list[Sample]], np.ndar
     from ttrobot.strike.targets import target_region  # noqa: PLC0415
 
     rng = make_rng(seed)
-    launcher = Launcher(cfg.launcher)
+    launcher = Launcher(cfg)
     dt = 1.0 / cfg.camera.rate_hz
     k = cfg.air.c_air_n_s_m / cfg.ball.mass_kg
     samples, v0s = [], []

@@ -5,8 +5,9 @@ and the predicted striking point; it answers with one of four typed results and 
 
 * :class:`PlanResult` -- a collision-free trajectory that arrives in time, with the wall time of
   each step (IK, planning, timing);
-* :class:`Unreachable` -- no joint configuration puts the paddle at ``p_s`` with the pre-strike
-  orientation (the reason says why: out of reach, joint limits, every branch in collision, bad input);
+* :class:`Unreachable` -- no joint configuration puts the paddle at ``p_s`` with either hand's pre-strike
+  orientation (forehand or backhand, :mod:`ttrobot.planning.hands`); the reason says why: out of reach,
+  joint limits, every branch in collision, bad input;
 * :class:`PlanFailed` -- the planner found no path (or the arm is not in a valid configuration now);
 * :class:`TooLate` -- a path exists but even its fastest timing arrives after the ball (minus the
   configured margin); said before the arm moves.
@@ -21,7 +22,8 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.planning.collision import ArmCollisionModel
-from ttrobot.planning.kinematics import ArmKinematics, IKSolution, IKUnreachable, pre_strike_rotation
+from ttrobot.planning.hands import Hand, hand_order, hand_rotation
+from ttrobot.planning.kinematics import ArmKinematics, IKSolution, IKUnreachable
 from ttrobot.planning.planner import JointPlanner, PlannerOutput, path_length
 from ttrobot.planning.timing import Trajectory, time_parameterize
 
@@ -53,6 +55,8 @@ class PlanResult:
     times: StepTimes
     budget_s: float
     """Time the trajectory had (the ball's arrival minus the margin)."""
+    hand: Hand = Hand.FOREHAND
+    """The pre-strike pose planned to (:mod:`ttrobot.planning.hands`)."""
     kind: str = field(default="ok", init=False)
 
     @property
@@ -91,6 +95,7 @@ class TooLate:
     """What was available: the ball's arrival minus the margin."""
     trajectory: Trajectory
     times: StepTimes
+    hand: Hand = Hand.FOREHAND
     kind: str = field(default="too_late", init=False)
 
 
@@ -111,16 +116,21 @@ class ContactReadyPlanner:
         self.cfg = cfg
         self.collision = collision or ArmCollisionModel(cfg, pc.collision_margin_m, pc.collision_step_m)
         self.kin: ArmKinematics = self.collision.kin
-        self.R_pre = pre_strike_rotation(pc.pre_strike_normal, pc.pre_strike_handle)
+        self.rotations = {h: hand_rotation(cfg, h) for h in Hand}
+        """Each hand's pre-strike rotation (world<-paddle)."""
+        self.R_pre = self.rotations[Hand.FOREHAND]
         # the straight motion first (the answer any planner's shortcut path would give when it is free)
         self.joint_planner = JointPlanner(self.collision, self.kin.lower_rad, self.kin.upper_rad,
                                           planner or pc.planner, range_rad=pc.range_rad, try_direct=True)
         self.v_max = cfg.arm.max_velocity_rad_s * pc.velocity_scale
         self.a_max = np.asarray(pc.acceleration_limit_rad_s2, float)
 
-    def ik(self, p_s: np.ndarray, q_ref: np.ndarray) -> IKSolution | IKUnreachable:
-        """The collision-free IK branch nearest ``q_ref`` for the paddle at ``p_s`` with the pre-strike orientation."""
-        sol = self.kin.ik(p_s, self.R_pre, q_ref, accept=self.collision.valid,
+    def ik(self, p_s: np.ndarray, q_ref: np.ndarray, *, hand: Hand = Hand.FOREHAND,
+           rotation: np.ndarray | None = None) -> IKSolution | IKUnreachable:
+        """The collision-free IK branch nearest ``q_ref`` for the paddle at ``p_s`` with ``hand``'s pre-strike
+        orientation (or the given ``rotation``, world<-paddle, e.g. a face turned for a target)."""
+        R = self.rotations[hand] if rotation is None else np.asarray(rotation, float)
+        sol = self.kin.ik(p_s, R, q_ref, accept=self.collision.valid,
                           same_turn=self.cfg.planning.same_turn_joints)
         if isinstance(sol, IKSolution):
             pc = self.cfg.planning
@@ -128,12 +138,25 @@ class ContactReadyPlanner:
                 return IKUnreachable("ik_residual", f"IK residual {sol.position_error_m:.2e} m / {sol.orientation_error_rad:.2e} rad")
         return sol
 
+    def ik_hand(self, p_s: np.ndarray, q_ref: np.ndarray) -> tuple[IKSolution | IKUnreachable, Hand]:
+        """Stage A's choice of hand (:func:`ttrobot.planning.hands.hand_order`): the first hand with a
+        collision-free IK branch, and that branch; the first hand's refusal when neither has one."""
+        first, second = hand_order(self.cfg, np.asarray(p_s, float))
+        sol = self.ik(p_s, q_ref, hand=first)
+        if isinstance(sol, IKSolution):
+            return sol, first
+        other = self.ik(p_s, q_ref, hand=second)
+        return (other, second) if isinstance(other, IKSolution) else (sol, first)
+
     def plan(
         self,
         q_now: np.ndarray,
         p_s: np.ndarray,
         t_budget_s: float,
         rng: np.random.Generator | None = None,
+        *,
+        hand: Hand | None = None,
+        rotation: np.ndarray | None = None,
     ) -> ContactReadyOutcome:
         """Plan from the encoders' ``q_now`` to the pre-strike pose at ``p_s``, arriving within ``t_budget_s``.
 
@@ -144,6 +167,8 @@ class ContactReadyPlanner:
                 ``cfg.planning.arrival_margin_s`` before that.
             rng: seeds OMPL for this plan; without one, ``cfg.planning.ompl_seed`` (a plan is
                 then a pure function of its inputs).
+            hand: the pre-strike pose; None chooses it (:meth:`ik_hand`).
+            rotation: a pre-strike rotation of the caller's own (world<-paddle), with ``hand`` the hand it belongs to.
         """
         t0 = time.perf_counter()
         q0 = np.asarray(q_now, float)
@@ -151,7 +176,11 @@ class ContactReadyPlanner:
         if q0.shape != (6,) or not np.all(np.isfinite(q0)) or not np.isfinite(t_budget_s):
             return Unreachable("bad_input", f"q_now {q0!r} and t_budget_s {t_budget_s!r} must be finite, q_now of shape (6,)",
                                StepTimes(ik_s=time.perf_counter() - t0))
-        sol = self.ik(p, q0)
+        if hand is None and rotation is None:
+            sol, hand = self.ik_hand(p, q0)
+        else:
+            hand = Hand.FOREHAND if hand is None else hand
+            sol = self.ik(p, q0, hand=hand, rotation=rotation)
         t1 = time.perf_counter()
         if isinstance(sol, IKUnreachable):
             return Unreachable(sol.reason, sol.detail, StepTimes(ik_s=t1 - t0))
@@ -169,8 +198,8 @@ class ContactReadyPlanner:
         times = StepTimes(ik_s=t1 - t0, plan_s=t2 - t1, timing_s=t3 - t2)
         budget = float(t_budget_s) - self.cfg.planning.arrival_margin_s
         if traj.duration_s > budget:
-            return TooLate(traj.duration_s, budget, traj, times)
-        return PlanResult(traj, sol.q_rad, out.path_rad, out, sol, times, budget)
+            return TooLate(traj.duration_s, budget, traj, times, hand)
+        return PlanResult(traj, sol.q_rad, out.path_rad, out, sol, times, budget, hand)
 
     def plan_to_configuration(
         self,

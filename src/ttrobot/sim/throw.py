@@ -127,7 +127,7 @@ def run_throw(
 
     ``rng`` draws the launch and then the camera's noise and drops, in that order.
     """
-    p0, v0, w0 = Launcher(cfg.launcher).sample(rng)
+    p0, v0, w0 = Launcher(cfg).sample(rng)
     camera = Camera(cfg.camera, rng)
     if world.arm is not None:
         world.arm.reset(park_configuration())

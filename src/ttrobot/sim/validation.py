@@ -5,7 +5,9 @@ The tests assert on these and ``benchmarks/check_physics.py`` prints them for th
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -37,7 +39,7 @@ def check_flight(cfg: Config, seed: int, throws: int) -> FlightCheck:
     """
     aero = BallAero.from_config(cfg)
     r = cfg.ball.radius_m
-    launcher = Launcher(cfg.launcher)
+    launcher = Launcher(cfg)
     worst_p = worst_t = 0.0
     table_first = 0
     with World(cfg, with_arm=False) as w:
@@ -116,27 +118,40 @@ class LauncherCheck:
         return self.good / self.throws
 
 
+def unplayable_reason(kinds_before: Sequence[str], table_points_m: Sequence[Any], crossing_m: Any,
+                      cfg: Config) -> str:
+    """Why a throw is not playable, from the simulator's truth ("" when it is): the ball must not touch the net,
+    must bounce exactly once on the robot's half, then cross x = a inside the strike window.
+
+    ``kinds_before``: the ball's contact kinds (``ball-table``, ``ball-net``, ...) up to the plane crossing;
+    ``table_points_m``: where those table contacts were; ``crossing_m``: the crossing (None if it never crossed).
+    """
+    sw, half = cfg.strike_window, cfg.table.length_m / 2
+    n_table = list(kinds_before).count("ball-table")
+    if "ball-net" in kinds_before:
+        return "net"
+    if n_table != 1:
+        return f"{n_table} bounces before the plane"
+    if not 0.0 < float(table_points_m[0][0]) < half:
+        return "bounce not on the robot's half"
+    if crossing_m is None:
+        return "never crossed the plane"
+    if not (sw.y_min_m <= crossing_m[1] <= sw.y_max_m and sw.z_min_m <= crossing_m[2] <= sw.z_max_m):
+        return "crossed outside the strike window"
+    return ""
+
+
 def check_launcher(cfg: Config, seed: int, throws: int) -> LauncherCheck:
     """Share of throws that clear the net, bounce once on the robot's half and cross x = a in the window."""
-    sw, half = cfg.strike_window, cfg.table.length_m / 2
     failures: dict[str, int] = {}
     good = 0
     with World(cfg, with_arm=False) as w:
         for s in throw_seeds(seed, throws):
             res = run_throw(cfg, make_rng(s), w, stop_after_crossing=True)
             c = res.plane_crossing
-            before = [e.kind for e in res.contacts if c is None or e.t_s <= c.t_s]
-            why = ""
-            if "ball-net" in before:
-                why = "net"
-            elif before.count("ball-table") != 1:
-                why = f"{before.count('ball-table')} bounces before the plane"
-            elif res.bounce is None or not 0.0 < res.bounce.p_m[0] < half:
-                why = "bounce not on the robot's half"
-            elif c is None:
-                why = "never crossed the plane"
-            elif not (sw.y_min_m <= c.p_m[1] <= sw.y_max_m and sw.z_min_m <= c.p_m[2] <= sw.z_max_m):
-                why = "crossed outside the strike window"
+            before = [e for e in res.contacts if c is None or e.t_s <= c.t_s]
+            why = unplayable_reason([e.kind for e in before], [e.p_m for e in before if e.kind == "ball-table"],
+                                    None if c is None else c.p_m, cfg)
             if why:
                 failures[why] = failures.get(why, 0) + 1
             else:

@@ -32,11 +32,26 @@ def training_mask(cols: dict[str, Any]) -> np.ndarray:
     return ok & contact & ~net & landed & finite
 
 
-def xy(cols: dict[str, Any], mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Inputs X (n, 8) and targets Y (n, 3) of the rows in ``mask`` (default :func:`training_mask`)."""
+def xy(cols: dict[str, Any], mask: np.ndarray | None = None, *, mirror_y_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Inputs X (n, 8) and targets Y (n, 3) of the rows in ``mask`` (default :func:`training_mask`).
+
+    Backhand rows (column ``hand``) are given as the forehand strikes they mirror in the plane
+    y = ``mirror_y_m`` (``planning/hands.py``: v0_y, p_s's y and p_L's y mirrored, J4 and J6 negated),
+    so one forest learns both hands; forehand rows are untouched. Without ``mirror_y_m`` a data set
+    holding backhand rows is refused (ValueError).
+    """
     m = training_mask(cols) if mask is None else mask
     X = np.column_stack([np.asarray(cols[c], float)[m] for c in FEATURES])
     Y = np.column_stack([np.asarray(cols[c], float)[m] for c in OUTPUTS])
+    if "hand" in cols:
+        back = np.asarray(cols["hand"])[m] == "backhand"
+        if back.any():
+            if mirror_y_m is None:
+                raise ValueError("the strike data hold backhand rows: give mirror_y_m (planning.hands.mirror_y_m(cfg))")
+            X[back, 1] = -X[back, 1]
+            X[back, 4] = 2.0 * mirror_y_m - X[back, 4]
+            X[back, 7] = 2.0 * mirror_y_m - X[back, 7]
+            Y[back] = Y[back] * np.array([-1.0, 1.0, -1.0])
     return X, Y
 
 

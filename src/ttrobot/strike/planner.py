@@ -28,6 +28,7 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files, sha256_file
+from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_y_m
 from ttrobot.strike.features import FEATURES, OUTPUTS, strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
 
@@ -167,6 +168,7 @@ class StrikeVelocityPlanner:
         vmax = cfg.arm.max_velocity_rad_s[3:6]
         self._vmax = vmax
         self._half_x = opponent_half(cfg).x_min_m
+        self._mirror_y = mirror_y_m(cfg)
         env = card.get("landing_envelope_m")
         self.aim_box_m: tuple[float, float, float, float] | None = (
             None if not env else (float(env["x"][0]), float(env["x"][1]), float(env["y"][0]), float(env["y"][1])))
@@ -190,27 +192,30 @@ class StrikeVelocityPlanner:
         out = self._sess.run([self._output], {self._input: np.asarray(X, dtype=np.float32).reshape(-1, len(FEATURES))})[0]
         return np.asarray(out, dtype=float).reshape(-1, len(OUTPUTS))
 
-    def plan(self, v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray) -> np.ndarray:
+    def plan(self, v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray, hand: Hand = Hand.FOREHAND) -> np.ndarray:
         """Wrist velocities (3,) rad/s that send a ball with the robot's ``v0`` met at ``p_s`` to ``p_L`` (x, y).
 
+        ``hand``: the pre-strike pose the arm waits in (:mod:`ttrobot.planning.hands`). A backhand is
+        planned as the forehand strike it mirrors (inputs mirrored in y, J4 and J6 turned the other way).
         Raises InputError when ``p_L`` is off the table or on the robot's own half, or when
         ``v0`` / ``p_s`` are not finite vectors of 3. Inside the control loop use :meth:`try_plan`.
         """
-        bad = self._fill(v0_m_s, p_s_m, p_L_m)
+        bad = self._fill(v0_m_s, p_s_m, p_L_m, hand)
         if bad is not None:
             if bad[0] == "bad_target":
                 check_target(self.cfg, p_L_m)  # raises with the full message
             raise InputError(bad[1])
-        return self._run()
+        return self._run(hand)
 
-    def try_plan(self, v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray) -> np.ndarray | NoStrikePlan:
+    def try_plan(self, v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray,
+                 hand: Hand = Hand.FOREHAND) -> np.ndarray | NoStrikePlan:
         """Like :meth:`plan` but never raises: bad input gives :class:`NoStrikePlan` (for the control loop)."""
-        bad = self._fill(v0_m_s, p_s_m, p_L_m)
+        bad = self._fill(v0_m_s, p_s_m, p_L_m, hand)
         if bad is not None:
             return NoStrikePlan(*bad)
-        return self._run()
+        return self._run(hand)
 
-    def _fill(self, v0: Any, p_s: Any, p_L: Any) -> tuple[str, str] | None:
+    def _fill(self, v0: Any, p_s: Any, p_L: Any, hand: Hand = Hand.FOREHAND) -> tuple[str, str] | None:
         """Write the input row; ``(reason, message)`` if an input is refused (cheap: plain floats, no arrays)."""
         x = self._x[0]
         try:
@@ -231,15 +236,19 @@ class StrikeVelocityPlanner:
         if not (self._half_x < lx <= t.length_m and 0.0 <= ly <= t.width_m):  # False for NaN too
             return "bad_target", f"landing target p_L = {p_L!r} is not on the opponent's half of the table"
         x[0], x[1], x[2], x[3], x[4], x[5] = vals
+        if hand is Hand.BACKHAND:  # the forehand strike this one mirrors
+            x[1], x[4], ly = -x[1], 2.0 * self._mirror_y - x[4], 2.0 * self._mirror_y - ly
         box = self.aim_box_m
         if box is not None:
             lx, ly = min(max(lx, box[0]), box[1]), min(max(ly, box[2]), box[3])
         x[6], x[7] = lx, ly
         return None
 
-    def _run(self) -> np.ndarray:
+    def _run(self, hand: Hand = Hand.FOREHAND) -> np.ndarray:
         out = self._sess.run([self._output], {self._input: self._x})[0]
         w = np.asarray(out, dtype=float).reshape(3)
         if not np.all(np.isfinite(w)):
             return np.zeros(3)
+        if hand is Hand.BACKHAND:
+            w = w * OMEGA_MIRROR
         return np.clip(w, -self._vmax, self._vmax)

@@ -33,9 +33,10 @@ MIN_ROWS = 20
 def load_training_data(cfg: Config, data: Path) -> tuple[np.ndarray, np.ndarray, dict[str, str]]:
     """X (n, 8), Y (n, 3) and the file metadata of the usable rows of a strike data set."""
     from ttrobot.data.strike import read_strike_data
+    from ttrobot.planning.hands import mirror_y_m
 
     cols, meta = read_strike_data(data, cfg)
-    X, Y = xy(cols)
+    X, Y = xy(cols, mirror_y_m=mirror_y_m(cfg))  # backhand strikes as the forehand strikes they mirror
     if len(X) < MIN_ROWS:
         raise DataError(
             f"{data} has only {len(X)} usable strikes (paddle contact, landed, no net) of {len(cols['throw'])}; "

@@ -1,0 +1,320 @@
+"""The launch velocity that sends a ball through a chosen bounce and plane crossing: a shooting solve of the force law.
+
+The whole-table launcher (``sim/launcher.py``) draws where a throw should bounce on the robot's
+half and where it should cross the striking plane x = a, and asks :func:`solve_launch` for the
+launch velocity v0 that does it, from the launch position p0 and spin w0. The flight is the
+configured force law itself (:class:`~ttrobot.physics.forces.BallAero`: gravity, linear and
+quadratic drag, Magnus lift on the decaying spin) integrated by RK4, with the table's bounce law
+(:class:`~ttrobot.physics.bounce.TableBounce`, spin included) at the first contact; so the same
+code serves the paper's world (linear drag) and the lab's (spin, Magnus). Newton's method on the
+three unknowns of v0 against three conditions (the bounce's x, the crossing's y and z) starts
+from the drag-free, frictionless closed form.
+
+We wrote our own instead of calling ``scipy.integrate.solve_ivp`` / ``scipy.optimize.root``:
+the flight has an impact in the middle (an event that changes the state), and a fixed-step RK4 in
+plain floats costs ~3 ms per flight, a few times less than solve_ivp's event machinery here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ttrobot.physics.bounce import TableBounce
+from ttrobot.physics.forces import BallAero
+
+
+@dataclass(frozen=True)
+class Flight:
+    """What a flight did up to the plane x = a (all world frame; NaN where it did not happen)."""
+
+    bounce_m: np.ndarray
+    """Centre of the ball at its first table contact (z = r), shape (3,)."""
+    bounce_t_s: float
+    crossing_m: np.ndarray
+    """Centre of the ball where it crosses x = a, shape (3,)."""
+    crossing_t_s: float
+    net_z_m: float
+    """Height of the ball's centre where it passes over the net's plane (x = table length / 2)."""
+    bounces: int
+    """Table contacts before the crossing (0 or 1: the integration stops at a second)."""
+
+
+@dataclass(frozen=True)
+class FlightModel:
+    """The force law, the table's bounce and the geometry a flight needs."""
+
+    aero: BallAero
+    table: TableBounce
+    radius_m: float
+    plane_x_m: float
+    net_x_m: float
+    dt_s: float = 1.0 / 240.0
+    """RK4 step (the flight's events are found within a step by the secant rule); tested against the closed form."""
+    t_max_s: float = 3.0
+
+    @classmethod
+    def from_config(cls, cfg: object) -> FlightModel:
+        """From a :class:`ttrobot.config.Config` (``sim``, ``ball``, ``air``, ``table``, ``strike_window``)."""
+        c = cfg
+        return cls(BallAero.from_config(c), TableBounce.from_config(c), float(c.ball.radius_m),  # type: ignore[attr-defined]
+                   float(c.strike_window.plane_x_m), float(c.table.length_m) / 2.0)  # type: ignore[attr-defined]
+
+    # ---------------------------------------------------------------- flight
+    def _acc(self, v: tuple[float, float, float], w: tuple[float, float, float]) -> tuple[float, float, float]:
+        a = self.aero
+        vx, vy, vz = v
+        ax, ay, az = -a.k_lin_1_s * vx, -a.k_lin_1_s * vy, -a.k_lin_1_s * vz - a.g_m_s2
+        if a.k_drag_1_m:
+            d = a.k_drag_1_m * math.sqrt(vx * vx + vy * vy + vz * vz)
+            ax, ay, az = ax - d * vx, ay - d * vy, az - d * vz
+        if a.k_lift:
+            wx, wy, wz = w
+            ax += a.k_lift * (wy * vz - wz * vy)
+            ay += a.k_lift * (wz * vx - wx * vz)
+            az += a.k_lift * (wx * vy - wy * vx)
+        return ax, ay, az
+
+    def _rk4(self, p: tuple[float, ...], v: tuple[float, ...], w: tuple[float, ...], h: float
+             ) -> tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]:
+        """One RK4 step of (p, v) with the spin decaying exactly (dω/dt = −k ω); unrolled floats (the hot loop)."""
+        k = self.aero.k_spin_1_s
+        if k:
+            eh, ee = math.exp(-k * h / 2), math.exp(-k * h)
+            wh = (w[0] * eh, w[1] * eh, w[2] * eh)
+            we = (w[0] * ee, w[1] * ee, w[2] * ee)
+        else:
+            wh = we = w  # type: ignore[assignment]
+        vx, vy, vz = v
+        acc = self._acc
+        a1 = acc((vx, vy, vz), w)  # type: ignore[arg-type]
+        q = 0.5 * h
+        v2 = (vx + q * a1[0], vy + q * a1[1], vz + q * a1[2])
+        a2 = acc(v2, wh)  # type: ignore[arg-type]
+        v3 = (vx + q * a2[0], vy + q * a2[1], vz + q * a2[2])
+        a3 = acc(v3, wh)  # type: ignore[arg-type]
+        v4 = (vx + h * a3[0], vy + h * a3[1], vz + h * a3[2])
+        a4 = acc(v4, we)  # type: ignore[arg-type]
+        s = h / 6.0
+        pn = (p[0] + s * (vx + 2 * v2[0] + 2 * v3[0] + v4[0]), p[1] + s * (vy + 2 * v2[1] + 2 * v3[1] + v4[1]),
+              p[2] + s * (vz + 2 * v2[2] + 2 * v3[2] + v4[2]))
+        vn = (vx + s * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0]), vy + s * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1]),
+              vz + s * (a1[2] + 2 * a2[2] + 2 * a3[2] + a4[2]))
+        return pn, vn, we  # type: ignore[return-value]
+
+    def _to_event(self, p: tuple[float, ...], v: tuple[float, ...], w: tuple[float, ...], h: float,
+                  f: object) -> tuple[float, tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+        """The sub-step s in (0, h] where ``f(p) = 0`` (f > 0 at the start), by the secant rule on RK4 sub-steps."""
+        lo, hi = 0.0, h
+        f_lo = f(p)  # type: ignore[operator]
+        p_hi, v_hi, w_hi = self._rk4(p, v, w, h)
+        f_hi = f(p_hi)  # type: ignore[operator]
+        s, ps, vs, ws = hi, p_hi, v_hi, w_hi
+        for _ in range(30):
+            s = lo + (hi - lo) * f_lo / (f_lo - f_hi) if f_lo != f_hi else 0.5 * (lo + hi)
+            ps, vs, ws = self._rk4(p, v, w, s)
+            fs = f(ps)  # type: ignore[operator]
+            if abs(fs) < 1e-12 or hi - lo < 1e-12:
+                break
+            if fs > 0:
+                lo, f_lo = s, fs
+            else:
+                hi, f_hi = s, fs
+        return s, ps, vs, ws
+
+    def fly(self, p0_m: np.ndarray, v0_m_s: np.ndarray, w0_rad_s: np.ndarray | None = None) -> Flight:
+        """The flight from ``p0, v0, w0`` until it crosses x = a (or bounces a second time, or ``t_max_s``)."""
+        if self.aero.linear_only:
+            return self._fly_linear(np.asarray(p0_m, float), np.asarray(v0_m_s, float),
+                                    np.zeros(3) if w0_rad_s is None else np.asarray(w0_rad_s, float))
+        return self._fly_rk4(p0_m, v0_m_s, w0_rad_s)
+
+    def _fly_rk4(self, p0_m: np.ndarray, v0_m_s: np.ndarray, w0_rad_s: np.ndarray | None) -> Flight:
+        """:meth:`fly` for any force law: RK4 steps, the bounce and the crossing found within their step."""
+        r, a_x, net_x, h = self.radius_m, self.plane_x_m, self.net_x_m, self.dt_s
+        p: tuple[float, ...] = tuple(float(x) for x in p0_m)
+        v: tuple[float, ...] = tuple(float(x) for x in v0_m_s)
+        w: tuple[float, ...] = (0.0, 0.0, 0.0) if w0_rad_s is None else tuple(float(x) for x in w0_rad_s)
+        nan3 = np.full(3, np.nan)
+        bounce, t_b, net_z, bounces, t = nan3, math.nan, math.nan, 0, 0.0
+        while t < self.t_max_s:
+            pn, vn, wn = self._rk4(p, v, w, h)
+            if math.isnan(net_z) and p[0] > net_x >= pn[0]:
+                s = (p[0] - net_x) / (p[0] - pn[0])
+                net_z = p[2] + s * (pn[2] - p[2])
+            if pn[2] < r and vn[2] < 0.0:  # the table (the ball is over it: the launcher keeps it so)
+                s, pb, vb, wb = self._to_event(p, v, w, h, lambda q: q[2] - r)
+                bounces += 1
+                if bounces > 1:
+                    break
+                bounce, t_b = np.array(pb), t + s
+                vo, wo = self.table.apply(np.array(vb), np.array(wb))
+                p, v, w, t = (pb[0], pb[1], r), tuple(float(x) for x in vo), tuple(float(x) for x in wo), t + s
+                continue
+            if pn[0] <= a_x:
+                s, pc, _, _ = self._to_event(p, v, w, h, lambda q: q[0] - a_x)
+                return Flight(bounce, t_b, np.array(pc), t + s, net_z, bounces)
+            p, v, w, t = pn, vn, wn, t + h
+        return Flight(bounce, t_b, nan3, math.nan, net_z, bounces)
+
+
+    def _fly_linear(self, p0: np.ndarray, v0: np.ndarray, w0: np.ndarray) -> Flight:
+        """The paper's law (gravity and linear drag) in closed form, phase by phase (the same flight as :meth:`fly`'s RK4)."""
+        g, k, r = self.aero.g_m_s2, self.aero.k_lin_1_s, self.radius_m
+        nan3 = np.full(3, np.nan)
+
+        def pos(p: np.ndarray, v: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+            if k == 0.0:
+                return p + v * t + np.array([0.0, 0.0, -0.5 * g * t * t]), v + np.array([0.0, 0.0, -g * t])
+            e = math.exp(-k * t)
+            vt = np.array([0.0, 0.0, -g / k])
+            return p + vt * t + (v - vt) * (1.0 - e) / k, vt + (v - vt) * e
+
+        def t_at_x(p: np.ndarray, v: np.ndarray, x: float) -> float:
+            if v[0] >= 0.0:
+                return math.inf
+            u = 1.0 - k * (x - p[0]) / v[0] if k else 0.0
+            if k == 0.0:
+                return (x - p[0]) / v[0]
+            return -math.log(u) / k if u > 0.0 else math.inf
+
+        def t_at_floor(p: np.ndarray, v: np.ndarray, t_start: float) -> float:
+            # falling through z = r: Newton from the drag-free root (z is concave in t, so it converges from the right)
+            disc = v[2] * v[2] + 2.0 * g * (p[2] - r)
+            if disc < 0.0:
+                return math.inf
+            t = (v[2] + math.sqrt(disc)) / g
+            for _ in range(20):
+                pz, vz = pos(p, v, t)
+                step = (pz[2] - r) / vz[2] if vz[2] != 0.0 else 0.0
+                t -= step
+                if abs(step) < 1e-13:
+                    break
+            return t if t > t_start else math.inf
+
+        net_z = math.nan
+        t_net = t_at_x(p0, v0, self.net_x_m)
+        t_b = t_at_floor(p0, v0, 0.0)
+        t_plane = t_at_x(p0, v0, self.plane_x_m)
+        if math.isfinite(t_net) and t_net < t_b:
+            net_z = float(pos(p0, v0, t_net)[0][2])
+        if t_plane <= t_b:
+            return Flight(nan3, math.nan, pos(p0, v0, t_plane)[0] if math.isfinite(t_plane) else nan3,
+                          t_plane if math.isfinite(t_plane) else math.nan, net_z, 0)
+        pb, vb = pos(p0, v0, t_b)
+        pb[2] = r
+        vo, _ = self.table.apply(vb, w0)
+        if math.isnan(net_z):
+            t_n2 = t_at_x(pb, vo, self.net_x_m)
+            if math.isfinite(t_n2):
+                net_z = float(pos(pb, vo, t_n2)[0][2])
+        t2 = t_at_x(pb, vo, self.plane_x_m)
+        if not math.isfinite(t2) or t_b + t2 > self.t_max_s:
+            return Flight(pb, t_b, nan3, math.nan, net_z, 1)
+        if t_at_floor(pb + np.array([0.0, 0.0, 1e-12]), vo, 1e-9) < t2:
+            return Flight(pb, t_b, nan3, math.nan, net_z, 2)
+        return Flight(pb, t_b, pos(pb, vo, t2)[0], t_b + t2, net_z, 1)
+
+
+def _guesses(p0: np.ndarray, w0: np.ndarray, bounce_x_m: float, cross_y_m: float, cross_z_m: float,
+             model: FlightModel) -> list[np.ndarray]:
+    """Drag-free launch velocities through the bounce x and the crossing (y, z), with the table's bounce law.
+
+    For a flight of t1 to the bounce, gravity alone fixes vx and vz; the bounce law (friction
+    included: it can take most of a slow ball's horizontal speed) gives the rebound, from which
+    the crossing's height follows in closed form. The roots in t1 are bracketed on a grid and
+    refined by bisection; vy is found by two fixed-point passes. Slowest first.
+    """
+    r, g = model.radius_m, model.aero.g_m_s2
+    x0, y0, z0 = (float(x) for x in p0)
+    a_x = model.plane_x_m
+    if not a_x < bounce_x_m < x0:
+        return []
+
+    def z_cross(t1: float) -> tuple[float, np.ndarray]:
+        vx = -(x0 - bounce_x_m) / t1
+        vz = (r - z0 + 0.5 * g * t1 * t1) / t1
+        vy = (cross_y_m - y0) / (t1 * (1.0 + (bounce_x_m - a_x) / (x0 - bounce_x_m)))
+        for _ in range(2):
+            vo, _w = model.table.apply(np.array([vx, vy, vz - g * t1]), w0)
+            if vo[0] >= -1e-6:
+                return math.nan, np.zeros(3)
+            t2 = (bounce_x_m - a_x) / -vo[0]
+            vy = (cross_y_m - y0 - vo[1] * t2) / t1 if t1 > 0 else vy
+            vy = 0.5 * (vy + (cross_y_m - y0) / (t1 + t2))  # damped: the rebound's vy follows vy
+        vo, _w = model.table.apply(np.array([vx, vy, vz - g * t1]), w0)
+        t2 = (bounce_x_m - a_x) / -vo[0] if vo[0] < 0 else math.nan
+        return r + vo[2] * t2 - 0.5 * g * t2 * t2 - cross_z_m, np.array([vx, vy, vz])
+
+    grid = np.linspace(0.08, 1.5, 48)
+    vals = [z_cross(float(t))[0] for t in grid]
+    out = []
+    for i in range(len(grid) - 1):
+        fa, fb = vals[i], vals[i + 1]
+        if not (math.isfinite(fa) and math.isfinite(fb)) or fa * fb > 0:
+            continue
+        lo, hi = float(grid[i]), float(grid[i + 1])
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            fm = z_cross(mid)[0]
+            if not math.isfinite(fm):
+                break
+            if (fm > 0) == (fa > 0):
+                lo, fa = mid, fm
+            else:
+                hi = mid
+        out.append(z_cross(0.5 * (lo + hi))[1])
+    out.sort(key=lambda v: float(np.linalg.norm(v)))
+    return out
+
+
+def solve_launch(p0_m: np.ndarray, w0_rad_s: np.ndarray, bounce_x_m: float, cross_y_m: float, cross_z_m: float,
+                 model: FlightModel, *, speed_m_s: tuple[float, float] | None = None,
+                 tol_m: float = 1e-5, max_iter: int = 12) -> tuple[np.ndarray, Flight] | None:
+    """The launch velocity (m/s) whose flight from ``p0`` with spin ``w0`` bounces at x = ``bounce_x_m`` and
+    crosses x = a at (``cross_y_m``, ``cross_z_m``), and that flight; None when Newton's method finds none."""
+    p0 = np.asarray(p0_m, float)
+    w0 = np.asarray(w0_rad_s, float)
+    goal = np.array([bounce_x_m, cross_y_m, cross_z_m])
+
+    def resid(vv: np.ndarray) -> tuple[np.ndarray, Flight]:
+        fl = model.fly(p0, vv, w0)
+        if fl.bounces != 1:
+            return np.full(3, np.nan), fl
+        return np.array([fl.bounce_m[0], fl.crossing_m[1], fl.crossing_m[2]]) - goal, fl
+
+    for v in _guesses(p0, w0, bounce_x_m, cross_y_m, cross_z_m, model):
+        if speed_m_s is not None and not speed_m_s[0] * 0.9 <= float(np.linalg.norm(v)) <= speed_m_s[1] * 1.1:
+            continue
+        got = _newton(v, resid, tol_m, max_iter)
+        if got is not None:
+            return got
+    return None
+
+
+def _newton(v: np.ndarray, resid: object, tol_m: float, max_iter: int) -> tuple[np.ndarray, Flight] | None:
+    F, fl = resid(v)  # type: ignore[operator]
+    eps = 1e-5
+    for _ in range(max_iter):
+        if not np.all(np.isfinite(F)):
+            return None
+        if float(np.max(np.abs(F))) < tol_m:
+            return v, fl
+        J = np.empty((3, 3))
+        for i in range(3):
+            d = np.zeros(3)
+            d[i] = eps
+            Fi, _ = resid(v + d)  # type: ignore[operator]
+            if not np.all(np.isfinite(Fi)):
+                return None
+            J[:, i] = (Fi - F) / eps
+        try:
+            step = np.linalg.solve(J, -F)
+        except np.linalg.LinAlgError:
+            return None
+        scale = min(1.0, 1.5 / max(float(np.max(np.abs(step))), 1e-12))  # at most 1.5 m/s a step
+        v = v + scale * step
+        F, fl = resid(v)  # type: ignore[operator]
+    return (v, fl) if np.all(np.isfinite(F)) and float(np.max(np.abs(F))) < tol_m else None
