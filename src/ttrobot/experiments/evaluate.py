@@ -161,6 +161,9 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "at_strike": {"median": _q(fin_err, 50), "p95": _q(fin_err, 95)},
         },
         "corrections_per_throw": float(np.mean(n_corr)) if n_corr else 0.0,
+        "hands": dict(sorted(Counter(str(e["agent"].get("hand")) for e in play if e["agent"].get("hand")).items())),
+        "returned_by_hand": dict(sorted(Counter(str(e["agent"].get("hand")) for e in play
+                                                if e["agent"].get("hand") and e["returned"]).items())),
         "timing_ms_extra": timing_extra,
         "playable": n_play,
         "unplayable": dict(sorted(unplayable.items())),
@@ -206,6 +209,8 @@ def summary_text(summary: dict[str, Any], *, title: str = "evaluation") -> str:
         if v["p50"] is not None:
             t.add_row(f"{k} p50 / p99", f"{v['p50']:.3f} / {v['p99']:.3f} ms")
     t.add_row("corrections per throw", f"{summary.get('corrections_per_throw', 0.0):.1f}")
+    for hand, count in summary.get("hands", {}).items():
+        t.add_row(f"{hand} (planned / returned)", f"{count} / {summary.get('returned_by_hand', {}).get(hand, 0)}")
     t.add_row("arm collisions", str(summary["collisions"]))
     t.add_row("limit violations", str(summary["limit_violations"]))
     for reason, count in summary["failures"].items():

@@ -69,44 +69,56 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
                 backend: str = "local", ray_address: str | None = None) -> list[Step]:
     """The commands of the reproduction; models go to ``models`` (the one models location every command reads)."""
     d, m, ev = out / "data", Path(models), out / "evaluation"
+    mp = m / "paper"  # the paper's figures' models: made and used with the paper's narrow launcher
     w = ["--workers", str(workers)]
     if backend != "local":
         w += ["--backend", backend] + ([] if ray_address is None else ["--ray-address", ray_address])
+    nar = ["--launcher", "ranges"]  # every paper figure is made with the paper's narrow launcher (issue 13)
     steps = [
         Step("collect residual data", ["collect", "residual", "--throws", str(sizes.residual_throws), "--seed", "0",
-                                       "--out", str(d / "residual.parquet"), "--resume", *w], d / "residual.parquet"),
+                                       "--out", str(d / "residual.parquet"), "--resume", *w, *nar], d / "residual.parquet"),
         Step("train residual predictor", ["train", "residual", "--data", str(d / "residual.parquet"),
-                                          "--out", str(m / "residual")], m / "residual"),
+                                          "--out", str(mp / "residual"), *nar], mp / "residual"),
         Step("Table I", ["experiment", "table1", "--data", str(d / "residual.parquet"), "--out", str(out / "table1"),
-                         "--model", str(m / "residual")], out / "table1"),
+                         "--model", str(mp / "residual"), *nar], out / "table1"),
         Step("Fig. 5 planners", ["experiment", "planners", "--targets", str(sizes.planner_targets), "--out", str(out / "fig5"),
-                                 "--executions", str(sizes.planner_executions), *w], out / "fig5"),
+                                 "--executions", str(sizes.planner_executions), *w, *nar], out / "fig5"),
         Step("collect strike data", ["collect", "strike", "--throws", str(sizes.strike_throws), "--seed", "1",
                                      "--out", str(d / "strike.parquet"), "--strike-point", "estimator",
-                                     "--estimator", str(m / "residual"), "--resume", *w], d / "strike.parquet"),
-        Step("train strike planner", ["train", "strike", "--data", str(d / "strike.parquet"), "--out", str(m / "strike")],
-             m / "strike"),
-        Step("Table II", ["experiment", "table2", "--data", str(d / "strike.parquet"), "--out", str(out / "table2")],
+                                     "--estimator", str(mp / "residual"), "--resume", *w, *nar], d / "strike.parquet"),
+        Step("train strike planner", ["train", "strike", "--data", str(d / "strike.parquet"), "--out", str(mp / "strike"),
+                                      *nar], mp / "strike"),
+        Step("Table II", ["experiment", "table2", "--data", str(d / "strike.parquet"), "--out", str(out / "table2"), *nar],
              out / "table2"),
         Step("Fig. 6 landing", ["experiment", "landing", "--throws", str(sizes.landing_throws), "--out", str(out / "fig6"),
-                                "--seed", "2", "--models", str(m), *w], out / "fig6"),
-        Step("Fig. 7 paddle speed", ["experiment", "fig7", "--out", str(out / "fig7"), "--seed", "3", "--models", str(m)],
-             out / "fig7"),
-        Step("Fig. 8 inference times", ["experiment", "timing", "--out", str(out / "fig8"), "--models", str(m),
-                                        "--calls", str(sizes.timing_calls)], out / "fig8"),
+                                "--seed", "2", "--models", str(mp), *w, *nar], out / "fig6"),
+        Step("Fig. 7 paddle speed", ["experiment", "fig7", "--out", str(out / "fig7"), "--seed", "3", "--models", str(mp),
+                                     *nar], out / "fig7"),
+        Step("Fig. 8 inference times", ["experiment", "timing", "--out", str(out / "fig8"), "--models", str(mp),
+                                        "--calls", str(sizes.timing_calls), *nar], out / "fig8"),
         # the paper's figures with the paper's estimator; the robot's own (tracking) beside them
-        Step("evaluate with the residual", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(m),
-                                            "--estimator", "paper", "--json", str(ev / "residual.json"), *w],
+        Step("evaluate with the residual", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(mp),
+                                            "--estimator", "paper", "--json", str(ev / "residual.json"), *w, *nar],
              ev / "residual.json"),
         Step("evaluate, physics prior only", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--no-residual",
-                                              "--estimator", "paper", "--models", str(m),
-                                              "--json", str(ev / "prior_only.json"), *w],
+                                              "--estimator", "paper", "--models", str(mp),
+                                              "--json", str(ev / "prior_only.json"), *w, *nar],
              ev / "prior_only.json"),
-        Step("evaluate, tracking estimator", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(m),
-                                              "--estimator", "tracking", "--json", str(ev / "tracking.json"), *w],
+        Step("evaluate, tracking estimator", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(mp),
+                                              "--estimator", "tracking", "--json", str(ev / "tracking.json"), *w, *nar],
              ev / "tracking.json"),
-        Step("camera noise", ["experiment", "noise", "--throws", str(sizes.noise_throws), "--seed", "8", "--models", str(m),
-                              "--out", str(out / "noise"), *w], out / "noise"),
+        Step("camera noise", ["experiment", "noise", "--throws", str(sizes.noise_throws), "--seed", "8", "--models", str(mp),
+                              "--out", str(out / "noise"), *w, *nar], out / "noise"),
+        # the whole table (issue 13), the default launcher: strikes over the whole window, both hands, into models/strike
+        Step("collect strike data, whole table", ["collect", "strike", "--throws", str(sizes.strike_throws), "--seed", "11",
+                                                  "--out", str(d / "strike_whole_table.parquet"), "--strike-point", "truth",
+                                                  "--resume", *w, "--launcher", "whole_table"],
+             d / "strike_whole_table.parquet"),
+        Step("train strike planner, whole table", ["train", "strike", "--data", str(d / "strike_whole_table.parquet"),
+                                                   "--out", str(m / "strike"), "--launcher", "whole_table"], m / "strike"),
+        Step("evaluate, whole table", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(m),
+                                       "--estimator", "tracking", "--json", str(ev / "whole_table.json"), *w,
+                                       "--launcher", "whole_table"], ev / "whole_table.json"),
     ]
     if config is not None:
         for s in steps:
@@ -144,7 +156,9 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
     module, func = args.target.split(":")
     handler = getattr(importlib.import_module(module), func)
     t0 = time.perf_counter()
-    code = int(handler(args, cfg) or 0)
+    from ttrobot.config import with_launcher  # noqa: PLC0415
+
+    code = int(handler(args, with_launcher(cfg, getattr(args, "launcher", None))) or 0)  # the step's --launcher
     step.seconds = time.perf_counter() - t0
     if code != 0:
         raise TTRobotError(f"step '{step.name}' (ttrobot {' '.join(step.argv)}) exited with code {code}; see its output above")
@@ -222,7 +236,7 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
              f"source: `config.toml`); {info['workers']} worker(s); total {info['total_s'] / 60:.1f} min.\n"]
     ev = _read_json(out / "evaluation" / "residual.json")
     pr = _read_json(out / "evaluation" / "prior_only.json")
-    lines.append("\n## Complete system (paper IV-E)\n")
+    lines.append("\n## Complete system (paper IV-E; the paper's narrow launcher, `--launcher ranges`)\n")
     if ev:
         lines.append("| figure | ours | ours, physics prior only | paper |\n|---|---|---|---|")
 
@@ -260,6 +274,20 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any]) -> Path:
                          f"{tr['collisions']} collisions, {tr['limit_violations']} limit violations.\n")
     else:
         lines.append("_evaluation not produced_\n")
+    wt = _read_json(out / "evaluation" / "whole_table.json")
+    lines.append("\n## The whole table (issue 13): the default launcher, forehand and backhand\n")
+    if wt:
+        le = wt["landing_error_m"]
+        lines.append(f"{wt['throws']} throws of the whole-table launcher (`evaluate --launcher whole_table`, tracking "
+                     f"estimator, the strike planner of the whole-table strikes); **{wt['playable']} playable** by the "
+                     f"simulator's truth (unplayable: `{json.dumps(wt['unplayable'])}`). Of the playable: interception "
+                     f"**{100 * wt['interception_rate']:.1f}%**, return **{100 * wt['return_rate']:.1f}%** (aims: 99%, 97%)"
+                     + (f", landing error median / p90 {100 * le['median']:.1f} / {100 * le['p90']:.1f} cm"
+                        if le["median"] is not None else "")
+                     + f"; {wt['collisions']} collisions, {wt['limit_violations']} limit violations; "
+                     f"hands: `{json.dumps(wt.get('hands', {}))}`. Not returned: `{json.dumps(wt['failures'])}`.\n")
+    else:
+        lines.append("_not produced_\n")
     _section(out, "noise", "Camera noise: paper vs tracking estimator (issue 12)", lines)
     _section(out, "table1", "Table I: striking point estimation", lines)
     _section(out, "fig5", "Fig. 5: planning times", lines)
@@ -300,6 +328,11 @@ def headline(out: Path) -> str:
         on_cpu = f" (CPU time p50 {cpu['p50']:.2f} ms, p99 {cpu['p99']:.2f} ms)" if cpu.get("p50") is not None else ""
         s.append(f"decision latency p50 {dt['p50']:.2f} ms, p99 {dt['p99']:.2f} ms{on_cpu}")
     s.append(f"arm collisions {ev['collisions']}, limit violations {ev['limit_violations']}")
+    wt = _read_json(out / "evaluation" / "whole_table.json")
+    if wt:
+        s.append(f"whole table (the default launcher, both hands): {wt['playable']} of {wt['throws']} playable; of them "
+                 f"interception {100 * wt['interception_rate']:.1f}%, return {100 * wt['return_rate']:.1f}%, "
+                 f"{wt['collisions']} collisions, {wt['limit_violations']} limit violations")
     return "\n".join("  " + x for x in s)
 
 
