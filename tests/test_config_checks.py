@@ -8,7 +8,7 @@ import tomllib
 
 import pytest
 
-from ttrobot.config import DEFAULT_CONFIG_PATH, Config, LinkConfig, MotorConfig, config_from_dict, replace
+from ttrobot.config import DEFAULT_CONFIG_PATH, Config, LinkConfig, MotorConfig, config_from_dict, replace, with_launcher
 from ttrobot.errors import ConfigError
 
 
@@ -40,8 +40,8 @@ def test_nan_is_called_not_finite_without_a_fake_range(cfg: Config) -> None:
 
 
 SEMANTIC = [
-    ("1 Hz camera", lambda d: d["camera"].update(rate_hz=1.0), r"raise camera\.rate_hz above 2\.67 Hz"),
-    ("late camera", lambda d: d["camera"].update(latency_s=0.5), r"lower camera\.latency_s below 0\.375 s"),
+    ("1 Hz camera", lambda d: d["camera"].update(rate_hz=1.0), r"raise camera\.rate_hz above 3\.56 Hz"),
+    ("late camera", lambda d: d["camera"].update(latency_s=0.5), r"lower camera\.latency_s below 0\.281 s"),
     ("zero paddle normal", lambda d: d["planning"].update(pre_strike_normal=[0.0, 0.0, 0.0]),
      r"planning\.pre_strike_normal = \[0\.0, 0\.0, 0\.0\] has no direction"),
     ("handle along the normal", lambda d: d["planning"].update(pre_strike_handle=[-2 * x for x in d["planning"]["pre_strike_normal"]]),
@@ -64,4 +64,4 @@ def test_worlds_that_cannot_work_are_refused_with_what_to_change(name: str, muta
 
 
 def test_the_paper_world_passes_every_check(cfg: Config) -> None:
-    assert config_from_dict(_data()) == cfg
+    assert with_launcher(config_from_dict(_data()), "ranges") == cfg
