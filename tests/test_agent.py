@@ -40,7 +40,7 @@ class FixedOmega:
     def __init__(self, omega: np.ndarray | NoStrikePlan) -> None:
         self.omega = omega
 
-    def try_plan(self, v0: np.ndarray, p_s: np.ndarray, p_L: np.ndarray) -> np.ndarray | NoStrikePlan:
+    def try_plan(self, v0: np.ndarray, p_s: np.ndarray, p_L: np.ndarray, hand: object = None) -> np.ndarray | NoStrikePlan:
         return self.omega
 
 

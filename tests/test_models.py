@@ -32,6 +32,9 @@ def test_models_in_an_empty_folder_says_how_to_make_them(tmp_path: Path, capsys:
 def test_reproduce_trains_into_the_models_folder_that_later_steps_read(tmp_path: Path) -> None:
     steps = build_steps(tmp_path / "out", Sizes.for_throws(100), workers=1, config=None, models=tmp_path / "m")
     train = [s for s in steps if s.argv[:1] == ["train"]]
-    assert [s.output for s in train] == [tmp_path / "m" / "residual", tmp_path / "m" / "strike"]
+    m, mp = tmp_path / "m", tmp_path / "m" / "paper"
+    # the paper's figures' models (narrow launcher) in MODELS/paper, the default (whole-table) strike planner in MODELS
+    assert [s.output for s in train] == [mp / "residual", mp / "strike", m / "strike"]
     readers = [s for s in steps if "--models" in s.argv]
-    assert readers and all(s.argv[s.argv.index("--models") + 1] == str(tmp_path / "m") for s in readers)
+    assert readers and all(s.argv[s.argv.index("--models") + 1] == str(mp if "ranges" in s.argv else m) for s in readers)
+    assert all(s.argv[s.argv.index("--launcher") + 1] in ("ranges", "whole_table") for s in steps)

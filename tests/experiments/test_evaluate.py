@@ -14,7 +14,9 @@ from ttrobot.cli import main
 KEYS = {"throws", "intercepted", "interception_rate", "returned", "return_rate", "landing_error_m", "failures",
         "timing_ms", "collisions", "limit_violations",
         # issue 12: which estimator, the estimate's error against the true crossing, corrections, model conditions
-        "estimator", "residual", "hitting_point_error_m", "corrections_per_throw", "timing_ms_extra", "condition_notes"}
+        "estimator", "residual", "hitting_point_error_m", "corrections_per_throw", "timing_ms_extra", "condition_notes",
+        # issue 13: playable throws by the simulator's truth (rates are over them), and the hands played
+        "playable", "unplayable", "hands", "returned_by_hand"}
 
 
 @pytest.fixture(scope="module")

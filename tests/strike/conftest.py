@@ -25,7 +25,7 @@ def synthetic_rows(cfg: Config, n: int, seed: int) -> list[dict]:
         w[1:] += rng.normal(0.0, 0.05, 2)
         row.update({"throw": i, "throw_seed": i, "status": "ok", "contact": True, "net": False, "landing_kind": "table",
                     "on_opponent_half": True, "off_table": False, "omega_limited": False, "guard_tripped": False,
-                    "paddle_contacts": 1, "violations": 0, "end_reason": "landed"})
+                    "paddle_contacts": 1, "violations": 0, "end_reason": "landed", "hand": "forehand"})
         for a, k in zip("xyz", range(3)):
             row[f"v0_{a}_m_s"], row[f"ps_{a}_m"] = float(v0[k]), float(ps[k])
         row["pL_x_m"], row["pL_y_m"] = float(pl[0]), float(pl[1])
