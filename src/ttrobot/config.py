@@ -420,15 +420,19 @@ class StrikeConfig:
     """``family`` sampling: lower ends of the uniform J4-J6 velocity draws (rad/s)."""
     omega_high_rad_s: tuple[float, float, float]
     """``family`` sampling: upper ends (rad/s)."""
+    whole_table_omega_low_rad_s: tuple[float, float, float]
+    """``family`` sampling under the whole-table launcher (``[launcher] mode``): lower ends (rad/s, a forehand's)."""
+    whole_table_omega_high_rad_s: tuple[float, float, float]
+    """``family`` sampling under the whole-table launcher: upper ends (rad/s)."""
 
     def __post_init__(self) -> None:
         if self.omega_sampling not in ("uniform", "family"):
             raise ConfigError(f"strike.omega_sampling = {self.omega_sampling!r} must be 'uniform' or 'family'")
-        for i, (lo, hi) in enumerate(zip(self.omega_low_rad_s, self.omega_high_rad_s)):
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-                raise ConfigError(
-                    f"strike.omega_low_rad_s[{i}] = {lo!r} must be finite and <= strike.omega_high_rad_s[{i}] = {hi!r}"
-                )
+        for pre in ("", "whole_table_"):
+            for i, (lo, hi) in enumerate(zip(getattr(self, f"{pre}omega_low_rad_s"), getattr(self, f"{pre}omega_high_rad_s"))):
+                if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                    raise ConfigError(f"strike.{pre}omega_low_rad_s[{i}] = {lo!r} must be finite and <= "
+                                      f"strike.{pre}omega_high_rad_s[{i}] = {hi!r}")
 
 
 @dataclass(frozen=True)
@@ -759,13 +763,14 @@ def _check_omega_family(c: Config) -> None:
     """``family`` random strikes must stay within J4-J6's top speeds."""
     if c.strike.omega_sampling != "family":
         return
-    for i, m in enumerate(c.arm.motors[3:6]):
-        lo, hi = c.strike.omega_low_rad_s[i], c.strike.omega_high_rad_s[i]
-        if max(abs(lo), abs(hi)) > m.max_velocity_rad_s:
-            raise ConfigError(
-                f"strike.omega_low_rad_s[{i}] = {lo:g} / strike.omega_high_rad_s[{i}] = {hi:g} rad/s exceed "
-                f"{m.name}'s top speed {m.max_velocity_rad_s:g} rad/s; keep both within it"
-            )
+    for pre in ("", "whole_table_"):
+        for i, m in enumerate(c.arm.motors[3:6]):
+            lo, hi = getattr(c.strike, f"{pre}omega_low_rad_s")[i], getattr(c.strike, f"{pre}omega_high_rad_s")[i]
+            if max(abs(lo), abs(hi)) > m.max_velocity_rad_s:
+                raise ConfigError(
+                    f"strike.{pre}omega_low_rad_s[{i}] = {lo:g} / strike.{pre}omega_high_rad_s[{i}] = {hi:g} rad/s exceed "
+                    f"{m.name}'s top speed {m.max_velocity_rad_s:g} rad/s; keep both within it"
+                )
 
 
 def config_from_dict(data: dict[str, Any]) -> Config:

@@ -421,7 +421,8 @@ def omega_bounds(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper ends (rad/s, (3,) each) of the uniform draw of J4-J6 velocities (``[strike] omega_sampling``).
 
     ``uniform``: +-``omega_fraction`` of each top speed (the paper's random actions);
-    ``family``: ``omega_low_rad_s`` .. ``omega_high_rad_s``. ConfigError if beyond a top speed.
+    ``family``: ``omega_low_rad_s`` .. ``omega_high_rad_s`` (``whole_table_omega_*`` under the whole-table
+    launcher; a forehand's, mirrored for a backhand). ConfigError if beyond a top speed.
     """
     from ttrobot.errors import ConfigError
 
@@ -429,7 +430,10 @@ def omega_bounds(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     vmax = cfg.arm.max_velocity_rad_s[3:6]
     if sc.omega_sampling == "uniform":
         return -sc.omega_fraction * vmax, sc.omega_fraction * vmax
-    lo, hi = np.array(sc.omega_low_rad_s), np.array(sc.omega_high_rad_s)
+    if cfg.launcher.mode == "whole_table":  # the whole window's balls need faster swings and a tilted face at its edges
+        lo, hi = np.array(sc.whole_table_omega_low_rad_s), np.array(sc.whole_table_omega_high_rad_s)
+    else:
+        lo, hi = np.array(sc.omega_low_rad_s), np.array(sc.omega_high_rad_s)
     if np.any(np.abs(lo) > vmax) or np.any(np.abs(hi) > vmax):
         raise ConfigError(f"strike.omega_low_rad_s {lo.tolist()} / omega_high_rad_s {hi.tolist()} exceed the J4-J6 "
                           f"top speeds {vmax.tolist()} rad/s; keep every |omega| within them")
