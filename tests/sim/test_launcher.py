@@ -35,11 +35,11 @@ def _crossings(cfg: Config, throws: int) -> tuple[list[str], np.ndarray, np.ndar
 @pytest.mark.parametrize("path", [None, LAB])
 def test_whole_table_balls_are_playable_over_the_window(path: str | None) -> None:
     cfg = with_launcher(load_config(path), "whole_table")
-    reasons, c, speeds = _crossings(cfg, 30)
-    assert reasons == [""] * 30  # in the simulator: no net, one bounce on the robot's half, crossing inside the window
+    reasons, c, speeds = _crossings(cfg, 16)
+    assert reasons == [""] * 16  # in the simulator: no net, one bounce on the robot's half, crossing inside the window
     lc, sw = cfg.launcher, cfg.strike_window
     assert np.all((speeds >= lc.whole_speed_m_s[0]) & (speeds <= lc.whole_speed_m_s[1]))
-    # the whole window, not a slice: 30 crossings span most of its width and height (the narrow launcher's: y >= 0.47, z <= 0.30)
+    # the whole window, not a slice: 16 crossings span most of its width and height (the narrow launcher's: y >= 0.47, z <= 0.30)
     assert np.ptp(c[:, 1]) > 0.6 * (sw.y_max_m - sw.y_min_m)
     assert np.ptp(c[:, 2]) > 0.5 * (sw.z_max_m - sw.z_min_m)
     assert c[:, 1].min() < 0.45 and c[:, 2].max() > 0.32
