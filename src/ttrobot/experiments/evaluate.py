@@ -144,7 +144,7 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     failures = Counter(e["outcome"] for e in play if e["outcome"] != "returned")
     timing = {k: _pct([e["agent"]["timings_ms"][k] for e in episodes if e["agent"]["timings_ms"].get(k) is not None])
               for k in TIMING_KEYS}
-    dec_err, fin_err, corr_ms, n_corr = [], [], [], []
+    dec_err, fin_err, corr_ms, corr_cpu, n_corr = [], [], [], [], []
     for e in episodes:
         a, c = e["agent"], e.get("crossing_no_arm_m") or e.get("crossing_true_m")
         if c is not None and a.get("p_s_est_m") is not None:
@@ -152,8 +152,9 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
             final = a.get("p_s_final_m") or a["p_s_est_m"]
             fin_err.append(float(np.linalg.norm(np.subtract(final[1:], c[1:]))))
         corr_ms.extend(a.get("correction_ms", []))
+        corr_cpu.extend(a.get("correction_cpu_ms", []))
         n_corr.append(int(a.get("corrections", 0)))
-    timing_extra = {"correction": _pct(corr_ms)}
+    timing_extra = {"correction": _pct(corr_ms), "correction_cpu": _pct(corr_cpu)}
     return {
         "throws": n,
         "hitting_point_error_m": {
@@ -171,6 +172,8 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "interception_rate": inter / n_play if n_play else 0.0,
         "returned": ret,
         "return_rate": ret / n_play if n_play else 0.0,
+        # beside them, the rates over every throw (the unplayable ones count as not met)
+        "all_throws": {"interception_rate": inter / n if n else 0.0, "return_rate": ret / n if n else 0.0},
         "landing_error_m": {
             "median": float(np.median(errs)) if errs else None,
             "p90": float(np.percentile(errs, 90)) if errs else None,
@@ -197,6 +200,10 @@ def summary_text(summary: dict[str, Any], *, title: str = "evaluation") -> str:
         t.add_row(f"  unplayable: {reason}", str(count))
     t.add_row("intercepted", f"{summary['intercepted']} ({100 * summary['interception_rate']:.1f}%)")
     t.add_row("returned to the opponent's half", f"{summary['returned']} ({100 * summary['return_rate']:.1f}%)")
+    al = summary.get("all_throws")
+    if al and n_play != n:
+        t.add_row("  over all throws: intercepted / returned",
+                  f"{100 * al['interception_rate']:.1f}% / {100 * al['return_rate']:.1f}%")
     le = summary["landing_error_m"]
     if le["median"] is not None:
         t.add_row("landing error median / p90", f"{100 * le['median']:.1f} / {100 * le['p90']:.1f} cm")
