@@ -41,12 +41,12 @@ class FixedOmega:
     def __init__(self, omega: np.ndarray | NoStrikePlan) -> None:
         self.omega = omega
 
-    def try_plan(self, v0: np.ndarray, p_s: np.ndarray, p_L: np.ndarray) -> np.ndarray | NoStrikePlan:
+    def try_plan(self, v0: np.ndarray, p_s: np.ndarray, p_L: np.ndarray, hand: object = None) -> np.ndarray | NoStrikePlan:
         return self.omega
 
 
 def _truth(cfg: Config, seed: int) -> OracleEstimator:
-    p0, v0, w0 = Launcher(cfg.launcher).sample(episode_streams(seed)[0])
+    p0, v0, w0 = Launcher(cfg).sample(episode_streams(seed)[0])
     with World(cfg, with_arm=False) as w:
         w.launch_ball(p0, v0, w0)
         tr = FlightTracker(cfg, 0.0)

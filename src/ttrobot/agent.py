@@ -32,6 +32,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.errors import ModelError, Refusal
+from ttrobot.planning.hands import Hand, hand_order
 from ttrobot.seams import ContactReady, InverseDynamics, StrikePlanner, StrikePointEstimator
 
 _ZERO6 = np.zeros(6)
@@ -59,6 +60,7 @@ class _LatePlan:
     trajectory: Any
     q_goal_rad: np.ndarray
     duration_s: float
+    hand: Hand = Hand.FOREHAND
     kind: str = "ok"
 
 
@@ -145,6 +147,7 @@ class Agent:
         self._t_next_decision = 0.0
         self._t_next_correction = 0.0
         self._q_goal: np.ndarray | None = None
+        self._hand = Hand.FOREHAND
         self._p_target: np.ndarray = np.zeros(3)
         self._offset: tuple[float, float] | None = None
         """The aim planner's orientation offset (yaw, tilt) chosen at stage A; None: the base pre-strike rotation."""
@@ -245,7 +248,7 @@ class Agent:
         from ttrobot.planning.timing import time_parameterize  # noqa: PLC0415
 
         ag = self.cfg.agent
-        sol = self.contact_ready.ik(est.p_s_m, q)
+        sol, _hand = self.contact_ready.ik_hand(est.p_s_m, q)
         if not isinstance(sol, IKSolution):
             return True  # no target to time yet: wait for a better estimate (decide_latest_s still forces it)
         dur = time_parameterize(np.vstack([q, sol.q_rad]), self.contact_ready.v_max, self.contact_ready.a_max).duration_s
@@ -280,7 +283,8 @@ class Agent:
         if float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
             return
         assert self._q_goal is not None
-        sol = self.contact_ready.ik(est.p_s_m, self._q_goal, rotation=self._rotation)
+        # the hand and the orientation chosen at stage A stay
+        sol = self.contact_ready.ik(est.p_s_m, self._q_goal, hand=self._hand, rotation=self._rotation)
         accepted = False
         if isinstance(sol, IKSolution):
             traj = self._tracker.trajectory
@@ -343,7 +347,7 @@ class Agent:
                 plan.duration_s <= float(est.t_s) - t_go - self.cfg.agent.tracking_arrival_margin_s:
             # the tracking agent fixes its strike late from the latest estimate: it needs the arm in place
             # only tracking_arrival_margin_s before the ball, not the planner's arrival margin
-            plan = _LatePlan(plan.trajectory, plan.trajectory.q_end, plan.duration_s)
+            plan = _LatePlan(plan.trajectory, plan.trajectory.q_end, plan.duration_s, plan.hand)
         if plan.kind == "plan_failed" and self.tracks and self._replans < 3 and float(est.t_s) - t_s > self.cfg.agent.decide_latest_s:
             # the tracking agent has time: a planner that ran out of (wall) time tries again at the next sample
             self._replans += 1
@@ -357,6 +361,8 @@ class Agent:
             self._fail(t_s, q, no.reason, no.detail)
             return
         self._plan = plan
+        self._hand = getattr(plan, "hand", self._hand)
+        self._rec["hand"] = str(self._hand)
         self._t_go = t_go
         self._rec["trajectory_s"] = float(plan.duration_s)
         self._q_goal = np.asarray(plan.q_goal_rad, float).copy()
@@ -366,10 +372,13 @@ class Agent:
     def _plan_with_aim(self, q: np.ndarray, est: Any, t_budget_s: float) -> Any:
         """Stage A's plan: to the pre-strike pose at p_s, turned by the aim planner's orientation for the target.
 
-        With an orientation-aiming strike planner the actions are tried best first, each orientation
-        through IK and the planning scene (:meth:`ContactReadyPlanner.plan` with its rotation), until one
-        is reachable; the first plan that is not ``unreachable`` is the answer. Otherwise (the paper's
-        forest, or no target) the base pre-strike rotation.
+        With an orientation-aiming strike planner the hand is stage A's first choice for p_s
+        (:func:`ttrobot.planning.hands.hand_order`) and the actions are searched for it (a backhand's as the
+        forehand strike it mirrors), each orientation (the hand's base rotation turned by the action's offset)
+        tried through IK and the planning scene (:meth:`ContactReadyPlanner.plan` with ``hand`` and its
+        rotation), best first, until one is reachable; the first plan that is not ``unreachable`` is the answer.
+        Otherwise (the paper's forest, no target, or no aimed orientation reachable) the contact-ready
+        planner's own choice of hand at its base pre-strike rotation.
         """
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
@@ -377,22 +386,24 @@ class Agent:
         self._rotation = None
         if self.target is None or not getattr(self.strike_planner, "aims_orientation", False):
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+        hand = hand_order(self.cfg, np.asarray(est.p_s_m, float))[0]
         w0 = time.perf_counter()
-        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target)
+        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand)
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
         plan: Any = None
+        R_base = self.contact_ready.rotations[hand]
         for i, a in enumerate(aims):
-            R = offset_rotation(self.contact_ready.R_pre, a.yaw_rad, a.tilt_rad)
-            plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, rotation=R)
+            R = offset_rotation(R_base, a.yaw_rad, a.tilt_rad)
+            plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand, rotation=R)
             if plan.kind != "unreachable":
                 self._offset, self._rotation = a.offset, R
                 self._rec["aim_offset_rad"] = [float(a.yaw_rad), float(a.tilt_rad)]
                 self._rec["aim_tries"] = i + 1
                 self._rec["aim_predicted_pL_m"] = [float(x) for x in a.predicted_pL_m]
                 return plan
-        # no aimed orientation is reachable here: the base pose (omega then chosen for it at stage C)
+        # no aimed orientation is reachable here: a hand's base pose (omega then chosen for it at stage C)
         plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s)
         if plan.kind != "unreachable":
             self._offset = (0.0, 0.0)
@@ -409,9 +420,9 @@ class Agent:
         if self.target is None:
             omega: Any = np.zeros(3)
         elif self._offset is not None:  # the orientation chosen at stage A is held; omega for the latest estimate
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset)
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand)
         else:
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target)
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand)
         w1 = time.perf_counter()
         tm["strike_velocity"] = 1e3 * (w1 - w0)
         tm["decision_total"] = tm.get("decision_total", 0.0) + tm["strike_velocity"]

@@ -119,7 +119,7 @@ class EpisodeRunner:
         """False: no ball in play (the arm alone, e.g. the planners' executions): the ball is parked far above the
         scene, the camera takes no sample, and only the caller's ``stop`` rule of :func:`play` ends the run."""
         rng_launch, rng_camera, _ = episode_streams(seed)
-        self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg.launcher).sample(rng_launch)
+        self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg).sample(rng_launch)
         self.camera = Camera(cfg.camera, rng_camera)
         self.arm.reset(np.asarray(q_start_rad, float))
         if ball:
@@ -431,6 +431,7 @@ def strike_episode(
     """
     from ttrobot.control.hitting import HittingController
     from ttrobot.planning.contact_ready import ContactReadyPlanner
+    from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset
     from ttrobot.planning.kinematics import offset_rotation
 
     arm = world.arm
@@ -453,14 +454,21 @@ def strike_episode(
     if est.v0_m_s is not None:
         v0_est = out.v0_est_m_s = np.asarray(est.v0_m_s, float)
     out.p_s_est_m, out.t_s_est_s = np.asarray(est.p_s_m, float), float(est.t_s_s)
-    q_ready = None
-    for _ in range(OFFSET_TRIES if choose_offset is not None else 1):
-        offset = (0.0, 0.0) if choose_offset is None else choose_offset(v0_est, out.p_s_est_m)
-        R = None if offset == (0.0, 0.0) else offset_rotation(contact_ready.R_pre, offset[0], offset[1])
-        q_ready = contact_ready_q(cfg, contact_ready, out.p_s_est_m, R)
-        if q_ready is not None:
-            out.aim_offset_rad = (float(offset[0]), float(offset[1]))
-            break
+    # the hand is stage A's choice at its base pose; the rules' offsets and velocities are a forehand's, a
+    # backhand strikes their mirror (planning/hands.py), so the data of both hands are of one strike model
+    q_ready, out.hand = contact_ready_q(cfg, contact_ready, out.p_s_est_m)
+    back = out.hand is Hand.BACKHAND
+    if choose_offset is not None:  # with no offset reachable at the base pose either, the offsets are still tried
+        q_ready = None
+        for _ in range(OFFSET_TRIES):
+            offset = choose_offset(v0_est, out.p_s_est_m)
+            if back:
+                offset = mirror_offset(offset)
+            R = None if offset == (0.0, 0.0) else offset_rotation(contact_ready.rotations[out.hand], offset[0], offset[1])
+            q_ready, _ = contact_ready_q(cfg, contact_ready, out.p_s_est_m, R, out.hand)
+            if q_ready is not None:
+                out.aim_offset_rad = (float(offset[0]), float(offset[1]))
+                break
     if q_ready is None:
         out.status = "unreachable"
         return out
@@ -469,7 +477,7 @@ def strike_episode(
     if omega is None:
         out.status = "no_strike"
         return out
-    out.omega_requested_rad_s = np.asarray(omega, float)
+    out.omega_requested_rad_s = np.asarray(omega, float) * (OMEGA_MIRROR if back else 1.0)
     ctrl = HittingController(cfg, arm.inverse_dynamics)
     sched = ctrl.schedule(q_ready, out.omega_requested_rad_s, out.t_s_est_s)
     if not hasattr(sched, "omega_rad_s"):

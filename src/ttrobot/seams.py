@@ -24,6 +24,7 @@ import numpy as np
 
 from ttrobot.control.tracking import InverseDynamics
 from ttrobot.errors import Refusal
+from ttrobot.planning.hands import Hand
 
 if TYPE_CHECKING:
     from ttrobot.estimation.estimator import Estimate
@@ -54,14 +55,17 @@ class ContactReady(Protocol):
     collision: ArmCollisionModel
     """The planning scene (``valid(Q) -> bool mask``), used to check a corrected trajectory."""
 
-    def ik(self, p_s: np.ndarray, q_ref: np.ndarray, *, rotation: np.ndarray | None = None) -> IKSolution | IKUnreachable:
+    def ik(self, p_s: np.ndarray, q_ref: np.ndarray, *, hand: Hand = Hand.FOREHAND,
+           rotation: np.ndarray | None = None) -> IKSolution | IKUnreachable:
         """The collision-free pre-strike configuration nearest ``q_ref`` for the paddle at ``p_s`` (``rotation``: this
-        ball's pre-strike orientation, world<-paddle; default the config's)."""
+        ball's pre-strike orientation, world<-paddle; default ``hand``'s)."""
         ...
 
     def plan(self, q_now: np.ndarray, p_s: np.ndarray, t_budget_s: float,
-             rng: np.random.Generator | None = None, *, rotation: np.ndarray | None = None) -> ContactReadyOutcome:
-        """A timed trajectory to the pre-strike pose at ``p_s`` within ``t_budget_s``, or why not."""
+             rng: np.random.Generator | None = None, *, hand: Hand | None = None,
+             rotation: np.ndarray | None = None) -> ContactReadyOutcome:
+        """A timed trajectory to the pre-strike pose at ``p_s`` within ``t_budget_s``, or why not (``hand`` None:
+        the planner chooses; ``rotation``: this ball's pre-strike orientation, belonging to ``hand``)."""
         ...
 
     def plan_to_configuration(self, q_now: np.ndarray, q_goal: np.ndarray, t_budget_s: float = float("inf"),
@@ -74,6 +78,8 @@ class ContactReady(Protocol):
 class StrikePlanner(Protocol):
     """The striking velocity planner (paper III-C): the wrist velocities that send the ball to a target."""
 
-    def try_plan(self, v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray) -> np.ndarray | Refusal:
-        """J4-J6 velocities (rad/s, shape (3,)) for the ball's ``v0`` and ``p_s`` and the target ``p_L``; never raises."""
+    def try_plan(self, v0_m_s: np.ndarray, p_s_m: np.ndarray, p_L_m: np.ndarray,
+                 hand: Hand = Hand.FOREHAND) -> np.ndarray | Refusal:
+        """J4-J6 velocities (rad/s, shape (3,)) for the ball's ``v0`` and ``p_s`` and the target ``p_L`` struck from
+        ``hand``'s pre-strike pose; never raises."""
         ...

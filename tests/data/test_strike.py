@@ -43,8 +43,8 @@ def test_a_lab_strike_from_the_tracking_estimator() -> None:
     lab = load_config("configs/lab.toml")
     with World(lab, with_arm=True) as w:
         o = strike_episode(lab, w, 3, lambda v0, ps: np.array([6.0, 0.0, 0.0]), tracking_source(lab))
-    truth, playable = _true_crossing(lab, 3)  # the same throw, with no arm
-    assert o.status == "ok" and playable and truth is not None
+    truth, unplayable = _true_crossing(lab, 3)  # the same throw, with no arm ("" when playable)
+    assert o.status == "ok" and unplayable == "" and truth is not None
     # the EKF's p_s at the aim (~50 ms before the plane, σ 2 mm): within 1 cm of the truth, where two samples miss by
     # 5-30 cm; the arm met the ball there
     assert np.linalg.norm(o.p_s_est_m[1:] - np.asarray(truth)[1:]) < 0.01 and o.contact

@@ -15,8 +15,9 @@ KEYS = {"throws", "intercepted", "interception_rate", "returned", "return_rate",
         "timing_ms", "collisions", "limit_violations",
         # issue 12: which estimator, the estimate's error against the true crossing, corrections, model conditions
         "estimator", "residual", "hitting_point_error_m", "corrections_per_throw", "timing_ms_extra", "condition_notes",
-        # the rates over playable throws (DESIGN.md: one bounce on our half, no net, crossing inside the window)
-        "playable"}
+        # issue 13: playable throws by the simulator's truth (the rates are over them; all_throws: over every throw),
+        # and the hands played
+        "playable", "unplayable", "all_throws", "hands", "returned_by_hand"}
 
 
 @pytest.fixture(scope="module")
@@ -41,9 +42,10 @@ def test_evaluate_json_has_exactly_the_issue_keys(small: tuple[Path, Path], tmp_
     assert set(s["landing_error_m"]) == {"median", "p90", "within_20cm"}
     assert s["throws"] == 8
     assert s["returned"] <= s["intercepted"] <= s["throws"]
-    assert s["returned"] + sum(s["failures"].values()) == s["throws"]  # every throw is returned or has a reason
+    assert s["returned"] + sum(s["failures"].values()) == s["playable"]  # every playable throw is returned or has a reason
     assert 0.0 <= s["interception_rate"] <= 1.0 and s["limit_violations"] == 0 and s["collisions"] == 0
-    assert set(s["playable"]) == {"throws", "interception_rate", "return_rate"} and s["playable"]["throws"] <= s["throws"]
+    assert set(s["all_throws"]) == {"interception_rate", "return_rate"} and s["playable"] <= s["throws"]
+    assert s["playable"] + sum(s["unplayable"].values()) == s["throws"]
 
 
 def test_one_worker_and_two_give_the_same_summary(small: tuple[Path, Path], tmp_path: Path) -> None:

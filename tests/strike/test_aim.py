@@ -35,7 +35,7 @@ def aim_rows(cfg: Config, n: int, seed: int) -> list[dict]:
         pl = true_landing(v0, ps, a)
         row.update({"throw": i, "throw_seed": i, "status": "ok", "contact": True, "net": False, "landing_kind": "table",
                     "on_opponent_half": True, "off_table": False, "omega_limited": False, "guard_tripped": False,
-                    "paddle_contacts": 1, "violations": 0, "end_reason": "landed",
+                    "paddle_contacts": 1, "violations": 0, "end_reason": "landed", "hand": "forehand",
                     "aim_yaw_rad": float(a[0]), "aim_tilt_rad": float(a[1]), "z_net_m": 0.3 + 0.05 * float(a[2] - 13.0)})
         for ax, k in zip("xyz", range(3)):
             row[f"v0_{ax}_m_s"], row[f"ps_{ax}_m"] = float(v0[k]), float(ps[k])
@@ -107,3 +107,24 @@ def test_foreign_or_damaged_model_refused(aim_cfg: Config, aim_dir: Path, tmp_pa
         AimPlanner.load(d, aim_cfg)
     with pytest.raises(ModelError, match="no aim planner"):
         AimPlanner.load(tmp_path / "none", aim_cfg)
+
+
+def test_a_backhand_is_aimed_as_the_forehand_it_mirrors(aim_cfg: Config, aim_dir: Path) -> None:
+    from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_y_m
+
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    y0 = mirror_y_m(aim_cfg)
+    v0, ps, target = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22]), np.array([2.2, 0.5])
+    fore = planner.plan(v0, ps, target)
+    mv0, mps, mtarget = v0 * [1, -1, 1], np.array([ps[0], 2 * y0 - ps[1], ps[2]]), np.array([target[0], 2 * y0 - target[1]])
+    aims = planner.aims(mv0, mps, mtarget, k=1, hand=Hand.BACKHAND)
+    assert not isinstance(aims, Refusal)
+    back = next(aims)
+    # the same search on mirrored inputs: the mirrored action exactly (yaw and tilt turned, J4 and J6 negated;
+    # 1e-9 for float round-off of the mirrored y), and its predicted landing mirrored
+    assert back.yaw_rad == pytest.approx(-fore.yaw_rad, abs=1e-9) and back.tilt_rad == pytest.approx(-fore.tilt_rad, abs=1e-9)
+    assert np.allclose(back.omega_rad_s, fore.omega_rad_s * OMEGA_MIRROR, atol=1e-9)
+    assert back.predicted_pL_m[1] == pytest.approx(2 * y0 - fore.predicted_pL_m[1], abs=1e-9)
+    w = planner.try_plan(mv0, mps, mtarget, offset=back.offset, hand=Hand.BACKHAND)
+    wf = planner.try_plan(v0, ps, target, offset=fore.offset)
+    assert isinstance(w, np.ndarray) and isinstance(wf, np.ndarray) and np.allclose(w, wf * OMEGA_MIRROR, atol=1e-9)

@@ -77,6 +77,8 @@ COLUMNS: dict[str, str] = {
     "violations": "joint limit violations during the episode (ArmHandle.violations)",
     "guard_tripped": "the hitting controller's range guard braked a joint early",
     **{f"max_abs_q{j}_rad": f"largest |q_{j}| during the episode (rad)" for j in (5, 6)},
+    "hand": "forehand | backhand: the pre-strike pose (planning/hands.py); a backhand's omega and aim offset are the "
+            "mirror of a forehand's",
 }
 
 
@@ -117,12 +119,13 @@ def outcome_row(index: int, seed: int, o: StrikeOutcome) -> dict[str, Any]:
     row["violations"] = o.violations
     row["guard_tripped"] = o.guard_tripped
     row["max_abs_q5_rad"], row["max_abs_q6_rad"] = float(o.max_abs_q_rad[4]), float(o.max_abs_q_rad[5])
+    row["hand"] = str(o.hand)
     return row
 
 
 _INT = ("throw", "throw_seed", "paddle_contacts", "violations")
 _BOOL = ("omega_limited", "contact", "net", "off_table", "on_opponent_half", "guard_tripped")
-_STR = ("status", "landing_kind", "end_reason")
+_STR = ("status", "landing_kind", "end_reason", "hand")
 
 
 @dataclass(frozen=True)

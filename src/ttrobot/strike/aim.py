@@ -39,6 +39,7 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files
+from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset, mirror_y_m
 from ttrobot.strike.features import strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
 
@@ -191,6 +192,7 @@ class AimPlanner:
         self._half_x = opponent_half(cfg).x_min_m
         self._z_net_min = cfg.net.height_m + cfg.ball.radius_m + cfg.strike.aim_net_clearance_m
         self._vmax = cfg.arm.max_velocity_rad_s[3:6]
+        self._mirror_y = mirror_y_m(cfg)
 
     @classmethod
     def load(cls, model_dir: Path | str, cfg: Config) -> AimPlanner:
@@ -223,7 +225,7 @@ class AimPlanner:
         w = np.clip(a[2:5], -self._vmax, self._vmax)
         return Aim(float(a[0]), float(a[1]), w, self.model(X)[0])
 
-    def _check(self, v0: Any, p_s: Any, p_L: Any) -> tuple[np.ndarray, np.ndarray] | Refusal:
+    def _check(self, v0: Any, p_s: Any, p_L: Any, hand: Hand = Hand.FOREHAND) -> tuple[np.ndarray, np.ndarray] | Refusal:
         try:
             v = np.asarray(v0, float).reshape(3)
             p = np.asarray(p_s, float).reshape(3)
@@ -238,14 +240,25 @@ class AimPlanner:
         tab = self.cfg.table
         if not (self._half_x < t[0] <= tab.length_m and 0.0 <= t[1] <= tab.width_m):  # False for NaN too
             return Refusal("bad_target", f"landing target p_L = {p_L!r} is not on the opponent's half of the table")
+        if hand is Hand.BACKHAND:  # the forehand strike this one mirrors (planning/hands.py)
+            return np.array([v[0], -v[1], v[2], 2.0 * self._mirror_y - p[1], p[2]]), np.array([t[0], 2.0 * self._mirror_y - t[1]])
         return np.array([v[0], v[1], v[2], p[1], p[2]]), t
 
-    def aims(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, k: int = 4) -> Iterator[Aim] | Refusal:
+    def _as_hand(self, aim: Aim, hand: Hand) -> Aim:
+        """A forehand's action as ``hand``'s: a backhand strikes its mirror (offset and J4, J6 turned, landing's y mirrored)."""
+        if hand is not Hand.BACKHAND:
+            return aim
+        yaw, tilt = mirror_offset((aim.yaw_rad, aim.tilt_rad))
+        pL = np.array([aim.predicted_pL_m[0], 2.0 * self._mirror_y - aim.predicted_pL_m[1]])
+        return Aim(yaw, tilt, aim.omega_rad_s * OMEGA_MIRROR, pL)
+
+    def aims(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, k: int = 4, hand: Hand = Hand.FOREHAND) -> Iterator[Aim] | Refusal:
         """Up to ``k`` actions for the target, best first, each with an orientation at least 0.1 rad from those before.
 
-        Stage A takes the first whose orientation the arm reaches at p_s. A Refusal for bad input.
+        Stage A takes the first whose orientation the arm reaches at p_s. ``hand``: the pre-strike pose the
+        offsets turn (a backhand is searched as the forehand strike it mirrors). A Refusal for bad input.
         """
-        chk = self._check(v0_m_s, p_s_m, p_L_m)
+        chk = self._check(v0_m_s, p_s_m, p_L_m, hand)
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
@@ -259,18 +272,20 @@ class AimPlanner:
                 if any(float(np.max(np.abs(a[:2] - o))) < 0.1 for o in tried):
                     continue
                 tried.append(a[:2])
-                yield self._aim(ctx, self._refine(ctx, a, target, free))
+                yield self._as_hand(self._aim(ctx, self._refine(ctx, a, target, free)), hand)
                 if len(tried) >= k:
                     return
 
         return gen()
 
-    def try_plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, offset: tuple[float, float] | None = None) -> np.ndarray | Refusal:
-        """omega4..6 (3,) for the target with the orientation ``offset`` (yaw, tilt) held; the best action's without one.
+    def try_plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, offset: tuple[float, float] | None = None,
+                 hand: Hand = Hand.FOREHAND) -> np.ndarray | Refusal:
+        """omega4..6 (3,) for the target with the orientation ``offset`` (yaw, tilt, from ``hand``'s base pose) held;
+        the best action's without one. A backhand is planned as the forehand strike it mirrors.
 
         Never raises (for the control loop); bad input gives a Refusal.
         """
-        chk = self._check(v0_m_s, p_s_m, p_L_m)
+        chk = self._check(v0_m_s, p_s_m, p_L_m, hand)
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
@@ -278,11 +293,11 @@ class AimPlanner:
         free = np.ones(len(ACTIONS))
         if offset is not None:
             A = A.copy()
-            A[:, 0], A[:, 1] = offset
+            A[:, 0], A[:, 1] = mirror_offset(offset) if hand is Hand.BACKHAND else offset
             free[:2] = 0.0
         c = self._cost(ctx, A, target)
         a = self._refine(ctx, A[int(np.argmin(c))], target, free)
-        return self._aim(ctx, a).omega_rad_s
+        return self._as_hand(self._aim(ctx, a), hand).omega_rad_s
 
     def plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any) -> Aim:
         """The best action for the target (outside the control loop: InputError on bad input)."""

@@ -25,6 +25,7 @@ from ttrobot.config import Config
 from ttrobot.errors import DataError
 from ttrobot.files import atomic_path, card_files, sha256_file, write_json
 from ttrobot.models import AIM_DIR, created_utc, model_dir
+from ttrobot.planning.hands import OMEGA_MIRROR, mirror_y_m
 from ttrobot.strike.aim import ACTIONS, AIM_FEATURES, AIM_OUTPUTS, CARD_FILE, FORMAT, WEIGHTS_FILE, LandingMLP, members
 from ttrobot.strike.baselines import split_indices
 from ttrobot.strike.features import strike_hash, training_mask
@@ -33,21 +34,42 @@ MIN_ROWS = 30
 """Fewer usable strikes than this cannot teach a landing model anything (it takes hundreds to aim well: see the card's metrics)."""
 
 
-def aim_xy(cols: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """Inputs X (n, 10: :data:`AIM_FEATURES` + :data:`ACTIONS`) and landings Y (n, 2) of the usable rows."""
+def _mirror_backhand(cols: dict[str, Any], m: np.ndarray, X: np.ndarray, Y: np.ndarray | None, cfg: Config) -> None:
+    """Backhand rows (column ``hand``) as the forehand strikes they mirror in y = the base's (planning/hands.py):
+    v0_y negated, p_s's y and the landing's y mirrored, the aim offset's yaw and tilt and J4 and J6 negated, so one
+    model learns both hands (in place)."""
+    if "hand" not in cols:
+        return
+    back = np.asarray(cols["hand"])[m] == "backhand"
+    if not back.any():
+        return
+    y0 = mirror_y_m(cfg)
+    nf = len(AIM_FEATURES)
+    X[back, 1] = -X[back, 1]  # v0_y
+    X[back, 3] = 2.0 * y0 - X[back, 3]  # ps_y
+    X[back, nf:nf + 2] = -X[back, nf:nf + 2]  # yaw, tilt
+    X[back, nf + 2:] = X[back, nf + 2:] * OMEGA_MIRROR
+    if Y is not None:
+        Y[back, 1] = 2.0 * y0 - Y[back, 1]
+
+
+def aim_xy(cols: dict[str, Any], cfg: Config) -> tuple[np.ndarray, np.ndarray]:
+    """Inputs X (n, 10: :data:`AIM_FEATURES` + :data:`ACTIONS`) and landings Y (n, 2) of the usable rows (backhands
+    as the forehands they mirror)."""
     m = training_mask(cols, base_only=False)
     X = np.column_stack([np.asarray(cols[c], float)[m] for c in AIM_FEATURES + ACTIONS])
     Y = np.column_stack([np.asarray(cols[c], float)[m] for c in AIM_OUTPUTS])
-    ok = np.all(np.isfinite(X), axis=1) & np.all(np.isfinite(Y), axis=1)
-    return X[ok], Y[ok]
+    _mirror_backhand(cols, m, X, Y, cfg)
+    return X, Y
 
 
-def clearance_xy(cols: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+def clearance_xy(cols: dict[str, Any], cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     """Inputs X (n, 10) and the ball's height at the net's front plane Y (n, 1) of every strike that met the ball
-    and reached the net (those that touched it too: their heights say how low is too low)."""
+    and reached the net (those that touched it too: their heights say how low is too low; backhands mirrored)."""
     ok = (np.asarray(cols["status"]) == "ok") & np.asarray(cols["contact"], bool)
     X = np.column_stack([np.asarray(cols[c], float)[ok] for c in AIM_FEATURES + ACTIONS])
     Y = np.asarray(cols["z_net_m"], float)[ok][:, None]
+    _mirror_backhand(cols, ok, X, None, cfg)
     fin = np.all(np.isfinite(X), axis=1) & np.isfinite(Y[:, 0])
     return X[fin], Y[fin]
 
@@ -107,7 +129,7 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
     from ttrobot.data.strike import read_strike_data
 
     cols, meta = read_strike_data(data, cfg)
-    X, Y = aim_xy(cols)
+    X, Y = aim_xy(cols, cfg)
     if len(X) < MIN_ROWS:
         raise DataError(f"{data} has only {len(X)} usable strikes (paddle contact, landed, no net) of {len(cols['throw'])}; "
                         f"collect more (at least {MIN_ROWS})")
@@ -119,7 +141,7 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
     # the shipped ensemble learns from every row (the metrics above are of the same fit on the training split)
     tensors = fit_ensemble(X, Y, sc.aim_hidden, sc.aim_epochs, seed, sc.aim_ensemble)
     # the net: how high the ball passes it, over every strike that reached it (the landing model never sees net balls)
-    XN, YN = clearance_xy(cols)
+    XN, YN = clearance_xy(cols, cfg)
     ntr, nte = split_indices(len(XN), sc.test_fraction, seed)
     clear = fit(XN[ntr], YN[ntr], sc.aim_hidden, sc.aim_epochs, seed)
     e = np.abs(LandingMLP(clear)(XN[nte])[:, 0] - YN[nte, 0])

@@ -21,6 +21,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError
+from ttrobot.planning.hands import Hand
 from ttrobot.rng import episode_streams
 
 if TYPE_CHECKING:
@@ -177,22 +178,31 @@ class StrikeOutcome:
     z_net_m: float = _NAN
     """The ball centre's height at the net's front plane after the paddle (:attr:`ttrobot.episode.EpisodeRunner.z_net_m`)."""
     aim_offset_rad: tuple[float, float] = (0.0, 0.0)
-    """The paddle's orientation offset (yaw, tilt) from the base pre-strike rotation (see :func:`offset_rotation`)."""
+    """The paddle's orientation offset (yaw, tilt) from the hand's base pre-strike rotation (see :func:`offset_rotation`)."""
+    hand: Hand = Hand.FOREHAND
+    """The pre-strike pose the arm waited in (:mod:`ttrobot.planning.hands`)."""
     trace: dict[str, list[float]] | None = None
 
 
 
 
-def contact_ready_q(cfg: Config, planner: Any, p_s: np.ndarray, rotation: np.ndarray | None = None) -> np.ndarray | None:
-    """The contact-ready configuration for ``p_s``, as the agent's contact-ready module chooses it.
+def contact_ready_q(cfg: Config, planner: Any, p_s: np.ndarray, rotation: np.ndarray | None = None,
+                    hand: Hand | None = None) -> tuple[np.ndarray | None, Hand]:
+    """The contact-ready configuration for ``p_s`` and its hand, as the agent's contact-ready module chooses them.
 
     ``planner`` is the issue-4 ``planning.contact_ready.ContactReadyPlanner``: its collision-free
-    IK branch nearest ``[agent] ready_q_rad`` (the pose the agent plans from), with the paddle at
-    ``rotation`` (default the config's pre-strike rotation). None when there is none.
+    IK branch nearest ``[agent] ready_q_rad`` (the pose the agent plans from). Without ``hand`` and
+    ``rotation`` the hand is stage A's choice (``ik_hand``); otherwise the paddle is at ``rotation``
+    (default ``hand``'s base pre-strike rotation), which belongs to ``hand``. None when there is none.
     """
-    sol = planner.ik(np.asarray(p_s, float), np.asarray(cfg.agent.ready_q_rad, float), rotation=rotation)
+    p, q_ref = np.asarray(p_s, float), np.asarray(cfg.agent.ready_q_rad, float)
+    if hand is None and rotation is None:
+        sol, hand = planner.ik_hand(p, q_ref)
+    else:
+        hand = Hand.FOREHAND if hand is None else hand
+        sol = planner.ik(p, q_ref, hand=hand, rotation=rotation)
     q = getattr(sol, "q_rad", None)
-    return None if q is None else np.asarray(q, float)
+    return (None if q is None else np.asarray(q, float)), hand
 
 
 def finite_difference_v0(samples: list[Sample]) -> np.ndarray:
@@ -243,7 +253,8 @@ def omega_bounds(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper ends (rad/s, (3,) each) of the uniform draw of J4-J6 velocities (``[strike] omega_sampling``).
 
     ``uniform``: +-``omega_fraction`` of each top speed (the paper's random actions);
-    ``family``: ``omega_low_rad_s`` .. ``omega_high_rad_s``. ConfigError if beyond a top speed.
+    ``family``: ``omega_low_rad_s`` .. ``omega_high_rad_s`` (``whole_table_omega_*`` under the whole-table
+    launcher; a forehand's, mirrored for a backhand). ConfigError if beyond a top speed.
     """
     from ttrobot.errors import ConfigError
 
@@ -251,7 +262,10 @@ def omega_bounds(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     vmax = cfg.arm.max_velocity_rad_s[3:6]
     if sc.omega_sampling == "uniform":
         return -sc.omega_fraction * vmax, sc.omega_fraction * vmax
-    lo, hi = np.array(sc.omega_low_rad_s), np.array(sc.omega_high_rad_s)
+    if cfg.launcher.mode == "whole_table":  # the whole window's balls need faster swings and a tilted face at its edges
+        lo, hi = np.array(sc.whole_table_omega_low_rad_s), np.array(sc.whole_table_omega_high_rad_s)
+    else:
+        lo, hi = np.array(sc.omega_low_rad_s), np.array(sc.omega_high_rad_s)
     if np.any(np.abs(lo) > vmax) or np.any(np.abs(hi) > vmax):
         raise ConfigError(f"strike.omega_low_rad_s {lo.tolist()} / omega_high_rad_s {hi.tolist()} exceed the J4-J6 "
                           f"top speeds {vmax.tolist()} rad/s; keep every |omega| within them")
