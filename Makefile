@@ -19,7 +19,7 @@ $(DEVSTAMP): $(STAMP)
 	touch $(DEVSTAMP)
 
 run: $(STAMP)
-	$(BIN)/ttrobot run
+	$(BIN)/ttrobot run --throws 200
 
 test: $(DEVSTAMP)
 	$(BIN)/ruff check src tests benchmarks
