@@ -157,6 +157,26 @@ def sha256_file(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def read_model_card(model_dir: str | Path, *, fmt: str, what: str, kind: str, train: str) -> dict[str, Any]:
+    """The JSON card (``card.json``) of the model in ``model_dir``: ModelError if it is missing, damaged or of another format.
+
+    ``what`` names the model in the messages (``"aim planner"``), ``kind`` its card (``"an aim planner"``), ``train``
+    the command that makes one (without ``--out``).
+    """
+    d = Path(model_dir)
+    path = d / "card.json"
+    if not path.is_file():
+        raise ModelError(f"no {what} in {d} (no card.json); train one with `{train} --out {d}`")
+    try:
+        card = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ModelError(f"{path} is damaged (not valid JSON: {exc}); train the {what} again") from None
+    if not isinstance(card, dict) or card.get("format") != fmt:
+        got = card.get("format") if isinstance(card, dict) else None
+        raise ModelError(f"{path} is not {kind} card (format {got!r}, expected {fmt!r}); train the {what} again")
+    return card
+
+
 def card_files(model_dir: str | Path, names: list[str]) -> dict[str, str]:
     """``{file name: sha256}`` of the files ``names`` in ``model_dir`` (a card's ``files`` entry)."""
     d = Path(model_dir)

@@ -17,7 +17,6 @@ Normalisation, stored with the weights:
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from ttrobot.errors import ModelError
-from ttrobot.files import atomic_path, card_files, check_card_files, write_json
+from ttrobot.files import atomic_path, card_files, check_card_files, read_model_card, write_json
 
 WEIGHTS_FILE = "residual.safetensors"
 CARD_FILE = "card.json"
@@ -159,19 +158,8 @@ class ResidualMLP:
 
 def read_card(model_dir: str | Path) -> dict[str, Any]:
     """The JSON card of the model in ``model_dir``; ModelError if missing or unreadable."""
-    d = Path(model_dir)
-    cpath = d / CARD_FILE
-    if not cpath.is_file():
-        raise ModelError(f"no residual model in {d} (missing {CARD_FILE}); train one with "
-                         f"`ttrobot train residual --data data/residual.parquet --out {d}`")
-    try:
-        card = json.loads(cpath.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ModelError(f"{cpath} is damaged (not valid JSON: {exc}); train the model again") from None
-    if not isinstance(card, dict) or card.get("format") != FORMAT:
-        raise ModelError(f"{cpath} is not a residual-MLP card (format {card.get('format') if isinstance(card, dict) else None!r}, "
-                         f"expected {FORMAT!r}); train the model again")
-    return card
+    return read_model_card(model_dir, fmt=FORMAT, what="residual model", kind="a residual-MLP",
+                           train="ttrobot train residual --data data/residual.parquet")
 
 
 def load_mlp(model_dir: str | Path, world_hash: str) -> tuple[ResidualMLP, dict[str, Any]]:

@@ -28,7 +28,6 @@ only omega for the latest estimate, the orientation held (:meth:`AimPlanner.try_
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +37,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
-from ttrobot.files import check_card_files
+from ttrobot.files import check_card_files, read_model_card
 from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset, mirror_y_m
 from ttrobot.strike.features import strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
@@ -115,19 +114,8 @@ class LandingMLP:
 
 def read_card(model_dir: Path) -> dict[str, Any]:
     """The JSON card of an aim planner directory; ModelError if it is missing or not an aim card."""
-    d = Path(model_dir)
-    path = d / CARD_FILE
-    if not path.is_file():
-        raise ModelError(f"no aim planner in {d} (no {CARD_FILE}); train one with "
-                         f"`ttrobot train aim --data STRIKES.parquet --out {d}`")
-    try:
-        card = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ModelError(f"{path} is damaged ({exc}); train the aim planner again") from None
-    if not isinstance(card, dict) or card.get("format") != FORMAT:
-        raise ModelError(f"{path} is not an aim planner card (format {card.get('format') if isinstance(card, dict) else None!r}, "
-                         f"expected {FORMAT!r})")
-    return card
+    return read_model_card(model_dir, fmt=FORMAT, what="aim planner", kind="an aim planner",
+                           train="ttrobot train aim --data STRIKES.parquet")
 
 
 def load_weights(model_dir: Path, cfg: Config) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

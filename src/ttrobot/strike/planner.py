@@ -18,7 +18,6 @@ rounding of a mean of 160 leaves, ~1e-6 rad/s on velocities of a few rad/s.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -27,7 +26,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
-from ttrobot.files import check_card_files, sha256_file
+from ttrobot.files import check_card_files, read_model_card, sha256_file
 from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_y_m
 from ttrobot.strike.features import FEATURES, OUTPUTS, strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
@@ -60,21 +59,8 @@ def file_sha256(path: Path) -> str:
 
 def read_card(model_dir: Path) -> dict[str, Any]:
     """The JSON card of a planner directory; ModelError if it is missing or not a planner card."""
-    d = Path(model_dir)
-    card_path = d / CARD_FILE
-    if not card_path.is_file():
-        raise ModelError(
-            f"no striking velocity planner in {d} (no {CARD_FILE}); train one with "
-            f"`ttrobot train strike --data STRIKES.parquet --out {d}`"
-        )
-    try:
-        card = json.loads(card_path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ModelError(f"{card_path} is damaged ({exc}); train the planner again") from None
-    fmt = card.get("format") if isinstance(card, dict) else None
-    if fmt != FORMAT:
-        raise ModelError(f"{card_path} is not a striking velocity planner card (format {fmt!r}, expected {FORMAT!r})")
-    return card
+    return read_model_card(model_dir, fmt=FORMAT, what="striking velocity planner", kind="a striking velocity planner",
+                           train="ttrobot train strike --data STRIKES.parquet")
 
 
 def check_card(card: dict[str, Any], cfg: Config, where: Path) -> None:
