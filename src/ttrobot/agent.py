@@ -64,6 +64,14 @@ class _LatePlan:
     kind: str = "ok"
 
 
+def ready_pose(cfg: Config) -> np.ndarray:
+    """The pose the agent waits for a ball in: ``[agent] whole_table_ready_q_rad`` under the whole-table launcher,
+    ``ready_q_rad`` (the paper's) otherwise. IK branches are chosen nearest the current joints; the strike data's
+    contact-ready poses nearest ``ready_q_rad`` (``strike.striker.contact_ready_q``)."""
+    a = cfg.agent
+    return np.asarray(a.whole_table_ready_q_rad if cfg.launcher.mode == "whole_table" else a.ready_q_rad, float)
+
+
 def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) -> None:
     """Raise ModelError, naming the command that makes it, when a model the agent needs is missing."""
     models_dir = Path(models_dir)
@@ -124,11 +132,11 @@ class Agent:
         self.strike_planner: Any = strike_planner
         self.inverse_dynamics = inverse_dynamics
         self.hitting = HittingController(cfg, inverse_dynamics)
-        self.q_ready = np.asarray(cfg.agent.ready_q_rad, float)
+        self.q_ready = ready_pose(cfg)
         self.tracks = bool(getattr(estimator, "tracks", False))
         """The estimator reads every sample: decide from its uncertainty and correct the target as it tightens."""
         self.v_correct = cfg.arm.max_velocity_rad_s * 0.95
-        self.a_correct = np.asarray(cfg.planning.acceleration_limit_rad_s2, float) * 1.3
+        self.a_correct = np.asarray(getattr(contact_ready, "a_correct", np.asarray(cfg.planning.acceleration_limit_rad_s2) * 1.3), float)
         self._rec: dict[str, Any] = {}
         self.stage_name = Stage.WAIT
 
@@ -248,10 +256,16 @@ class Agent:
         from ttrobot.planning.timing import time_parameterize  # noqa: PLC0415
 
         ag = self.cfg.agent
-        sol, _hand = self.contact_ready.ik_hand(est.p_s_m, q)
+        cr = self.contact_ready
+        sol, hand = cr.ik_hand(est.p_s_m, q)
         if not isinstance(sol, IKSolution):
             return True  # no target to time yet: wait for a better estimate (decide_latest_s still forces it)
-        dur = time_parameterize(np.vstack([q, sol.q_rad]), self.contact_ready.v_max, self.contact_ready.a_max).duration_s
+        timed = getattr(cr, "time_path", None) or (lambda P: time_parameterize(P, cr.v_max, cr.a_max))
+        dur = timed(np.vstack([q, sol.q_rad])).duration_s
+        if getattr(cr, "hand_by_time", False):  # stage A may take the other hand when it is faster: time it too
+            other = cr.ik(est.p_s_m, q, hand=Hand.BACKHAND if hand is Hand.FOREHAND else Hand.FOREHAND)
+            if isinstance(other, IKSolution):
+                dur = min(dur, timed(np.vstack([q, other.q_rad])).duration_s)
         dur = 1.25 * dur + 0.02  # the planned path may detour round the scene (measured: 0.28 s against 0.21 straight)
         slack = float(est.t_s) - t_s - ag.decision_budget_s - dur - ag.tracking_arrival_margin_s
         return slack > 2 * ag.correction_period_s
@@ -380,17 +394,37 @@ class Agent:
         Otherwise (the paper's forest, no target, or no aimed orientation reachable) the contact-ready
         planner's own choice of hand at its base pre-strike rotation.
         """
+
+        first, second = hand_order(self.cfg, np.asarray(est.p_s_m, float))
+        plan = self._plan_hand(q, est, t_budget_s, first)
+        if plan.kind == "too_late" and getattr(self.contact_ready, "hand_by_time", False):
+            # the first hand cannot arrive in time: the other hand's move may be shorter (the whole-table launcher)
+            keep = (plan, self._offset, self._rotation, dict(self._rec))
+            other = self._plan_hand(q, est, t_budget_s, second, fixed_hand=True)
+            if other.kind == "ok" or (other.kind == "too_late" and other.duration_s < plan.duration_s):
+                self._rec["hand_by_time"] = True
+                return other
+            plan, self._offset, self._rotation, rec = keep
+            self._rec.clear()
+            self._rec.update(rec)
+        return plan
+
+    def _plan_hand(self, q: np.ndarray, est: Any, t_budget_s: float, hand: Hand, *, fixed_hand: bool = False) -> Any:
+        """:meth:`_plan_with_aim` for one hand first (``fixed_hand``: that hand only, its base pose as the fallback)."""
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
         self._offset = None
         self._rotation = None
         if self.target is None or not getattr(self.strike_planner, "aims_orientation", False):
+            if fixed_hand:
+                return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
-        hand = hand_order(self.cfg, np.asarray(est.p_s_m, float))[0]
         w0 = time.perf_counter()
         aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand)
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
+            if fixed_hand:
+                return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
         plan: Any = None
         R_base = self.contact_ready.rotations[hand]
@@ -404,7 +438,8 @@ class Agent:
                 self._rec["aim_predicted_pL_m"] = [float(x) for x in a.predicted_pL_m]
                 return plan
         # no aimed orientation is reachable here: a hand's base pose (omega then chosen for it at stage C)
-        plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+        plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand) if fixed_hand else \
+            self.contact_ready.plan(q, est.p_s_m, t_budget_s)
         if plan.kind != "unreachable":
             self._offset = (0.0, 0.0)
             self._rec["aim_offset_rad"] = [0.0, 0.0]
@@ -517,7 +552,8 @@ class Player:
         """What differs between the camera/launcher the models were made under and this config's."""
         self.world = World(cfg, with_arm=True, gui=gui)
         assert self.world.arm is not None
-        self.agent = Agent(cfg, est, ContactReadyPlanner(cfg), strike, self.world.arm.inverse_dynamics)
+        arm = self.world.arm
+        self.agent = Agent(cfg, est, ContactReadyPlanner(cfg, dynamics=arm.inverse_dynamics), strike, arm.inverse_dynamics)
 
     def target_for(self, seed: int) -> np.ndarray:
         """The landing target of episode ``seed``: uniform over the target region of the opponent's half."""
@@ -529,7 +565,7 @@ class Player:
     def play(self, seed: int, **kw: Any) -> Any:
         from ttrobot.episode import run_episode  # noqa: PLC0415
 
-        return run_episode(self.cfg, self.world, self.agent, seed, q_start_rad=np.asarray(self.cfg.agent.ready_q_rad),
+        return run_episode(self.cfg, self.world, self.agent, seed, q_start_rad=ready_pose(self.cfg),
                            target_pL_m=self.target_for(seed), **kw)
 
     def close(self) -> None:

@@ -364,6 +364,10 @@ class PlanningConfig:
     pre_strike_handle: tuple[float, float, float]
     acceleration_limit_rad_s2: tuple[float, ...]
     """Per-joint acceleration limit of the timed trajectory (rad/s^2), 6 values (measured: see paper.toml)."""
+    whole_table_acceleration_cap_rad_s2: tuple[float, ...]
+    """Under the whole-table launcher with torque-aware timing: per-joint acceleration never exceeded (rad/s^2), 6 values."""
+    whole_table_hand_by_time: bool
+    """Whole-table launcher: when the first hand's move would arrive too late, the other hand's faster move is taken."""
     same_turn_joints: tuple[int, ...]
     """0-based continuous joints whose goal stays in the current turn (J2, J3: through +-pi the arm
     would pass through its pedestal / the elbow through its fold)."""
@@ -377,6 +381,8 @@ class PlanningConfig:
     ik_tolerance_m: float = num(0.0, 0.1, lo_open=True, doc="an IK answer further than this from p_s is refused")
     ik_tolerance_rad: float = num(0.0, 1.0, lo_open=True, doc="an IK answer turned further than this from theta_d is refused")
     backhand_below_y_m: float = num(-10.0, 10.0, doc="a striking point left of this y gets the backhand first (planning/hands.py)")
+    whole_table_torque_share: float = num(0.0, 1.0, doc="whole-table launcher: moves are timed to ask at most this share of each "
+                                          "motor's peak torque of the arm's model (0: the fixed acceleration limits)")
 
 
 @dataclass(frozen=True)
@@ -459,6 +465,8 @@ class AgentConfig:
     decision_budget_s: float = num(0.0, 1.0, doc="simulated time charged for stage A")
     strike_budget_s: float = num(0.0, 1.0, doc="simulated time charged for stage C")
     ready_q_rad: tuple[float, ...]
+    whole_table_ready_q_rad: tuple[float, ...]
+    """The ready pose under the whole-table launcher (``ready_pose``); ``ready_q_rad`` stays the IK branch reference."""
     estimator: str
     """``tracking`` (every sample, flight fit; commit early, correct late) or ``paper`` (two samples, the paper's)."""
     tracking_residual: bool
@@ -693,6 +701,11 @@ def _check_cross(c: Config) -> None:
         raise ConfigError(f"planning.same_turn_joints = {list(c.planning.same_turn_joints)} must be joint indices 0-5")
     if len(c.agent.ready_q_rad) != 6:
         raise ConfigError(f"agent.ready_q_rad = {list(c.agent.ready_q_rad)} must hold 6 joint angles")
+    if len(c.agent.whole_table_ready_q_rad) != 6 or not all(math.isfinite(x) for x in c.agent.whole_table_ready_q_rad):
+        raise ConfigError(f"agent.whole_table_ready_q_rad = {list(c.agent.whole_table_ready_q_rad)} must hold 6 finite joint angles")
+    cap = c.planning.whole_table_acceleration_cap_rad_s2
+    if len(cap) != 6 or not all(math.isfinite(x) and x > 0 for x in cap):
+        raise ConfigError(f"planning.whole_table_acceleration_cap_rad_s2 = {list(cap)} must be 6 finite positive limits (rad/s^2)")
     lo, hi = c.camera.outlier_distance_m
     if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi <= 10.0):
         raise ConfigError(f"camera.outlier_distance_m = {list(c.camera.outlier_distance_m)} must be [low, high] "

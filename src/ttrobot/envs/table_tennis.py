@@ -40,6 +40,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ttrobot.agent import ready_pose
 from ttrobot.config import Config, load_config
 from ttrobot.episode import EpisodeRunner
 from ttrobot.rng import episode_streams
@@ -85,7 +86,7 @@ class TableTennisEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         arm = self.world.arm
         assert arm is not None
         self.max_torque_n_m = arm.max_torque.copy()
-        self.q_start_rad = np.asarray(self.cfg.agent.ready_q_rad, float)
+        self.q_start_rad = ready_pose(self.cfg)
         t = self.cfg.table
         f64 = np.float64
         qd_max = SAFETY_NET_FACTOR * float(arm.max_velocity.max())  # Bullet's own cap on every joint

@@ -29,7 +29,7 @@ from ttrobot.planning.collision import ArmCollisionModel
 from ttrobot.planning.hands import Hand, hand_order, hand_rotation
 from ttrobot.planning.kinematics import ArmKinematics, IKSolution, IKUnreachable
 from ttrobot.planning.planner import JointPlanner, PlannerOutput, path_length
-from ttrobot.planning.timing import Trajectory, time_parameterize
+from ttrobot.planning.timing import InverseDynamicsModel, Trajectory, time_parameterize, time_parameterize_torque
 
 
 @dataclass(frozen=True)
@@ -128,9 +128,13 @@ class ContactReadyPlanner:
         cfg: the config (``[arm]`` geometry and motors, ``[planning]``).
         planner: an OMPL planner name, overriding ``cfg.planning.planner``.
         collision: a collision model to share (built from ``cfg`` if omitted).
+        dynamics: the arm's model of itself (``ArmHandle.inverse_dynamics``). Under the whole-table launcher with
+            ``[planning] whole_table_torque_share`` > 0 the moves are then timed by their torques
+            (:func:`ttrobot.planning.timing.time_parameterize_torque`); otherwise by the fixed acceleration limits.
     """
 
-    def __init__(self, cfg: Config, *, planner: str | None = None, collision: ArmCollisionModel | None = None) -> None:
+    def __init__(self, cfg: Config, *, planner: str | None = None, collision: ArmCollisionModel | None = None,
+                 dynamics: InverseDynamicsModel | None = None) -> None:
         pc = cfg.planning
         self.cfg = cfg
         self.collision = collision or ArmCollisionModel(cfg, pc.collision_margin_m, pc.collision_step_m)
@@ -143,6 +147,26 @@ class ContactReadyPlanner:
                                           planner or pc.planner, range_rad=pc.range_rad, try_direct=True)
         self.v_max = cfg.arm.max_velocity_rad_s * pc.velocity_scale
         self.a_max = np.asarray(pc.acceleration_limit_rad_s2, float)
+        whole = cfg.launcher.mode == "whole_table"
+        self.dynamics = dynamics if whole and pc.whole_table_torque_share > 0.0 else None
+        """The model the moves are timed with (None: the fixed limits ``a_max``)."""
+        self.tau_limit = cfg.arm.max_torque_n_m * pc.whole_table_torque_share
+        self.a_cap = np.asarray(pc.whole_table_acceleration_cap_rad_s2, float)
+        self.friction = cfg.arm.damping_n_m_s
+        self.hand_by_time = whole and pc.whole_table_hand_by_time
+        """Too late with the first hand: try the other (the whole-table launcher only)."""
+
+    @property
+    def a_correct(self) -> np.ndarray:
+        """The acceleration limit a correction's sum with the moving trajectory keeps (the tracking agent's)."""
+        return self.a_max * 1.3 if self.dynamics is None else self.a_cap
+
+    def time_path(self, path: np.ndarray) -> Trajectory:
+        """The fastest timing of ``path`` (M, 6): by its torques (``dynamics``) or by the fixed limits."""
+        if self.dynamics is None:
+            return time_parameterize(path, self.v_max, self.a_max)
+        return time_parameterize_torque(path, self.v_max, self.a_max, self.dynamics, self.tau_limit, self.a_cap,
+                                        self.friction)
 
     def ik(self, p_s: np.ndarray, q_ref: np.ndarray, *, hand: Hand = Hand.FOREHAND,
            rotation: np.ndarray | None = None) -> IKSolution | IKUnreachable:
@@ -212,7 +236,7 @@ class ContactReadyPlanner:
                       "invalid_start": "the arm's current configuration is not collision-free by the planning margin",
                       "invalid_goal": "the IK goal is not collision-free"}.get(out.status, out.status)
             return PlanFailed(out.status, detail, StepTimes(ik_s=t1 - t0, plan_s=t2 - t1))
-        traj = time_parameterize(out.path_rad, self.v_max, self.a_max)
+        traj = self.time_path(out.path_rad)
         t3 = time.perf_counter()
         times = StepTimes(ik_s=t1 - t0, plan_s=t2 - t1, timing_s=t3 - t2)
         budget = float(t_budget_s) - self.cfg.planning.arrival_margin_s
@@ -248,7 +272,7 @@ class ContactReadyPlanner:
         t2 = time.perf_counter()
         if not out.ok:
             return PlanFailed(out.status, f"{self.joint_planner.planner_name}: {out.status}", StepTimes(ik_s=t1 - t0, plan_s=t2 - t1))
-        traj = time_parameterize(out.path_rad, self.v_max, self.a_max)
+        traj = self.time_path(out.path_rad)
         times = StepTimes(ik_s=t1 - t0, plan_s=t2 - t1, timing_s=time.perf_counter() - t2)
         budget = float(t_budget_s) - self.cfg.planning.arrival_margin_s
         if traj.duration_s > budget:

@@ -15,6 +15,7 @@ compute, and exact on the checked path, none of which a general path-following s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,14 +130,112 @@ def time_parameterize(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) ->
         moving = mag > 0.0
         V = float(np.min(v[moving] / mag[moving]))  # top speed of s, 1/s
         A = float(np.min(acc[moving] / mag[moving]))  # top acceleration of s, 1/s^2
-        if V * V / A >= 1.0:  # cannot reach V within half the segment: triangle
-            ta = math.sqrt(1.0 / A)
-            V = A * ta
-            tc = 0.0
-        else:
-            ta = V / A
-            tc = 1.0 / V - ta
-        dur = 2 * ta + tc
-        segs.append(_Segment(t, qa.copy(), dq, V, A, ta, tc, dur))
-        t += dur
+        segs.append(_trapezoid(t, qa, dq, V, A))  # (a triangle when V cannot be reached within half the segment)
+        t += segs[-1].duration_s
     return Trajectory(P, segs)
+
+
+InverseDynamicsModel = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""``(q, qd, qdd) -> tau`` (N m), shapes (6,): the arm's model of itself (``ArmHandle.inverse_dynamics``)."""
+
+
+def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, dynamics: InverseDynamicsModel,
+                             tau_limit: np.ndarray, a_cap: np.ndarray, friction: np.ndarray | None = None,
+                             n_grid: int = 17) -> Trajectory:
+    """Like :func:`time_parameterize`, but each segment's acceleration is the largest its torques allow.
+
+    The profile is the same synchronised rest-to-rest trapezoid, so the motion stays exactly on the checked path;
+    only its acceleration ``A`` (of the path parameter s) is chosen otherwise: the largest, up to ``a_cap`` per joint,
+    for which the arm's own model needs at most ``tau_limit`` (N m, per joint) at every point of the segment.
+    Along a straight segment ``q(s) = q_a + s dq`` the model's torque is exactly
+    ``tau = s'' M(q) dq + s'^2 C(q, dq) dq + g(q) + b s' dq`` (inverse dynamics is linear in qdd and quadratic in
+    qd), so three model calls per grid point (``n_grid`` points, linearly interpolated between) give the torque of
+    any ``A`` without calling the model again; ``A`` is found by bisection on that. A segment whose fixed-limit
+    acceleration (``a_max``, :func:`time_parameterize`'s) already asks for more than ``tau_limit`` (gravity alone can)
+    keeps it: this timing is never slower than that one.
+
+    Args:
+        path, v_max, a_max: as :func:`time_parameterize`.
+        dynamics: the arm's inverse dynamics, ``(q, qd, qdd) -> tau``.
+        tau_limit: per-joint torque the timed motion may ask of each motor (N m), shape (6,), > 0.
+        a_cap: per-joint acceleration never exceeded (rad/s^2), shape (6,), >= ``a_max``.
+        friction: per-joint viscous friction (N m s/rad) the drives also overcome (the tracker's feed-forward).
+    """
+    P = np.atleast_2d(np.asarray(path, float))
+    v = np.asarray(v_max, float)
+    acc = np.asarray(a_max, float)
+    cap = np.maximum(np.asarray(a_cap, float), acc)
+    lim = np.asarray(tau_limit, float)
+    b = np.zeros(6) if friction is None else np.asarray(friction, float)
+    s_grid = np.linspace(0.0, 1.0, n_grid)
+    z6 = np.zeros(6)
+    segs: list[_Segment] = []
+    t = 0.0
+    for qa, qb in zip(P[:-1], P[1:]):
+        dq = qb - qa
+        mag = np.abs(dq)
+        if not np.any(mag > 0.0):
+            continue
+        moving = mag > 0.0
+        V = float(np.min(v[moving] / mag[moving]))
+        A0 = float(np.min(acc[moving] / mag[moving]))
+        A_hi = float(np.min(cap[moving] / mag[moving]))
+        Q = qa[None, :] + s_grid[:, None] * dq[None, :]
+        g = np.array([dynamics(q, z6, z6) for q in Q])
+        m = np.array([dynamics(q, z6, dq) for q in Q]) - g
+        c = np.array([dynamics(q, dq, z6) for q in Q]) - g
+        f = b * dq
+        A = _largest_acceleration(s_grid, m, c, g, f, lim, V, A0, A_hi)
+        segs.append(_trapezoid(t, qa, dq, V, A))
+        t += segs[-1].duration_s
+    return Trajectory(P, segs)
+
+
+def _trapezoid(t0: float, qa: np.ndarray, dq: np.ndarray, V: float, A: float) -> _Segment:
+    """The rest-to-rest trapezoid (or triangle) of s over [0, 1] with top speed ``V`` and acceleration ``A``."""
+    if V * V / A >= 1.0:
+        ta = math.sqrt(1.0 / A)
+        V = A * ta
+        tc = 0.0
+    else:
+        ta = V / A
+        tc = 1.0 / V - ta
+    return _Segment(t0, qa.copy(), dq, V, A, ta, tc, 2 * ta + tc)
+
+
+def _peak_share(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray, lim: np.ndarray,
+                V: float, A: float) -> float:
+    """The largest |tau_i| / lim_i along the trapezoid (V, A): at the grid and on both sides of each phase switch."""
+    s1 = min(V * V / (2.0 * A), 0.5)  # end of the acceleration (0.5: a triangle)
+    s_sw = np.array([s1, 1.0 - s1])
+    m_sw = np.array([np.interp(s_sw, s_grid, m[:, i]) for i in range(6)]).T
+    c_sw = np.array([np.interp(s_sw, s_grid, c[:, i]) for i in range(6)]).T
+    g_sw = np.array([np.interp(s_sw, s_grid, g[:, i]) for i in range(6)]).T
+    x = np.minimum(np.minimum(2.0 * A * s_grid, V * V), 2.0 * A * (1.0 - s_grid))  # s'^2 at each grid point
+    sdd = np.where(s_grid < s1, A, np.where(s_grid > 1.0 - s1, -A, 0.0))
+    tau = sdd[:, None] * m + x[:, None] * c + g + np.sqrt(x)[:, None] * f
+    x_sw = 2.0 * A * s1
+    worst = float(np.max(np.abs(tau) / lim))
+    # each switch with the accelerations of the phases on both sides (+A | 0 | -A; a triangle's +A | -A)
+    for k, sides in ((0, (A, 0.0 if s1 < 0.5 else -A)), (1, (0.0 if s1 < 0.5 else A, -A))):
+        for a_s in sides:
+            tau_k = a_s * m_sw[k] + x_sw * c_sw[k] + g_sw[k] + math.sqrt(x_sw) * f
+            worst = max(worst, float(np.max(np.abs(tau_k) / lim)))
+    return worst
+
+
+def _largest_acceleration(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray,
+                          lim: np.ndarray, V: float, A0: float, A_hi: float) -> float:
+    """Bisection (in log A) for the largest A in [A0, A_hi] whose torques stay within ``lim``; A0 if none does."""
+    if A_hi <= A0 or _peak_share(s_grid, m, c, g, f, lim, V, A_hi) <= 1.0:
+        return max(A_hi, A0)
+    if _peak_share(s_grid, m, c, g, f, lim, V, A0) > 1.0:
+        return A0
+    lo, hi = math.log(A0), math.log(A_hi)
+    for _ in range(14):  # to 2^-14 of the log-range: well under 0.1% of A
+        mid = 0.5 * (lo + hi)
+        if _peak_share(s_grid, m, c, g, f, lim, V, math.exp(mid)) <= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return math.exp(lo)
