@@ -392,12 +392,16 @@ class Agent:
         tried through IK and the planning scene (:meth:`ContactReadyPlanner.plan` with ``hand`` and its
         rotation), best first, until one is reachable; the first plan that is not ``unreachable`` is the answer.
         Otherwise (the paper's forest, no target, or no aimed orientation reachable) the contact-ready
-        planner's own choice of hand at its base pre-strike rotation.
+        planner's own choice of hand at its base pre-strike rotation. Under the whole-table launcher
+        (``ContactReadyPlanner.hand_by_time``), a first hand that cannot arrive in time (not even by the tracking
+        agent's arrival margin) gives way to the other hand when that one's move is in time or shorter.
         """
 
         first, second = hand_order(self.cfg, np.asarray(est.p_s_m, float))
         plan = self._plan_hand(q, est, t_budget_s, first)
-        if plan.kind == "too_late" and getattr(self.contact_ready, "hand_by_time", False):
+        late_ok = self.tracks and plan.kind == "too_late" and \
+            plan.duration_s <= t_budget_s - self.cfg.agent.tracking_arrival_margin_s  # the tracking agent takes it
+        if plan.kind == "too_late" and not late_ok and getattr(self.contact_ready, "hand_by_time", False):
             # the first hand cannot arrive in time: the other hand's move may be shorter (the whole-table launcher)
             keep = (plan, self._offset, self._rotation, dict(self._rec))
             other = self._plan_hand(q, est, t_budget_s, second, fixed_hand=True)

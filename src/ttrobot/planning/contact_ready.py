@@ -161,10 +161,12 @@ class ContactReadyPlanner:
         """The acceleration limit a correction's sum with the moving trajectory keeps (the tracking agent's)."""
         return self.a_max * 1.3 if self.dynamics is None else self.a_cap
 
-    def time_path(self, path: np.ndarray) -> Trajectory:
-        """The fastest timing of ``path`` (M, 6): by its torques (``dynamics``) or by the fixed limits."""
-        if self.dynamics is None:
-            return time_parameterize(path, self.v_max, self.a_max)
+    def time_path(self, path: np.ndarray, budget_s: float = -1.0) -> Trajectory:
+        """The timing of ``path`` (M, 6) by the fixed limits when it takes at most ``budget_s``, else the fastest:
+        by its torques (``dynamics``; never slower). The default budget asks for the fastest."""
+        fixed = time_parameterize(path, self.v_max, self.a_max)
+        if self.dynamics is None or fixed.duration_s <= budget_s:
+            return fixed
         return time_parameterize_torque(path, self.v_max, self.a_max, self.dynamics, self.tau_limit, self.a_cap,
                                         self.friction)
 
@@ -236,10 +238,10 @@ class ContactReadyPlanner:
                       "invalid_start": "the arm's current configuration is not collision-free by the planning margin",
                       "invalid_goal": "the IK goal is not collision-free"}.get(out.status, out.status)
             return PlanFailed(out.status, detail, StepTimes(ik_s=t1 - t0, plan_s=t2 - t1))
-        traj = self.time_path(out.path_rad)
+        budget = float(t_budget_s) - self.cfg.planning.arrival_margin_s
+        traj = self.time_path(out.path_rad, budget)  # the fixed limits' timing when it arrives in time (as ever)
         t3 = time.perf_counter()
         times = StepTimes(ik_s=t1 - t0, plan_s=t2 - t1, timing_s=t3 - t2)
-        budget = float(t_budget_s) - self.cfg.planning.arrival_margin_s
         if traj.duration_s > budget:
             return TooLate(traj.duration_s, budget, traj, times, hand)
         return PlanResult(traj, sol.q_rad, out.path_rad, out, sol, times, budget, hand)
@@ -272,9 +274,9 @@ class ContactReadyPlanner:
         t2 = time.perf_counter()
         if not out.ok:
             return PlanFailed(out.status, f"{self.joint_planner.planner_name}: {out.status}", StepTimes(ik_s=t1 - t0, plan_s=t2 - t1))
-        traj = self.time_path(out.path_rad)
-        times = StepTimes(ik_s=t1 - t0, plan_s=t2 - t1, timing_s=time.perf_counter() - t2)
         budget = float(t_budget_s) - self.cfg.planning.arrival_margin_s
+        traj = self.time_path(out.path_rad, budget)
+        times = StepTimes(ik_s=t1 - t0, plan_s=t2 - t1, timing_s=time.perf_counter() - t2)
         if traj.duration_s > budget:
             return TooLate(traj.duration_s, budget, traj, times)
         return PlanResult(traj, qg, out.path_rad, out, None, times, budget)

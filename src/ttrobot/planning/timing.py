@@ -141,7 +141,7 @@ InverseDynamicsModel = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray
 
 def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, dynamics: InverseDynamicsModel,
                              tau_limit: np.ndarray, a_cap: np.ndarray, friction: np.ndarray | None = None,
-                             n_grid: int = 17) -> Trajectory:
+                             n_grid: int = 11) -> Trajectory:
     """Like :func:`time_parameterize`, but each segment's acceleration is the largest its torques allow.
 
     The profile is the same synchronised rest-to-rest trapezoid, so the motion stays exactly on the checked path;
@@ -204,38 +204,46 @@ def _trapezoid(t0: float, qa: np.ndarray, dq: np.ndarray, V: float, A: float) ->
 
 
 def _peak_share(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray, lim: np.ndarray,
-                V: float, A: float) -> float:
-    """The largest |tau_i| / lim_i along the trapezoid (V, A): at the grid and on both sides of each phase switch."""
-    s1 = min(V * V / (2.0 * A), 0.5)  # end of the acceleration (0.5: a triangle)
-    s_sw = np.array([s1, 1.0 - s1])
-    m_sw = np.array([np.interp(s_sw, s_grid, m[:, i]) for i in range(6)]).T
-    c_sw = np.array([np.interp(s_sw, s_grid, c[:, i]) for i in range(6)]).T
-    g_sw = np.array([np.interp(s_sw, s_grid, g[:, i]) for i in range(6)]).T
-    x = np.minimum(np.minimum(2.0 * A * s_grid, V * V), 2.0 * A * (1.0 - s_grid))  # s'^2 at each grid point
+                V: float, A: np.ndarray) -> np.ndarray:
+    """For each acceleration of ``A`` (K,): the largest |tau_i| / lim_i along the trapezoid (V, A), at the grid and on
+    both sides of each phase switch (+A | 0 | -A; a triangle's +A | -A), the model interpolated linearly between."""
+    A = np.asarray(A, float)[:, None]
+    s1 = np.minimum(V * V / (2.0 * A), 0.5)  # (K, 1): end of the acceleration (0.5: a triangle)
+    x = np.minimum(np.minimum(2.0 * A * s_grid, V * V), 2.0 * A * (1.0 - s_grid))  # s'^2 at each grid point (K, G)
     sdd = np.where(s_grid < s1, A, np.where(s_grid > 1.0 - s1, -A, 0.0))
-    tau = sdd[:, None] * m + x[:, None] * c + g + np.sqrt(x)[:, None] * f
-    x_sw = 2.0 * A * s1
-    worst = float(np.max(np.abs(tau) / lim))
-    # each switch with the accelerations of the phases on both sides (+A | 0 | -A; a triangle's +A | -A)
-    for k, sides in ((0, (A, 0.0 if s1 < 0.5 else -A)), (1, (0.0 if s1 < 0.5 else A, -A))):
-        for a_s in sides:
-            tau_k = a_s * m_sw[k] + x_sw * c_sw[k] + g_sw[k] + math.sqrt(x_sw) * f
-            worst = max(worst, float(np.max(np.abs(tau_k) / lim)))
+    tau = sdd[..., None] * m + x[..., None] * c + g + np.sqrt(x)[..., None] * f  # (K, G, 6)
+    worst = np.max(np.abs(tau) / lim, axis=(1, 2))
+    s_sw = np.hstack([s1, 1.0 - s1])  # (K, 2)
+    k = np.clip(np.searchsorted(s_grid, s_sw, side="right") - 1, 0, len(s_grid) - 2)
+    u = ((s_sw - s_grid[k]) / (s_grid[k + 1] - s_grid[k]))[..., None]
+    m_sw, c_sw, g_sw = ((1.0 - u) * y[k] + u * y[k + 1] for y in (m, c, g))  # (K, 2, 6)
+    x_sw = (2.0 * A * s1)[..., None]  # (K, 1, 1)
+    rest = c_sw * x_sw + g_sw + np.sqrt(x_sw) * f  # all but the inertial term
+    tri = s1 >= 0.5  # (K, 1)
+    a_in = np.where(tri, -A, 0.0)[..., None]  # after the first switch / before the second
+    for a_s in (A[..., None], a_in):  # the first switch: +A before it, 0 (or -A) after
+        worst = np.maximum(worst, np.max(np.abs(a_s * m_sw[:, :1] + rest[:, :1]) / lim, axis=(1, 2)))
+    for a_s in (-A[..., None], np.where(tri, A, 0.0)[..., None]):  # the second: 0 (or +A) before it, -A after
+        worst = np.maximum(worst, np.max(np.abs(a_s * m_sw[:, 1:] + rest[:, 1:]) / lim, axis=(1, 2)))
     return worst
 
 
 def _largest_acceleration(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray,
                           lim: np.ndarray, V: float, A0: float, A_hi: float) -> float:
-    """Bisection (in log A) for the largest A in [A0, A_hi] whose torques stay within ``lim``; A0 if none does."""
-    if A_hi <= A0 or _peak_share(s_grid, m, c, g, f, lim, V, A_hi) <= 1.0:
-        return max(A_hi, A0)
-    if _peak_share(s_grid, m, c, g, f, lim, V, A0) > 1.0:
+    """The largest A in [A0, A_hi] whose torques stay within ``lim`` (with every smaller candidate's); A0 if none.
+
+    Searched on 64 log-spaced candidates, then 32 between the last good one and the next (two vectorised passes:
+    to 0.2% of A over the ranges here), rather than a bisection's dozen sequential passes."""
+    if A_hi <= A0:
         return A0
     lo, hi = math.log(A0), math.log(A_hi)
-    for _ in range(14):  # to 2^-14 of the log-range: well under 0.1% of A
-        mid = 0.5 * (lo + hi)
-        if _peak_share(s_grid, m, c, g, f, lim, V, math.exp(mid)) <= 1.0:
-            lo = mid
-        else:
-            hi = mid
+    for n in (64, 32):
+        cand = np.exp(np.linspace(lo, hi, n))
+        ok = _peak_share(s_grid, m, c, g, f, lim, V, cand) <= 1.0
+        if not ok[0]:
+            return A0 if n == 64 else math.exp(lo)
+        j = int(np.argmin(ok)) - 1 if not ok.all() else n - 1  # the last of the leading run of good ones
+        if j == n - 1:
+            return float(cand[-1])
+        lo, hi = math.log(cand[j]), math.log(cand[j + 1])
     return math.exp(lo)
