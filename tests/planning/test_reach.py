@@ -146,3 +146,42 @@ def test_the_whole_table_ready_pose_is_hand_neutral_and_shortens_the_slowest_mov
                 total += 1
                 same += bool(np.max(np.abs((a.q_rad - b.q_rad + np.pi) % (2 * np.pi) - np.pi)) < 1e-6)
     assert same >= total - 1 and total >= 20  # one edge point (y 0.32 m backhand) differs: measured 179 of 180
+
+
+class _Planner:
+    """A contact-ready planner whose forehand arrives too late and whose backhand is in time."""
+
+    def __init__(self, hand_by_time: bool, fore_s: float) -> None:
+        self.hand_by_time, self.fore_s, self.calls = hand_by_time, fore_s, []  # type: ignore[var-annotated]
+
+    def plan(self, q, p_s, budget, rng=None, *, hand=None, rotation=None):  # type: ignore[no-untyped-def]
+        from types import SimpleNamespace  # noqa: PLC0415
+
+        from ttrobot.planning.contact_ready import StepTimes, TooLate  # noqa: PLC0415
+
+        self.calls.append(hand)
+        if hand is Hand.BACKHAND:
+            return SimpleNamespace(kind="ok", duration_s=0.20, hand=Hand.BACKHAND)
+        return TooLate(self.fore_s, budget - 0.12, None, StepTimes(), Hand.FOREHAND)
+
+
+@pytest.mark.parametrize(("hand_by_time", "fore_s", "want"), [
+    (True, 0.40, "ok"),         # the forehand cannot make it even by the tracking margin: the backhand's move is taken
+    (True, 0.28, "too_late"),   # the tracking agent takes the late forehand (0.28 <= 0.36 - 0.075): the hand stays
+    (False, 0.40, "too_late"),  # the paper's launcher: no other hand
+])
+def test_the_other_hand_is_taken_only_when_the_first_is_too_late(cfg: Config, hand_by_time: bool, fore_s: float,
+                                                                 want: str) -> None:
+    from types import SimpleNamespace  # noqa: PLC0415
+
+    from ttrobot.agent import Agent  # noqa: PLC0415
+
+    crp = _Planner(hand_by_time, fore_s)
+    est = SimpleNamespace(tracks=True, estimate=None)
+    agent = Agent(cfg, est, crp, SimpleNamespace(), lambda q, qd, qdd: np.zeros(6))  # type: ignore[arg-type]
+    agent.begin(np.zeros(6), None)
+    ball = SimpleNamespace(p_s_m=np.array([0.4, 0.6, 0.3]), v0_m_s=np.array([-6.0, 0.0, 0.0]), t_s=0.4)
+    plan = agent._plan_with_aim(np.zeros(6), ball, 0.36)
+    assert plan.kind == want
+    assert (Hand.BACKHAND in crp.calls) == (want == "ok")
+    assert agent.record().get("hand_by_time", False) == (want == "ok")
