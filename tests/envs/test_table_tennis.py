@@ -126,9 +126,12 @@ def test_paper_agent_as_scripted_policy_equals_evaluate(small_models: tuple[Path
         player.close()
 
 
-def test_ppo_trains_a_few_thousand_steps(cfg: Config) -> None:
+def test_ppo_trains_a_few_thousand_steps(cfg: Config, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A smoke test, not a result: Stable-Baselines3's PPO runs its updates on the env."""
     from stable_baselines3 import PPO
+
+    # SB3's default logger makes a folder SB3-<date> in the system temp dir on every run: keep it in the test's own
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path))
 
     env = TableTennisEnv(cfg, action_repeat=4)
     try:
