@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ttrobot.agent import Agent, check_models
+from ttrobot.agent import _HANDLERS, Agent, Stage, check_models
 from ttrobot.config import Config
 from ttrobot.episode import run_episode
 from ttrobot.errors import ModelError
@@ -83,6 +83,11 @@ def test_stages_run_in_the_papers_order_and_the_ball_is_met(cfg: Config, world: 
     assert res.limit_violations == 0 and res.collisions == []
     # after the return the arm is back at the ready pose (within 2 cm of joint angle: it is still settling)
     assert np.abs(world.arm.state().q_rad - np.asarray(cfg.agent.ready_q_rad)).max() < 0.02
+
+
+def test_every_stage_has_its_own_handler() -> None:
+    assert set(_HANDLERS) == set(Stage)
+    assert len({h.__name__ for h in _HANDLERS.values()}) == len(Stage)
 
 
 class _Planner:

@@ -15,6 +15,9 @@ Stages (the paper's Fig. 7 letters):
 * ``return`` — plan and track back to the ready pose; then ``wait`` again for the next ball;
 * ``safe`` — after any failure (no strike, unreachable, plan failed, too late): hold where the arm is.
 
+Each stage is a :class:`Stage` with one handler (``Agent._on_wait`` ... ``Agent._on_safe``); a handler that moves
+the agent on lets the next stage's handler run in the same physics step, in the order above.
+
 Every failure is a recorded outcome, never an exception: the arm is always commanded by a
 controller that holds or tracks within the torque limits.
 """
@@ -22,7 +25,7 @@ controller that holds or tracks within the torque limits.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
@@ -172,41 +175,68 @@ class Agent:
         return self._tracker
 
     def control(self, t_s: float, samples: Sequence[Any], joints: Any) -> np.ndarray:
+        """One physics step: the current stage's handler (and, when it moves the agent on, the next stage's, in
+        the order of Fig. 7, within this same step), then the torques of the controller the stage holds."""
         q, qd = joints.q_rad, joints.qd_rad_s
-        st = self.stage_name
-        if st is Stage.WAIT and self._est is None:
-            if self.tracks:
-                if len(samples) > self._n_seen and t_s >= self._t_next_decision:
-                    self._n_seen = len(samples)
-                    self._maybe_decide(t_s, samples, q)
-            elif len(samples) >= 2:
-                self._decide(t_s, samples[:2], q)
-            st = self.stage_name
-        if st is Stage.A and t_s >= self._t_go:
-            self._enter(Stage.B, t_s)
-            self._tracker = self._track(self._plan.trajectory, self._t_go)
-            st = Stage.B
         if self._pending is not None and t_s >= self._pending[0]:
             self._est = self._pending[1]  # a correction's estimate counts from when its budget has passed
             self._pending = None
-        if st is Stage.B and self.tracks and len(samples) > self._n_seen and t_s >= self._t_next_correction:
-            self._n_seen = len(samples)
-            self._correct(t_s, samples)
-        if st is Stage.B and t_s >= self._tracker.end_time_s and (not self.tracks or t_s >= self._t_aim()):
-            self._aim(t_s, q)
-            st = self.stage_name
-        if st is Stage.C and t_s >= self._t_strike_ready and self.hitting.phase != "wait":
-            self._enter(Stage.D, t_s)
-            st = Stage.D
-        if st is Stage.D and self.hitting.phase == "rest":
-            self._go_back(t_s, q)
-            st = self.stage_name
-        if st is Stage.RETURN and t_s >= self._tracker.end_time_s:
-            self.stage_name = Stage.WAIT  # ready for the next ball
-            self._rec["stage_start_s"]["ready"] = float(t_s)
+        st = self.stage_name
+        while True:
+            _HANDLERS[st](self, t_s, samples, q)
+            nxt = self.stage_name
+            if nxt is st or _ORDER[nxt] < _ORDER[st]:
+                break  # the stage stayed, or the agent went back to wait (for the next ball's next step)
+            st = nxt
         if (st is Stage.C or st is Stage.D) and t_s >= self._t_strike_ready:
             return self.hitting.torques(t_s, q, qd)
         return self._tracker.torque(t_s, q, qd)
+
+    # ------------------------------------------------------------------ one handler per stage
+    def _on_wait(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
+        """``wait``: decide (stage A) once the samples allow it (two, or the tracking estimator sure enough)."""
+        if self._est is not None:
+            return  # this episode's ball was decided on: wait holds the ready pose
+        if self.tracks:
+            if len(samples) > self._n_seen and t_s >= self._t_next_decision:
+                self._n_seen = len(samples)
+                self._maybe_decide(t_s, samples, q)
+        elif len(samples) >= 2:
+            self._decide(t_s, samples[:2], q)
+
+    def _on_a(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
+        """``A``: hold until the decision's charged time has passed, then track the plan (stage B)."""
+        if t_s >= self._t_go:
+            self._enter(Stage.B, t_s)
+            self._tracker = self._track(self._plan.trajectory, self._t_go)
+
+    def _on_b(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
+        """``B``: track to the contact-ready pose (the tracking agent correcting its target); there, plan the
+        strike velocity (stage C)."""
+        if self.tracks and len(samples) > self._n_seen and t_s >= self._t_next_correction:
+            self._n_seen = len(samples)
+            self._correct(t_s, samples)
+        if t_s >= self._tracker.end_time_s and (not self.tracks or t_s >= self._t_aim()):
+            self._aim(t_s, q)
+
+    def _on_c(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
+        """``C``: hold until the strike budget has passed and the hitting controller has left ``wait`` (stage D)."""
+        if t_s >= self._t_strike_ready and self.hitting.phase != "wait":
+            self._enter(Stage.D, t_s)
+
+    def _on_d(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
+        """``D``: the hitting controller swings and brakes; at rest, plan back to the ready pose (``return``)."""
+        if self.hitting.phase == "rest":
+            self._go_back(t_s, q)
+
+    def _on_return(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
+        """``return``: track back to the ready pose, then ``wait`` for the next ball."""
+        if t_s >= self._tracker.end_time_s:
+            self.stage_name = Stage.WAIT  # ready for the next ball
+            self._rec["stage_start_s"]["ready"] = float(t_s)
+
+    def _on_safe(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
+        """``safe``: hold where the arm was when it failed (the tracker set by :meth:`_fail`)."""
 
     # ------------------------------------------------------------------ stages
     def _enter(self, stage: Stage, t_s: float) -> None:
@@ -455,6 +485,16 @@ class Agent:
             self.stage_name = Stage.SAFE
             return
         self._tracker = self._track(out.trajectory, t_s)
+
+
+_HandlerFn = Callable[[Agent, float, Sequence[Any], np.ndarray], None]
+_HANDLERS: dict[Stage, _HandlerFn] = {
+    Stage.WAIT: Agent._on_wait, Stage.A: Agent._on_a, Stage.B: Agent._on_b, Stage.C: Agent._on_c,
+    Stage.D: Agent._on_d, Stage.RETURN: Agent._on_return, Stage.SAFE: Agent._on_safe,
+}
+"""Each stage's handler; a handler may move the agent on, and the next stage's runs in the same step."""
+_ORDER = {st: i for i, st in enumerate(Stage)}
+"""Fig. 7's order (wait, A, B, C, D, return, safe): a step falls through forwards only."""
 
 
 def build_estimator(cfg: Config, models_dir: Path, name: str, *, use_residual: bool) -> StrikePointEstimator:
