@@ -232,16 +232,16 @@ def _largest_acceleration(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: n
                           lim: np.ndarray, V: float, A0: float, A_hi: float) -> float:
     """The largest A in [A0, A_hi] whose torques stay within ``lim`` (with every smaller candidate's); A0 if none.
 
-    Searched on 64 log-spaced candidates, then 32 between the last good one and the next (two vectorised passes:
-    to 0.2% of A over the ranges here), rather than a bisection's dozen sequential passes."""
+    Searched on 40 log-spaced candidates, then 16 between the last good one and the next (two vectorised passes:
+    to 0.6% of A over the ranges here, ln(A_hi / A0) <= ln 40), rather than a bisection's dozen sequential passes."""
     if A_hi <= A0:
         return A0
     lo, hi = math.log(A0), math.log(A_hi)
-    for n in (64, 32):
+    for n in (40, 16):
         cand = np.exp(np.linspace(lo, hi, n))
         ok = _peak_share(s_grid, m, c, g, f, lim, V, cand) <= 1.0
         if not ok[0]:
-            return A0 if n == 64 else math.exp(lo)
+            return A0 if n == 40 else math.exp(lo)
         j = int(np.argmin(ok)) - 1 if not ok.all() else n - 1  # the last of the leading run of good ones
         if j == n - 1:
             return float(cand[-1])
