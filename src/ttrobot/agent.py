@@ -429,27 +429,44 @@ class Agent:
 
         first, second = hand_order(self.cfg, np.asarray(est.p_s_m, float))
         plan = self._plan_hand(q, est, t_budget_s, first)
-        late_ok = self.tracks and plan.kind == "too_late" and \
-            plan.duration_s <= t_budget_s - self.cfg.agent.tracking_arrival_margin_s  # the tracking agent takes it
-        if plan.kind == "too_late" and not late_ok and getattr(self.contact_ready, "hand_by_time", False):
-            # the first hand cannot arrive in time: the other hand's move may be shorter (the whole-table launcher)
+        if self._late(plan, t_budget_s) and getattr(self.contact_ready, "hand_by_time", False):
+            # the first hand's aimed move cannot arrive in time (the whole-table launcher): an aimed face can cost
+            # ~0.1 s of wrist turn, and the other hand's move may be shorter; the first of these in time is taken
             keep = (plan, self._offset, self._rotation, dict(self._rec))
-            other = self._plan_hand(q, est, t_budget_s, second, fixed_hand=True)
-            if other.kind == "ok" or (other.kind == "too_late" and other.duration_s < plan.duration_s):
-                self._rec["hand_by_time"] = True
-                return other
+            for hand, aimed, label in ((first, False, "base pose"), (second, True, "other hand"),
+                                       (second, False, "other hand, base pose")):
+                other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed)
+                if other.kind == "ok" or (other.kind == "too_late" and not self._late(other, t_budget_s)):
+                    self._rec["late_fallback"] = label
+                    return other
             plan, self._offset, self._rotation, rec = keep
             self._rec.clear()
             self._rec.update(rec)
         return plan
 
-    def _plan_hand(self, q: np.ndarray, est: Any, t_budget_s: float, hand: Hand, *, fixed_hand: bool = False) -> Any:
-        """:meth:`_plan_with_aim` for one hand first (``fixed_hand``: that hand only, its base pose as the fallback)."""
+    def _late(self, plan: Any, t_budget_s: float) -> bool:
+        """Too late for this agent: the planner's arrival margin, or the tracking agent's (smaller) one when it tracks."""
+        if plan.kind != "too_late":
+            return False
+        return not (self.tracks and plan.duration_s <= t_budget_s - self.cfg.agent.tracking_arrival_margin_s)
+
+    def _plan_hand(self, q: np.ndarray, est: Any, t_budget_s: float, hand: Hand, *, fixed_hand: bool = False,
+                   aimed: bool = True) -> Any:
+        """:meth:`_plan_with_aim` for one hand first (``fixed_hand``: that hand only, its base pose as the fallback;
+        ``aimed`` False: that hand's base pose at once, omega then chosen for it at stage C)."""
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
         self._offset = None
         self._rotation = None
-        if self.target is None or not getattr(self.strike_planner, "aims_orientation", False):
+        aims_orientation = self.target is not None and getattr(self.strike_planner, "aims_orientation", False)
+        if not aimed:
+            plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
+            if aims_orientation and plan.kind != "unreachable":
+                self._offset = (0.0, 0.0)
+                self._rec["aim_offset_rad"] = [0.0, 0.0]
+                self._rec["aim_tries"] = -1
+            return plan
+        if not aims_orientation:
             if fixed_hand:
                 return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)

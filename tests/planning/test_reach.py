@@ -170,7 +170,7 @@ class _Planner:
     (True, 0.28, "too_late"),   # the tracking agent takes the late forehand (0.28 <= 0.36 - 0.075): the hand stays
     (False, 0.40, "too_late"),  # the paper's launcher: no other hand
 ])
-def test_the_other_hand_is_taken_only_when_the_first_is_too_late(cfg: Config, hand_by_time: bool, fore_s: float,
+def test_another_pose_is_taken_only_when_the_first_is_too_late(cfg: Config, hand_by_time: bool, fore_s: float,
                                                                  want: str) -> None:
     from types import SimpleNamespace  # noqa: PLC0415
 
@@ -184,4 +184,6 @@ def test_the_other_hand_is_taken_only_when_the_first_is_too_late(cfg: Config, ha
     plan = agent._plan_with_aim(np.zeros(6), ball, 0.36)
     assert plan.kind == want
     assert (Hand.BACKHAND in crp.calls) == (want == "ok")
-    assert agent.record().get("hand_by_time", False) == (want == "ok")
+    # the forehand's base pose was tried first (late too here), then the other hand's
+    assert agent.record().get("late_fallback") == ("other hand" if want == "ok" else None)
+    assert crp.calls[:3] == ([None, Hand.FOREHAND, Hand.BACKHAND] if want == "ok" else [None])
