@@ -477,7 +477,7 @@ class Agent:
             if fixed_hand:
                 return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
-        plan: Any = None
+        plan = None
         R_base = self.contact_ready.rotations[hand]
         for i, a in enumerate(aims):
             R = offset_rotation(R_base, a.yaw_rad, a.tilt_rad)
