@@ -187,3 +187,42 @@ def test_another_pose_is_taken_only_when_the_first_is_too_late(cfg: Config, hand
     # the forehand's base pose was tried first (late too here), then the other hand's
     assert agent.record().get("late_fallback") == ("other hand" if want == "ok" else None)
     assert crp.calls[:3] == ([None, Hand.FOREHAND, Hand.BACKHAND] if want == "ok" else [None])
+
+
+class _AimedPlanner:
+    """The aimed face's move arrives too late, the same hand's base pose in time."""
+
+    hand_by_time = True
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[object, bool]] = []
+        self.rotations = {h: np.eye(3) for h in Hand}
+
+    def plan(self, q, p_s, budget, rng=None, *, hand=None, rotation=None):  # type: ignore[no-untyped-def]
+        from types import SimpleNamespace  # noqa: PLC0415
+
+        from ttrobot.planning.contact_ready import StepTimes, TooLate  # noqa: PLC0415
+
+        self.calls.append((hand, rotation is not None))
+        if rotation is None:
+            return SimpleNamespace(kind="ok", duration_s=0.20, hand=hand)
+        return TooLate(0.40, budget - 0.12, None, StepTimes(), hand)
+
+
+def test_too_late_with_the_aimed_face_takes_the_same_hands_base_pose(cfg: Config) -> None:
+    from types import SimpleNamespace  # noqa: PLC0415
+
+    from ttrobot.agent import Agent  # noqa: PLC0415
+    from ttrobot.strike.aim import Aim  # noqa: PLC0415
+
+    aim = Aim(0.3, -0.2, np.array([12.0, 0.0, 0.0]), np.array([2.0, 0.7]))
+    strike = SimpleNamespace(aims_orientation=True, aims=lambda *a, **k: [aim])
+    crp = _AimedPlanner()
+    agent = Agent(cfg, SimpleNamespace(tracks=True), crp, strike, lambda q, qd, qdd: np.zeros(6))  # type: ignore[arg-type]
+    agent.begin(np.zeros(6), np.array([2.0, 0.7, 0.0]))
+    ball = SimpleNamespace(p_s_m=np.array([0.4, 0.9, 0.3]), v0_m_s=np.array([-6.0, 0.0, 0.0]), t_s=0.4)
+    plan = agent._plan_with_aim(np.zeros(6), ball, 0.36)
+    assert plan.kind == "ok" and plan.hand is Hand.FOREHAND
+    assert crp.calls == [(Hand.FOREHAND, True), (Hand.FOREHAND, False)]  # aimed (late), then the base pose
+    assert agent.record()["late_fallback"] == "base pose"
+    assert agent._offset == (0.0, 0.0) and agent._rotation is None  # omega for the base pose at stage C
