@@ -48,7 +48,7 @@ def test_torque_timing_keeps_the_torques_is_never_slower_and_stays_on_the_path()
         share = _peak_share(tt, _toy_dynamics, lim, b)
         fixed_share = _peak_share(fixed, _toy_dynamics, lim, b)
         # within the limit where the fixed timing was (it is kept where it was not: gravity alone can be over);
-        # 2% for the linear interpolation of the model between the 17 grid points of a 1-rad segment
+        # 2% for the linear interpolation of the model between the 11 grid points of a ~1-rad segment
         assert np.all((share <= 1.02) | (share <= fixed_share + 1e-9))
         # the acceleration caps hold, and the motion is the same path (waypoints reached, straight between)
         qdd = tt.sample_many(np.linspace(0.0, tt.duration_s, 2001))[2]
@@ -107,7 +107,7 @@ def test_the_whole_table_moves_are_faster_and_within_the_arms_torques(whole: tup
             assert tt.duration_s <= fixed.duration_s + 1e-12
             worst = np.maximum(worst, _peak_share(tt, w.arm.inverse_dynamics, tau_max, c.arm.damping_n_m_s))
     # the arm's own model (PyBullet's inverse dynamics) asks at most the configured share of each peak, to 2%
-    # (the model is interpolated between 17 points of the segment)
+    # (the model is interpolated between 11 points of the segment)
     assert np.all(worst <= c.planning.whole_table_torque_share * 1.02), worst
     assert worst[0] > 0.6  # J1 is used: torque-bound now, not held at 25 rad/s^2 (0.25-0.5 of its peak)
 

@@ -7,6 +7,8 @@ limits, so all joints start and stop together and the segment takes the least ti
 straight-line, rest-to-rest motion can: the limiting joint runs bang-coast-bang. Stopping at each
 waypoint keeps the executed motion exactly on the path the collision checker validated; the
 planner's simplified paths from the ready pose are almost always a single segment.
+:func:`time_parameterize_torque` keeps the profile and chooses its acceleration from the arm's own model of its
+torques instead of fixed per-joint limits (the whole-table launcher's moves; issue 13).
 
 We wrote this instead of using a TOPP library: the profile is closed-form, microseconds to
 compute, and exact on the checked path, none of which a general path-following solver offers here.
@@ -150,7 +152,7 @@ def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndar
     Along a straight segment ``q(s) = q_a + s dq`` the model's torque is exactly
     ``tau = s'' M(q) dq + s'^2 C(q, dq) dq + g(q) + b s' dq`` (inverse dynamics is linear in qdd and quadratic in
     qd), so three model calls per grid point (``n_grid`` points, linearly interpolated between) give the torque of
-    any ``A`` without calling the model again; ``A`` is found by bisection on that. A segment whose fixed-limit
+    any ``A`` without calling the model again; ``A`` is searched on that (:func:`_largest_acceleration`). A segment whose fixed-limit
     acceleration (``a_max``, :func:`time_parameterize`'s) already asks for more than ``tau_limit`` (gravity alone can)
     keeps it: this timing is never slower than that one.
 
