@@ -388,7 +388,7 @@ class Agent:
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
         hand = hand_order(self.cfg, np.asarray(est.p_s_m, float))[0]
         w0 = time.perf_counter()
-        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand)
+        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand, **self._ball_at_plane(est))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
@@ -411,6 +411,13 @@ class Agent:
             self._rec["aim_tries"] = -1
         return plan
 
+    def _ball_at_plane(self, est: Any) -> dict[str, Any]:
+        """The estimate's incoming velocity and spin at the plane, for a strike planner that takes them (the aim
+        planner's ``spin`` features); nothing for one that does not (the paper's forest, the ``base`` features)."""
+        if not getattr(self.strike_planner, "uses_ball_at_plane", False):
+            return {}
+        return {"v_s_m_s": getattr(est, "v_s_m_s", None), "w_s_rad_s": getattr(est, "w_s_rad_s", None)}
+
     def _aim(self, t_s: float, q: np.ndarray) -> None:
         """Stage C: the striking velocity planner, then the strike schedule; charged the strike budget."""
         self._enter(Stage.C, t_s)
@@ -420,9 +427,11 @@ class Agent:
         if self.target is None:
             omega: Any = np.zeros(3)
         elif self._offset is not None:  # the orientation chosen at stage A is held; omega for the latest estimate
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand)
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand,
+                                                 **self._ball_at_plane(est))
         else:
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand)
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand,
+                                                 **self._ball_at_plane(est))
         w1 = time.perf_counter()
         tm["strike_velocity"] = 1e3 * (w1 - w0)
         tm["decision_total"] = tm.get("decision_total", 0.0) + tm["strike_velocity"]

@@ -159,6 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", type=_out_dir, default=None, help=f"model folder (default: MODELS/{what})")
         _models(p, "models folder the model goes into as MODELS/" + what + " (default: models/)")
         p.add_argument("--seed", type=_seed, default=0)
+        if what == "aim":
+            p.add_argument("--features", choices=("auto", "base", "spin"), default="auto",
+                           help="the landing model's ball features: base (v0, p_s), spin (also the estimator's v_s and "
+                                "spin at the plane), auto (the world's: spin where the air has lift; default)")
 
     exp = sub.add_parser("experiment", help="regenerate a table or figure of the paper").add_subparsers(dest="what", required=True)
     p = _cmd(exp, "table1", "ttrobot.experiments.table1:cli", "Table I: residual predictor against baselines")

@@ -454,6 +454,10 @@ def strike_episode(
     if est.v0_m_s is not None:
         v0_est = out.v0_est_m_s = np.asarray(est.v0_m_s, float)
     out.p_s_est_m, out.t_s_est_s = np.asarray(est.p_s_m, float), float(est.t_s_s)
+    if est.v_s_m_s is not None:
+        out.v_s_est_m_s = np.asarray(est.v_s_m_s, float)
+    if est.w_s_rad_s is not None:
+        out.w_s_est_rad_s = np.asarray(est.w_s_rad_s, float)
     # the hand is stage A's choice at its base pose; the rules' offsets and velocities are a forehand's, a
     # backhand strikes their mirror (planning/hands.py), so the data of both hands are of one strike model
     q_ready, out.hand = contact_ready_q(cfg, contact_ready, out.p_s_est_m)

@@ -26,8 +26,9 @@ def _camera(cfg: Config, sigma: float) -> Config:
     return replace(cfg, camera=dataclasses.replace(cfg.camera, noise_std_m=sigma))
 
 
-def _flight(cfg: Config, x0: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """BallAero integrated by scipy (rtol 1e-10) with TableBounce at z = r: positions at ``t``, crossing (p, t)."""
+def _flight(cfg: Config, x0: np.ndarray, t: np.ndarray, spin: list | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+    """BallAero integrated by scipy (rtol 1e-10) with TableBounce at z = r: positions at ``t``, crossing (p, t);
+    the spin at the crossing appended to ``spin`` when given."""
     aero, tb, r, a = BallAero.from_config(cfg), TableBounce.from_config(cfg), cfg.ball.radius_m, cfg.strike_window.plane_x_m
 
     def f(_t: float, x: np.ndarray) -> np.ndarray:
@@ -47,6 +48,8 @@ def _flight(cfg: Config, x0: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.
     v2, w2 = tb.apply(xb[3:6], xb[6:9])
     s2 = solve_ivp(f, (tb_s, 3), np.r_[xb[0:3], v2, w2], rtol=1e-10, atol=1e-12, events=plane, dense_output=True)
     P = np.array([s1.sol(x)[:3] if x < tb_s else s2.sol(x)[:3] for x in t])
+    if spin is not None:
+        spin.append(s2.y_events[0][0][6:9].copy())
     return P, s2.y_events[0][0][:3], float(s2.t_events[0][0])
 
 
@@ -77,20 +80,27 @@ def test_compiled_flight_and_bounce_are_ballaero_and_tablebounce(lab: Config) ->
 def test_spinning_flight_through_the_bounce_at_2_mm(lab: Config) -> None:
     c = _camera(lab, 0.002)
     t = np.arange(int(0.6 * RATE)) / RATE
-    P, p_s, t_s = _flight(c, X0, t)
+    w_true: list = []
+    P, p_s, t_s = _flight(c, X0, t, w_true)
     rng = np.random.default_rng(1)
-    pre, post = [], []
+    pre, post, spin = [], [], []
     for _ in range(8):
         S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P) if x < t_s - 0.05]
         e = SpinEKF(c).estimate(S)
         assert e.ok
         post.append(np.linalg.norm(e.p_s_m[1:] - p_s[1:]))
+        spin.append(np.abs(e.w_s_rad_s - w_true[0]))
         assert abs(e.t_s - t_s) < 0.002  # 2 ms: the residual's own bar for t_s
         e1 = SpinEKF(c).estimate([s for s in S if s[0] < 0.12])
         assert e1.ok
         pre.append(np.linalg.norm(e1.p_s_m[1:] - p_s[1:]) / max(float(np.max(e1.p_s_std_m)), 1e-9))
     # 50 ms before the plane, with ~35 post-bounce samples: within the 5 mm aim of issue 12
     assert np.median(post) < 0.003
+    # the spin at the plane (what the aim planner's spin features read), carried through the bounce: its top/back
+    # and side parts within 15 rad/s, median of 8 (measured 0.7 / 3.8 rad/s; the ball's -231 / 80 rad/s here, the
+    # launcher prior's spread 181 / 73 rad/s: a filter that learnt nothing would be off by ~100)
+    err = np.median(np.asarray(spin), axis=0)
+    assert err[1] < 15.0 and err[2] < 15.0, (err, w_true[0])
     # early (29 samples, before the bounce) the error is what its uncertainty says (under 3 sigma in 7 of 8)
     assert np.sum(np.asarray(pre) < 3.0) >= 7
 

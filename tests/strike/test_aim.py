@@ -128,3 +128,100 @@ def test_a_backhand_is_aimed_as_the_forehand_it_mirrors(aim_cfg: Config, aim_dir
     w = planner.try_plan(mv0, mps, mtarget, offset=back.offset, hand=Hand.BACKHAND)
     wf = planner.try_plan(v0, ps, target, offset=fore.offset)
     assert isinstance(w, np.ndarray) and isinstance(wf, np.ndarray) and np.allclose(w, wf * OMEGA_MIRROR, atol=1e-9)
+
+
+def spin_landing(v0: np.ndarray, ps: np.ndarray, a: np.ndarray, ws_y: np.ndarray) -> np.ndarray:
+    """The made-up map with the ball's spin at the plane in it: topspin (ws_y < 0) sends it longer, 0.5 m at 250 rad/s."""
+    out = true_landing(v0, ps, a)
+    out[..., 0] = out[..., 0] - 0.002 * ws_y
+    return out
+
+
+def spin_rows(cfg: Config, n: int, seed: int) -> list[dict]:
+    rng = np.random.default_rng(seed + 100)
+    rows = aim_rows(cfg, n, seed)
+    for r in rows:
+        vs = rng.uniform([-4.5, -0.4, 0.5], [-2.5, 0.4, 2.0])
+        ws = rng.uniform([-15.0, -250.0, -120.0], [15.0, 100.0, 120.0])
+        for ax, k in zip("xyz", range(3)):
+            r[f"vs_{ax}_m_s"], r[f"ws_{ax}_rad_s"] = float(vs[k]), float(ws[k])
+        v0 = np.array([r[f"v0_{ax}_m_s"] for ax in "xyz"])
+        ps = np.array([r[f"ps_{ax}_m"] for ax in "xyz"])
+        a = np.array([r["aim_yaw_rad"], r["aim_tilt_rad"], r["omega4_rad_s"], r["omega5_rad_s"]])
+        r["pL_x_m"], r["pL_y_m"] = (float(x) for x in spin_landing(v0, ps, a, ws[1]))
+    return rows
+
+
+@pytest.fixture(scope="module")
+def spin_dirs(aim_cfg: Config, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    from ttrobot.strike.aim_train import train
+
+    d = tmp_path_factory.mktemp("aim_spin")
+    data = d / "strikes.parquet"
+    write_table(strike_table(aim_cfg, spin_rows(aim_cfg, 400, 0), seed=0, throws=400, source=truth_source()), data)
+    for fs in ("base", "spin"):
+        train(aim_cfg, data, d / fs, seed=0, features=fs)
+    return {"base": d / "base", "spin": d / "spin", "data": data}
+
+
+def test_the_spin_features_learn_what_v0_and_p_s_cannot(aim_cfg: Config, spin_dirs: dict[str, Path]) -> None:
+    base = json.loads((spin_dirs["base"] / CARD_FILE).read_text())
+    spin = json.loads((spin_dirs["spin"] / CARD_FILE).read_text())
+    assert base["feature_set"]["name"] == "base" and spin["feature_set"]["name"] == "spin"
+    assert spin["features"][5:11] == ["vs_x_m_s", "vs_y_m_s", "vs_z_m_s", "ws_x_rad_s", "ws_y_rad_s", "ws_z_rad_s"]
+    # the spin moves the landing by up to 0.5 m, which v0 and p_s do not carry: the base model is left with that
+    # spread (~20 cm median), the spin model learns it (~3-5 cm, as the base model on the map without spin)
+    assert base["metrics"]["test"]["median_m"] > 0.12
+    assert spin["metrics"]["test"]["median_m"] < 0.07
+    planner = AimPlanner.load(spin_dirs["spin"], aim_cfg)
+    assert planner.uses_ball_at_plane and not AimPlanner.load(spin_dirs["base"], aim_cfg).uses_ball_at_plane
+    v0, ps = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22])
+    vs, target = np.array([-3.5, 0.0, 1.2]), np.array([2.1, 0.8])
+    errs = []
+    for wy in (-200.0, 0.0, 80.0):
+        ws = np.array([0.0, wy, 0.0])
+        a = planner.plan(v0, ps, target, v_s_m_s=vs, w_s_rad_s=ws)
+        got = spin_landing(v0, ps, np.array([a.yaw_rad, a.tilt_rad, a.omega_rad_s[0], a.omega_rad_s[1]]), wy)
+        errs.append(float(np.hypot(*(got - target))))
+    # through the true map, the spin's effect compensated: within the model's own error (5 cm; 20-50 cm if ignored)
+    assert max(errs) < 0.08, errs
+    # bad spin input is a Refusal; no spin given is the training mean (a strike, not a refusal)
+    r = planner.try_plan(v0, ps, target, v_s_m_s=vs, w_s_rad_s=np.array([np.nan, 0.0, 0.0]))
+    assert isinstance(r, Refusal) and r.reason == "bad_input"
+    assert isinstance(planner.try_plan(v0, ps, target), np.ndarray)
+
+
+def test_the_feature_set_is_the_worlds(aim_cfg: Config, spin_dirs: dict[str, Path]) -> None:
+    from ttrobot.config import load_config
+    from ttrobot.data.strike import read_strike_data
+    from ttrobot.errors import DataError
+    from ttrobot.strike.aim import feature_set_for
+    from ttrobot.strike.aim_train import choose_features
+
+    assert feature_set_for(aim_cfg) == "base"  # the paper's world: no lift, its planner unchanged
+    assert feature_set_for(load_config("configs/lab.toml")) == "spin"
+    cols, _ = read_strike_data(spin_dirs["data"], aim_cfg)
+    assert choose_features(cols, aim_cfg, "auto")[0] == "base"
+    # data without the ball's estimate at the plane (p_s from two samples or the truth): spin is refused, not faked
+    no_ball = {k: (np.full(len(v), np.nan) if k.startswith(("vs_", "ws_")) else v) for k, v in cols.items()}
+    with pytest.raises(DataError, match="strike-point tracking"):
+        choose_features(no_ball, aim_cfg, "spin")
+
+
+def test_a_backhand_with_spin_is_aimed_as_the_forehand_it_mirrors(aim_cfg: Config, spin_dirs: dict[str, Path]) -> None:
+    from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_y_m
+
+    planner = AimPlanner.load(spin_dirs["spin"], aim_cfg)
+    y0 = mirror_y_m(aim_cfg)
+    v0, ps, target = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22]), np.array([2.2, 0.5])
+    vs, ws = np.array([-3.5, 0.2, 1.2]), np.array([5.0, -150.0, 60.0])
+    fore = planner.plan(v0, ps, target, v_s_m_s=vs, w_s_rad_s=ws)
+    # the mirror in y = y0: velocities' y turn, the spin (a pseudovector) turns in x and z
+    m = dict(v_s_m_s=vs * [1, -1, 1], w_s_rad_s=ws * [-1, 1, -1])
+    mps, mtarget = np.array([ps[0], 2 * y0 - ps[1], ps[2]]), np.array([target[0], 2 * y0 - target[1]])
+    aims = planner.aims(v0 * [1, -1, 1], mps, mtarget, k=1, hand=Hand.BACKHAND, **m)
+    assert not isinstance(aims, Refusal)
+    back = next(aims)
+    # the same search on mirrored inputs (1e-9: float round-off of the mirrored y)
+    assert back.yaw_rad == pytest.approx(-fore.yaw_rad, abs=1e-9) and back.tilt_rad == pytest.approx(-fore.tilt_rad, abs=1e-9)
+    assert np.allclose(back.omega_rad_s, fore.omega_rad_s * OMEGA_MIRROR, atol=1e-9)

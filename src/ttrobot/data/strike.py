@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ttrobot.config import Config
 from ttrobot.data.collection import CollectionSpec, collect_to_parquet, column_counts
 from ttrobot.data.parallel import available_cores
@@ -79,7 +81,13 @@ COLUMNS: dict[str, str] = {
     **{f"max_abs_q{j}_rad": f"largest |q_{j}| during the episode (rad)" for j in (5, 6)},
     "hand": "forehand | backhand: the pre-strike pose (planning/hands.py); a backhand's omega and aim offset are the "
             "mirror of a forehand's",
+    **{f"vs_{a}_m_s": f"the estimator's incoming velocity at the plane, {a} (m/s; NaN where p_s's source gives none)"
+       for a in "xyz"},
+    **{f"ws_{a}_rad_s": f"the estimator's spin at the plane, {a} (rad/s, world frame; the spin EKF's; NaN where p_s's "
+                        "source gives none)" for a in "xyz"},
 }
+OPTIONAL_COLUMNS: tuple[str, ...] = tuple(f"{k}_{a}_{u}" for k, u in (("vs", "m_s"), ("ws", "rad_s")) for a in "xyz")
+"""Columns added after data sets were first collected: a file without them reads them as NaN (not estimated)."""
 
 
 def outcome_row(index: int, seed: int, o: StrikeOutcome) -> dict[str, Any]:
@@ -120,6 +128,8 @@ def outcome_row(index: int, seed: int, o: StrikeOutcome) -> dict[str, Any]:
     row["guard_tripped"] = o.guard_tripped
     row["max_abs_q5_rad"], row["max_abs_q6_rad"] = float(o.max_abs_q_rad[4]), float(o.max_abs_q_rad[5])
     row["hand"] = str(o.hand)
+    for a, i in zip("xyz", range(3)):
+        row[f"vs_{a}_m_s"], row[f"ws_{a}_rad_s"] = float(o.v_s_est_m_s[i]), float(o.w_s_est_rad_s[i])
     return row
 
 
@@ -233,14 +243,16 @@ def read_strike_data(path: Path, cfg: Config) -> tuple[Any, dict[str, str]]:
     Raises DataError when the file is missing, is not a strike data set, lacks columns, or was
     collected in another world config.
     """
-    table, meta = read_dataset(path, cfg, kind=KIND, what="strike data set", columns=list(COLUMNS),
-                               command="ttrobot collect strike")
+    table, meta = read_dataset(path, cfg, kind=KIND, what="strike data set",
+                               columns=[c for c in COLUMNS if c not in OPTIONAL_COLUMNS], command="ttrobot collect strike")
     if meta.get("ttrobot.strike_hash") != strike_hash(cfg):
         raise DataError(
             f"{path} was collected with other hitting-controller or pre-strike settings (strike hash "
             f"{meta.get('ttrobot.strike_hash')}, this config's is {strike_hash(cfg)}); collect it again with this config"
         )
     cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}
+    for c in OPTIONAL_COLUMNS:
+        cols.setdefault(c, np.full(table.num_rows, np.nan))
     return cols, meta
 
 

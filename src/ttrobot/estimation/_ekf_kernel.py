@@ -314,9 +314,9 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
     """Where, when and how fast the flight from (x, P) crosses x = plane_x (through the bounce if one is ahead).
 
     Returns [ok, y, z, t (from now), vx, vy, vz, then the covariance of (y, z, t) row by row (9), bounce time
-    from now or -1]: 17 numbers.
+    from now or -1, then the spin wx, wy, wz at the crossing]: 20 numbers.
     """
-    out = np.zeros(17)
+    out = np.zeros(20)
     out[16] = -1.0
     if x[3] >= 0.0 or x[0] <= plane_x:
         return out
@@ -356,6 +356,9 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
             for i in range(3):
                 for j in range(3):
                     out[7 + 3 * i + j] = C[i, j]
+            out[17] = xs[6]
+            out[18] = xs[7]
+            out[19] = xs[8]
             return out
         if x1[3] >= 0.0:
             return out

@@ -20,8 +20,8 @@ per sample in the control loop: the loops are in :mod:`ttrobot.estimation._ekf_k
   throw plus new ones, it filters only the new ones (the same arithmetic as from scratch, so the
   answer is a pure function of the samples). Another throw's samples start it again.
 * **Answer**: the same :class:`~ttrobot.estimation.estimator.Estimate` as the other estimators, with
-  p_s, t_s, the incoming velocity v_s at the plane and the standard deviations of p_s and t_s from
-  the covariance carried to the crossing.
+  p_s, t_s, the incoming velocity v_s and the spin w_s at the plane (through the bounce model) and the
+  standard deviations of p_s and t_s from the covariance carried to the crossing.
 """
 
 from __future__ import annotations
@@ -226,7 +226,7 @@ class SpinEKF:
             p_s_m=p_s, t_s=t_s, v0_m_s=xv[3:6].copy(), p0_m=x0[0:3].copy(), p_k_m=p_s.copy(), t_k=t_s,
             delta_m=np.zeros(3), delta_t_s=0.0, t_data_s=float(T[-1]), used_residual=False,
             p_s_std_m=np.array([0.0, std[0], std[1]]), t_s_std_s=float(std[2]), v_s_m_s=out[4:7].copy(),
-            n_samples=int(len(T) - n_rej), n_rejected=n_rej, method="tracking",
+            w_s_rad_s=out[17:20].copy(), n_samples=int(len(T) - n_rej), n_rejected=n_rej, method="tracking",
         )
 
     @property

@@ -78,6 +78,9 @@ class Estimate:
     """Standard deviation of t_s; None: not known."""
     v_s_m_s: np.ndarray | None = None
     """The incoming velocity at the crossing (3,); None: not estimated (the paper's)."""
+    w_s_rad_s: np.ndarray | None = None
+    """The ball's spin at the crossing (3,, world frame; the spin EKF's, zero where the air has no lift); None: not
+    estimated (the paper's estimator, the batch fit)."""
     n_samples: int = 2
     """Samples the estimate rests on (after outliers were set aside)."""
     n_rejected: int = 0

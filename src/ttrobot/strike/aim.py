@@ -9,7 +9,7 @@ action lands in one place), and inverts it by search when it decides:
   world's z, tilt about the handle: :func:`ttrobot.planning.kinematics.offset_rotation`) and the
   wrist velocities omega4..6;
 * the **landing model** is a small ensemble of MLPs (``[strike] aim_ensemble`` seeds, averaged),
-  (v0, p_s, action) -> landing point p_L (x, y) on z = r, trained
+  (v0, p_s[, the ball at the plane], action) -> landing point p_L (x, y) on z = r, trained
   in PyTorch on the strike data (which vary both; :mod:`ttrobot.strike.aim_train`) and run in
   numpy here; its weights are safetensors beside a JSON card (no code runs on load);
 * a **net clearance model** (the same MLP, over every strike that reached the net, those that
@@ -20,6 +20,12 @@ action lands in one place), and inverts it by search when it decides:
   the best, and refines it twice around itself (fixed perturbation sets: a decision is a pure
   function of its inputs). A small cost on the distance
   from the box's centre breaks ties toward actions the data cover densely.
+
+**Feature sets** (:data:`FEATURE_SETS`, the world's by :func:`feature_set_for`): ``base`` is what the paper's
+planner sees (v0, p_s); ``spin`` adds what the tracking estimator knows of the ball at the plane, its incoming
+velocity v_s and spin w_s (:data:`BALL_FEATURES`), for a world whose air has lift: there the ball reaches the paddle
+spinning and the spin changes how it leaves it, which v0 and p_s cannot say. The card names the features; a
+planner serves the set it was trained on.
 
 Stage A (the agent's decision) takes the best action whose orientation the arm reaches (IK and
 the planning scene, tried in the order :meth:`AimPlanner.aims` yields them); stage C re-chooses
@@ -49,6 +55,12 @@ AIM_FEATURES: tuple[str, ...] = ("v0_x_m_s", "v0_y_m_s", "v0_z_m_s", "ps_y_m", "
 """What the robot knows of the ball when it decides: its v0 (eq. 1) and the striking point (y, z; x is the plane)."""
 ACTIONS: tuple[str, ...] = ("aim_yaw_rad", "aim_tilt_rad", "omega4_rad_s", "omega5_rad_s", "omega6_rad_s")
 """The action: the orientation offset (yaw, tilt) and the commanded wrist velocities."""
+BALL_FEATURES: tuple[str, ...] = ("vs_x_m_s", "vs_y_m_s", "vs_z_m_s", "ws_x_rad_s", "ws_y_rad_s", "ws_z_rad_s")
+"""The ``spin`` extension: the estimator's incoming velocity and spin at the plane (its estimates, never the simulator's)."""
+FEATURE_SETS: dict[str, tuple[str, ...]] = {"base": AIM_FEATURES, "spin": AIM_FEATURES + BALL_FEATURES}
+"""The landing model's ball features by name: ``base`` (the paper world's) and ``spin`` (a world with lift)."""
+_MIRROR_SIGN = {"v0_y_m_s": -1.0, "vs_y_m_s": -1.0, "ws_x_rad_s": -1.0, "ws_z_rad_s": -1.0}
+"""A feature's sign under the mirror in y = the base's y (velocities' y turn; spin, a pseudovector, turns in x and z)."""
 AIM_OUTPUTS: tuple[str, ...] = ("pL_x_m", "pL_y_m")
 _MLP_TENSORS = ("W1", "b1", "W2", "b2", "W3", "b3", "x_mean", "x_scale", "y_mean", "y_scale")
 _TENSORS: tuple[str, ...] = tuple(f"m0_{k}" for k in _MLP_TENSORS) + tuple(f"net_{k}" for k in _MLP_TENSORS)
@@ -112,6 +124,21 @@ class LandingMLP:
         return (h @ t["W3"] + t["b3"]) * t["y_scale"] + t["y_mean"]
 
 
+def feature_set_for(cfg: Config) -> str:
+    """The world's feature set: ``spin`` where the air has lift (the spin is seen in flight and changes the rebound),
+    ``base`` otherwise (the paper's world: its planner unchanged)."""
+    return "spin" if cfg.air.lift_coefficient != 0.0 else "base"
+
+
+def mirror_features(X: np.ndarray, features: tuple[str, ...], mirror_y: float) -> None:
+    """Rows ``X`` (columns ``features`` first) as the forehand strikes the backhand ones mirror (in place)."""
+    for i, f in enumerate(features):
+        if f == "ps_y_m":
+            X[:, i] = 2.0 * mirror_y - X[:, i]
+        elif f in _MIRROR_SIGN:
+            X[:, i] = _MIRROR_SIGN[f] * X[:, i]
+
+
 def read_card(model_dir: Path) -> dict[str, Any]:
     """The JSON card of an aim planner directory; ModelError if it is missing or not an aim card."""
     return read_model_card(model_dir, fmt=FORMAT, what="aim planner", kind="an aim planner",
@@ -128,7 +155,8 @@ def load_weights(model_dir: Path, cfg: Config) -> tuple[dict[str, np.ndarray], d
         raise ModelError(f"the aim planner in {d} was trained for another world or other hitting-controller / pre-strike "
                          f"settings (world {card.get('world_hash')}, strike {card.get('strike_hash')}; this config's: "
                          f"{cfg.world_hash()}, {strike_hash(cfg)}); collect strike data and train it again with this config")
-    if list(card.get("features", [])) != list(AIM_FEATURES + ACTIONS) or list(card.get("outputs", [])) != list(AIM_OUTPUTS):
+    if not any(list(card.get("features", [])) == list(f + ACTIONS) for f in FEATURE_SETS.values()) \
+            or list(card.get("outputs", [])) != list(AIM_OUTPUTS):
         raise ModelError(f"the aim planner in {d} has inputs {card.get('features')} / outputs {card.get('outputs')}; "
                          "train it again with this version")
     check_card_files(card, d, [WEIGHTS_FILE], retrain=f"`ttrobot train aim --data ... --out {d}`")
@@ -162,9 +190,18 @@ class AimPlanner:
     aims_orientation = True
     """The agent chooses the pre-strike orientation with this planner at stage A."""
 
+    @property
+    def uses_ball_at_plane(self) -> bool:
+        """The landing model takes the estimator's v_s and spin at the plane (the ``spin`` feature set)."""
+        return len(self.features) > len(AIM_FEATURES)
+
     def __init__(self, cfg: Config, tensors: dict[str, np.ndarray], card: dict[str, Any], model_dir: Path | None = None) -> None:
         self.cfg, self.card, self.model_dir = cfg, card, model_dir
+        self.features: tuple[str, ...] = tuple(card["features"][:-len(ACTIONS)])
+        """The ball features the landing model was trained on (one of :data:`FEATURE_SETS`)."""
         self.model = members(tensors)
+        # a feature the estimator does not give (the paper's estimator has no v_s, no spin) is its training mean
+        self._fill = np.asarray(self.model.members[0].t["x_mean"][:len(self.features)], float)
         self.net = LandingMLP({k[4:]: v for k, v in tensors.items() if k.startswith("net_")})
         box = card["action_box"]
         self.lo = np.array(box["low"], float)
@@ -190,9 +227,10 @@ class AimPlanner:
 
     # ------------------------------------------------------------------ the search
     def _cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray) -> np.ndarray:
-        X = np.empty((len(A), len(AIM_FEATURES) + len(ACTIONS)))
-        X[:, :len(AIM_FEATURES)] = ctx
-        X[:, len(AIM_FEATURES):] = A
+        nf = len(self.features)
+        X = np.empty((len(A), nf + len(ACTIONS)))
+        X[:, :nf] = ctx
+        X[:, nf:] = A
         d = self.model(X) - target
         low = np.maximum(self._z_net_min - self.net(X)[:, 0], 0.0)
         reg = np.sum(((A - self.center) / self.half) ** 2, axis=1)
@@ -213,7 +251,27 @@ class AimPlanner:
         w = np.clip(a[2:5], -self._vmax, self._vmax)
         return Aim(float(a[0]), float(a[1]), w, self.model(X)[0])
 
-    def _check(self, v0: Any, p_s: Any, p_L: Any, hand: Hand = Hand.FOREHAND) -> tuple[np.ndarray, np.ndarray] | Refusal:
+    def _ball(self, v_s: Any, w_s: Any) -> np.ndarray | Refusal:
+        """The extension features' values (:data:`BALL_FEATURES`, in the model's order); the training mean where not given."""
+        ext = self.features[len(AIM_FEATURES):]
+        if not ext:
+            return np.zeros(0)
+        given: dict[str, float] = {}
+        for name, vec, unit in (("vs", v_s, "m/s"), ("ws", w_s, "rad/s")):
+            if vec is None:
+                continue
+            try:
+                a = np.asarray(vec, float).reshape(3)
+            except (TypeError, ValueError):
+                a = np.full(3, np.nan)
+            if not np.all(np.isfinite(a)):
+                return Refusal("bad_input", f"the ball's {name} at the plane {vec!r} must be a finite vector of 3 ({unit})")
+            given.update({f"{name}_{ax}_{'m_s' if name == 'vs' else 'rad_s'}": float(x) for ax, x in zip("xyz", a)})
+        n0 = len(AIM_FEATURES)
+        return np.array([given.get(f, float(self._fill[n0 + i])) for i, f in enumerate(ext)])
+
+    def _check(self, v0: Any, p_s: Any, p_L: Any, hand: Hand = Hand.FOREHAND, v_s: Any = None,
+               w_s: Any = None) -> tuple[np.ndarray, np.ndarray] | Refusal:
         try:
             v = np.asarray(v0, float).reshape(3)
             p = np.asarray(p_s, float).reshape(3)
@@ -221,6 +279,9 @@ class AimPlanner:
             return Refusal("bad_input", f"v0 {v0!r} and p_s {p_s!r} must be finite vectors of 3 (m/s, m)")
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(p))):
             return Refusal("bad_input", f"v0 {v0!r} and p_s {p_s!r} must be finite vectors of 3 (m/s, m)")
+        ball = self._ball(v_s, w_s)
+        if isinstance(ball, Refusal):
+            return ball
         try:
             t = np.asarray(p_L, float).reshape(2)
         except (TypeError, ValueError):
@@ -228,9 +289,11 @@ class AimPlanner:
         tab = self.cfg.table
         if not (self._half_x < t[0] <= tab.length_m and 0.0 <= t[1] <= tab.width_m):  # False for NaN too
             return Refusal("bad_target", f"landing target p_L = {p_L!r} is not on the opponent's half of the table")
+        ctx = np.r_[v, p[1], p[2], ball]
         if hand is Hand.BACKHAND:  # the forehand strike this one mirrors (planning/hands.py)
-            return np.array([v[0], -v[1], v[2], 2.0 * self._mirror_y - p[1], p[2]]), np.array([t[0], 2.0 * self._mirror_y - t[1]])
-        return np.array([v[0], v[1], v[2], p[1], p[2]]), t
+            mirror_features(ctx[None, :], self.features, self._mirror_y)
+            return ctx, np.array([t[0], 2.0 * self._mirror_y - t[1]])
+        return ctx, t
 
     def _as_hand(self, aim: Aim, hand: Hand) -> Aim:
         """A forehand's action as ``hand``'s: a backhand strikes its mirror (offset and J4, J6 turned, landing's y mirrored)."""
@@ -240,13 +303,16 @@ class AimPlanner:
         pL = np.array([aim.predicted_pL_m[0], 2.0 * self._mirror_y - aim.predicted_pL_m[1]])
         return Aim(yaw, tilt, aim.omega_rad_s * OMEGA_MIRROR, pL)
 
-    def aims(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, k: int = 4, hand: Hand = Hand.FOREHAND) -> Iterator[Aim] | Refusal:
+    def aims(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, k: int = 4, hand: Hand = Hand.FOREHAND, *,
+             v_s_m_s: Any = None, w_s_rad_s: Any = None) -> Iterator[Aim] | Refusal:
         """Up to ``k`` actions for the target, best first, each with an orientation at least 0.1 rad from those before.
 
         Stage A takes the first whose orientation the arm reaches at p_s. ``hand``: the pre-strike pose the
-        offsets turn (a backhand is searched as the forehand strike it mirrors). A Refusal for bad input.
+        offsets turn (a backhand is searched as the forehand strike it mirrors). ``v_s_m_s``, ``w_s_rad_s``: the
+        estimator's incoming velocity and spin at the plane (used by a ``spin`` model; None: not known, the
+        training mean). A Refusal for bad input.
         """
-        chk = self._check(v0_m_s, p_s_m, p_L_m, hand)
+        chk = self._check(v0_m_s, p_s_m, p_L_m, hand, v_s_m_s, w_s_rad_s)
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
@@ -267,13 +333,14 @@ class AimPlanner:
         return gen()
 
     def try_plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, offset: tuple[float, float] | None = None,
-                 hand: Hand = Hand.FOREHAND) -> np.ndarray | Refusal:
+                 hand: Hand = Hand.FOREHAND, *, v_s_m_s: Any = None, w_s_rad_s: Any = None) -> np.ndarray | Refusal:
         """omega4..6 (3,) for the target with the orientation ``offset`` (yaw, tilt, from ``hand``'s base pose) held;
-        the best action's without one. A backhand is planned as the forehand strike it mirrors.
+        the best action's without one. A backhand is planned as the forehand strike it mirrors. ``v_s_m_s``,
+        ``w_s_rad_s`` as in :meth:`aims`.
 
         Never raises (for the control loop); bad input gives a Refusal.
         """
-        chk = self._check(v0_m_s, p_s_m, p_L_m, hand)
+        chk = self._check(v0_m_s, p_s_m, p_L_m, hand, v_s_m_s, w_s_rad_s)
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
@@ -287,9 +354,9 @@ class AimPlanner:
         a = self._refine(ctx, A[int(np.argmin(c))], target, free)
         return self._as_hand(self._aim(ctx, a), hand).omega_rad_s
 
-    def plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any) -> Aim:
+    def plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, *, v_s_m_s: Any = None, w_s_rad_s: Any = None) -> Aim:
         """The best action for the target (outside the control loop: InputError on bad input)."""
-        out = self.aims(v0_m_s, p_s_m, p_L_m, k=1)
+        out = self.aims(v0_m_s, p_s_m, p_L_m, k=1, v_s_m_s=v_s_m_s, w_s_rad_s=w_s_rad_s)
         if isinstance(out, Refusal):
             if out.reason == "bad_target":
                 check_target(self.cfg, np.asarray(p_L_m, float))

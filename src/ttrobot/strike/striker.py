@@ -40,6 +40,10 @@ class StrikePoint(NamedTuple):
     t_s_s: float
     v0_m_s: np.ndarray | None = None
     """The estimator's own v0 where it gives one (the tracking estimator's fitted flight); None: eq. 1's."""
+    v_s_m_s: np.ndarray | None = None
+    """The estimator's incoming velocity at the crossing (the tracking estimator's); None: not estimated."""
+    w_s_rad_s: np.ndarray | None = None
+    """The estimator's spin at the crossing (the spin EKF's); None: not estimated."""
 
 
 StrikePointFn = Callable[["list[Sample]", "StrikePoint | None"], "StrikePoint | None"]
@@ -107,9 +111,14 @@ def tracking_source(cfg: Config) -> StrikePointSource:
         out = est.estimate(samples)
         if not isinstance(out, Estimate):
             return None
-        return StrikePoint(np.asarray(out.p_s_m, float), float(out.t_s), np.asarray(out.v0_m_s, float))
+        return StrikePoint(np.asarray(out.p_s_m, float), float(out.t_s), np.asarray(out.v0_m_s, float),
+                           _vec(out.v_s_m_s), _vec(out.w_s_rad_s))
 
     return StrikePointSource("tracking", fn, False, "tracking estimator (SpinEKF), every sample until the aim", until)
+
+
+def _vec(x: Any) -> np.ndarray | None:
+    return None if x is None else np.asarray(x, float).copy()
 
 
 def resolve_source(choice: str, models_dir: Path, cfg: Config) -> StrikePointSource:
@@ -181,6 +190,10 @@ class StrikeOutcome:
     """The paddle's orientation offset (yaw, tilt) from the hand's base pre-strike rotation (see :func:`offset_rotation`)."""
     hand: Hand = Hand.FOREHAND
     """The pre-strike pose the arm waited in (:mod:`ttrobot.planning.hands`)."""
+    v_s_est_m_s: np.ndarray = field(default_factory=lambda: np.full(3, _NAN))
+    """The estimator's incoming velocity at the plane (NaN where the source gives none)."""
+    w_s_est_rad_s: np.ndarray = field(default_factory=lambda: np.full(3, _NAN))
+    """The estimator's spin at the plane (NaN where the source gives none)."""
     trace: dict[str, list[float]] | None = None
 
 
