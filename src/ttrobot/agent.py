@@ -424,14 +424,17 @@ class Agent:
         est, tm = self._est, self._rec["timings_ms"]
         budget = self.cfg.agent.strike_budget_s
         w0, c0 = time.perf_counter(), time.thread_time()
+        ball = self._ball_at_plane(est)
+        if ball:  # what the strike planner was given at stage C (for looking at a strike afterwards)
+            self._rec["strike_inputs"] = {"v0_m_s": [float(x) for x in est.v0_m_s], "p_s_m": [float(x) for x in est.p_s_m],
+                                          **{k: None if v is None else [float(x) for x in v] for k, v in ball.items()}}
         if self.target is None:
             omega: Any = np.zeros(3)
         elif self._offset is not None:  # the orientation chosen at stage A is held; omega for the latest estimate
             omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand,
-                                                 **self._ball_at_plane(est))
+                                                 **ball)
         else:
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand,
-                                                 **self._ball_at_plane(est))
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand, **ball)
         w1 = time.perf_counter()
         tm["strike_velocity"] = 1e3 * (w1 - w0)
         tm["decision_total"] = tm.get("decision_total", 0.0) + tm["strike_velocity"]
