@@ -196,3 +196,41 @@ def test_tracking_commits_early_and_corrects_the_moving_target(cfg: Config, worl
     assert res.limit_violations == 0 and res.collisions == []
     # the corrections are charged: every one took effect correction_budget_s after it was computed
     assert all(ms >= 0 for ms in rec["correction_ms"])
+
+
+class _SpinAim:
+    """A strike planner that takes the ball at the plane: the held orientation lands ``held_miss`` m off, the search's best on target."""
+
+    aims_orientation = True
+
+    def __init__(self, uses_ball: bool, held_miss: float) -> None:
+        self.uses_ball_at_plane, self.held_miss = uses_ball, held_miss
+        self.seen: list = []
+
+    def try_aim(self, v0, p_s, p_L, offset=None, hand=None, **ball):  # noqa: ANN001, ANN003, ANN201
+        from ttrobot.strike.aim import Aim
+
+        self.seen.append(ball)
+        return Aim(offset[0], offset[1], np.zeros(3), np.asarray(p_L, float) + [self.held_miss, 0.0])
+
+    def aims(self, v0, p_s, p_L, k=4, hand=None, **ball):  # noqa: ANN001, ANN003, ANN201
+        from ttrobot.strike.aim import Aim
+
+        yield Aim(0.2, -0.1, np.zeros(3), np.asarray(p_L, float))
+
+
+def test_the_orientation_is_chosen_again_when_the_ball_known_later_asks_for_it(cfg: Config) -> None:
+    """Stage B's re-aim: only for a planner that reads the ball at the plane, only when the held orientation misses."""
+    est = Estimate(np.array([0.4, 0.75, 0.25]), 0.5, np.array([-5.8, 0.0, 0.2]), np.zeros(3), np.zeros(3), 0.5, np.zeros(3),
+                   0.0, 0.1, False, v_s_m_s=np.array([-3.5, 0.0, 1.0]), w_s_rad_s=np.array([0.0, -150.0, 40.0]))
+    for uses_ball, miss, expect in ((True, 0.30, True), (True, 0.05, False), (False, 0.30, False)):
+        sp = _SpinAim(uses_ball, miss)
+        agent = Agent(cfg, OracleEstimator(est.p_s_m, 0.5, est.v0_m_s), ContactReadyPlanner(cfg), sp, lambda *a: np.zeros(6))
+        agent.begin(np.asarray(cfg.agent.ready_q_rad), np.array([2.0, 0.7]))
+        agent._offset = (0.0, 0.0)
+        got = agent._reaim(est)
+        assert (got is not None) == expect, (uses_ball, miss)
+        if expect:
+            assert got[0] == (0.2, -0.1) and got[1].shape == (3, 3)
+            # the planner was given the estimate's incoming velocity and spin at the plane
+            assert np.array_equal(sp.seen[0]["w_s_rad_s"], est.w_s_rad_s)

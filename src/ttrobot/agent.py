@@ -80,6 +80,13 @@ def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) ->
                              "which train into models/; or point --models at the folder that holds them)")
 
 
+_REAIM_MISS_M = 0.10
+"""Stage B re-chooses the orientation when the held one's best strike would land further than this from the target
+(the landing model's held-out p90 is ~9 cm in the lab world)."""
+_REAIM_GAIN_M = 0.05
+"""... and the new one's lands at least this much nearer."""
+
+
 class Stage(StrEnum):
     """The agent's stages (the paper's Fig. 7). Values are the strings the records and traces carry."""
 
@@ -280,11 +287,13 @@ class Agent:
         self._pending = (t_s + ag.correction_budget_s, est)
         rec["p_s_final_m"], rec["t_s_final_s"] = [float(x) for x in est.p_s_m], float(est.t_s)
         rec["final_samples"], rec["rejected_samples"] = int(est.n_samples), int(est.n_rejected)
-        if float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
+        reaim = self._reaim(est)
+        if reaim is None and float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
             return
         assert self._q_goal is not None
-        # the hand and the orientation chosen at stage A stay
-        sol = self.contact_ready.ik(est.p_s_m, self._q_goal, hand=self._hand, rotation=self._rotation)
+        # the hand stays; the orientation chosen at stage A too, unless the ball now known asks for another
+        rotation = self._rotation if reaim is None else reaim[1]
+        sol = self.contact_ready.ik(est.p_s_m, self._q_goal, hand=self._hand, rotation=rotation)
         accepted = False
         if isinstance(sol, IKSolution):
             traj = self._tracker.trajectory
@@ -299,6 +308,12 @@ class Agent:
                     self._q_goal = sol.q_rad.copy()
                     self._p_target = np.asarray(est.p_s_m, float).copy()
                     accepted = True
+                    if reaim is not None:
+                        self._offset, self._rotation = reaim
+                        rec["aim_offset_rad"] = [float(x) for x in reaim[0]]
+                        rec["reaims"] = rec.get("reaims", 0) + 1
+        if reaim is not None and not accepted:
+            rec["reaims_refused"] = rec.get("reaims_refused", 0) + 1
         wall = time.perf_counter() - w0
         rec["correction_ms"].append(1e3 * wall)
         rec["correction_cpu_ms"].append(1e3 * (time.thread_time() - c0))
@@ -410,6 +425,33 @@ class Agent:
             self._rec["aim_offset_rad"] = [0.0, 0.0]
             self._rec["aim_tries"] = -1
         return plan
+
+    def _reaim(self, est: Any) -> tuple[tuple[float, float], np.ndarray] | None:
+        """Tracking, stage B: another orientation for the target when the latest estimate of the ball at the plane
+        makes the held one miss (its best omega lands over ``_REAIM_MISS_M`` from the target, by the landing model)
+        and the search's best lands ``_REAIM_GAIN_M`` nearer; None: keep the held one.
+
+        Only for a strike planner that takes the ball at the plane (a spinning world): there the spin that decides
+        the rebound is known only after the bounce, long after stage A chose the orientation; in the paper's world
+        the ball at the plane is known from the first samples and stage A's choice stands.
+        """
+        from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
+
+        sp = self.strike_planner
+        if self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False):
+            return None
+        ball = self._ball_at_plane(est)
+        held = sp.try_aim(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand, **ball)
+        if isinstance(held, Refusal):
+            return None
+        miss = float(np.linalg.norm(held.predicted_pL_m - self.target))
+        if miss <= _REAIM_MISS_M:
+            return None
+        aims = sp.aims(est.v0_m_s, est.p_s_m, self.target, k=1, hand=self._hand, **ball)
+        best = None if isinstance(aims, Refusal) else next(aims, None)
+        if best is None or float(np.linalg.norm(best.predicted_pL_m - self.target)) > miss - _REAIM_GAIN_M:
+            return None
+        return best.offset, offset_rotation(self.contact_ready.rotations[self._hand], best.yaw_rad, best.tilt_rad)
 
     def _ball_at_plane(self, est: Any) -> dict[str, Any]:
         """The estimate's incoming velocity and spin at the plane, for a strike planner that takes them (the aim

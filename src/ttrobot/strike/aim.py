@@ -340,6 +340,12 @@ class AimPlanner:
 
         Never raises (for the control loop); bad input gives a Refusal.
         """
+        out = self.try_aim(v0_m_s, p_s_m, p_L_m, offset, hand, v_s_m_s=v_s_m_s, w_s_rad_s=w_s_rad_s)
+        return out if isinstance(out, Refusal) else out.omega_rad_s
+
+    def try_aim(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, offset: tuple[float, float] | None = None,
+                hand: Hand = Hand.FOREHAND, *, v_s_m_s: Any = None, w_s_rad_s: Any = None) -> Aim | Refusal:
+        """:meth:`try_plan`'s action whole (with the landing the model predicts for it); never raises."""
         chk = self._check(v0_m_s, p_s_m, p_L_m, hand, v_s_m_s, w_s_rad_s)
         if isinstance(chk, Refusal):
             return chk
@@ -352,7 +358,7 @@ class AimPlanner:
             free[:2] = 0.0
         c = self._cost(ctx, A, target)
         a = self._refine(ctx, A[int(np.argmin(c))], target, free)
-        return self._as_hand(self._aim(ctx, a), hand).omega_rad_s
+        return self._as_hand(self._aim(ctx, a), hand)
 
     def plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, *, v_s_m_s: Any = None, w_s_rad_s: Any = None) -> Aim:
         """The best action for the target (outside the control loop: InputError on bad input)."""
