@@ -85,6 +85,10 @@ _REAIM_MISS_M = 0.10
 (the landing model's held-out p90 is ~9 cm in the lab world)."""
 _REAIM_GAIN_M = 0.05
 """... and the new one's lands at least this much nearer."""
+_REAIM_TRIES = 3
+"""Re-aims refused (the move cannot be made in time within the limits and the scene) before a throw keeps its
+orientation: each costs an aim search and an IK in a correction's budget (measured: uncapped, 455 refusals in 300 lab
+throws, a few throws trying 20-28 times, put the correction's CPU p99 at 5.5 ms against its 5 ms budget)."""
 
 
 class Stage(StrEnum):
@@ -438,7 +442,8 @@ class Agent:
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
         sp = self.strike_planner
-        if self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False):
+        if self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False) \
+                or self._rec.get("reaims_refused", 0) >= _REAIM_TRIES:
             return None
         ball = self._ball_at_plane(est)
         held = sp.try_aim(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand, **ball)
