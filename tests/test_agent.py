@@ -228,9 +228,10 @@ def test_the_orientation_is_chosen_again_when_the_ball_known_later_asks_for_it(c
     """Stage B's re-aim: only for a planner that reads the ball at the plane, only when the held orientation misses."""
     est = Estimate(np.array([0.4, 0.75, 0.25]), 0.5, np.array([-5.8, 0.0, 0.2]), np.zeros(3), np.zeros(3), 0.5, np.zeros(3),
                    0.0, 0.1, False, v_s_m_s=np.array([-3.5, 0.0, 1.0]), w_s_rad_s=np.array([0.0, -150.0, 40.0]))
+    crp = ContactReadyPlanner(cfg)
     for uses_ball, miss, expect in ((True, 0.30, True), (True, 0.05, False), (False, 0.30, False)):
         sp = _SpinAim(uses_ball, miss)
-        agent = Agent(cfg, OracleEstimator(est.p_s_m, 0.5, est.v0_m_s), ContactReadyPlanner(cfg), sp, lambda *a: np.zeros(6))
+        agent = Agent(cfg, OracleEstimator(est.p_s_m, 0.5, est.v0_m_s), crp, sp, lambda *a: np.zeros(6))
         agent.begin(np.asarray(cfg.agent.ready_q_rad), np.array([2.0, 0.7]))
         agent._offset = (0.0, 0.0)
         got = agent._reaim(est)
