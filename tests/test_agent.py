@@ -236,8 +236,6 @@ def test_the_orientation_is_chosen_again_when_the_ball_known_later_asks_for_it(c
         agent._offset = (0.0, 0.0)
         got = agent._reaim(est)
         assert (got is not None) == expect, (uses_ball, miss)
-        if uses_ball and not expect:  # kept: the same ball again is not asked about again (the correction's budget)
-            assert agent._reaim(est) is None and len(sp.seen) == 1
         if expect:
             assert got[0] == (0.2, -0.1) and got[1].shape == (3, 3)
             # the planner was given the estimate's incoming velocity and spin at the plane

@@ -88,9 +88,6 @@ _REAIM_MISS_M = 0.10
 (the landing model's held-out p90 is ~9 cm in the lab world)."""
 _REAIM_GAIN_M = 0.05
 """... and the new one's lands at least this much nearer."""
-_REAIM_SAME = np.array([0.0, 0.002, 0.002, 0.02, 0.02, 0.02, 5.0, 5.0, 5.0])
-"""How little the ball as known (p_s m, v_s m/s, w_s rad/s) may move for the last check's "keep" to stand (a
-correction skips the landing model then: most corrections of a throw whose orientation is good)."""
 _REAIM_TRIES = 3
 """Re-aims refused (the move cannot be made in time within the limits and the scene) before a throw keeps its
 orientation: each costs an aim search and an IK in a correction's budget (measured: uncapped, 455 refusals in 300 lab
@@ -167,8 +164,6 @@ class Agent:
         self._hand = Hand.FOREHAND
         self._p_target: np.ndarray = np.zeros(3)
         self._offset: tuple[float, float] | None = None
-        self._reaim_kept: np.ndarray | None = None
-        """The ball (p_s, v_s, w_s) at the last re-aim check that kept the orientation (see :meth:`_reaim`)."""
         """The aim planner's orientation offset (yaw, tilt) chosen at stage A; None: the base pre-strike rotation."""
         self._rotation: np.ndarray | None = None
         self._rec = {
@@ -481,16 +476,11 @@ class Agent:
                 or self._rec.get("reaims_refused", 0) >= _REAIM_TRIES:
             return None
         ball = self._ball_at_plane(est)
-        now = np.concatenate([np.asarray(est.p_s_m, float)] + [np.zeros(3) if v is None else np.asarray(v, float)
-                                                               for v in ball.values()])
-        if self._reaim_kept is not None and np.all(np.abs(now - self._reaim_kept) <= _REAIM_SAME):
-            return None  # the ball as known has not moved since the held orientation was found good: it still is
         held = sp.try_aim(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand, **ball)
         if isinstance(held, Refusal):
             return None
         miss = float(np.linalg.norm(held.predicted_pL_m - self.target))
         if miss <= _REAIM_MISS_M:
-            self._reaim_kept = now
             return None
         aims = sp.aims(est.v0_m_s, est.p_s_m, self.target, k=1, hand=self._hand, **ball)
         best = None if isinstance(aims, Refusal) else next(aims, None)
