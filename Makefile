@@ -7,7 +7,9 @@ DEVSTAMP := $(VENV)/.installed-dev
 
 .PHONY: run test lint bench clean
 
-$(STAMP): pyproject.toml
+# setup.py builds csrc/ompl_extra.cpp (TRRT, BiTRRT, PDST, EST) against Debian's OMPL 1.5.2, fetched with
+# apt-get download (about 13 MB, ~20 s with the compile); without apt or g++ the install goes on without them
+$(STAMP): pyproject.toml setup.py csrc/ompl_extra.cpp
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e .
@@ -39,4 +41,4 @@ bench: $(DEVSTAMP)
 	$(BIN)/python benchmarks/bench_env.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info src/*.egg-info
+	rm -rf $(VENV) build *.egg-info src/*.egg-info src/ttrobot/planning/_ompl152 src/ttrobot/planning/_ompl_extra*

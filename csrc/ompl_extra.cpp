@@ -1,7 +1,12 @@
 // C entry points to four of OMPL's own geometric planners that the ompl 2.0.1 Python bindings leave out
-// (TRRT, BiTRRT, PDST, EST). Built by setup.py against OMPL 2.0.1's headers (OMPL_INCLUDE_DIR) and left with
-// its OMPL symbols unresolved: ttrobot/planning/ompl_extra.py loads it after the ompl wheel's libompl.so, so
-// the planners that run are the wheel's compiled ones, the same library the bindings call.
+// (TRRT, BiTRRT, PDST, EST). setup.py builds it one of two ways (see csrc/README.md):
+// * by default against Debian's OMPL 1.5.2 (libompl-dev), linked to Debian's libompl.so.16, which is copied
+//   beside it; ttrobot/planning/ompl_extra.py loads it RTLD_LOCAL | RTLD_DEEPBIND, so this OMPL (its classes,
+//   its seed generator, its log level) stays apart from the wheel's libompl.so 2.0.1 that the bindings use;
+// * with OMPL_INCLUDE_DIR naming OMPL 2.0.1's headers, unlinked, its OMPL symbols resolved against the wheel's
+//   already-loaded libompl.so (the planners that run are then the wheel's compiled ones).
+// Only the extern "C" entry points are exported (-fvisibility=hidden): no C++ symbol of this library can
+// interpose on either OMPL.
 #include <ompl/base/MotionValidator.h>
 #include <ompl/base/ProblemDefinition.h>
 #include <ompl/base/SpaceInformation.h>
@@ -25,6 +30,8 @@
 
 namespace ob = ompl::base;
 namespace og = ompl::geometric;
+
+#define TTR_API extern "C" __attribute__((visibility("default")))
 
 extern "C" {
 // 1 if the configuration q (dim doubles) is valid.
@@ -85,23 +92,37 @@ void copy_status(const std::string &s, char *buf, int len) {
 
 }  // namespace
 
-extern "C" {
+#define TTR_STR2(x) #x
+#define TTR_STR(x) TTR_STR2(x)
 
 // The planners this library offers, as a comma-separated list.
-const char *ttr_planners() { return "TRRT,BiTRRT,PDST,EST"; }
+TTR_API const char *ttr_planners() { return "TRRT,BiTRRT,PDST,EST"; }
 
-// OMPL's version these entry points were compiled against.
-const char *ttr_ompl_version() { return OMPL_VERSION; }
+// OMPL's version these entry points were compiled against, from its version macros (Debian's config.h
+// leaves OMPL_VERSION empty).
+TTR_API const char *ttr_ompl_version() {
+    return TTR_STR(OMPL_MAJOR_VERSION) "." TTR_STR(OMPL_MINOR_VERSION) "." TTR_STR(OMPL_PATCH_VERSION);
+}
 
-// Plan a path in a dim-D box [lo, hi] from start to goal with planner `name`.
+// Address of ompl::RNG::setSeed as this library resolved it: the Python side compares it with the
+// address inside the OMPL library it meant this shim to use (a symbol-clash check).
+TTR_API const void *ttr_rng_setseed_address() { return reinterpret_cast<const void *>(&ompl::RNG::setSeed); }
+
+// Plan a path in a dim-D box [lo, hi] from start to goal with planner `name`, after seeding this OMPL's
+// seed generator with `seed` (> 0) and setting its log level (quiet: none, else warnings).
 // Returns the number of waypoints written to out_path (row-major, at most max_waypoints), 0 without
 // an exact solution, -1 for an unknown planner, -2 for a path longer than max_waypoints, -3 for an
 // exception (its message in status). status gets OMPL's word for how the solve ended; solve_s the
 // wall time of solve() alone.
-int ttr_plan(const char *name, int dim, const double *lo, const double *hi, const double *start, const double *goal,
-             double time_limit_s, double range, ttr_state_cb state_cb, ttr_motion_cb motion_cb, int max_waypoints,
-             double *out_path, double *solve_s, char *status, int status_len) {
+TTR_API int ttr_plan(const char *name, int dim, const double *lo, const double *hi, const double *start,
+                     const double *goal, double time_limit_s, double range, unsigned seed, int quiet,
+                     ttr_state_cb state_cb, ttr_motion_cb motion_cb, int max_waypoints, double *out_path,
+                     double *solve_s, char *status, int status_len) {
     try {
+        // reseeding after seeds were drawn is what we mean to do: silence OMPL's error about it
+        ompl::msg::setLogLevel(ompl::msg::LOG_NONE);
+        ompl::RNG::setSeed(static_cast<std::uint_fast32_t>(seed));
+        ompl::msg::setLogLevel(quiet ? ompl::msg::LOG_NONE : ompl::msg::LOG_WARN);
         auto space = std::make_shared<ob::RealVectorStateSpace>(static_cast<unsigned>(dim));
         ob::RealVectorBounds bounds(static_cast<unsigned>(dim));
         for (int i = 0; i < dim; ++i) {
@@ -156,5 +177,3 @@ int ttr_plan(const char *name, int dim, const double *lo, const double *hi, cons
         return -3;
     }
 }
-
-}  // extern "C"

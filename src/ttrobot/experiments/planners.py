@@ -2,7 +2,9 @@
 
 ``run`` draws random reachable targets in the strike window (the paddle at p_s with the pre-strike
 orientation, IK from the ready pose) and plans to each from the ready pose with every geometric
-planner the installed OMPL bindings expose, each run seeded. Two modes:
+planner the installed OMPL bindings expose, and TRRT, BiTRRT, PDST and EST through the C shim of
+``planning/ompl_extra.py`` (OMPL 1.5.2's, Debian's, by default), each run seeded; the report says which
+OMPL each planner's code comes from. Two modes:
 
 * ``first``: every planner stops at its first solution (optimising planners are told that any
   solution satisfies the objective) -- the planning time of the box plot;
@@ -30,6 +32,7 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.errors import InputError
 from ttrobot.files import atomic_open, atomic_path, write_text
+from ttrobot.planning import ompl_extra
 from ttrobot.planning.contact_ready import ContactReadyPlanner, PlanResult
 from ttrobot.planning.hands import Hand
 from ttrobot.planning.kinematics import IKSolution, rotation_angle
@@ -114,6 +117,28 @@ class PlannersResult:
     unavailable: dict[str, str]
     excluded: dict[str, str]
     executions: list[ExecutionRun] = field(default_factory=list)
+    ompl: dict[str, str] = field(default_factory=dict)
+    """Each planner's OMPL: its version and where its compiled code comes from (:func:`ompl_sources`)."""
+
+
+def ompl_sources(names: list[str]) -> dict[str, str]:
+    """For each planner, the OMPL version its code runs from and how it is reached, e.g. ``2.0.1 (ompl wheel, bindings)``.
+
+    The wheel's bindings serve every planner they expose; the C shim (:mod:`ttrobot.planning.ompl_extra`) serves
+    the four they do not, from the OMPL it was built against (Debian's 1.5.2 by default).
+    """
+    import ompl  # noqa: PLC0415
+    from ompl import geometric as og  # noqa: PLC0415
+
+    wheel = f"{getattr(ompl, '__version__', '?')} (ompl wheel, Python bindings)"
+    shim = ompl_extra.unavailable_reason() is None and ompl_extra.shim()
+    out = {}
+    for n in names:
+        if hasattr(og, n) or n not in ompl_extra.EXTRA_PLANNERS or not shim:
+            out[n] = wheel
+        else:
+            out[n] = f"{shim.ompl_version} ({shim.origin})"
+    return out
 
 
 def reachable_targets(cfg: Config, rng: np.random.Generator, n: int, crp: ContactReadyPlanner) -> tuple[np.ndarray, np.ndarray, int]:
@@ -203,7 +228,8 @@ def run(
                         show_progress=show_progress, backend=backend, ray_address=ray_address)
     runs: list[PlannerRun] = list(per_job)
     excluded = {n: r for n, r in EXCLUDED_IN_BUDGET_MODE.items() if n in names and budget_mode}
-    res = PlannersResult(seed, limit, P, Qg, draws, runs, names, unavailable_paper_planners(), excluded)
+    res = PlannersResult(seed, limit, P, Qg, draws, runs, names, unavailable_paper_planners(), excluded,
+                         ompl=ompl_sources(names))
     if executions > 0:
         res.executions = run_execution(cfg, P[:executions], show_progress=show_progress, crp=crp)
     return res
@@ -301,7 +327,8 @@ def summary(res: PlannersResult) -> list[dict[str, Any]]:
             ok = [r for r in rs if r.status == "exact"]
             t = np.array([r.total_s for r in ok]) * 1e3
             rows.append({
-                "planner": name, "mode": mode, "runs": len(rs), "success_rate": len(ok) / len(rs),
+                "planner": name, "ompl": res.ompl.get(name, "").split(" ")[0], "mode": mode, "runs": len(rs),
+                "success_rate": len(ok) / len(rs),
                 "p50_ms": _pct(t, 50), "p99_ms": _pct(t, 99), "mean_ms": float(t.mean()) if len(t) else float("nan"),
                 "min_ms": _pct(t, 0), "max_ms": _pct(t, 100),
                 "raw_length_rad_mean": float(np.mean([r.raw_length_rad for r in ok])) if ok else float("nan"),
@@ -375,7 +402,7 @@ def write(res: PlannersResult, out: Path, cfg: Config) -> list[Path]:
     path = out / "planners.json"
     write_text(path, json.dumps({
         "seed": res.seed, "time_limit_s": res.time_limit_s, "targets": len(res.targets_m), "draws": res.draws,
-        "planners": res.planners, "not_available": res.unavailable, "excluded": res.excluded,
+        "planners": res.planners, "ompl": res.ompl, "not_available": res.unavailable, "excluded": res.excluded,
         "summary": rows, "execution": ex_sum, "config_hash": cfg.hash(),
     }, indent=2, default=float) + "\n")
     written.append(path)
@@ -403,14 +430,16 @@ def _box_plot(res: PlannersResult, path: Path) -> Path:
         if not len(d):
             ax.text(k + 1, 0.5, "no solution\nwithin the limit", transform=ax.get_xaxis_transform(), ha="center",
                     va="center", fontsize=7, rotation=90, color="0.4")
-    ax.set_xticks(range(1, len(names) + 1), [f"{n}\n{r:.0%}" for n, r in zip(names, rates)], rotation=45, ha="right",
+    versions = [res.ompl.get(n, "").split(" ")[0] for n in names]
+    ax.set_xticks(range(1, len(names) + 1), [f"{n} ({v})\n{r:.0%}" if v else f"{n}\n{r:.0%}"
+                                             for n, r, v in zip(names, rates, versions)], rotation=45, ha="right",
                   fontsize=8)
     ax.set_xlim(0.4, len(names) + 0.6)
     ax.set_yscale("log")
     ax.set_ylabel("planning time to first solution (ms, log)")
     n_t = len(res.targets_m)
     ax.set_title(f"Fig. 5: {n_t} random reachable targets, ready pose to p_s; limit {res.time_limit_s * 1e3:.0f} ms; "
-                 "success rate under each name", fontsize=9)
+                 "OMPL version and success rate under each name", fontsize=9)
     ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
     with atomic_path(path) as tmp:
@@ -426,14 +455,18 @@ def _report(res: PlannersResult, rows: list[dict[str, Any]], ex: dict[str, Any],
                  "set-up, solve and our shortcutting, collision checks included (the whole `JointPlanner.plan` call). "
                  "`first`: every planner stops at its first solution; `budget`: optimising planners keep improving "
                  "until the limit (their time is the limit).")
-    lines += ["", "| planner | mode | success | p50 ms | p99 ms | mean ms | max ms | path rad (raw -> simplified) |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += ["", "| planner | OMPL | mode | success | p50 ms | p99 ms | mean ms | max ms | path rad (raw -> simplified) |",
+              "|---|---|---|---|---|---|---|---|---|"]
     def num(x: float) -> str:
         return "-" if not math.isfinite(x) else f"{x:.2f}"
 
     for r in rows:
-        lines.append(f"| {r['planner']} | {r['mode']} | {r['success_rate']:.1%} | {num(r['p50_ms'])} | {num(r['p99_ms'])} | "
+        lines.append(f"| {r['planner']} | {r['ompl']} | {r['mode']} | {r['success_rate']:.1%} | {num(r['p50_ms'])} | {num(r['p99_ms'])} | "
                      f"{num(r['mean_ms'])} | {num(r['max_ms'])} | {num(r['raw_length_rad_mean'])} -> {num(r['path_length_rad_mean'])} |")
+    sources = sorted(set(res.ompl.values()))
+    if sources:
+        lines += ["", "Where each planner's code comes from (OMPL's own C++ in every case):"]
+        lines += [f"- OMPL {src}: {', '.join(n for n in res.planners if res.ompl.get(n) == src)}" for src in sources]
     lines += ["", "Not available from Python:"]
     lines += [f"- {n}: {why}" for n, why in res.unavailable.items()] or ["- none"]
     if res.excluded:
@@ -456,7 +489,7 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     for p in write(res, args.out, cfg):
         print(f"wrote {p}")
     for r in summary(res):
-        print(f"{r['planner']:>16s} {r['mode']:<6s} success {r['success_rate']:6.1%}  p50 {r['p50_ms']:8.2f} ms  "
+        print(f"{r['planner']:>16s} {r['ompl']:<6s} {r['mode']:<6s} success {r['success_rate']:6.1%}  p50 {r['p50_ms']:8.2f} ms  "
               f"p99 {r['p99_ms']:8.2f} ms")
     if res.executions:
         print(json.dumps(execution_summary(res.executions, cfg), indent=2, default=float))

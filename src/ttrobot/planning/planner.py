@@ -303,8 +303,9 @@ class JointPlanner:
             self.states_checked += len(Q)
             return model.valid_fraction(Q)
 
-        self._reseed(seed)  # (and OMPL's log level, which the shim's planners share with the bindings')
-        res = ompl_extra.solve(self.planner_name, lo, hi, q0, q1, time_limit_s, self.range_rad, state_valid, motion_fraction)
+        # the shim seeds (and sets the log level of) the OMPL its planner runs in: Debian's 1.5.2 or the wheel's
+        res = ompl_extra.solve(self.planner_name, lo, hi, q0, q1, time_limit_s, self.range_rad, state_valid, motion_fraction,
+                               seed=int(seed) % (2**31 - 1) + 1, quiet=self.quiet)
         empty = np.zeros((0, 6))
         if res.n_waypoints == 0:
             st = res.ompl_status
