@@ -17,6 +17,7 @@ are then reported as unavailable with that reason. ``TTROBOT_OMPL_EXTRA=0`` skip
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -113,6 +114,11 @@ class BuildShim(build_ext):
         self.extensions = [e for e in self.extensions if e.name != EXT]
         ompl_2 = os.environ.get("OMPL_INCLUDE_DIR", "")
         libs: list[Path] = []
+        key = self._key(ompl_2)
+        if self._up_to_date(key):  # an editable install done again (make test after make run): keep the shim built
+            print("ttrobot: OMPL shim: up to date, kept", flush=True)
+            super().run()
+            return
         if os.environ.get("TTROBOT_OMPL_EXTRA", "1") == "0":
             note = {"reason": "TTROBOT_OMPL_EXTRA=0 was set at install time"}
         elif not shutil.which(os.environ.get("CXX", "g++")):
@@ -168,8 +174,32 @@ class BuildShim(build_ext):
             for old in dest.glob("_ompl_extra*.so"):
                 old.unlink()
         note["build_s"] = round(time.monotonic() - t0, 1)
+        note["key"] = key
         (dest / NOTE).write_text(json.dumps(note, indent=2) + "\n")
         print(f"ttrobot: OMPL shim: {note}", flush=True)
+
+    @staticmethod
+    def _key(ompl_2: str) -> str:
+        """What the shim's build depends on: its source, this file, the build's settings."""
+        h = hashlib.sha256()
+        for f in ("csrc/ompl_extra.cpp", "setup.py"):
+            h.update((Path(__file__).parent / f).read_bytes())
+        for v in (ompl_2, os.environ.get("TTROBOT_OMPL_EXTRA", "1"), os.environ.get("CXX", "g++")):
+            h.update(v.encode() + b"\0")
+        return h.hexdigest()[:16]
+
+    def _up_to_date(self, key: str) -> bool:
+        """The editable install's source tree holds a shim built with ``key`` (and its libraries), so the build is done."""
+        if not (self.inplace or getattr(self, "editable_mode", False)):
+            return False
+        dest = self._package_folder()
+        try:
+            note = json.loads((dest / NOTE).read_text())
+        except (OSError, ValueError):
+            return False
+        if note.get("key") != key or "mode" not in note:
+            return False
+        return self._inplace_output().exists() and (note["mode"] != "debian" or (dest / LIB_FOLDER / RUNTIME_LIBS[0]).exists())
 
     def _package_folder(self) -> Path:
         """Where ttrobot/planning ends up: the source tree for an editable install, else the build folder."""

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.experiments.planners import run, summary, write
+from ttrobot.experiments.planners import ompl_sources, run, summary, write
+from ttrobot.planning import ompl_extra
 
 
 def test_fig5_writes_every_run_and_its_summary(cfg: Config, tmp_path: Path) -> None:
@@ -32,3 +33,25 @@ def test_fig5_writes_every_run_and_its_summary(cfg: Config, tmp_path: Path) -> N
     # the same seed draws the same targets
     again = run(cfg, np.random.default_rng(4), targets=3, planners=["RRTConnect"], show_progress=False)
     np.testing.assert_array_equal(again.targets_m, res.targets_m)
+
+
+def test_fig5_says_which_ompl_each_planner_comes_from(cfg: Config, tmp_path: Path) -> None:
+    """The bindings' planners are the wheel's OMPL; the shim's (here EST, when built) the OMPL the shim was built against."""
+    wheel = ompl_extra.wheel_version()
+    shim = ompl_extra.unavailable_reason() is None
+    names = ["RRTConnect", "EST"] if shim else ["RRTConnect"]
+    res = run(cfg, np.random.default_rng(5), targets=2, planners=names, time_limit_s=0.3, show_progress=False)
+    assert res.ompl == ompl_sources(names)
+    assert res.ompl["RRTConnect"].startswith(f"{wheel} (ompl wheel")
+    write(res, tmp_path, cfg)
+    report = (tmp_path / "report.md").read_text()
+    rows = {r["planner"]: r for r in summary(res)}
+    assert rows["RRTConnect"]["ompl"] == wheel
+    assert f"| RRTConnect | {wheel} | first |" in report
+    if shim:
+        version = ompl_extra.ompl_version()
+        assert rows["EST"]["ompl"] == version and res.ompl["EST"].startswith(f"{version} (")
+        assert f"| EST | {version} | first |" in report and ompl_extra.shim().origin in report
+        assert rows["EST"]["success_rate"] == 1.0  # two easy targets from the ready pose, 0.3 s each
+    meta = json.loads((tmp_path / "planners.json").read_text())
+    assert meta["ompl"] == res.ompl

@@ -127,10 +127,9 @@ def ompl_sources(names: list[str]) -> dict[str, str]:
     The wheel's bindings serve every planner they expose; the C shim (:mod:`ttrobot.planning.ompl_extra`) serves
     the four they do not, from the OMPL it was built against (Debian's 1.5.2 by default).
     """
-    import ompl  # noqa: PLC0415
     from ompl import geometric as og  # noqa: PLC0415
 
-    wheel = f"{getattr(ompl, '__version__', '?')} (ompl wheel, Python bindings)"
+    wheel = f"{ompl_extra.wheel_version()} (ompl wheel, Python bindings)"
     shim = ompl_extra.unavailable_reason() is None and ompl_extra.shim()
     out = {}
     for n in names:

@@ -83,6 +83,16 @@ def _symbol_address(lib: ctypes.CDLL, name: str) -> int:
     return ctypes.cast(getattr(lib, name), ctypes.c_void_p).value or 0
 
 
+def wheel_version() -> str:
+    """The installed ompl wheel's version (its module has no ``__version__``)."""
+    from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
+
+    try:
+        return version("ompl")
+    except PackageNotFoundError:
+        return "?"
+
+
 def _wheel_library() -> Path:
     import ompl  # noqa: PLC0415
     from ompl import util as _ou  # noqa: F401, PLC0415 (loads libompl.so)
@@ -125,9 +135,7 @@ def load(here: Path) -> Shim | str:
     lib.ttr_rng_setseed_address.restype = ctypes.c_void_p
     version = lib.ttr_ompl_version().decode()
     if mode == "wheel":
-        import ompl  # noqa: PLC0415
-
-        wheel = getattr(ompl, "__version__", version)
+        wheel = wheel_version()
         if version != wheel:
             return f"the C shim was compiled against OMPL {version}'s headers, but ompl {wheel} is installed"
     # the symbol-clash check: the shim's ompl::RNG::setSeed must be the one of the library it was built for
