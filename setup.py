@@ -170,6 +170,8 @@ class BuildShim(build_ext):
             folder.mkdir()
             for p in libs:
                 shutil.copy2(p.resolve(), folder / p.name)
+        # the unpacked packages (190 MB, mostly Boost's headers) are needed no more
+        shutil.rmtree(Path(self.build_temp).resolve() / "debian-ompl", ignore_errors=True)
         if "reason" in note:
             for old in dest.glob("_ompl_extra*.so"):
                 old.unlink()

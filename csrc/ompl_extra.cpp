@@ -153,6 +153,10 @@ TTR_API int ttr_plan(const char *name, int dim, const double *lo, const double *
         pdef->setOptimizationObjective(objective);
         if (range > 0.0 && planner->params().hasParam("range"))
             planner->params().setParam("range", std::to_string(range));
+        // EST's goal bias: 0.05, its documented default and 2.0.1's; OMPL before 1.7 initialised it to 0.5 by
+        // mistake (EST.h, fixed upstream in 2024), which makes 1.5.2's EST head for the goal ten times as often
+        if (name == std::string("EST"))
+            planner->params().setParam("goal_bias", "0.05");
         planner->setProblemDefinition(pdef);
         planner->setup();
         auto t0 = std::chrono::steady_clock::now();
