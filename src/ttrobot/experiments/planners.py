@@ -23,6 +23,7 @@ import argparse
 import csv
 import json
 import math
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -81,6 +82,10 @@ class PlannerRun:
     raw_length_rad: float
     path_length_rad: float
     states_checked: int
+    cpu_s: float = float("nan")
+    """CPU time of the process over the whole plan call, all its threads (PRM checks for a solution in a second
+    thread); ``total_s`` is wall time, which includes waiting for a core on a loaded machine, and OMPL's time limit
+    is wall time."""
 
 
 @dataclass(frozen=True)
@@ -185,10 +190,13 @@ def _plan_jobs(ctx: _JobContext, jobs: list[tuple[str, str]]) -> list[PlannerRun
         for i in range(min(_WARM_UP, len(ctx.Qg))):  # a fresh worker's first plans pay for cold caches: untimed
             jp.plan(ctx.q_ready, ctx.Qg[i], ctx.limit_s, int(ctx.seeds[i]), goal_checked=True)
         for i in range(len(ctx.Qg)):
+            c0 = time.process_time()
             out = jp.plan(ctx.q_ready, ctx.Qg[i], ctx.limit_s, int(ctx.seeds[i]), goal_checked=True)
+            cpu = time.process_time() - c0
             runs.append(PlannerRun(
                 name, mode, i, out.status, out.setup_s, out.solve_s, out.simplify_s, out.total_s, out.first_solution_s,
                 out.raw_waypoints, len(out.path_rad), out.raw_length_rad, path_length(out.path_rad), out.states_checked,
+                cpu,
             ))
     return runs
 
@@ -325,11 +333,12 @@ def summary(res: PlannersResult) -> list[dict[str, Any]]:
                 continue
             ok = [r for r in rs if r.status == "exact"]
             t = np.array([r.total_s for r in ok]) * 1e3
+            c = np.array([r.cpu_s for r in ok]) * 1e3
             rows.append({
                 "planner": name, "ompl": res.ompl.get(name, "").split(" ")[0], "mode": mode, "runs": len(rs),
                 "success_rate": len(ok) / len(rs),
                 "p50_ms": _pct(t, 50), "p99_ms": _pct(t, 99), "mean_ms": float(t.mean()) if len(t) else float("nan"),
-                "min_ms": _pct(t, 0), "max_ms": _pct(t, 100),
+                "min_ms": _pct(t, 0), "max_ms": _pct(t, 100), "cpu_p50_ms": _pct(c, 50), "cpu_p99_ms": _pct(c, 99),
                 "raw_length_rad_mean": float(np.mean([r.raw_length_rad for r in ok])) if ok else float("nan"),
                 "path_length_rad_mean": float(np.mean([r.path_length_rad for r in ok])) if ok else float("nan"),
                 "waypoints_mean": float(np.mean([r.waypoints for r in ok])) if ok else float("nan"),
@@ -375,13 +384,15 @@ def write(res: PlannersResult, out: Path, cfg: Config) -> list[Path]:
     with atomic_open(path, newline="") as f:
         w = csv.writer(f)
         w.writerow(["planner", "mode", "target", "p_x_m", "p_y_m", "p_z_m", "status", "setup_s", "solve_s", "simplify_s", "total_s",
-                    "first_solution_s", "raw_waypoints", "waypoints", "raw_length_rad", "path_length_rad", "states_checked"])
+                    "first_solution_s", "raw_waypoints", "waypoints", "raw_length_rad", "path_length_rad", "states_checked",
+                    "cpu_s"])
         for r in res.runs:
             p = res.targets_m[r.target]
             w.writerow([r.planner, r.mode, r.target, f"{p[0]:.6f}", f"{p[1]:.6f}", f"{p[2]:.6f}", r.status,
                         f"{r.setup_s:.6e}", f"{r.solve_s:.6e}",
                         f"{r.simplify_s:.6e}", f"{r.total_s:.6e}", "" if r.first_solution_s is None else f"{r.first_solution_s:.6e}",
-                        r.raw_waypoints, r.waypoints, f"{r.raw_length_rad:.6f}", f"{r.path_length_rad:.6f}", r.states_checked])
+                        r.raw_waypoints, r.waypoints, f"{r.raw_length_rad:.6f}", f"{r.path_length_rad:.6f}", r.states_checked,
+                        f"{r.cpu_s:.6e}"])
     written.append(path)
     rows = summary(res)
     path = out / "planner_summary.csv"
@@ -453,15 +464,18 @@ def _report(res: PlannersResult, rows: list[dict[str, Any]], ex: dict[str, Any],
                  f"pose, time limit {res.time_limit_s * 1e3:.0f} ms, seed {res.seed}. Times are wall time of OMPL's "
                  "set-up, solve and our shortcutting, collision checks included (the whole `JointPlanner.plan` call). "
                  "`first`: every planner stops at its first solution; `budget`: optimising planners keep improving "
-                 "until the limit (their time is the limit).")
-    lines += ["", "| planner | OMPL | mode | success | p50 ms | p99 ms | mean ms | max ms | path rad (raw -> simplified) |",
-              "|---|---|---|---|---|---|---|---|---|"]
+                 "until the limit (their time is the limit). CPU: the process's CPU time over the same call, all its threads "
+                 "(PRM checks for a solution in a second one); wall time also counts waiting for a core on a loaded "
+                 "machine, and the time limit is wall time.")
+    lines += ["", "| planner | OMPL | mode | success | p50 ms | p99 ms | mean ms | max ms | CPU p50 / p99 ms | "
+              "path rad (raw -> simplified) |", "|---|---|---|---|---|---|---|---|---|---|"]
     def num(x: float) -> str:
         return "-" if not math.isfinite(x) else f"{x:.2f}"
 
     for r in rows:
         lines.append(f"| {r['planner']} | {r['ompl']} | {r['mode']} | {r['success_rate']:.1%} | {num(r['p50_ms'])} | {num(r['p99_ms'])} | "
-                     f"{num(r['mean_ms'])} | {num(r['max_ms'])} | {num(r['raw_length_rad_mean'])} -> {num(r['path_length_rad_mean'])} |")
+                     f"{num(r['mean_ms'])} | {num(r['max_ms'])} | {num(r['cpu_p50_ms'])} / {num(r['cpu_p99_ms'])} | "
+                     f"{num(r['raw_length_rad_mean'])} -> {num(r['path_length_rad_mean'])} |")
     sources = sorted(set(res.ompl.values()))
     if sources:
         lines += ["", "Where each planner's code comes from (OMPL's own C++ in every case):"]
@@ -489,7 +503,7 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
         print(f"wrote {p}")
     for r in summary(res):
         print(f"{r['planner']:>16s} {r['ompl']:<6s} {r['mode']:<6s} success {r['success_rate']:6.1%}  p50 {r['p50_ms']:8.2f} ms  "
-              f"p99 {r['p99_ms']:8.2f} ms")
+              f"p99 {r['p99_ms']:8.2f} ms  (CPU p50 {r['cpu_p50_ms']:7.2f} p99 {r['cpu_p99_ms']:7.2f} ms)")
     if res.executions:
         print(json.dumps(execution_summary(res.executions, cfg), indent=2, default=float))
     return 0
