@@ -30,9 +30,9 @@ def test_fig5_writes_every_run_and_its_summary(cfg: Config, tmp_path: Path) -> N
     assert meta["execution"]["within_5mm_2deg"] == 1.0
     rows = {(r["planner"], r["mode"]): r for r in summary(res)}
     assert rows[("RRTConnect", "first")]["success_rate"] == 1.0
-    # the process's CPU time over each call: positive, and at most what two busy threads (PRM's two) give in the
-    # call's wall time, plus 1 ms for the call's entry and exit outside total_s and the progress bar's thread
-    assert all(0 < r.cpu_s <= 2 * r.total_s + 1e-3 for r in res.runs)
+    # the planning thread's CPU time over each call: positive, and within the call's wall time (plus 0.5 ms for the
+    # call's entry and exit outside total_s: tens of µs measured)
+    assert all(0 < r.cpu_s <= r.total_s + 5e-4 for r in res.runs)
     # the same seed draws the same targets
     again = run(cfg, np.random.default_rng(4), targets=3, planners=["RRTConnect"], show_progress=False)
     np.testing.assert_array_equal(again.targets_m, res.targets_m)

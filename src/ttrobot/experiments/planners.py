@@ -83,9 +83,10 @@ class PlannerRun:
     path_length_rad: float
     states_checked: int
     cpu_s: float = float("nan")
-    """CPU time of the process over the whole plan call, all its threads (PRM checks for a solution in a second
-    thread); ``total_s`` is wall time, which includes waiting for a core on a loaded machine, and OMPL's time limit
-    is wall time."""
+    """CPU time of the planning thread over the whole plan call; ``total_s`` is wall time, which includes waiting
+    for a core on a loaded machine (OMPL's time limit is wall time). PRM and PRM* also check for a solution in a
+    second thread (cheap beside growing the roadmap), which this does not count; the process's CPU time would count
+    numpy's BLAS threads spinning after each call instead."""
 
 
 @dataclass(frozen=True)
@@ -190,9 +191,9 @@ def _plan_jobs(ctx: _JobContext, jobs: list[tuple[str, str]]) -> list[PlannerRun
         for i in range(min(_WARM_UP, len(ctx.Qg))):  # a fresh worker's first plans pay for cold caches: untimed
             jp.plan(ctx.q_ready, ctx.Qg[i], ctx.limit_s, int(ctx.seeds[i]), goal_checked=True)
         for i in range(len(ctx.Qg)):
-            c0 = time.process_time()
+            c0 = time.thread_time()
             out = jp.plan(ctx.q_ready, ctx.Qg[i], ctx.limit_s, int(ctx.seeds[i]), goal_checked=True)
-            cpu = time.process_time() - c0
+            cpu = time.thread_time() - c0
             runs.append(PlannerRun(
                 name, mode, i, out.status, out.setup_s, out.solve_s, out.simplify_s, out.total_s, out.first_solution_s,
                 out.raw_waypoints, len(out.path_rad), out.raw_length_rad, path_length(out.path_rad), out.states_checked,
@@ -464,9 +465,9 @@ def _report(res: PlannersResult, rows: list[dict[str, Any]], ex: dict[str, Any],
                  f"pose, time limit {res.time_limit_s * 1e3:.0f} ms, seed {res.seed}. Times are wall time of OMPL's "
                  "set-up, solve and our shortcutting, collision checks included (the whole `JointPlanner.plan` call). "
                  "`first`: every planner stops at its first solution; `budget`: optimising planners keep improving "
-                 "until the limit (their time is the limit). CPU: the process's CPU time over the same call, all its threads "
-                 "(PRM checks for a solution in a second one); wall time also counts waiting for a core on a loaded "
-                 "machine, and the time limit is wall time.")
+                 "until the limit (their time is the limit). CPU: the planning thread's CPU time over the same call (PRM's "
+                 "second thread, which checks for a solution, not counted); wall time also counts waiting for a core "
+                 "on a loaded machine, and the time limit is wall time.")
     lines += ["", "| planner | OMPL | mode | success | p50 ms | p99 ms | mean ms | max ms | CPU p50 / p99 ms | "
               "path rad (raw -> simplified) |", "|---|---|---|---|---|---|---|---|---|---|"]
     def num(x: float) -> str:
