@@ -124,3 +124,13 @@ def test_the_shim_refuses_a_seed_ompl_would_ignore() -> None:
     with pytest.raises(ValueError, match="seed 0"):
         ompl_extra.solve("EST", np.zeros(6), np.ones(6), np.zeros(6), np.ones(6), 0.1, 0.0,
                          lambda q: True, lambda a, b: 1.0, seed=0)
+
+
+@needs_shim
+def test_a_shim_plans_time_covers_the_whole_c_call(model: ArmCollisionModel) -> None:
+    """Fig. 5 times the whole plan call: for the shim's planners that includes the C++ set-up around solve()."""
+    res = ompl_extra.solve("BiTRRT", model.kin.lower_rad, model.kin.upper_rad, _Q_START, _Q_EASY, 5.0, 0.0,
+                           lambda q: bool(model.valid(q)[0]), lambda a, b: model.valid_fraction(model.motion_states(a, b)))
+    assert res.n_waypoints >= 2 and 0 < res.solve_s < res.call_s
+    out = JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, "BiTRRT").plan(_Q_START, _Q_EASY, 5.0, seed=1)
+    assert out.ok and out.setup_s > 0 and out.total_s > out.solve_s

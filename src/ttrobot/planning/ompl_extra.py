@@ -50,6 +50,8 @@ class ExtraSolve:
     solve_s: float
     """Wall time of OMPL's ``solve()``."""
     ompl_status: str
+    call_s: float = 0.0
+    """Wall time of the whole C call: the space, planner and problem set up in C++, ``solve()``, the path copied out."""
 
 
 _BUILD_NOTE = "_ompl_extra_build.json"
@@ -228,6 +230,7 @@ def solve(
                          float(range_rad), int(seed), int(quiet), scb, mcb, len(out), out.ctypes.data_as(_D), ctypes.byref(solve_s), status,
                          len(status))
         msg = status.value.decode(errors="replace")
+        wall = time.perf_counter() - t0
     if n < 0:
-        return ExtraSolve(0, np.zeros((0, _DIM)), wall, msg or f"shim error {n}")
-    return ExtraSolve(n, out[:n].copy(), float(solve_s.value), msg)
+        return ExtraSolve(0, np.zeros((0, _DIM)), wall, msg or f"shim error {n}", wall)
+    return ExtraSolve(n, out[:n].copy(), float(solve_s.value), msg, wall)

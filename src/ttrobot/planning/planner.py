@@ -306,6 +306,7 @@ class JointPlanner:
         # the shim seeds (and sets the log level of) the OMPL its planner runs in: Debian's 1.5.2 or the wheel's
         res = ompl_extra.solve(self.planner_name, lo, hi, q0, q1, time_limit_s, self.range_rad, state_valid, motion_fraction,
                                seed=int(seed) % (2**31 - 1) + 1, quiet=self.quiet)
+        setup_s += max(0.0, res.call_s - res.solve_s)  # the C++ side's set-up, as the bindings' planners count theirs
         empty = np.zeros((0, 6))
         if res.n_waypoints == 0:
             st = res.ompl_status
