@@ -129,7 +129,8 @@ def test_the_shim_refuses_a_seed_ompl_would_ignore() -> None:
 @needs_shim
 def test_a_shim_plans_time_covers_the_whole_c_call(model: ArmCollisionModel) -> None:
     """Fig. 5 times the whole plan call: for the shim's planners that includes the C++ set-up around solve()."""
-    res = ompl_extra.solve("BiTRRT", model.kin.lower_rad, model.kin.upper_rad, _Q_START, _Q_EASY, 5.0, 0.0,
+    lo, hi = np.minimum(_Q_START, _Q_EASY) - 1.0, np.maximum(_Q_START, _Q_EASY) + 1.0  # a box round both
+    res = ompl_extra.solve("BiTRRT", lo, hi, _Q_START, _Q_EASY, 5.0, 0.0,
                            lambda q: bool(model.valid(q)[0]), lambda a, b: model.valid_fraction(model.motion_states(a, b)))
     assert res.n_waypoints >= 2 and 0 < res.solve_s < res.call_s
     out = JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, "BiTRRT").plan(_Q_START, _Q_EASY, 5.0, seed=1)
