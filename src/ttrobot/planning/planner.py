@@ -1,15 +1,15 @@
 """Joint-space motion planning with the Open Motion Planning Library (OMPL 2.0.1's Python bindings).
 
 The planners are OMPL's own (TRRT, BiTRRT, PDST and EST, which the bindings leave out, through the
-C shim of :mod:`ttrobot.planning.ompl_extra`, the rest through the bindings); what is ours is the
+C shim of :mod:`ttrobot.planning.ompl_extra`, Debian's OMPL 1.5.2 by default; the rest through the bindings); what is ours is the
 problem: a 6-D real-vector space (J5/J6 within their limits, each continuous joint over one full turn centred on where it is now), the arm's
 geometric collision model (``planning/collision.py``) as the state validity checker, and a motion
 validator that checks a whole straight motion in one vectorised call with a guaranteed clearance
 between its samples (so OMPL's own discrete checker, one Python call per sample, is not used).
 
 Determinism: OMPL seeds every planner's sampler from one global seed generator; each plan
-reseeds it (``ompl.util.RNG.setSeed``) and builds a fresh planner, so a plan depends only on its
-inputs and its seed.
+reseeds it (``ompl.util.RNG.setSeed``; the shim reseeds its own OMPL's the same way) and builds a fresh
+planner, so a plan depends only on its inputs and its seed.
 """
 
 from __future__ import annotations
