@@ -91,6 +91,17 @@ def check_models(cfg: Config, models_dir: Path, *, use_residual: bool = True) ->
                              "which train into models/; or point --models at the folder that holds them)")
 
 
+_REAIM_MISS_M = 0.10
+"""Stage B re-chooses the orientation when the held one's best strike would land further than this from the target
+(the landing model's held-out p90 is ~9 cm in the lab world)."""
+_REAIM_GAIN_M = 0.05
+"""... and the new one's lands at least this much nearer."""
+_REAIM_TRIES = 3
+"""Re-aims refused (the move cannot be made in time within the limits and the scene) before a throw keeps its
+orientation: each costs an aim search and an IK in a correction's budget (measured: uncapped, 455 refusals in 300 lab
+throws, a few throws trying 20-28 times, put the correction's CPU p99 at 5.5 ms against its 5 ms budget)."""
+
+
 class Stage(StrEnum):
     """The agent's stages (the paper's Fig. 7). Values are the strings the records and traces carry."""
 
@@ -324,11 +335,13 @@ class Agent:
         self._pending = (t_s + ag.correction_budget_s, est)
         rec["p_s_final_m"], rec["t_s_final_s"] = [float(x) for x in est.p_s_m], float(est.t_s)
         rec["final_samples"], rec["rejected_samples"] = int(est.n_samples), int(est.n_rejected)
-        if float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
+        reaim = self._reaim(est)
+        if reaim is None and float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
             return
         assert self._q_goal is not None
-        # the hand and the orientation chosen at stage A stay
-        sol = self.contact_ready.ik(est.p_s_m, self._q_goal, hand=self._hand, rotation=self._rotation)
+        # the hand stays; the orientation chosen at stage A too, unless the ball now known asks for another
+        rotation = self._rotation if reaim is None else reaim[1]
+        sol = self.contact_ready.ik(est.p_s_m, self._q_goal, hand=self._hand, rotation=rotation)
         accepted = False
         if isinstance(sol, IKSolution):
             traj = self._tracker.trajectory
@@ -343,6 +356,12 @@ class Agent:
                     self._q_goal = sol.q_rad.copy()
                     self._p_target = np.asarray(est.p_s_m, float).copy()
                     accepted = True
+                    if reaim is not None:
+                        self._offset, self._rotation = reaim
+                        rec["aim_offset_rad"] = [float(x) for x in reaim[0]]
+                        rec["reaims"] = rec.get("reaims", 0) + 1
+        if reaim is not None and not accepted:
+            rec["reaims_refused"] = rec.get("reaims_refused", 0) + 1
         wall = time.perf_counter() - w0
         rec["correction_ms"].append(1e3 * wall)
         rec["correction_cpu_ms"].append(1e3 * (time.thread_time() - c0))
@@ -471,7 +490,7 @@ class Agent:
                 return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
         w0 = time.perf_counter()
-        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand)
+        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand, **self._ball_at_plane(est))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
             if fixed_hand:
@@ -497,18 +516,58 @@ class Agent:
             self._rec["aim_tries"] = -1
         return plan
 
+    def _reaim(self, est: Any) -> tuple[tuple[float, float], np.ndarray] | None:
+        """Tracking, stage B: another orientation for the target when the latest estimate of the ball at the plane
+        makes the held one miss (its best omega lands over ``_REAIM_MISS_M`` from the target, by the landing model)
+        and the search's best lands ``_REAIM_GAIN_M`` nearer; None: keep the held one.
+
+        Only for a strike planner that takes the ball at the plane (a spinning world): there the spin that decides
+        the rebound is known only after the bounce, long after stage A chose the orientation; in the paper's world
+        the ball at the plane is known from the first samples and stage A's choice stands.
+        """
+        from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
+
+        sp = self.strike_planner
+        if self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False) \
+                or self._rec.get("reaims_refused", 0) >= _REAIM_TRIES:
+            return None
+        ball = self._ball_at_plane(est)
+        held = sp.try_aim(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand, **ball)
+        if isinstance(held, Refusal):
+            return None
+        miss = float(np.linalg.norm(held.predicted_pL_m - self.target))
+        if miss <= _REAIM_MISS_M:
+            return None
+        aims = sp.aims(est.v0_m_s, est.p_s_m, self.target, k=1, hand=self._hand, **ball)
+        best = None if isinstance(aims, Refusal) else next(aims, None)
+        if best is None or float(np.linalg.norm(best.predicted_pL_m - self.target)) > miss - _REAIM_GAIN_M:
+            return None
+        return best.offset, offset_rotation(self.contact_ready.rotations[self._hand], best.yaw_rad, best.tilt_rad)
+
+    def _ball_at_plane(self, est: Any) -> dict[str, Any]:
+        """The estimate's incoming velocity and spin at the plane, for a strike planner that takes them (the aim
+        planner's ``spin`` features); nothing for one that does not (the paper's forest, the ``base`` features)."""
+        if not getattr(self.strike_planner, "uses_ball_at_plane", False):
+            return {}
+        return {"v_s_m_s": getattr(est, "v_s_m_s", None), "w_s_rad_s": getattr(est, "w_s_rad_s", None)}
+
     def _aim(self, t_s: float, q: np.ndarray) -> None:
         """Stage C: the striking velocity planner, then the strike schedule; charged the strike budget."""
         self._enter(Stage.C, t_s)
         est, tm = self._est, self._rec["timings_ms"]
         budget = self.cfg.agent.strike_budget_s
         w0, c0 = time.perf_counter(), time.thread_time()
+        ball = self._ball_at_plane(est)
+        if ball:  # what the strike planner was given at stage C (for looking at a strike afterwards)
+            self._rec["strike_inputs"] = {"v0_m_s": [float(x) for x in est.v0_m_s], "p_s_m": [float(x) for x in est.p_s_m],
+                                          **{k: None if v is None else [float(x) for x in v] for k, v in ball.items()}}
         if self.target is None:
             omega: Any = np.zeros(3)
         elif self._offset is not None:  # the orientation chosen at stage A is held; omega for the latest estimate
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand)
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand,
+                                                 **ball)
         else:
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand)
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand, **ball)
         w1 = time.perf_counter()
         tm["strike_velocity"] = 1e3 * (w1 - w0)
         tm["decision_total"] = tm.get("decision_total", 0.0) + tm["strike_velocity"]
