@@ -388,7 +388,7 @@ class Agent:
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
         hand = hand_order(self.cfg, np.asarray(est.p_s_m, float))[0]
         w0 = time.perf_counter()
-        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand)
+        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand, p0_m=getattr(est, "p0_m", None))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
@@ -420,7 +420,8 @@ class Agent:
         if self.target is None:
             omega: Any = np.zeros(3)
         elif self._offset is not None:  # the orientation chosen at stage A is held; omega for the latest estimate
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand)
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand,
+                                                 p0_m=getattr(est, "p0_m", None))
         else:
             omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand)
         w1 = time.perf_counter()

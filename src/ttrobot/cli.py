@@ -155,7 +155,10 @@ def build_parser() -> argparse.ArgumentParser:
         ("aim", "ttrobot.strike.aim_train:cli_train", "train the aim planner's landing model (orientation and omega; PyTorch)"),
     ):
         p = _cmd(train, what, target, help_)
-        p.add_argument("--data", type=Path, required=True)
+        if what == "aim":  # one planner for both launchers: several data sets learnt as one
+            p.add_argument("--data", type=Path, required=True, nargs="+", help="one strike data set or several")
+        else:
+            p.add_argument("--data", type=Path, required=True)
         p.add_argument("--out", type=_out_dir, default=None, help=f"model folder (default: MODELS/{what})")
         _models(p, "models folder the model goes into as MODELS/" + what + " (default: models/)")
         p.add_argument("--seed", type=_seed, default=0)

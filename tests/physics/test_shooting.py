@@ -22,6 +22,8 @@ def test_rk4_flight_equals_the_closed_form_of_the_papers_law() -> None:
         # RK4 at 1/240 s on a smooth flight, events by the secant rule: far below a millimetre
         assert np.allclose(a.bounce_m, b.bounce_m, atol=1e-6, equal_nan=True)
         assert np.allclose(a.crossing_m, b.crossing_m, atol=1e-6, equal_nan=True)
+        # the velocity there (what the aim planner's strike prior reflects off the paddle): RK4's error, far below 1 mm/s
+        assert np.allclose(a.crossing_v_m_s, b.crossing_v_m_s, atol=1e-6, equal_nan=True)
         assert a.net_z_m == pytest.approx(b.net_z_m, abs=1e-4)  # linear interpolation within a step (4 mm of x)
 
 

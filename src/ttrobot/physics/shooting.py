@@ -18,7 +18,7 @@ plain floats costs ~3 ms per flight, a few times less than solve_ivp's event mac
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -40,6 +40,8 @@ class Flight:
     """Height of the ball's centre where it passes over the net's plane (x = table length / 2)."""
     bounces: int
     """Table contacts before the crossing (0 or 1: the integration stops at a second)."""
+    crossing_v_m_s: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    """The ball's velocity where it crosses x = a, shape (3,) (what a strike meets)."""
 
 
 @dataclass(frozen=True)
@@ -154,8 +156,8 @@ class FlightModel:
                 p, v, w, t = (pb[0], pb[1], r), tuple(float(x) for x in vo), tuple(float(x) for x in wo), t + s
                 continue
             if pn[0] <= a_x:
-                s, pc, _, _ = self._to_event(p, v, w, h, lambda q: q[0] - a_x)
-                return Flight(bounce, t_b, np.array(pc), t + s, net_z, bounces)
+                s, pc, vc, _ = self._to_event(p, v, w, h, lambda q: q[0] - a_x)
+                return Flight(bounce, t_b, np.array(pc), t + s, net_z, bounces, np.array(vc))
             p, v, w, t = pn, vn, wn, t + h
         return Flight(bounce, t_b, nan3, math.nan, net_z, bounces)
 
@@ -201,8 +203,8 @@ class FlightModel:
         if math.isfinite(t_net) and t_net < t_b:
             net_z = float(pos(p0, v0, t_net)[0][2])
         if t_plane <= t_b:
-            return Flight(nan3, math.nan, pos(p0, v0, t_plane)[0] if math.isfinite(t_plane) else nan3,
-                          t_plane if math.isfinite(t_plane) else math.nan, net_z, 0)
+            pc, vc = pos(p0, v0, t_plane) if math.isfinite(t_plane) else (nan3, nan3)
+            return Flight(nan3, math.nan, pc, t_plane if math.isfinite(t_plane) else math.nan, net_z, 0, vc)
         pb, vb = pos(p0, v0, t_b)
         pb[2] = r
         vo, _ = self.table.apply(vb, w0)
@@ -215,7 +217,8 @@ class FlightModel:
             return Flight(pb, t_b, nan3, math.nan, net_z, 1)
         if t_at_floor(pb + np.array([0.0, 0.0, 1e-12]), vo, 1e-9) < t2:
             return Flight(pb, t_b, nan3, math.nan, net_z, 2)
-        return Flight(pb, t_b, pos(pb, vo, t2)[0], t_b + t2, net_z, 1)
+        pc, vc = pos(pb, vo, t2)
+        return Flight(pb, t_b, pc, t_b + t2, net_z, 1, vc)
 
 
 def _guesses(p0: np.ndarray, w0: np.ndarray, bounce_x_m: float, cross_y_m: float, cross_z_m: float,

@@ -8,8 +8,12 @@ action lands in one place), and inverts it by search when it decides:
 * the **action** is the paddle's orientation offset from the base pre-strike rotation (yaw about the
   world's z, tilt about the handle: :func:`ttrobot.planning.kinematics.offset_rotation`) and the
   wrist velocities omega4..6;
+* a **physics prior** (:mod:`ttrobot.strike.aim_prior`) computes the landing and the height at the net of
+  every action from the ball reflected off the moving paddle (the incoming velocity flown by the world's
+  flight model from the first camera sample and v0; the contact-ready pose by IK; the hitting controller's
+  swing; restitution and friction fitted to the strike data);
 * the **landing model** is a small ensemble of MLPs (``[strike] aim_ensemble`` seeds, averaged),
-  (v0, p_s, action) -> landing point p_L (x, y) on z = r, trained
+  (v0, p_s, action, the prior's landing and net height) -> the landing's residual from the prior (x, y), trained
   in PyTorch on the strike data (which vary both; :mod:`ttrobot.strike.aim_train`) and run in
   numpy here; its weights are safetensors beside a JSON card (no code runs on load);
 * a **net clearance model** (the same MLP, over every strike that reached the net, those that
@@ -39,14 +43,17 @@ from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files, read_model_card
 from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset, mirror_y_m
+from ttrobot.strike.aim_prior import CONSTANTS, PRIOR_OUTPUTS, StrikePrior, incoming_velocity
 from ttrobot.strike.features import strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
 
 WEIGHTS_FILE = "aim.safetensors"
 CARD_FILE = "card.json"
-FORMAT = "ttrobot-strike-aim-1"
+FORMAT = "ttrobot-strike-aim-2"
+"""2: the physics prior's outputs are inputs, and both models learn the residual from the prior."""
 AIM_FEATURES: tuple[str, ...] = ("v0_x_m_s", "v0_y_m_s", "v0_z_m_s", "ps_y_m", "ps_z_m")
-"""What the robot knows of the ball when it decides: its v0 (eq. 1) and the striking point (y, z; x is the plane)."""
+"""What the robot knows of the ball when it decides: its v0 (eq. 1) and the striking point (y, z; x is the plane).
+More may be appended (a spin estimate): the models' inputs are these, then :data:`ACTIONS`, then :data:`PRIOR_OUTPUTS`."""
 ACTIONS: tuple[str, ...] = ("aim_yaw_rad", "aim_tilt_rad", "omega4_rad_s", "omega5_rad_s", "omega6_rad_s")
 """The action: the orientation offset (yaw, tilt) and the commanded wrist velocities."""
 AIM_OUTPUTS: tuple[str, ...] = ("pL_x_m", "pL_y_m")
@@ -56,6 +63,9 @@ _TENSORS: tuple[str, ...] = tuple(f"m0_{k}" for k in _MLP_TENSORS) + tuple(f"net
 _NET_COST = 400.0
 """Cost (m^2 per m^2) of the predicted height's shortfall below the net's top + r + ``[strike] aim_net_clearance_m``:
 3 cm too low weighs like 60 cm of aim."""
+_SPREAD_COST = 1.0
+"""Cost per m^2 of the landing ensemble's variance: an action its members disagree on by 20 cm weighs like 20 cm of aim
+(measured over 200 whole-table throws: the balls that went into the net or short had a spread of 25-40 cm, those returned 16)."""
 _TIE_COST_M2 = 1e-4
 """Cost (m^2) per unit of squared normalised distance from the action box's centre: 1 cm at the box's edge."""
 
@@ -83,10 +93,15 @@ class Ensemble:
         self.members = members
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
-        out = self.members[0](X)
-        for m in self.members[1:]:
-            out = out + m(X)
-        return out / len(self.members)
+        return self.spread(X)[0]
+
+    def spread(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The mean (n, k) and the members' variance about it summed over the outputs (n,): where they disagree the data
+        say little (the search keeps away from there)."""
+        outs = [m(X) for m in self.members]
+        mean = sum(outs[1:], outs[0]) / len(outs)
+        var = sum(np.sum((o - mean) ** 2, axis=1) for o in outs) / len(outs)
+        return mean, var
 
 
 def members(tensors: dict[str, np.ndarray]) -> Ensemble:
@@ -128,7 +143,9 @@ def load_weights(model_dir: Path, cfg: Config) -> tuple[dict[str, np.ndarray], d
         raise ModelError(f"the aim planner in {d} was trained for another world or other hitting-controller / pre-strike "
                          f"settings (world {card.get('world_hash')}, strike {card.get('strike_hash')}; this config's: "
                          f"{cfg.world_hash()}, {strike_hash(cfg)}); collect strike data and train it again with this config")
-    if list(card.get("features", [])) != list(AIM_FEATURES + ACTIONS) or list(card.get("outputs", [])) != list(AIM_OUTPUTS):
+    prior = card.get("prior", {})
+    if list(card.get("features", [])) != list(model_inputs()) or list(card.get("outputs", [])) != list(AIM_OUTPUTS) \
+            or list(prior.get("names", [])) != list(CONSTANTS) or len(prior.get("constants", [])) != len(CONSTANTS):
         raise ModelError(f"the aim planner in {d} has inputs {card.get('features')} / outputs {card.get('outputs')}; "
                          "train it again with this version")
     check_card_files(card, d, [WEIGHTS_FILE], retrain=f"`ttrobot train aim --data ... --out {d}`")
@@ -140,6 +157,11 @@ def load_weights(model_dir: Path, cfg: Config) -> tuple[dict[str, np.ndarray], d
     if missing:
         raise ModelError(f"{d / WEIGHTS_FILE} lacks tensors {missing}; train the aim planner again")
     return t, card
+
+
+def model_inputs() -> tuple[str, ...]:
+    """The landing and net models' inputs, in order: what is known of the ball, the action, the physics prior's outputs."""
+    return AIM_FEATURES + ACTIONS + PRIOR_OUTPUTS
 
 
 def _unit_sobol(n: int, d: int, seed: int) -> np.ndarray:
@@ -175,12 +197,21 @@ class AimPlanner:
         u = _unit_sobol(n, len(ACTIONS), seed=0)
         self.coarse = self.lo + u * (self.hi - self.lo)
         # the refinements: perturbations in [-1, 1]^d of the box's half-widths, at two shrinking scales
-        self.steps = [(2.0 * _unit_sobol(max(16, n // 4), len(ACTIONS), seed=s) - 1.0) * self.half * f
+        self.steps = [(2.0 * _unit_sobol(max(16, n // 8), len(ACTIONS), seed=s) - 1.0) * self.half * f
                       for s, f in ((1, 0.25), (2, 0.08))]
+        # stage C's: omega near stage A's choice, for an estimate that has moved a little since
+        self.local_steps = np.concatenate([np.zeros((1, len(ACTIONS)))] + [
+            (2.0 * _unit_sobol(32, len(ACTIONS), seed=s) - 1.0) * self.half * f for s, f in ((3, 0.08), (4, 0.03))])
+        self._chosen: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        """The actions stage A's search yielded (forehand frame), by target and offset: where stage C starts."""
         self._half_x = opponent_half(cfg).x_min_m
         self._z_net_min = cfg.net.height_m + cfg.ball.radius_m + cfg.strike.aim_net_clearance_m
         self._vmax = cfg.arm.max_velocity_rad_s[3:6]
         self._mirror_y = mirror_y_m(cfg)
+        self.prior = StrikePrior.from_config(cfg, tuple(card["prior"]["constants"]))
+        self._flight: Any = None
+        self._v_in_key: tuple[float, ...] | None = None
+        self._v_in = np.zeros(3)
 
     @classmethod
     def load(cls, model_dir: Path | str, cfg: Config) -> AimPlanner:
@@ -189,31 +220,63 @@ class AimPlanner:
         return cls(cfg, t, card, Path(model_dir))
 
     # ------------------------------------------------------------------ the search
-    def _cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray) -> np.ndarray:
-        X = np.empty((len(A), len(AIM_FEATURES) + len(ACTIONS)))
-        X[:, :len(AIM_FEATURES)] = ctx
-        X[:, len(AIM_FEATURES):] = A
-        d = self.model(X) - target
-        low = np.maximum(self._z_net_min - self.net(X)[:, 0], 0.0)
-        reg = np.sum(((A - self.center) / self.half) ** 2, axis=1)
-        return np.sum(d * d, axis=1) + _NET_COST * low * low + _TIE_COST_M2 * reg
+    def predict(self, ctx: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """Landing (x, y), height at the net and the landing ensemble's variance (m^2) (n, 4) of actions ``A`` (n, 5) for one
+        ball ``ctx`` (its features, then the incoming velocity (3,) and p_s (3,)): the physics prior plus the learned residuals."""
+        nf, na = len(AIM_FEATURES), len(ACTIONS)
+        pri = self.prior(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A)
+        X = np.empty((len(A), nf + na + len(PRIOR_OUTPUTS)))
+        X[:, :nf] = ctx[:nf]
+        X[:, nf:nf + na] = A
+        X[:, nf + na:] = pri
+        out = np.empty((len(A), 4))
+        mean, var = self.model.spread(X)
+        out[:, :2] = pri[:, :2] + mean
+        out[:, 2] = pri[:, 2] + self.net(X)[:, 0]
+        out[:, 3] = var
+        return out
 
-    def _refine(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, free: np.ndarray) -> np.ndarray:
-        best, best_c = a, float(self._cost(ctx, a[None, :], target)[0])
-        for step in self.steps:
+    def _cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The search's cost of actions ``A`` and their predicted landing (n, 2)."""
+        pred = self.predict(ctx, A)
+        d = pred[:, :2] - target
+        low = np.maximum(self._z_net_min - pred[:, 2], 0.0)
+        reg = np.sum(((A - self.center) / self.half) ** 2, axis=1)
+        return np.sum(d * d, axis=1) + _NET_COST * low * low + _SPREAD_COST * pred[:, 3] + _TIE_COST_M2 * reg, pred[:, :2]
+
+    def _refine(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, free: np.ndarray, cost: float,
+                pred: np.ndarray, steps: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        best, best_c, best_p = a, cost, pred
+        for step in self.steps if steps is None else steps:
             A = np.clip(best + step * free, self.lo, self.hi)
-            c = self._cost(ctx, A, target)
+            c, p = self._cost(ctx, A, target)
             i = int(np.argmin(c))
             if c[i] < best_c:
-                best, best_c = A[i], float(c[i])
-        return best
+                best, best_c, best_p = A[i], float(c[i]), p[i]
+        return best, best_p
 
-    def _aim(self, ctx: np.ndarray, a: np.ndarray) -> Aim:
-        X = np.concatenate([ctx, a])[None, :]
+    def _aim(self, a: np.ndarray, pred: np.ndarray) -> Aim:
         w = np.clip(a[2:5], -self._vmax, self._vmax)
-        return Aim(float(a[0]), float(a[1]), w, self.model(X)[0])
+        return Aim(float(a[0]), float(a[1]), w, np.asarray(pred, float).copy())
 
-    def _check(self, v0: Any, p_s: Any, p_L: Any, hand: Hand = Hand.FOREHAND) -> tuple[np.ndarray, np.ndarray] | Refusal:
+    def incoming(self, v0: np.ndarray, p_s: np.ndarray, p0: Any) -> np.ndarray:
+        """The ball's velocity at the plane (3,): the world's flight model from the first camera sample ``p0`` with v0
+        (kept for the next call with the same ball: stage C asks again); without ``p0``, from the launcher's x (see
+        :func:`ttrobot.strike.aim_prior.incoming_velocity`)."""
+        key = tuple(float(x) for x in v0) + tuple(float(x) for x in p_s) + \
+            (() if p0 is None else tuple(float(x) for x in np.asarray(p0, float).reshape(3)))
+        if key != self._v_in_key:
+            if self._flight is None:
+                from ttrobot.physics.shooting import FlightModel
+
+                self._flight = FlightModel.from_config(self.cfg)
+            x0 = float(np.mean(self.cfg.launcher.x_m))
+            self._v_in = incoming_velocity(self._flight, v0, p_s, None if p0 is None else np.asarray(p0, float).reshape(3), x0)
+            self._v_in_key = key
+        return self._v_in
+
+    def _check(self, v0: Any, p_s: Any, p_L: Any, hand: Hand = Hand.FOREHAND, p0: Any = None
+               ) -> tuple[np.ndarray, np.ndarray] | Refusal:
         try:
             v = np.asarray(v0, float).reshape(3)
             p = np.asarray(p_s, float).reshape(3)
@@ -228,9 +291,21 @@ class AimPlanner:
         tab = self.cfg.table
         if not (self._half_x < t[0] <= tab.length_m and 0.0 <= t[1] <= tab.width_m):  # False for NaN too
             return Refusal("bad_target", f"landing target p_L = {p_L!r} is not on the opponent's half of the table")
+        if p0 is not None:
+            try:
+                p0 = np.asarray(p0, float).reshape(3)
+            except (TypeError, ValueError):
+                return Refusal("bad_input", f"the first camera sample p0 {p0!r} must be a finite vector of 3 (m)")
+            if not np.all(np.isfinite(p0)):
+                return Refusal("bad_input", f"the first camera sample p0 {p0!r} must be a finite vector of 3 (m)")
+        vin = self.incoming(v, p, p0)
+        if not np.all(np.isfinite(vin)):
+            return Refusal("bad_input", f"the ball of v0 {v.tolist()} never reaches the striking plane in the flight model")
         if hand is Hand.BACKHAND:  # the forehand strike this one mirrors (planning/hands.py)
-            return np.array([v[0], -v[1], v[2], 2.0 * self._mirror_y - p[1], p[2]]), np.array([t[0], 2.0 * self._mirror_y - t[1]])
-        return np.array([v[0], v[1], v[2], p[1], p[2]]), t
+            m = 2.0 * self._mirror_y
+            return (np.array([v[0], -v[1], v[2], m - p[1], p[2], vin[0], -vin[1], vin[2], p[0], m - p[1], p[2]]),
+                    np.array([t[0], m - t[1]]))
+        return np.array([v[0], v[1], v[2], p[1], p[2], vin[0], vin[1], vin[2], p[0], p[1], p[2]]), t
 
     def _as_hand(self, aim: Aim, hand: Hand) -> Aim:
         """A forehand's action as ``hand``'s: a backhand strikes its mirror (offset and J4, J6 turned, landing's y mirrored)."""
@@ -240,18 +315,22 @@ class AimPlanner:
         pL = np.array([aim.predicted_pL_m[0], 2.0 * self._mirror_y - aim.predicted_pL_m[1]])
         return Aim(yaw, tilt, aim.omega_rad_s * OMEGA_MIRROR, pL)
 
-    def aims(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, k: int = 4, hand: Hand = Hand.FOREHAND) -> Iterator[Aim] | Refusal:
+    def aims(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, k: int = 4, hand: Hand = Hand.FOREHAND,
+             p0_m: Any = None) -> Iterator[Aim] | Refusal:
         """Up to ``k`` actions for the target, best first, each with an orientation at least 0.1 rad from those before.
 
         Stage A takes the first whose orientation the arm reaches at p_s. ``hand``: the pre-strike pose the
-        offsets turn (a backhand is searched as the forehand strike it mirrors). A Refusal for bad input.
+        offsets turn (a backhand is searched as the forehand strike it mirrors). ``p0_m``: the first camera sample,
+        where the prior's flight starts (the estimate's ``p0_m``). A Refusal for bad input.
         """
-        chk = self._check(v0_m_s, p_s_m, p_L_m, hand)
+        chk = self._check(v0_m_s, p_s_m, p_L_m, hand, p0_m)
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
-        order = np.argsort(self._cost(ctx, self.coarse, target), kind="stable")
+        cost, pred = self._cost(ctx, self.coarse, target)
+        order = np.argsort(cost, kind="stable")
         free = np.ones(len(ACTIONS))
+        self._chosen.clear()
 
         def gen() -> Iterator[Aim]:
             tried: list[np.ndarray] = []
@@ -260,36 +339,54 @@ class AimPlanner:
                 if any(float(np.max(np.abs(a[:2] - o))) < 0.1 for o in tried):
                     continue
                 tried.append(a[:2])
-                yield self._as_hand(self._aim(ctx, self._refine(ctx, a, target, free)), hand)
+                best, p = self._refine(ctx, a, target, free, float(cost[i]), pred[i])
+                # stage C starts from here (try_plan with this offset)
+                self._chosen[self._key(target, (float(best[0]), float(best[1])))] = (ctx.copy(), best.copy(), p.copy())
+                yield self._as_hand(self._aim(best, p), hand)
                 if len(tried) >= k:
                     return
 
         return gen()
 
     def try_plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, offset: tuple[float, float] | None = None,
-                 hand: Hand = Hand.FOREHAND) -> np.ndarray | Refusal:
+                 hand: Hand = Hand.FOREHAND, p0_m: Any = None) -> np.ndarray | Refusal:
         """omega4..6 (3,) for the target with the orientation ``offset`` (yaw, tilt, from ``hand``'s base pose) held;
         the best action's without one. A backhand is planned as the forehand strike it mirrors.
 
         Never raises (for the control loop); bad input gives a Refusal.
         """
-        chk = self._check(v0_m_s, p_s_m, p_L_m, hand)
+        chk = self._check(v0_m_s, p_s_m, p_L_m, hand, p0_m)
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
         A = self.coarse
         free = np.ones(len(ACTIONS))
         if offset is not None:
-            A = A.copy()
-            A[:, 0], A[:, 1] = mirror_offset(offset) if hand is Hand.BACKHAND else offset
+            off = mirror_offset(offset) if hand is Hand.BACKHAND else (float(offset[0]), float(offset[1]))
             free[:2] = 0.0
-        c = self._cost(ctx, A, target)
-        a = self._refine(ctx, A[int(np.argmin(c))], target, free)
-        return self._as_hand(self._aim(ctx, a), hand).omega_rad_s
+            known = self._chosen.get(self._key(target, off))
+            if known is not None:  # stage C after stage A's search: omega again for the latest estimate, from stage A's
+                ctx0, a0, p0 = known
+                if np.array_equal(ctx0, ctx):
+                    return self._as_hand(self._aim(a0, p0), hand).omega_rad_s
+                A = np.clip(a0 + self.local_steps * free, self.lo, self.hi)  # row 0: stage A's own
+                c, pred = self._cost(ctx, A, target)
+                i = int(np.argmin(c))
+                return self._as_hand(self._aim(A[i], pred[i]), hand).omega_rad_s
+            A = A.copy()  # no search before: omega alone over the candidates
+            A[:, 0], A[:, 1] = off
+        c, pred = self._cost(ctx, A, target)
+        i = int(np.argmin(c))
+        best, p = self._refine(ctx, A[i], target, free, float(c[i]), pred[i])
+        return self._as_hand(self._aim(best, p), hand).omega_rad_s
 
-    def plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any) -> Aim:
+    @staticmethod
+    def _key(target: np.ndarray, offset: tuple[float, float]) -> tuple[float, ...]:
+        return (float(target[0]), float(target[1]), round(offset[0], 12), round(offset[1], 12))
+
+    def plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, p0_m: Any = None) -> Aim:
         """The best action for the target (outside the control loop: InputError on bad input)."""
-        out = self.aims(v0_m_s, p_s_m, p_L_m, k=1)
+        out = self.aims(v0_m_s, p_s_m, p_L_m, k=1, p0_m=p0_m)
         if isinstance(out, Refusal):
             if out.reason == "bad_target":
                 check_target(self.cfg, np.asarray(p_L_m, float))

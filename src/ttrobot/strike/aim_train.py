@@ -1,5 +1,9 @@
-"""`ttrobot train aim`: fit the aim planner's landing model (v0, p_s, orientation offset, omega) -> p_L in PyTorch.
+"""`ttrobot train aim`: fit the aim planner's physics prior and its landing model (v0, p_s, offset, omega, prior) -> p_L.
 
+First the physics prior's four constants (:mod:`ttrobot.strike.aim_prior`: the wrist's acceleration, the paddle's
+restitution and friction) are fitted to the training split's landings by least squares; then the MLPs learn the
+residual of the landing (and of the net height) from the prior, with the prior's outputs as inputs too. Several data
+sets can be learnt as one (``--data A B``: the narrow launcher's strikes and the whole table's, one planner for both).
 The rows are the strikes that met the ball and came down on z = r without touching the net
 (:func:`ttrobot.strike.features.training_mask` over every orientation, the base pose's rows too).
 ``[strike] aim_ensemble`` MLPs (seeds in a row) with two tanh layers of ``aim_hidden`` units learn the
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +31,8 @@ from ttrobot.errors import DataError
 from ttrobot.files import atomic_path, card_files, sha256_file, write_json
 from ttrobot.models import AIM_DIR, created_utc, model_dir
 from ttrobot.planning.hands import OMEGA_MIRROR, mirror_y_m
-from ttrobot.strike.aim import ACTIONS, AIM_FEATURES, AIM_OUTPUTS, CARD_FILE, FORMAT, WEIGHTS_FILE, LandingMLP, members
+from ttrobot.strike.aim import ACTIONS, AIM_FEATURES, AIM_OUTPUTS, CARD_FILE, FORMAT, WEIGHTS_FILE, LandingMLP, members, model_inputs
+from ttrobot.strike.aim_prior import CONSTANTS, StrikePrior, fit_constants
 from ttrobot.strike.baselines import split_indices
 from ttrobot.strike.features import strike_hash, training_mask
 
@@ -34,44 +40,68 @@ MIN_ROWS = 30
 """Fewer usable strikes than this cannot teach a landing model anything (it takes hundreds to aim well: see the card's metrics)."""
 
 
-def _mirror_backhand(cols: dict[str, Any], m: np.ndarray, X: np.ndarray, Y: np.ndarray | None, cfg: Config) -> None:
-    """Backhand rows (column ``hand``) as the forehand strikes they mirror in y = the base's (planning/hands.py):
-    v0_y negated, p_s's y and the landing's y mirrored, the aim offset's yaw and tilt and J4 and J6 negated, so one
-    model learns both hands (in place)."""
-    if "hand" not in cols:
-        return
-    back = np.asarray(cols["hand"])[m] == "backhand"
-    if not back.any():
-        return
-    y0 = mirror_y_m(cfg)
-    nf = len(AIM_FEATURES)
-    X[back, 1] = -X[back, 1]  # v0_y
-    X[back, 3] = 2.0 * y0 - X[back, 3]  # ps_y
-    X[back, nf:nf + 2] = -X[back, nf:nf + 2]  # yaw, tilt
-    X[back, nf + 2:] = X[back, nf + 2:] * OMEGA_MIRROR
-    if Y is not None:
-        Y[back, 1] = 2.0 * y0 - Y[back, 1]
+def _concat(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """The columns of several strike data sets as one (the columns they all have)."""
+    keys = [k for k in parts[0] if all(k in p for p in parts[1:])]
+    return {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in keys}
 
 
-def aim_xy(cols: dict[str, Any], cfg: Config) -> tuple[np.ndarray, np.ndarray]:
-    """Inputs X (n, 10: :data:`AIM_FEATURES` + :data:`ACTIONS`) and landings Y (n, 2) of the usable rows (backhands
-    as the forehands they mirror)."""
-    m = training_mask(cols, base_only=False)
+def ball_rows(cols: dict[str, Any], m: np.ndarray, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For the rows in ``m``: the models' ball and action inputs X (n, :data:`AIM_FEATURES` + :data:`ACTIONS`), the
+    incoming velocity at the plane (n, 3; the world's flight model from camera sample 0 with v0, as the planner
+    computes it) and p_s (n, 3), backhand rows given as the forehand strikes they mirror in y = the base's
+    (planning/hands.py: v0_y, the velocity's y negated, p_s's y mirrored, yaw, tilt, J4 and J6 negated)."""
+    from ttrobot.physics.shooting import FlightModel
+
     X = np.column_stack([np.asarray(cols[c], float)[m] for c in AIM_FEATURES + ACTIONS])
+    PS = np.column_stack([np.asarray(cols[f"ps_{a}_m"], float)[m] for a in "xyz"])
+    P0 = np.column_stack([np.asarray(cols[f"p0_{a}_m"], float)[m] for a in "xyz"])
+    V0 = np.column_stack([np.asarray(cols[f"v0_{a}_m_s"], float)[m] for a in "xyz"])
+    fm = FlightModel.from_config(cfg)
+    VIN = np.array([fm.fly(p, v).crossing_v_m_s if np.all(np.isfinite(p)) and np.all(np.isfinite(v)) else np.full(3, np.nan)
+                    for p, v in zip(P0, V0)]).reshape(-1, 3)
+    if "hand" in cols:
+        back = np.asarray(cols["hand"])[m] == "backhand"
+        if back.any():
+            y0 = mirror_y_m(cfg)
+            nf = len(AIM_FEATURES)
+            X[back, 1] = -X[back, 1]  # v0_y
+            X[back, 3] = 2.0 * y0 - X[back, 3]  # ps_y
+            X[back, nf:nf + 2] = -X[back, nf:nf + 2]  # yaw, tilt
+            X[back, nf + 2:] = X[back, nf + 2:] * OMEGA_MIRROR
+            VIN[back, 1] = -VIN[back, 1]
+            PS[back, 1] = 2.0 * y0 - PS[back, 1]
+    return X, VIN, PS
+
+
+def landing_rows(cols: dict[str, Any], cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The landing model's rows (:func:`~ttrobot.strike.features.training_mask` over every orientation): X, incoming
+    velocity, p_s (see :func:`ball_rows`), the landings Y (n, 2), backhands mirrored, and the rows' indices in ``cols``;
+    rows the flight model cannot fly (no crossing) are left out."""
+    m = training_mask(cols, base_only=False)
+    X, VIN, PS = ball_rows(cols, m, cfg)
     Y = np.column_stack([np.asarray(cols[c], float)[m] for c in AIM_OUTPUTS])
-    _mirror_backhand(cols, m, X, Y, cfg)
-    return X, Y
+    if "hand" in cols:
+        back = np.asarray(cols["hand"])[m] == "backhand"
+        Y[back, 1] = 2.0 * mirror_y_m(cfg) - Y[back, 1]
+    fin = np.all(np.isfinite(VIN), axis=1)
+    return X[fin], VIN[fin], PS[fin], Y[fin], np.flatnonzero(m)[fin]
 
 
-def clearance_xy(cols: dict[str, Any], cfg: Config) -> tuple[np.ndarray, np.ndarray]:
-    """Inputs X (n, 10) and the ball's height at the net's front plane Y (n, 1) of every strike that met the ball
-    and reached the net (those that touched it too: their heights say how low is too low; backhands mirrored)."""
+def clearance_rows(cols: dict[str, Any], cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The net model's rows: every strike that met the ball and reached the net (those that touched it too: their
+    heights say how low is too low), as :func:`ball_rows`, and the ball's height at the net's front plane (n,)."""
     ok = (np.asarray(cols["status"]) == "ok") & np.asarray(cols["contact"], bool)
-    X = np.column_stack([np.asarray(cols[c], float)[ok] for c in AIM_FEATURES + ACTIONS])
-    Y = np.asarray(cols["z_net_m"], float)[ok][:, None]
-    _mirror_backhand(cols, ok, X, None, cfg)
-    fin = np.all(np.isfinite(X), axis=1) & np.isfinite(Y[:, 0])
-    return X[fin], Y[fin]
+    X, VIN, PS = ball_rows(cols, ok, cfg)
+    Z = np.asarray(cols["z_net_m"], float)[ok]
+    fin = np.all(np.isfinite(X), axis=1) & np.isfinite(Z) & np.all(np.isfinite(VIN), axis=1)
+    return X[fin], VIN[fin], PS[fin], Z[fin]
+
+
+def with_prior(prior: StrikePrior, X: np.ndarray, VIN: np.ndarray, PS: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The models' inputs (X, then the prior's outputs: :func:`ttrobot.strike.aim.model_inputs`) and the prior (n, 3)."""
+    pri = prior.batch(VIN, PS, X[:, len(AIM_FEATURES):])
+    return np.column_stack([X, pri]), pri
 
 
 def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int) -> dict[str, np.ndarray]:
@@ -116,58 +146,90 @@ def fit_ensemble(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: i
     return out
 
 
-def landing_errors(t: dict[str, np.ndarray], X: np.ndarray, Y: np.ndarray) -> dict[str, float]:
-    """Median, p90 and max distance (m) between the ensemble's landings and the true ones."""
-    e = np.hypot(*(members(t)(X) - Y).T)
+def landing_errors(t: dict[str, np.ndarray], X: np.ndarray, Y: np.ndarray, base: np.ndarray | None = None) -> dict[str, float]:
+    """Median, p90 and max distance (m) between the ensemble's landings (plus ``base``, the prior's, if given) and the true ones."""
+    P = members(t)(X) + (0.0 if base is None else base)
+    e = np.hypot(*(P - Y).T)
     return {"median_m": float(np.median(e)), "p90_m": float(np.percentile(e, 90)), "max_m": float(np.max(e))}
 
 
-def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
-    """Fit, evaluate on the held-out share, refit on all rows, write; returns the card (also ``out/card.json``)."""
+def _errors(e: np.ndarray) -> dict[str, float]:
+    e = e[np.isfinite(e)]
+    return {"median_m": float(np.median(e)), "p90_m": float(np.percentile(e, 90))} if len(e) else {}
+
+
+def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0) -> dict[str, Any]:
+    """Fit, evaluate on the held-out share, refit on all rows, write; returns the card (also ``out/card.json``).
+
+    ``data``: one strike data set or several (e.g. the narrow launcher's and the whole table's: one planner for both),
+    learnt as one. The prior's constants are fitted on the training split's landings (so the held-out figures are
+    honest) and shipped as fitted.
+    """
     from safetensors.numpy import save_file
 
     from ttrobot.data.strike import read_strike_data
 
-    cols, meta = read_strike_data(data, cfg)
-    X, Y = aim_xy(cols, cfg)
+    paths = [Path(data)] if isinstance(data, (str, Path)) else [Path(d) for d in data]
+    read = [read_strike_data(p, cfg) for p in paths]
+    cols = _concat([{**c, "_data": np.full(len(c["throw"]), i)} for i, (c, _) in enumerate(read)])
+    X, VIN, PS, Y, rows = landing_rows(cols, cfg)
     if len(X) < MIN_ROWS:
-        raise DataError(f"{data} has only {len(X)} usable strikes (paddle contact, landed, no net) of {len(cols['throw'])}; "
-                        f"collect more (at least {MIN_ROWS})")
+        raise DataError(f"{', '.join(map(str, paths))} hold only {len(X)} usable strikes (paddle contact, landed, no net) of "
+                        f"{len(cols['throw'])}; collect more (at least {MIN_ROWS})")
     sc = cfg.strike
     tr, te = split_indices(len(X), sc.test_fraction, seed)
     t0 = time.perf_counter()
-    held = fit_ensemble(X[tr], Y[tr], sc.aim_hidden, sc.aim_epochs, seed, sc.aim_ensemble)
-    metrics: dict[str, Any] = {"test": landing_errors(held, X[te], Y[te]), "train": landing_errors(held, X[tr], Y[tr])}
+    prior = StrikePrior.from_config(cfg)
+    constants, prior_fit = fit_constants(prior, VIN[tr], PS[tr], X[tr, len(AIM_FEATURES):], None, Y[tr])
+    prior = StrikePrior.from_config(cfg, constants)
+    XP, pri = with_prior(prior, X, VIN, PS)
+    R = Y - pri[:, :2]  # the landing model learns what the prior leaves out
+    held = fit_ensemble(XP[tr], R[tr], sc.aim_hidden, sc.aim_epochs, seed, sc.aim_ensemble)
+    metrics: dict[str, Any] = {"test": landing_errors(held, XP[te], Y[te], pri[te, :2]),
+                               "train": landing_errors(held, XP[tr], Y[tr], pri[tr, :2]),
+                               "prior_alone_test": _errors(np.hypot(*(pri[te, :2] - Y[te]).T))}
+    if len(paths) > 1:  # each data set's own held-out figure (e.g. each launcher's)
+        src = np.asarray(cols["_data"])[rows][te]
+        e = np.hypot(*(members(held)(XP[te]) + pri[te, :2] - Y[te]).T)
+        metrics["test_by_data"] = [{"path": str(p), "rows": int(np.sum(src == i)), **_errors(e[src == i])} for i, p in enumerate(paths)]
     # the shipped ensemble learns from every row (the metrics above are of the same fit on the training split)
-    tensors = fit_ensemble(X, Y, sc.aim_hidden, sc.aim_epochs, seed, sc.aim_ensemble)
+    tensors = fit_ensemble(XP, R, sc.aim_hidden, sc.aim_epochs, seed, sc.aim_ensemble)
     # the net: how high the ball passes it, over every strike that reached it (the landing model never sees net balls)
-    XN, YN = clearance_xy(cols, cfg)
+    XN, VN, PN, ZN = clearance_rows(cols, cfg)
+    XNP, pn = with_prior(prior, XN, VN, PN)
+    RN = (ZN - pn[:, 2])[:, None]
     ntr, nte = split_indices(len(XN), sc.test_fraction, seed)
-    clear = fit(XN[ntr], YN[ntr], sc.aim_hidden, sc.aim_epochs, seed)
-    e = np.abs(LandingMLP(clear)(XN[nte])[:, 0] - YN[nte, 0])
-    metrics["net_clearance"] = {"test_rows": int(len(nte)), "mae_m": float(np.mean(e)), "p90_abs_m": float(np.percentile(e, 90))}
-    clear = fit(XN, YN, sc.aim_hidden, sc.aim_epochs, seed)
+    clear = fit(XNP[ntr], RN[ntr], sc.aim_hidden, sc.aim_epochs, seed)
+    e = np.abs(LandingMLP(clear)(XNP[nte])[:, 0] - RN[nte, 0])
+    metrics["net_clearance"] = {"test_rows": int(len(nte)), "mae_m": float(np.mean(e)), "p90_abs_m": float(np.percentile(e, 90)),
+                                "prior_alone_mae_m": float(np.mean(np.abs(RN[nte, 0])))}
+    clear = fit(XNP, RN, sc.aim_hidden, sc.aim_epochs, seed)
     tensors.update({f"net_{k}": v for k, v in clear.items()})
     fit_s = time.perf_counter() - t0
     A = X[:, len(AIM_FEATURES):]
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / WEIGHTS_FILE) as tmp:
         save_file(tensors, str(tmp))
+    datasets = [{"path": str(p), "sha256": sha256_file(p), "seed": meta.get("ttrobot.seed"), "throws": meta.get("ttrobot.throws"),
+                 "strike_point_source": meta.get("ttrobot.strike_point_source")}
+                for p, (_, meta) in zip(paths, read)]
     card = {
         "format": FORMAT,
-        "model": f"{sc.aim_ensemble} x MLP {X.shape[1]} -> {sc.aim_hidden} tanh -> {sc.aim_hidden} tanh -> 2 (landing x, y), "
-                 "averaged, with a net clearance model; searched over actions",
-        "features": list(AIM_FEATURES + ACTIONS),
+        "model": f"physics prior (ball reflected off the moving paddle, flown to the table) + {sc.aim_ensemble} x MLP "
+                 f"{XP.shape[1]} -> {sc.aim_hidden} tanh -> {sc.aim_hidden} tanh -> 2 (the landing's residual from the prior), "
+                 "averaged, with a net clearance model (residual too); searched over actions",
+        "features": list(model_inputs()),
         "outputs": list(AIM_OUTPUTS),
         "world_hash": cfg.world_hash(),
         "conditions_hash": cfg.conditions_hash(),
         "conditions": cfg.conditions(),
         "strike_hash": strike_hash(cfg),
         "config_hash": cfg.hash(),
-        "dataset": {"path": str(data), "sha256": sha256_file(Path(data)), "seed": meta.get("ttrobot.seed"),
-                    "throws": meta.get("ttrobot.throws"), "strike_point_source": meta.get("ttrobot.strike_point_source")},
+        "dataset": datasets[0],
+        "datasets": datasets,
         "train_rows": int(len(X)),
         "action_box": {"names": list(ACTIONS), "low": A.min(axis=0).tolist(), "high": A.max(axis=0).tolist()},
+        "prior": {"names": list(CONSTANTS), "constants": list(constants), "fit_train": prior_fit},
         "split": {"test_fraction": sc.test_fraction, "seed": seed, "train": int(len(tr)), "test": int(len(te))},
         "training": {"hidden": sc.aim_hidden, "epochs": sc.aim_epochs, "optimizer": "Adam, lr 1e-2 cosine to 1e-4, full batch"},
         "metrics": metrics,
@@ -183,9 +245,14 @@ def train(cfg: Config, data: Path, out: Path, seed: int = 0) -> dict[str, Any]:
 def cli_train(args: argparse.Namespace, cfg: Config) -> int:
     t0 = time.perf_counter()
     out = model_dir(args, AIM_DIR)
-    card = train(cfg, Path(args.data), out, args.seed)
-    m = card["metrics"]["test"]
-    print(f"wrote {out}: landing model on {card['train_rows']} strikes in {time.perf_counter() - t0:.1f} s")
+    data = args.data if isinstance(args.data, list) else [args.data]
+    card = train(cfg, [Path(d) for d in data], out, args.seed)
+    m, pa = card["metrics"]["test"], card["metrics"]["prior_alone_test"]
+    print(f"wrote {out}: physics prior + landing model on {card['train_rows']} strikes in {time.perf_counter() - t0:.1f} s")
     print(f"  held-out landing prediction error: median {100 * m['median_m']:.1f} cm, p90 {100 * m['p90_m']:.1f} cm, "
-          f"max {100 * m['max_m']:.1f} cm ({card['split']['test']} strikes)")
+          f"max {100 * m['max_m']:.1f} cm ({card['split']['test']} strikes); the prior alone: median "
+          f"{100 * pa.get('median_m', float('nan')):.1f} cm, p90 {100 * pa.get('p90_m', float('nan')):.1f} cm")
+    for d in card["metrics"].get("test_by_data", []):
+        print(f"    {d['path']}: median {100 * d.get('median_m', float('nan')):.1f} cm, p90 "
+              f"{100 * d.get('p90_m', float('nan')):.1f} cm ({d['rows']} strikes)")
     return 0

@@ -1,0 +1,293 @@
+"""The aim planner's physics prior: where a strike sends the ball, from the ball reflected off the moving paddle.
+
+The aim planner's learned landing model (:mod:`ttrobot.strike.aim`) needs hundreds of strikes to
+learn the map (ball, action) -> landing from scratch, and over the whole window (balls of 4-8 m/s
+crossing anywhere in it, both hands) it had not learnt it from 400 (30 cm held out). This prior
+computes the same map from what is known of the strike, for a batch of actions at once (numpy):
+
+1. **the ball** meets the plane x = a at p_s with the incoming velocity ``v_in`` (the world's own flight
+   model, :class:`ttrobot.physics.shooting.FlightModel`, flown from the first camera sample and v0);
+   near the plane it moves as ``b(t) = p_s + v_in (t - t_s)`` (gravity added to its velocity);
+2. **the paddle** waits at the contact-ready pose: IK of the blade centre at p_s with the action's rotation
+   (``offset_rotation(R_base, yaw, tilt)``), the branch nearest ``[agent] ready_q_rad`` (the planner's own
+   choice, collisions aside); the hitting controller starts J4-J6 at ``t_s - strike_lead_s`` and they
+   reach their commanded speeds at a constant acceleration ``alpha`` (fitted, below);
+3. **contact** is the time the ball's centre comes within ``r + thickness / 2`` of the moving face's plane
+   (Newton's method from the time it would reach the face at rest); the paddle's velocity there is the
+   joints' twist at the contact point;
+4. **the reflection** keeps the tangential relative velocity (less a fitted share ``k_t``, friction) and
+   reverses the normal one times the restitution ``e`` (fitted);
+5. **the flight** to the table is the paper's law in closed form (gravity and linear drag; the lab's
+   quadratic drag and Magnus are left to the learned residual): the landing (x, y) on z = r and the height
+   at the net's front plane.
+
+The four constants (``alpha`` of J4 and of J5-J6, ``e``, ``k_t``) are fitted by least squares to the
+strike data's landings at training (:func:`fit_constants`) and kept on the model's card. The landing
+model then learns only what this leaves out (the residual), which takes far fewer strikes and
+extrapolates with the physics. We wrote our own instead of simulating (PyBullet) because a decision
+scores ~800 actions in a few milliseconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ttrobot.config import Config
+from ttrobot.physics.shooting import FlightModel
+from ttrobot.planning.kinematics import ArmKinematics
+
+PRIOR_OUTPUTS: tuple[str, ...] = ("prior_pL_x_m", "prior_pL_y_m", "prior_z_net_m")
+"""What the prior gives per action: the landing (x, y) and the height at the net's front plane."""
+CONSTANTS: tuple[str, ...] = ("alpha4_rad_s2", "alpha56_rad_s2", "restitution", "friction")
+DEFAULT_CONSTANTS: tuple[float, ...] = (1500.0, 800.0, 0.75, 0.8)
+"""Starting values of the fit: J4's ~1500 rad/s^2 (control/hitting.py), the paddle's restitution and friction (config)."""
+_NEWTON = 3
+"""Newton steps on the contact time (measured on make run's 878 strikes: the prior's landing error the same as with a
+search on a 24-point grid of times, 12.7 cm median, at a sixth of the cost)."""
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (n, 3) arrays (numpy's ``cross`` costs several times more at these sizes)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
+@dataclass(frozen=True)
+class StrikePrior:
+    """The prior for one world (config) and a set of fitted constants."""
+
+    kin: ArmKinematics
+    R_base: np.ndarray
+    """The forehand's base pre-strike rotation (a backhand is planned as the forehand it mirrors)."""
+    q_ref: np.ndarray
+    lead_s: float
+    gap_m: float
+    """Ball centre to the face's plane at contact: r + blade thickness / 2."""
+    g: float
+    k_lin: float
+    r: float
+    x_net_front: float
+    kappa: float = 1.0
+    """The slip is cut at most by this share's inverse: 1 (to zero) where Bullet brakes the spin, 2.5 where the ball can roll."""
+    constants: tuple[float, ...] = DEFAULT_CONSTANTS
+
+    @classmethod
+    def from_config(cls, cfg: Config, constants: tuple[float, ...] | None = None) -> StrikePrior:
+        from ttrobot.physics.forces import BallAero
+        from ttrobot.planning.hands import Hand, hand_rotation
+
+        aero = BallAero.from_config(cfg)
+        return cls(ArmKinematics.from_config(cfg.arm), hand_rotation(cfg, Hand.FOREHAND), np.asarray(cfg.agent.ready_q_rad, float),
+                   cfg.control.strike_lead_s, cfg.ball.radius_m + cfg.arm.blade_thickness_m / 2, aero.g_m_s2, aero.k_lin_1_s,
+                   cfg.ball.radius_m, cfg.table.length_m / 2 - cfg.ball.radius_m - cfg.net.thickness_m / 2,
+                   kappa=1.0 if cfg.ball.rolling_friction * cfg.arm.paddle_lateral_friction > 0.0 else 2.5,
+                   constants=DEFAULT_CONSTANTS if constants is None else tuple(float(c) for c in constants))
+
+    # ------------------------------------------------------------------ the contact-ready pose, batched
+    def rotations(self, yaw: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+        """``Rz(yaw) R_base Rx(tilt)`` for arrays of offsets, shape (n, 3, 3)."""
+        cy, sy, ct, st = np.cos(yaw), np.sin(yaw), np.cos(tilt), np.sin(tilt)
+        n = len(yaw)
+        Rz = np.zeros((n, 3, 3))
+        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = cy, -sy, sy, cy, 1.0
+        Rx = np.zeros((n, 3, 3))
+        Rx[:, 0, 0], Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = 1.0, ct, -st, st, ct
+        return Rz @ self.R_base @ Rx
+
+    def ik(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """The IK branch nearest ``q_ref`` within the joint limits for the blade at ``p`` ((3,) or (n, 3)) with rotations R (n, 3, 3):
+        (n, 6); NaN rows where there is none (the same closed form as :meth:`ArmKinematics.ik_all`, batched)."""
+        k = self.kin
+        n = len(R)
+        W = np.atleast_2d(p) - k.paddle_offset_m * R[:, :, 0] - k.shoulder_m[None, :]
+        dx, dy, dz = W[:, 0], W[:, 1], W[:, 2]
+        L2, L3 = k.upper_arm_m, k.forearm_m
+        r_xy = np.hypot(dx, dy)
+        c3 = (r_xy ** 2 + dz ** 2 - L2 * L2 - L3 * L3) / (2 * L2 * L3)
+        reach = np.abs(c3) <= 1.0 + 1e-12
+        c3 = np.clip(c3, -1.0, 1.0)
+        q1f = np.arctan2(dy, dx)
+        sols = []
+        for q1, rr in ((q1f, r_xy), (q1f + np.pi, -r_xy)):
+            c1, s1 = np.cos(q1), np.sin(q1)
+            for q3 in (np.arccos(c3), -np.arccos(c3)):
+                q2 = np.arctan2(rr, dz) - np.arctan2(L3 * np.sin(q3), L2 + L3 * np.cos(q3))
+                ca, sa = np.cos(q2 + q3), np.sin(q2 + q3)
+                R03T = np.stack([np.stack([c1 * ca, s1 * ca, -sa], -1), np.stack([-s1, c1, np.zeros(n)], -1),
+                                 np.stack([c1 * sa, s1 * sa, ca], -1)], -2)
+                M = R03T @ R
+                a = np.arctan2(M[:, 1, 0], M[:, 0, 0])
+                b = np.arctan2(-M[:, 2, 0], np.hypot(M[:, 0, 0], M[:, 1, 0]))
+                c = np.arctan2(M[:, 2, 1], M[:, 2, 2])
+                for q4, q5, q6 in ((a, b, c), (a + np.pi, np.pi - b, c + np.pi)):
+                    sols.append(np.stack([q1, q2, q3, q4, q5, q6], -1))
+        Q = np.stack(sols, 1)  # (n, 8, 6)
+        Q = np.pi - np.mod(np.pi - Q, 2 * np.pi)
+        diff = Q - self.q_ref
+        shift = np.where(k.continuous, np.round(diff / (2 * np.pi)) * 2 * np.pi, 0.0)
+        Q = Q - shift
+        ok = np.all((Q >= k.lower_rad - 1e-9) & (Q <= k.upper_rad + 1e-9), axis=2) & reach[:, None]
+        cost = np.where(ok, np.sum((Q - self.q_ref) ** 2, axis=2), np.inf)
+        i = np.argmin(cost, axis=1)
+        out = Q[np.arange(n), i]
+        out[~np.isfinite(cost[np.arange(n), i])] = np.nan
+        return out
+
+    def ik_one(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """:meth:`ik` for one pose (6,) through the arm's scalar closed form (several times faster for one)."""
+        Q, _ = self.kin.ik_all(p, R)
+        if len(Q) == 0:
+            return np.full(6, np.nan)
+        Q = self.kin.nearest_copy(Q, self.q_ref)
+        return np.asarray(Q[int(np.argmin(np.sum((Q - self.q_ref) ** 2, axis=1)))], float)
+
+    # ------------------------------------------------------------------ the strike
+    def __call__(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None) -> np.ndarray:
+        """The prior (n, 3: landing x, y, height at the net) for one ball (``v_in`` (3,) at ``p_s`` (3,)) and actions
+        ``A`` (n, 5: yaw, tilt, omega4..6); ``q_cr`` (n, 6): the contact-ready poses if known (else IK)."""
+        return self.batch(np.broadcast_to(v_in, (len(A), 3)), np.broadcast_to(p_s, (len(A), 3)), A, q_cr)
+
+    def batch(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None,
+              constants: tuple[float, ...] | np.ndarray | None = None) -> np.ndarray:
+        """:meth:`__call__` with one ball per row (n, 3 each): the training rows."""
+        a4, a56, e, kt = self.constants if constants is None else constants
+        n = len(A)
+        if q_cr is None:
+            if n > 1 and np.all(A[:, :2] == A[0, :2]) and np.all(p_s == p_s[0]):  # stage C: the orientation is held
+                q_cr = np.repeat(self.ik_one(p_s[0], self.rotations(A[:1, 0], A[:1, 1])[0])[None, :], n, axis=0)
+            else:
+                q_cr = self.ik(p_s, self.rotations(A[:, 0], A[:, 1]))
+        w = A[:, 2:5]
+        alpha = np.array([a4, a56, a56])
+        T = np.abs(w) / alpha  # time to speed (n, 3)
+        sgn = np.sign(w)
+
+        def state(t: np.ndarray) -> tuple[np.ndarray, ...]:
+            """The blade centre, face normal, wrist centre and angular velocity at times t (n,) relative to t_s."""
+            tau = np.maximum(t + self.lead_s, 0.0)[:, None]  # time since the trigger
+            qd = sgn * np.minimum(np.abs(w), alpha * tau)
+            Qc = q_cr.copy()
+            Qc[:, 3:6] += sgn * np.where(tau < T, 0.5 * alpha * tau ** 2, np.abs(w) * (tau - 0.5 * T))
+            f = self.kin.frames(Qc)
+            R_fore = f["R_fore"]
+            # J4 about the forearm, J5 about R_fore Rz(q4)'s y, J6 about R_fore Rz(q4) Ry(q5)'s x, all through the wrist
+            c4, s4, c5, s5 = (x[:, None] for x in (np.cos(Qc[:, 3]), np.sin(Qc[:, 3]), np.cos(Qc[:, 4]), np.sin(Qc[:, 4])))
+            ax4 = R_fore[:, :, 2]
+            ax5 = R_fore[:, :, 1] * c4 - R_fore[:, :, 0] * s4
+            ax6 = (R_fore[:, :, 0] * c4 + R_fore[:, :, 1] * s4) * c5 - ax4 * s5
+            om = ax4 * qd[:, 0:1] + ax5 * qd[:, 1:2] + ax6 * qd[:, 2:3]
+            return f["paddle"], f["R_paddle"][:, :, 2], f["wrist"], om
+
+        def ball(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            b = p_s + v_in * t[:, None]
+            b[:, 2] -= 0.5 * self.g * t ** 2
+            vb = v_in.copy()
+            vb[:, 2] -= self.g * t
+            return b, vb
+
+        # the contact: the ball's centre reaches r + thickness / 2 from the moving face's plane. Newton on that gap
+        # from the time it would reach the face at rest (the gap falls as the ball comes and the face swings to it)
+        P, N, W, om = state(np.full(n, -self.lead_s))  # at rest until the trigger
+        vn0 = _dot(v_in, N)
+        t_c = np.clip(self.gap_m / np.where(vn0 < -1e-3, vn0, -1e-3), -self.lead_s - 0.03, 0.03)
+        for _ in range(_NEWTON):
+            P, N, W, om = state(t_c)
+            b, vb = ball(t_c)
+            gap = _dot(b - P, N) - self.gap_m
+            rate = _dot(vb - _cross(om, P - W), N) + _dot(b - P, _cross(om, N))
+            t_c = np.clip(t_c - gap / np.where(rate < -1e-3, rate, -1e-3), -self.lead_s - 0.03, 0.03)
+        _, n_c, wrist, omega = state(t_c)
+        b_c, v_b = ball(t_c)
+        c_pt = b_c - self.r * n_c
+        v_p = _cross(omega, c_pt - wrist)
+        rel = v_b - v_p
+        vn = _dot(rel, n_c)[:, None]
+        tang = rel - vn * n_c
+        # Coulomb friction at the contact (the incoming spin left out): the slip shrinks by mu (1 + e) |v_n|, at most
+        # to zero (Bullet brakes the paper ball's spin at a contact: it never leaves rolling; tangential_loss = mu)
+        u = np.linalg.norm(tang, axis=1, keepdims=True)
+        mag = np.minimum(kt * (1.0 + e) * np.abs(vn), u / self.kappa)
+        out = v_p + tang * (1.0 - mag / np.maximum(u, 1e-9)) - e * vn * n_c
+        return self._fly(b_c, out)
+
+    def _fly(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Landing (x, y) on z = r and height at the net's front plane of flights from ``p`` with ``v`` (n, 3 each)."""
+        g, k, r = self.g, self.k_lin, self.r
+        vt = -g / k if k else 0.0
+
+        def z_at(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            if k == 0.0:
+                return p[:, 2] + v[:, 2] * t - 0.5 * g * t * t, v[:, 2] - g * t
+            ek = np.exp(-k * t)
+            return p[:, 2] + vt * t + (v[:, 2] - vt) * (1.0 - ek) / k, vt + (v[:, 2] - vt) * ek
+
+        disc = np.maximum(v[:, 2] ** 2 + 2.0 * g * np.maximum(p[:, 2] - r, 0.0), 0.0)
+        t = (v[:, 2] + np.sqrt(disc)) / g
+        for _ in range(6):  # Newton from the drag-free root (z is concave in t)
+            z, vz = z_at(t)
+            t = t - (z - r) / np.where(np.abs(vz) > 1e-6, vz, -1e-6)
+        t = np.maximum(t, 0.0)
+        fx = (1.0 - np.exp(-k * t)) / k if k else t
+        land = p[:, :2] + v[:, :2] * fx[:, None]
+        # the net's front plane: x(t) = p_x + v_x (1 - e^{-kt}) / k
+        dx = self.x_net_front - p[:, 0]
+        vx = np.where(v[:, 0] > 1e-3, v[:, 0], 1e-3)
+        u = 1.0 - k * dx / vx if k else np.ones(len(p))
+        t_n = np.where(u > 0.0, -np.log(np.maximum(u, 1e-12)) / k, 10.0) if k else dx / vx
+        z_n, _ = z_at(np.minimum(t_n, 10.0))
+        z_n = np.where(v[:, 0] > 1e-3, z_n, -1.0)  # never reaches the net: as low as can be
+        return np.column_stack([land, np.maximum(z_n, -1.0)])
+
+
+def incoming_velocity(flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: np.ndarray | None, x0_m: float) -> np.ndarray:
+    """The ball's velocity where it crosses the plane (3,), flown by the world's flight model from the first camera sample
+    ``p0`` with ``v0`` (NaN if it never crosses). Without ``p0`` (a caller that has only v0 and p_s) the flight starts at
+    x = ``x0_m`` at the height and side that bring it through p_s (a few secant steps)."""
+    if p0 is not None:
+        return np.asarray(flight.fly(p0, v0).crossing_v_m_s, float)
+    y, z = float(p_s[1]), 0.6
+    prev: tuple[float, float] | None = None
+    fl = flight.fly(np.array([x0_m, y, z]), v0)
+    for _ in range(8):
+        if not np.all(np.isfinite(fl.crossing_m)):
+            return np.full(3, np.nan)
+        dz = float(p_s[2] - fl.crossing_m[2])
+        y += float(p_s[1] - fl.crossing_m[1])
+        if abs(dz) < 1e-4:
+            break
+        slope = 1.0 if prev is None or prev[1] == dz else (z - prev[0]) / (prev[1] - dz)
+        prev = (z, dz)
+        z = z + float(np.clip(slope * dz, -0.3, 0.3))
+        fl = flight.fly(np.array([x0_m, y, z]), v0)
+    return np.asarray(fl.crossing_v_m_s, float)
+
+
+def fit_constants(prior: StrikePrior, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray,
+                  pL: np.ndarray) -> tuple[tuple[float, ...], dict[str, float]]:
+    """The four constants that bring the prior's landings nearest the strikes' (robust least squares, scipy), and
+    the prior's landing error (median, p90, m) with them."""
+    from scipy.optimize import least_squares
+
+    x0 = np.array(DEFAULT_CONSTANTS)
+    scale = np.array([1000.0, 500.0, 0.2, 0.2])
+
+    def resid(u: np.ndarray) -> np.ndarray:
+        d = prior.batch(v_in, p_s, A, q_cr, x0 + u * scale)[:, :2] - pL
+        return np.nan_to_num(d.ravel(), nan=3.0)
+
+    lo = (np.array([200.0, 100.0, 0.3, 0.0]) - x0) / scale
+    hi = (np.array([6000.0, 6000.0, 1.0, 2.0]) - x0) / scale
+    sol = least_squares(resid, np.zeros(4), bounds=(lo, hi), loss="soft_l1", f_scale=0.1, max_nfev=60, diff_step=1e-3)
+    c = tuple(float(x) for x in x0 + sol.x * scale)
+    e = np.hypot(*(prior.batch(v_in, p_s, A, q_cr, c)[:, :2] - pL).T)
+    e = e[np.isfinite(e)]
+    return c, {"median_m": float(np.median(e)), "p90_m": float(np.percentile(e, 90))}
