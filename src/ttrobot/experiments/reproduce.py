@@ -168,8 +168,11 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
              d / "strike_whole_table.parquet"),
         Step("train strike planner, whole table", ["train", "strike", "--data", str(d / "strike_whole_table.parquet"),
                                                    "--out", str(m / "strike"), "--launcher", "whole_table"], m / "strike"),
+        # one aim planner for both launchers: the whole table's strikes and the narrow launcher's, learnt as one (the
+        # physics prior under it carries what the two share), so models/aim serves `--launcher ranges` too
         Step("train aim planner, whole table", ["train", "aim", "--data", str(d / "strike_whole_table.parquet"),
-                                                "--out", str(m / "aim"), "--launcher", "whole_table"], m / "aim"),
+                                                str(d / "strike.parquet"), "--out", str(m / "aim"), "--launcher", "whole_table"],
+             m / "aim"),
         Step("evaluate, whole table", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(m),
                                        "--estimator", "tracking", "--json", str(ev / "whole_table.json"), *w,
                                        "--launcher", "whole_table"], ev / "whole_table.json"),

@@ -271,7 +271,7 @@ def incoming_velocity(flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: 
     return np.asarray(fl.crossing_v_m_s, float)
 
 
-def fit_constants(prior: StrikePrior, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray,
+def fit_constants(prior: StrikePrior, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None,
                   pL: np.ndarray) -> tuple[tuple[float, ...], dict[str, float]]:
     """The four constants that bring the prior's landings nearest the strikes' (robust least squares, scipy), and
     the prior's landing error (median, p90, m) with them."""

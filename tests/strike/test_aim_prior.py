@@ -1,0 +1,54 @@
+"""The aim planner's physics prior: its batched IK is the arm's own, its fit recovers known constants, its physics is sane."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ttrobot.config import Config
+from ttrobot.planning.kinematics import offset_rotation
+from ttrobot.strike.aim_prior import StrikePrior, fit_constants
+
+
+def test_batched_ik_is_the_arms_nearest_branch(cfg: Config) -> None:
+    pr = StrikePrior.from_config(cfg)
+    rng = np.random.default_rng(0)
+    yaw, tilt = rng.uniform(-0.5, 0.5, 40), rng.uniform(-0.35, 0.35, 40)
+    p = np.column_stack([np.full(40, cfg.strike_window.plane_x_m), rng.uniform(0.55, 1.1, 40), rng.uniform(0.15, 0.4, 40)])
+    Q = pr.ik(p, pr.rotations(yaw, tilt))
+    for i in range(40):
+        R = offset_rotation(pr.R_base, yaw[i], tilt[i])
+        assert np.allclose(pr.rotations(yaw[i:i + 1], tilt[i:i + 1])[0], R, atol=1e-12)
+        sol = pr.kin.ik(p[i], R, pr.q_ref)
+        assert np.allclose(Q[i], sol.q_rad, atol=1e-9)  # the same closed form, batched: equal to rounding
+        assert np.allclose(pr.ik_one(p[i], R), sol.q_rad, atol=1e-9)
+        P, _ = pr.kin.fk(Q[i])
+        assert np.allclose(P, p[i], atol=1e-9)
+
+
+def test_the_prior_returns_a_ball_over_the_net_and_faster_swings_send_it_further(cfg: Config) -> None:
+    pr = StrikePrior.from_config(cfg)
+    v_in, p_s = np.array([-2.5, 0.0, 0.8]), np.array([cfg.strike_window.plane_x_m, 0.8, 0.25])
+    A = np.array([[0.0, 0.0, w4, 0.0, 0.0] for w4 in (10.0, 13.0, 16.0)])
+    out = pr(v_in, p_s, A)
+    # the paper's base pose at J4 10-16 rad/s returns such balls to the opponent's half (README, issue 5)
+    assert np.all(out[:, 0] > cfg.table.length_m / 2) and np.all(out[:, 0] < cfg.table.length_m + 1.0)
+    assert np.all(np.diff(out[:, 0]) > 0.0)  # a faster roll, a longer ball
+    assert np.all(out[:, 2] > cfg.net.height_m)  # over the net's top
+
+
+def test_the_fit_recovers_the_constants_that_made_the_landings(cfg: Config) -> None:
+    truth = (1200.0, 500.0, 0.70, 0.6)
+    pr = StrikePrior.from_config(cfg, truth)
+    rng = np.random.default_rng(1)
+    n = 120
+    v_in = np.column_stack([rng.uniform(-3.5, -1.5, n), rng.uniform(-0.3, 0.3, n), rng.uniform(0.0, 1.5, n)])
+    p_s = np.column_stack([np.full(n, cfg.strike_window.plane_x_m), rng.uniform(0.6, 1.0, n), rng.uniform(0.18, 0.35, n)])
+    A = np.column_stack([rng.uniform(-0.3, 0.3, n), rng.uniform(-0.2, 0.2, n), rng.uniform(10.5, 18.0, n),
+                         rng.uniform(-3.0, 2.0, n), rng.uniform(-2.0, 0.0, n)])
+    pL = pr.batch(v_in, p_s, A)[:, :2]
+    got, err = fit_constants(StrikePrior.from_config(cfg), v_in, p_s, A, None, pL)
+    # noise-free landings of the prior itself: the fit brings them within a few mm (a least-squares optimum of a
+    # smooth map), where the starting constants miss them by decimetres
+    assert err["median_m"] < 0.005
+    assert got[2] == pytest.approx(truth[2], abs=0.02)
