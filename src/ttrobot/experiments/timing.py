@@ -90,11 +90,12 @@ def run(cfg: Config, models_dir: Path, calls: int, seed: int = 0) -> dict[str, A
         t_a, t_c = [], []
         for i in range(calls):
             j = idx[i % len(idx)]
+            p0 = np.asarray(samples[j][0].p_m, float)  # the first camera sample: where the aim's prior flies from
             w0 = time.perf_counter()
-            a = aim.aims(v0s[j], p_s_arr[j], targets[j])
+            a = aim.aims(v0s[j], p_s_arr[j], targets[j], p0_m=p0)
             first = next(a) if not isinstance(a, Refusal) else None  # stage A: the best action (one IK try's worth)
             w1 = time.perf_counter()
-            aim.try_plan(v0s[j], p_s_arr[j], targets[j], offset=None if first is None else first.offset)
+            aim.try_plan(v0s[j], p_s_arr[j], targets[j], offset=None if first is None else first.offset, p0_m=p0)
             t_a.append(w1 - w0)
             t_c.append(time.perf_counter() - w1)
         ms["aim search (stage A)"] = 1e3 * np.array(t_a)
