@@ -197,7 +197,7 @@ class AimPlanner:
         u = _unit_sobol(n, len(ACTIONS), seed=0)
         self.coarse = self.lo + u * (self.hi - self.lo)
         # the refinements: perturbations in [-1, 1]^d of the box's half-widths, at two shrinking scales
-        self.steps = [(2.0 * _unit_sobol(max(16, n // 8), len(ACTIONS), seed=s) - 1.0) * self.half * f
+        self.steps = [(2.0 * _unit_sobol(max(16, n // 4), len(ACTIONS), seed=s) - 1.0) * self.half * f
                       for s, f in ((1, 0.25), (2, 0.08))]
         # stage C's: omega near stage A's choice, for an estimate that has moved a little since
         self.local_steps = np.concatenate([np.zeros((1, len(ACTIONS)))] + [

@@ -116,21 +116,27 @@ class StrikePrior:
         reach = np.abs(c3) <= 1.0 + 1e-12
         c3 = np.clip(c3, -1.0, 1.0)
         q1f = np.arctan2(dy, dx)
-        sols = []
+        Q = np.empty((n, 8, 6))
+        R00, R10, R20, R01, R11, R21, R02, R12, R22 = (R[:, i, j] for j in range(3) for i in range(3))
+        col = 0
         for q1, rr in ((q1f, r_xy), (q1f + np.pi, -r_xy)):
             c1, s1 = np.cos(q1), np.sin(q1)
             for q3 in (np.arccos(c3), -np.arccos(c3)):
                 q2 = np.arctan2(rr, dz) - np.arctan2(L3 * np.sin(q3), L2 + L3 * np.cos(q3))
                 ca, sa = np.cos(q2 + q3), np.sin(q2 + q3)
-                R03T = np.stack([np.stack([c1 * ca, s1 * ca, -sa], -1), np.stack([-s1, c1, np.zeros(n)], -1),
-                                 np.stack([c1 * sa, s1 * sa, ca], -1)], -2)
-                M = R03T @ R
-                a = np.arctan2(M[:, 1, 0], M[:, 0, 0])
-                b = np.arctan2(-M[:, 2, 0], np.hypot(M[:, 0, 0], M[:, 1, 0]))
-                c = np.arctan2(M[:, 2, 1], M[:, 2, 2])
+                # the entries of M = (Rz(q1) Ry(q2 + q3))^T R = Rz(q4) Ry(q5) Rx(q6) that the wrist needs
+                m00 = c1 * ca * R00 + s1 * ca * R10 - sa * R20
+                m10 = -s1 * R00 + c1 * R10
+                c1sa, s1sa = c1 * sa, s1 * sa
+                m20 = c1sa * R00 + s1sa * R10 + ca * R20
+                m21 = c1sa * R01 + s1sa * R11 + ca * R21
+                m22 = c1sa * R02 + s1sa * R12 + ca * R22
+                a = np.arctan2(m10, m00)
+                b = np.arctan2(-m20, np.hypot(m00, m10))
+                c = np.arctan2(m21, m22)
                 for q4, q5, q6 in ((a, b, c), (a + np.pi, np.pi - b, c + np.pi)):
-                    sols.append(np.stack([q1, q2, q3, q4, q5, q6], -1))
-        Q = np.stack(sols, 1)  # (n, 8, 6)
+                    Q[:, col, 0], Q[:, col, 1], Q[:, col, 2], Q[:, col, 3], Q[:, col, 4], Q[:, col, 5] = q1, q2, q3, q4, q5, q6
+                    col += 1
         Q = np.pi - np.mod(np.pi - Q, 2 * np.pi)
         diff = Q - self.q_ref
         shift = np.where(k.continuous, np.round(diff / (2 * np.pi)) * 2 * np.pi, 0.0)
