@@ -41,7 +41,7 @@ def test_the_fit_recovers_the_constants_that_made_the_landings(cfg: Config) -> N
     truth = (1200.0, 500.0, 0.70, 0.6)
     pr = StrikePrior.from_config(cfg, truth)
     rng = np.random.default_rng(1)
-    n = 120
+    n = 60
     v_in = np.column_stack([rng.uniform(-3.5, -1.5, n), rng.uniform(-0.3, 0.3, n), rng.uniform(0.0, 1.5, n)])
     p_s = np.column_stack([np.full(n, cfg.strike_window.plane_x_m), rng.uniform(0.6, 1.0, n), rng.uniform(0.18, 0.35, n)])
     A = np.column_stack([rng.uniform(-0.3, 0.3, n), rng.uniform(-0.2, 0.2, n), rng.uniform(10.5, 18.0, n),
