@@ -1,5 +1,10 @@
 """`ttrobot train aim`: fit the aim planner's physics prior and its landing model (v0, p_s, offset, omega, prior) -> p_L.
 
+
+The ball features are the world's feature set (:func:`ttrobot.strike.aim.feature_set_for`; ``--features`` to choose):
+``spin`` learns from the estimator's incoming velocity and spin at the plane as the strike data recorded them
+(``collect strike --strike-point tracking``: the robot's estimates from camera samples, never the simulator's).
+
 First the physics prior's four constants (:mod:`ttrobot.strike.aim_prior`: the wrist's acceleration, the paddle's
 restitution and friction) are fitted to the training split's landings by least squares; then the MLPs learn the
 residual of the landing (and of the net height) from the prior, with the prior's outputs as inputs too. Several data
@@ -31,7 +36,19 @@ from ttrobot.errors import DataError
 from ttrobot.files import atomic_path, card_files, sha256_file, write_json
 from ttrobot.models import AIM_DIR, created_utc, model_dir
 from ttrobot.planning.hands import OMEGA_MIRROR, mirror_y_m
-from ttrobot.strike.aim import ACTIONS, AIM_FEATURES, AIM_OUTPUTS, CARD_FILE, FORMAT, WEIGHTS_FILE, LandingMLP, members, model_inputs
+from ttrobot.strike.aim import (
+    ACTIONS,
+    AIM_OUTPUTS,
+    CARD_FILE,
+    FEATURE_SETS,
+    FORMAT,
+    WEIGHTS_FILE,
+    LandingMLP,
+    feature_set_for,
+    members,
+    mirror_features,
+    model_inputs,
+)
 from ttrobot.strike.aim_prior import CONSTANTS, StrikePrior, fit_constants
 from ttrobot.strike.baselines import split_indices
 from ttrobot.strike.features import strike_hash, training_mask
@@ -46,14 +63,20 @@ def _concat(parts: list[dict[str, Any]]) -> dict[str, Any]:
     return {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in keys}
 
 
-def ball_rows(cols: dict[str, Any], m: np.ndarray, cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For the rows in ``m``: the models' ball and action inputs X (n, :data:`AIM_FEATURES` + :data:`ACTIONS`), the
+def _finite(cols: dict[str, Any], names: tuple[str, ...]) -> np.ndarray:
+    return np.all(np.isfinite(np.column_stack([np.asarray(cols[c], float) for c in names])), axis=1)
+
+
+def ball_rows(cols: dict[str, Any], m: np.ndarray, cfg: Config,
+              features: tuple[str, ...] = FEATURE_SETS["base"]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For the rows in ``m``: the models' ball and action inputs X (n, ``features`` + :data:`ACTIONS`), the
     incoming velocity at the plane (n, 3; the world's flight model from camera sample 0 with v0, as the planner
     computes it) and p_s (n, 3), backhand rows given as the forehand strikes they mirror in y = the base's
-    (planning/hands.py: v0_y, the velocity's y negated, p_s's y mirrored, yaw, tilt, J4 and J6 negated)."""
+    (planning/hands.py: v0_y (v_s's y, w_s's x and z) and the velocity's y negated, p_s's y mirrored, yaw, tilt, J4 and
+    J6 negated)."""
     from ttrobot.physics.shooting import FlightModel
 
-    X = np.column_stack([np.asarray(cols[c], float)[m] for c in AIM_FEATURES + ACTIONS])
+    X = np.column_stack([np.asarray(cols[c], float)[m] for c in features + ACTIONS])
     PS = np.column_stack([np.asarray(cols[f"ps_{a}_m"], float)[m] for a in "xyz"])
     P0 = np.column_stack([np.asarray(cols[f"p0_{a}_m"], float)[m] for a in "xyz"])
     V0 = np.column_stack([np.asarray(cols[f"v0_{a}_m_s"], float)[m] for a in "xyz"])
@@ -64,9 +87,10 @@ def ball_rows(cols: dict[str, Any], m: np.ndarray, cfg: Config) -> tuple[np.ndar
         back = np.asarray(cols["hand"])[m] == "backhand"
         if back.any():
             y0 = mirror_y_m(cfg)
-            nf = len(AIM_FEATURES)
-            X[back, 1] = -X[back, 1]  # v0_y
-            X[back, 3] = 2.0 * y0 - X[back, 3]  # ps_y
+            nf = len(features)
+            Xb = X[back]
+            mirror_features(Xb, features, y0)
+            X[back] = Xb
             X[back, nf:nf + 2] = -X[back, nf:nf + 2]  # yaw, tilt
             X[back, nf + 2:] = X[back, nf + 2:] * OMEGA_MIRROR
             VIN[back, 1] = -VIN[back, 1]
@@ -74,12 +98,13 @@ def ball_rows(cols: dict[str, Any], m: np.ndarray, cfg: Config) -> tuple[np.ndar
     return X, VIN, PS
 
 
-def landing_rows(cols: dict[str, Any], cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def landing_rows(cols: dict[str, Any], cfg: Config, features: tuple[str, ...] = FEATURE_SETS["base"]
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The landing model's rows (:func:`~ttrobot.strike.features.training_mask` over every orientation): X, incoming
     velocity, p_s (see :func:`ball_rows`), the landings Y (n, 2), backhands mirrored, and the rows' indices in ``cols``;
     rows the flight model cannot fly (no crossing) are left out."""
-    m = training_mask(cols, base_only=False)
-    X, VIN, PS = ball_rows(cols, m, cfg)
+    m = training_mask(cols, base_only=False) & _finite(cols, features)
+    X, VIN, PS = ball_rows(cols, m, cfg, features)
     Y = np.column_stack([np.asarray(cols[c], float)[m] for c in AIM_OUTPUTS])
     if "hand" in cols:
         back = np.asarray(cols["hand"])[m] == "backhand"
@@ -88,11 +113,19 @@ def landing_rows(cols: dict[str, Any], cfg: Config) -> tuple[np.ndarray, np.ndar
     return X[fin], VIN[fin], PS[fin], Y[fin], np.flatnonzero(m)[fin]
 
 
-def clearance_rows(cols: dict[str, Any], cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def aim_xy(cols: dict[str, Any], cfg: Config, features: tuple[str, ...] = FEATURE_SETS["base"]) -> tuple[np.ndarray, np.ndarray]:
+    """Inputs X (n, ``features`` + :data:`ACTIONS`, without the prior) and landings Y (n, 2) of the landing model's rows
+    (:func:`landing_rows`): what a model without the physics prior learns from (``benchmarks/aim_features.py``)."""
+    X, _, _, Y, _ = landing_rows(cols, cfg, features)
+    return X, Y
+
+
+def clearance_rows(cols: dict[str, Any], cfg: Config, features: tuple[str, ...] = FEATURE_SETS["base"]
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The net model's rows: every strike that met the ball and reached the net (those that touched it too: their
     heights say how low is too low), as :func:`ball_rows`, and the ball's height at the net's front plane (n,)."""
     ok = (np.asarray(cols["status"]) == "ok") & np.asarray(cols["contact"], bool)
-    X, VIN, PS = ball_rows(cols, ok, cfg)
+    X, VIN, PS = ball_rows(cols, ok, cfg, features)
     Z = np.asarray(cols["z_net_m"], float)[ok]
     fin = np.all(np.isfinite(X), axis=1) & np.isfinite(Z) & np.all(np.isfinite(VIN), axis=1)
     return X[fin], VIN[fin], PS[fin], Z[fin]
@@ -100,7 +133,7 @@ def clearance_rows(cols: dict[str, Any], cfg: Config) -> tuple[np.ndarray, np.nd
 
 def with_prior(prior: StrikePrior, X: np.ndarray, VIN: np.ndarray, PS: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The models' inputs (X, then the prior's outputs: :func:`ttrobot.strike.aim.model_inputs`) and the prior (n, 3)."""
-    pri = prior.batch(VIN, PS, X[:, len(AIM_FEATURES):])
+    pri = prior.batch(VIN, PS, X[:, -len(ACTIONS):])
     return np.column_stack([X, pri]), pri
 
 
@@ -158,12 +191,32 @@ def _errors(e: np.ndarray) -> dict[str, float]:
     return {"median_m": float(np.median(e)), "p90_m": float(np.percentile(e, 90))} if len(e) else {}
 
 
-def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0) -> dict[str, Any]:
+def choose_features(cols: dict[str, Any], cfg: Config, choice: str = "auto") -> tuple[str, str]:
+    """The feature set's name for these data and why: ``auto`` is the world's (:func:`feature_set_for`), unless the
+    data carry no estimate of the ball at the plane (p_s from the two-sample estimator or the truth): then ``base``.
+    DataError when ``spin`` is asked for and the data cannot give it."""
+    if choice not in ("auto", *FEATURE_SETS):
+        raise DataError(f"aim feature set {choice!r} is not one of auto, {', '.join(FEATURE_SETS)}")
+    name = feature_set_for(cfg) if choice == "auto" else choice
+    if name == "base":
+        return name, "the world's" if choice == "auto" else "asked for"
+    ok = training_mask(cols, base_only=False)
+    have = int((ok & _finite(cols, FEATURE_SETS[name])).sum())
+    if have >= max(MIN_ROWS, ok.sum() // 2):
+        return name, "the world's" if choice == "auto" else "asked for"
+    if choice == "auto":
+        return "base", (f"the data carry no estimate of the ball at the plane ({have} of {int(ok.sum())} usable rows): "
+                        "collect them with `--strike-point tracking` to learn the spin")
+    raise DataError(f"the data carry the ball's estimate at the plane (vs_*, ws_*) on only {have} of {int(ok.sum())} "
+                    "usable rows; collect them with `ttrobot collect strike --strike-point tracking`")
+
+
+def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0, features: str = "auto") -> dict[str, Any]:
     """Fit, evaluate on the held-out share, refit on all rows, write; returns the card (also ``out/card.json``).
 
     ``data``: one strike data set or several (e.g. the narrow launcher's and the whole table's: one planner for both),
     learnt as one. The prior's constants are fitted on the training split's landings (so the held-out figures are
-    honest) and shipped as fitted.
+    honest) and shipped as fitted. ``features``: ``auto`` (:func:`choose_features`), or a name of :data:`FEATURE_SETS`.
     """
     from safetensors.numpy import save_file
 
@@ -172,7 +225,9 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0) ->
     paths = [Path(data)] if isinstance(data, (str, Path)) else [Path(d) for d in data]
     read = [read_strike_data(p, cfg) for p in paths]
     cols = _concat([{**c, "_data": np.full(len(c["throw"]), i)} for i, (c, _) in enumerate(read)])
-    X, VIN, PS, Y, rows = landing_rows(cols, cfg)
+    fset, why = choose_features(cols, cfg, features)
+    feats = FEATURE_SETS[fset]
+    X, VIN, PS, Y, rows = landing_rows(cols, cfg, feats)
     if len(X) < MIN_ROWS:
         raise DataError(f"{', '.join(map(str, paths))} hold only {len(X)} usable strikes (paddle contact, landed, no net) of "
                         f"{len(cols['throw'])}; collect more (at least {MIN_ROWS})")
@@ -180,7 +235,7 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0) ->
     tr, te = split_indices(len(X), sc.test_fraction, seed)
     t0 = time.perf_counter()
     prior = StrikePrior.from_config(cfg)
-    constants, prior_fit = fit_constants(prior, VIN[tr], PS[tr], X[tr, len(AIM_FEATURES):], None, Y[tr])
+    constants, prior_fit = fit_constants(prior, VIN[tr], PS[tr], X[tr, len(feats):], None, Y[tr])
     prior = StrikePrior.from_config(cfg, constants)
     XP, pri = with_prior(prior, X, VIN, PS)
     R = Y - pri[:, :2]  # the landing model learns what the prior leaves out
@@ -195,7 +250,7 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0) ->
     # the shipped ensemble learns from every row (the metrics above are of the same fit on the training split)
     tensors = fit_ensemble(XP, R, sc.aim_hidden, sc.aim_epochs, seed, sc.aim_ensemble)
     # the net: how high the ball passes it, over every strike that reached it (the landing model never sees net balls)
-    XN, VN, PN, ZN = clearance_rows(cols, cfg)
+    XN, VN, PN, ZN = clearance_rows(cols, cfg, feats)
     XNP, pn = with_prior(prior, XN, VN, PN)
     RN = (ZN - pn[:, 2])[:, None]
     ntr, nte = split_indices(len(XN), sc.test_fraction, seed)
@@ -206,7 +261,7 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0) ->
     clear = fit(XNP, RN, sc.aim_hidden, sc.aim_epochs, seed)
     tensors.update({f"net_{k}": v for k, v in clear.items()})
     fit_s = time.perf_counter() - t0
-    A = X[:, len(AIM_FEATURES):]
+    A = X[:, len(feats):]
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / WEIGHTS_FILE) as tmp:
         save_file(tensors, str(tmp))
@@ -218,7 +273,8 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0) ->
         "model": f"physics prior (ball reflected off the moving paddle, flown to the table) + {sc.aim_ensemble} x MLP "
                  f"{XP.shape[1]} -> {sc.aim_hidden} tanh -> {sc.aim_hidden} tanh -> 2 (the landing's residual from the prior), "
                  "averaged, with a net clearance model (residual too); searched over actions",
-        "features": list(model_inputs()),
+        "features": list(model_inputs(feats)),
+        "feature_set": {"name": fset, "why": why},
         "outputs": list(AIM_OUTPUTS),
         "world_hash": cfg.world_hash(),
         "conditions_hash": cfg.conditions_hash(),
@@ -246,9 +302,11 @@ def cli_train(args: argparse.Namespace, cfg: Config) -> int:
     t0 = time.perf_counter()
     out = model_dir(args, AIM_DIR)
     data = args.data if isinstance(args.data, list) else [args.data]
-    card = train(cfg, [Path(d) for d in data], out, args.seed)
+    card = train(cfg, [Path(d) for d in data], out, args.seed, getattr(args, "features", "auto"))
     m, pa = card["metrics"]["test"], card["metrics"]["prior_alone_test"]
+    fs = card["feature_set"]
     print(f"wrote {out}: physics prior + landing model on {card['train_rows']} strikes in {time.perf_counter() - t0:.1f} s")
+    print(f"  features: {fs['name']} ({fs['why']}): {', '.join(card['features'][:-len(ACTIONS) - 3])}")
     print(f"  held-out landing prediction error: median {100 * m['median_m']:.1f} cm, p90 {100 * m['p90_m']:.1f} cm, "
           f"max {100 * m['max_m']:.1f} cm ({card['split']['test']} strikes); the prior alone: median "
           f"{100 * pa.get('median_m', float('nan')):.1f} cm, p90 {100 * pa.get('p90_m', float('nan')):.1f} cm")
