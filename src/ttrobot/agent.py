@@ -490,7 +490,7 @@ class Agent:
                 return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
         w0 = time.perf_counter()
-        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand, **self._ball_at_plane(est))
+        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand, **self._strike_kw(est))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
             if fixed_hand:
@@ -531,7 +531,7 @@ class Agent:
         if self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False) \
                 or self._rec.get("reaims_refused", 0) >= _REAIM_TRIES:
             return None
-        ball = self._ball_at_plane(est)
+        ball = self._strike_kw(est)
         held = sp.try_aim(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand, **ball)
         if isinstance(held, Refusal):
             return None
@@ -543,6 +543,14 @@ class Agent:
         if best is None or float(np.linalg.norm(best.predicted_pL_m - self.target)) > miss - _REAIM_GAIN_M:
             return None
         return best.offset, offset_rotation(self.contact_ready.rotations[self._hand], best.yaw_rad, best.tilt_rad)
+
+    def _strike_kw(self, est: Any) -> dict[str, Any]:
+        """The strike planner's keywords beyond (v0, p_s, target): the ball at the plane (:meth:`_ball_at_plane`) and,
+        for the aim planner, the first camera sample its physics prior flies from (the estimate's ``p0_m``)."""
+        kw = self._ball_at_plane(est)
+        if getattr(self.strike_planner, "aims_orientation", False):
+            kw["p0_m"] = getattr(est, "p0_m", None)
+        return kw
 
     def _ball_at_plane(self, est: Any) -> dict[str, Any]:
         """The estimate's incoming velocity and spin at the plane, for a strike planner that takes them (the aim
@@ -565,9 +573,9 @@ class Agent:
             omega: Any = np.zeros(3)
         elif self._offset is not None:  # the orientation chosen at stage A is held; omega for the latest estimate
             omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand,
-                                                 **ball)
+                                                 **self._strike_kw(est))
         else:
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand, **ball)
+            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand, **self._strike_kw(est))
         w1 = time.perf_counter()
         tm["strike_velocity"] = 1e3 * (w1 - w0)
         tm["decision_total"] = tm.get("decision_total", 0.0) + tm["strike_velocity"]
