@@ -135,6 +135,35 @@ class Agent:
         self._rec: dict[str, Any] = {}
         self.stage_name = Stage.WAIT
 
+    def warm_up(self) -> None:
+        """Run the decision's code once on a nominal ball (the strike window's centre, a target at the middle of the
+        target region), outside any episode, so that no episode pays the first-call costs: the collision kernels'
+        motion checks loaded from numba's cache (~13 ms of CPU at the first plan), ONNX's first run, the search's
+        first allocations. Leaves no state behind: every plan is a pure function of its inputs and seed."""
+        from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
+        from ttrobot.planning.retarget import sample_positions  # noqa: PLC0415
+        from ttrobot.strike.targets import target_region  # noqa: PLC0415
+
+        sw, q = self.cfg.strike_window, self.q_ready.copy()
+        q.flags.writeable = False  # as the encoders hand it out: numba compiles (loads) another kernel for read-only arrays
+        p = np.array([sw.plane_x_m, 0.5 * (sw.y_min_m + sw.y_max_m), 0.5 * (sw.z_min_m + sw.z_max_m)])
+        v0 = np.array([-5.0, 0.0, 0.0])
+        reg = target_region(self.cfg)
+        target = np.array([0.5 * (reg.x_min_m + reg.x_max_m), 0.5 * (reg.y_min_m + reg.y_max_m)])
+        for hand in hand_order(self.cfg, p):
+            sol = self.contact_ready.ik(p, q, hand=hand)
+            plan = self.contact_ready.plan(q, p, 1.0, hand=hand)
+            if plan.kind == "ok" and isinstance(sol, IKSolution):
+                Q = sample_positions(plan.trajectory, 0.0, plan.duration_s, 0.01)
+                self.contact_ready.collision.valid(Q)
+                self.contact_ready.plan_to_configuration(plan.q_goal_rad, q)
+        if getattr(self.strike_planner, "aims_orientation", False):
+            aims = self.strike_planner.aims(v0, p, target)
+            if not isinstance(aims, Refusal):
+                next(iter(aims), None)
+            self.strike_planner.try_plan(v0, p, target, offset=(0.0, 0.0))
+        self.strike_planner.try_plan(v0, p, target)
+
     # ------------------------------------------------------------------ episode interface
     def begin(self, q_rad: np.ndarray, target_pL_m: np.ndarray | None) -> None:
         self.stage_name = Stage.WAIT
@@ -558,6 +587,7 @@ class Player:
         self.world = World(cfg, with_arm=True, gui=gui)
         assert self.world.arm is not None
         self.agent = Agent(cfg, est, ContactReadyPlanner(cfg), strike, self.world.arm.inverse_dynamics)
+        self.agent.warm_up()
 
     def target_for(self, seed: int) -> np.ndarray:
         """The landing target of episode ``seed``: uniform over the target region of the opponent's half."""

@@ -128,3 +128,39 @@ def test_a_backhand_is_aimed_as_the_forehand_it_mirrors(aim_cfg: Config, aim_dir
     w = planner.try_plan(mv0, mps, mtarget, offset=back.offset, hand=Hand.BACKHAND)
     wf = planner.try_plan(v0, ps, target, offset=fore.offset)
     assert isinstance(w, np.ndarray) and isinstance(wf, np.ndarray) and np.allclose(w, wf * OMEGA_MIRROR, atol=1e-9)
+
+
+def _random_tensors(rng: np.random.Generator, n_members: int, hidden: int) -> dict[str, np.ndarray]:
+    """Tensors of an untrained aim planner: members and the net model with their own normalisations."""
+    t: dict[str, np.ndarray] = {}
+    for pre, n_out in [*((f"m{i}_", 2) for i in range(n_members)), ("net_", 1)]:
+        shapes = {"W1": (10, hidden), "b1": (hidden,), "W2": (hidden, hidden), "b2": (hidden,), "W3": (hidden, n_out),
+                  "b3": (n_out,)}
+        for k, s in shapes.items():
+            t[pre + k] = rng.normal(0.0, 0.5, s).astype(np.float32)
+        t[pre + "x_mean"] = rng.normal(0.0, 3.0, 10).astype(np.float32)
+        t[pre + "x_scale"] = rng.uniform(0.2, 4.0, 10).astype(np.float32)
+        t[pre + "y_mean"] = rng.normal(1.0, 0.5, n_out).astype(np.float32)
+        t[pre + "y_scale"] = rng.uniform(0.1, 1.0, n_out).astype(np.float32)
+    return t
+
+
+def test_the_fused_float32_search_agrees_with_the_float64_models(aim_cfg: Config) -> None:
+    rng = np.random.default_rng(3)
+    box = {"low": [-0.5, -0.35, 10.5, -5.0, 0.0], "high": [0.5, 0.35, 15.5, 3.0, 0.0]}
+    planner = AimPlanner(aim_cfg, _random_tensors(rng, 3, 24), {"action_box": box})
+    ctx = np.array([-5.8, 0.1, 0.1, 0.75, 0.22])
+    A = np.clip(planner.coarse + rng.normal(0.0, 0.1, planner.coarse.shape), planner.lo, planner.hi)
+    X = np.column_stack([np.tile(ctx, (len(A), 1)), A])
+    out = planner.search.outputs(ctx, A)
+    ref = np.vstack([planner.model(X).T, planner.net(X)[:, 0]])
+    # float32 through two tanh layers of outputs ~1 m: ~1e-6 m apart; 1e-4 m fails on any misplaced fold
+    # (normalisation, scaling, ensemble mean), which would be off by centimetres to metres
+    assert np.abs(out - ref).max() < 1e-4
+    pre = planner.search.actions_layer(A)
+    assert np.abs(planner.search.outputs(ctx, pre=pre) - ref).max() < 1e-4
+    target = np.array([2.2, 0.7])
+    c_fast, c_ref = planner._fast_cost(ctx, A, target), planner._cost(ctx, A, target)
+    # the cost is squared metres of ~0.1-10: agreeing to 1e-4 keeps the same ranking but for near-ties
+    assert np.abs(c_fast - c_ref).max() < 1e-4 * max(1.0, float(np.abs(c_ref).max()))
+    assert np.argsort(c_fast)[:5].tolist() == np.argsort(c_ref)[:5].tolist()

@@ -112,6 +112,59 @@ class LandingMLP:
         return (h @ t["W3"] + t["b3"]) * t["y_scale"] + t["y_mean"]
 
 
+class FusedSearch:
+    """The landing ensemble and the net clearance model evaluated together in float32, for the search's batches.
+
+    The search scores hundreds of actions per decision; evaluated member by member in float64 (:class:`Ensemble`,
+    :class:`LandingMLP`) that is ~40 numpy calls and 8 float64 ``tanh`` of (N, 24). Here each model's input
+    normalisation is folded into its first layer, whose context part (v0, p_s: the same for every action) is one
+    column and whose actions' part can be precomputed for a fixed set of actions; each layer of the four models is
+    one batched matmul and one in-place ``tanh`` over (4, H, N) (hidden-major, so that each bias is added along the
+    N actions), and the last layers carry the output scaling and the ensemble's mean: landing x, y and the net
+    clearance. float32, as the weights were trained (PyTorch's float32) and stored: the outputs agree with the
+    float64 reference to ~1e-6 m (tested), far below the model's own error (cm).
+    """
+
+    def __init__(self, model: Ensemble, net: LandingMLP, n_context: int) -> None:
+        nets = [*model.members, net]
+        if len({(m.t["W1"].shape, m.t["W2"].shape) for m in nets}) != 1:
+            raise ModelError("the aim planner's landing and net models have different hidden widths; train it again")
+        n_m = len(model.members)
+        # transposed (4, H, features): a layer is W @ z with z (4, H, N)
+        W1 = np.stack([(m.t["W1"] / m.t["x_scale"][:, None]).T for m in nets])
+        self.W1_context = np.ascontiguousarray(W1[:, :, :n_context])
+        self.W1_action = np.ascontiguousarray(W1[:, :, n_context:])
+        """(4, H, n actions) float64: the actions' part of the first layers."""
+        self.W1_action32 = self.W1_action.astype(np.float32)
+        self.b1 = np.stack([m.t["b1"] - (m.t["x_mean"] / m.t["x_scale"]) @ m.t["W1"] for m in nets])[:, :, None]
+        self.W2 = np.stack([m.t["W2"].T for m in nets]).astype(np.float32)
+        self.b2 = np.stack([m.t["b2"] for m in nets])[:, :, None].astype(np.float32)
+        h = self.W2.shape[1]
+        W3 = np.zeros((len(nets), 3, h))
+        b3 = np.zeros(3)
+        for i, m in enumerate(model.members):
+            W3[i, :2] = (m.t["W3"] * m.t["y_scale"] / n_m).T
+            b3[:2] += (m.t["b3"] * m.t["y_scale"] + m.t["y_mean"]) / n_m
+        W3[n_m, 2] = net.t["W3"][:, 0] * net.t["y_scale"][0]
+        b3[2] = net.t["b3"][0] * net.t["y_scale"][0] + net.t["y_mean"][0]
+        self.W3, self.b3 = W3.astype(np.float32), b3[:, None]
+
+    def actions_layer(self, A: np.ndarray) -> np.ndarray:
+        """The actions' part of the first layers (4, H, N), float32 (to precompute for a fixed set of actions)."""
+        return (self.W1_action @ np.asarray(A, float).T).astype(np.float32)
+
+    def outputs(self, ctx: np.ndarray, A: np.ndarray | None = None, pre: np.ndarray | None = None) -> np.ndarray:
+        """(3, N) float64: the ensemble's landing x, y and the net clearance for context ``ctx`` and actions ``A``
+        (N, n actions), or their precomputed :meth:`actions_layer` ``pre``."""
+        c = (self.W1_context @ np.asarray(ctx, float)[:, None] + self.b1).astype(np.float32)  # (4, H, 1)
+        z = (pre + c) if pre is not None else (self.W1_action32 @ np.asarray(A, np.float32).T + c)
+        np.tanh(z, out=z)
+        z = self.W2 @ z
+        z += self.b2
+        np.tanh(z, out=z)
+        return np.add.reduce(self.W3 @ z, axis=0, dtype=np.float64) + self.b3
+
+
 def read_card(model_dir: Path) -> dict[str, Any]:
     """The JSON card of an aim planner directory; ModelError if it is missing or not an aim card."""
     return read_model_card(model_dir, fmt=FORMAT, what="aim planner", kind="an aim planner",
@@ -177,6 +230,11 @@ class AimPlanner:
         # the refinements: perturbations in [-1, 1]^d of the box's half-widths, at two shrinking scales
         self.steps = [(2.0 * _unit_sobol(max(16, n // 4), len(ACTIONS), seed=s) - 1.0) * self.half * f
                       for s, f in ((1, 0.25), (2, 0.08))]
+        self.search = FusedSearch(self.model, self.net, len(AIM_FEATURES))
+        self._pre_coarse = self.search.actions_layer(self.coarse)
+        self._pre_omega = self.search.actions_layer(np.column_stack([np.zeros((n, 2)), self.coarse[:, 2:]]))
+        """The coarse set's first layer with its orientation columns zeroed (stage C holds the orientation)."""
+        self._reg_coarse = np.sum(((self.coarse - self.center) / self.half) ** 2, axis=1)
         self._half_x = opponent_half(cfg).x_min_m
         self._z_net_min = cfg.net.height_m + cfg.ball.radius_m + cfg.strike.aim_net_clearance_m
         self._vmax = cfg.arm.max_velocity_rad_s[3:6]
@@ -189,7 +247,18 @@ class AimPlanner:
         return cls(cfg, t, card, Path(model_dir))
 
     # ------------------------------------------------------------------ the search
+    def _fast_cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray, pre: np.ndarray | None = None,
+                   reg: np.ndarray | None = None) -> np.ndarray:
+        """The search's cost of each action (N,): :meth:`_cost`'s, from :class:`FusedSearch`'s outputs."""
+        x, y, z = self.search.outputs(ctx, A, pre)
+        dx, dy = x - target[0], y - target[1]
+        low = np.maximum(self._z_net_min - z, 0.0)
+        if reg is None:
+            reg = np.sum(((A - self.center) / self.half) ** 2, axis=1)
+        return dx * dx + dy * dy + _NET_COST * low * low + _TIE_COST_M2 * reg
+
     def _cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The search's cost, member by member in float64: the reference :meth:`_fast_cost` is tested against."""
         X = np.empty((len(A), len(AIM_FEATURES) + len(ACTIONS)))
         X[:, :len(AIM_FEATURES)] = ctx
         X[:, len(AIM_FEATURES):] = A
@@ -198,20 +267,20 @@ class AimPlanner:
         reg = np.sum(((A - self.center) / self.half) ** 2, axis=1)
         return np.sum(d * d, axis=1) + _NET_COST * low * low + _TIE_COST_M2 * reg
 
-    def _refine(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, free: np.ndarray) -> np.ndarray:
-        best, best_c = a, float(self._cost(ctx, a[None, :], target)[0])
+    def _refine(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, free: np.ndarray, cost_a: float) -> np.ndarray:
+        """Refine action ``a`` (of cost ``cost_a``) twice around itself (the fixed perturbation sets)."""
+        best, best_c = a, cost_a
         for step in self.steps:
             A = np.clip(best + step * free, self.lo, self.hi)
-            c = self._cost(ctx, A, target)
+            c = self._fast_cost(ctx, A, target)
             i = int(np.argmin(c))
             if c[i] < best_c:
                 best, best_c = A[i], float(c[i])
         return best
 
     def _aim(self, ctx: np.ndarray, a: np.ndarray) -> Aim:
-        X = np.concatenate([ctx, a])[None, :]
         w = np.clip(a[2:5], -self._vmax, self._vmax)
-        return Aim(float(a[0]), float(a[1]), w, self.model(X)[0])
+        return Aim(float(a[0]), float(a[1]), w, self.search.outputs(ctx, a[None, :])[:2, 0])
 
     def _check(self, v0: Any, p_s: Any, p_L: Any, hand: Hand = Hand.FOREHAND) -> tuple[np.ndarray, np.ndarray] | Refusal:
         try:
@@ -250,7 +319,8 @@ class AimPlanner:
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
-        order = np.argsort(self._cost(ctx, self.coarse, target), kind="stable")
+        cost = self._fast_cost(ctx, self.coarse, target, self._pre_coarse, self._reg_coarse)
+        order = np.argsort(cost, kind="stable")
         free = np.ones(len(ACTIONS))
 
         def gen() -> Iterator[Aim]:
@@ -260,7 +330,7 @@ class AimPlanner:
                 if any(float(np.max(np.abs(a[:2] - o))) < 0.1 for o in tried):
                     continue
                 tried.append(a[:2])
-                yield self._as_hand(self._aim(ctx, self._refine(ctx, a, target, free)), hand)
+                yield self._as_hand(self._aim(ctx, self._refine(ctx, a, target, free, float(cost[i]))), hand)
                 if len(tried) >= k:
                     return
 
@@ -277,14 +347,17 @@ class AimPlanner:
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
-        A = self.coarse
+        A, pre, reg = self.coarse, self._pre_coarse, self._reg_coarse
         free = np.ones(len(ACTIONS))
         if offset is not None:
             A = A.copy()
             A[:, 0], A[:, 1] = mirror_offset(offset) if hand is Hand.BACKHAND else offset
             free[:2] = 0.0
-        c = self._cost(ctx, A, target)
-        a = self._refine(ctx, A[int(np.argmin(c))], target, free)
+            pre = self._pre_omega + (self.search.W1_action[:, :, :2] @ A[0, :2])[:, :, None].astype(np.float32)
+            reg = None
+        c = self._fast_cost(ctx, A, target, pre, reg)
+        i = int(np.argmin(c))
+        a = self._refine(ctx, A[i], target, free, float(c[i]))
         return self._as_hand(self._aim(ctx, a), hand).omega_rad_s
 
     def plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any) -> Aim:
