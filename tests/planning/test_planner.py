@@ -131,3 +131,15 @@ def test_the_straight_motion_first_changes_no_answer(model: ArmCollisionModel) -
     round_ = JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, "RRTConnect", try_direct=True).plan(
         _Q_START, _Q_GOAL, 2.0, seed=5)
     np.testing.assert_array_equal(round_.path_rad, _planner(model).plan(_Q_START, _Q_GOAL, 2.0, seed=5).path_rad)
+
+
+def test_a_planners_own_settings_reach_it(model: ArmCollisionModel) -> None:
+    q_goal = _Q_START + np.array([0.3, -0.1, 0.1, 0.2, 0.1, 0.3])
+    assert model.valid(q_goal)[0] and model.motion_valid(_Q_START, q_goal)
+    jp = JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, "FMT", params={"NumSamples": 50})
+    out = jp.plan(_Q_START, q_goal, 5.0, seed=1)
+    assert out.ok, out.status
+    # with OMPL's default 1000 samples FMT checks ~35,000 configurations here; 50 samples check a few thousand
+    assert out.states_checked < 10_000, out.states_checked
+    with pytest.raises(ConfigError, match="no setting"):
+        JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, "RRTConnect", params={"NumSamples": 50})

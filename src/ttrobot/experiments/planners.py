@@ -49,16 +49,28 @@ EXCLUDED_IN_BUDGET_MODE = {
 }
 
 
+# Settings other than OMPL's defaults, with why (OMPL setters without "set"; see JointPlanner's params).
+PLANNER_PARAMS: dict[str, dict[str, float]] = {
+    # FMT and BFMT are batch planners: they draw and check all their samples (OMPL's default 1000) and connect them
+    # before they answer, ~0.4 s here, beyond the 50 ms limit (0 of 40 solved). 50 samples fit it (40 of 40 each, p50
+    # ~19 ms, max 27 ms at load 6.5; 150 samples: BFMT 0 of 40, FMT 39 of 40): enough in this 6-D problem, whose
+    # start and goal connect directly.
+    "FMT": {"NumSamples": 50},
+    "BFMT": {"NumSamples": 50},
+}
+
 # What we saw of some planners while building this figure (OMPL 2.0.1, this problem), for the report.
 NOTES = {
     "BITstar": "processes the straight start-goal edge first; that edge is collision-free for every target from the "
                "ready pose, so it answers after one edge check: faster than RRT-Connect here (the paper did not include it)",
-    "FMT": "a batch planner: it samples 1000 states (OMPL's default) and checks ~35,000 configurations before "
-           "answering, ~0.4 s here, beyond the limit (with a 1 s limit it solved 10 of 10 targets in a spot check)",
-    "BFMT": "as FMT (bidirectional): ~0.4 s per target here, 10 of 10 solved with a 1 s limit in a spot check",
-    "AORRTC": "returns within ~1 ms with OMPL's error 'Zero-length path found. May have a common start/goal' "
-              "(AORRTC.cpp:210) on these targets, whose trees connect directly; start and goal differ. It did solve "
-              "a problem that needs a detour in a spot check: a planner bug, not investigated further",
+    "FMT": "a batch planner: with OMPL's default 1000 samples it checks ~35,000 configurations before answering, "
+           "~0.4 s here, beyond the limit (0% solved); run with 50 samples (PLANNER_PARAMS), which fit it",
+    "BFMT": "as FMT (bidirectional): 0% with 1000 samples, run with 50",
+    "AORRTC": "cannot succeed on these targets with OMPL 2.0.1: when start and goal connect directly (every target "
+              "here), AOXRRTConnect builds a path whose states are all the goal (length 0), and AORRTC then stops "
+              "with 'Zero-length path found. May have a common start/goal' (AORRTC.cpp:210) and Invalid goal. The "
+              "same happens through the bindings alone on an obstacle-free 6-D problem: OMPL's bug "
+              "https://github.com/ompl/ompl/issues/1420 (open; fix proposed in ompl/ompl#1471, not released)",
 }
 
 
@@ -157,7 +169,7 @@ def _plan_jobs(ctx: _JobContext, jobs: list[tuple[str, str]]) -> list[PlannerRun
     runs: list[PlannerRun] = []
     for name, mode in jobs:
         jp = JointPlanner(crp.collision, crp.kin.lower_rad, crp.kin.upper_rad, name, range_rad=cfg.planning.range_rad,
-                          stop_at_first=(mode == "first"), quiet=True)
+                          stop_at_first=(mode == "first"), quiet=True, params=PLANNER_PARAMS.get(name))
         for i in range(min(_WARM_UP, len(ctx.Qg))):  # a fresh worker's first plans pay for cold caches: untimed
             jp.plan(ctx.q_ready, ctx.Qg[i], ctx.limit_s, int(ctx.seeds[i]), goal_checked=True)
         for i in range(len(ctx.Qg)):
@@ -376,6 +388,7 @@ def write(res: PlannersResult, out: Path, cfg: Config) -> list[Path]:
     write_text(path, json.dumps({
         "seed": res.seed, "time_limit_s": res.time_limit_s, "targets": len(res.targets_m), "draws": res.draws,
         "planners": res.planners, "not_available": res.unavailable, "excluded": res.excluded,
+        "planner_params": {n: v for n, v in PLANNER_PARAMS.items() if n in res.planners},
         "summary": rows, "execution": ex_sum, "config_hash": cfg.hash(),
     }, indent=2, default=float) + "\n")
     written.append(path)
@@ -438,6 +451,10 @@ def _report(res: PlannersResult, rows: list[dict[str, Any]], ex: dict[str, Any],
     lines += [f"- {n}: {why}" for n, why in res.unavailable.items()] or ["- none"]
     if res.excluded:
         lines += ["", "Excluded from the budget mode:"] + [f"- {n}: {why}" for n, why in res.excluded.items()]
+    params = {n: v for n, v in PLANNER_PARAMS.items() if n in res.planners}
+    if params:
+        lines += ["", "Settings other than OMPL's defaults:"] + [
+            f"- {n}: " + ", ".join(f"set{k}({v:g})" for k, v in kv.items()) for n, kv in params.items()]
     notes = {n: t for n, t in NOTES.items() if n in res.planners}
     if notes:
         lines += ["", "Notes:"] + [f"- {n}: {t}" for n, t in notes.items()]

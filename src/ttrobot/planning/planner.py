@@ -140,6 +140,8 @@ class JointPlanner:
             collision-free, without calling the planner (as MoveIt and VAMP pipelines do). With
             ``simplify`` this changes no answer: the greedy shortcut of any planner's path keeps
             exactly that straight motion whenever it is valid. Off for comparing planners (Fig. 5).
+        params: the planner's own settings by OMPL's setter name without ``set`` (e.g. ``{"NumSamples": 50}`` calls
+            ``setNumSamples(50)``); a name the planner has no setter for is a ConfigError.
     """
 
     def __init__(
@@ -153,6 +155,7 @@ class JointPlanner:
         stop_at_first: bool = True,
         quiet: bool = False,
         try_direct: bool = False,
+        params: dict[str, float] | None = None,
     ) -> None:
         ob, og, ou = _ompl()
         if not _has(og, planner):
@@ -169,6 +172,10 @@ class JointPlanner:
         self.stop_at_first = stop_at_first
         self.quiet = quiet
         self.try_direct = try_direct and simplify
+        self.params = dict(params or {})
+        bad = [k for k in self.params if not hasattr(getattr(og, planner, object), "set" + k)]
+        if bad:
+            raise ConfigError(f"planner {planner} has no setting {', '.join(bad)} (OMPL setters set<Name>)")
         self._ob, self._og, self._ou = ob, og, ou
         ou.setLogLevel(ou.LOG_WARN)
         self.states_checked = 0
@@ -256,6 +263,8 @@ class JointPlanner:
         planner = getattr(og, self.planner_name)(si)
         if self.range_rad > 0 and hasattr(planner, "setRange"):
             planner.setRange(self.range_rad)
+        for k, v in self.params.items():
+            getattr(planner, "set" + k)(v)
         planner.setProblemDefinition(pdef)
         planner.setup()
         t0 = time.perf_counter()
