@@ -154,3 +154,33 @@ def test_pre_strike_rotation_is_a_right_handed_frame(cfg: Config) -> None:
     assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
     np.testing.assert_allclose(R[:, 2], cfg.planning.pre_strike_normal, atol=1e-12)
     np.testing.assert_allclose(R[:, 0], cfg.planning.pre_strike_handle, atol=1e-12)
+
+
+def test_the_compiled_ik_equals_the_reference_bit_for_bit(cfg: Config, kin: ArmKinematics) -> None:
+    from ttrobot.planning._ik_kernel import REASONS, ik_candidates
+    from ttrobot.planning.kinematics import offset_rotation
+
+    rng = np.random.default_rng(11)
+    same_turn = cfg.planning.same_turn_joints
+    R0 = pre_strike_rotation(cfg.planning.pre_strike_normal, cfg.planning.pre_strike_handle)
+    reached = 0
+    for _ in range(1500):
+        p = np.array([rng.uniform(-0.3, 0.8), rng.uniform(-0.2, 1.7), rng.uniform(-0.3, 1.3)])
+        R = offset_rotation(R0, rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5))
+        q_ref = rng.uniform(-4.0, 4.0, 6)
+        Q, reason = kin.ik_all(p, R)
+        Qk, code = ik_candidates(p, R, q_ref, kin._shoulder_arr, kin.paddle_offset_m, kin.upper_arm_m, kin.forearm_m,
+                                 1e-9, kin.lower_rad, kin.upper_rad, kin.continuous, kin._same_turn_mask(same_turn))
+        if len(Q) == 0:
+            assert len(Qk) == 0 and REASONS[code] == reason
+            continue
+        reached += 1
+        # the same operations in the same order (CPython's hypot included): equal, not merely close
+        np.testing.assert_array_equal(Qk, kin.nearest_copy(Q, q_ref, same_turn))
+        sol = kin.ik(p, R, q_ref, same_turn=same_turn)
+        assert isinstance(sol, IKSolution)
+        p_fk, R_fk = kin.fk(sol.q_rad)
+        # the FK check's errors (compiled) against numpy's FK: both ~1e-16 m / rad
+        assert abs(sol.position_error_m - float(np.linalg.norm(p_fk - p))) < 1e-12
+        assert abs(sol.orientation_error_rad - rotation_angle(R_fk, R)) < 1e-7  # arccos near 1: sqrt of rounding
+    assert reached > 300  # the draw must reach often enough to mean something

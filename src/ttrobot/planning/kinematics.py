@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ttrobot.config import ArmConfig
+from ttrobot.planning._ik_kernel import REASONS, fk_errors, ik_candidates
 
 N_JOINTS = 6
 # Below this |cos q5| the wrist is at its singularity (J4 and J6 aligned); the split of the
@@ -118,11 +119,16 @@ class ArmKinematics:
     """Boolean mask of continuous joints, shape (6,)."""
     _shoulder: tuple[float, float, float] = field(init=False, repr=False, compare=False)
     _shoulder_arr: np.ndarray = field(init=False, repr=False, compare=False)
+    _turn_masks: dict[tuple[int, ...], np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         sh = self.base_m + np.array([0.0, 0.0, self.base_height_m])
         object.__setattr__(self, "_shoulder", (float(sh[0]), float(sh[1]), float(sh[2])))
         object.__setattr__(self, "_shoulder_arr", sh)
+        object.__setattr__(self, "_turn_masks", {})
+        for name in ("lower_rad", "upper_rad"):
+            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), dtype=float))
+        object.__setattr__(self, "continuous", np.ascontiguousarray(self.continuous, dtype=np.bool_))
 
     @classmethod
     def from_config(cls, arm: ArmConfig) -> ArmKinematics:
@@ -340,18 +346,23 @@ class ArmKinematics:
             same_turn: continuous joints (0-based) kept in ``q_ref``'s turn, see :meth:`nearest_copy`.
         Never raises on bad input: a non-finite target gives ``IKUnreachable("bad_input")``.
         """
-        p = np.asarray(p_target, float)
-        R = np.asarray(R_target, float)
-        qr = np.asarray(q_ref, float)
+        # fresh C-contiguous, writeable copies: the kernel is compiled for one array type (a read-only or strided
+        # input would make numba compile another, seconds inside the control loop)
+        p = np.array(p_target, dtype=float)
+        R = np.array(R_target, dtype=float)
+        qr = np.array(q_ref, dtype=float)
         if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not (
             np.all(np.isfinite(p)) and np.all(np.isfinite(R)) and np.all(np.isfinite(qr))
         ):
             return IKUnreachable("bad_input", f"target {p!r} / rotation / q_ref must be finite of shapes (3,), (3,3), (6,)")
-        Q, reason = self.ik_all(p, R)
+        # ik_all then nearest_copy, compiled (the same numbers: tests/planning/test_kinematics.py)
+        Q, code = ik_candidates(p, R, qr, self._shoulder_arr, self.paddle_offset_m, self.upper_arm_m, self.forearm_m,
+                                _WRIST_SINGULAR_COS, self.lower_rad, self.upper_rad, self.continuous,
+                                self._same_turn_mask(same_turn))
         if len(Q) == 0:
+            reason = REASONS[code]
             return IKUnreachable(reason, _reason_text(reason, p))
         n_cand = len(Q)
-        Q = self.nearest_copy(Q, qr, same_turn)
         if accept is not None:
             mask = np.asarray(accept(Q), dtype=bool)
             if not np.any(mask):
@@ -360,8 +371,16 @@ class ArmKinematics:
         wts = np.ones(6) if weights is None else np.asarray(weights, float)
         cost = np.sum(wts * (Q - qr) ** 2, axis=1)
         q = Q[int(np.argmin(cost))]
-        p_fk, R_fk = self.fk(q)
-        return IKSolution(q, float(np.linalg.norm(p_fk - p)), rotation_angle(R_fk, R), n_cand)
+        e_p, e_r = fk_errors(q, p, R, self._shoulder_arr, self.upper_arm_m, self.forearm_m, self.paddle_offset_m)
+        return IKSolution(q, float(e_p), float(e_r), n_cand)
+
+    def _same_turn_mask(self, same_turn: tuple[int, ...]) -> np.ndarray:
+        mask = self._turn_masks.get(same_turn)
+        if mask is None:
+            mask = np.zeros(N_JOINTS, dtype=np.bool_)
+            mask[list(same_turn)] = True
+            self._turn_masks[same_turn] = mask
+        return mask
 
 
 def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
