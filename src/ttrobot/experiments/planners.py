@@ -414,8 +414,9 @@ def _box_plot(res: PlannersResult, path: Path) -> Path:
     ax.boxplot([data[k] for k in drawn], positions=[k + 1 for k in drawn], whis=(0, 100), showfliers=False)
     for k, d in enumerate(data):
         if not len(d):
-            ax.text(k + 1, 0.5, "no solution\nwithin the limit", transform=ax.get_xaxis_transform(), ha="center",
-                    va="center", fontsize=7, rotation=90, color="0.4")
+            timed_out = any(r.status == "timeout" for r in res.runs if r.planner == names[k] and r.mode == "first")
+            ax.text(k + 1, 0.5, "no solution\nwithin the limit" if timed_out else "the planner failed\n(see the report)",
+                    transform=ax.get_xaxis_transform(), ha="center", va="center", fontsize=7, rotation=90, color="0.4")
     ax.set_xticks(range(1, len(names) + 1), [f"{n}\n{r:.0%}" for n, r in zip(names, rates)], rotation=45, ha="right",
                   fontsize=8)
     ax.set_xlim(0.4, len(names) + 0.6)
