@@ -31,7 +31,7 @@ def bare_steps(player: Player, seed: int, n_steps: int) -> tuple[float, float]:
     """Wall and CPU time (s) of ``n_steps`` bare physics steps of the same scene and ball."""
     w = player.world
     assert w.arm is not None
-    p0, v0, w0 = Launcher(player.cfg.launcher).sample(episode_streams(seed)[0])
+    p0, v0, w0 = Launcher(player.cfg).sample(episode_streams(seed)[0])
     q = np.asarray(player.cfg.agent.ready_q_rad, float)
     w.arm.reset(q)
     w.arm.hold(q)

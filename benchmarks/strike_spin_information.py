@@ -36,7 +36,7 @@ def main() -> None:
     m = training_mask(cols)
     X, Y = xy(cols, m)
     Y = Y[:, :2]
-    launcher = Launcher(cfg.launcher)
+    launcher = Launcher(cfg)
     W = np.array([launcher.sample(episode_streams(int(s))[0])[2] for s in cols["throw_seed"][m]])
     idx = np.random.default_rng(0).permutation(len(X))
     n_test = len(X) // 4
