@@ -164,3 +164,10 @@ def test_the_fused_float32_search_agrees_with_the_float64_models(aim_cfg: Config
     # the cost is squared metres of ~0.1-10: agreeing to 1e-4 keeps the same ranking but for near-ties
     assert np.abs(c_fast - c_ref).max() < 1e-4 * max(1.0, float(np.abs(c_ref).max()))
     assert np.argsort(c_fast)[:5].tolist() == np.argsort(c_ref)[:5].tolist()
+    # the compiled small steps (what the search runs) against the same numpy form: the context column's float64 sum
+    # in another order can round to the next float32, which these untrained weights (std 0.5) amplify to ~1e-6
+    # relative; a wrong term or index would be off by whole percent
+    At = np.ascontiguousarray(A.T, dtype=np.float32)
+    np.testing.assert_allclose(planner._kernel_cost(ctx, target, At=At, A=A), c_fast, rtol=1e-4)
+    reg = np.sum(((A - planner.center) / planner.half) ** 2, axis=1)
+    np.testing.assert_allclose(planner._kernel_cost(ctx, target, pre=pre, reg=reg), c_fast, rtol=1e-4)

@@ -39,6 +39,7 @@ from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files, read_model_card
 from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset, mirror_y_m
+from ttrobot.strike._search_kernel import context_column, perturbed, search_cost
 from ttrobot.strike.features import strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
 
@@ -56,6 +57,8 @@ _TENSORS: tuple[str, ...] = tuple(f"m0_{k}" for k in _MLP_TENSORS) + tuple(f"net
 _NET_COST = 400.0
 """Cost (m^2 per m^2) of the predicted height's shortfall below the net's top + r + ``[strike] aim_net_clearance_m``:
 3 cm too low weighs like 60 cm of aim."""
+_EMPTY = np.zeros(0)
+_EMPTY2 = np.zeros((0, 0))
 _TIE_COST_M2 = 1e-4
 """Cost (m^2) per unit of squared normalised distance from the action box's centre: 1 cm at the box's edge."""
 
@@ -153,6 +156,21 @@ class FusedSearch:
         """The actions' part of the first layers (4, H, N), float32 (to precompute for a fixed set of actions)."""
         return (self.W1_action @ np.asarray(A, float).T).astype(np.float32)
 
+    def last_layers(self, ctx: np.ndarray, At: np.ndarray | None = None, pre: np.ndarray | None = None) -> np.ndarray:
+        """The models' last layers before their sum (4, 3, N) float32, for actions ``At`` (n actions, N) float32 (the
+        actions transposed) or the precomputed first layer ``pre``."""
+        c = context_column(self.W1_context, np.ascontiguousarray(ctx, dtype=float), self.b1)
+        if pre is None:
+            assert At is not None
+            z = self.W1_action32 @ At + c
+        else:
+            z = pre + c
+        np.tanh(z, out=z)
+        z = self.W2 @ z
+        z += self.b2
+        np.tanh(z, out=z)
+        return self.W3 @ z
+
     def outputs(self, ctx: np.ndarray, A: np.ndarray | None = None, pre: np.ndarray | None = None) -> np.ndarray:
         """(3, N) float64: the ensemble's landing x, y and the net clearance for context ``ctx`` and actions ``A``
         (N, n actions), or their precomputed :meth:`actions_layer` ``pre``."""
@@ -247,9 +265,17 @@ class AimPlanner:
         return cls(cfg, t, card, Path(model_dir))
 
     # ------------------------------------------------------------------ the search
+    def _kernel_cost(self, ctx: np.ndarray, target: np.ndarray, *, At: np.ndarray | None = None, pre: np.ndarray | None = None,
+                     reg: np.ndarray | None = None, A: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`_fast_cost` with its small steps compiled (``strike/_search_kernel.py``): what the search runs.
+        Actions as ``At`` (transposed, float32) or ``pre``; the tie-break from ``reg`` or from ``A``."""
+        o = self.search.last_layers(ctx, At, pre)
+        return search_cost(o, self.search.b3, np.asarray(target, float), self._z_net_min, _NET_COST, _TIE_COST_M2,
+                           _EMPTY if reg is None else reg, _EMPTY2 if A is None else A, self.center, self.half)
+
     def _fast_cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray, pre: np.ndarray | None = None,
                    reg: np.ndarray | None = None) -> np.ndarray:
-        """The search's cost of each action (N,): :meth:`_cost`'s, from :class:`FusedSearch`'s outputs."""
+        """The search's cost of each action (N,): :meth:`_cost`'s, from :class:`FusedSearch`'s outputs (numpy)."""
         x, y, z = self.search.outputs(ctx, A, pre)
         dx, dy = x - target[0], y - target[1]
         low = np.maximum(self._z_net_min - z, 0.0)
@@ -271,8 +297,8 @@ class AimPlanner:
         """Refine action ``a`` (of cost ``cost_a``) twice around itself (the fixed perturbation sets)."""
         best, best_c = a, cost_a
         for step in self.steps:
-            A = np.clip(best + step * free, self.lo, self.hi)
-            c = self._fast_cost(ctx, A, target)
+            A, At = perturbed(best, step, free, self.lo, self.hi)
+            c = self._kernel_cost(ctx, target, At=At, A=A)
             i = int(np.argmin(c))
             if c[i] < best_c:
                 best, best_c = A[i], float(c[i])
@@ -319,7 +345,7 @@ class AimPlanner:
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
-        cost = self._fast_cost(ctx, self.coarse, target, self._pre_coarse, self._reg_coarse)
+        cost = self._kernel_cost(ctx, target, pre=self._pre_coarse, reg=self._reg_coarse)
         order = np.argsort(cost, kind="stable")
         free = np.ones(len(ACTIONS))
 
@@ -355,7 +381,7 @@ class AimPlanner:
             free[:2] = 0.0
             pre = self._pre_omega + (self.search.W1_action[:, :, :2] @ A[0, :2])[:, :, None].astype(np.float32)
             reg = None
-        c = self._fast_cost(ctx, A, target, pre, reg)
+        c = self._kernel_cost(ctx, target, pre=pre, reg=reg, A=A)
         i = int(np.argmin(c))
         a = self._refine(ctx, A[i], target, free, float(c[i]))
         return self._as_hand(self._aim(ctx, a), hand).omega_rad_s
