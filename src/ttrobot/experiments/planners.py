@@ -52,11 +52,12 @@ EXCLUDED_IN_BUDGET_MODE = {
 # Settings other than OMPL's defaults, with why (OMPL setters without "set"; see JointPlanner's params).
 PLANNER_PARAMS: dict[str, dict[str, float]] = {
     # FMT and BFMT are batch planners: they draw and check all their samples (OMPL's default 1000) and connect them
-    # before they answer, ~0.4 s here, beyond the 50 ms limit (0 of 40 solved). 50 samples fit it (40 of 40 each, p50
-    # ~19 ms, max 27 ms at load 6.5; 150 samples: BFMT 0 of 40, FMT 39 of 40): enough in this 6-D problem, whose
-    # start and goal connect directly.
-    "FMT": {"NumSamples": 50},
-    "BFMT": {"NumSamples": 50},
+    # before they answer, ~0.4 s here, beyond the 50 ms limit (0 of 40 solved). 25 samples fit it with room for a
+    # loaded machine (40 of 40 each at load 7.5, FMT p50 7 ms / max 12 ms, BFMT 13 / 20 ms; with 50 samples BFMT fell
+    # to 85% at load 13, with 150 to 0%), and still solve a problem whose straight motion is blocked (the test's
+    # detour: 5 of 5 seeds each).
+    "FMT": {"NumSamples": 25},
+    "BFMT": {"NumSamples": 25},
 }
 
 # What we saw of some planners while building this figure (OMPL 2.0.1, this problem), for the report.
@@ -64,8 +65,8 @@ NOTES = {
     "BITstar": "processes the straight start-goal edge first; that edge is collision-free for every target from the "
                "ready pose, so it answers after one edge check: faster than RRT-Connect here (the paper did not include it)",
     "FMT": "a batch planner: with OMPL's default 1000 samples it checks ~35,000 configurations before answering, "
-           "~0.4 s here, beyond the limit (0% solved); run with 50 samples (PLANNER_PARAMS), which fit it",
-    "BFMT": "as FMT (bidirectional): 0% with 1000 samples, run with 50",
+           "~0.4 s here, beyond the limit (0% solved); run with 25 samples (PLANNER_PARAMS), which fit it",
+    "BFMT": "as FMT (bidirectional): 0% with 1000 samples, run with 25",
     "AORRTC": "cannot succeed on these targets with OMPL 2.0.1: when start and goal connect directly (every target "
               "here), AOXRRTConnect builds a path whose states are all the goal (length 0), and AORRTC then stops "
               "with 'Zero-length path found. May have a common start/goal' (AORRTC.cpp:210) and Invalid goal. The "
