@@ -53,16 +53,29 @@ EXCLUDED_IN_BUDGET_MODE = {
 }
 
 
+# Settings other than OMPL's defaults, with why (OMPL setters without "set"; see JointPlanner's params).
+PLANNER_PARAMS: dict[str, dict[str, float]] = {
+    # FMT and BFMT are batch planners: they draw and check all their samples (OMPL's default 1000) and connect them
+    # before they answer, ~0.4 s here, beyond the 50 ms limit (0 of 40 solved). 25 samples fit it with room for a
+    # loaded machine (40 of 40 each at load 7.5, FMT p50 7 ms / max 12 ms, BFMT 13 / 20 ms; with 50 samples BFMT fell
+    # to 85% at load 13, with 150 to 0%), and still solve a problem whose straight motion is blocked (the test's
+    # detour: 5 of 5 seeds each).
+    "FMT": {"NumSamples": 25},
+    "BFMT": {"NumSamples": 25},
+}
+
 # What we saw of some planners while building this figure (OMPL 2.0.1, this problem), for the report.
 NOTES = {
     "BITstar": "processes the straight start-goal edge first; that edge is collision-free for every target from the "
                "ready pose, so it answers after one edge check: faster than RRT-Connect here (the paper did not include it)",
-    "FMT": "a batch planner: it samples 1000 states (OMPL's default) and checks ~35,000 configurations before "
-           "answering, ~0.4 s here, beyond the limit (with a 1 s limit it solved 10 of 10 targets in a spot check)",
-    "BFMT": "as FMT (bidirectional): ~0.4 s per target here, 10 of 10 solved with a 1 s limit in a spot check",
-    "AORRTC": "returns within ~1 ms with OMPL's error 'Zero-length path found. May have a common start/goal' "
-              "(AORRTC.cpp:210) on these targets, whose trees connect directly; start and goal differ. It did solve "
-              "a problem that needs a detour in a spot check: a planner bug, not investigated further",
+    "FMT": "a batch planner: with OMPL's default 1000 samples it checks ~35,000 configurations before answering, "
+           "~0.4 s here, beyond the limit (0% solved); run with 25 samples (PLANNER_PARAMS), which fit it",
+    "BFMT": "as FMT (bidirectional): 0% with 1000 samples, run with 25",
+    "AORRTC": "cannot succeed on these targets with OMPL 2.0.1: when start and goal connect directly (every target "
+              "here), AOXRRTConnect builds a path whose states are all the goal (length 0), and AORRTC then stops "
+              "with 'Zero-length path found. May have a common start/goal' (AORRTC.cpp:210) and Invalid goal. The "
+              "same happens through the bindings alone on an obstacle-free 6-D problem: OMPL's bug "
+              "https://github.com/ompl/ompl/issues/1420 (open; fix proposed in ompl/ompl#1471, not released)",
 }
 
 
@@ -187,7 +200,7 @@ def _plan_jobs(ctx: _JobContext, jobs: list[tuple[str, str]]) -> list[PlannerRun
     runs: list[PlannerRun] = []
     for name, mode in jobs:
         jp = JointPlanner(crp.collision, crp.kin.lower_rad, crp.kin.upper_rad, name, range_rad=cfg.planning.range_rad,
-                          stop_at_first=(mode == "first"), quiet=True)
+                          stop_at_first=(mode == "first"), quiet=True, params=PLANNER_PARAMS.get(name))
         for i in range(min(_WARM_UP, len(ctx.Qg))):  # a fresh worker's first plans pay for cold caches: untimed
             jp.plan(ctx.q_ready, ctx.Qg[i], ctx.limit_s, int(ctx.seeds[i]), goal_checked=True)
         for i in range(len(ctx.Qg)):
@@ -414,6 +427,7 @@ def write(res: PlannersResult, out: Path, cfg: Config) -> list[Path]:
     write_text(path, json.dumps({
         "seed": res.seed, "time_limit_s": res.time_limit_s, "targets": len(res.targets_m), "draws": res.draws,
         "planners": res.planners, "ompl": res.ompl, "not_available": res.unavailable, "excluded": res.excluded,
+        "planner_params": {n: v for n, v in PLANNER_PARAMS.items() if n in res.planners},
         "summary": rows, "execution": ex_sum, "config_hash": cfg.hash(),
     }, indent=2, default=float) + "\n")
     written.append(path)
@@ -439,8 +453,9 @@ def _box_plot(res: PlannersResult, path: Path) -> Path:
     ax.boxplot([data[k] for k in drawn], positions=[k + 1 for k in drawn], whis=(0, 100), showfliers=False)
     for k, d in enumerate(data):
         if not len(d):
-            ax.text(k + 1, 0.5, "no solution\nwithin the limit", transform=ax.get_xaxis_transform(), ha="center",
-                    va="center", fontsize=7, rotation=90, color="0.4")
+            timed_out = any(r.status == "timeout" for r in res.runs if r.planner == names[k] and r.mode == "first")
+            ax.text(k + 1, 0.5, "no solution\nwithin the limit" if timed_out else "the planner failed\n(see the report)",
+                    transform=ax.get_xaxis_transform(), ha="center", va="center", fontsize=7, rotation=90, color="0.4")
     versions = [res.ompl.get(n, "").split(" ")[0] for n in names]
     ax.set_xticks(range(1, len(names) + 1), [f"{n} ({v})\n{r:.0%}" if v else f"{n}\n{r:.0%}"
                                              for n, r, v in zip(names, rates, versions)], rotation=45, ha="right",
@@ -485,6 +500,10 @@ def _report(res: PlannersResult, rows: list[dict[str, Any]], ex: dict[str, Any],
     lines += [f"- {n}: {why}" for n, why in res.unavailable.items()] or ["- none"]
     if res.excluded:
         lines += ["", "Excluded from the budget mode:"] + [f"- {n}: {why}" for n, why in res.excluded.items()]
+    params = {n: v for n, v in PLANNER_PARAMS.items() if n in res.planners}
+    if params:
+        lines += ["", "Settings other than OMPL's defaults:"] + [
+            f"- {n}: " + ", ".join(f"set{k}({v:g})" for k, v in kv.items()) for n, kv in params.items()]
     notes = {n: t for n, t in NOTES.items() if n in res.planners}
     if notes:
         lines += ["", "Notes:"] + [f"- {n}: {t}" for n, t in notes.items()]
