@@ -73,3 +73,20 @@ def test_rest_before_and_after() -> None:
         _, qd, qdd = tr.sample(t)
         assert not np.any(qd) and not np.any(qdd)
     assert time_parameterize(np.zeros((1, 6)), V, A).duration_s == 0.0
+
+
+def test_the_compiled_peak_share_equals_numpy_bit_for_bit() -> None:
+    from ttrobot.planning.timing import _peak_share, _peak_share_numpy
+
+    rng = np.random.default_rng(5)
+    s_grid = np.linspace(0.0, 1.0, 11)
+    for _ in range(200):
+        m, c, g = (rng.normal(0.0, rng.choice([0.1, 3.0]), (11, 6)) for _ in range(3))
+        f = rng.normal(0.0, 1.0, 6)
+        lim = rng.uniform(0.5, 12.0, 6)
+        V = float(rng.uniform(0.5, 30.0))
+        # accelerations from triangles (V never reached) to long coasts, as the torque timing's candidates span
+        cand = np.exp(np.linspace(np.log(rng.uniform(0.1, 10.0)), np.log(rng.uniform(10.0, 4000.0)), int(rng.integers(1, 41))))
+        # only IEEE arithmetic and square roots, in the same order: the same floats, not merely close
+        np.testing.assert_array_equal(_peak_share(s_grid, m, c, g, f, lim, V, cand),
+                                      _peak_share_numpy(s_grid, m, c, g, f, lim, V, cand))

@@ -52,3 +52,36 @@ def test_the_fit_recovers_the_constants_that_made_the_landings(cfg: Config) -> N
     # smooth map), where the starting constants miss them by decimetres
     assert err["median_m"] < 0.005
     assert got[2] == pytest.approx(truth[2], abs=0.02)
+
+
+def test_the_compiled_prior_equals_the_numpy_reference(cfg: Config) -> None:
+    pr = StrikePrior.from_config(cfg, (900.0, 390.0, 0.68, 0.85))
+    rng = np.random.default_rng(3)
+    n = 400
+    v_in = np.column_stack([rng.uniform(-8.0, -1.5, n), rng.uniform(-1.5, 1.5, n), rng.uniform(-1.0, 2.5, n)])
+    # p_s over the window and beyond it (rows the arm cannot reach: no landing, "as low as can be" at the net)
+    p_s = np.column_stack([np.full(n, cfg.strike_window.plane_x_m), rng.uniform(0.0, 1.9, n), rng.uniform(0.0, 0.9, n)])
+    A = np.column_stack([rng.uniform(-0.6, 0.6, n), rng.uniform(-0.4, 0.4, n), rng.uniform(-25.0, 25.0, n),
+                         rng.uniform(-7.2, 7.2, n), rng.uniform(-7.2, 7.2, n)])
+    A[::7, 2:5] = 0.0  # no swing at all
+    A[1::9, 3] = 0.0
+    got, ref = pr.batch(v_in, p_s, A), pr.batch_numpy(v_in, p_s, A)
+    assert 0.1 < np.mean(np.isnan(ref[:, 0])) < 0.9  # both reachable and unreachable rows
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+    # the same formulas in the same order; numpy's vectorised sin/cos/exp and BLAS's 3x3 products differ from the C
+    # library's scalar ones in the last bit or two, which Newton's steps and the flight carry to ~1e-13 m
+    np.testing.assert_allclose(got, ref, rtol=0.0, atol=1e-10)
+    ok = ~np.isnan(ref[:, 0])
+    assert np.max(np.abs(got - ref)[ok]) < 1e-10
+    # given contact-ready poses and constants (the fit's rows), and one ball for many actions of one orientation (stage C)
+    q_cr = pr.ik(p_s, pr.rotations(A[:, 0], A[:, 1]))
+    c = (1300.0, 600.0, 0.8, 0.5)
+    np.testing.assert_allclose(pr.batch(v_in, p_s, A, q_cr, c), pr.batch_numpy(v_in, p_s, A, q_cr, c), rtol=0.0, atol=1e-10)
+    i = int(np.flatnonzero(ok)[0])
+    held = A.copy()
+    held[:, :2] = A[i, :2]
+    one = pr(v_in[i], p_s[i], held)
+    np.testing.assert_allclose(one, pr.batch_numpy(np.repeat(v_in[i:i + 1], n, 0), np.repeat(p_s[i:i + 1], n, 0), held),
+                               rtol=0.0, atol=1e-10)
+    with pytest.raises(ValueError, match="rows"):
+        pr.batch(v_in[:3], p_s[:2], A[:3])

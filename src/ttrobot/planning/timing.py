@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ttrobot.planning._timing_kernel import peak_share
+
 
 @dataclass(frozen=True)
 class _Segment:
@@ -207,6 +209,13 @@ def _trapezoid(t0: float, qa: np.ndarray, dq: np.ndarray, V: float, A: float) ->
 
 def _peak_share(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray, lim: np.ndarray,
                 V: float, A: np.ndarray) -> np.ndarray:
+    """:func:`_peak_share_numpy`, compiled (:mod:`ttrobot.planning._timing_kernel`: the same floats, bit for bit)."""
+    s_grid, m, c, g, f, lim, A = (np.ascontiguousarray(x, dtype=np.float64) for x in (s_grid, m, c, g, f, lim, A))
+    return peak_share(s_grid, m, c, g, f, lim, float(V), A)
+
+
+def _peak_share_numpy(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray, lim: np.ndarray,
+                      V: float, A: np.ndarray) -> np.ndarray:
     """For each acceleration of ``A`` (K,): the largest |tau_i| / lim_i along the trapezoid (V, A), at the grid and on
     both sides of each phase switch (+A | 0 | -A; a triangle's +A | -A), the model interpolated linearly between."""
     A = np.asarray(A, float)[:, None]

@@ -37,6 +37,7 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.physics.shooting import FlightModel
 from ttrobot.planning.kinematics import ArmKinematics
+from ttrobot.strike._prior_kernel import prior_batch
 
 PRIOR_OUTPUTS: tuple[str, ...] = ("prior_pL_x_m", "prior_pL_y_m", "prior_z_net_m")
 """What the prior gives per action: the landing (x, y) and the height at the net's front plane."""
@@ -46,6 +47,16 @@ DEFAULT_CONSTANTS: tuple[float, ...] = (1500.0, 800.0, 0.75, 0.8)
 _NEWTON = 3
 """Newton steps on the contact time (measured on make run's 878 strikes: the prior's landing error the same as with a
 search on a 24-point grid of times, 12.7 cm median, at a sixth of the cost)."""
+
+
+_NO_Q = np.zeros((1, 6))
+"""The compiled batch's placeholder when the contact-ready poses are to be found by IK."""
+
+
+def _c(x: np.ndarray) -> np.ndarray:
+    """A C-contiguous, writeable float64 array (so the compiled batch never compiles another signature in play)."""
+    a = np.asarray(x, dtype=np.float64)
+    return a if a.flags.c_contiguous and a.flags.writeable else np.array(a, dtype=np.float64, order="C")
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -160,15 +171,40 @@ class StrikePrior:
     def __call__(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None) -> np.ndarray:
         """The prior (n, 3: landing x, y, height at the net) for one ball (``v_in`` (3,) at ``p_s`` (3,)) and actions
         ``A`` (n, 5: yaw, tilt, omega4..6); ``q_cr`` (n, 6): the contact-ready poses if known (else IK)."""
-        return self.batch(np.broadcast_to(v_in, (len(A), 3)), np.broadcast_to(p_s, (len(A), 3)), A, q_cr)
+        return self.batch(np.asarray(v_in, float).reshape(1, 3), np.asarray(p_s, float).reshape(1, 3), A, q_cr)
 
     def batch(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None,
               constants: tuple[float, ...] | np.ndarray | None = None) -> np.ndarray:
-        """:meth:`__call__` with one ball per row (n, 3 each): the training rows."""
+        """:meth:`__call__` with one ball per row (n, 3 each; or (1, 3): the same ball for every row): the training rows.
+
+        Compiled (:func:`ttrobot.strike._prior_kernel.prior_batch`); :meth:`batch_numpy` is the same in numpy."""
+        a4, a56, e, kt = (float(c) for c in (self.constants if constants is None else constants))
+        A = _c(A)
+        n = len(A)
+        v, p = _c(np.atleast_2d(v_in)), _c(np.atleast_2d(p_s))
+        has_q = q_cr is not None or self._orientation_held(p, A)
+        if q_cr is None and has_q:  # stage C: the orientation is held (one IK for all)
+            q_cr = self.ik_one(p[0], self.rotations(A[:1, 0], A[:1, 1])[0])[None, :]
+        Q = _c(np.atleast_2d(q_cr)) if q_cr is not None else _NO_Q
+        if any(len(x) not in (1, n) for x in (v, p, Q)) or A.shape[1:] != (5,):
+            raise ValueError(f"the prior's rows: v_in {v.shape}, p_s {p.shape}, q_cr {Q.shape} must have 1 or {n} rows, A (n, 5)")
+        k = self.kin
+        return prior_batch(v, p, A, Q, has_q, _c(self.R_base), _c(self.q_ref), k._shoulder_arr, k.paddle_offset_m,
+                           k.upper_arm_m, k.forearm_m, k.lower_rad, k.upper_rad, k.continuous, self.lead_s, self.gap_m,
+                           self.g, self.k_lin, self.r, self.x_net_front, self.kappa, a4, a56, e, kt, _NEWTON)[:n]
+
+    @staticmethod
+    def _orientation_held(p_s: np.ndarray, A: np.ndarray) -> bool:
+        """Every row the same orientation offset at the same p_s (stage C's omega search): one IK serves them all."""
+        return len(A) > 1 and bool(np.all(A[:, :2] == A[0, :2])) and bool(np.all(p_s == p_s[0]))
+
+    def batch_numpy(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None,
+                    constants: tuple[float, ...] | np.ndarray | None = None) -> np.ndarray:
+        """:meth:`batch` in numpy (the readable reference the compiled one is tested against); ``v_in``, ``p_s`` (n, 3)."""
         a4, a56, e, kt = self.constants if constants is None else constants
         n = len(A)
         if q_cr is None:
-            if n > 1 and np.all(A[:, :2] == A[0, :2]) and np.all(p_s == p_s[0]):  # stage C: the orientation is held
+            if self._orientation_held(p_s, A):  # stage C: the orientation is held
                 q_cr = np.repeat(self.ik_one(p_s[0], self.rotations(A[:1, 0], A[:1, 1])[0])[None, :], n, axis=0)
             else:
                 q_cr = self.ik(p_s, self.rotations(A[:, 0], A[:, 1]))

@@ -1,0 +1,65 @@
+"""The torque-aware timing's inner search compiled with numba: the peak torque share of each candidate acceleration.
+
+The same operations, in the same order, as :func:`ttrobot.planning.timing._peak_share_numpy` (the readable reference;
+``tests/planning/test_timing.py`` holds the two equal bit for bit): only IEEE arithmetic and square roots, so the
+compiled loop gives the very same floats. In numpy each call is ~40 array operations on (K, 11, 6) arrays, most of its
+~0.3 ms numpy's per-call overhead; here one pass over the candidates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def _switch_share(a_s: float, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray, lim: np.ndarray,
+                  s_grid: np.ndarray, s_sw: float, x_sw: float) -> float:  # pragma: no cover (compiled)
+    """max_i |a_s m(s) + x c(s) + g(s) + sqrt(x) f| / lim_i at ``s_sw`` (the model interpolated linearly)."""
+    G = len(s_grid)
+    k = min(max(int(np.searchsorted(s_grid, s_sw, side="right")) - 1, 0), G - 2)
+    u = (s_sw - s_grid[k]) / (s_grid[k + 1] - s_grid[k])
+    r = math.sqrt(x_sw)
+    worst = -math.inf
+    for j in range(m.shape[1]):
+        m_sw = (1.0 - u) * m[k, j] + u * m[k + 1, j]
+        c_sw = (1.0 - u) * c[k, j] + u * c[k + 1, j]
+        g_sw = (1.0 - u) * g[k, j] + u * g[k + 1, j]
+        rest = c_sw * x_sw + g_sw + r * f[j]
+        v = abs(a_s * m_sw + rest) / lim[j]
+        if v > worst or v != v:
+            worst = v
+    return worst
+
+
+@numba.njit(cache=True)
+def peak_share(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray, lim: np.ndarray,
+               V: float, A: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
+    """``_peak_share_numpy``: for each acceleration of ``A`` (K,) the largest |tau_i| / lim_i along the trapezoid."""
+    K, G = len(A), len(s_grid)
+    out = np.empty(K)
+    for i in range(K):
+        a = A[i]
+        s1 = min(V * V / (2.0 * a), 0.5)
+        worst = -math.inf
+        for p in range(G):
+            s = s_grid[p]
+            x = min(min(2.0 * a * s, V * V), 2.0 * a * (1.0 - s))
+            sdd = a if s < s1 else (-a if s > 1.0 - s1 else 0.0)
+            r = math.sqrt(x)
+            for j in range(m.shape[1]):
+                v = abs(sdd * m[p, j] + x * c[p, j] + g[p, j] + r * f[j]) / lim[j]
+                if v > worst or v != v:
+                    worst = v
+        x_sw = 2.0 * a * s1
+        tri = s1 >= 0.5
+        a_in = -a if tri else 0.0
+        for a_s in (a, a_in):  # the first switch: +A before it, 0 (or -A) after
+            worst = max(worst, _switch_share(a_s, m, c, g, f, lim, s_grid, s1, x_sw))
+        a_out = a if tri else 0.0
+        for a_s in (-a, a_out):  # the second: 0 (or +A) before it, -A after
+            worst = max(worst, _switch_share(a_s, m, c, g, f, lim, s_grid, 1.0 - s1, x_sw))
+        out[i] = worst
+    return out

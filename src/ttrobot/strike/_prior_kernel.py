@@ -1,0 +1,272 @@
+"""The aim planner's physics prior compiled with numba: one pass per candidate instead of ~300 numpy calls per batch.
+
+The same formulas, in the same order, as :meth:`ttrobot.strike.aim_prior.StrikePrior.batch_numpy` (which stays the
+readable reference: ``tests/strike/test_aim_prior.py`` holds the two equal to ~1e-12 over random balls and actions):
+the contact-ready pose by the batched IK (the branch nearest ``q_ref``), the hitting controller's swing, Newton's
+method on the contact time, the reflection and the flight in closed form. In numpy the batch is ~300 calls on arrays
+of a few hundred rows, each costing more in numpy's per-call overhead than in arithmetic (~1 ms of CPU per 128
+candidates); here each candidate is a few hundred scalar operations in one compiled loop.
+
+Not bit for bit: numpy evaluates ``sin``, ``cos``, ``exp``, ``arctan2`` ... with its own vectorised (SVML) routines
+on this CPU and its 3x3 matrix products through BLAS, numba with the C library's scalar ones; both are correctly
+rounded to within an ulp or two, and the outputs agree to ~1e-13 m (a test). The search's choices are the same
+(measured: the same evaluate JSON less timings, README "The decision ...").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_TWO_PI = 2.0 * math.pi
+
+
+@numba.njit(cache=True)
+def _np_mod(a: float, b: float) -> float:  # pragma: no cover (compiled)
+    """numpy's float ``mod`` (fmod, then the divisor's sign; a zero takes the divisor's sign)."""
+    m = np.fmod(a, b)
+    if m != 0.0:
+        if (b < 0.0) != (m < 0.0):
+            m += b
+    else:
+        m = math.copysign(0.0, b)
+    return m
+
+
+@numba.njit(cache=True)
+def _clip(x: float, lo: float, hi: float) -> float:  # pragma: no cover (compiled)
+    """``np.clip`` of a scalar (NaN stays NaN)."""
+    if x != x:
+        return x
+    return min(max(x, lo), hi)
+
+
+@numba.njit(cache=True)
+def _ik_row(p0: float, p1: float, p2: float, R: np.ndarray, q_ref: np.ndarray, shoulder: np.ndarray, lp: float,
+            L2: float, L3: float, lower: np.ndarray, upper: np.ndarray, continuous: np.ndarray,
+            out: np.ndarray) -> bool:  # pragma: no cover (compiled)
+    """``StrikePrior.ik`` of one row into ``out`` (6,): the branch nearest ``q_ref`` within the limits; False if none."""
+    dx = p0 - lp * R[0, 0] - shoulder[0]
+    dy = p1 - lp * R[1, 0] - shoulder[1]
+    dz = p2 - lp * R[2, 0] - shoulder[2]
+    r_xy = math.hypot(dx, dy)
+    c3 = (r_xy * r_xy + dz * dz - L2 * L2 - L3 * L3) / (2 * L2 * L3)
+    if not abs(c3) <= 1.0 + 1e-12:
+        return False
+    c3 = min(max(c3, -1.0), 1.0)
+    q1f = math.atan2(dy, dx)
+    R00, R10, R20 = R[0, 0], R[1, 0], R[2, 0]
+    R01, R11, R21 = R[0, 1], R[1, 1], R[2, 1]
+    R02, R12, R22 = R[0, 2], R[1, 2], R[2, 2]
+    best = math.inf
+    q = np.empty(6)
+    found = False
+    for a_ in range(2):
+        q1 = q1f if a_ == 0 else q1f + math.pi
+        rr = r_xy if a_ == 0 else -r_xy
+        c1, s1 = math.cos(q1), math.sin(q1)
+        for b_ in range(2):
+            q3 = math.acos(c3) if b_ == 0 else -math.acos(c3)
+            q2 = math.atan2(rr, dz) - math.atan2(L3 * math.sin(q3), L2 + L3 * math.cos(q3))
+            ca, sa = math.cos(q2 + q3), math.sin(q2 + q3)
+            m00 = c1 * ca * R00 + s1 * ca * R10 - sa * R20
+            m10 = -s1 * R00 + c1 * R10
+            c1sa, s1sa = c1 * sa, s1 * sa
+            m20 = c1sa * R00 + s1sa * R10 + ca * R20
+            m21 = c1sa * R01 + s1sa * R11 + ca * R21
+            m22 = c1sa * R02 + s1sa * R12 + ca * R22
+            aa = math.atan2(m10, m00)
+            bb = math.atan2(-m20, math.hypot(m00, m10))
+            cc = math.atan2(m21, m22)
+            for w_ in range(2):
+                q[0], q[1], q[2] = q1, q2, q3
+                if w_ == 0:
+                    q[3], q[4], q[5] = aa, bb, cc
+                else:
+                    q[3], q[4], q[5] = aa + math.pi, math.pi - bb, cc + math.pi
+                ok = True
+                cost = 0.0
+                for j in range(6):
+                    v = math.pi - _np_mod(math.pi - q[j], _TWO_PI)
+                    if continuous[j]:
+                        v = v - np.rint((v - q_ref[j]) / _TWO_PI) * _TWO_PI
+                    else:
+                        v = v - 0.0
+                    q[j] = v
+                    if not (v >= lower[j] - 1e-9 and v <= upper[j] + 1e-9):
+                        ok = False
+                    d = v - q_ref[j]
+                    cost += d * d
+                if ok and cost < best:  # np.argmin: the first of equal costs
+                    best = cost
+                    found = True
+                    for j in range(6):
+                        out[j] = q[j]
+    return found
+
+
+@numba.njit(cache=True)
+def _sign(x: float) -> float:  # pragma: no cover (compiled)
+    """``np.sign`` of a scalar (0 at 0, NaN for NaN)."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return x
+
+
+@numba.njit(cache=True)
+def _dot(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:  # pragma: no cover (compiled)
+    return a0 * b0 + a1 * b1 + a2 * b2
+
+
+@numba.njit(cache=True)
+def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray, has_q: bool, R_base: np.ndarray,
+                q_ref: np.ndarray, shoulder: np.ndarray, lp: float, L2: float, L3: float, lower: np.ndarray,
+                upper: np.ndarray, continuous: np.ndarray, lead: float, gap_m: float, g: float, k: float, r: float,
+                x_net_front: float, kappa: float, a4: float, a56: float, e: float, kt: float,
+                n_newton: int) -> np.ndarray:  # pragma: no cover (compiled)
+    """``StrikePrior.batch_numpy`` for ``A`` (n, 5); ``v_in``, ``p_s`` (m, 3) and ``q_cr`` (m, 6) with m = n or 1 (one
+    row for every action); ``has_q`` False: the contact-ready poses by IK of each action's rotation. Returns (n, 3)."""
+    n = A.shape[0]
+    out = np.empty((n, 3))
+    q = np.empty(6)
+    Rr = np.empty((3, 3))
+    T1 = np.empty((3, 3))
+    alpha = np.array([a4, a56, a56])
+    vt = -g / k if k else 0.0
+    lo_t, hi_t = -lead - 0.03, 0.03
+    for i in range(n):
+        iv = i if v_in.shape[0] > 1 else 0
+        ip = i if p_s.shape[0] > 1 else 0
+        vx, vy, vz = v_in[iv, 0], v_in[iv, 1], v_in[iv, 2]
+        px, py, pz = p_s[ip, 0], p_s[ip, 1], p_s[ip, 2]
+        # ---- the contact-ready pose
+        if has_q:
+            iq = i if q_cr.shape[0] > 1 else 0
+            for j in range(6):
+                q[j] = q_cr[iq, j]
+            found = True
+            for j in range(6):
+                if q[j] != q[j]:
+                    found = False
+        else:
+            cy, sy, ct, st = math.cos(A[i, 0]), math.sin(A[i, 0]), math.cos(A[i, 1]), math.sin(A[i, 1])
+            # Rz(yaw) R_base, then (.) Rx(tilt)
+            for c in range(3):
+                T1[0, c] = cy * R_base[0, c] - sy * R_base[1, c]
+                T1[1, c] = sy * R_base[0, c] + cy * R_base[1, c]
+                T1[2, c] = R_base[2, c]
+            for rw in range(3):
+                Rr[rw, 0] = T1[rw, 0]
+                Rr[rw, 1] = T1[rw, 1] * ct + T1[rw, 2] * st
+                Rr[rw, 2] = -T1[rw, 1] * st + T1[rw, 2] * ct
+            found = _ik_row(px, py, pz, Rr, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, q)
+        if not found:  # what numpy's NaN pose gives: no landing, and "as low as can be" at the net
+            out[i, 0], out[i, 1], out[i, 2] = math.nan, math.nan, -1.0
+            continue
+        # ---- the arm's fixed part at this pose (J1-J3 do not move during the swing)
+        c1, s1 = math.cos(q[0]), math.sin(q[0])
+        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        aq = q[1] + q[2]
+        ca, sa = math.cos(aq), math.sin(aq)
+        F00, F01, F02 = c1 * ca, -s1, c1 * sa  # R_fore
+        F10, F11, F12 = s1 * ca, c1, s1 * sa
+        F20, F21, F22 = -sa, 0.0, ca
+        ex, ey, ez = shoulder[0] + L2 * (c1 * s2), shoulder[1] + L2 * (s1 * s2), shoulder[2] + L2 * c2
+        Wx, Wy, Wz = ex + L3 * F02, ey + L3 * F12, ez + L3 * F22  # the wrist centre
+        w4, w5, w6 = A[i, 2], A[i, 3], A[i, 4]
+        T4, T5, T6 = abs(w4) / alpha[0], abs(w5) / alpha[1], abs(w6) / alpha[2]
+        g4, g5, g6 = _sign(w4), _sign(w5), _sign(w6)
+        # Newton on the gap; state(t) written out at each time (t = -lead first: at rest until the trigger)
+        t_c = -lead
+        Px = Py = Pz = Nx = Ny = Nz = ox = oy = oz = 0.0
+        for it in range(n_newton + 2):
+            tau = max(t_c + lead, 0.0)
+            qd4 = g4 * min(abs(w4), alpha[0] * tau)
+            qd5 = g5 * min(abs(w5), alpha[1] * tau)
+            qd6 = g6 * min(abs(w6), alpha[2] * tau)
+            q4 = q[3] + g4 * (0.5 * alpha[0] * (tau * tau) if tau < T4 else abs(w4) * (tau - 0.5 * T4))
+            q5 = q[4] + g5 * (0.5 * alpha[1] * (tau * tau) if tau < T5 else abs(w5) * (tau - 0.5 * T5))
+            q6 = q[5] + g6 * (0.5 * alpha[2] * (tau * tau) if tau < T6 else abs(w6) * (tau - 0.5 * T6))
+            c4, s4, c5, s5, c6, s6 = math.cos(q4), math.sin(q4), math.cos(q5), math.sin(q5), math.cos(q6), math.sin(q6)
+            s5c6 = s5 * c6
+            M00, M02 = c4 * c5, c4 * s5c6 + s4 * s6
+            M10, M12 = s4 * c5, s4 * s5c6 - c4 * s6
+            M20, M22 = -s5, c5 * c6
+            # R_paddle = R_fore M: its handle (column 0) and face normal (column 2)
+            Hx = F00 * M00 + F01 * M10 + F02 * M20
+            Hy = F10 * M00 + F11 * M10 + F12 * M20
+            Hz = F20 * M00 + F21 * M10 + F22 * M20
+            Nx = F00 * M02 + F01 * M12 + F02 * M22
+            Ny = F10 * M02 + F11 * M12 + F12 * M22
+            Nz = F20 * M02 + F21 * M12 + F22 * M22
+            Px, Py, Pz = Wx + lp * Hx, Wy + lp * Hy, Wz + lp * Hz
+            # J4 about the forearm, J5 about R_fore Rz(q4)'s y, J6 about R_fore Rz(q4) Ry(q5)'s x
+            a5x, a5y, a5z = F01 * c4 - F00 * s4, F11 * c4 - F10 * s4, F21 * c4 - F20 * s4
+            a6x = (F00 * c4 + F01 * s4) * c5 - F02 * s5
+            a6y = (F10 * c4 + F11 * s4) * c5 - F12 * s5
+            a6z = (F20 * c4 + F21 * s4) * c5 - F22 * s5
+            ox = F02 * qd4 + a5x * qd5 + a6x * qd6
+            oy = F12 * qd4 + a5y * qd5 + a6y * qd6
+            oz = F22 * qd4 + a5z * qd5 + a6z * qd6
+            if it == 0:  # the time it would reach the face at rest
+                vn0 = _dot(vx, vy, vz, Nx, Ny, Nz)
+                t_c = _clip(gap_m / (vn0 if vn0 < -1e-3 else -1e-3), lo_t, hi_t)
+                continue
+            if it == n_newton + 1:
+                break  # the state at the contact time
+            bx, by, bz = px + vx * t_c, py + vy * t_c, pz + vz * t_c - 0.5 * g * (t_c * t_c)
+            vbz = vz - g * t_c
+            dx, dy, dz = bx - Px, by - Py, bz - Pz
+            gap = _dot(dx, dy, dz, Nx, Ny, Nz) - gap_m
+            rx, ry, rz = Px - Wx, Py - Wy, Pz - Wz
+            cx, cy_, cz = oy * rz - oz * ry, oz * rx - ox * rz, ox * ry - oy * rx  # om x (P - W)
+            kx, ky, kz = oy * Nz - oz * Ny, oz * Nx - ox * Nz, ox * Ny - oy * Nx  # om x N
+            rate = _dot(vx - cx, vy - cy_, vbz - cz, Nx, Ny, Nz) + _dot(dx, dy, dz, kx, ky, kz)
+            t_c = _clip(t_c - gap / (rate if rate < -1e-3 else -1e-3), lo_t, hi_t)
+        # ---- the reflection at t_c
+        bx, by, bz = px + vx * t_c, py + vy * t_c, pz + vz * t_c - 0.5 * g * (t_c * t_c)
+        vbz = vz - g * t_c
+        cpx, cpy, cpz = bx - r * Nx - Wx, by - r * Ny - Wy, bz - r * Nz - Wz
+        vpx, vpy, vpz = oy * cpz - oz * cpy, oz * cpx - ox * cpz, ox * cpy - oy * cpx
+        relx, rely, relz = vx - vpx, vy - vpy, vbz - vpz
+        vn = _dot(relx, rely, relz, Nx, Ny, Nz)
+        tx, ty, tz = relx - vn * Nx, rely - vn * Ny, relz - vn * Nz
+        u = math.sqrt(tx * tx + ty * ty + tz * tz)
+        mag = min(kt * (1.0 + e) * abs(vn), u / kappa)
+        keep = 1.0 - mag / max(u, 1e-9)
+        Vx = vpx + tx * keep - e * vn * Nx
+        Vy = vpy + ty * keep - e * vn * Ny
+        Vz = vpz + tz * keep - e * vn * Nz
+        # ---- the flight to z = r (gravity, linear drag) and the height at the net's front plane
+        disc = max(Vz * Vz + 2.0 * g * max(bz - r, 0.0), 0.0)
+        t = (Vz + math.sqrt(disc)) / g
+        for _ in range(6):  # Newton from the drag-free root (z is concave in t)
+            if k == 0.0:
+                z, zd = bz + Vz * t - 0.5 * g * t * t, Vz - g * t
+            else:
+                ek = math.exp(-k * t)
+                z, zd = bz + vt * t + (Vz - vt) * (1.0 - ek) / k, vt + (Vz - vt) * ek
+            t = t - (z - r) / (zd if abs(zd) > 1e-6 else -1e-6)
+        t = max(t, 0.0)
+        fx = (1.0 - math.exp(-k * t)) / k if k else t
+        out[i, 0], out[i, 1] = bx + Vx * fx, by + Vy * fx
+        if Vx > 1e-3:
+            ddx = x_net_front - bx
+            if k:
+                un = 1.0 - k * ddx / Vx
+                t_n = -math.log(max(un, 1e-12)) / k if un > 0.0 else 10.0
+            else:
+                t_n = ddx / Vx
+            t_n = min(t_n, 10.0)
+            if k == 0.0:
+                z_n = bz + Vz * t_n - 0.5 * g * t_n * t_n
+            else:
+                z_n = bz + vt * t_n + (Vz - vt) * (1.0 - math.exp(-k * t_n)) / k
+            out[i, 2] = max(z_n, -1.0) if z_n == z_n else z_n
+        else:
+            out[i, 2] = -1.0  # never reaches the net: as low as can be
+    return out
