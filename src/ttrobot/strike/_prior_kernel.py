@@ -63,13 +63,18 @@ def _ik_row(p0: float, p1: float, p2: float, R: np.ndarray, q_ref: np.ndarray, s
     best = math.inf
     q = np.empty(6)
     found = False
+    ac3 = math.acos(c3)
+    # the parts of q2 that depend on one of the two branch choices only (the same calls, made once each)
+    elbow_p = math.atan2(L3 * math.sin(ac3), L2 + L3 * math.cos(ac3))
+    elbow_m = math.atan2(L3 * math.sin(-ac3), L2 + L3 * math.cos(-ac3))
     for a_ in range(2):
         q1 = q1f if a_ == 0 else q1f + math.pi
         rr = r_xy if a_ == 0 else -r_xy
         c1, s1 = math.cos(q1), math.sin(q1)
+        shoulder_q2 = math.atan2(rr, dz)
         for b_ in range(2):
-            q3 = math.acos(c3) if b_ == 0 else -math.acos(c3)
-            q2 = math.atan2(rr, dz) - math.atan2(L3 * math.sin(q3), L2 + L3 * math.cos(q3))
+            q3 = ac3 if b_ == 0 else -ac3
+            q2 = shoulder_q2 - (elbow_p if b_ == 0 else elbow_m)
             ca, sa = math.cos(q2 + q3), math.sin(q2 + q3)
             m00 = c1 * ca * R00 + s1 * ca * R10 - sa * R20
             m10 = -s1 * R00 + c1 * R10
