@@ -83,6 +83,10 @@ def test_the_lab_world_gets_tracking_strike_data_and_a_noise_free_camera_run(cfg
     steps = build_steps(tmp_path, Sizes.for_throws(10), 1, Path("configs/lab.toml"), strike_point="tracking", noise_free=p)
     argv = {s.name: s.argv for s in steps}
     assert "tracking" in argv["collect strike data"]
+    # the whole table's strikes too: the lab's models/aim learns the spin features from the robot's own estimates
+    assert "tracking" in argv["collect strike data, whole table"]
+    paper = {s.name: s.argv for s in build_steps(tmp_path, Sizes.for_throws(10), 1, None, strike_point="estimator")}
+    assert "truth" in paper["collect strike data, whole table"]
     assert str(p) in argv["evaluate, tracking estimator, noise-free camera"]
 
 

@@ -118,6 +118,10 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
     if backend != "local":
         w += ["--backend", backend] + ([] if ray_address is None else ["--ray-address", ray_address])
     nar = ["--launcher", "ranges"]  # every paper figure is made with the paper's narrow launcher (issue 13)
+    # the whole table's strikes: p_s from the simulator's truth where the strike planner needs only v0 and p_s (the
+    # paper's two-sample estimator is trained on the narrow launcher's balls); in a world with lift, the tracking
+    # estimator's, whose incoming velocity and spin at the plane the aim planner's spin features are (never the truth)
+    wt_point = "tracking" if strike_point == "tracking" else "truth"
     steps = [
         Step("collect residual data", ["collect", "residual", "--throws", str(sizes.residual_throws), "--seed", "0",
                                        "--out", str(d / "residual.parquet"), "--resume", *w, *nar], d / "residual.parquet"),
@@ -163,7 +167,7 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
         # and models/aim (what evaluate and demo read by default)
         Step("collect strike data, whole table", ["collect", "strike", "--throws", str(sizes.whole_table_strike_throws),
                                                   "--seed", "11",
-                                                  "--out", str(d / "strike_whole_table.parquet"), "--strike-point", "truth",
+                                                  "--out", str(d / "strike_whole_table.parquet"), "--strike-point", wt_point,
                                                   "--resume", *w, "--launcher", "whole_table"],
              d / "strike_whole_table.parquet"),
         Step("train strike planner, whole table", ["train", "strike", "--data", str(d / "strike_whole_table.parquet"),
