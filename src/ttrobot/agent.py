@@ -157,8 +157,9 @@ class Agent:
     def warm_up(self) -> None:
         """Run the decision's code once on a nominal ball (the strike window's centre, a target at the middle of the
         target region), outside any episode, so that no episode pays the first-call costs: the collision kernels'
-        motion checks loaded from numba's cache (~13 ms of CPU at the first plan), ONNX's first run, the search's
-        first allocations. Leaves no state behind: every plan is a pure function of its inputs and seed."""
+        motion checks loaded from numba's cache (~13 ms of CPU at the first plan), the torque timing's and the aim prior's
+        kernels, ONNX's first run, the search's first allocations. Leaves no state behind: every plan is a pure function
+        of its inputs and seed."""
         from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
         from ttrobot.planning.retarget import sample_positions  # noqa: PLC0415
         from ttrobot.strike.targets import target_region  # noqa: PLC0415
@@ -176,6 +177,9 @@ class Agent:
                 Q = sample_positions(plan.trajectory, 0.0, plan.duration_s, 0.01)
                 self.contact_ready.collision.valid(Q)
                 self.contact_ready.plan_to_configuration(plan.q_goal_rad, q)
+                time_path = getattr(self.contact_ready, "time_path", None)
+                if time_path is not None:  # the fastest timing: the torque timing's kernel too (the whole table's)
+                    time_path(plan.path_rad)
         if getattr(self.strike_planner, "aims_orientation", False):
             aims = self.strike_planner.aims(v0, p, target)
             if not isinstance(aims, Refusal):
