@@ -78,6 +78,17 @@ def test_too_many_workers_are_capped_with_a_warning(tmp_path: Path) -> None:
     assert re.search(r"--workers 4096 is more than the \d+ core\(s\) available; using \d+", r.stderr)
 
 
+def _as_a_foreground_job() -> None:
+    """In the child before exec: Ctrl-C and SIGTERM at their defaults, as a shell leaves a foreground job.
+
+    A test run started in the background by a non-interactive shell (``cmd &``, as CI scripts may) inherits SIGINT
+    ignored, and so would the CLI, which then rightly goes on through a Ctrl-C (POSIX: a background job ignores it).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
 def _session_processes(sid: int) -> list[int]:
     """Live processes (not zombies) of session ``sid``, from /proc."""
     pids = []
@@ -101,7 +112,7 @@ def test_a_signal_stops_the_workers_keeps_finished_work_and_resume_gives_the_sam
     partial = tmp_path / "r.parquet.partial"
     args = ["collect", "residual", "--throws", "160", "--seed", "3", "--workers", "2", "--config", str(cfg), "--out", str(out)]
     p = subprocess.Popen([*TTROBOT, *args], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=_as_a_foreground_job)
     deadline = time.monotonic() + 120
     while not list(partial.glob("batch-*.arrow")) and p.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -139,7 +150,8 @@ def test_a_huge_collection_starts_at_once_with_little_memory(tmp_path: Path) -> 
     cfg = _small_config(tmp_path, 2)
     out = tmp_path / "huge.parquet"
     p = subprocess.Popen([*TTROBOT, "collect", "residual", "--throws", "1000000000", "--config", str(cfg), "--out", str(out)],
-                         cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                         cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         preexec_fn=_as_a_foreground_job)
     try:
         partial = tmp_path / "huge.parquet.partial"
         deadline = time.monotonic() + 120
@@ -187,7 +199,7 @@ def test_sigterm_stops_the_workers_of_an_experiment_too(tmp_path: Path) -> None:
     """`experiment planners` shares the pool with `evaluate` and `experiment landing` (which need trained models)."""
     p = subprocess.Popen([*TTROBOT, "experiment", "planners", "--targets", "300", "--workers", "2", "--executions", "20",
                           "--out", str(tmp_path / "fig5")], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                         text=True, start_new_session=True)
+                         text=True, start_new_session=True, preexec_fn=_as_a_foreground_job)
     deadline = time.monotonic() + 120
     while len(_session_processes(p.pid)) < 3 and p.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -209,7 +221,7 @@ def test_a_killed_main_process_leaves_no_workers_and_its_work_resumes(tmp_path: 
     out = tmp_path / "r.parquet"
     args = ["collect", "residual", "--throws", "160", "--workers", "2", "--config", str(cfg), "--out", str(out)]
     p = subprocess.Popen([*TTROBOT, *args], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=_as_a_foreground_job)
     partial = tmp_path / "r.parquet.partial"
     deadline = time.monotonic() + 120
     while not list(partial.glob("batch-*.arrow")) and p.poll() is None and time.monotonic() < deadline:
@@ -233,7 +245,7 @@ def test_a_signal_while_the_workers_are_forked_is_not_lost(tmp_path: Path) -> No
     for k in range(3):
         p = subprocess.Popen([*TTROBOT, "collect", "residual", "--throws", "3000", "--workers", "2",
                               "--out", str(tmp_path / f"r{k}.parquet")], cwd=tmp_path, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+                             stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_a_foreground_job)
         deadline = time.monotonic() + 120
         while len(_session_processes(p.pid)) < 2 and p.poll() is None and time.monotonic() < deadline:
             time.sleep(0.001)  # the first worker exists: the second is being forked
