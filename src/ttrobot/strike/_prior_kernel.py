@@ -20,19 +20,9 @@ import math
 import numba
 import numpy as np
 
+from ttrobot.planning._ik_kernel import _np_mod  # numpy's float mod, as the compiled IK has it
+
 _TWO_PI = 2.0 * math.pi
-
-
-@numba.njit(cache=True)
-def _np_mod(a: float, b: float) -> float:  # pragma: no cover (compiled)
-    """numpy's float ``mod`` (fmod, then the divisor's sign; a zero takes the divisor's sign)."""
-    m = np.fmod(a, b)
-    if m != 0.0:
-        if (b < 0.0) != (m < 0.0):
-            m += b
-    else:
-        m = math.copysign(0.0, b)
-    return m
 
 
 @numba.njit(cache=True)
