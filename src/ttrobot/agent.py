@@ -102,6 +102,10 @@ orientation: each costs an aim search and an IK in a correction's budget (measur
 throws, a few throws trying 20-28 times, put the correction's CPU p99 at 5.5 ms against its 5 ms budget)."""
 
 
+_WAIT_EPS_S = 1e-9
+"""The margin by which :meth:`Agent._can_wait`'s duration bounds must settle its answer (their rounding is ~1e-16 s)."""
+
+
 class Stage(StrEnum):
     """The agent's stages (the paper's Fig. 7). Values are the strings the records and traces carry."""
 
@@ -325,7 +329,11 @@ class Agent:
 
     def _can_wait(self, t_s: float, est: Any, q: np.ndarray) -> bool:
         """Whether the decision can wait for another sample: the straight move to p_s (timed, plus one more
-        correction period and the decision budget) would still arrive ``tracking_arrival_margin_s`` before the ball."""
+        correction period and the decision budget) would still arrive ``tracking_arrival_margin_s`` before the ball.
+
+        The answer is the torque timing's (``time_path``, the whole table's: ~0.5 ms of model calls); it is first
+        bounded by the planner's ``duration_bounds`` (microseconds), and timed only when the bounds leave it open
+        (by more than :data:`_WAIT_EPS_S`, far beyond their rounding): the same answer, mostly without the timing."""
         from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
         from ttrobot.planning.timing import time_parameterize  # noqa: PLC0415
 
@@ -335,14 +343,30 @@ class Agent:
         if not isinstance(sol, IKSolution):
             return True  # no target to time yet: wait for a better estimate (decide_latest_s still forces it)
         timed = getattr(cr, "time_path", None) or (lambda P: time_parameterize(P, cr.v_max, cr.a_max))
-        dur = timed(np.vstack([q, sol.q_rad])).duration_s
+        bounds = getattr(cr, "duration_bounds", None)
+        need = 2 * ag.correction_period_s
+
+        def slack(dur: float) -> float:
+            dur = 1.25 * dur + 0.02  # the planned path may detour round the scene (measured: 0.28 s against 0.21 straight)
+            return float(est.t_s) - t_s - ag.decision_budget_s - dur - ag.tracking_arrival_margin_s
+
+        paths = [np.vstack([q, sol.q_rad])]
+        if bounds is not None:
+            lo, hi = bounds(paths[0])
+            if slack(hi) > need + _WAIT_EPS_S:
+                return True  # even the slowest timing leaves the slack (another hand could only be faster)
         if getattr(cr, "hand_by_time", False):  # stage A may take the other hand when it is faster: time it too
             other = cr.ik(est.p_s_m, q, hand=Hand.BACKHAND if hand is Hand.FOREHAND else Hand.FOREHAND)
             if isinstance(other, IKSolution):
-                dur = min(dur, timed(np.vstack([q, other.q_rad])).duration_s)
-        dur = 1.25 * dur + 0.02  # the planned path may detour round the scene (measured: 0.28 s against 0.21 straight)
-        slack = float(est.t_s) - t_s - ag.decision_budget_s - dur - ag.tracking_arrival_margin_s
-        return slack > 2 * ag.correction_period_s
+                paths.append(np.vstack([q, other.q_rad]))
+        if bounds is not None:
+            b = [bounds(P) for P in paths]
+            if slack(min(x[1] for x in b)) > need + _WAIT_EPS_S:
+                return True
+            if slack(min(x[0] for x in b)) <= need - _WAIT_EPS_S:
+                return False  # even the fastest timing leaves too little
+        dur = min(timed(P).duration_s for P in paths)
+        return slack(dur) > need
 
     def _t_aim(self) -> float:
         """Tracking: when the strike velocity is fixed from the latest estimate (stage C)."""

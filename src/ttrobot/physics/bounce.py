@@ -20,6 +20,7 @@ tangential impulse is always Coulomb's bound, as the paper's simulated table giv
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,6 +127,22 @@ class TableBounce:
         w[..., 1] -= k * jx
         return v, w
 
+    def apply_scalar(self, vx: float, vy: float, vz: float, wx: float, wy: float,
+                     wz: float) -> tuple[float, float, float, float, float, float]:
+        """:meth:`apply` for one ball in Python floats: the same operations in the same order (the same floats, bit for
+        bit; ``hypot`` is numpy's, as there), without the ~20 numpy calls on 3-vectors (the launcher's search makes
+        hundreds per throw)."""
+        r = self.radius_m
+        ux = vx - r * wy
+        uy = vy + r * wx
+        u = float(np.hypot(ux, uy))
+        slide = self.friction * (1.0 + self.restitution) * abs(vz)
+        mag = _minimum(slide, u / self.kappa) if self.rolling_cap else _minimum(slide, u)
+        scale = mag / u if u > 0.0 else 0.0
+        jx, jy = -scale * ux, -scale * uy
+        k = (self.kappa - 1.0) / r
+        return vx + jx, vy + jy, -self.restitution * vz, wx + k * jy, wy - k * jx, wz
+
     def jacobian_v(self, v_m_s: np.ndarray, w_rad_s: np.ndarray | None = None, eps: float = 1e-6) -> np.ndarray:
         """d(v_after)/d(v_before) (3, 3) by central differences (the law is piecewise smooth)."""
         v = np.asarray(v_m_s, float)
@@ -135,3 +152,10 @@ class TableBounce:
             d[i] = eps
             J[:, i] = (self.apply(v + d, w_rad_s)[0] - self.apply(v - d, w_rad_s)[0]) / (2 * eps)
         return J
+
+
+def _minimum(a: float, b: float) -> float:
+    """``np.minimum`` of two floats: NaN if either is."""
+    if a != a or b != b:
+        return math.nan
+    return a if a <= b else b

@@ -236,18 +236,21 @@ def _guesses(p0: np.ndarray, w0: np.ndarray, bounce_x_m: float, cross_y_m: float
     if not a_x < bounce_x_m < x0:
         return []
 
+    wx, wy, wz = (float(x) for x in w0)
+    bounce = model.table.apply_scalar  # the table's law in floats (the same floats as its numpy form)
+
     def z_cross(t1: float) -> tuple[float, np.ndarray]:
         vx = -(x0 - bounce_x_m) / t1
         vz = (r - z0 + 0.5 * g * t1 * t1) / t1
         vy = (cross_y_m - y0) / (t1 * (1.0 + (bounce_x_m - a_x) / (x0 - bounce_x_m)))
         for _ in range(2):
-            vo, _w = model.table.apply(np.array([vx, vy, vz - g * t1]), w0)
+            vo = bounce(vx, vy, vz - g * t1, wx, wy, wz)
             if vo[0] >= -1e-6:
                 return math.nan, np.zeros(3)
             t2 = (bounce_x_m - a_x) / -vo[0]
             vy = (cross_y_m - y0 - vo[1] * t2) / t1 if t1 > 0 else vy
             vy = 0.5 * (vy + (cross_y_m - y0) / (t1 + t2))  # damped: the rebound's vy follows vy
-        vo, _w = model.table.apply(np.array([vx, vy, vz - g * t1]), w0)
+        vo = bounce(vx, vy, vz - g * t1, wx, wy, wz)
         t2 = (bounce_x_m - a_x) / -vo[0] if vo[0] < 0 else math.nan
         return r + vo[2] * t2 - 0.5 * g * t2 * t2 - cross_z_m, np.array([vx, vy, vz])
 

@@ -29,7 +29,13 @@ from ttrobot.planning.collision import ArmCollisionModel
 from ttrobot.planning.hands import Hand, hand_order, hand_rotation
 from ttrobot.planning.kinematics import ArmKinematics, IKSolution, IKUnreachable
 from ttrobot.planning.planner import JointPlanner, PlannerOutput, path_length
-from ttrobot.planning.timing import InverseDynamicsModel, Trajectory, time_parameterize, time_parameterize_torque
+from ttrobot.planning.timing import (
+    InverseDynamicsModel,
+    Trajectory,
+    duration_bounds,
+    time_parameterize,
+    time_parameterize_torque,
+)
 
 
 @dataclass(frozen=True)
@@ -169,6 +175,15 @@ class ContactReadyPlanner:
             return fixed
         return time_parameterize_torque(path, self.v_max, self.a_max, self.dynamics, self.tau_limit, self.a_cap,
                                         self.friction)
+
+    def duration_bounds(self, path: np.ndarray) -> tuple[float, float]:
+        """Bounds (s) on :meth:`time_path`'s fastest duration of ``path`` (M, 6), in microseconds: the torque timing's
+        acceleration lies between the fixed limits' and the cap's (:func:`ttrobot.planning.timing.duration_bounds`);
+        both the fixed timing's own duration without a model. Exact to rounding (~1e-16 s)."""
+        if self.dynamics is None:
+            d = time_parameterize(path, self.v_max, self.a_max).duration_s
+            return d, d
+        return duration_bounds(path, self.v_max, self.a_max, self.a_cap)
 
     def ik(self, p_s: np.ndarray, q_ref: np.ndarray, *, hand: Hand = Hand.FOREHAND,
            rotation: np.ndarray | None = None) -> IKSolution | IKUnreachable:

@@ -195,6 +195,36 @@ def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndar
     return Trajectory(P, segs)
 
 
+def duration_bounds(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, a_cap: np.ndarray) -> tuple[float, float]:
+    """Bounds (s) on :func:`time_parameterize_torque`'s duration of ``path`` (M, 6), without its model calls: each
+    segment's acceleration lies between the fixed limits' (``a_max``, :func:`time_parameterize`'s: the upper bound) and
+    ``a_cap``'s (the lower). Exact to rounding (~1e-16 s): a caller deciding by them keeps a margin."""
+    P = np.atleast_2d(np.asarray(path, float))
+    v = np.asarray(v_max, float)
+    acc = np.asarray(a_max, float)
+    cap = np.maximum(np.asarray(a_cap, float), acc)
+    lo = hi = 0.0
+    for qa, qb in zip(P[:-1], P[1:]):
+        mag = np.abs(qb - qa)
+        moving = mag > 0.0
+        if not np.any(moving):
+            continue
+        V = float(np.min(v[moving] / mag[moving]))
+        A0 = float(np.min(acc[moving] / mag[moving]))
+        A_hi = max(float(np.min(cap[moving] / mag[moving])), A0)
+        lo += _trapezoid_duration(V, A_hi)
+        hi += _trapezoid_duration(V, A0)
+    return lo, hi
+
+
+def _trapezoid_duration(V: float, A: float) -> float:
+    """:func:`_trapezoid`'s duration alone."""
+    if V * V / A >= 1.0:
+        return 2.0 * math.sqrt(1.0 / A)
+    ta = V / A
+    return 2 * ta + (1.0 / V - ta)
+
+
 def _trapezoid(t0: float, qa: np.ndarray, dq: np.ndarray, V: float, A: float) -> _Segment:
     """The rest-to-rest trapezoid (or triangle) of s over [0, 1] with top speed ``V`` and acceleration ``A``."""
     if V * V / A >= 1.0:
