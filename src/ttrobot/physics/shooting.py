@@ -163,18 +163,28 @@ class FlightModel:
 
 
     def _fly_linear(self, p0: np.ndarray, v0: np.ndarray, w0: np.ndarray) -> Flight:
-        """The paper's law (gravity and linear drag) in closed form, phase by phase (the same flight as :meth:`fly`'s RK4)."""
+        """The paper's law (gravity and linear drag) in closed form, phase by phase (the same flight as :meth:`fly`'s RK4).
+
+        In Python floats: each component as the 3-vector form computes it (the vertical terms added to x and y as
+        zeros, in the same order), the same floats without ~30 numpy calls a phase (the launcher's Newton and the aim
+        planner's incoming ball fly hundreds of times a throw)."""
         g, k, r = self.aero.g_m_s2, self.aero.k_lin_1_s, self.radius_m
         nan3 = np.full(3, np.nan)
+        Vec = tuple[float, float, float]
 
-        def pos(p: np.ndarray, v: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        def pos(p: Vec, v: Vec, t: float) -> tuple[Vec, Vec]:
             if k == 0.0:
-                return p + v * t + np.array([0.0, 0.0, -0.5 * g * t * t]), v + np.array([0.0, 0.0, -g * t])
+                zt = -0.5 * g * t * t
+                return ((p[0] + v[0] * t + 0.0, p[1] + v[1] * t + 0.0, p[2] + v[2] * t + zt),
+                        (v[0] + 0.0, v[1] + 0.0, v[2] + -g * t))
             e = math.exp(-k * t)
-            vt = np.array([0.0, 0.0, -g / k])
-            return p + vt * t + (v - vt) * (1.0 - e) / k, vt + (v - vt) * e
+            vz = -g / k
+            c = 1.0 - e
+            return ((p[0] + 0.0 * t + (v[0] - 0.0) * c / k, p[1] + 0.0 * t + (v[1] - 0.0) * c / k,
+                     p[2] + vz * t + (v[2] - vz) * c / k),
+                    (0.0 + (v[0] - 0.0) * e, 0.0 + (v[1] - 0.0) * e, vz + (v[2] - vz) * e))
 
-        def t_at_x(p: np.ndarray, v: np.ndarray, x: float) -> float:
+        def t_at_x(p: Vec, v: Vec, x: float) -> float:
             if v[0] >= 0.0:
                 return math.inf
             u = 1.0 - k * (x - p[0]) / v[0] if k else 0.0
@@ -182,7 +192,7 @@ class FlightModel:
                 return (x - p[0]) / v[0]
             return -math.log(u) / k if u > 0.0 else math.inf
 
-        def t_at_floor(p: np.ndarray, v: np.ndarray, t_start: float) -> float:
+        def t_at_floor(p: Vec, v: Vec, t_start: float) -> float:
             # falling through z = r: Newton from the drag-free root (z is concave in t, so it converges from the right)
             disc = v[2] * v[2] + 2.0 * g * (p[2] - r)
             if disc < 0.0:
@@ -196,29 +206,34 @@ class FlightModel:
                     break
             return t if t > t_start else math.inf
 
+        P0: Vec = (float(p0[0]), float(p0[1]), float(p0[2]))
+        V0: Vec = (float(v0[0]), float(v0[1]), float(v0[2]))
         net_z = math.nan
-        t_net = t_at_x(p0, v0, self.net_x_m)
-        t_b = t_at_floor(p0, v0, 0.0)
-        t_plane = t_at_x(p0, v0, self.plane_x_m)
+        t_net = t_at_x(P0, V0, self.net_x_m)
+        t_b = t_at_floor(P0, V0, 0.0)
+        t_plane = t_at_x(P0, V0, self.plane_x_m)
         if math.isfinite(t_net) and t_net < t_b:
-            net_z = float(pos(p0, v0, t_net)[0][2])
+            net_z = float(pos(P0, V0, t_net)[0][2])
         if t_plane <= t_b:
-            pc, vc = pos(p0, v0, t_plane) if math.isfinite(t_plane) else (nan3, nan3)
-            return Flight(nan3, math.nan, pc, t_plane if math.isfinite(t_plane) else math.nan, net_z, 0, vc)
-        pb, vb = pos(p0, v0, t_b)
-        pb[2] = r
-        vo, _ = self.table.apply(vb, w0)
+            if not math.isfinite(t_plane):
+                return Flight(nan3, math.nan, nan3, math.nan, net_z, 0, nan3)
+            pc, vc = pos(P0, V0, t_plane)
+            return Flight(nan3, math.nan, np.array(pc), t_plane, net_z, 0, np.array(vc))
+        pb_, vb = pos(P0, V0, t_b)
+        pb: Vec = (pb_[0], pb_[1], r)
+        vo6 = self.table.apply_scalar(vb[0], vb[1], vb[2], float(w0[0]), float(w0[1]), float(w0[2]))
+        vo: Vec = (vo6[0], vo6[1], vo6[2])
         if math.isnan(net_z):
             t_n2 = t_at_x(pb, vo, self.net_x_m)
             if math.isfinite(t_n2):
                 net_z = float(pos(pb, vo, t_n2)[0][2])
         t2 = t_at_x(pb, vo, self.plane_x_m)
         if not math.isfinite(t2) or t_b + t2 > self.t_max_s:
-            return Flight(pb, t_b, nan3, math.nan, net_z, 1)
-        if t_at_floor(pb + np.array([0.0, 0.0, 1e-12]), vo, 1e-9) < t2:
-            return Flight(pb, t_b, nan3, math.nan, net_z, 2)
+            return Flight(np.array(pb), t_b, nan3, math.nan, net_z, 1)
+        if t_at_floor((pb[0] + 0.0, pb[1] + 0.0, pb[2] + 1e-12), vo, 1e-9) < t2:
+            return Flight(np.array(pb), t_b, nan3, math.nan, net_z, 2)
         pc, vc = pos(pb, vo, t2)
-        return Flight(pb, t_b, pc, t_b + t2, net_z, 1, vc)
+        return Flight(np.array(pb), t_b, np.array(pc), t_b + t2, net_z, 1, np.array(vc))
 
 
 def _guesses(p0: np.ndarray, w0: np.ndarray, bounce_x_m: float, cross_y_m: float, cross_z_m: float,
