@@ -26,6 +26,7 @@ from typing import Protocol
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.control._tracking_kernel import finish_torque, pd_acceleration, warm_up
 
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """``(q, qd, qdd) -> tau``: joint torques (N m) the arm's model needs, all shapes (6,)."""
@@ -76,6 +77,7 @@ class TrajectoryTracker:
         self._saturated = np.zeros(6, bool)
         self._uses_integral = bool(np.any(self.ki > 0))
         self._neg_max_torque = -self.max_torque
+        warm_up()
 
     @classmethod
     def from_config(
@@ -95,8 +97,29 @@ class TrajectoryTracker:
     def torque(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Motor torques (N m, shape (6,)) at time ``t_s`` for the encoder reading ``(q, qd)``.
 
-        A non-finite reading gives zero torque rather than an unsafe command.
+        A non-finite reading gives zero torque rather than an unsafe command. Without the integral term (``ki`` 0,
+        the configs' choice) the law's arithmetic is compiled (:mod:`ttrobot.control._tracking_kernel`: the same
+        floats as :meth:`torque_numpy`, bit for bit); with it, :meth:`torque_numpy`.
         """
+        if self._uses_integral:
+            return self.torque_numpy(t_s, q, qd)
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float)
+        if q.shape != (6,) or qd.shape != (6,):
+            return np.zeros(6)
+        q_d, qd_d, qdd_d = self.trajectory.sample(t_s - self.t0_s)
+        a = pd_acceleration(q_d, qd_d, qdd_d, q, qd, self.kp, self.kd)
+        if a.shape != (6,):
+            return np.zeros(6)  # a non-finite reading
+        self._t_last = t_s
+        tau = np.asarray(self.inverse_dynamics(q, qd, a), float)
+        if tau.shape != (6,):
+            return np.zeros(6)
+        out = finish_torque(tau, self.friction, qd, self.max_torque)
+        return out if out.shape == (6,) else np.zeros(6)
+
+    def torque_numpy(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """:meth:`torque` in numpy, with the integral term (the reference the compiled law is tested against)."""
         q = np.asarray(q, float)
         qd = np.asarray(qd, float)
         # one scalar test for both readings: any inf or nan (or absurd magnitudes) makes the sum non-finite
