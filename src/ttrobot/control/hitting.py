@@ -125,11 +125,11 @@ def _largest_feasible_share(tau0: np.ndarray, dtau: np.ndarray, tmax: np.ndarray
     A joint already beyond its limit at s = 0 only forbids making it worse.
     """
     s = 1.0
-    for t0, d, m in zip(tau0, dtau, tmax):
+    for t0, d, m in zip(tau0.tolist(), dtau.tolist(), tmax.tolist()):  # Python floats: the same values, no numpy scalars
         if d == 0.0:
             continue
         if abs(t0) > m:
-            if np.sign(d) == np.sign(t0):
+            if (d > 0.0) == (t0 > 0.0):  # np.sign(d) == np.sign(t0): both are non-zero here (and t0 not NaN)
                 return 0.0
             continue
         bound = (m - t0) / d if d > 0.0 else (-m - t0) / d
