@@ -140,3 +140,10 @@ def test_the_agents_collaborators_meet_their_protocols(cfg) -> None:  # type: ig
     assert isinstance(ContactReadyPlanner(cfg), ContactReady)
     assert not isinstance(PaperEstimator.prior_only(cfg), ContactReady)  # the check can fail
     assert hasattr(StrikeVelocityPlanner, "try_plan") and "try_plan" in StrikePlanner.__dict__
+    from ttrobot.seams import OrientationAimer
+    from ttrobot.strike.aim import AimPlanner
+
+    for name in ("aims", "try_aim", "try_plan", "aims_orientation"):  # what the agent calls on an aiming planner
+        assert name in OrientationAimer.__dict__ or name in OrientationAimer.__annotations__
+        assert hasattr(AimPlanner, name)
+    assert not hasattr(StrikeVelocityPlanner, "aims")  # the paper's forest does not aim: the agent's aimer is None

@@ -29,14 +29,19 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.errors import ModelError, Refusal
 from ttrobot.planning.hands import Hand, hand_order
-from ttrobot.seams import ContactReady, InverseDynamics, StrikePlanner, StrikePointEstimator
+from ttrobot.seams import ContactReady, InverseDynamics, OrientationAimer, StrikePlanner, StrikePointEstimator
+
+if TYPE_CHECKING:
+    from ttrobot.estimation.estimator import Estimate
+    from ttrobot.planning.contact_ready import ContactReadyOutcome, PlanResult
+    from ttrobot.planning.timing import Trajectory
 
 _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False  # shared by every hold: read-only
@@ -60,11 +65,11 @@ class _Hold:
 class _LatePlan:
     """A contact-ready trajectory the planner called too late for its margin but the tracking agent takes."""
 
-    trajectory: Any
+    trajectory: Trajectory
     q_goal_rad: np.ndarray
     duration_s: float
     hand: Hand = Hand.FOREHAND
-    kind: str = "ok"
+    kind: Literal["ok"] = "ok"
 
 
 def ready_pose(cfg: Config) -> np.ndarray:
@@ -143,11 +148,15 @@ class Agent:
         from ttrobot.control.hitting import HittingController  # noqa: PLC0415
 
         self.cfg = cfg
-        # The seams are typed where the agent is built (the Protocols above, checked by mypy at every call). Inside,
-        # the stage handlers branch on an answer's ``ok`` / ``kind``, which mypy cannot narrow by: kept untyped there.
-        self.estimator: Any = estimator
-        self.contact_ready: Any = contact_ready
-        self.strike_planner: Any = strike_planner
+        # The seams (ttrobot.seams); the handlers branch on an answer's ``ok`` / ``kind``, the Literal tags mypy narrows by
+        self.estimator: StrikePointEstimator = estimator
+        self.contact_ready: ContactReady = contact_ready
+        self.strike_planner: StrikePlanner = strike_planner
+        self.aimer: OrientationAimer | None = (cast(OrientationAimer, strike_planner)
+                                               if getattr(strike_planner, "aims_orientation", False) else None)
+        """The strike planner when it also chooses the paddle's orientation (the aim planner), else None."""
+        self._min_samples = int(getattr(getattr(estimator, "s", None), "min_samples", 0))
+        """The tracking estimator's fewest samples (its settings ``s``); 0 for one without."""
         self.inverse_dynamics = inverse_dynamics
         self.hitting = HittingController(cfg, inverse_dynamics)
         self.q_ready = ready_pose(cfg)
@@ -184,11 +193,11 @@ class Agent:
                 time_path = getattr(self.contact_ready, "time_path", None)
                 if time_path is not None:  # the fastest timing: the torque timing's kernel too (the whole table's)
                     time_path(plan.path_rad)
-        if getattr(self.strike_planner, "aims_orientation", False):
-            aims = self.strike_planner.aims(v0, p, target)
+        if self.aimer is not None:
+            aims = self.aimer.aims(v0, p, target)
             if not isinstance(aims, Refusal):
                 next(iter(aims), None)
-            self.strike_planner.try_plan(v0, p, target, offset=(0.0, 0.0))
+            self.aimer.try_plan(v0, p, target, offset=(0.0, 0.0))
         self.strike_planner.try_plan(v0, p, target)
 
     # ------------------------------------------------------------------ episode interface
@@ -198,11 +207,12 @@ class Agent:
         self._tracker = self._track(_Hold(np.asarray(q_rad, float)), 0.0)
         self._t_go = 0.0
         self._t_strike_ready = 0.0
-        self._plan: Any = None
-        self._est: Any = None
+        self._plan: PlanResult | _LatePlan | None = None
+        self._est: Estimate | None = None
+        """The estimate the agent acts on (stage A's, then the corrections'); None before a decision."""
         self._n_seen = 0
         self._replans = 0
-        self._pending: tuple[float, Any] | None = None
+        self._pending: tuple[float, Estimate] | None = None
         self._t_next_decision = 0.0
         self._t_next_correction = 0.0
         self._q_goal: np.ndarray | None = None
@@ -264,6 +274,7 @@ class Agent:
         """``A``: hold until the decision's charged time has passed, then track the plan (stage B)."""
         if t_s >= self._t_go:
             self._enter(Stage.B, t_s)
+            assert self._plan is not None  # stage A is entered with a plan
             self._tracker = self._track(self._plan.trajectory, self._t_go)
 
     def _on_b(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
@@ -321,13 +332,13 @@ class Agent:
             std = float(np.max(est.p_s_std_m[1:])) if est.p_s_std_m is not None else 0.0
             if std > ag.decide_std_m and float(est.t_s) - t_s > ag.decide_latest_s and self._can_wait(t_s, est, q):
                 return
-        elif est.reason == "too_few_samples" or len(samples) < 3 * self.estimator.s.min_samples:
+        elif est.reason == "too_few_samples" or len(samples) < 3 * self._min_samples:
             return  # a few noisy samples may look wrong: wait for more before refusing the ball
         self._rec["decision_samples"] = len(samples)
         self._rec["decision_std_m"] = None if not est.ok or est.p_s_std_m is None else [float(x) for x in est.p_s_std_m]
         self._decide(t_s, samples, q, est=est, estimate_s=w1 - w0, estimate_cpu_s=c1 - c0)
 
-    def _can_wait(self, t_s: float, est: Any, q: np.ndarray) -> bool:
+    def _can_wait(self, t_s: float, est: Estimate, q: np.ndarray) -> bool:
         """Whether the decision can wait for another sample: the straight move to p_s (timed, plus one more
         correction period and the decision budget) would still arrive ``tracking_arrival_margin_s`` before the ball.
 
@@ -371,6 +382,7 @@ class Agent:
     def _t_aim(self) -> float:
         """Tracking: when the strike velocity is fixed from the latest estimate (stage C)."""
         c, ag = self.cfg.control, self.cfg.agent
+        assert self._est is not None  # after a decision
         return float(self._est.t_s) - c.strike_lead_s - ag.strike_budget_s - ag.aim_margin_s
 
     def _correct(self, t_s: float, samples: Sequence[Any]) -> None:
@@ -429,7 +441,8 @@ class Agent:
         if wall > ag.correction_budget_s:
             rec["over_budget"] = True
 
-    def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray, est: Any = None, estimate_s: float = 0.0,
+    def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray, est: Estimate | Refusal | None = None,
+                estimate_s: float = 0.0,
                 estimate_cpu_s: float = 0.0) -> None:
         """Stage A: estimate, then contact-ready planning; charged the decision budget."""
         self._enter(Stage.A, t_s)
@@ -443,18 +456,19 @@ class Agent:
         w0 -= estimate_s
         c0 -= estimate_cpu_s
         tm["estimate"] = 1e3 * (w1 - w0)
-        self._est = est
         if not est.ok:
             tm["decision_total"] = tm["estimate"]
-            self._fail(t_s, q, "no_strike:" + str(getattr(est, "reason", "unknown")), str(getattr(est, "detail", "")))
+            self._fail(t_s, q, "no_strike:" + est.reason, est.detail)
             return
+        self._est = est
         self._rec["p_s_est_m"] = [float(x) for x in est.p_s_m]
         self._rec["t_s_est_s"] = float(est.t_s)
         self._rec["v0_est_m_s"] = [float(x) for x in est.v0_m_s]
         t_go = t_s + budget
-        plan = self._plan_with_aim(q, est, float(est.t_s) - t_go)
+        out = self._plan_with_aim(q, est, float(est.t_s) - t_go)
         w2 = time.perf_counter()
-        times = plan.times
+        times = out.times
+        plan: ContactReadyOutcome | _LatePlan = out
         tm["ik"], tm["ompl"], tm["timing"] = 1e3 * times.ik_s, 1e3 * times.plan_s, 1e3 * times.timing_s
         tm["plan"] = 1e3 * (w2 - w1)
         tm["decision_total"] = 1e3 * (w2 - w0)
@@ -489,7 +503,7 @@ class Agent:
         self._p_target = np.asarray(est.p_s_m, float).copy()
         self._t_next_correction = t_go
 
-    def _plan_with_aim(self, q: np.ndarray, est: Any, t_budget_s: float) -> Any:
+    def _plan_with_aim(self, q: np.ndarray, est: Estimate, t_budget_s: float) -> ContactReadyOutcome:
         """Stage A's plan: to the pre-strike pose at p_s, turned by the aim planner's orientation for the target.
 
         With an orientation-aiming strike planner the hand is stage A's first choice for p_s
@@ -520,21 +534,22 @@ class Agent:
             self._rec.update(rec)
         return plan
 
-    def _late(self, plan: Any, t_budget_s: float) -> bool:
+    def _late(self, plan: ContactReadyOutcome, t_budget_s: float) -> bool:
         """Too late for this agent: the planner's arrival margin, or the tracking agent's (smaller) one when it tracks."""
         if plan.kind != "too_late":
             return False
         return not (self.tracks and plan.duration_s <= t_budget_s - self.cfg.agent.tracking_arrival_margin_s)
 
-    def _plan_hand(self, q: np.ndarray, est: Any, t_budget_s: float, hand: Hand, *, fixed_hand: bool = False,
-                   aimed: bool = True) -> Any:
+    def _plan_hand(self, q: np.ndarray, est: Estimate, t_budget_s: float, hand: Hand, *, fixed_hand: bool = False,
+                   aimed: bool = True) -> ContactReadyOutcome:
         """:meth:`_plan_with_aim` for one hand first (``fixed_hand``: that hand only, its base pose as the fallback;
         ``aimed`` False: that hand's base pose at once, omega then chosen for it at stage C)."""
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
         self._offset = None
         self._rotation = None
-        aims_orientation = self.target is not None and getattr(self.strike_planner, "aims_orientation", False)
+        aimer = self.aimer if self.target is not None else None
+        aims_orientation = aimer is not None
         if not aimed:
             plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
             if aims_orientation and plan.kind != "unreachable":
@@ -542,18 +557,17 @@ class Agent:
                 self._rec["aim_offset_rad"] = [0.0, 0.0]
                 self._rec["aim_tries"] = -1
             return plan
-        if not aims_orientation:
+        if aimer is None:
             if fixed_hand:
                 return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
         w0 = time.perf_counter()
-        aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand, **self._strike_kw(est))
+        aims = aimer.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand, **self._strike_kw(est))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
             if fixed_hand:
                 return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
             return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
-        plan = None
         R_base = self.contact_ready.rotations[hand]
         for i, a in enumerate(aims):
             R = offset_rotation(R_base, a.yaw_rad, a.tilt_rad)
@@ -573,7 +587,7 @@ class Agent:
             self._rec["aim_tries"] = -1
         return plan
 
-    def _reaim(self, est: Any) -> tuple[tuple[float, float], np.ndarray] | None:
+    def _reaim(self, est: Estimate) -> tuple[tuple[float, float], np.ndarray] | None:
         """Tracking, stage B: another orientation for the target when the latest estimate of the ball at the plane
         makes the held one miss (its best omega lands over ``_REAIM_MISS_M`` from the target, by the landing model)
         and the search's best lands ``_REAIM_GAIN_M`` nearer; None: keep the held one.
@@ -584,8 +598,8 @@ class Agent:
         """
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
-        sp = self.strike_planner
-        if self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False) \
+        sp = self.aimer
+        if sp is None or self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False) \
                 or self._rec.get("reaims_refused", 0) >= _REAIM_TRIES:
             return None
         ball = self._strike_kw(est)
@@ -601,7 +615,7 @@ class Agent:
             return None
         return best.offset, offset_rotation(self.contact_ready.rotations[self._hand], best.yaw_rad, best.tilt_rad)
 
-    def _strike_kw(self, est: Any) -> dict[str, Any]:
+    def _strike_kw(self, est: Estimate) -> dict[str, Any]:
         """The strike planner's keywords beyond (v0, p_s, target): the ball at the plane (:meth:`_ball_at_plane`) and,
         for the aim planner, the first camera sample its physics prior flies from (the estimate's ``p0_m``)."""
         kw = self._ball_at_plane(est)
@@ -609,7 +623,7 @@ class Agent:
             kw["p0_m"] = getattr(est, "p0_m", None)
         return kw
 
-    def _ball_at_plane(self, est: Any) -> dict[str, Any]:
+    def _ball_at_plane(self, est: Estimate) -> dict[str, Any]:
         """The estimate's incoming velocity and spin at the plane, for a strike planner that takes them (the aim
         planner's ``spin`` features); nothing for one that does not (the paper's forest, the ``base`` features)."""
         if not getattr(self.strike_planner, "uses_ball_at_plane", False):
@@ -619,7 +633,8 @@ class Agent:
     def _aim(self, t_s: float, q: np.ndarray) -> None:
         """Stage C: the striking velocity planner, then the strike schedule; charged the strike budget."""
         self._enter(Stage.C, t_s)
-        est, tm = self._est, self._rec["timings_ms"]
+        est, plan, tm = self._est, self._plan, self._rec["timings_ms"]
+        assert est is not None and plan is not None  # stage C follows a decision
         budget = self.cfg.agent.strike_budget_s
         w0, c0 = time.perf_counter(), time.thread_time()
         ball = self._ball_at_plane(est)
@@ -628,9 +643,9 @@ class Agent:
                                           **{k: None if v is None else [float(x) for x in v] for k, v in ball.items()}}
         if self.target is None:
             omega: Any = np.zeros(3)
-        elif self._offset is not None:  # the orientation chosen at stage A is held; omega for the latest estimate
-            omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand,
-                                                 **self._strike_kw(est))
+        elif self._offset is not None and self.aimer is not None:  # stage A's orientation held; omega for the latest estimate
+            omega = self.aimer.try_plan(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand,
+                                       **self._strike_kw(est))
         else:
             omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand, **self._strike_kw(est))
         w1 = time.perf_counter()
@@ -643,7 +658,7 @@ class Agent:
         if not isinstance(omega, np.ndarray):
             self._fail(t_s, q, "no_strike_velocity:" + str(getattr(omega, "reason", "")), str(getattr(omega, "detail", "")))
             return
-        q_goal = self._plan.q_goal_rad if self._q_goal is None else self._q_goal
+        q_goal = plan.q_goal_rad if self._q_goal is None else self._q_goal
         sched = self.hitting.schedule(q_goal, omega, float(est.t_s))
         if isinstance(sched, Refusal):
             self._fail(t_s, q, "no_strike:" + str(getattr(sched, "reason", "")), str(getattr(sched, "detail", "")))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar, Literal
 
 
 @dataclass(frozen=True, slots=True)
@@ -17,7 +18,7 @@ class Refusal:
     reason: str
     detail: str = ""
 
-    ok = False
+    ok: ClassVar[Literal[False]] = False
     """Always False (an answer's ``ok`` is True), for ``if answer.ok`` without isinstance."""
 
 

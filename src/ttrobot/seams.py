@@ -17,7 +17,7 @@ the same ``Refusal`` through its ``refusal`` property (what the agent records wh
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -31,8 +31,9 @@ if TYPE_CHECKING:
     from ttrobot.planning.collision import ArmCollisionModel
     from ttrobot.planning.contact_ready import ContactReadyOutcome
     from ttrobot.planning.kinematics import IKSolution, IKUnreachable
+    from ttrobot.strike.aim import Aim
 
-__all__ = ["ContactReady", "InverseDynamics", "StrikePlanner", "StrikePointEstimator"]
+__all__ = ["ContactReady", "InverseDynamics", "OrientationAimer", "StrikePlanner", "StrikePointEstimator"]
 
 
 @runtime_checkable
@@ -54,6 +55,12 @@ class ContactReady(Protocol):
     """Per-joint acceleration limit (rad/s^2), shape (6,)."""
     collision: ArmCollisionModel
     """The planning scene (``valid(Q) -> bool mask``), used to check a corrected trajectory."""
+    rotations: dict[Hand, np.ndarray]
+    """Each hand's pre-strike rotation (world<-paddle), which an aimed orientation turns."""
+
+    def ik_hand(self, p_s: np.ndarray, q_ref: np.ndarray) -> tuple[IKSolution | IKUnreachable, Hand]:
+        """Stage A's hand for p_s (the first with a collision-free IK branch) and that branch, or the first's refusal."""
+        ...
 
     def ik(self, p_s: np.ndarray, q_ref: np.ndarray, *, hand: Hand = Hand.FOREHAND,
            rotation: np.ndarray | None = None) -> IKSolution | IKUnreachable:
@@ -82,4 +89,30 @@ class StrikePlanner(Protocol):
                  hand: Hand = Hand.FOREHAND) -> np.ndarray | Refusal:
         """J4-J6 velocities (rad/s, shape (3,)) for the ball's ``v0`` and ``p_s`` and the target ``p_L`` struck from
         ``hand``'s pre-strike pose; never raises."""
+        ...
+
+
+@runtime_checkable
+class OrientationAimer(StrikePlanner, Protocol):
+    """A strike planner that also chooses the paddle's orientation (:class:`ttrobot.strike.aim.AimPlanner`): the
+    agent searches its actions at stage A and holds the chosen orientation's offset through stage C."""
+
+    aims_orientation: bool
+    """True: the agent chooses the pre-strike orientation with this planner."""
+
+    def aims(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, k: int = 4, hand: Hand = Hand.FOREHAND, *,
+             v_s_m_s: Any = None, w_s_rad_s: Any = None, p0_m: Any = None) -> Iterator[Aim] | Refusal:
+        """Up to ``k`` actions for the target, best first (each an orientation offset and omega), or a refusal."""
+        ...
+
+    def try_plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, offset: tuple[float, float] | None = None,  # type: ignore[override]
+                 hand: Hand = Hand.FOREHAND, *, v_s_m_s: Any = None, w_s_rad_s: Any = None,
+                 p0_m: Any = None) -> np.ndarray | Refusal:
+        """omega4..6 (3,) with the orientation ``offset`` held (the best action's without one); never raises."""
+        ...
+
+    def try_aim(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, offset: tuple[float, float] | None = None,
+                hand: Hand = Hand.FOREHAND, *, v_s_m_s: Any = None, w_s_rad_s: Any = None,
+                p0_m: Any = None) -> Aim | Refusal:
+        """:meth:`try_plan`'s action whole, with the landing its model predicts; never raises."""
         ...

@@ -98,3 +98,27 @@ def test_before_the_start_it_holds_the_start(cfg: Config, t: float) -> None:
     trk, q0, _ = _tracker(cfg)
     tau = trk.torque(t, q0, np.zeros(6))
     np.testing.assert_allclose(tau, _gravity(q0), atol=1e-9)  # gravity compensation only
+
+
+def test_the_compiled_law_gives_the_numpy_laws_torques_bit_for_bit() -> None:
+    """``torque`` (compiled, ``ki`` 0) against ``torque_numpy`` on a moving trajectory, readings near and far (some
+    saturating the motors), read-only encoder arrays as the arm hands them out; and a non-finite reading gives zeros."""
+    rng = np.random.default_rng(5)
+    M = np.diag([2.0, 1.5, 0.8, 0.05, 0.02, 3.5e-4]) + 0.01
+
+    def model(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        return M @ np.asarray(qdd, float) + 0.3 * np.sin(q) + 0.01 * qd
+
+    traj = time_parameterize(np.array([np.zeros(6), np.full(6, 0.8)]), np.full(6, 3.0), np.full(6, 20.0))
+    kp, kd = np.full(6, 400.0), np.full(6, 40.0)
+    args = (traj, model, kp, kd, np.zeros(6), np.array([30.0, 30.0, 10.0, 2.0, 1.0, 0.3]), 0.1, np.full(6, 0.02))
+    fast, ref = TrajectoryTracker(*args), TrajectoryTracker(*args)
+    for t in np.linspace(-0.05, traj.duration_s + 0.1, 300):
+        q = traj.sample(t)[0] + rng.normal(0.0, 0.05, 6) * rng.integers(0, 3)
+        qd = rng.normal(0.0, 0.5, 6)
+        q.flags.writeable = qd.flags.writeable = False
+        a, b = fast.torque(float(t), q, qd), ref.torque_numpy(float(t), q, qd)
+        assert a.tobytes() == b.tobytes()
+    bad = np.zeros(6)
+    bad[2] = np.nan
+    assert np.array_equal(fast.torque(0.1, bad, np.zeros(6)), np.zeros(6))

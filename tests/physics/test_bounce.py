@@ -4,6 +4,7 @@ surface), and the table law the estimators use, with the simulated table held to
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from ttrobot.config import Config
 from ttrobot.physics.bounce import TableBounce, nakashima_bounce
@@ -105,3 +106,18 @@ def test_the_table_law_with_its_rolling_cap_is_nakashimas(cfg: Config) -> None:
     np.testing.assert_allclose(vo, vn, atol=1e-9)  # the same law written twice: only rounding differs
     np.testing.assert_allclose(wo, wn, atol=1e-6)  # rad/s: spins of 100s of rad/s, rounding of 1/r
     assert not TableBounce.from_config(cfg).rolling_cap  # the paper's ball brakes its spin (rolling friction 1.0)
+
+
+@pytest.mark.parametrize("rolling_cap", [True, False])
+def test_the_float_bounce_is_the_array_bounce_bit_for_bit(rolling_cap: bool) -> None:
+    """``TableBounce.apply_scalar`` (the launcher's search) gives the very floats of ``apply``, spin and slip of every
+    size (rolling and sliding), and no slip at all."""
+    tb = TableBounce(0.75, 0.25, 0.02, rolling_cap=rolling_cap)
+    rng = np.random.default_rng(3)
+    V = rng.normal(0.0, 4.0, (500, 3))
+    W = rng.normal(0.0, 200.0, (500, 3)) * rng.integers(0, 2, (500, 1))
+    V[0], W[0] = [0.0, 0.0, -3.0], [0.0, 0.0, 0.0]  # no slip: u = 0
+    for v, w in zip(V, W):
+        vo, wo = tb.apply(v, w)
+        got = tb.apply_scalar(*v.tolist(), *w.tolist())
+        assert [float(x).hex() for x in got] == [float(x).hex() for x in (*vo, *wo)]

@@ -46,3 +46,22 @@ def test_solve_launch_says_none_for_an_impossible_throw() -> None:
     m = FlightModel.from_config(load_config())
     # a crossing at the window's top after a bounce right at the plane, from a low launch: no flight does it
     assert solve_launch(np.array([2.7, 0.7, 0.3]), np.zeros(3), 0.45, 0.7, 0.48, m, speed_m_s=(4.0, 8.0)) is None
+
+
+def test_the_float_flight_and_the_launcher_keep_the_numpy_forms_floats_bit_for_bit() -> None:
+    """``_fly_linear`` and the launcher's guesses run in Python floats: these are the floats the 3-vector numpy forms
+    gave (pinned from them before the change), so every throw and every aim stays the same."""
+    from ttrobot.rng import episode_streams
+    from ttrobot.sim.launcher import Launcher
+
+    cfg = load_config()
+    fl = FlightModel.from_config(cfg).fly(np.array([2.7, 0.7, 0.35]), np.array([-6.0, 0.3, 1.0]))
+    hx = [float(x).hex() for x in (*fl.crossing_m, fl.crossing_t_s, *fl.bounce_m, fl.net_z_m, *fl.crossing_v_m_s)]
+    assert hx == ["0x1.9999999999994p-2", "0x1.a147ae147ae14p-1", "0x1.cbf211a7d9f60p-4", "0x1.c037095f72e20p-2",
+                  "0x1.1d0b8b776d064p-1", "0x1.9d448af25944cp-1", "0x1.47ae147ae147bp-6", "0x1.3f73c5d6ebaa0p-2",
+                  "-0x1.6c09b1f2da187p+1", "0x1.233af4c248139p-3", "0x1.6877119a8c780p+0"]
+    launcher = Launcher(cfg)
+    v3 = launcher.sample(episode_streams(3)[0])[1]
+    v11 = launcher.sample(episode_streams(11)[0])[1]
+    assert [float(x).hex() for x in v3] == ["-0x1.a221c43dac5efp+2", "-0x1.c5e60d10e807bp-2", "-0x1.d2dd51bef4c88p-1"]
+    assert [float(x).hex() for x in v11] == ["-0x1.2df88655dd433p+2", "-0x1.65af4606f7e6dp+0", "0x1.39ecd28f21f1ep-1"]

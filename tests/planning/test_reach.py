@@ -226,3 +226,48 @@ def test_too_late_with_the_aimed_face_takes_the_same_hands_base_pose(cfg: Config
     assert crp.calls == [(Hand.FOREHAND, True), (Hand.FOREHAND, False)]  # aimed (late), then the base pose
     assert agent.record()["late_fallback"] == "base pose"
     assert agent._offset == (0.0, 0.0) and agent._rotation is None  # omega for the base pose at stage C
+
+
+def test_the_duration_bounds_bracket_the_torque_timing() -> None:
+    from ttrobot.planning.timing import duration_bounds  # noqa: PLC0415
+
+    rng = np.random.default_rng(9)
+    lim = 0.8 * np.array([12.0, 12.0, 12.0, 12.0, 6.87, 6.87])
+    for _ in range(60):
+        P = np.cumsum(rng.uniform(-1.0, 1.0, (int(rng.integers(2, 4)), 6)) * rng.choice([0.05, 1.0, 3.0]), axis=0)
+        lo, hi = duration_bounds(P, V, A, CAP)
+        d = time_parameterize_torque(P, V, A, _toy_dynamics, lim, CAP).duration_s
+        assert lo - 1e-12 <= d <= hi + 1e-12
+        assert hi == pytest.approx(time_parameterize(P, V, A).duration_s, rel=1e-12)  # the fixed limits' own
+
+
+def test_can_wait_answers_as_the_torque_timing_does(whole: tuple[Config, World, ContactReadyPlanner]) -> None:
+    """``Agent._can_wait`` settled by the duration bounds gives the answer of timing every move (which it did before),
+    over the window and the times around each answer's switch."""
+    from types import SimpleNamespace  # noqa: PLC0415
+
+    from ttrobot.agent import Agent  # noqa: PLC0415
+
+    c, w, crp = whole
+
+    class Timed:  # the same planner without its bounds: every answer timed
+        def __init__(self, inner: ContactReadyPlanner) -> None:
+            self.inner = inner
+
+        def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+            if name == "duration_bounds":
+                raise AttributeError(name)
+            return getattr(self.inner, name)
+
+    est = SimpleNamespace(tracks=True)
+    fast = Agent(c, est, crp, SimpleNamespace(), lambda *a: np.zeros(6))  # type: ignore[arg-type]
+    slow = Agent(c, est, Timed(crp), SimpleNamespace(), lambda *a: np.zeros(6))  # type: ignore[arg-type]
+    q0 = ready_pose(c)
+    answers = set()
+    for p in _window(c, 4, 2):
+        for t_s in np.linspace(0.15, 0.7, 23):
+            ball = SimpleNamespace(p_s_m=p, t_s=float(t_s))
+            a = fast._can_wait(0.0, ball, q0)  # type: ignore[arg-type]
+            assert a == slow._can_wait(0.0, ball, q0)  # type: ignore[arg-type]
+            answers.add(a)
+    assert answers == {True, False}  # both answers met

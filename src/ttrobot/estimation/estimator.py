@@ -22,7 +22,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -88,7 +88,7 @@ class Estimate:
     method: str = "paper"
     """``paper`` (two samples) or ``tracking`` (every sample: the flight fit)."""
 
-    ok = True
+    ok: ClassVar[Literal[True]] = True
     """Always True (and False on :class:`NoStrike`), for ``if est.ok`` without isinstance."""
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -67,7 +68,7 @@ class PlanResult:
     """Time the trajectory had (the ball's arrival minus the margin)."""
     hand: Hand = Hand.FOREHAND
     """The pre-strike pose planned to (:mod:`ttrobot.planning.hands`)."""
-    kind: str = field(default="ok", init=False)
+    kind: Literal["ok"] = field(default="ok", init=False)
 
     @property
     def duration_s(self) -> float:
@@ -84,7 +85,7 @@ class Unreachable:
     """``out_of_reach``, ``too_close``, ``joint_limits``, ``collision``, ``ik_residual`` or ``bad_input``."""
     detail: str
     times: StepTimes
-    kind: str = field(default="unreachable", init=False)
+    kind: Literal["unreachable"] = field(default="unreachable", init=False)
 
     @property
     def refusal(self) -> Refusal:
@@ -99,7 +100,7 @@ class PlanFailed:
     ``invalid_start`` (the arm is in collision now)."""
     detail: str
     times: StepTimes
-    kind: str = field(default="plan_failed", init=False)
+    kind: Literal["plan_failed"] = field(default="plan_failed", init=False)
 
     @property
     def refusal(self) -> Refusal:
@@ -116,7 +117,7 @@ class TooLate:
     trajectory: Trajectory
     times: StepTimes
     hand: Hand = Hand.FOREHAND
-    kind: str = field(default="too_late", init=False)
+    kind: Literal["too_late"] = field(default="too_late", init=False)
 
     @property
     def refusal(self) -> Refusal:
