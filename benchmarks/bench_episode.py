@@ -1,20 +1,29 @@
 """Episode cost: a full agent episode against PyBullet alone stepping the same scene for the same simulated time.
 
 Run: .venv/bin/python benchmarks/bench_episode.py [--episodes 60] [--models models] [--profile]
+                                                  [--before /path/to/old/src] [--rounds 3]
 
 Needs trained models (``make run`` or ``ttrobot reproduce``). One process, one core. For each seed,
 side by side: (1) ``Player.play(seed)``, the whole episode (camera, agent, motor commands, drag,
 contacts, scoring); (2) the same world with the same ball launched and the arm holding its ready pose,
 stepped with bare ``pybullet.stepSimulation`` for as many steps as the episode took. The ratio of the
 two is the per-step overhead of our Python on top of the physics (aim: <= 2).
+
+With ``--before SRC`` (a ``src`` folder of another version, e.g. ``git archive <commit> src | tar -x -C /tmp/old``),
+the episodes are played in rounds alternating between that tree and this one, each round in a fresh process for each
+(the same seeds for both, so both see the same machine load), and the figures are shown side by side.
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import json
+import math
 import os
 import pstats
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -43,20 +52,13 @@ def bare_steps(player: Player, seed: int, n_steps: int) -> tuple[float, float]:
     return time.perf_counter() - t0, time.thread_time() - c0
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--episodes", type=int, default=60)
-    ap.add_argument("--models", type=Path, default=Path("models"))
-    ap.add_argument("--seed", type=int, default=7)
-    ap.add_argument("--profile", action="store_true", help="also print the top of a cProfile of the episodes")
-    ap.add_argument("--estimator", choices=["paper", "tracking"], default=None,
-                    help="the agent's striking point estimator (default: the config's [agent] estimator)")
-    a = ap.parse_args()
+def play(a: argparse.Namespace, seeds: list[int]) -> tuple[str, dict[str, list[float]]]:
+    """Play ``seeds`` (after one warm-up episode): per episode, the episode's and the bare stepping's wall and CPU ms
+    and the steps; and the estimator's name."""
     cfg = load_config()
     player = Player(cfg, a.models, estimator=a.estimator)
-    seeds = throw_seeds(a.seed, a.episodes)
     player.play(seeds[0])  # warm-up (first-use allocations, OMPL's first load)
-    ep_ms, bare_ms, steps, ratio, ratio_cpu, ep_cpu_ms, bare_cpu_ms = [], [], [], [], [], [], []
+    out: dict[str, list[float]] = {k: [] for k in ("ep", "ep_cpu", "bare", "bare_cpu", "steps")}
     prof = cProfile.Profile() if a.profile else None
     for s in seeds:
         if prof is not None:
@@ -68,36 +70,77 @@ def main() -> None:
             prof.disable()
         n = player.world.step_count
         dt_bare, cpu_bare = bare_steps(player, s, n)
-        ep_ms.append(1e3 * dt_ep)
-        bare_ms.append(1e3 * dt_bare)
-        ep_cpu_ms.append(1e3 * cpu_ep)
-        bare_cpu_ms.append(1e3 * cpu_bare)
-        steps.append(n)
-        ratio.append(dt_ep / dt_bare)
-        ratio_cpu.append(cpu_ep / cpu_bare)
+        for k, v in (("ep", dt_ep), ("ep_cpu", cpu_ep), ("bare", dt_bare), ("bare_cpu", cpu_bare)):
+            out[k].append(1e3 * v)
+        out["steps"].append(float(n))
     player.close()
-    e, b, r, st = np.array(ep_ms), np.array(bare_ms), np.array(ratio), np.array(steps)
-    us_e, us_b = 1e3 * e / st, 1e3 * b / st
-    ec, bc, rc = np.array(ep_cpu_ms), np.array(bare_cpu_ms), np.array(ratio_cpu)
-    print(f"{a.episodes} episodes, default world, {player.estimator_name} estimator, one process; "
-          f"median {np.median(st):.0f} physics steps per episode; "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print("wall time (perf_counter) and, beside it, this thread's CPU time (thread_time: without the waits of a shared machine)")
-    ucpu_e, ucpu_b = 1e3 * ec / st, 1e3 * bc / st
-    print(f"{'':34s} {'wall p50':>9s} {'wall p99':>9s} {'cpu p50':>9s} {'cpu p99':>9s}")
-
-    def row(name: str, w: np.ndarray, c: np.ndarray, fmt: str = "9.1f") -> None:
-        print(f"{name:34s} {np.percentile(w, 50):{fmt}} {np.percentile(w, 99):{fmt}} {np.percentile(c, 50):{fmt}} "
-              f"{np.percentile(c, 99):{fmt}}")
-
-    row("agent episode (ms)", e, ec)
-    row("bare stepSimulation, same (ms)", b, bc)
-    row("agent episode per step (us)", us_e, ucpu_e)
-    row("bare step (us)", us_b, ucpu_b)
-    row("ratio episode / bare", r, rc, "9.2f")
-    print(f"ratio of totals: wall {e.sum() / b.sum():.2f}, cpu {ec.sum() / bc.sum():.2f}")
     if prof is not None:
         pstats.Stats(prof).sort_stats("tottime").print_stats(25)
+    return player.estimator_name, out
+
+
+def report(name: str, d: dict[str, list[float]]) -> list[tuple[str, float, float, float, float]]:
+    """Rows (label, wall p50, wall p99, cpu p50, cpu p99) of one variant's episodes."""
+    e, b, ec, bc, st = (np.array(d[k]) for k in ("ep", "bare", "ep_cpu", "bare_cpu", "steps"))
+
+    def q(x: np.ndarray) -> tuple[float, float]:
+        return float(np.percentile(x, 50)), float(np.percentile(x, 99))
+
+    return [("agent episode (ms)", *q(e), *q(ec)), ("bare stepSimulation, same (ms)", *q(b), *q(bc)),
+            ("agent episode per step (us)", *q(1e3 * e / st), *q(1e3 * ec / st)),
+            ("bare step (us)", *q(1e3 * b / st), *q(1e3 * bc / st)), ("ratio episode / bare", *q(e / b), *q(ec / bc)),
+            ("ratio of totals", e.sum() / b.sum(), math.nan, ec.sum() / bc.sum(), math.nan)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--episodes", type=int, default=60)
+    ap.add_argument("--models", type=Path, default=Path("models"))
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--profile", action="store_true", help="also print the top of a cProfile of the episodes")
+    ap.add_argument("--estimator", choices=["paper", "tracking"], default=None,
+                    help="the agent's striking point estimator (default: the config's [agent] estimator)")
+    ap.add_argument("--before", type=Path, default=None, help="a src folder of the version to compare with")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.child is not None:  # one round of one variant: its seeds' figures as one JSON line
+        print(json.dumps(play(a, [int(x) for x in a.child.split(",")])))
+        return
+    seeds = throw_seeds(a.seed, a.episodes)
+    load = [os.getloadavg()[0]]
+    if a.before is None:
+        est, d = play(a, seeds)
+        variants = {"this tree": d}
+    else:
+        per = max(1, a.episodes // a.rounds)
+        variants = {"before": {}, "after": {}}
+        for r in range(a.rounds):
+            chunk = seeds[r * per:(r + 1) * per]
+            for name in (("before", "after") if r % 2 == 0 else ("after", "before")):  # alternate who goes first
+                env = dict(os.environ)
+                if name == "before":
+                    env["PYTHONPATH"] = str(a.before) + os.pathsep + env.get("PYTHONPATH", "")
+                cmd = [sys.executable, __file__, "--models", str(a.models), "--child", ",".join(map(str, chunk))]
+                cmd += ["--estimator", a.estimator] if a.estimator else []
+                line = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
+                est, got = json.loads(line)
+                for k, v in got.items():
+                    variants[name].setdefault(k, []).extend(v)
+            load.append(os.getloadavg()[0])
+    n = len(next(iter(variants.values()))["steps"])
+    print(f"{n} episodes each, default world, {est} estimator, one process at a time; median "
+          f"{np.median(next(iter(variants.values()))['steps']):.0f} physics steps per episode; load average "
+          f"{min(load):.1f}-{max(load):.1f} on {os.cpu_count()} cores")
+    print("wall time (perf_counter) and, beside it, this thread's CPU time (thread_time: without the waits of a shared machine)")
+    print(f"{'':34s}" + "".join(f"{nm + ' ' + k:>22s}" for nm in variants for k in ("wall p50/p99", "cpu p50/p99")))
+    rows = {nm: report(nm, d) for nm, d in variants.items()}
+    for i, (label, *_) in enumerate(next(iter(rows.values()))):
+        cells = ""
+        for nm in variants:
+            _, w50, w99, c50, c99 = rows[nm][i]
+            cells += "".join(f"{f'{x:.2f} / {y:.2f}' if not math.isnan(y) else f'{x:.2f}':>22s}" for x, y in ((w50, w99), (c50, c99)))
+        print(f"{label:34s}{cells}")
 
 
 if __name__ == "__main__":
