@@ -171,11 +171,14 @@ class Agent:
         """Run the decision's code once on a nominal ball (the strike window's centre, a target at the middle of the
         target region), outside any episode, so that no episode pays the first-call costs: the collision kernels'
         motion checks loaded from numba's cache (~13 ms of CPU at the first plan), the torque timing's and the aim prior's
-        kernels, ONNX's first run, the search's first allocations. Leaves no state behind: every plan is a pure function
-        of its inputs and seed."""
+        kernels, the estimator's filter (~18 ms at its first sample), ONNX's first run, the search's first allocations.
+        Leaves no state behind: every plan is a pure function of its inputs and seed, and the estimator starts afresh
+        on a new throw's samples."""
         from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
         from ttrobot.planning.retarget import sample_positions  # noqa: PLC0415
         from ttrobot.strike.targets import target_region  # noqa: PLC0415
+
+        from ttrobot.sim.camera import Sample  # noqa: PLC0415
 
         sw, q = self.cfg.strike_window, self.q_ready.copy()
         q.flags.writeable = False  # as the encoders hand it out: numba compiles (loads) another kernel for read-only arrays
@@ -193,6 +196,11 @@ class Agent:
                 time_path = getattr(self.contact_ready, "time_path", None)
                 if time_path is not None:  # the fastest timing: the torque timing's kernel too (the whole table's)
                     time_path(plan.path_rad)
+        # the estimator on a nominal flight's first samples (its filter's kernels): a new throw's samples start it
+        # afresh, so nothing of this is left for the first episode
+        dt, g = 1.0 / self.cfg.camera.rate_hz, np.array([0.0, 0.0, -self.cfg.sim.gravity_m_s2])
+        p0, v_in = np.array([self.cfg.table.length_m, p[1], 0.4]), np.array([-6.0, 0.0, 1.0])
+        self.estimator.estimate([Sample(k * dt, p0 + v_in * k * dt + 0.5 * g * (k * dt) ** 2) for k in range(12)])
         if self.aimer is not None:
             aims = self.aimer.aims(v0, p, target)
             if not isinstance(aims, Refusal):
