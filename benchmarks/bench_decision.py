@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-PARTS = ("estimate", "plan_A", "ik_A", "strike_C", "decision_cpu", "decision_wall")
+PARTS = ("estimate", "plan_A", "aim_A", "ik_A", "strike_C", "decision_cpu", "decision_less_aim", "decision_wall")
 
 
 def _child(args: argparse.Namespace) -> None:
@@ -66,6 +66,31 @@ def _child(args: argparse.Namespace) -> None:
         setattr(obj, name, g)
 
     timed(agent.estimator, "estimate", "estimate")
+    aimer = getattr(agent, "aimer", None) or (agent.strike_planner if getattr(agent.strike_planner, "aims", None) else None)
+    if aimer is not None:  # the aim planner's share of stage A: its search and each orientation the agent draws from it
+        aims = aimer.aims
+
+        def aims_timed(*a: Any, **k: Any) -> Any:
+            c0 = time.thread_time()
+            out = aims(*a, **k)
+            if state["in_plan"]:
+                cur["aim_A"] = cur.get("aim_A", 0.0) + 1e3 * (time.thread_time() - c0)
+            if not hasattr(out, "__next__"):
+                return out
+
+            def gen() -> Any:
+                while True:
+                    c1 = time.thread_time()
+                    try:
+                        x = next(out)
+                    except StopIteration:
+                        return
+                    finally:
+                        if state["in_plan"]:
+                            cur["aim_A"] = cur.get("aim_A", 0.0) + 1e3 * (time.thread_time() - c1)
+                    yield x
+            return gen()
+        aimer.aims = aims_timed
     timed(agent, "_plan_with_aim", "plan_A", flag="in_plan")
     timed(agent.strike_planner, "try_plan", "strike_C")
     timed(ContactReadyPlanner, "ik", "ik_A")
@@ -83,7 +108,8 @@ def _child(args: argparse.Namespace) -> None:
         tm = agent.record()["timings_ms"]
         if "decision_total_cpu" not in tm or "plan_A" not in cur:
             continue  # refused before planning: no decision to time
-        rows.append({**cur, "decision_cpu": tm["decision_total_cpu"], "decision_wall": tm["decision_total"]})
+        rows.append({**cur, "decision_cpu": tm["decision_total_cpu"], "decision_wall": tm["decision_total"],
+                     "decision_less_aim": tm["decision_total_cpu"] - cur.get("aim_A", 0.0) - cur.get("strike_C", 0.0)})
     player.close()
     print(json.dumps(rows))
 
@@ -131,8 +157,10 @@ def main() -> None:
     head = f"{'part':<44s}" + "".join(f"{n:>20s}" for n, _ in variants)
     print(head)
     labels = {"estimate": "estimate the decision used (CPU)", "plan_A": "stage A plan: aim search, IK, motion (CPU)",
-              "ik_A": "  of it IK (CPU)", "strike_C": "stage C strike velocity (CPU)",
-              "decision_cpu": "decision_total_cpu (the agent's)", "decision_wall": "decision_total, wall (the agent's)"}
+              "aim_A": "  of it the aim planner's search (CPU)", "ik_A": "  of it IK (CPU)",
+              "strike_C": "stage C strike velocity (CPU)", "decision_cpu": "decision_total_cpu (the agent's)",
+              "decision_less_aim": "  less the aim planner (A's search, C) (CPU)",
+              "decision_wall": "decision_total, wall (the agent's)"}
     for k in PARTS:
         print(f"{labels[k]:<44s}" + "".join(f"{_stat(rows[n], k):>20s}" for n, _ in variants))
     print("decisions timed: " + ", ".join(f"{n} {len(rows[n])}" for n, _ in variants))
