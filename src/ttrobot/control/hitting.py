@@ -177,6 +177,9 @@ class HittingController:
     def __init__(self, cfg: Config, inverse_dynamics: InverseDynamics) -> None:
         self.c = cfg.control
         self.limits = JointLimits.for_strike(cfg)
+        m = self.c.strike_brake_margin_rad
+        self._guard_range = [(float(lo) + m, float(hi) - m) for lo, hi in zip(self.limits.lower_rad, self.limits.upper_rad)]
+        """Each joint's range less the brake margin, in floats (the range guard's)."""
         self._id = inverse_dynamics
         self._damping = cfg.arm.damping_n_m_s
         self.schedule_: StrikeSchedule | None = None
@@ -303,6 +306,7 @@ class HittingController:
 
     def _advance(self, t: float, q: np.ndarray, qd: np.ndarray, s: StrikeSchedule) -> None:
         c = self.c
+        ql, qdl, decel = q.tolist(), qd.tolist(), s.brake_accel_rad_s2.tolist()  # Python floats: the same values
         for i in range(3):
             j = 3 + i
             ph = self._phase[i]
@@ -314,10 +318,10 @@ class HittingController:
             if ph == SWING:
                 if t >= s.t_brake_s:
                     ph = BRAKE
-                elif self._would_overrun(j, q[j], qd[j], s.brake_accel_rad_s2[i]):
+                elif self._would_overrun(j, ql[j], qdl[j], decel[i]):
                     ph = BRAKE
                     self.guard_tripped[i] = True
-            if ph == BRAKE and abs(qd[j]) <= c.strike_rest_speed_rad_s:
+            if ph == BRAKE and abs(qdl[j]) <= c.strike_rest_speed_rad_s:
                 ph = REST
                 self._q_hold[j] = q[j]
             if ph == BRAKE and self._phase[i] != BRAKE:
@@ -326,6 +330,6 @@ class HittingController:
         self._update_phase_name()
 
     def _would_overrun(self, j: int, q: float, qd: float, decel: float) -> bool:
-        lim, m = self.limits, self.c.strike_brake_margin_rad
+        lo, hi = self._guard_range[j]
         stop = qd * abs(qd) / (2.0 * decel)
-        return bool(q + stop > lim.upper_rad[j] - m or q + stop < lim.lower_rad[j] + m)
+        return bool(q + stop > hi or q + stop < lo)
