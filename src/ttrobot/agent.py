@@ -176,9 +176,8 @@ class Agent:
         on a new throw's samples."""
         from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
         from ttrobot.planning.retarget import sample_positions  # noqa: PLC0415
-        from ttrobot.strike.targets import target_region  # noqa: PLC0415
-
         from ttrobot.sim.camera import Sample  # noqa: PLC0415
+        from ttrobot.strike.targets import target_region  # noqa: PLC0415
 
         sw, q = self.cfg.strike_window, self.q_ready.copy()
         q.flags.writeable = False  # as the encoders hand it out: numba compiles (loads) another kernel for read-only arrays
