@@ -153,6 +153,27 @@ class Agent:
         self.a_correct = np.asarray(getattr(contact_ready, "a_correct", np.asarray(cfg.planning.acceleration_limit_rad_s2) * 1.3), float)
         self._rec: dict[str, Any] = {}
         self.stage_name = Stage.WAIT
+        from ttrobot.strike.aim_prior import contact_advance_s  # noqa: PLC0415
+
+        self._advance_s = contact_advance_s(cfg)
+        """Where the blade waits (:func:`ttrobot.strike.aim_prior.blade_point`): < 0 at p_s (the paper's)."""
+        self._flight: Any = None
+
+    def _blade(self, est: Any, rotation: np.ndarray | None, hand: Hand | None) -> np.ndarray:
+        """Where the blade's centre waits for the estimated ball with the face at ``rotation`` (None: ``hand``'s base
+        pose; both hands' base faces share one normal): p_s, or under the whole-table launcher where the ball meets the
+        face (:func:`ttrobot.strike.aim_prior.blade_target`, as the strike data placed it)."""
+        p_s = np.asarray(est.p_s_m, float)
+        if self._advance_s < 0.0:
+            return p_s
+        from ttrobot.strike.aim_prior import blade_target  # noqa: PLC0415
+
+        if self._flight is None:
+            from ttrobot.physics.shooting import FlightModel  # noqa: PLC0415
+
+            self._flight = FlightModel.from_config(self.cfg)
+        R = self.contact_ready.rotations[hand or Hand.FOREHAND] if rotation is None else rotation
+        return blade_target(self.cfg, self._flight, est.v0_m_s, p_s, getattr(est, "p0_m", None), np.asarray(R)[:, 2])
 
     def warm_up(self) -> None:
         """Run the decision's code once on a nominal ball (the strike window's centre, a target at the middle of the
@@ -374,7 +395,7 @@ class Agent:
         assert self._q_goal is not None
         # the hand stays; the orientation chosen at stage A too, unless the ball now known asks for another
         rotation = self._rotation if reaim is None else reaim[1]
-        sol = self.contact_ready.ik(est.p_s_m, self._q_goal, hand=self._hand, rotation=rotation)
+        sol = self.contact_ready.ik(self._blade(est, rotation, self._hand), self._q_goal, hand=self._hand, rotation=rotation)
         accepted = False
         if isinstance(sol, IKSolution):
             traj = self._tracker.trajectory
@@ -511,8 +532,9 @@ class Agent:
         self._offset = None
         self._rotation = None
         aims_orientation = self.target is not None and getattr(self.strike_planner, "aims_orientation", False)
+        p_base = self._blade(est, None, hand)
         if not aimed:
-            plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
+            plan = self.contact_ready.plan(q, p_base, t_budget_s, hand=hand)
             if aims_orientation and plan.kind != "unreachable":
                 self._offset = (0.0, 0.0)
                 self._rec["aim_offset_rad"] = [0.0, 0.0]
@@ -520,20 +542,20 @@ class Agent:
             return plan
         if not aims_orientation:
             if fixed_hand:
-                return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
-            return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+                return self.contact_ready.plan(q, p_base, t_budget_s, hand=hand)
+            return self.contact_ready.plan(q, p_base, t_budget_s)
         w0 = time.perf_counter()
         aims = self.strike_planner.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand, **self._strike_kw(est))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
             if fixed_hand:
-                return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
-            return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+                return self.contact_ready.plan(q, p_base, t_budget_s, hand=hand)
+            return self.contact_ready.plan(q, p_base, t_budget_s)
         plan = None
         R_base = self.contact_ready.rotations[hand]
         for i, a in enumerate(aims):
             R = offset_rotation(R_base, a.yaw_rad, a.tilt_rad)
-            plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand, rotation=R)
+            plan = self.contact_ready.plan(q, self._blade(est, R, hand), t_budget_s, hand=hand, rotation=R)
             if plan.kind != "unreachable":
                 self._offset, self._rotation = a.offset, R
                 self._rec["aim_offset_rad"] = [float(a.yaw_rad), float(a.tilt_rad)]
@@ -541,8 +563,8 @@ class Agent:
                 self._rec["aim_predicted_pL_m"] = [float(x) for x in a.predicted_pL_m]
                 return plan
         # no aimed orientation is reachable here: a hand's base pose (omega then chosen for it at stage C)
-        plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand) if fixed_hand else \
-            self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+        plan = self.contact_ready.plan(q, p_base, t_budget_s, hand=hand) if fixed_hand else \
+            self.contact_ready.plan(q, p_base, t_budget_s)
         if plan.kind != "unreachable":
             self._offset = (0.0, 0.0)
             self._rec["aim_offset_rad"] = [0.0, 0.0]

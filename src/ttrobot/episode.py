@@ -433,6 +433,7 @@ def strike_episode(
     from ttrobot.planning.contact_ready import ContactReadyPlanner
     from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset
     from ttrobot.planning.kinematics import offset_rotation
+    from ttrobot.strike.aim_prior import blade_target, contact_advance_s
 
     arm = world.arm
     if arm is None:
@@ -458,9 +459,22 @@ def strike_episode(
         out.v_s_est_m_s = np.asarray(est.v_s_m_s, float)
     if est.w_s_rad_s is not None:
         out.w_s_est_rad_s = np.asarray(est.w_s_rad_s, float)
-    # the hand is stage A's choice at its base pose; the rules' offsets and velocities are a forehand's, a
-    # backhand strikes their mirror (planning/hands.py), so the data of both hands are of one strike model
-    q_ready, out.hand = contact_ready_q(cfg, contact_ready, out.p_s_est_m)
+    # where the blade waits: p_s, or under the whole-table launcher where the ball meets its face (the agent's rule)
+    advance = contact_advance_s(cfg)
+    p0_cam = look.samples[0].p_m if look.samples else None
+
+    def blade(R: np.ndarray | None, hand: Hand) -> np.ndarray:
+        if advance < 0.0:
+            return out.p_s_est_m
+        normal = (contact_ready.rotations[hand] if R is None else R)[:, 2]
+        return blade_target(cfg, _flight_model(cfg), v0_est, out.p_s_est_m, p0_cam, normal)
+
+    if advance >= 0.0:
+        out.contact_advance_s = advance
+    # the hand is stage A's choice at its base pose (both hands' base faces share one normal); the rules' offsets and
+    # velocities are a forehand's, a backhand strikes their mirror (planning/hands.py), so the data of both hands are
+    # of one strike model
+    q_ready, out.hand = contact_ready_q(cfg, contact_ready, blade(None, Hand.FOREHAND))
     back = out.hand is Hand.BACKHAND
     if choose_offset is not None:  # with no offset reachable at the base pose either, the offsets are still tried
         q_ready = None
@@ -469,7 +483,7 @@ def strike_episode(
             if back:
                 offset = mirror_offset(offset)
             R = None if offset == (0.0, 0.0) else offset_rotation(contact_ready.rotations[out.hand], offset[0], offset[1])
-            q_ready, _ = contact_ready_q(cfg, contact_ready, out.p_s_est_m, R, out.hand)
+            q_ready, _ = contact_ready_q(cfg, contact_ready, blade(R, out.hand), R, out.hand)
             if q_ready is not None:
                 out.aim_offset_rad = (float(offset[0]), float(offset[1]))
                 break
@@ -492,6 +506,20 @@ def strike_episode(
     out.status = "ok"
     _run_strike(cfg, world, seed, ctrl, q_ready, out, record_trace)
     return out
+
+
+_FLIGHTS: dict[str, Any] = {}
+
+
+def _flight_model(cfg: Config) -> Any:
+    """The world's flight model (one per config and process): the blade rule's incoming velocity."""
+    from ttrobot.physics.shooting import FlightModel
+
+    key = cfg.hash()
+    if key not in _FLIGHTS:
+        _FLIGHTS.clear()
+        _FLIGHTS[key] = FlightModel.from_config(cfg)
+    return _FLIGHTS[key]
 
 
 class _StrikeWatch:

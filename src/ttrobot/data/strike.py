@@ -85,8 +85,11 @@ COLUMNS: dict[str, str] = {
        for a in "xyz"},
     **{f"ws_{a}_rad_s": f"the estimator's spin at the plane, {a} (rad/s, world frame; the spin EKF's; NaN where p_s's "
                         "source gives none)" for a in "xyz"},
+    "contact_advance_s": "where the blade waited (strike.aim_prior.blade_point): NaN at p_s (the paper's), else where the "
+                         "ball meets its face this long (s) before t_s",
 }
-OPTIONAL_COLUMNS: tuple[str, ...] = tuple(f"{k}_{a}_{u}" for k, u in (("vs", "m_s"), ("ws", "rad_s")) for a in "xyz")
+OPTIONAL_COLUMNS: tuple[str, ...] = tuple(f"{k}_{a}_{u}" for k, u in (("vs", "m_s"), ("ws", "rad_s")) for a in "xyz") + \
+    ("contact_advance_s",)
 """Columns added after data sets were first collected: a file without them reads them as NaN (not estimated)."""
 
 
@@ -130,6 +133,7 @@ def outcome_row(index: int, seed: int, o: StrikeOutcome) -> dict[str, Any]:
     row["hand"] = str(o.hand)
     for a, i in zip("xyz", range(3)):
         row[f"vs_{a}_m_s"], row[f"ws_{a}_rad_s"] = float(o.v_s_est_m_s[i]), float(o.w_s_est_rad_s[i])
+    row["contact_advance_s"] = float(o.contact_advance_s)
     return row
 
 

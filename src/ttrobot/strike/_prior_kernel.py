@@ -122,9 +122,11 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
                 q_ref: np.ndarray, shoulder: np.ndarray, lp: float, L2: float, L3: float, lower: np.ndarray,
                 upper: np.ndarray, continuous: np.ndarray, lead: float, gap_m: float, g: float, k: float, r: float,
                 x_net_front: float, kappa: float, a4: float, a56: float, e: float, kt: float,
-                n_newton: int) -> np.ndarray:  # pragma: no cover (compiled)
-    """``StrikePrior.batch_numpy`` for ``A`` (n, 5); ``v_in``, ``p_s`` (m, 3) and ``q_cr`` (m, 6) with m = n or 1 (one
-    row for every action); ``has_q`` False: the contact-ready poses by IK of each action's rotation. Returns (n, 3)."""
+                n_newton: int, advance: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
+    """``StrikePrior.batch_numpy`` for ``A`` (n, 5); ``v_in``, ``p_s`` (m, 3), ``q_cr`` (m, 6) and ``advance`` (m,) with
+    m = n or 1 (one row for every action); ``has_q`` False: the contact-ready poses by IK of each action's rotation, the
+    blade centre at p_s, or where the ball meets the face (:func:`ttrobot.strike.aim_prior.blade_point`) for a row whose
+    ``advance`` is >= 0. Returns (n, 3)."""
     n = A.shape[0]
     out = np.empty((n, 3))
     q = np.empty(6)
@@ -139,6 +141,8 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
         vx, vy, vz = v_in[iv, 0], v_in[iv, 1], v_in[iv, 2]
         px, py, pz = p_s[ip, 0], p_s[ip, 1], p_s[ip, 2]
         # ---- the contact-ready pose
+        ia = i if advance.shape[0] > 1 else 0
+        shifted = advance[ia] >= 0.0
         if has_q:
             iq = i if q_cr.shape[0] > 1 else 0
             for j in range(6):
@@ -158,7 +162,15 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
                 Rr[rw, 0] = T1[rw, 0]
                 Rr[rw, 1] = T1[rw, 1] * ct + T1[rw, 2] * st
                 Rr[rw, 2] = -T1[rw, 1] * st + T1[rw, 2] * ct
-            found = _ik_row(px, py, pz, Rr, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, q)
+            cx_, cy_b, cz_ = px, py, pz
+            if shifted:  # the blade where the ball meets its face (aim_prior.blade_point)
+                nx_, ny_, nz_ = Rr[0, 2], Rr[1, 2], Rr[2, 2]
+                vn_ = _dot(vx, vy, vz, nx_, ny_, nz_)
+                s_ = advance[ia]
+                cx_ = px - gap_m * nx_ - s_ * (vx - vn_ * nx_)
+                cy_b = py - gap_m * ny_ - s_ * (vy - vn_ * ny_)
+                cz_ = pz - gap_m * nz_ - s_ * (vz - vn_ * nz_)
+            found = _ik_row(cx_, cy_b, cz_, Rr, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, q)
         if not found:  # what numpy's NaN pose gives: no landing, and "as low as can be" at the net
             out[i, 0], out[i, 1], out[i, 2] = math.nan, math.nan, -1.0
             continue
@@ -209,7 +221,10 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
             oz = F22 * qd4 + a5z * qd5 + a6z * qd6
             if it == 0:  # the time it would reach the face at rest
                 vn0 = _dot(vx, vy, vz, Nx, Ny, Nz)
-                t_c = _clip(gap_m / (vn0 if vn0 < -1e-3 else -1e-3), lo_t, hi_t)
+                g0 = gap_m
+                if shifted:  # the blade is not at p_s: the ball's distance from its plane at t_s counts
+                    g0 = gap_m - _dot(px - Px, py - Py, pz - Pz, Nx, Ny, Nz)
+                t_c = _clip(g0 / (vn0 if vn0 < -1e-3 else -1e-3), lo_t, hi_t)
                 continue
             if it == n_newton + 1:
                 break  # the state at the contact time

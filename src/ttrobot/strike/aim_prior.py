@@ -90,6 +90,9 @@ class StrikePrior:
     kappa: float = 1.0
     """The slip is cut at most by this share's inverse: 1 (to zero) where Bullet brakes the spin, 2.5 where the ball can roll."""
     constants: tuple[float, ...] = DEFAULT_CONSTANTS
+    advance_s: float = -1.0
+    """Where the blade waits (:func:`blade_point`): at p_s when < 0 (the paper's); else where the ball meets its face,
+    this long before t_s (``[strike] whole_table_contact_advance_s`` under the whole-table launcher)."""
 
     @classmethod
     def from_config(cls, cfg: Config, constants: tuple[float, ...] | None = None) -> StrikePrior:
@@ -101,7 +104,8 @@ class StrikePrior:
                    cfg.control.strike_lead_s, cfg.ball.radius_m + cfg.arm.blade_thickness_m / 2, aero.g_m_s2, aero.k_lin_1_s,
                    cfg.ball.radius_m, cfg.table.length_m / 2 - cfg.ball.radius_m - cfg.net.thickness_m / 2,
                    kappa=1.0 if cfg.ball.rolling_friction * cfg.arm.paddle_lateral_friction > 0.0 else 2.5,
-                   constants=DEFAULT_CONSTANTS if constants is None else tuple(float(c) for c in constants))
+                   constants=DEFAULT_CONSTANTS if constants is None else tuple(float(c) for c in constants),
+                   advance_s=contact_advance_s(cfg))
 
     # ------------------------------------------------------------------ the contact-ready pose, batched
     def rotations(self, yaw: np.ndarray, tilt: np.ndarray) -> np.ndarray:
@@ -174,24 +178,32 @@ class StrikePrior:
         return self.batch(np.asarray(v_in, float).reshape(1, 3), np.asarray(p_s, float).reshape(1, 3), A, q_cr)
 
     def batch(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None,
-              constants: tuple[float, ...] | np.ndarray | None = None) -> np.ndarray:
+              constants: tuple[float, ...] | np.ndarray | None = None, advance_s: np.ndarray | None = None) -> np.ndarray:
         """:meth:`__call__` with one ball per row (n, 3 each; or (1, 3): the same ball for every row): the training rows.
+        ``advance_s`` (n,) or (1,): each row's blade rule (:func:`blade_point`; NaN or < 0: at p_s); None: this prior's.
 
         Compiled (:func:`ttrobot.strike._prior_kernel.prior_batch`); :meth:`batch_numpy` is the same in numpy."""
         a4, a56, e, kt = (float(c) for c in (self.constants if constants is None else constants))
         A = _c(A)
         n = len(A)
         v, p = _c(np.atleast_2d(v_in)), _c(np.atleast_2d(p_s))
+        adv = self._advance(advance_s)
         has_q = q_cr is not None or self._orientation_held(p, A)
         if q_cr is None and has_q:  # stage C: the orientation is held (one IK for all)
-            q_cr = self.ik_one(p[0], self.rotations(A[:1, 0], A[:1, 1])[0])[None, :]
+            R0 = self.rotations(A[:1, 0], A[:1, 1])[0]
+            q_cr = self.ik_one(blade_point(p[0], v[0], R0[:, 2], self.gap_m, float(adv[0])), R0)[None, :]
         Q = _c(np.atleast_2d(q_cr)) if q_cr is not None else _NO_Q
-        if any(len(x) not in (1, n) for x in (v, p, Q)) or A.shape[1:] != (5,):
+        if any(len(x) not in (1, n) for x in (v, p, Q, adv)) or A.shape[1:] != (5,):
             raise ValueError(f"the prior's rows: v_in {v.shape}, p_s {p.shape}, q_cr {Q.shape} must have 1 or {n} rows, A (n, 5)")
         k = self.kin
         return prior_batch(v, p, A, Q, has_q, _c(self.R_base), _c(self.q_ref), k._shoulder_arr, k.paddle_offset_m,
                            k.upper_arm_m, k.forearm_m, k.lower_rad, k.upper_rad, k.continuous, self.lead_s, self.gap_m,
-                           self.g, self.k_lin, self.r, self.x_net_front, self.kappa, a4, a56, e, kt, _NEWTON)[:n]
+                           self.g, self.k_lin, self.r, self.x_net_front, self.kappa, a4, a56, e, kt, _NEWTON, adv)[:n]
+
+    def _advance(self, advance_s: np.ndarray | None) -> np.ndarray:
+        """Each row's blade rule as the kernel takes it: (m,), -1 where the blade waits at p_s."""
+        a = np.array([self.advance_s]) if advance_s is None else np.atleast_1d(np.asarray(advance_s, dtype=np.float64))
+        return _c(np.where(np.isfinite(a) & (a >= 0.0), a, -1.0))
 
     @staticmethod
     def _orientation_held(p_s: np.ndarray, A: np.ndarray) -> bool:
@@ -199,15 +211,19 @@ class StrikePrior:
         return len(A) > 1 and bool(np.all(A[:, :2] == A[0, :2])) and bool(np.all(p_s == p_s[0]))
 
     def batch_numpy(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None,
-                    constants: tuple[float, ...] | np.ndarray | None = None) -> np.ndarray:
+                    constants: tuple[float, ...] | np.ndarray | None = None,
+                    advance_s: np.ndarray | None = None) -> np.ndarray:
         """:meth:`batch` in numpy (the readable reference the compiled one is tested against); ``v_in``, ``p_s`` (n, 3)."""
         a4, a56, e, kt = self.constants if constants is None else constants
         n = len(A)
+        adv = np.broadcast_to(self._advance(advance_s), (n,))
+        Rs = self.rotations(A[:, 0], A[:, 1])
+        C = blade_points(p_s, v_in, Rs[:, :, 2], self.gap_m, adv)
         if q_cr is None:
             if self._orientation_held(p_s, A):  # stage C: the orientation is held
-                q_cr = np.repeat(self.ik_one(p_s[0], self.rotations(A[:1, 0], A[:1, 1])[0])[None, :], n, axis=0)
+                q_cr = np.repeat(self.ik_one(C[0], Rs[0])[None, :], n, axis=0)
             else:
-                q_cr = self.ik(p_s, self.rotations(A[:, 0], A[:, 1]))
+                q_cr = self.ik(C, Rs)
         w = A[:, 2:5]
         alpha = np.array([a4, a56, a56])
         T = np.abs(w) / alpha  # time to speed (n, 3)
@@ -240,7 +256,9 @@ class StrikePrior:
         # from the time it would reach the face at rest (the gap falls as the ball comes and the face swings to it)
         P, N, W, om = state(np.full(n, -self.lead_s))  # at rest until the trigger
         vn0 = _dot(v_in, N)
-        t_c = np.clip(self.gap_m / np.where(vn0 < -1e-3, vn0, -1e-3), -self.lead_s - 0.03, 0.03)
+        # a blade not at p_s (blade_point): the ball's distance from its plane at t_s counts
+        g0 = np.where(adv >= 0.0, self.gap_m - _dot(p_s - P, N), self.gap_m)
+        t_c = np.clip(g0 / np.where(vn0 < -1e-3, vn0, -1e-3), -self.lead_s - 0.03, 0.03)
         for _ in range(_NEWTON):
             P, N, W, om = state(t_c)
             b, vb = ball(t_c)
@@ -290,6 +308,52 @@ class StrikePrior:
         return np.column_stack([land, np.maximum(z_n, -1.0)])
 
 
+def contact_advance_s(cfg: Config) -> float:
+    """The blade rule of this config (:func:`blade_point`): ``[strike] whole_table_contact_advance_s`` under the
+    whole-table launcher, -1 (the blade at p_s, the paper's) under the narrow one or when the key is negative."""
+    if cfg.launcher.mode != "whole_table":
+        return -1.0
+    return float(cfg.strike.whole_table_contact_advance_s)
+
+
+def blade_points(p_s: np.ndarray, v_in: np.ndarray, normals: np.ndarray, gap_m: float, advance_s: np.ndarray) -> np.ndarray:
+    """:func:`blade_point` row by row ((n, 3) or (1, 3) each; ``advance_s`` (n,))."""
+    p, v, nrm = (np.atleast_2d(np.asarray(x, float)) for x in (p_s, v_in, normals))
+    vn = np.sum(v * nrm, axis=1, keepdims=True)
+    a = np.asarray(advance_s, float)[:, None]
+    return np.where(a >= 0.0, p - gap_m * nrm - a * (v - vn * nrm), p + 0.0 * nrm)
+
+
+def blade_point(p_s: np.ndarray, v_in: np.ndarray, normal: np.ndarray, gap_m: float, advance_s: float) -> np.ndarray:
+    """Where the blade's centre waits for the ball (3,): at p_s for ``advance_s`` < 0 (the paper's contact-ready pose);
+    else where the ball will touch the face ``advance_s`` before t_s: p_s moved back along the face's normal by
+    ``gap_m`` (r + half the blade), so the resting face would meet the ball at p_s at t_s, and across the face by the
+    ball's in-plane velocity times ``advance_s`` (the swing meets it that early).
+
+    Why (measured on make run's 400 whole-table strikes): with the blade at p_s the ball touches the face gap / |v_n|
+    before t_s plus ~11 ms of swing, so a ball rising at 3 m/s met the blade 6-8 cm below its centre (radius 7.5 cm:
+    the rim), and a slow lob (|v_n| < 1 m/s, gap / |v_n| > 26 ms) met the resting face before the swing began
+    (75% of them touched the paddle two to nine times)."""
+    return blade_points(p_s, v_in, normal, gap_m, np.array([advance_s]))[0]
+
+
+def blade_target(cfg: Config, flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: np.ndarray | None,
+                 normal: np.ndarray) -> np.ndarray:
+    """Where the blade's centre waits for this ball with the face's ``normal`` (3,), by this config's rule
+    (:func:`blade_point`, :func:`contact_advance_s`): the incoming velocity flown as the aim planner's prior flies it
+    (:func:`incoming_velocity`, from the first camera sample ``p0`` with v0), so the strike data, the agent and the
+    prior place it alike. p_s itself under the narrow launcher, or when the flight never reaches the plane."""
+    p = np.asarray(p_s, float).reshape(3)
+    adv = contact_advance_s(cfg)
+    if adv < 0.0:
+        return p
+    v = incoming_velocity(flight, np.asarray(v0, float).reshape(3), p, None if p0 is None else np.asarray(p0, float).reshape(3),
+                          float(np.mean(cfg.launcher.x_m)))
+    if not np.all(np.isfinite(v)):
+        return p
+    return blade_point(p, v, np.asarray(normal, float).reshape(3), cfg.ball.radius_m + cfg.arm.blade_thickness_m / 2, adv)
+
+
 def incoming_velocity(flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: np.ndarray | None, x0_m: float) -> np.ndarray:
     """The ball's velocity where it crosses the plane (3,), flown by the world's flight model from the first camera sample
     ``p0`` with ``v0`` (NaN if it never crosses). Without ``p0`` (a caller that has only v0 and p_s) the flight starts at
@@ -314,7 +378,7 @@ def incoming_velocity(flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: 
 
 
 def fit_constants(prior: StrikePrior, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None,
-                  pL: np.ndarray) -> tuple[tuple[float, ...], dict[str, float]]:
+                  pL: np.ndarray, advance_s: np.ndarray | None = None) -> tuple[tuple[float, ...], dict[str, float]]:
     """The four constants that bring the prior's landings nearest the strikes' (robust least squares, scipy), and
     the prior's landing error (median, p90, m) with them."""
     from scipy.optimize import least_squares
@@ -323,13 +387,13 @@ def fit_constants(prior: StrikePrior, v_in: np.ndarray, p_s: np.ndarray, A: np.n
     scale = np.array([1000.0, 500.0, 0.2, 0.2])
 
     def resid(u: np.ndarray) -> np.ndarray:
-        d = prior.batch(v_in, p_s, A, q_cr, x0 + u * scale)[:, :2] - pL
+        d = prior.batch(v_in, p_s, A, q_cr, x0 + u * scale, advance_s)[:, :2] - pL
         return np.nan_to_num(d.ravel(), nan=3.0)
 
     lo = (np.array([200.0, 100.0, 0.3, 0.0]) - x0) / scale
     hi = (np.array([6000.0, 6000.0, 1.0, 2.0]) - x0) / scale
     sol = least_squares(resid, np.zeros(4), bounds=(lo, hi), loss="soft_l1", f_scale=0.1, max_nfev=60, diff_step=1e-3)
     c = tuple(float(x) for x in x0 + sol.x * scale)
-    e = np.hypot(*(prior.batch(v_in, p_s, A, q_cr, c)[:, :2] - pL).T)
+    e = np.hypot(*(prior.batch(v_in, p_s, A, q_cr, c, advance_s)[:, :2] - pL).T)
     e = e[np.isfinite(e)]
     return c, {"median_m": float(np.median(e)), "p90_m": float(np.percentile(e, 90))}

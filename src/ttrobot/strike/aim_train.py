@@ -120,20 +120,31 @@ def aim_xy(cols: dict[str, Any], cfg: Config, features: tuple[str, ...] = FEATUR
     return X, Y
 
 
+def advance_of(cols: dict[str, Any]) -> np.ndarray:
+    """Each row's blade rule (column ``contact_advance_s``: :func:`ttrobot.strike.aim_prior.blade_point`), NaN (the
+    blade at p_s) for data collected before it."""
+    n = len(cols["throw"])
+    return np.asarray(cols["contact_advance_s"], float) if "contact_advance_s" in cols else np.full(n, np.nan)
+
+
 def clearance_rows(cols: dict[str, Any], cfg: Config, features: tuple[str, ...] = FEATURE_SETS["base"]
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The net model's rows: every strike that met the ball and reached the net (those that touched it too: their
-    heights say how low is too low), as :func:`ball_rows`, and the ball's height at the net's front plane (n,)."""
+    heights say how low is too low), as :func:`ball_rows`, the ball's height at the net's front plane (n,) and each
+    row's blade rule (:func:`advance_of`)."""
     ok = (np.asarray(cols["status"]) == "ok") & np.asarray(cols["contact"], bool)
     X, VIN, PS = ball_rows(cols, ok, cfg, features)
     Z = np.asarray(cols["z_net_m"], float)[ok]
     fin = np.all(np.isfinite(X), axis=1) & np.isfinite(Z) & np.all(np.isfinite(VIN), axis=1)
-    return X[fin], VIN[fin], PS[fin], Z[fin]
+    return X[fin], VIN[fin], PS[fin], Z[fin], advance_of(cols)[ok][fin]
 
 
-def with_prior(prior: StrikePrior, X: np.ndarray, VIN: np.ndarray, PS: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The models' inputs (X, then the prior's outputs: :func:`ttrobot.strike.aim.model_inputs`) and the prior (n, 3)."""
-    pri = prior.batch(VIN, PS, X[:, -len(ACTIONS):])
+def with_prior(prior: StrikePrior, X: np.ndarray, VIN: np.ndarray, PS: np.ndarray,
+               advance_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The models' inputs (X, then the prior's outputs: :func:`ttrobot.strike.aim.model_inputs`) and the prior (n, 3);
+    ``advance_s``: each row's blade rule (None: the blade at p_s)."""
+    adv = np.full(len(X), np.nan) if advance_s is None else advance_s
+    pri = prior.batch(VIN, PS, X[:, -len(ACTIONS):], advance_s=adv)
     return np.column_stack([X, pri]), pri
 
 
@@ -228,6 +239,7 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0, fe
     fset, why = choose_features(cols, cfg, features)
     feats = FEATURE_SETS[fset]
     X, VIN, PS, Y, rows = landing_rows(cols, cfg, feats)
+    ADV = advance_of(cols)[rows]
     if len(X) < MIN_ROWS:
         raise DataError(f"{', '.join(map(str, paths))} hold only {len(X)} usable strikes (paddle contact, landed, no net) of "
                         f"{len(cols['throw'])}; collect more (at least {MIN_ROWS})")
@@ -235,9 +247,9 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0, fe
     tr, te = split_indices(len(X), sc.test_fraction, seed)
     t0 = time.perf_counter()
     prior = StrikePrior.from_config(cfg)
-    constants, prior_fit = fit_constants(prior, VIN[tr], PS[tr], X[tr, len(feats):], None, Y[tr])
+    constants, prior_fit = fit_constants(prior, VIN[tr], PS[tr], X[tr, len(feats):], None, Y[tr], ADV[tr])
     prior = StrikePrior.from_config(cfg, constants)
-    XP, pri = with_prior(prior, X, VIN, PS)
+    XP, pri = with_prior(prior, X, VIN, PS, ADV)
     R = Y - pri[:, :2]  # the landing model learns what the prior leaves out
     held = fit_ensemble(XP[tr], R[tr], sc.aim_hidden, sc.aim_epochs, seed, sc.aim_ensemble)
     metrics: dict[str, Any] = {"test": landing_errors(held, XP[te], Y[te], pri[te, :2]),
@@ -250,8 +262,8 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0, fe
     # the shipped ensemble learns from every row (the metrics above are of the same fit on the training split)
     tensors = fit_ensemble(XP, R, sc.aim_hidden, sc.aim_epochs, seed, sc.aim_ensemble)
     # the net: how high the ball passes it, over every strike that reached it (the landing model never sees net balls)
-    XN, VN, PN, ZN = clearance_rows(cols, cfg, feats)
-    XNP, pn = with_prior(prior, XN, VN, PN)
+    XN, VN, PN, ZN, AN = clearance_rows(cols, cfg, feats)
+    XNP, pn = with_prior(prior, XN, VN, PN, AN)
     RN = (ZN - pn[:, 2])[:, None]
     ntr, nte = split_indices(len(XN), sc.test_fraction, seed)
     clear = fit(XNP[ntr], RN[ntr], sc.aim_hidden, sc.aim_epochs, seed)

@@ -194,6 +194,8 @@ class StrikeOutcome:
     """The estimator's incoming velocity at the plane (NaN where the source gives none)."""
     w_s_est_rad_s: np.ndarray = field(default_factory=lambda: np.full(3, _NAN))
     """The estimator's spin at the plane (NaN where the source gives none)."""
+    contact_advance_s: float = _NAN
+    """Where the blade waited (:func:`ttrobot.strike.aim_prior.blade_point`): NaN at p_s, else this advance (s)."""
     trace: dict[str, list[float]] | None = None
 
 
