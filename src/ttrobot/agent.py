@@ -515,6 +515,20 @@ class Agent:
             plan, self._offset, self._rotation, rec = keep
             self._rec.clear()
             self._rec.update(rec)
+        elif self._rec.get("aim_tries") == -1 and plan.kind != "unreachable" and self.target is not None \
+                and getattr(self.contact_ready, "hand_by_time", False):
+            # no aimed face of the first hand is reachable here (near its reach, e.g. a forehand at y ~0.45 m): it
+            # would strike at its base pose, wherever that sends the ball; the other hand's aimed face, when reachable
+            # and in time, aims (the whole-table launcher: measured, README "The whole table")
+            keep = (plan, self._offset, self._rotation, dict(self._rec))
+            other = self._plan_hand(q, est, t_budget_s, second, fixed_hand=True)
+            if self._rec.get("aim_tries", -1) > 0 and (other.kind == "ok" or
+                                                        (other.kind == "too_late" and not self._late(other, t_budget_s))):
+                self._rec["unreachable_fallback"] = "other hand"
+                return other
+            plan, self._offset, self._rotation, rec = keep
+            self._rec.clear()
+            self._rec.update(rec)
         return plan
 
     def _late(self, plan: Any, t_budget_s: float) -> bool:
