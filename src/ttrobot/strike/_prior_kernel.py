@@ -117,6 +117,71 @@ def _dot(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> fl
     return a0 * b0 + a1 * b1 + a2 * b2
 
 
+_SCAN = 12
+"""Times the whole-table rule's contact scan looks at, from the trigger to 30 ms after t_s (every ~6 ms)."""
+
+
+@numba.njit(cache=True)
+def _state(t_c: float, lead: float, q: np.ndarray, alpha: np.ndarray, w4: float, w5: float, w6: float, T4: float,
+           T5: float, T6: float, g4: float, g5: float, g6: float, F00: float, F01: float, F02: float, F10: float,
+           F11: float, F12: float, F20: float, F21: float, F22: float, Wx: float, Wy: float, Wz: float,
+           lp: float) -> tuple[float, float, float, float, float, float, float, float, float]:  # pragma: no cover
+    """The blade centre, face normal and the wrist's angular velocity at ``t_c`` (relative to t_s) of the swing."""
+    tau = max(t_c + lead, 0.0)
+    qd4 = g4 * min(abs(w4), alpha[0] * tau)
+    qd5 = g5 * min(abs(w5), alpha[1] * tau)
+    qd6 = g6 * min(abs(w6), alpha[2] * tau)
+    q4 = q[3] + g4 * (0.5 * alpha[0] * (tau * tau) if tau < T4 else abs(w4) * (tau - 0.5 * T4))
+    q5 = q[4] + g5 * (0.5 * alpha[1] * (tau * tau) if tau < T5 else abs(w5) * (tau - 0.5 * T5))
+    q6 = q[5] + g6 * (0.5 * alpha[2] * (tau * tau) if tau < T6 else abs(w6) * (tau - 0.5 * T6))
+    c4, s4, c5, s5, c6, s6 = math.cos(q4), math.sin(q4), math.cos(q5), math.sin(q5), math.cos(q6), math.sin(q6)
+    s5c6 = s5 * c6
+    M00, M02 = c4 * c5, c4 * s5c6 + s4 * s6
+    M10, M12 = s4 * c5, s4 * s5c6 - c4 * s6
+    M20, M22 = -s5, c5 * c6
+    # R_paddle = R_fore M: its handle (column 0) and face normal (column 2)
+    Hx = F00 * M00 + F01 * M10 + F02 * M20
+    Hy = F10 * M00 + F11 * M10 + F12 * M20
+    Hz = F20 * M00 + F21 * M10 + F22 * M20
+    Nx = F00 * M02 + F01 * M12 + F02 * M22
+    Ny = F10 * M02 + F11 * M12 + F12 * M22
+    Nz = F20 * M02 + F21 * M12 + F22 * M22
+    # J4 about the forearm, J5 about R_fore Rz(q4)'s y, J6 about R_fore Rz(q4) Ry(q5)'s x
+    a5x, a5y, a5z = F01 * c4 - F00 * s4, F11 * c4 - F10 * s4, F21 * c4 - F20 * s4
+    a6x = (F00 * c4 + F01 * s4) * c5 - F02 * s5
+    a6y = (F10 * c4 + F11 * s4) * c5 - F12 * s5
+    a6z = (F20 * c4 + F21 * s4) * c5 - F22 * s5
+    ox = F02 * qd4 + a5x * qd5 + a6x * qd6
+    oy = F12 * qd4 + a5y * qd5 + a6y * qd6
+    oz = F22 * qd4 + a5z * qd5 + a6z * qd6
+    return Wx + lp * Hx, Wy + lp * Hy, Wz + lp * Hz, Nx, Ny, Nz, ox, oy, oz
+
+
+@numba.njit(cache=True)
+def _first_touch(t_rest: float, lead: float, hi_t: float, q: np.ndarray, alpha: np.ndarray, w4: float, w5: float,
+                 w6: float, T4: float, T5: float, T6: float, g4: float, g5: float, g6: float, F00: float, F01: float,
+                 F02: float, F10: float, F11: float, F12: float, F20: float, F21: float, F22: float, Wx: float,
+                 Wy: float, Wz: float, lp: float, px: float, py: float, pz: float, vx: float, vy: float, vz: float,
+                 g: float, gap_m: float) -> float:  # pragma: no cover (compiled)
+    """Where Newton starts under the whole-table rule: the first time on a grid from the trigger to ``hi_t`` at which the
+    ball has reached the swinging face (linear between the grid's times); ``t_rest`` (the resting face's) when it
+    touched before the trigger or never does. From the resting face's time alone Newton strayed for fast swings
+    (the face has turned ~1 rad by t_s at 24 rad/s) and found no contact: the prior's landing at the ball's own side."""
+    dt = (hi_t + lead) / _SCAN
+    t_prev, g_prev = -lead, 0.0
+    for k in range(_SCAN + 1):
+        t = -lead + k * dt
+        Px, Py, Pz, Nx, Ny, Nz, _, _, _ = _state(t, lead, q, alpha, w4, w5, w6, T4, T5, T6, g4, g5, g6, F00, F01, F02,
+                                                 F10, F11, F12, F20, F21, F22, Wx, Wy, Wz, lp)
+        gap = _dot(px + vx * t - Px, py + vy * t - Py, pz + vz * t - 0.5 * g * (t * t) - Pz, Nx, Ny, Nz) - gap_m
+        if gap <= 0.0:
+            if k == 0:
+                return t_rest
+            return t_prev + (t - t_prev) * g_prev / (g_prev - gap)
+        t_prev, g_prev = t, gap
+    return t_rest
+
+
 @numba.njit(cache=True)
 def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray, has_q: bool, R_base: np.ndarray,
                 q_ref: np.ndarray, shoulder: np.ndarray, lp: float, L2: float, L3: float, lower: np.ndarray,
@@ -187,44 +252,21 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
         w4, w5, w6 = A[i, 2], A[i, 3], A[i, 4]
         T4, T5, T6 = abs(w4) / alpha[0], abs(w5) / alpha[1], abs(w6) / alpha[2]
         g4, g5, g6 = _sign(w4), _sign(w5), _sign(w6)
-        # Newton on the gap; state(t) written out at each time (t = -lead first: at rest until the trigger)
+        # Newton on the gap from the state at each time (t = -lead first: at rest until the trigger)
         t_c = -lead
         Px = Py = Pz = Nx = Ny = Nz = ox = oy = oz = 0.0
         for it in range(n_newton + 2):
-            tau = max(t_c + lead, 0.0)
-            qd4 = g4 * min(abs(w4), alpha[0] * tau)
-            qd5 = g5 * min(abs(w5), alpha[1] * tau)
-            qd6 = g6 * min(abs(w6), alpha[2] * tau)
-            q4 = q[3] + g4 * (0.5 * alpha[0] * (tau * tau) if tau < T4 else abs(w4) * (tau - 0.5 * T4))
-            q5 = q[4] + g5 * (0.5 * alpha[1] * (tau * tau) if tau < T5 else abs(w5) * (tau - 0.5 * T5))
-            q6 = q[5] + g6 * (0.5 * alpha[2] * (tau * tau) if tau < T6 else abs(w6) * (tau - 0.5 * T6))
-            c4, s4, c5, s5, c6, s6 = math.cos(q4), math.sin(q4), math.cos(q5), math.sin(q5), math.cos(q6), math.sin(q6)
-            s5c6 = s5 * c6
-            M00, M02 = c4 * c5, c4 * s5c6 + s4 * s6
-            M10, M12 = s4 * c5, s4 * s5c6 - c4 * s6
-            M20, M22 = -s5, c5 * c6
-            # R_paddle = R_fore M: its handle (column 0) and face normal (column 2)
-            Hx = F00 * M00 + F01 * M10 + F02 * M20
-            Hy = F10 * M00 + F11 * M10 + F12 * M20
-            Hz = F20 * M00 + F21 * M10 + F22 * M20
-            Nx = F00 * M02 + F01 * M12 + F02 * M22
-            Ny = F10 * M02 + F11 * M12 + F12 * M22
-            Nz = F20 * M02 + F21 * M12 + F22 * M22
-            Px, Py, Pz = Wx + lp * Hx, Wy + lp * Hy, Wz + lp * Hz
-            # J4 about the forearm, J5 about R_fore Rz(q4)'s y, J6 about R_fore Rz(q4) Ry(q5)'s x
-            a5x, a5y, a5z = F01 * c4 - F00 * s4, F11 * c4 - F10 * s4, F21 * c4 - F20 * s4
-            a6x = (F00 * c4 + F01 * s4) * c5 - F02 * s5
-            a6y = (F10 * c4 + F11 * s4) * c5 - F12 * s5
-            a6z = (F20 * c4 + F21 * s4) * c5 - F22 * s5
-            ox = F02 * qd4 + a5x * qd5 + a6x * qd6
-            oy = F12 * qd4 + a5y * qd5 + a6y * qd6
-            oz = F22 * qd4 + a5z * qd5 + a6z * qd6
+            Px, Py, Pz, Nx, Ny, Nz, ox, oy, oz = _state(t_c, lead, q, alpha, w4, w5, w6, T4, T5, T6, g4, g5, g6, F00, F01,
+                                                        F02, F10, F11, F12, F20, F21, F22, Wx, Wy, Wz, lp)
             if it == 0:  # the time it would reach the face at rest
                 vn0 = _dot(vx, vy, vz, Nx, Ny, Nz)
                 g0 = gap_m
                 if shifted:  # the blade is not at p_s: the ball's distance from its plane at t_s counts
                     g0 = gap_m - _dot(px - Px, py - Py, pz - Pz, Nx, Ny, Nz)
                 t_c = _clip(g0 / (vn0 if vn0 < -1e-3 else -1e-3), lo_t, hi_t)
+                if shifted:  # the swing meets the ball before that: Newton from the scan's first touch
+                    t_c = _first_touch(t_c, lead, hi_t, q, alpha, w4, w5, w6, T4, T5, T6, g4, g5, g6, F00, F01, F02, F10,
+                                       F11, F12, F20, F21, F22, Wx, Wy, Wz, lp, px, py, pz, vx, vy, vz, g, gap_m)
                 continue
             if it == n_newton + 1:
                 break  # the state at the contact time

@@ -31,13 +31,14 @@ scores ~800 actions in a few milliseconds.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.physics.shooting import FlightModel
 from ttrobot.planning.kinematics import ArmKinematics
-from ttrobot.strike._prior_kernel import prior_batch
+from ttrobot.strike._prior_kernel import _SCAN, prior_batch
 
 PRIOR_OUTPUTS: tuple[str, ...] = ("prior_pL_x_m", "prior_pL_y_m", "prior_z_net_m")
 """What the prior gives per action: the landing (x, y) and the height at the net's front plane."""
@@ -259,6 +260,8 @@ class StrikePrior:
         # a blade not at p_s (blade_point): the ball's distance from its plane at t_s counts
         g0 = np.where(adv >= 0.0, self.gap_m - _dot(p_s - P, N), self.gap_m)
         t_c = np.clip(g0 / np.where(vn0 < -1e-3, vn0, -1e-3), -self.lead_s - 0.03, 0.03)
+        if np.any(adv >= 0.0):  # the swing meets the ball before that: Newton from the scan's first touch (the kernel's)
+            t_c = np.where(adv >= 0.0, self._first_touch(t_c, state, ball), t_c)
         for _ in range(_NEWTON):
             P, N, W, om = state(t_c)
             b, vb = ball(t_c)
@@ -278,6 +281,27 @@ class StrikePrior:
         mag = np.minimum(kt * (1.0 + e) * np.abs(vn), u / self.kappa)
         out = v_p + tang * (1.0 - mag / np.maximum(u, 1e-9)) - e * vn * n_c
         return self._fly(b_c, out)
+
+    def _first_touch(self, t_rest: np.ndarray, state: Any, ball: Any) -> np.ndarray:
+        """The first time on a grid from the trigger to 30 ms after t_s at which the ball has reached the swinging face
+        (linear between the grid's times); ``t_rest`` where it touched before the trigger or never does
+        (:func:`ttrobot.strike._prior_kernel._first_touch`)."""
+        n, lead = len(t_rest), self.lead_s
+        dt = (0.03 + lead) / _SCAN
+        out = t_rest.copy()
+        done = np.zeros(n, bool)
+        t_prev, g_prev = np.full(n, -lead), np.zeros(n)
+        for k in range(_SCAN + 1):
+            t = np.full(n, -lead + k * dt)
+            P, N, _, _ = state(t)
+            b, _ = ball(t)
+            gap = _dot(b - P, N) - self.gap_m
+            hit = ~done & (gap <= 0.0)
+            if k > 0:
+                out = np.where(hit, t_prev + (t - t_prev) * g_prev / np.where(hit, g_prev - gap, 1.0), out)
+            done |= hit
+            t_prev, g_prev = t, gap
+        return out
 
     def _fly(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Landing (x, y) on z = r and height at the net's front plane of flights from ``p`` with ``v`` (n, 3 each)."""
