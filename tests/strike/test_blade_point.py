@@ -31,6 +31,8 @@ def test_the_resting_face_meets_the_ball_at_its_centre_advance_before_t_s() -> N
         # ... and advance_s earlier it was right in front of the blade's centre (no offset across the face)
         d = p_s - adv * v - c
         assert np.linalg.norm(d - (d @ n) * n) < 1e-12
+        # never below the window's floor (a low ball rising fast would put the blade out of the arm's reach)
+        assert blade_point(p_s, v, n, gap, adv, 0.12)[2] >= 0.12
         # a negative advance: the paper's pose, the blade at p_s
         assert np.array_equal(blade_point(p_s, v, n, gap, -1.0), p_s)
 
