@@ -158,13 +158,17 @@ class Agent:
         self._advance_s = contact_advance_s(cfg)
         """Where the blade waits (:func:`ttrobot.strike.aim_prior.blade_point`): < 0 at p_s (the paper's)."""
         self._flight: Any = None
+        self._blade_at_p_s = False
+        """Stage A's last fallback plans the blade at p_s itself (``_plan_with_aim``)."""
+        self._blade_pinned = False
+        """This throw's blade waits at p_s (that fallback was taken)."""
 
     def _blade(self, est: Any, rotation: np.ndarray | None, hand: Hand | None) -> np.ndarray:
         """Where the blade's centre waits for the estimated ball with the face at ``rotation`` (None: ``hand``'s base
         pose; both hands' base faces share one normal): p_s, or under the whole-table launcher where the ball meets the
         face (:func:`ttrobot.strike.aim_prior.blade_target`, as the strike data placed it)."""
         p_s = np.asarray(est.p_s_m, float)
-        if self._advance_s < 0.0:
+        if self._advance_s < 0.0 or self._blade_at_p_s or self._blade_pinned:
             return p_s
         from ttrobot.strike.aim_prior import blade_target  # noqa: PLC0415
 
@@ -224,6 +228,7 @@ class Agent:
         self._t_next_correction = 0.0
         self._q_goal: np.ndarray | None = None
         self._hand = Hand.FOREHAND
+        self._blade_pinned = False
         self._p_target: np.ndarray = np.zeros(3)
         self._offset: tuple[float, float] | None = None
         """The aim planner's orientation offset (yaw, tilt) chosen at stage A; None: the base pre-strike rotation."""
@@ -506,11 +511,23 @@ class Agent:
             # the first hand's aimed move cannot arrive in time (the whole-table launcher): an aimed face can cost
             # ~0.1 s of wrist turn, and the other hand's move may be shorter; the first of these in time is taken
             keep = (plan, self._offset, self._rotation, dict(self._rec))
-            for hand, aimed, label in ((first, False, "base pose"), (second, True, "other hand"),
-                                       (second, False, "other hand, base pose")):
-                other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed)
+            # last, the base poses with the blade at p_s itself (not where the ball meets the face: for a fast low
+            # ball rising at the window's floor that point is lower, a longer move; measured: README "The whole table")
+            for hand, aimed, label, at_p_s in ((first, False, "base pose", False), (second, True, "other hand", False),
+                                               (second, False, "other hand, base pose", False),
+                                               (first, False, "base pose at p_s", True),
+                                               (second, False, "other hand, base pose at p_s", True)):
+                if at_p_s and self._advance_s < 0.0:
+                    break
+                self._blade_at_p_s = at_p_s
+                try:
+                    other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed)
+                finally:
+                    self._blade_at_p_s = False
                 if other.kind == "ok" or (other.kind == "too_late" and not self._late(other, t_budget_s)):
                     self._rec["late_fallback"] = label
+                    if at_p_s:
+                        self._blade_pinned = True  # the corrections keep the blade at p_s too
                     return other
             plan, self._offset, self._rotation, rec = keep
             self._rec.clear()
