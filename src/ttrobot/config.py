@@ -445,6 +445,8 @@ class StrikeConfig:
     """``family`` sampling under the whole-table launcher: upper ends (rad/s)."""
     whole_table_contact_advance_s: float = num(-1.0, 0.1, doc="under the whole-table launcher the blade waits where the ball "
                                                "meets its face this long before t_s (strike.aim_prior.blade_point); < 0: at p_s")
+    whole_table_contact_drop_m: float = num(0.0, 0.1, doc="and this much lower (the swing lifts the blade about as much by "
+                                            "the contact)")
 
     def __post_init__(self) -> None:
         if self.omega_sampling not in ("uniform", "family"):

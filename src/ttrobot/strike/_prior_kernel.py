@@ -187,7 +187,7 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
                 q_ref: np.ndarray, shoulder: np.ndarray, lp: float, L2: float, L3: float, lower: np.ndarray,
                 upper: np.ndarray, continuous: np.ndarray, lead: float, gap_m: float, g: float, k: float, r: float,
                 x_net_front: float, kappa: float, a4: float, a56: float, e: float, kt: float,
-                n_newton: int, advance: np.ndarray, z_min: float) -> np.ndarray:  # pragma: no cover (compiled)
+                n_newton: int, advance: np.ndarray, z_min: float, drop: float) -> np.ndarray:  # pragma: no cover
     """``StrikePrior.batch_numpy`` for ``A`` (n, 5); ``v_in``, ``p_s`` (m, 3), ``q_cr`` (m, 6) and ``advance`` (m,) with
     m = n or 1 (one row for every action); ``has_q`` False: the contact-ready poses by IK of each action's rotation, the
     blade centre at p_s, or where the ball meets the face (:func:`ttrobot.strike.aim_prior.blade_point`) for a row whose
@@ -234,7 +234,7 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
                 s_ = advance[ia]
                 cx_ = px - gap_m * nx_ - s_ * (vx - vn_ * nx_)
                 cy_b = py - gap_m * ny_ - s_ * (vy - vn_ * ny_)
-                cz_ = max(pz - gap_m * nz_ - s_ * (vz - vn_ * nz_), z_min)
+                cz_ = max(pz - gap_m * nz_ - s_ * (vz - vn_ * nz_) - drop, z_min)
             found = _ik_row(cx_, cy_b, cz_, Rr, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, q)
         if not found:  # what numpy's NaN pose gives: no landing, and "as low as can be" at the net
             out[i, 0], out[i, 1], out[i, 2] = math.nan, math.nan, -1.0

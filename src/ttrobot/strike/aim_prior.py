@@ -92,6 +92,8 @@ class StrikePrior:
     """The slip is cut at most by this share's inverse: 1 (to zero) where Bullet brakes the spin, 2.5 where the ball can roll."""
     constants: tuple[float, ...] = DEFAULT_CONSTANTS
     blade_z_min_m: float = -np.inf
+    blade_drop_m: float = 0.0
+    """The rule's blade centre waits this much lower still (the swing lifts it about as much by the contact)."""
     """The rule's blade centre stays at least this high (the strike window's floor: below it the arm met the table)."""
     advance_s: float = -1.0
     """Where the blade waits (:func:`blade_point`): at p_s when < 0 (the paper's); else where the ball meets its face,
@@ -108,7 +110,8 @@ class StrikePrior:
                    cfg.ball.radius_m, cfg.table.length_m / 2 - cfg.ball.radius_m - cfg.net.thickness_m / 2,
                    kappa=1.0 if cfg.ball.rolling_friction * cfg.arm.paddle_lateral_friction > 0.0 else 2.5,
                    constants=DEFAULT_CONSTANTS if constants is None else tuple(float(c) for c in constants),
-                   blade_z_min_m=cfg.strike_window.z_min_m, advance_s=contact_advance_s(cfg))
+                   blade_z_min_m=cfg.strike_window.z_min_m, blade_drop_m=cfg.strike.whole_table_contact_drop_m,
+                   advance_s=contact_advance_s(cfg))
 
     # ------------------------------------------------------------------ the contact-ready pose, batched
     def rotations(self, yaw: np.ndarray, tilt: np.ndarray) -> np.ndarray:
@@ -194,7 +197,8 @@ class StrikePrior:
         has_q = q_cr is not None or self._orientation_held(p, A)
         if q_cr is None and has_q:  # stage C: the orientation is held (one IK for all)
             R0 = self.rotations(A[:1, 0], A[:1, 1])[0]
-            q_cr = self.ik_one(blade_point(p[0], v[0], R0[:, 2], self.gap_m, float(adv[0]), self.blade_z_min_m), R0)[None, :]
+            q_cr = self.ik_one(blade_point(p[0], v[0], R0[:, 2], self.gap_m, float(adv[0]), self.blade_z_min_m,
+                                             self.blade_drop_m), R0)[None, :]
         Q = _c(np.atleast_2d(q_cr)) if q_cr is not None else _NO_Q
         if any(len(x) not in (1, n) for x in (v, p, Q, adv)) or A.shape[1:] != (5,):
             raise ValueError(f"the prior's rows: v_in {v.shape}, p_s {p.shape}, q_cr {Q.shape} must have 1 or {n} rows, A (n, 5)")
@@ -202,7 +206,7 @@ class StrikePrior:
         return prior_batch(v, p, A, Q, has_q, _c(self.R_base), _c(self.q_ref), k._shoulder_arr, k.paddle_offset_m,
                            k.upper_arm_m, k.forearm_m, k.lower_rad, k.upper_rad, k.continuous, self.lead_s, self.gap_m,
                            self.g, self.k_lin, self.r, self.x_net_front, self.kappa, a4, a56, e, kt, _NEWTON, adv,
-                           self.blade_z_min_m)[:n]
+                           self.blade_z_min_m, self.blade_drop_m)[:n]
 
     def _advance(self, advance_s: np.ndarray | None) -> np.ndarray:
         """Each row's blade rule as the kernel takes it: (m,), -1 where the blade waits at p_s."""
@@ -222,7 +226,7 @@ class StrikePrior:
         n = len(A)
         adv = np.broadcast_to(self._advance(advance_s), (n,))
         Rs = self.rotations(A[:, 0], A[:, 1])
-        C = blade_points(p_s, v_in, Rs[:, :, 2], self.gap_m, adv, self.blade_z_min_m)
+        C = blade_points(p_s, v_in, Rs[:, :, 2], self.gap_m, adv, self.blade_z_min_m, self.blade_drop_m)
         if q_cr is None:
             if self._orientation_held(p_s, A):  # stage C: the orientation is held
                 q_cr = np.repeat(self.ik_one(C[0], Rs[0])[None, :], n, axis=0)
@@ -344,29 +348,30 @@ def contact_advance_s(cfg: Config) -> float:
 
 
 def blade_points(p_s: np.ndarray, v_in: np.ndarray, normals: np.ndarray, gap_m: float, advance_s: np.ndarray,
-                 z_min_m: float = -np.inf) -> np.ndarray:
+                 z_min_m: float = -np.inf, drop_m: float = 0.0) -> np.ndarray:
     """:func:`blade_point` row by row ((n, 3) or (1, 3) each; ``advance_s`` (n,))."""
     p, v, nrm = (np.atleast_2d(np.asarray(x, float)) for x in (p_s, v_in, normals))
     vn = np.sum(v * nrm, axis=1, keepdims=True)
     a = np.asarray(advance_s, float)[:, None]
     c = p - gap_m * nrm - a * (v - vn * nrm)
-    c[:, 2] = np.maximum(c[:, 2], z_min_m)
+    c[:, 2] = np.maximum(c[:, 2] - drop_m, z_min_m)
     return np.where(a >= 0.0, c, p + 0.0 * nrm)
 
 
 def blade_point(p_s: np.ndarray, v_in: np.ndarray, normal: np.ndarray, gap_m: float, advance_s: float,
-                z_min_m: float = -np.inf) -> np.ndarray:
+                z_min_m: float = -np.inf, drop_m: float = 0.0) -> np.ndarray:
     """Where the blade's centre waits for the ball (3,): at p_s for ``advance_s`` < 0 (the paper's contact-ready pose);
     else where the ball will touch the face ``advance_s`` before t_s: p_s moved back along the face's normal by
     ``gap_m`` (r + half the blade), so the resting face would meet the ball at p_s at t_s, and across the face by the
-    ball's in-plane velocity times ``advance_s`` (the swing meets it that early); no lower than ``z_min_m`` (the
+    ball's in-plane velocity times ``advance_s`` (the swing meets it that early), ``drop_m`` lower (the swing lifts the
+    blade about as much before it meets the ball); no lower than ``z_min_m`` (the
     window's floor: a low ball rising at 3 m/s put the blade 3 cm below it, where no move reached it).
 
     Why (measured on make run's 400 whole-table strikes): with the blade at p_s the ball touches the face gap / |v_n|
     before t_s plus ~11 ms of swing, so a ball rising at 3 m/s met the blade 6-8 cm below its centre (radius 7.5 cm:
     the rim), and a slow lob (|v_n| < 1 m/s, gap / |v_n| > 26 ms) met the resting face before the swing began
     (75% of them touched the paddle two to nine times)."""
-    return blade_points(p_s, v_in, normal, gap_m, np.array([advance_s]), z_min_m)[0]
+    return blade_points(p_s, v_in, normal, gap_m, np.array([advance_s]), z_min_m, drop_m)[0]
 
 
 def blade_target(cfg: Config, flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: np.ndarray | None,
@@ -384,7 +389,7 @@ def blade_target(cfg: Config, flight: FlightModel, v0: np.ndarray, p_s: np.ndarr
     if not np.all(np.isfinite(v)):
         return p
     return blade_point(p, v, np.asarray(normal, float).reshape(3), cfg.ball.radius_m + cfg.arm.blade_thickness_m / 2, adv,
-                       cfg.strike_window.z_min_m)
+                       cfg.strike_window.z_min_m, cfg.strike.whole_table_contact_drop_m)
 
 
 def incoming_velocity(flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: np.ndarray | None, x0_m: float) -> np.ndarray:
