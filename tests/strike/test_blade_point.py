@@ -50,7 +50,7 @@ def test_the_rule_is_the_whole_tables_only(cfg: Config) -> None:
     assert np.array_equal(blade_target(cfg, fm, v0, p_s, p0, n), p_s)
     got = blade_target(wt, fm, v0, p_s, p0, n)
     want = blade_point(p_s, np.asarray(fl.crossing_v_m_s, float), n, wt.ball.radius_m + wt.arm.blade_thickness_m / 2,
-                       contact_advance_s(wt))
+                       contact_advance_s(wt), wt.strike_window.z_min_m, wt.strike.whole_table_contact_drop_m)
     np.testing.assert_allclose(got, want, atol=1e-12)
     assert 0.02 < np.linalg.norm(got - p_s) < 0.1
 
@@ -63,7 +63,7 @@ def test_the_compiled_prior_places_the_blade_as_the_numpy_one(cfg: Config) -> No
     p_s = np.column_stack([np.full(n, 0.4), rng.uniform(0.3, 1.2, n), rng.uniform(0.12, 0.5, n)])
     A = np.column_stack([rng.uniform(-0.5, 0.5, n), rng.uniform(-0.35, 0.35, n), rng.uniform(10.5, 24.0, n),
                          rng.uniform(-5.0, 3.0, n), rng.uniform(-4.0, 0.0, n)])
-    adv = np.where(np.arange(n) % 3 == 0, np.nan, 0.011)  # rows of both rules (a narrow data set's and the whole table's)
+    adv = np.where(np.arange(n) % 3 == 0, np.nan, pr.advance_s)  # rows of both rules (a narrow data set's and the whole table's)
     got, ref = pr.batch(v_in, p_s, A, advance_s=adv), pr.batch_numpy(v_in, p_s, A, advance_s=adv)
     np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
     np.testing.assert_allclose(got, ref, rtol=0.0, atol=1e-10)
@@ -73,4 +73,4 @@ def test_the_compiled_prior_places_the_blade_as_the_numpy_one(cfg: Config) -> No
     ok = np.isfinite(got[:, 0]) & np.isfinite(off[:, 0])
     assert np.median(np.abs(got[ok, 0] - off[ok, 0])[np.arange(ok.sum()) % 3 != 0]) > 0.01
     # the prior's own rule (None) is the config's
-    np.testing.assert_array_equal(pr.batch(v_in, p_s, A), pr.batch(v_in, p_s, A, advance_s=np.full(n, 0.011)))
+    np.testing.assert_array_equal(pr.batch(v_in, p_s, A), pr.batch(v_in, p_s, A, advance_s=np.full(n, pr.advance_s)))
