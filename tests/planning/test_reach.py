@@ -226,3 +226,102 @@ def test_too_late_with_the_aimed_face_takes_the_same_hands_base_pose(cfg: Config
     assert crp.calls == [(Hand.FOREHAND, True), (Hand.FOREHAND, False)]  # aimed (late), then the base pose
     assert agent.record()["late_fallback"] == "base pose"
     assert agent._offset == (0.0, 0.0) and agent._rotation is None  # omega for the base pose at stage C
+
+
+def _whole_table_ball(cfg: Config) -> tuple[Config, object]:
+    """The whole-table world and an estimate of one of its balls (p_s, t_s, v0 and the first sample p0 by its flight)."""
+    import dataclasses  # noqa: PLC0415
+    from types import SimpleNamespace  # noqa: PLC0415
+
+    from ttrobot.physics.shooting import FlightModel  # noqa: PLC0415
+    from ttrobot.rng import episode_streams  # noqa: PLC0415
+    from ttrobot.sim.launcher import Launcher  # noqa: PLC0415
+
+    wt = dataclasses.replace(cfg, launcher=dataclasses.replace(cfg.launcher, mode="whole_table"))
+    p0, v0, _ = Launcher(wt).sample(episode_streams(3)[0])
+    fl = FlightModel.from_config(wt).fly(p0, v0)
+    return wt, SimpleNamespace(p_s_m=np.asarray(fl.crossing_m, float), v0_m_s=np.asarray(v0, float), p0_m=np.asarray(p0, float),
+                               t_s=0.4)
+
+
+class _PsPlanner:
+    """Every move is too late but the base pose's with the blade at p_s itself."""
+
+    hand_by_time = True
+
+    def __init__(self, p_s: np.ndarray) -> None:
+        self.p_s, self.calls = p_s, []  # type: ignore[var-annotated]
+        self.rotations = {h: np.eye(3)[:, [1, 2, 0]] for h in Hand}
+
+    def plan(self, q, p, budget, rng=None, *, hand=None, rotation=None):  # type: ignore[no-untyped-def]
+        from types import SimpleNamespace  # noqa: PLC0415
+
+        from ttrobot.planning.contact_ready import StepTimes, TooLate  # noqa: PLC0415
+
+        at_p_s = bool(np.array_equal(np.asarray(p, float), self.p_s))
+        self.calls.append((hand, at_p_s))
+        if at_p_s and rotation is None:
+            return SimpleNamespace(kind="ok", duration_s=0.20, hand=hand or Hand.FOREHAND)
+        return TooLate(0.40, budget - 0.12, None, StepTimes(), hand or Hand.FOREHAND)
+
+
+def test_the_whole_tables_last_fallback_is_the_base_pose_with_the_blade_at_p_s(cfg: Config) -> None:
+    from types import SimpleNamespace  # noqa: PLC0415
+
+    from ttrobot.agent import Agent  # noqa: PLC0415
+
+    wt, ball = _whole_table_ball(cfg)
+    crp = _PsPlanner(ball.p_s_m)  # type: ignore[attr-defined]
+    agent = Agent(wt, SimpleNamespace(tracks=True), crp, SimpleNamespace(), lambda q, qd, qdd: np.zeros(6))  # type: ignore[arg-type]
+    agent.begin(np.zeros(6), None)
+    plan = agent._plan_with_aim(np.zeros(6), ball, 0.36)
+    assert plan.kind == "ok" and agent.record()["late_fallback"] == "base pose at p_s"
+    assert not any(at for _, at in crp.calls[:-1]) and crp.calls[-1][1]  # the blade's point first, p_s only last
+    assert agent._blade(ball, None, Hand.FOREHAND) is not None and agent._blade_pinned  # the corrections keep p_s
+    assert np.array_equal(agent._blade(ball, None, Hand.FOREHAND), ball.p_s_m)  # type: ignore[attr-defined]
+    # under the narrow launcher the blade is at p_s from the start: that fallback is never reached
+    narrow = Agent(cfg, SimpleNamespace(tracks=True), _PsPlanner(ball.p_s_m), SimpleNamespace(),  # type: ignore[arg-type, attr-defined]
+                   lambda q, qd, qdd: np.zeros(6))
+    narrow.begin(np.zeros(6), None)
+    assert np.array_equal(narrow._blade(ball, None, Hand.FOREHAND), ball.p_s_m)  # type: ignore[attr-defined]
+
+
+class _OneHandAims:
+    """The forehand reaches no aimed face (its base pose it does); the backhand's aimed face is reachable."""
+
+    hand_by_time = True
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[object, bool]] = []
+        self.rotations = {h: np.eye(3)[:, [1, 2, 0]] for h in Hand}
+
+    def plan(self, q, p, budget, rng=None, *, hand=None, rotation=None):  # type: ignore[no-untyped-def]
+        from types import SimpleNamespace  # noqa: PLC0415
+
+        self.calls.append((hand, rotation is not None))
+        if hand is not Hand.BACKHAND and rotation is not None:
+            return SimpleNamespace(kind="unreachable")
+        return SimpleNamespace(kind="ok", duration_s=0.20, hand=hand or Hand.FOREHAND)
+
+
+def test_no_reachable_aimed_face_takes_the_other_hands_aimed_face(cfg: Config) -> None:
+    from types import SimpleNamespace  # noqa: PLC0415
+
+    from ttrobot.agent import Agent  # noqa: PLC0415
+    from ttrobot.strike.aim import Aim  # noqa: PLC0415
+
+    wt, ball = _whole_table_ball(cfg)
+    ball.p_s_m = np.array([0.4, 0.9, 0.3])  # type: ignore[attr-defined]  # the forehand's side: it is tried first
+    aim = Aim(0.3, -0.2, np.array([12.0, 0.0, 0.0]), np.array([2.0, 0.7]))
+    strike = SimpleNamespace(aims_orientation=True, aims=lambda *a, **k: [aim])
+    crp = _OneHandAims()
+    agent = Agent(wt, SimpleNamespace(tracks=True), crp, strike, lambda q, qd, qdd: np.zeros(6))  # type: ignore[arg-type]
+    agent.begin(np.zeros(6), np.array([2.0, 0.7]))
+    plan = agent._plan_with_aim(np.zeros(6), ball, 0.36)
+    assert plan.kind == "ok" and plan.hand is Hand.BACKHAND and agent.record()["unreachable_fallback"] == "other hand"
+    assert agent._offset == (0.3, -0.2) and agent._rotation is not None  # the backhand aims
+    assert crp.calls[:2] == [(Hand.FOREHAND, True), (None, False)]  # the forehand's aimed face, then its base pose
+    # under the narrow launcher (no hand by time) the forehand's base pose stands
+    crp.hand_by_time = False
+    agent.begin(np.zeros(6), np.array([2.0, 0.7]))
+    assert agent._plan_with_aim(np.zeros(6), ball, 0.36).hand is Hand.FOREHAND
