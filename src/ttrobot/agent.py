@@ -166,6 +166,31 @@ class Agent:
         self.a_correct = np.asarray(getattr(contact_ready, "a_correct", np.asarray(cfg.planning.acceleration_limit_rad_s2) * 1.3), float)
         self._rec: dict[str, Any] = {}
         self.stage_name = Stage.WAIT
+        from ttrobot.strike.aim_prior import contact_advance_s  # noqa: PLC0415
+
+        self._advance_s = contact_advance_s(cfg)
+        """Where the blade waits (:func:`ttrobot.strike.aim_prior.blade_point`): < 0 at p_s (the paper's)."""
+        self._flight: Any = None
+        self._blade_at_p_s = False
+        """Stage A's last fallback plans the blade at p_s itself (``_plan_with_aim``)."""
+        self._blade_pinned = False
+        """This throw's blade waits at p_s (that fallback was taken)."""
+
+    def _blade(self, est: Any, rotation: np.ndarray | None, hand: Hand | None) -> np.ndarray:
+        """Where the blade's centre waits for the estimated ball with the face at ``rotation`` (None: ``hand``'s base
+        pose; both hands' base faces share one normal): p_s, or under the whole-table launcher where the ball meets the
+        face (:func:`ttrobot.strike.aim_prior.blade_target`, as the strike data placed it)."""
+        p_s = np.asarray(est.p_s_m, float)
+        if self._advance_s < 0.0 or self._blade_at_p_s or self._blade_pinned:
+            return p_s
+        from ttrobot.strike.aim_prior import blade_target  # noqa: PLC0415
+
+        if self._flight is None:
+            from ttrobot.physics.shooting import FlightModel  # noqa: PLC0415
+
+            self._flight = FlightModel.from_config(self.cfg)
+        R = self.contact_ready.rotations[hand or Hand.FOREHAND] if rotation is None else rotation
+        return blade_target(self.cfg, self._flight, est.v0_m_s, p_s, getattr(est, "p0_m", None), np.asarray(R)[:, 2])
 
     def warm_up(self) -> None:
         """Run the decision's code once on a nominal ball (the strike window's centre, a target at the middle of the
@@ -224,6 +249,7 @@ class Agent:
         self._t_next_correction = 0.0
         self._q_goal: np.ndarray | None = None
         self._hand = Hand.FOREHAND
+        self._blade_pinned = False
         self._p_target: np.ndarray = np.zeros(3)
         self._offset: tuple[float, float] | None = None
         """The aim planner's orientation offset (yaw, tilt) chosen at stage A; None: the base pre-strike rotation."""
@@ -417,7 +443,7 @@ class Agent:
         assert self._q_goal is not None
         # the hand stays; the orientation chosen at stage A too, unless the ball now known asks for another
         rotation = self._rotation if reaim is None else reaim[1]
-        sol = self.contact_ready.ik(est.p_s_m, self._q_goal, hand=self._hand, rotation=rotation)
+        sol = self.contact_ready.ik(self._blade(est, rotation, self._hand), self._q_goal, hand=self._hand, rotation=rotation)
         accepted = False
         if isinstance(sol, IKSolution):
             traj = self._tracker.trajectory
@@ -530,12 +556,38 @@ class Agent:
             # the first hand's aimed move cannot arrive in time (the whole-table launcher): an aimed face can cost
             # ~0.1 s of wrist turn, and the other hand's move may be shorter; the first of these in time is taken
             keep = (plan, self._offset, self._rotation, dict(self._rec))
-            for hand, aimed, label in ((first, False, "base pose"), (second, True, "other hand"),
-                                       (second, False, "other hand, base pose")):
-                other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed)
+            # last, the base poses with the blade at p_s itself (not where the ball meets the face: for a fast low
+            # ball rising at the window's floor that point is lower, a longer move; measured: README "The whole table")
+            for hand, aimed, label, at_p_s in ((first, False, "base pose", False), (second, True, "other hand", False),
+                                               (second, False, "other hand, base pose", False),
+                                               (first, False, "base pose at p_s", True),
+                                               (second, False, "other hand, base pose at p_s", True)):
+                if at_p_s and self._advance_s < 0.0:
+                    break
+                self._blade_at_p_s = at_p_s
+                try:
+                    other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed)
+                finally:
+                    self._blade_at_p_s = False
                 if other.kind == "ok" or (other.kind == "too_late" and not self._late(other, t_budget_s)):
                     self._rec["late_fallback"] = label
+                    if at_p_s:
+                        self._blade_pinned = True  # the corrections keep the blade at p_s too
                     return other
+            plan, self._offset, self._rotation, rec = keep
+            self._rec.clear()
+            self._rec.update(rec)
+        elif self._rec.get("aim_tries") == -1 and plan.kind != "unreachable" and self.target is not None \
+                and getattr(self.contact_ready, "hand_by_time", False):
+            # no aimed face of the first hand is reachable here (near its reach, e.g. a forehand at y ~0.45 m): it
+            # would strike at its base pose, wherever that sends the ball; the other hand's aimed face, when reachable
+            # and in time, aims (the whole-table launcher: measured, README "The whole table")
+            keep = (plan, self._offset, self._rotation, dict(self._rec))
+            other = self._plan_hand(q, est, t_budget_s, second, fixed_hand=True)
+            if self._rec.get("aim_tries", -1) > 0 and (other.kind == "ok" or
+                                                        (other.kind == "too_late" and not self._late(other, t_budget_s))):
+                self._rec["unreachable_fallback"] = "other hand"
+                return other
             plan, self._offset, self._rotation, rec = keep
             self._rec.clear()
             self._rec.update(rec)
@@ -557,8 +609,9 @@ class Agent:
         self._rotation = None
         aimer = self.aimer if self.target is not None else None
         aims_orientation = aimer is not None
+        p_base = self._blade(est, None, hand)
         if not aimed:
-            plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
+            plan = self.contact_ready.plan(q, p_base, t_budget_s, hand=hand)
             if aims_orientation and plan.kind != "unreachable":
                 self._offset = (0.0, 0.0)
                 self._rec["aim_offset_rad"] = [0.0, 0.0]
@@ -566,19 +619,20 @@ class Agent:
             return plan
         if aimer is None:
             if fixed_hand:
-                return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
-            return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+                return self.contact_ready.plan(q, p_base, t_budget_s, hand=hand)
+            return self.contact_ready.plan(q, p_base, t_budget_s)
         w0 = time.perf_counter()
         aims = aimer.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand, **self._strike_kw(est))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
             if fixed_hand:
-                return self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand)
-            return self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+                return self.contact_ready.plan(q, p_base, t_budget_s, hand=hand)
+            return self.contact_ready.plan(q, p_base, t_budget_s)
+        plan = None
         R_base = self.contact_ready.rotations[hand]
         for i, a in enumerate(aims):
             R = offset_rotation(R_base, a.yaw_rad, a.tilt_rad)
-            plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand, rotation=R)
+            plan = self.contact_ready.plan(q, self._blade(est, R, hand), t_budget_s, hand=hand, rotation=R)
             if plan.kind != "unreachable":
                 self._offset, self._rotation = a.offset, R
                 self._rec["aim_offset_rad"] = [float(a.yaw_rad), float(a.tilt_rad)]
@@ -586,8 +640,8 @@ class Agent:
                 self._rec["aim_predicted_pL_m"] = [float(x) for x in a.predicted_pL_m]
                 return plan
         # no aimed orientation is reachable here: a hand's base pose (omega then chosen for it at stage C)
-        plan = self.contact_ready.plan(q, est.p_s_m, t_budget_s, hand=hand) if fixed_hand else \
-            self.contact_ready.plan(q, est.p_s_m, t_budget_s)
+        plan = self.contact_ready.plan(q, p_base, t_budget_s, hand=hand) if fixed_hand else \
+            self.contact_ready.plan(q, p_base, t_budget_s)
         if plan.kind != "unreachable":
             self._offset = (0.0, 0.0)
             self._rec["aim_offset_rad"] = [0.0, 0.0]
