@@ -628,7 +628,6 @@ class Agent:
             if fixed_hand:
                 return self.contact_ready.plan(q, p_base, t_budget_s, hand=hand)
             return self.contact_ready.plan(q, p_base, t_budget_s)
-        plan = None
         R_base = self.contact_ready.rotations[hand]
         for i, a in enumerate(aims):
             R = offset_rotation(R_base, a.yaw_rad, a.tilt_rad)
