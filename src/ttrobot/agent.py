@@ -151,6 +151,13 @@ class Agent:
         """The estimator reads every sample: decide from its uncertainty and correct the target as it tightens."""
         self.v_correct = cfg.arm.max_velocity_rad_s * 0.95
         self.a_correct = np.asarray(getattr(contact_ready, "a_correct", np.asarray(cfg.planning.acceleration_limit_rad_s2) * 1.3), float)
+        share = float(getattr(cfg.agent, "correction_torque_share", 0.0))
+        self._tau_correct: np.ndarray | None = None
+        """With ``[agent] correction_torque_share`` > 0: the torques (N m) a correction's sum may ask of each motor; its
+        accelerations are then capped by ``whole_table_acceleration_cap_rad_s2`` only (the torques bind first)."""
+        if share > 0.0:
+            self._tau_correct = share * np.asarray(cfg.arm.max_torque_n_m, float)
+            self.a_correct = np.asarray(cfg.planning.whole_table_acceleration_cap_rad_s2, float)
         self._rec: dict[str, Any] = {}
         self.stage_name = Stage.WAIT
 
@@ -381,7 +388,7 @@ class Agent:
             t_eff = t_s + ag.correction_budget_s - self._tracker.t0_s
             t_end_max = self._t_aim() - self._tracker.t0_s
             new = retarget(traj, t_eff, sol.q_rad - self._q_goal, self.v_correct, self.a_correct,
-                           t_max_s=t_end_max - t_eff)
+                           t_max_s=t_end_max - t_eff, torque_ok=None if self._tau_correct is None else self._torque_ok)
             if new is not None and new.duration_s <= t_end_max:
                 Q = sample_positions(new, max(t_eff, 0.0), new.duration_s, 0.01)
                 if bool(np.all(self.contact_ready.collision.valid(Q))):
@@ -404,6 +411,12 @@ class Agent:
             rec["corrections_refused"] += 1
         if wall > ag.correction_budget_s:
             rec["over_budget"] = True
+
+    def _torque_ok(self, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> bool:
+        """Whether the arm's own model asks at most ``_tau_correct`` of each motor along the sampled (K, 6) motion."""
+        lim = self._tau_correct
+        assert lim is not None
+        return all(bool(np.all(np.abs(self.inverse_dynamics(q, qd, qdd)) <= lim)) for q, qd, qdd in zip(Q, QD, QDD))
 
     def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray, est: Any = None, estimate_s: float = 0.0,
                 estimate_cpu_s: float = 0.0) -> None:

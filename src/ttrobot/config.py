@@ -478,6 +478,10 @@ class AgentConfig:
     correction_min_shift_m: float = num(0.0, 1.0, doc="a new estimate moves the target only when p_s moved this far")
     aim_margin_s: float = num(0.0, 1.0, doc="tracking: the strike velocity is fixed this long before the strike budget ends at the trigger")
     tracking_arrival_margin_s: float = num(0.0, 1.0, doc="tracking: the arm is in place this long before the ball")
+    correction_torque_share: float = num(0.0, 1.0, doc="tracking: a correction's sum with the moving trajectory asks at "
+                                         "most this share of every motor's peak torque of the arm's own model, within "
+                                         "[planning] whole_table_acceleration_cap_rad_s2 (0: the fixed limits, 1.3 x "
+                                         "acceleration_limit_rad_s2, and no torque check)")
 
     def __post_init__(self) -> None:
         if self.estimator not in ("tracking", "paper"):

@@ -15,6 +15,7 @@ keeps the executed motion within a known, checkable distance of the checked path
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -80,9 +81,12 @@ def _sample_many(traj: Any, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 def retarget(base: Any, t0_s: float, dq: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, *,
-             t_min_s: float = 0.02, t_max_s: float = 0.5, samples: int = 24) -> Retargeted | None:
-    """The fastest quintic shift by ``dq`` from ``t0_s`` whose sum with ``base`` stays within ``v_max``/``a_max``.
+             t_min_s: float = 0.02, t_max_s: float = 0.5, samples: int = 24,
+             torque_ok: Callable[[np.ndarray, np.ndarray, np.ndarray], bool] | None = None) -> Retargeted | None:
+    """The fastest quintic shift by ``dq`` from ``t0_s`` whose sum with ``base`` stays within ``v_max``/``a_max``
+    (and, given ``torque_ok(q, qd, qdd)`` on the sampled sum (K, 6) each, within the motors' torques).
 
+    Durations grow by 1.3 from the shortest the shift alone allows; ``t_max_s`` itself is the last tried.
     Returns None when even ``t_max_s`` breaks a limit.
     """
     dq = np.asarray(dq, float)
@@ -90,12 +94,20 @@ def retarget(base: Any, t0_s: float, dq: np.ndarray, v_max: np.ndarray, a_max: n
     # the shift alone: peak speed 1.875 |dq| / T, peak acceleration 5.774 |dq| / T^2
     with np.errstate(divide="ignore", invalid="ignore"):
         T = float(np.max(np.concatenate([[t_min_s], 1.875 * mag / v_max, np.sqrt(5.774 * mag / a_max)])))
-    while T <= t_max_s:
+    tries = []
+    if T <= t_max_s:
+        while T < t_max_s:
+            tries.append(T)
+            T *= 1.3
+        tries.append(t_max_s)  # the growth steps over it: the slowest shift allowed is tried too
+    for T in tries:
         cand = Retargeted.of(base, t0_s, T, dq)
-        _, qd, qdd = cand.sample_many(t0_s + np.linspace(0.0, T, samples))
-        if not (np.any(np.abs(qd) > v_max) or np.any(np.abs(qdd) > a_max)):
-            return cand
-        T *= 1.3
+        q, qd, qdd = cand.sample_many(t0_s + np.linspace(0.0, T, samples))
+        if np.any(np.abs(qd) > v_max) or np.any(np.abs(qdd) > a_max):
+            continue
+        if torque_ok is not None and not torque_ok(q, qd, qdd):
+            continue
+        return cand
     return None
 
 
