@@ -101,6 +101,30 @@ _REAIM_TRIES = 3
 orientation: each costs an aim search and an IK in a correction's budget (measured: uncapped, 455 refusals in 300 lab
 throws, a few throws trying 20-28 times, put the correction's CPU p99 at 5.5 ms against its 5 ms budget)."""
 
+_SETTLED_RAD = 1e-3
+"""A corrected trajectory whose later motion after a time stays within this of its end (each joint) ..."""
+_SETTLED_RAD_S = 0.05
+"""... at under this speed has arrived then: the tail of a quintic shift (measured in lab.toml: a shift that ended at
+the strike-velocity deadline blocked every later correction once the deadline moved a few ms earlier with the t_s
+estimate; 15 ms before a 0.27 s shift's end it has 2e-4 of its way left)."""
+
+
+def _settled(traj: Any, t: float) -> bool:
+    """Whether ``traj`` (on its own clock) is within :data:`_SETTLED_RAD` of its end and slower than
+    :data:`_SETTLED_RAD_S` from ``t`` on (its end itself, when ``t`` is past it)."""
+    end = float(traj.duration_s)
+    if t >= end:
+        return True
+    from ttrobot.planning.retarget import _sample_many  # noqa: PLC0415
+
+    Q, QD, _ = _sample_many(traj, np.linspace(t, end, 6))
+    return bool(np.all(np.abs(Q - Q[-1]) <= _SETTLED_RAD) and np.all(np.abs(QD) <= _SETTLED_RAD_S))
+
+_OUTSIDE_WAIT_S = 0.10
+"""Tracking: a ball predicted outside the strike window is refused only once its last predicted t_s (from an answer
+inside the window) is nearer than the arrival margin, the decision's budget and this (a move of ~0.1 s, to the window's
+edge from the ready pose at its centre, is then still possible)."""
+
 
 class Stage(StrEnum):
     """The agent's stages (the paper's Fig. 7). Values are the strings the records and traces carry."""
@@ -204,6 +228,8 @@ class Agent:
         self._plan: Any = None
         self._est: Any = None
         self._n_seen = 0
+        self._t_s_seen: float | None = None
+        """The latest t_s an estimate gave (tracking, before the decision)."""
         self._replans = 0
         self._pending: tuple[float, Any] | None = None
         self._t_next_decision = 0.0
@@ -275,7 +301,11 @@ class Agent:
         if self.tracks and len(samples) > self._n_seen and t_s >= self._t_next_correction:
             self._n_seen = len(samples)
             self._correct(t_s, samples)
-        if t_s >= self._tracker.end_time_s and (not self.tracks or t_s >= self._t_aim()):
+        if not self.tracks:
+            if t_s >= self._tracker.end_time_s:
+                self._aim(t_s, q)
+        elif t_s >= self._t_aim() and (t_s >= self._tracker.end_time_s or
+                                       _settled(self._tracker.trajectory, t_s - self._tracker.t0_s)):
             self._aim(t_s, q)
 
     def _on_c(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
@@ -321,11 +351,17 @@ class Agent:
         est = self.estimator.estimate(samples)
         w1, c1 = time.perf_counter(), time.thread_time()
         if est.ok:
+            self._t_s_seen = float(est.t_s)
             std = float(np.max(est.p_s_std_m[1:])) if est.p_s_std_m is not None else 0.0
             if std > ag.decide_std_m and float(est.t_s) - t_s > ag.decide_latest_s and self._can_wait(t_s, est, q):
                 return
         elif est.reason == "too_few_samples" or len(samples) < 3 * self.estimator.s.min_samples:
             return  # a few noisy samples may look wrong: wait for more before refusing the ball
+        elif est.reason == "outside_window" and self._t_s_seen is not None and \
+                self._t_s_seen - t_s > ag.tracking_arrival_margin_s + ag.decision_budget_s + _OUTSIDE_WAIT_S:
+            # before the bounce a ball near the window's edge is predicted in and out of it (its spin unknown, p_s's
+            # std 10-20 cm): refusing it is final, waiting costs nothing while the arm could still be sent
+            return
         self._rec["decision_samples"] = len(samples)
         self._rec["decision_std_m"] = None if not est.ok or est.p_s_std_m is None else [float(x) for x in est.p_s_std_m]
         self._decide(t_s, samples, q, est=est, estimate_s=w1 - w0, estimate_cpu_s=c1 - c0)
@@ -389,7 +425,7 @@ class Agent:
             t_end_max = self._t_aim() - self._tracker.t0_s
             new = retarget(traj, t_eff, sol.q_rad - self._q_goal, self.v_correct, self.a_correct,
                            t_max_s=t_end_max - t_eff, torque_ok=None if self._tau_correct is None else self._torque_ok)
-            if new is not None and new.duration_s <= t_end_max:
+            if new is not None and (new.duration_s <= t_end_max or _settled(new, t_end_max)):
                 Q = sample_positions(new, max(t_eff, 0.0), new.duration_s, 0.01)
                 if bool(np.all(self.contact_ready.collision.valid(Q))):
                     self._tracker.trajectory = new

@@ -130,11 +130,22 @@ class SpinEKF:
         Ym = Yn.copy()
         Ym[1:-1] = np.median(np.stack([Yn[:-2], Yn[1:-1], Yn[2:]]), axis=0)
         A = np.column_stack([np.ones_like(Tn), Tn, Tn * Tn])
-        c = np.linalg.lstsq(A, Ym, rcond=None)[0]
+        # the first guess from the filtered inner samples only: an end sample has no median of three, and a wrong first
+        # detection left in pulled the fit by centimetres (measured in lab.toml: v_x +11 m/s, 14 good samples set aside
+        # before the track was given up and found again, 0.35 s before the plane)
+        inner = slice(1, n - 1) if n >= 5 else slice(0, n)
+        c = np.linalg.lstsq(A[inner], Ym[inner], rcond=None)[0]
         gate = self.s.gate_sigmas * self.sigma + self.s.gate_floor_m
         keep = np.linalg.norm(Yn - A @ c, axis=1) <= gate
         if keep.sum() >= 4:
             c = np.linalg.lstsq(A[keep], Yn[keep], rcond=None)[0]
+            for _ in range(2):  # then the worst sample beyond the gate of the refit, while one is
+                res = np.where(keep, np.linalg.norm(Yn - A @ c, axis=1), -1.0)
+                worst = int(np.argmax(res))
+                if res[worst] <= gate or keep.sum() <= 4:
+                    break
+                keep[worst] = False
+                c = np.linalg.lstsq(A[keep], Yn[keep], rcond=None)[0]
         s = self.s
         self._x = np.r_[c[0], c[1], self.w_mean]
         self._P = np.diag(np.r_[np.full(3, max(s.init_position_std_m, 2 * self.sigma) ** 2),
