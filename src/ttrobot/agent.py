@@ -228,6 +228,9 @@ class Agent:
         self._plan: Any = None
         self._est: Any = None
         self._n_seen = 0
+        self._reaim_miss: float | None = None
+        """Tracking, stage B: the held orientation's predicted miss (m) when the last correction found it over
+        ``_REAIM_MISS_M``: this correction searches for another."""
         self._t_s_seen: float | None = None
         """The latest t_s an estimate gave (tracking, before the decision)."""
         self._replans = 0
@@ -452,7 +455,8 @@ class Agent:
         """Whether the arm's own model asks at most ``_tau_correct`` of each motor along the sampled (K, 6) motion."""
         lim = self._tau_correct
         assert lim is not None
-        return all(bool(np.all(np.abs(self.inverse_dynamics(q, qd, qdd)) <= lim)) for q, qd, qdd in zip(Q, QD, QDD))
+        f = self.inverse_dynamics
+        return bool(np.all(np.abs(np.array([f(q, qd, qdd) for q, qd, qdd in zip(Q, QD, QDD)])) <= lim))
 
     def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray, est: Any = None, estimate_s: float = 0.0,
                 estimate_cpu_s: float = 0.0) -> None:
@@ -600,8 +604,8 @@ class Agent:
 
     def _reaim(self, est: Any) -> tuple[tuple[float, float], np.ndarray] | None:
         """Tracking, stage B: another orientation for the target when the latest estimate of the ball at the plane
-        makes the held one miss (its best omega lands over ``_REAIM_MISS_M`` from the target, by the landing model)
-        and the search's best lands ``_REAIM_GAIN_M`` nearer; None: keep the held one.
+        makes the held one miss (its best omega lands over ``_REAIM_MISS_M`` from the target, by the landing model,
+        at the correction before) and the search's best lands ``_REAIM_GAIN_M`` nearer; None: keep the held one.
 
         Only for a strike planner that takes the ball at the plane (a spinning world): there the spin that decides
         the rebound is known only after the bounce, long after stage A chose the orientation; in the paper's world
@@ -614,11 +618,14 @@ class Agent:
                 or self._rec.get("reaims_refused", 0) >= _REAIM_TRIES:
             return None
         ball = self._strike_kw(est)
-        held = sp.try_aim(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand, **ball)
-        if isinstance(held, Refusal):
-            return None
-        miss = float(np.linalg.norm(held.predicted_pL_m - self.target))
-        if miss <= _REAIM_MISS_M:
+        miss = self._reaim_miss
+        self._reaim_miss = None
+        if miss is None:  # the held orientation's check; a miss makes the next correction search (one or the other per
+            # correction: both in one put its CPU p99 over the correction's budget)
+            held = sp.try_aim(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand, **ball)
+            if not isinstance(held, Refusal):
+                m = float(np.linalg.norm(held.predicted_pL_m - self.target))
+                self._reaim_miss = m if m > _REAIM_MISS_M else None
             return None
         aims = sp.aims(est.v0_m_s, est.p_s_m, self.target, k=1, hand=self._hand, **ball)
         best = None if isinstance(aims, Refusal) else next(aims, None)

@@ -86,7 +86,8 @@ def retarget(base: Any, t0_s: float, dq: np.ndarray, v_max: np.ndarray, a_max: n
     """The fastest quintic shift by ``dq`` from ``t0_s`` whose sum with ``base`` stays within ``v_max``/``a_max``
     (and, given ``torque_ok(q, qd, qdd)`` on the sampled sum (K, 6) each, within the motors' torques).
 
-    Durations grow by 1.3 from the shortest the shift alone allows; ``t_max_s`` itself is the last tried.
+    The durations are those from the shortest the shift alone allows, growing by 1.3, and ``t_max_s``; the first of
+    them that fits is found by bisection (the sum fits from some duration on: a longer shift is gentler).
     Returns None when even ``t_max_s`` breaks a limit.
     """
     dq = np.asarray(dq, float)
@@ -94,21 +95,40 @@ def retarget(base: Any, t0_s: float, dq: np.ndarray, v_max: np.ndarray, a_max: n
     # the shift alone: peak speed 1.875 |dq| / T, peak acceleration 5.774 |dq| / T^2
     with np.errstate(divide="ignore", invalid="ignore"):
         T = float(np.max(np.concatenate([[t_min_s], 1.875 * mag / v_max, np.sqrt(5.774 * mag / a_max)])))
+    if T > t_max_s:
+        return None
     tries = []
-    if T <= t_max_s:
-        while T < t_max_s:
-            tries.append(T)
-            T *= 1.3
-        tries.append(t_max_s)  # the growth steps over it: the slowest shift allowed is tried too
-    for T in tries:
+    while T < t_max_s:
+        tries.append(T)
+        T *= 1.3
+    tries.append(t_max_s)  # the growth steps over it: the slowest shift allowed is tried too
+
+    def fits(T: float) -> Retargeted | None:
         cand = Retargeted.of(base, t0_s, T, dq)
         q, qd, qdd = cand.sample_many(t0_s + np.linspace(0.0, T, samples))
         if np.any(np.abs(qd) > v_max) or np.any(np.abs(qdd) > a_max):
-            continue
+            return None
         if torque_ok is not None and not torque_ok(q, qd, qdd):
-            continue
+            return None
         return cand
-    return None
+
+    # the fastest, else the slowest (else none fits), then bisection between them for the first that fits (a
+    # longer shift is gentler, so it fits from some duration on): 2 + log2(len) checks, not up to len
+    first = fits(tries[0])
+    if first is not None or len(tries) == 1:
+        return first
+    lo, hi = 0, len(tries) - 1
+    best = fits(tries[hi])
+    if best is None:
+        return None
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        cand = fits(tries[mid])
+        if cand is None:
+            lo = mid
+        else:
+            hi, best = mid, cand
+    return best
 
 
 def sample_positions(traj: Any, t0_s: float, t1_s: float, step_s: float) -> np.ndarray:
