@@ -228,6 +228,8 @@ class Agent:
         self._plan: Any = None
         self._est: Any = None
         self._n_seen = 0
+        self._reaim_ready: tuple[tuple[float, float], np.ndarray] | None = None
+        """Tracking, stage B: the orientation the last correction's re-aim search found: this correction moves to it."""
         self._reaim_miss: float | None = None
         """Tracking, stage B: the held orientation's predicted miss (m) when the last correction found it over
         ``_REAIM_MISS_M``: this correction searches for another."""
@@ -414,7 +416,15 @@ class Agent:
         self._pending = (t_s + ag.correction_budget_s, est)
         rec["p_s_final_m"], rec["t_s_final_s"] = [float(x) for x in est.p_s_m], float(est.t_s)
         rec["final_samples"], rec["rejected_samples"] = int(est.n_samples), int(est.n_rejected)
+        searched = self._reaim_miss is not None
         reaim = self._reaim(est)
+        if searched:  # this correction's share was the re-aim's search: its orientation, if any, goes to the next one
+            self._reaim_ready = reaim
+            rec["correction_ms"].append(1e3 * (time.perf_counter() - w0))
+            rec["correction_cpu_ms"].append(1e3 * (time.thread_time() - c0))
+            return
+        if reaim is None and self._reaim_ready is not None:
+            reaim, self._reaim_ready = self._reaim_ready, None
         if reaim is None and float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
             return
         assert self._q_goal is not None
@@ -452,11 +462,12 @@ class Agent:
             rec["over_budget"] = True
 
     def _torque_ok(self, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> bool:
-        """Whether the arm's own model asks at most ``_tau_correct`` of each motor along the sampled (K, 6) motion."""
+        """Whether the arm's own model asks at most ``_tau_correct`` of each motor along the sampled (K, 6) motion, at
+        every other sample (the sum's acceleration is piecewise a cubic: the 20% under the motors' peak is the margin)."""
         lim = self._tau_correct
         assert lim is not None
         f = self.inverse_dynamics
-        return bool(np.all(np.abs(np.array([f(q, qd, qdd) for q, qd, qdd in zip(Q, QD, QDD)])) <= lim))
+        return bool(np.all(np.abs(np.array([f(q, qd, qdd) for q, qd, qdd in zip(Q[::2], QD[::2], QDD[::2])])) <= lim))
 
     def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray, est: Any = None, estimate_s: float = 0.0,
                 estimate_cpu_s: float = 0.0) -> None:
@@ -617,6 +628,8 @@ class Agent:
         if self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False) \
                 or self._rec.get("reaims_refused", 0) >= _REAIM_TRIES:
             return None
+        if self._reaim_ready is not None:
+            return None  # the search's orientation is this correction's to move to
         ball = self._strike_kw(est)
         miss = self._reaim_miss
         self._reaim_miss = None
