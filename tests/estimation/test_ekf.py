@@ -134,6 +134,25 @@ def test_outliers_and_drops(lab: Config) -> None:
     assert np.linalg.norm(bad.p_s_m - clean.p_s_m) < 0.0005
 
 
+@pytest.mark.parametrize("first_wrong", [0, 1])
+def test_a_wrong_detection_among_the_first_samples_does_not_throw_the_start(lab: Config, first_wrong: int) -> None:
+    """The start fits the first samples: a wrong detection there (the lab camera's 0.5%, 5-50 cm off) is set aside
+    (measured before: at sample 0 it put v_x at +11 m/s and 14 good samples were set aside)."""
+    c = _camera(lab, 0.002)
+    t = np.arange(40) / RATE
+    P, _, _ = _flight(c, X0, t)
+    rng = np.random.default_rng(5)
+    S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]
+    clean = SpinEKF(c).estimate(S)
+    dropped = SpinEKF(c).estimate(S[:first_wrong] + S[first_wrong + 1:])  # that frame lost instead
+    S[first_wrong] = (S[first_wrong][0], S[first_wrong][1] + np.array([0.0, -0.25, 0.3]))
+    bad = SpinEKF(c).estimate(S)
+    assert clean.ok and dropped.ok and bad.ok
+    assert bad.n_rejected == clean.n_rejected + 1  # that one sample, no good one
+    # as if the frame were lost (within 1 mm), where the filter's own std is centimetres this early
+    assert np.linalg.norm(bad.p_s_m - dropped.p_s_m) < 0.001 < float(np.max(bad.p_s_std_m))
+
+
 def test_incremental_is_the_same_as_from_scratch(lab: Config) -> None:
     c = _camera(lab, 0.002)
     t = np.arange(90) / RATE

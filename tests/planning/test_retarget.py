@@ -57,3 +57,35 @@ def test_sample_many_is_sample_at_each_time() -> None:
             one = [tr.sample(float(t)) for t in ts]
             for i in range(3):  # to rounding: the same arithmetic, vectorised
                 assert np.allclose(many[i], np.array([o[i] for o in one]), atol=1e-12)
+
+
+def test_the_slowest_allowed_shift_is_tried() -> None:
+    """Durations grow by 1.3 from the shortest; t_max itself is tried too (the growth used to step over it)."""
+    base = _base()
+    dq = np.full(6, 0.4)
+    t0 = base.duration_s  # at rest: only the shift's own limits
+    T_need = float(np.sqrt(5.774 * 0.4 / A[0]))  # its peak acceleration at A
+    t_max = T_need * 1.25  # between the first try (T_need) and the next (1.3 x)
+    peak = 5.774 * 0.4 / (0.99 * t_max) ** 2  # a model that allows only shifts slower than 0.99 t_max
+
+    def ok(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> bool:
+        return bool(np.all(np.abs(qdd) <= peak))
+
+    r = retarget(base, t0, dq, V, A, t_max_s=t_max, torque_ok=ok)
+    assert r is not None and abs(float(r.T_s[-1]) - t_max) < 1e-12
+
+
+def test_a_shift_the_torques_refuse_is_slowed_or_refused() -> None:
+    base = _base()
+    dq = np.full(6, 0.05)
+    fast = retarget(base, base.duration_s, dq, V, A)
+    assert fast is not None
+
+    def gentle(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> bool:
+        return bool(np.all(np.abs(qdd) <= 2.0))  # a stand-in model: torque in proportion to acceleration
+
+    slow = retarget(base, base.duration_s, dq, V, A, torque_ok=gentle)
+    assert slow is not None and slow.T_s[-1] > fast.T_s[-1]
+    _, _, qdd = slow.sample_many(base.duration_s + np.linspace(0.0, float(slow.T_s[-1]), 24))
+    assert np.all(np.abs(qdd) <= 2.0)
+    assert retarget(base, base.duration_s, dq, V, A, t_max_s=0.2, torque_ok=gentle) is None
