@@ -86,9 +86,8 @@ def retarget(base: Any, t0_s: float, dq: np.ndarray, v_max: np.ndarray, a_max: n
     """The fastest quintic shift by ``dq`` from ``t0_s`` whose sum with ``base`` stays within ``v_max``/``a_max``
     (and, given ``torque_ok(q, qd, qdd)`` on the sampled sum (K, 6) each, within the motors' torques).
 
-    The durations are those from the shortest the shift alone allows, growing by 1.3, and ``t_max_s``; the first of
-    them that fits is found by bisection (the sum fits from some duration on: a longer shift is gentler).
-    Returns None when even ``t_max_s`` breaks a limit.
+    The durations tried are those from the shortest the shift alone allows, growing by 1.3, and ``t_max_s`` last;
+    the first that fits is the answer, None when none does.
     """
     dq = np.asarray(dq, float)
     mag = np.abs(dq)
@@ -112,23 +111,14 @@ def retarget(base: Any, t0_s: float, dq: np.ndarray, v_max: np.ndarray, a_max: n
             return None
         return cand
 
-    # the fastest, else the slowest (else none fits), then bisection between them for the first that fits (a
-    # longer shift is gentler, so it fits from some duration on): 2 + log2(len) checks, not up to len
-    first = fits(tries[0])
-    if first is not None or len(tries) == 1:
-        return first
-    lo, hi = 0, len(tries) - 1
-    best = fits(tries[hi])
-    if best is None:
-        return None
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        cand = fits(tries[mid])
-        if cand is None:
-            lo = mid
-        else:
-            hi, best = mid, cand
-    return best
+    # in order, the first that fits: not bisection, since the sum does not fit from some duration on (measured in
+    # lab.toml: a slower shift overlaps more of the base's own acceleration, and the slowest was refused by the
+    # torques where a faster one fitted)
+    for T in tries:
+        cand = fits(T)
+        if cand is not None:
+            return cand
+    return None
 
 
 def sample_positions(traj: Any, t0_s: float, t1_s: float, step_s: float) -> np.ndarray:
