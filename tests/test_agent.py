@@ -234,9 +234,25 @@ def test_the_orientation_is_chosen_again_when_the_ball_known_later_asks_for_it(c
         agent = Agent(cfg, OracleEstimator(est.p_s_m, 0.5, est.v0_m_s), crp, sp, lambda *a: np.zeros(6))
         agent.begin(np.asarray(cfg.agent.ready_q_rad), np.array([2.0, 0.7]))
         agent._offset = (0.0, 0.0)
+        # one correction checks the held orientation, the next searches (never both in one correction's budget)
+        assert agent._reaim(est) is None
+        assert (agent._reaim_miss is not None) == expect, (uses_ball, miss)
         got = agent._reaim(est)
         assert (got is not None) == expect, (uses_ball, miss)
         if expect:
             assert got[0] == (0.2, -0.1) and got[1].shape == (3, 3)
             # the planner was given the estimate's incoming velocity and spin at the plane
             assert np.array_equal(sp.seen[0]["w_s_rad_s"], est.w_s_rad_s)
+
+
+def test_a_corrected_trajectory_has_arrived_once_its_tail_is_within_a_milliradian() -> None:
+    """Stage B's end for the tracking agent: a quintic shift's last few ms move the arm by microradians."""
+    from ttrobot.agent import _settled
+    from ttrobot.planning.retarget import Retargeted
+    from ttrobot.planning.timing import time_parameterize
+
+    base = time_parameterize(np.array([np.zeros(6), np.full(6, 0.3)]), np.full(6, 9.0), np.full(6, 25.0))
+    traj = Retargeted.of(base, 0.1, 0.27, np.full(6, 0.1))
+    end = traj.duration_s
+    assert _settled(traj, end - 0.015) and _settled(traj, end + 1.0)
+    assert not _settled(traj, end - 0.1)

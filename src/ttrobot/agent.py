@@ -24,6 +24,7 @@ controller that holds or tracks within the torque limits.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -461,6 +462,19 @@ class Agent:
         if wall > ag.correction_budget_s:
             rec["over_budget"] = True
 
+    def _torque_timed(self, plan: Any) -> Any:
+        """A too-late plan's path timed by its torques (``time_parameterize_torque``: the same checked path, each
+        segment as fast as ``_tau_correct`` and the acceleration caps allow), when that is faster; else the plan."""
+        from ttrobot.planning.timing import time_parameterize_torque  # noqa: PLC0415
+
+        cr, a = self.contact_ready, self.cfg
+        fast = time_parameterize_torque(plan.trajectory.waypoints, cr.v_max, cr.a_max, self.inverse_dynamics,
+                                        self._tau_correct, self.a_correct, np.asarray(a.arm.damping_n_m_s, float))
+        if fast.duration_s >= plan.duration_s:
+            return plan
+        self._rec["torque_timed_s"] = [float(plan.duration_s), float(fast.duration_s)]
+        return dataclasses.replace(plan, duration_s=fast.duration_s, trajectory=fast)
+
     def _torque_ok(self, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> bool:
         """Whether the arm's own model asks at most ``_tau_correct`` of each motor along the sampled (K, 6) motion, at
         every other sample (the sum's acceleration is piecewise a cubic: the 20% under the motors' peak is the margin)."""
@@ -503,6 +517,8 @@ class Agent:
         self._rec["charged_ms"]["A"] = 1e3 * budget
         if (w2 - w0) > budget:
             self._rec["over_budget"] = True
+        if plan.kind == "too_late" and self.tracks and self._tau_correct is not None:
+            plan = self._torque_timed(plan)
         if plan.kind == "too_late" and self.tracks and \
                 plan.duration_s <= float(est.t_s) - t_go - self.cfg.agent.tracking_arrival_margin_s:
             # the tracking agent fixes its strike late from the latest estimate: it needs the arm in place
