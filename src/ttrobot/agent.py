@@ -467,9 +467,10 @@ class Agent:
         segment as fast as ``_tau_correct`` and the acceleration caps allow), when that is faster; else the plan."""
         from ttrobot.planning.timing import time_parameterize_torque  # noqa: PLC0415
 
-        cr, a = self.contact_ready, self.cfg
+        cr, a, lim = self.contact_ready, self.cfg, self._tau_correct
+        assert lim is not None
         fast = time_parameterize_torque(plan.trajectory.waypoints, cr.v_max, cr.a_max, self.inverse_dynamics,
-                                        self._tau_correct, self.a_correct, np.asarray(a.arm.damping_n_m_s, float))
+                                        lim, self.a_correct, np.asarray(a.arm.damping_n_m_s, float))
         if fast.duration_s >= plan.duration_s:
             return plan
         self._rec["torque_timed_s"] = [float(plan.duration_s), float(fast.duration_s)]
