@@ -642,14 +642,13 @@ class Agent:
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
         sp = self.strike_planner
+        miss, self._reaim_miss = self._reaim_miss, None  # a check's miss is this correction's to search for, or dropped
         if self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False) \
                 or self._rec.get("reaims_refused", 0) >= _REAIM_TRIES:
             return None
         if self._reaim_ready is not None:
             return None  # the search's orientation is this correction's to move to
         ball = self._strike_kw(est)
-        miss = self._reaim_miss
-        self._reaim_miss = None
         if miss is None:  # the held orientation's check; a miss makes the next correction search (one or the other per
             # correction: both in one put its CPU p99 over the correction's budget)
             held = sp.try_aim(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand, **ball)
