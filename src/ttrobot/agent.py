@@ -24,6 +24,7 @@ controller that holds or tracks within the torque limits.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -106,6 +107,30 @@ _REAIM_TRIES = 3
 orientation: each costs an aim search and an IK in a correction's budget (measured: uncapped, 455 refusals in 300 lab
 throws, a few throws trying 20-28 times, put the correction's CPU p99 at 5.5 ms against its 5 ms budget)."""
 
+_SETTLED_RAD = 1e-3
+"""A corrected trajectory whose later motion after a time stays within this of its end (each joint) ..."""
+_SETTLED_RAD_S = 0.05
+"""... at under this speed has arrived then: the tail of a quintic shift (measured in lab.toml: a shift that ended at
+the strike-velocity deadline blocked every later correction once the deadline moved a few ms earlier with the t_s
+estimate; 15 ms before a 0.27 s shift's end it has 2e-4 of its way left)."""
+
+
+def _settled(traj: Any, t: float) -> bool:
+    """Whether ``traj`` (on its own clock) is within :data:`_SETTLED_RAD` of its end and slower than
+    :data:`_SETTLED_RAD_S` from ``t`` on (its end itself, when ``t`` is past it)."""
+    end = float(traj.duration_s)
+    if t >= end:
+        return True
+    from ttrobot.planning.retarget import _sample_many  # noqa: PLC0415
+
+    Q, QD, _ = _sample_many(traj, np.linspace(t, end, 6))
+    return bool(np.all(np.abs(Q - Q[-1]) <= _SETTLED_RAD) and np.all(np.abs(QD) <= _SETTLED_RAD_S))
+
+_OUTSIDE_WAIT_S = 0.10
+"""Tracking: a ball predicted outside the strike window is refused only once its last predicted t_s (from an answer
+inside the window) is nearer than the arrival margin, the decision's budget and this (a move of ~0.1 s, to the window's
+edge from the ready pose at its centre, is then still possible)."""
+
 
 _WAIT_EPS_S = 1e-9
 """The margin by which :meth:`Agent._can_wait`'s duration bounds must settle its answer (their rounding is ~1e-16 s)."""
@@ -164,6 +189,13 @@ class Agent:
         """The estimator reads every sample: decide from its uncertainty and correct the target as it tightens."""
         self.v_correct = cfg.arm.max_velocity_rad_s * 0.95
         self.a_correct = np.asarray(getattr(contact_ready, "a_correct", np.asarray(cfg.planning.acceleration_limit_rad_s2) * 1.3), float)
+        share = float(getattr(cfg.agent, "correction_torque_share", 0.0))
+        self._tau_correct: np.ndarray | None = None
+        """With ``[agent] correction_torque_share`` > 0: the torques (N m) a correction's sum may ask of each motor; its
+        accelerations are then capped by ``whole_table_acceleration_cap_rad_s2`` only (the torques bind first)."""
+        if share > 0.0:
+            self._tau_correct = share * np.asarray(cfg.arm.max_torque_n_m, float)
+            self.a_correct = np.asarray(cfg.planning.whole_table_acceleration_cap_rad_s2, float)
         self._rec: dict[str, Any] = {}
         self.stage_name = Stage.WAIT
         from ttrobot.strike.aim_prior import contact_advance_s  # noqa: PLC0415
@@ -243,6 +275,13 @@ class Agent:
         self._est: Estimate | None = None
         """The estimate the agent acts on (stage A's, then the corrections'); None before a decision."""
         self._n_seen = 0
+        self._reaim_ready: tuple[tuple[float, float], np.ndarray] | None = None
+        """Tracking, stage B: the orientation the last correction's re-aim search found: this correction moves to it."""
+        self._reaim_miss: float | None = None
+        """Tracking, stage B: the held orientation's predicted miss (m) when the last correction found it over
+        ``_REAIM_MISS_M``: this correction searches for another."""
+        self._t_s_seen: float | None = None
+        """The latest t_s an estimate gave (tracking, before the decision)."""
         self._replans = 0
         self._pending: tuple[float, Estimate] | None = None
         self._t_next_decision = 0.0
@@ -316,7 +355,11 @@ class Agent:
         if self.tracks and len(samples) > self._n_seen and t_s >= self._t_next_correction:
             self._n_seen = len(samples)
             self._correct(t_s, samples)
-        if t_s >= self._tracker.end_time_s and (not self.tracks or t_s >= self._t_aim()):
+        if not self.tracks:
+            if t_s >= self._tracker.end_time_s:
+                self._aim(t_s, q)
+        elif t_s >= self._t_aim() and (t_s >= self._tracker.end_time_s or
+                                       _settled(self._tracker.trajectory, t_s - self._tracker.t0_s)):
             self._aim(t_s, q)
 
     def _on_c(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
@@ -362,11 +405,17 @@ class Agent:
         est = self.estimator.estimate(samples)
         w1, c1 = time.perf_counter(), time.thread_time()
         if est.ok:
+            self._t_s_seen = float(est.t_s)
             std = float(np.max(est.p_s_std_m[1:])) if est.p_s_std_m is not None else 0.0
             if std > ag.decide_std_m and float(est.t_s) - t_s > ag.decide_latest_s and self._can_wait(t_s, est, q):
                 return
         elif est.reason == "too_few_samples" or len(samples) < 3 * self._min_samples:
             return  # a few noisy samples may look wrong: wait for more before refusing the ball
+        elif est.reason == "outside_window" and self._t_s_seen is not None and \
+                self._t_s_seen - t_s > ag.tracking_arrival_margin_s + ag.decision_budget_s + _OUTSIDE_WAIT_S:
+            # before the bounce a ball near the window's edge is predicted in and out of it (its spin unknown, p_s's
+            # std 10-20 cm): refusing it is final, waiting costs nothing while the arm could still be sent
+            return
         self._rec["decision_samples"] = len(samples)
         self._rec["decision_std_m"] = None if not est.ok or est.p_s_std_m is None else [float(x) for x in est.p_s_std_m]
         self._decide(t_s, samples, q, est=est, estimate_s=w1 - w0, estimate_cpu_s=c1 - c0)
@@ -437,7 +486,15 @@ class Agent:
         self._pending = (t_s + ag.correction_budget_s, est)
         rec["p_s_final_m"], rec["t_s_final_s"] = [float(x) for x in est.p_s_m], float(est.t_s)
         rec["final_samples"], rec["rejected_samples"] = int(est.n_samples), int(est.n_rejected)
+        searched = self._reaim_miss is not None
         reaim = self._reaim(est)
+        if searched:  # this correction's share was the re-aim's search: its orientation, if any, goes to the next one
+            self._reaim_ready = reaim
+            rec["correction_ms"].append(1e3 * (time.perf_counter() - w0))
+            rec["correction_cpu_ms"].append(1e3 * (time.thread_time() - c0))
+            return
+        if reaim is None and self._reaim_ready is not None:
+            reaim, self._reaim_ready = self._reaim_ready, None
         if reaim is None and float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
             return
         assert self._q_goal is not None
@@ -450,8 +507,8 @@ class Agent:
             t_eff = t_s + ag.correction_budget_s - self._tracker.t0_s
             t_end_max = self._t_aim() - self._tracker.t0_s
             new = retarget(traj, t_eff, sol.q_rad - self._q_goal, self.v_correct, self.a_correct,
-                           t_max_s=t_end_max - t_eff)
-            if new is not None and new.duration_s <= t_end_max:
+                           t_max_s=t_end_max - t_eff, torque_ok=None if self._tau_correct is None else self._torque_ok)
+            if new is not None and (new.duration_s <= t_end_max or _settled(new, t_end_max)):
                 Q = sample_positions(new, max(t_eff, 0.0), new.duration_s, 0.01)
                 if bool(np.all(self.contact_ready.collision.valid(Q))):
                     self._tracker.trajectory = new
@@ -473,6 +530,28 @@ class Agent:
             rec["corrections_refused"] += 1
         if wall > ag.correction_budget_s:
             rec["over_budget"] = True
+
+    def _torque_timed(self, plan: Any) -> Any:
+        """A too-late plan's path timed by its torques (``time_parameterize_torque``: the same checked path, each
+        segment as fast as ``_tau_correct`` and the acceleration caps allow), when that is faster; else the plan."""
+        from ttrobot.planning.timing import time_parameterize_torque  # noqa: PLC0415
+
+        cr, a, lim = self.contact_ready, self.cfg, self._tau_correct
+        assert lim is not None
+        fast = time_parameterize_torque(plan.trajectory.waypoints, cr.v_max, cr.a_max, self.inverse_dynamics,
+                                        lim, self.a_correct, np.asarray(a.arm.damping_n_m_s, float))
+        if fast.duration_s >= plan.duration_s:
+            return plan
+        self._rec["torque_timed_s"] = [float(plan.duration_s), float(fast.duration_s)]
+        return dataclasses.replace(plan, duration_s=fast.duration_s, trajectory=fast)
+
+    def _torque_ok(self, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> bool:
+        """Whether the arm's own model asks at most ``_tau_correct`` of each motor along the sampled (K, 6) motion, at
+        every other sample (the sum's acceleration is piecewise a cubic: the 20% under the motors' peak is the margin)."""
+        lim = self._tau_correct
+        assert lim is not None
+        f = self.inverse_dynamics
+        return bool(np.all(np.abs(np.array([f(q, qd, qdd) for q, qd, qdd in zip(Q[::2], QD[::2], QDD[::2])])) <= lim))
 
     def _decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray, est: Estimate | Refusal | None = None,
                 estimate_s: float = 0.0,
@@ -510,6 +589,8 @@ class Agent:
         self._rec["charged_ms"]["A"] = 1e3 * budget
         if (w2 - w0) > budget:
             self._rec["over_budget"] = True
+        if plan.kind == "too_late" and self.tracks and self._tau_correct is not None:
+            plan = self._torque_timed(plan)
         if plan.kind == "too_late" and self.tracks and \
                 plan.duration_s <= float(est.t_s) - t_go - self.cfg.agent.tracking_arrival_margin_s:
             # the tracking agent fixes its strike late from the latest estimate: it needs the arm in place
@@ -649,8 +730,8 @@ class Agent:
 
     def _reaim(self, est: Estimate) -> tuple[tuple[float, float], np.ndarray] | None:
         """Tracking, stage B: another orientation for the target when the latest estimate of the ball at the plane
-        makes the held one miss (its best omega lands over ``_REAIM_MISS_M`` from the target, by the landing model)
-        and the search's best lands ``_REAIM_GAIN_M`` nearer; None: keep the held one.
+        makes the held one miss (its best omega lands over ``_REAIM_MISS_M`` from the target, by the landing model,
+        at the correction before) and the search's best lands ``_REAIM_GAIN_M`` nearer; None: keep the held one.
 
         Only for a strike planner that takes the ball at the plane (a spinning world): there the spin that decides
         the rebound is known only after the bounce, long after stage A chose the orientation; in the paper's world
@@ -659,15 +740,19 @@ class Agent:
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
         sp = self.aimer
+        miss, self._reaim_miss = self._reaim_miss, None  # a check's miss is this correction's to search for, or dropped
         if sp is None or self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False) \
                 or self._rec.get("reaims_refused", 0) >= _REAIM_TRIES:
             return None
+        if self._reaim_ready is not None:
+            return None  # the search's orientation is this correction's to move to
         ball = self._strike_kw(est)
-        held = sp.try_aim(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand, **ball)
-        if isinstance(held, Refusal):
-            return None
-        miss = float(np.linalg.norm(held.predicted_pL_m - self.target))
-        if miss <= _REAIM_MISS_M:
+        if miss is None:  # the held orientation's check; a miss makes the next correction search (one or the other per
+            # correction: both in one put its CPU p99 over the correction's budget)
+            held = sp.try_aim(est.v0_m_s, est.p_s_m, self.target, offset=self._offset, hand=self._hand, **ball)
+            if not isinstance(held, Refusal):
+                m = float(np.linalg.norm(held.predicted_pL_m - self.target))
+                self._reaim_miss = m if m > _REAIM_MISS_M else None
             return None
         aims = sp.aims(est.v0_m_s, est.p_s_m, self.target, k=1, hand=self._hand, **ball)
         best = None if isinstance(aims, Refusal) else next(aims, None)

@@ -15,6 +15,7 @@ keeps the executed motion within a known, checkable distance of the checked path
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -80,22 +81,43 @@ def _sample_many(traj: Any, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 def retarget(base: Any, t0_s: float, dq: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, *,
-             t_min_s: float = 0.02, t_max_s: float = 0.5, samples: int = 24) -> Retargeted | None:
-    """The fastest quintic shift by ``dq`` from ``t0_s`` whose sum with ``base`` stays within ``v_max``/``a_max``.
+             t_min_s: float = 0.02, t_max_s: float = 0.5, samples: int = 24,
+             torque_ok: Callable[[np.ndarray, np.ndarray, np.ndarray], bool] | None = None) -> Retargeted | None:
+    """The fastest quintic shift by ``dq`` from ``t0_s`` whose sum with ``base`` stays within ``v_max``/``a_max``
+    (and, given ``torque_ok(q, qd, qdd)`` on the sampled sum (K, 6) each, within the motors' torques).
 
-    Returns None when even ``t_max_s`` breaks a limit.
+    The durations tried are those from the shortest the shift alone allows, growing by 1.3, and ``t_max_s`` last;
+    the first that fits is the answer, None when none does.
     """
     dq = np.asarray(dq, float)
     mag = np.abs(dq)
     # the shift alone: peak speed 1.875 |dq| / T, peak acceleration 5.774 |dq| / T^2
     with np.errstate(divide="ignore", invalid="ignore"):
         T = float(np.max(np.concatenate([[t_min_s], 1.875 * mag / v_max, np.sqrt(5.774 * mag / a_max)])))
-    while T <= t_max_s:
-        cand = Retargeted.of(base, t0_s, T, dq)
-        _, qd, qdd = cand.sample_many(t0_s + np.linspace(0.0, T, samples))
-        if not (np.any(np.abs(qd) > v_max) or np.any(np.abs(qdd) > a_max)):
-            return cand
+    if T > t_max_s:
+        return None
+    tries = []
+    while T < t_max_s:
+        tries.append(T)
         T *= 1.3
+    tries.append(t_max_s)  # the growth steps over it: the slowest shift allowed is tried too
+
+    def fits(T: float) -> Retargeted | None:
+        cand = Retargeted.of(base, t0_s, T, dq)
+        q, qd, qdd = cand.sample_many(t0_s + np.linspace(0.0, T, samples))
+        if np.any(np.abs(qd) > v_max) or np.any(np.abs(qdd) > a_max):
+            return None
+        if torque_ok is not None and not torque_ok(q, qd, qdd):
+            return None
+        return cand
+
+    # in order, the first that fits: not bisection, since the sum does not fit from some duration on (measured in
+    # lab.toml: a slower shift overlaps more of the base's own acceleration, and the slowest was refused by the
+    # torques where a faster one fitted)
+    for T in tries:
+        cand = fits(T)
+        if cand is not None:
+            return cand
     return None
 
 
