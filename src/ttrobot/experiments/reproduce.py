@@ -54,8 +54,8 @@ class Sizes:
     @staticmethod
     def for_throws(throws: int, *, quick: bool = False) -> Sizes:
         if quick:
-            return Sizes(throws, residual_throws=3000, strike_throws=600, planner_targets=40, planner_executions=10,
-                         landing_throws=min(throws, 120), timing_calls=2000, noise_throws=10,
+            return Sizes(throws, residual_throws=3000, strike_throws=600, planner_targets=20, planner_executions=10,
+                         landing_throws=min(throws, 80), timing_calls=2000, noise_throws=10,
                          whole_table_strike_throws=400)  # quick: make run stays within ~5 min from a fresh clone
         return Sizes(throws, residual_throws=12000, strike_throws=2000, planner_targets=1000, planner_executions=200,
                      landing_throws=throws, timing_calls=10000, noise_throws=max(40, throws // 5),
