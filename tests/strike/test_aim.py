@@ -103,10 +103,6 @@ def test_foreign_or_damaged_model_refused(aim_cfg: Config, aim_dir: Path, tmp_pa
     other = dataclasses.replace(aim_cfg, table=dataclasses.replace(aim_cfg.table, restitution=0.7))
     with pytest.raises(ModelError, match="another world"):
         AimPlanner.load(aim_dir, other)
-    # the strike data placed the blade by the whole-table rule: a model made under another rule is refused too
-    moved = dataclasses.replace(aim_cfg, strike=dataclasses.replace(aim_cfg.strike, whole_table_contact_drop_m=0.0))
-    with pytest.raises(ModelError, match="blade-placement"):
-        AimPlanner.load(aim_dir, moved)
     import shutil
 
     d = tmp_path / "bad"

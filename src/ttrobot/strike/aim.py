@@ -169,9 +169,8 @@ def load_weights(model_dir: Path, cfg: Config) -> tuple[dict[str, np.ndarray], d
     card = read_card(d)
     if card.get("world_hash") != cfg.world_hash() or card.get("strike_hash") != strike_hash(cfg):
         raise ModelError(f"the aim planner in {d} was trained for another world or other hitting-controller / pre-strike "
-                         f"/ blade-placement settings, or by an older ttrobot (world {card.get('world_hash')}, strike "
-                         f"{card.get('strike_hash')}; this config's: {cfg.world_hash()}, {strike_hash(cfg)}); collect strike "
-                         "data and train it again with this config")
+                         f"settings (world {card.get('world_hash')}, strike {card.get('strike_hash')}; this config's: "
+                         f"{cfg.world_hash()}, {strike_hash(cfg)}); collect strike data and train it again with this config")
     prior = card.get("prior", {})
     if not any(list(card.get("features", [])) == list(model_inputs(f)) for f in FEATURE_SETS.values()) \
             or list(card.get("outputs", [])) != list(AIM_OUTPUTS) \

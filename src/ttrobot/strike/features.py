@@ -63,11 +63,8 @@ def strike_hash(cfg: Config) -> str:
     """Hash of everything that decides where given wrist velocities send the ball.
 
     The world (``cfg.world_hash()``), the hitting controller (``[control] strike_*``), the
-    pre-strike orientation, the IK branch choice (``[agent] ready_q_rad``) and where the blade waits under the
-    whole-table launcher (``[strike] whole_table_contact_advance_s`` and ``whole_table_contact_drop_m``: the strike
-    data and the aim prior place the blade by them): a planner learnt under other values maps velocities to other
-    landings. Models made before the blade rule (their cards carry the older hash) are refused with what to do,
-    rather than played where they land elsewhere.
+    pre-strike orientation and the IK branch choice (``[agent] ready_q_rad``): a planner learnt
+    under other values maps velocities to other landings.
     """
     d = cfg.to_dict()
     blob = {
@@ -75,6 +72,5 @@ def strike_hash(cfg: Config) -> str:
         "control": {k: v for k, v in d["control"].items() if k.startswith("strike_")},
         "pre_strike": [d["planning"]["pre_strike_normal"], d["planning"]["pre_strike_handle"]],
         "ready_q": d["agent"]["ready_q_rad"],
-        "blade_rule": [d["strike"]["whole_table_contact_advance_s"], d["strike"]["whole_table_contact_drop_m"]],
     }
     return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]

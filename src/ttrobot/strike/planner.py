@@ -73,9 +73,8 @@ def check_card(card: dict[str, Any], cfg: Config, where: Path) -> None:
         )
     if card.get("strike_hash") != strike_hash(cfg):
         raise ModelError(
-            f"the striking velocity planner in {where} was trained with other hitting-controller, pre-strike or "
-            f"blade-placement settings, or by an older ttrobot (strike hash {card.get('strike_hash')}, this config's is "
-            f"{strike_hash(cfg)}); "
+            f"the striking velocity planner in {where} was trained with other hitting-controller or pre-strike "
+            f"settings (strike hash {card.get('strike_hash')}, this config's is {strike_hash(cfg)}); "
             "collect strike data and train it again with this config"
         )
     if list(card.get("features", [])) != list(FEATURES) or list(card.get("outputs", [])) != list(OUTPUTS):
