@@ -230,3 +230,33 @@ def test_a_backhand_with_spin_is_aimed_as_the_forehand_it_mirrors(aim_cfg: Confi
     # the same search on mirrored inputs (1e-9: float round-off of the mirrored y)
     assert back.yaw_rad == pytest.approx(-fore.yaw_rad, abs=1e-9) and back.tilt_rad == pytest.approx(-fore.tilt_rad, abs=1e-9)
     assert np.allclose(back.omega_rad_s, fore.omega_rad_s * OMEGA_MIRROR, atol=1e-9)
+
+
+def test_a_model_whose_strikes_placed_the_blade_otherwise_is_refused_on_the_whole_table(aim_cfg: Config, aim_dir: Path,
+                                                                                          tmp_path: Path) -> None:
+    import shutil
+
+    from ttrobot.config import with_launcher
+
+    whole = with_launcher(aim_cfg, "whole_table")
+    card = json.loads((aim_dir / CARD_FILE).read_text())
+    assert card["blade_rule"]["advance_s"] == []  # narrow strikes only: the blade waited at p_s
+    AimPlanner.load(aim_dir, aim_cfg)  # the narrow launcher places it there too
+    with pytest.raises(ModelError, match="blade was placed otherwise"):
+        AimPlanner.load(aim_dir, whole)
+    d = tmp_path / "ruled"
+    shutil.copytree(aim_dir, d)
+    adv, drop = whole.strike.whole_table_contact_advance_s, whole.strike.whole_table_contact_drop_m
+    for rule, ok in [({"advance_s": [adv], "drop_m": drop}, True), ({"advance_s": [adv], "drop_m": drop + 0.01}, False),
+                     (None, False)]:
+        c = dict(card)
+        if rule is None:
+            c.pop("blade_rule")
+        else:
+            c["blade_rule"] = rule
+        (d / CARD_FILE).write_text(json.dumps(c))
+        if ok:
+            AimPlanner.load(d, whole)
+        else:
+            with pytest.raises(ModelError, match="whole-table rule"):
+                AimPlanner.load(d, whole)

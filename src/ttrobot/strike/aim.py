@@ -161,6 +161,28 @@ def read_card(model_dir: Path) -> dict[str, Any]:
                            train="ttrobot train aim --data STRIKES.parquet")
 
 
+def _check_blade_rule(card: dict[str, Any], d: Path, cfg: Config) -> None:
+    """Under the whole-table launcher the agent places the blade where the ball meets its face
+    (:func:`ttrobot.strike.aim_prior.blade_point`, ``[strike] whole_table_contact_*``): the model's strikes must have
+    been placed by the same rule, or it learnt landings of another contact (measured: make run's models from before
+    the rule play the whole table at ~70% returns against ~98%). Under the narrow launcher the blade is at p_s in
+    play and in every model's strikes alike."""
+    from ttrobot.strike.aim_prior import contact_advance_s  # noqa: PLC0415
+
+    adv = contact_advance_s(cfg)
+    if adv < 0.0:
+        return
+    rule = card.get("blade_rule")
+    drop = float(cfg.strike.whole_table_contact_drop_m)
+    if not isinstance(rule, dict) or not any(abs(float(a) - adv) <= 1e-12 for a in rule.get("advance_s", [])) \
+            or abs(float(rule.get("drop_m", float("nan"))) - drop) > 1e-12:
+        raise ModelError(f"the aim planner in {d} learnt from strikes whose blade was placed otherwise than this config's "
+                         f"whole-table rule (advance {adv} s, drop {drop} m; the model's: "
+                         f"{rule or 'none recorded: made before the rule'}); "
+                         "collect whole-table strike data and train it again (`make run` does both), or play the narrow "
+                         "launcher (`--launcher ranges`)")
+
+
 def load_weights(model_dir: Path, cfg: Config) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """The landing model's tensors and card, after checking the card's config hashes and every file's SHA-256."""
     from safetensors.numpy import load_file
@@ -171,6 +193,7 @@ def load_weights(model_dir: Path, cfg: Config) -> tuple[dict[str, np.ndarray], d
         raise ModelError(f"the aim planner in {d} was trained for another world or other hitting-controller / pre-strike "
                          f"settings (world {card.get('world_hash')}, strike {card.get('strike_hash')}; this config's: "
                          f"{cfg.world_hash()}, {strike_hash(cfg)}); collect strike data and train it again with this config")
+    _check_blade_rule(card, d, cfg)
     prior = card.get("prior", {})
     if not any(list(card.get("features", [])) == list(model_inputs(f)) for f in FEATURE_SETS.values()) \
             or list(card.get("outputs", [])) != list(AIM_OUTPUTS) \

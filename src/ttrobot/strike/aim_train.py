@@ -293,6 +293,10 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0, fe
         "conditions": cfg.conditions(),
         "strike_hash": strike_hash(cfg),
         "config_hash": cfg.hash(),
+        # where the blade waited in the strikes learnt from (the whole-table rule, strike.aim_prior.blade_point): the
+        # agent places it by the config's rule, so a model whose strikes were placed otherwise is refused at load
+        "blade_rule": {"advance_s": sorted({float(a) for a in ADV if np.isfinite(a)}),
+                       "drop_m": float(cfg.strike.whole_table_contact_drop_m)},
         "dataset": datasets[0],
         "datasets": datasets,
         "train_rows": int(len(X)),
