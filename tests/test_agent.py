@@ -256,3 +256,60 @@ def test_a_corrected_trajectory_has_arrived_once_its_tail_is_within_a_milliradia
     end = traj.duration_s
     assert _settled(traj, end - 0.015) and _settled(traj, end + 1.0)
     assert not _settled(traj, end - 0.1)
+
+
+class _NeverReachable:
+    """A contact-ready planner that reaches no pose, each plan costing ``cpu_s`` of the thread's CPU time."""
+
+    hand_by_time = True
+
+    def __init__(self, cfg: Config, cpu_s: float) -> None:
+        from ttrobot.planning.hands import Hand
+
+        self.rotations = {h: np.eye(3) for h in Hand}
+        self.cpu_s, self.calls = cpu_s, 0
+        self.a_correct = np.ones(6)
+
+    def plan(self, q, p, t_budget_s, hand=None, rotation=None):  # noqa: ANN001, ANN201
+        import time
+
+        self.calls += 1
+        t0 = time.thread_time()
+        while time.thread_time() - t0 < self.cpu_s:
+            pass
+        return Unreachable("out_of_reach", "test", _T)
+
+
+class _ManyAims:
+    aims_orientation = True
+    uses_ball_at_plane = False
+
+    def aims(self, v0, p_s, p_L, k=4, hand=None, **kw):  # noqa: ANN001, ANN003, ANN201
+        from ttrobot.strike.aim import Aim
+
+        return (Aim(0.1 * i, 0.0, np.zeros(3), np.asarray(p_L, float)) for i in range(k))
+
+
+@pytest.mark.parametrize("tries,plans,cpu_s,expect_plans,cut", [(2, 32, 0.0, 3, None), (8, 4, 0.0, 4, "plans"),
+                                                                 (8, 32, 0.004, 2, "time")])
+def test_stage_a_stops_trying_at_its_count_cap_or_its_time_guard(cfg: Config, tries: int, plans: int, cpu_s: float,
+                                                                 expect_plans: int, cut: str | None) -> None:
+    """Stage A's anytime decision: at most ``decision_aim_tries`` faces per hand and ``decision_max_plans`` plans, and
+    no further candidate once ``decision_deadline_share`` of the budget's CPU time is spent; the refusal stays typed."""
+    import time
+
+    import ttrobot.strike.aim  # noqa: F401  (its first import, outside the timed decision)
+
+    ag = dataclasses.replace(cfg.agent, decision_aim_tries=tries, decision_max_plans=plans, decision_deadline_share=0.7)
+    c = dataclasses.replace(cfg, agent=ag)
+    cr = _NeverReachable(c, cpu_s)
+    est = Estimate(np.array([0.4, 0.75, 0.25]), 0.5, np.array([-5.8, 0.0, 0.2]), np.zeros(3), np.zeros(3), 0.5,
+                   np.zeros(3), 0.0, 0.1, False)
+    agent = Agent(c, OracleEstimator(est.p_s_m, 0.5, est.v0_m_s), cr, _ManyAims(), lambda *a: np.zeros(6))
+    agent.begin(np.asarray(c.agent.ready_q_rad), np.array([2.0, 0.7]))
+    agent._blade(est, None, None)  # its flight model's first call, outside the timed decision (as warm_up and an episode do)
+    agent._a_c0 = time.thread_time()
+    out = agent._plan_with_aim(np.asarray(c.agent.ready_q_rad), est, 1.0)
+    # within the caps: the first hand's two faces and its base pose (unreachable too: no other hand is tried)
+    assert out.kind == "unreachable" and out.refusal.reason == "unreachable"
+    assert cr.calls == agent._a_plans == expect_plans and agent._a_cut == cut, (agent._a_cut, agent.record())

@@ -283,6 +283,14 @@ class Agent:
         self._t_s_seen: float | None = None
         """The latest t_s an estimate gave (tracking, before the decision)."""
         self._replans = 0
+        self._a_c0 = 0.0
+        """Stage A: the thread's CPU time (``time.thread_time``) at the decision's start, its estimate included."""
+        self._a_plans = 0
+        """Stage A: the contact-ready plans tried (each aimed face, each fallback)."""
+        self._a_bases: set[tuple[Hand, bool]] = set()
+        """Stage A: the hands whose base pose was planned (blade at p_s or not): the same plan is not made twice."""
+        self._a_cut: str | None = None
+        """Why stage A stopped trying candidates (:meth:`_spent`): ``plans`` (the count cap), ``time`` (the guard)."""
         self._pending: tuple[float, Estimate] | None = None
         self._t_next_decision = 0.0
         self._t_next_correction = 0.0
@@ -577,7 +585,12 @@ class Agent:
         self._rec["t_s_est_s"] = float(est.t_s)
         self._rec["v0_est_m_s"] = [float(x) for x in est.v0_m_s]
         t_go = t_s + budget
+        self._a_c0, self._a_plans, self._a_cut = c0, 0, None
+        self._a_bases.clear()
         out = self._plan_with_aim(q, est, float(est.t_s) - t_go)
+        self._rec["stage_a_plans"] = self._a_plans
+        if self._a_cut is not None:
+            self._rec["stage_a_cut"] = self._a_cut
         w2 = time.perf_counter()
         times = out.times
         plan: ContactReadyOutcome | _LatePlan = out
@@ -643,8 +656,10 @@ class Agent:
                                                (second, False, "other hand, base pose", False),
                                                (first, False, "base pose at p_s", True),
                                                (second, False, "other hand, base pose at p_s", True)):
-                if at_p_s and self._advance_s < 0.0:
+                if (at_p_s and self._advance_s < 0.0) or self._spent():
                     break
+                if not aimed and (hand, at_p_s) in self._a_bases:
+                    continue  # the other hand's aimed search ended at this base pose already: the same plan again
                 self._blade_at_p_s = at_p_s
                 try:
                     other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed)
@@ -664,8 +679,8 @@ class Agent:
             # would strike at its base pose, wherever that sends the ball; the other hand's aimed face, when reachable
             # and in time, aims (the whole-table launcher: measured, README "The whole table")
             keep = (plan, self._offset, self._rotation, dict(self._rec))
-            other = self._plan_hand(q, est, t_budget_s, second, fixed_hand=True)
-            if self._rec.get("aim_tries", -1) > 0 and (other.kind == "ok" or
+            other = plan if self._spent() else self._plan_hand(q, est, t_budget_s, second, fixed_hand=True)
+            if other is not plan and self._rec.get("aim_tries", -1) > 0 and (other.kind == "ok" or
                                                         (other.kind == "too_late" and not self._late(other, t_budget_s))):
                 self._rec["unreachable_fallback"] = "other hand"
                 return other
@@ -680,6 +695,26 @@ class Agent:
             return False
         return not (self.tracks and plan.duration_s <= t_budget_s - self.cfg.agent.tracking_arrival_margin_s)
 
+    def _spent(self) -> bool:
+        """Stage A tries no further candidate (aimed face or fallback): ``decision_max_plans`` plans are made (the count
+        cap, with ``decision_aim_tries`` faces per hand), or ``decision_deadline_share`` of the decision budget is spent
+        (the thread's CPU time since the decision's start, the clock of the record's ``decision_total_cpu``). The caps
+        keep the decision under the guard in the common case: only a rare, slow decision (or a loaded core) meets the
+        guard, and only there does the outcome depend on the machine. The best plan so far is then the answer."""
+        ag = self.cfg.agent
+        if self._a_plans >= ag.decision_max_plans:
+            self._a_cut = "plans"
+        elif time.thread_time() - self._a_c0 > ag.decision_deadline_share * ag.decision_budget_s:
+            self._a_cut = "time"
+        else:
+            return False
+        return True
+
+    def _cr_plan(self, q: np.ndarray, p: np.ndarray, t_budget_s: float, **kw: Any) -> ContactReadyOutcome:
+        """One contact-ready plan of stage A, counted (``stage_a_plans`` in the record)."""
+        self._a_plans += 1
+        return self.contact_ready.plan(q, p, t_budget_s, **kw)
+
     def _plan_hand(self, q: np.ndarray, est: Estimate, t_budget_s: float, hand: Hand, *, fixed_hand: bool = False,
                    aimed: bool = True) -> ContactReadyOutcome:
         """:meth:`_plan_with_aim` for one hand first (``fixed_hand``: that hand only, its base pose as the fallback;
@@ -692,7 +727,8 @@ class Agent:
         aims_orientation = aimer is not None
         p_base = self._blade(est, None, hand)
         if not aimed:
-            plan = self.contact_ready.plan(q, p_base, t_budget_s, hand=hand)
+            self._a_bases.add((hand, self._blade_at_p_s))
+            plan = self._cr_plan(q, p_base, t_budget_s, hand=hand)
             if aims_orientation and plan.kind != "unreachable":
                 self._offset = (0.0, 0.0)
                 self._rec["aim_offset_rad"] = [0.0, 0.0]
@@ -700,19 +736,23 @@ class Agent:
             return plan
         if aimer is None:
             if fixed_hand:
-                return self.contact_ready.plan(q, p_base, t_budget_s, hand=hand)
-            return self.contact_ready.plan(q, p_base, t_budget_s)
+                return self._cr_plan(q, p_base, t_budget_s, hand=hand)
+            return self._cr_plan(q, p_base, t_budget_s)
         w0 = time.perf_counter()
-        aims = aimer.aims(est.v0_m_s, est.p_s_m, self.target, hand=hand, **self._strike_kw(est))
+        aims = aimer.aims(est.v0_m_s, est.p_s_m, self.target, k=self.cfg.agent.decision_aim_tries, hand=hand,
+                          **self._strike_kw(est))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
             if fixed_hand:
-                return self.contact_ready.plan(q, p_base, t_budget_s, hand=hand)
-            return self.contact_ready.plan(q, p_base, t_budget_s)
+                return self._cr_plan(q, p_base, t_budget_s, hand=hand)
+            return self._cr_plan(q, p_base, t_budget_s)
         R_base = self.contact_ready.rotations[hand]
+        last: ContactReadyOutcome | None = None
         for i, a in enumerate(aims):
+            if last is not None and self._spent():
+                return last  # the last face's refusal (unreachable): no further face, nor the base pose
             R = offset_rotation(R_base, a.yaw_rad, a.tilt_rad)
-            plan = self.contact_ready.plan(q, self._blade(est, R, hand), t_budget_s, hand=hand, rotation=R)
+            plan = last = self._cr_plan(q, self._blade(est, R, hand), t_budget_s, hand=hand, rotation=R)
             if plan.kind != "unreachable":
                 self._offset, self._rotation = a.offset, R
                 self._rec["aim_offset_rad"] = [float(a.yaw_rad), float(a.tilt_rad)]
@@ -720,8 +760,12 @@ class Agent:
                 self._rec["aim_predicted_pL_m"] = [float(x) for x in a.predicted_pL_m]
                 return plan
         # no aimed orientation is reachable here: a hand's base pose (omega then chosen for it at stage C)
-        plan = self.contact_ready.plan(q, p_base, t_budget_s, hand=hand) if fixed_hand else \
-            self.contact_ready.plan(q, p_base, t_budget_s)
+        if last is not None and self._spent():
+            return last
+        if fixed_hand:
+            self._a_bases.add((hand, self._blade_at_p_s))
+        plan = self._cr_plan(q, p_base, t_budget_s, hand=hand) if fixed_hand else \
+            self._cr_plan(q, p_base, t_budget_s)
         if plan.kind != "unreachable":
             self._offset = (0.0, 0.0)
             self._rec["aim_offset_rad"] = [0.0, 0.0]

@@ -468,6 +468,10 @@ class StrikeConfig:
 class AgentConfig:
     decision_budget_s: float = num(0.0, 1.0, doc="simulated time charged for stage A")
     strike_budget_s: float = num(0.0, 1.0, doc="simulated time charged for stage C")
+    decision_aim_tries: int = num(1, 16, doc="stage A: the aim planner's orientations tried per hand (best first)")
+    decision_max_plans: int = num(1, 32, doc="stage A: at most this many contact-ready plans (aimed faces and fallbacks)")
+    decision_deadline_share: float = num(0.0, 1.0, lo_open=True, doc="stage A tries no further candidate once this "
+                                         "share of decision_budget_s is spent (the thread's CPU time): a safety net")
     ready_q_rad: tuple[float, ...]
     whole_table_ready_q_rad: tuple[float, ...]
     """The ready pose under the whole-table launcher (``ready_pose``); ``ready_q_rad`` stays the IK branch reference."""
