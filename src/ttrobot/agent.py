@@ -283,8 +283,9 @@ class Agent:
         self._t_s_seen: float | None = None
         """The latest t_s an estimate gave (tracking, before the decision)."""
         self._replans = 0
-        self._a_c0 = 0.0
-        """Stage A: the thread's CPU time (``time.thread_time``) at the decision's start, its estimate included."""
+        self._a_c0 = float("inf")
+        """Stage A: the thread's CPU time (``time.thread_time``) at the decision's start, its estimate included (set by
+        :meth:`_decide`; inf: no timed decision, no time guard)."""
         self._a_plans = 0
         """Stage A: the contact-ready plans tried (each aimed face, each fallback)."""
         self._a_bases: set[tuple[Hand, bool]] = set()
