@@ -17,7 +17,7 @@ compute, and exact on the checked path, none of which a general path-following s
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,14 +126,9 @@ def time_parameterize(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) ->
     acc = np.asarray(a_max, float)
     segs: list[_Segment] = []
     t = 0.0
-    for qa, qb in zip(P[:-1], P[1:]):
-        dq = qb - qa
-        mag = np.abs(dq)
-        if not np.any(mag > 0.0):
-            continue
-        moving = mag > 0.0
-        V = float(np.min(v[moving] / mag[moving]))  # top speed of s, 1/s
-        A = float(np.min(acc[moving] / mag[moving]))  # top acceleration of s, 1/s^2
+    for qa, dq, mag, moving in _moving_segments(P):
+        V = _along(v, mag, moving)  # top speed of s, 1/s
+        A = _along(acc, mag, moving)  # top acceleration of s, 1/s^2
         segs.append(_trapezoid(t, qa, dq, V, A))  # (a triangle when V cannot be reached within half the segment)
         t += segs[-1].duration_s
     return Trajectory(P, segs)
@@ -175,15 +170,8 @@ def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndar
     z6 = np.zeros(6)
     segs: list[_Segment] = []
     t = 0.0
-    for qa, qb in zip(P[:-1], P[1:]):
-        dq = qb - qa
-        mag = np.abs(dq)
-        if not np.any(mag > 0.0):
-            continue
-        moving = mag > 0.0
-        V = float(np.min(v[moving] / mag[moving]))
-        A0 = float(np.min(acc[moving] / mag[moving]))
-        A_hi = float(np.min(cap[moving] / mag[moving]))
+    for qa, dq, mag, moving in _moving_segments(P):
+        V, A0, A_hi = _along(v, mag, moving), _along(acc, mag, moving), _along(cap, mag, moving)
         Q = qa[None, :] + s_grid[:, None] * dq[None, :]
         g = np.array([dynamics(q, z6, z6) for q in Q])
         m = np.array([dynamics(q, z6, dq) for q in Q]) - g
@@ -204,17 +192,28 @@ def duration_bounds(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, a_ca
     acc = np.asarray(a_max, float)
     cap = np.maximum(np.asarray(a_cap, float), acc)
     lo = hi = 0.0
-    for qa, qb in zip(P[:-1], P[1:]):
-        mag = np.abs(qb - qa)
-        moving = mag > 0.0
-        if not np.any(moving):
-            continue
-        V = float(np.min(v[moving] / mag[moving]))
-        A0 = float(np.min(acc[moving] / mag[moving]))
-        A_hi = max(float(np.min(cap[moving] / mag[moving])), A0)
+    for _, _, mag, moving in _moving_segments(P):
+        V, A0 = _along(v, mag, moving), _along(acc, mag, moving)
+        A_hi = max(_along(cap, mag, moving), A0)
         lo += _trapezoid_duration(V, A_hi)
         hi += _trapezoid_duration(V, A0)
     return lo, hi
+
+
+def _moving_segments(P: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """The segments of the path ``P`` (M, 6) along which some joint moves: (q_a, dq, |dq|, which joints move)."""
+    for qa, qb in zip(P[:-1], P[1:]):
+        dq = qb - qa
+        mag = np.abs(dq)
+        moving = mag > 0.0
+        if np.any(moving):
+            yield qa, dq, mag, moving
+
+
+def _along(limit: np.ndarray, mag: np.ndarray, moving: np.ndarray) -> float:
+    """The path parameter's limit (1/s, 1/s^2) from a per-joint one (rad/s, rad/s^2) along a segment: the tightest
+    moving joint's."""
+    return float(np.min(limit[moving] / mag[moving]))
 
 
 def _trapezoid_duration(V: float, A: float) -> float:
