@@ -203,17 +203,16 @@ class Agent:
         self._advance_s = contact_advance_s(cfg)
         """Where the blade waits (:func:`ttrobot.strike.aim_prior.blade_point`): < 0 at p_s (the paper's)."""
         self._flight: Any = None
-        self._blade_at_p_s = False
-        """Stage A's last fallback plans the blade at p_s itself (``_plan_with_aim``)."""
         self._blade_pinned = False
         """This throw's blade waits at p_s (that fallback was taken)."""
 
-    def _blade(self, est: Any, rotation: np.ndarray | None, hand: Hand | None) -> np.ndarray:
+    def _blade(self, est: Any, rotation: np.ndarray | None, hand: Hand | None, *, at_p_s: bool = False) -> np.ndarray:
         """Where the blade's centre waits for the estimated ball with the face at ``rotation`` (None: ``hand``'s base
         pose; both hands' base faces share one normal): p_s, or under the whole-table launcher where the ball meets the
-        face (:func:`ttrobot.strike.aim_prior.blade_target`, as the strike data placed it)."""
+        face (:func:`ttrobot.strike.aim_prior.blade_target`, as the strike data placed it). ``at_p_s``: p_s itself
+        (stage A's last fallback, ``_plan_with_aim``), as for the rest of a throw whose blade was pinned there."""
         p_s = np.asarray(est.p_s_m, float)
-        if self._advance_s < 0.0 or self._blade_at_p_s or self._blade_pinned:
+        if self._advance_s < 0.0 or at_p_s or self._blade_pinned:
             return p_s
         from ttrobot.strike.aim_prior import blade_target  # noqa: PLC0415
 
@@ -650,7 +649,7 @@ class Agent:
         if self._late(plan, t_budget_s) and getattr(self.contact_ready, "hand_by_time", False):
             # the first hand's aimed move cannot arrive in time (the whole-table launcher): an aimed face can cost
             # ~0.1 s of wrist turn, and the other hand's move may be shorter; the first of these in time is taken
-            keep = (plan, self._offset, self._rotation, dict(self._rec))
+            keep = self._snapshot(plan)
             # last, the base poses with the blade at p_s itself (not where the ball meets the face: for a fast low
             # ball rising at the window's floor that point is lower, a longer move; measured: README "The whole table")
             for hand, aimed, label, at_p_s in ((first, False, "base pose", False), (second, True, "other hand", False),
@@ -661,34 +660,40 @@ class Agent:
                     break
                 if not aimed and (hand, at_p_s) in self._a_bases:
                     continue  # the other hand's aimed search ended at this base pose already: the same plan again
-                self._blade_at_p_s = at_p_s
-                try:
-                    other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed)
-                finally:
-                    self._blade_at_p_s = False
-                if other.kind == "ok" or (other.kind == "too_late" and not self._late(other, t_budget_s)):
+                other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed, at_p_s=at_p_s)
+                if self._in_time(other, t_budget_s):
                     self._rec["late_fallback"] = label
                     if at_p_s:
                         self._blade_pinned = True  # the corrections keep the blade at p_s too
                     return other
-            plan, self._offset, self._rotation, rec = keep
-            self._rec.clear()
-            self._rec.update(rec)
+            plan = self._restore(keep)
         elif self._rec.get("aim_tries") == -1 and plan.kind != "unreachable" and self.target is not None \
                 and getattr(self.contact_ready, "hand_by_time", False):
             # no aimed face of the first hand is reachable here (near its reach, e.g. a forehand at y ~0.45 m): it
             # would strike at its base pose, wherever that sends the ball; the other hand's aimed face, when reachable
             # and in time, aims (the whole-table launcher: measured, README "The whole table")
-            keep = (plan, self._offset, self._rotation, dict(self._rec))
+            keep = self._snapshot(plan)
             other = plan if self._spent() else self._plan_hand(q, est, t_budget_s, second, fixed_hand=True)
-            if other is not plan and self._rec.get("aim_tries", -1) > 0 and (other.kind == "ok" or
-                                                        (other.kind == "too_late" and not self._late(other, t_budget_s))):
+            if other is not plan and self._rec.get("aim_tries", -1) > 0 and self._in_time(other, t_budget_s):
                 self._rec["unreachable_fallback"] = "other hand"
                 return other
-            plan, self._offset, self._rotation, rec = keep
-            self._rec.clear()
-            self._rec.update(rec)
+            plan = self._restore(keep)
         return plan
+
+    def _snapshot(self, plan: ContactReadyOutcome) -> tuple[ContactReadyOutcome, Any, Any, dict[str, Any]]:
+        """Stage A's choice so far (the plan, its aim offset and rotation, the record), to fall back on."""
+        return plan, self._offset, self._rotation, dict(self._rec)
+
+    def _restore(self, keep: tuple[ContactReadyOutcome, Any, Any, dict[str, Any]]) -> ContactReadyOutcome:
+        """Back to a :meth:`_snapshot`: its plan."""
+        plan, self._offset, self._rotation, rec = keep
+        self._rec.clear()
+        self._rec.update(rec)
+        return plan
+
+    def _in_time(self, plan: ContactReadyOutcome, t_budget_s: float) -> bool:
+        """A fallback's plan that arrives in time for this agent (:meth:`_late`)."""
+        return plan.kind == "ok" or (plan.kind == "too_late" and not self._late(plan, t_budget_s))
 
     def _late(self, plan: ContactReadyOutcome, t_budget_s: float) -> bool:
         """Too late for this agent: the planner's arrival margin, or the tracking agent's (smaller) one when it tracks."""
@@ -717,43 +722,37 @@ class Agent:
         return self.contact_ready.plan(q, p, t_budget_s, **kw)
 
     def _plan_hand(self, q: np.ndarray, est: Estimate, t_budget_s: float, hand: Hand, *, fixed_hand: bool = False,
-                   aimed: bool = True) -> ContactReadyOutcome:
+                   aimed: bool = True, at_p_s: bool = False) -> ContactReadyOutcome:
         """:meth:`_plan_with_aim` for one hand first (``fixed_hand``: that hand only, its base pose as the fallback;
-        ``aimed`` False: that hand's base pose at once, omega then chosen for it at stage C)."""
+        ``aimed`` False: that hand's base pose at once, omega then chosen for it at stage C; ``at_p_s``: the blade at
+        p_s itself, :meth:`_blade`)."""
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
         self._offset = None
         self._rotation = None
         aimer = self.aimer if self.target is not None else None
         aims_orientation = aimer is not None
-        p_base = self._blade(est, None, hand)
+        p_base = self._blade(est, None, hand, at_p_s=at_p_s)
+        base_kw: dict[str, Any] = {"hand": hand} if fixed_hand else {}  # else the contact-ready planner's choice
         if not aimed:
-            self._a_bases.add((hand, self._blade_at_p_s))
+            self._a_bases.add((hand, at_p_s))
             plan = self._cr_plan(q, p_base, t_budget_s, hand=hand)
-            if aims_orientation and plan.kind != "unreachable":
-                self._offset = (0.0, 0.0)
-                self._rec["aim_offset_rad"] = [0.0, 0.0]
-                self._rec["aim_tries"] = -1
-            return plan
+            return self._at_base(plan) if aims_orientation else plan
         if aimer is None:
-            if fixed_hand:
-                return self._cr_plan(q, p_base, t_budget_s, hand=hand)
-            return self._cr_plan(q, p_base, t_budget_s)
+            return self._cr_plan(q, p_base, t_budget_s, **base_kw)
         w0 = time.perf_counter()
         aims = aimer.aims(est.v0_m_s, est.p_s_m, self.target, k=self.cfg.agent.decision_aim_tries, hand=hand,
                           **self._strike_kw(est))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
-            if fixed_hand:
-                return self._cr_plan(q, p_base, t_budget_s, hand=hand)
-            return self._cr_plan(q, p_base, t_budget_s)
+            return self._cr_plan(q, p_base, t_budget_s, **base_kw)
         R_base = self.contact_ready.rotations[hand]
         last: ContactReadyOutcome | None = None
         for i, a in enumerate(aims):
             if last is not None and self._spent():
                 return last  # the last face's refusal (unreachable): no further face, nor the base pose
             R = offset_rotation(R_base, a.yaw_rad, a.tilt_rad)
-            plan = last = self._cr_plan(q, self._blade(est, R, hand), t_budget_s, hand=hand, rotation=R)
+            plan = last = self._cr_plan(q, self._blade(est, R, hand, at_p_s=at_p_s), t_budget_s, hand=hand, rotation=R)
             if plan.kind != "unreachable":
                 self._offset, self._rotation = a.offset, R
                 self._rec["aim_offset_rad"] = [float(a.yaw_rad), float(a.tilt_rad)]
@@ -764,9 +763,12 @@ class Agent:
         if last is not None and self._spent():
             return last
         if fixed_hand:
-            self._a_bases.add((hand, self._blade_at_p_s))
-        plan = self._cr_plan(q, p_base, t_budget_s, hand=hand) if fixed_hand else \
-            self._cr_plan(q, p_base, t_budget_s)
+            self._a_bases.add((hand, at_p_s))
+        return self._at_base(self._cr_plan(q, p_base, t_budget_s, **base_kw))
+
+    def _at_base(self, plan: ContactReadyOutcome) -> ContactReadyOutcome:
+        """``plan`` at a hand's base pose: when it is not unreachable, the aim's offset is (0, 0) (omega chosen for that
+        pose at stage C)."""
         if plan.kind != "unreachable":
             self._offset = (0.0, 0.0)
             self._rec["aim_offset_rad"] = [0.0, 0.0]
