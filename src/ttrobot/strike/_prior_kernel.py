@@ -162,21 +162,22 @@ def _first_touch(t_rest: float, lead: float, hi_t: float, q: np.ndarray, alpha: 
                  w6: float, T4: float, T5: float, T6: float, g4: float, g5: float, g6: float, F00: float, F01: float,
                  F02: float, F10: float, F11: float, F12: float, F20: float, F21: float, F22: float, Wx: float,
                  Wy: float, Wz: float, lp: float, px: float, py: float, pz: float, vx: float, vy: float, vz: float,
-                 g: float, gap_m: float) -> float:  # pragma: no cover (compiled)
+                 g: float, gap_m: float, gap0: float) -> float:  # pragma: no cover (compiled)
     """Where Newton starts under the whole-table rule: the first time on a grid from the trigger to ``hi_t`` at which the
     ball has reached the swinging face (linear between the grid's times); ``t_rest`` (the resting face's) when it
     touched before the trigger or never does. From the resting face's time alone Newton strayed for fast swings
-    (the face has turned ~1 rad by t_s at 24 rad/s) and found no contact: the prior's landing at the ball's own side."""
+    (the face has turned ~1 rad by t_s at 24 rad/s) and found no contact: the prior's landing at the ball's own side.
+    ``gap0``: the gap at the trigger (the grid's first time), which the caller has from the resting face's state."""
     dt = (hi_t + lead) / _SCAN
-    t_prev, g_prev = -lead, 0.0
-    for k in range(_SCAN + 1):
+    if gap0 <= 0.0:
+        return t_rest
+    t_prev, g_prev = -lead, gap0
+    for k in range(1, _SCAN + 1):
         t = -lead + k * dt
         Px, Py, Pz, Nx, Ny, Nz, _, _, _ = _state(t, lead, q, alpha, w4, w5, w6, T4, T5, T6, g4, g5, g6, F00, F01, F02,
                                                  F10, F11, F12, F20, F21, F22, Wx, Wy, Wz, lp)
         gap = _dot(px + vx * t - Px, py + vy * t - Py, pz + vz * t - 0.5 * g * (t * t) - Pz, Nx, Ny, Nz) - gap_m
         if gap <= 0.0:
-            if k == 0:
-                return t_rest
             return t_prev + (t - t_prev) * g_prev / (g_prev - gap)
         t_prev, g_prev = t, gap
     return t_rest
@@ -265,8 +266,11 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
                     g0 = gap_m - _dot(px - Px, py - Py, pz - Pz, Nx, Ny, Nz)
                 t_c = _clip(g0 / (vn0 if vn0 < -1e-3 else -1e-3), lo_t, hi_t)
                 if shifted:  # the swing meets the ball before that: Newton from the scan's first touch
+                    t0 = -lead  # the scan's first time, where this state is (at rest until the trigger)
+                    gap0 = _dot(px + vx * t0 - Px, py + vy * t0 - Py, pz + vz * t0 - 0.5 * g * (t0 * t0) - Pz,
+                                Nx, Ny, Nz) - gap_m
                     t_c = _first_touch(t_c, lead, hi_t, q, alpha, w4, w5, w6, T4, T5, T6, g4, g5, g6, F00, F01, F02, F10,
-                                       F11, F12, F20, F21, F22, Wx, Wy, Wz, lp, px, py, pz, vx, vy, vz, g, gap_m)
+                                       F11, F12, F20, F21, F22, Wx, Wy, Wz, lp, px, py, pz, vx, vy, vz, g, gap_m, gap0)
                 continue
             if it == n_newton + 1:
                 break  # the state at the contact time

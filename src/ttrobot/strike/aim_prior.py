@@ -31,6 +31,7 @@ scores ~800 actions in a few milliseconds.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -193,7 +194,7 @@ class StrikePrior:
         A = _c(A)
         n = len(A)
         v, p = _c(np.atleast_2d(v_in)), _c(np.atleast_2d(p_s))
-        adv = self._advance(advance_s)
+        adv = self._own_advance if advance_s is None else self._advance(advance_s)
         has_q = q_cr is not None or self._orientation_held(p, A)
         if q_cr is None and has_q:  # stage C: the orientation is held (one IK for all)
             R0 = self.rotations(A[:1, 0], A[:1, 1])[0]
@@ -202,11 +203,21 @@ class StrikePrior:
         Q = _c(np.atleast_2d(q_cr)) if q_cr is not None else _NO_Q
         if any(len(x) not in (1, n) for x in (v, p, Q, adv)) or A.shape[1:] != (5,):
             raise ValueError(f"the prior's rows: v_in {v.shape}, p_s {p.shape}, q_cr {Q.shape} must have 1 or {n} rows, A (n, 5)")
+        return prior_batch(v, p, A, Q, has_q, *self._arm_args, a4, a56, e, kt, _NEWTON, adv, self.blade_z_min_m,
+                           self.blade_drop_m)[:n]
+
+    @cached_property
+    def _arm_args(self) -> tuple[Any, ...]:
+        """The compiled batch's arguments that depend on the world alone (made once: a decision calls it thrice)."""
         k = self.kin
-        return prior_batch(v, p, A, Q, has_q, _c(self.R_base), _c(self.q_ref), k._shoulder_arr, k.paddle_offset_m,
-                           k.upper_arm_m, k.forearm_m, k.lower_rad, k.upper_rad, k.continuous, self.lead_s, self.gap_m,
-                           self.g, self.k_lin, self.r, self.x_net_front, self.kappa, a4, a56, e, kt, _NEWTON, adv,
-                           self.blade_z_min_m, self.blade_drop_m)[:n]
+        return (_c(self.R_base), _c(self.q_ref), k._shoulder_arr, k.paddle_offset_m, k.upper_arm_m, k.forearm_m,
+                k.lower_rad, k.upper_rad, k.continuous, self.lead_s, self.gap_m, self.g, self.k_lin, self.r,
+                self.x_net_front, self.kappa)
+
+    @cached_property
+    def _own_advance(self) -> np.ndarray:
+        """This prior's blade rule as the kernel takes it (:meth:`_advance` of None)."""
+        return self._advance(None)
 
     def _advance(self, advance_s: np.ndarray | None) -> np.ndarray:
         """Each row's blade rule as the kernel takes it: (m,), -1 where the blade waits at p_s."""
