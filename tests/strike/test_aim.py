@@ -12,7 +12,7 @@ import pytest
 from ttrobot.config import Config
 from ttrobot.data.strike import COLUMNS, strike_table, write_table
 from ttrobot.errors import ModelError, Refusal
-from ttrobot.strike.aim import CARD_FILE, AimPlanner, Ensemble
+from ttrobot.strike.aim import CARD_FILE, AimPlanner
 from ttrobot.strike.striker import truth_source
 
 
@@ -88,25 +88,6 @@ def test_the_model_learns_the_map_and_the_search_inverts_it(aim_cfg: Config, aim
     assert isinstance(w, np.ndarray)
     far = true_landing(v0, ps, np.array([-0.5, 0.0, w[0], w[1]]))
     assert far[1] < 1.0
-
-
-def test_the_search_evaluates_the_networks_stacked_to_the_same_floats(aim_cfg: Config, aim_dir: Path) -> None:
-    # the search scores the landing members and the net model in one stacked pass (StackedMLPs); each output must be
-    # the very floats of that network alone (the decisions are the same, not merely close), at the search's batch sizes
-    planner = AimPlanner.load(aim_dir, aim_cfg)
-    nets = planner.model.members + [planner.net]
-    t0 = nets[0].t
-    rng = np.random.default_rng(3)
-    for n in (1, 5, 64, 65, 256):
-        X = t0["x_mean"] + rng.normal(size=(n, len(t0["x_mean"]))) * t0["x_scale"]
-        got = planner._stack.outputs(X)
-        assert len(got) == len(nets)
-        for g, net in zip(got, nets):
-            np.testing.assert_array_equal(g, net(X))
-        mean, var = Ensemble.mean_var(got[:-1])
-        ref_mean, ref_var = planner.model.spread(X)
-        np.testing.assert_array_equal(mean, ref_mean)
-        np.testing.assert_array_equal(var, ref_var)
 
 
 def test_bad_input_is_refused_not_raised(aim_cfg: Config, aim_dir: Path) -> None:

@@ -111,11 +111,7 @@ class Ensemble:
     def spread(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The mean (n, k) and the members' variance about it summed over the outputs (n,): where they disagree the data
         say little (the search keeps away from there)."""
-        return self.mean_var([m(X) for m in self.members])
-
-    @staticmethod
-    def mean_var(outs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`spread` of the members' outputs."""
+        outs = [m(X) for m in self.members]
         mean = sum(outs[1:], outs[0]) / len(outs)
         var = sum(np.sum((o - mean) ** 2, axis=1) for o in outs) / len(outs)
         return mean, var
@@ -142,55 +138,6 @@ class LandingMLP:
         h = np.tanh(((X - t["x_mean"]) / t["x_scale"]) @ t["W1"] + t["b1"])
         h = np.tanh(h @ t["W2"] + t["b2"])
         return (h @ t["W3"] + t["b3"]) * t["y_scale"] + t["y_mean"]
-
-
-class StackedMLPs:
-    """Several :class:`LandingMLP` of one hidden width evaluated together (the search's hot path): each input
-    normalisation once, the first layers side by side in one matrix product, the second as one batched product, the
-    third batched over the networks of one output width. The same floats as each network alone (each output is the same
-    dot products in the same order: ``tests/strike/test_aim.py`` holds them equal), in a third of the calls."""
-
-    def __init__(self, nets: list[LandingMLP]) -> None:
-        ts = [m.t for m in nets]
-        h = int(ts[0]["W1"].shape[1])
-        if any(t["W1"].shape[1] != h or t["W2"].shape != (h, h) for t in ts):
-            raise ModelError("the aim planner's networks differ in their hidden layers; train it again")
-        groups: list[list[int]] = []  # the networks of one input normalisation (the ensemble's members share theirs)
-        for i, t in enumerate(ts):
-            g = next((g for g in groups if all(np.array_equal(ts[g[0]][k], t[k]) for k in ("x_mean", "x_scale"))), None)
-            if g is None:
-                groups.append([i])
-            else:
-                g.append(i)
-        order = [i for g in groups for i in g]
-        self.h, self.m = h, len(ts)
-        self.layer1: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, slice]] = []
-        for g in groups:
-            col, t0 = h * order.index(g[0]), ts[g[0]]
-            self.layer1.append((t0["x_mean"], t0["x_scale"], np.concatenate([ts[i]["W1"] for i in g], axis=1),
-                                np.concatenate([ts[i]["b1"] for i in g]), slice(col, col + h * len(g))))
-        self.W2 = np.stack([ts[i]["W2"] for i in order])
-        self.b2 = np.stack([ts[i]["b2"] for i in order])[:, None, :]
-        # the output layers by width (a width-1 product is another BLAS routine: batched with its own kind only)
-        self.layer3: list[tuple[list[int], list[int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
-        for k in sorted({int(t["W3"].shape[1]) for t in ts}):
-            idx = [i for i in range(len(ts)) if ts[i]["W3"].shape[1] == k]
-            W3, b3, ys, ym = (np.stack([ts[i][name] for i in idx]) for name in ("W3", "b3", "y_scale", "y_mean"))
-            self.layer3.append((idx, [order.index(i) for i in idx], W3, b3[:, None, :], ys[:, None, :], ym[:, None, :]))
-
-    def outputs(self, X: np.ndarray) -> list[np.ndarray]:
-        """Each network's output (n, its k) for rows ``X`` (n, d), in the order the networks were given."""
-        H = np.empty((len(X), self.m * self.h))
-        for mean, scale, W1, b1, cols in self.layer1:
-            H[:, cols] = ((X - mean) / scale) @ W1 + b1
-        np.tanh(H, out=H)
-        H3 = np.tanh(H.reshape(len(X), self.m, self.h).transpose(1, 0, 2) @ self.W2 + self.b2)
-        out: list[np.ndarray] = [np.empty(0)] * self.m
-        for idx, rows, W3, b3, ys, ym in self.layer3:
-            Y = (H3[rows] @ W3 + b3) * ys + ym
-            for j, i in enumerate(idx):
-                out[i] = Y[j]
-        return out
 
 
 def feature_set_for(cfg: Config) -> str:
@@ -303,8 +250,6 @@ class AimPlanner:
         # a feature the estimator does not give (the paper's estimator has no v_s, no spin) is its training mean
         self._fill = np.asarray(self.model.members[0].t["x_mean"][:len(self.features)], float)
         self.net = LandingMLP({k[4:]: v for k, v in tensors.items() if k.startswith("net_")})
-        self._stack = StackedMLPs(self.model.members + [self.net])
-        """The landing members and the net model in one pass (the search's: :meth:`predict`)."""
         box = card["action_box"]
         self.lo = np.array(box["low"], float)
         self.hi = np.array(box["high"], float)
@@ -347,10 +292,9 @@ class AimPlanner:
         X[:, nf:nf + na] = A
         X[:, nf + na:] = pri
         out = np.empty((len(A), 4))
-        *landing, net = self._stack.outputs(X)
-        mean, var = Ensemble.mean_var(landing)
+        mean, var = self.model.spread(X)
         out[:, :2] = pri[:, :2] + mean
-        out[:, 2] = pri[:, 2] + net[:, 0]
+        out[:, 2] = pri[:, 2] + self.net(X)[:, 0]
         out[:, 3] = var
         return out
 
