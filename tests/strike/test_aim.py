@@ -90,6 +90,20 @@ def test_the_model_learns_the_map_and_the_search_inverts_it(aim_cfg: Config, aim
     assert far[1] < 1.0
 
 
+def test_the_search_runs_the_networks_in_float32_within_micrometres(aim_cfg: Config, aim_dir: Path) -> None:
+    # the search's form of each network (LandingMLP.fast: float32, the normalisation folded into the weights) must give
+    # the landings of the exact float64 form to within rounding (a wrong fold would be off by centimetres or more)
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    t0 = planner.model.members[0].t
+    X = t0["x_mean"] + np.random.default_rng(3).normal(size=(256, len(t0["x_mean"]))) * 2.0 * t0["x_scale"]
+    for net in planner.model.members + [planner.net]:
+        fast = net.fast(X.astype(np.float32))
+        assert fast.dtype == np.float32
+        assert float(np.max(np.abs(fast - net(X)))) < 2e-5
+    (m_fast, v_fast), (m_ref, v_ref) = planner.model.spread(X.astype(np.float32), fast=True), planner.model.spread(X)
+    assert float(np.max(np.abs(m_fast - m_ref))) < 2e-5 and float(np.max(np.abs(v_fast - v_ref))) < 1e-6
+
+
 def test_bad_input_is_refused_not_raised(aim_cfg: Config, aim_dir: Path) -> None:
     planner = AimPlanner.load(aim_dir, aim_cfg)
     v0, ps = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22])

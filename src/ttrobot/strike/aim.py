@@ -108,10 +108,10 @@ class Ensemble:
     def __call__(self, X: np.ndarray) -> np.ndarray:
         return self.spread(X)[0]
 
-    def spread(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def spread(self, X: np.ndarray, *, fast: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The mean (n, k) and the members' variance about it summed over the outputs (n,): where they disagree the data
-        say little (the search keeps away from there)."""
-        outs = [m(X) for m in self.members]
+        say little (the search keeps away from there). ``fast``: ``X`` float32 through :meth:`LandingMLP.fast` (the search's)."""
+        outs = [m.fast(X) if fast else m(X) for m in self.members]
         mean = sum(outs[1:], outs[0]) / len(outs)
         var = sum(np.sum((o - mean) ** 2, axis=1) for o in outs) / len(outs)
         return mean, var
@@ -132,12 +132,26 @@ class LandingMLP:
 
     def __init__(self, t: dict[str, np.ndarray]) -> None:
         self.t = {k: np.asarray(v, dtype=np.float64) for k, v in t.items()}
+        t = self.t
+        # the search's form (:meth:`fast`): the input normalisation folded into the first layer, the output's scale into
+        # the last, in float32
+        self._fold = tuple(np.ascontiguousarray(a, dtype=np.float32) for a in (
+            t["W1"] / t["x_scale"][:, None], t["b1"] - (t["x_mean"] / t["x_scale"]) @ t["W1"], t["W2"], t["b2"],
+            t["W3"] * t["y_scale"], t["b3"] * t["y_scale"] + t["y_mean"]))
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         t = self.t
         h = np.tanh(((X - t["x_mean"]) / t["x_scale"]) @ t["W1"] + t["b1"])
         h = np.tanh(h @ t["W2"] + t["b2"])
         return (h @ t["W3"] + t["b3"]) * t["y_scale"] + t["y_mean"]
+
+    def fast(self, X: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` for float32 rows ``X``, in float32 (the precision the network was trained in, its weights'
+        as stored) with the normalisation and the output's scale folded into the weights: the search's form, about twice
+        as fast at its 64-256 rows (numpy's element-wise work halves), within a few micrometres of :meth:`__call__` on a
+        landing (a test)."""
+        W1, b1, W2, b2, W3, b3 = self._fold
+        return np.tanh(np.tanh(X @ W1 + b1) @ W2 + b2) @ W3 + b3
 
 
 def feature_set_for(cfg: Config) -> str:
@@ -287,14 +301,14 @@ class AimPlanner:
         ball ``ctx`` (its features, then the incoming velocity (3,) and p_s (3,)): the physics prior plus the learned residuals."""
         nf, na = len(self.features), len(ACTIONS)
         pri = self.prior(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A)
-        X = np.empty((len(A), nf + na + len(PRIOR_OUTPUTS)))
+        X = np.empty((len(A), nf + na + len(PRIOR_OUTPUTS)), dtype=np.float32)  # the networks' fast form (float32)
         X[:, :nf] = ctx[:nf]
         X[:, nf:nf + na] = A
         X[:, nf + na:] = pri
         out = np.empty((len(A), 4))
-        mean, var = self.model.spread(X)
+        mean, var = self.model.spread(X, fast=True)
         out[:, :2] = pri[:, :2] + mean
-        out[:, 2] = pri[:, 2] + self.net(X)[:, 0]
+        out[:, 2] = pri[:, 2] + self.net.fast(X)[:, 0]
         out[:, 3] = var
         return out
 
