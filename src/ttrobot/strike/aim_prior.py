@@ -203,8 +203,9 @@ class StrikePrior:
         Q = _c(np.atleast_2d(q_cr)) if q_cr is not None else _NO_Q
         if any(len(x) not in (1, n) for x in (v, p, Q, adv)) or A.shape[1:] != (5,):
             raise ValueError(f"the prior's rows: v_in {v.shape}, p_s {p.shape}, q_cr {Q.shape} must have 1 or {n} rows, A (n, 5)")
-        return prior_batch(v, p, A, Q, has_q, *self._arm_args, a4, a56, e, kt, _NEWTON, adv, self.blade_z_min_m,
-                           self.blade_drop_m)[:n]
+        kernel: Any = prior_batch  # (numba's dispatcher is typed for its own arguments, not a star of them)
+        return kernel(v, p, A, Q, has_q, *self._arm_args, a4, a56, e, kt, _NEWTON, adv, self.blade_z_min_m,
+                      self.blade_drop_m)[:n]
 
     @cached_property
     def _arm_args(self) -> tuple[Any, ...]:
