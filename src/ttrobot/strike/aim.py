@@ -16,7 +16,8 @@ action lands in one place), and inverts it by search when it decides:
   (v0, p_s[, the ball at the plane], action, the prior's landing and net height) -> the landing's residual from the
   prior (x, y), trained
   in PyTorch on the strike data (which vary both; :mod:`ttrobot.strike.aim_train`) and run in
-  numpy here (the search in float32, the precision it was trained in: :meth:`LandingMLP.fast`); its weights are safetensors beside a JSON card (no code runs on load);
+  numpy here (the search in float32, the precision it was trained in: :meth:`LandingMLP.fast`); its weights are
+  safetensors beside a JSON card (no code runs on load);
 * a **net clearance model** (the same MLP, over every strike that reached the net, those that
   touched it too) predicts how high the ball's centre passes the net's front plane, which the
   landing model, trained on balls that came down clear, cannot say;
