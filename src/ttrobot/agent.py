@@ -73,6 +73,13 @@ class _LatePlan:
     kind: Literal["ok"] = "ok"
 
 
+def _no_face(detail: str) -> ContactReadyOutcome:
+    """Stage A's ``unreachable`` for a hand whose aimed faces are all out of reach when its base pose is not asked for."""
+    from ttrobot.planning.contact_ready import StepTimes, Unreachable  # noqa: PLC0415
+
+    return Unreachable("no_aimed_face", detail, StepTimes())
+
+
 def ready_pose(cfg: Config) -> np.ndarray:
     """The pose the agent waits for a ball in: ``[agent] whole_table_ready_q_rad`` under the whole-table launcher,
     ``ready_q_rad`` (the paper's) otherwise. IK branches are chosen nearest the current joints; the strike data's
@@ -650,22 +657,9 @@ class Agent:
             # the first hand's aimed move cannot arrive in time (the whole-table launcher): an aimed face can cost
             # ~0.1 s of wrist turn, and the other hand's move may be shorter; the first of these in time is taken
             keep = self._snapshot(plan)
-            # last, the base poses with the blade at p_s itself (not where the ball meets the face: for a fast low
-            # ball rising at the window's floor that point is lower, a longer move; measured: README "The whole table")
-            for hand, aimed, label, at_p_s in ((first, False, "base pose", False), (second, True, "other hand", False),
-                                               (second, False, "other hand, base pose", False),
-                                               (first, False, "base pose at p_s", True),
-                                               (second, False, "other hand, base pose at p_s", True)):
-                if (at_p_s and self._advance_s < 0.0) or self._spent():
-                    break
-                if not aimed and (hand, at_p_s) in self._a_bases:
-                    continue  # the other hand's aimed search ended at this base pose already: the same plan again
-                other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed, at_p_s=at_p_s)
-                if self._in_time(other, t_budget_s):
-                    self._rec["late_fallback"] = label
-                    if at_p_s:
-                        self._blade_pinned = True  # the corrections keep the blade at p_s too
-                    return other
+            got = self._late_fallback(q, est, t_budget_s, first, second)
+            if got is not None:
+                return got
             plan = self._restore(keep)
         elif self._rec.get("aim_tries") == -1 and plan.kind != "unreachable" and self.target is not None \
                 and getattr(self.contact_ready, "hand_by_time", False):
@@ -673,12 +667,61 @@ class Agent:
             # would strike at its base pose, wherever that sends the ball; the other hand's aimed face, when reachable
             # and in time, aims (the whole-table launcher: measured, README "The whole table")
             keep = self._snapshot(plan)
-            other = plan if self._spent() else self._plan_hand(q, est, t_budget_s, second, fixed_hand=True)
+            other = plan if self._spent() else self._plan_hand(q, est, t_budget_s, second, fixed_hand=True,
+                                                               base_fallback=False)
             if other is not plan and self._rec.get("aim_tries", -1) > 0 and self._in_time(other, t_budget_s):
                 self._rec["unreachable_fallback"] = "other hand"
                 return other
             plan = self._restore(keep)
         return plan
+
+    def _late_fallback(self, q: np.ndarray, est: Estimate, t_budget_s: float, first: Hand,
+                       second: Hand) -> ContactReadyOutcome | None:
+        """Stage A's fallbacks when the first hand's aimed move is too late (the whole-table launcher): the first of
+        them in time, in this order of preference -- the first hand's base pose, the other hand's aimed face, its base
+        pose, then the base poses with the blade at p_s itself (not where the ball meets the face: for a fast low ball
+        rising at the window's floor that point is lower, a longer move; measured: README "The whole table") -- or None.
+
+        The cheap ones are planned first: a base pose is one plan (~0.5 ms of CPU), an aimed face an aim search too
+        (~2 ms). So the other hand's aimed face is searched for right after its base pose proves in time (the face
+        preferred, the base pose kept for when it is not), else only last: its base pose late, its aimed face is
+        rarely in time (a face differs from the base pose by up to ~0.02 s of move, measured). Without an aiming
+        strike planner the other hand's "aimed" move is its base pose."""
+        aiming = self.aimer is not None and self.target is not None
+        cands = [(first, False, "base pose", False),
+                 (second, not aiming, "other hand, base pose" if aiming else "other hand", False),
+                 (first, False, "base pose at p_s", True), (second, False, "other hand, base pose at p_s", True)]
+        searched = not aiming
+        for hand, aimed, label, at_p_s in cands:
+            if (at_p_s and self._advance_s < 0.0) or self._spent():
+                break
+            if not aimed and (hand, at_p_s) in self._a_bases:
+                continue  # the same plan again
+            other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed, at_p_s=at_p_s)
+            if not self._in_time(other, t_budget_s):
+                continue
+            if not searched and hand is second and not at_p_s:
+                searched = True
+                base = self._snapshot(other)
+                face = self._other_face(q, est, t_budget_s, second)
+                if face is not None:
+                    return face
+                other = self._restore(base)
+            self._rec["late_fallback"] = label
+            if at_p_s:
+                self._blade_pinned = True  # the corrections keep the blade at p_s too
+            return other
+        return None if searched else self._other_face(q, est, t_budget_s, second)
+
+    def _other_face(self, q: np.ndarray, est: Estimate, t_budget_s: float, hand: Hand) -> ContactReadyOutcome | None:
+        """The late fallback's aimed face of ``hand`` (its base pose is planned on its own): the plan when in time."""
+        if self._spent():
+            return None
+        face = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, base_fallback=False)
+        if not self._in_time(face, t_budget_s):
+            return None
+        self._rec["late_fallback"] = "other hand"
+        return face
 
     def _snapshot(self, plan: ContactReadyOutcome) -> tuple[ContactReadyOutcome, Any, Any, dict[str, Any]]:
         """Stage A's choice so far (the plan, its aim offset and rotation, the record), to fall back on."""
@@ -722,10 +765,11 @@ class Agent:
         return self.contact_ready.plan(q, p, t_budget_s, **kw)
 
     def _plan_hand(self, q: np.ndarray, est: Estimate, t_budget_s: float, hand: Hand, *, fixed_hand: bool = False,
-                   aimed: bool = True, at_p_s: bool = False) -> ContactReadyOutcome:
+                   aimed: bool = True, at_p_s: bool = False, base_fallback: bool = True) -> ContactReadyOutcome:
         """:meth:`_plan_with_aim` for one hand first (``fixed_hand``: that hand only, its base pose as the fallback;
         ``aimed`` False: that hand's base pose at once, omega then chosen for it at stage C; ``at_p_s``: the blade at
-        p_s itself, :meth:`_blade`)."""
+        p_s itself, :meth:`_blade`; ``base_fallback`` False: no base pose when no aimed face is reachable, the caller
+        plans it on its own, an ``unreachable`` answer instead)."""
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
         self._offset = None
@@ -745,6 +789,8 @@ class Agent:
                           **self._strike_kw(est))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
+            if not base_fallback:
+                return _no_face(aims.detail)
             return self._cr_plan(q, p_base, t_budget_s, **base_kw)
         R_base = self.contact_ready.rotations[hand]
         last: ContactReadyOutcome | None = None
@@ -760,8 +806,10 @@ class Agent:
                 self._rec["aim_predicted_pL_m"] = [float(x) for x in a.predicted_pL_m]
                 return plan
         # no aimed orientation is reachable here: a hand's base pose (omega then chosen for it at stage C)
-        if last is not None and self._spent():
+        if last is not None and (self._spent() or not base_fallback):
             return last
+        if not base_fallback:
+            return _no_face("the aim planner yielded no face")
         if fixed_hand:
             self._a_bases.add((hand, at_p_s))
         return self._at_base(self._cr_plan(q, p_base, t_budget_s, **base_kw))

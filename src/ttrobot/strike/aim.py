@@ -304,7 +304,10 @@ class AimPlanner:
         d = pred[:, :2] - target
         low = np.maximum(self._z_net_min - pred[:, 2], 0.0)
         reg = np.sum(((A - self.center) / self.half) ** 2, axis=1)
-        return np.sum(d * d, axis=1) + _NET_COST * low * low + _SPREAD_COST * pred[:, 3] + _TIE_COST_M2 * reg, pred[:, :2]
+        c = np.sum(d * d, axis=1) + _NET_COST * low * low + _SPREAD_COST * pred[:, 3] + _TIE_COST_M2 * reg
+        # an action the prior finds no landing for (NaN: the reflected ball never comes down) is the worst, never the
+        # argmin: np.argmin returns a NaN's index, and a refinement step holding one kept none of its finite actions
+        return np.where(np.isfinite(c), c, np.inf), pred[:, :2]
 
     def _refine(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, free: np.ndarray, cost: float,
                 pred: np.ndarray, steps: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
