@@ -228,7 +228,8 @@ class Agent:
 
             self._flight = FlightModel.from_config(self.cfg)
         R = self.contact_ready.rotations[hand or Hand.FOREHAND] if rotation is None else rotation
-        return blade_target(self.cfg, self._flight, est.v0_m_s, p_s, getattr(est, "p0_m", None), np.asarray(R)[:, 2])
+        return blade_target(self.cfg, self._flight, est.v0_m_s, p_s, getattr(est, "p0_m", None), np.asarray(R)[:, 2],
+                            getattr(est, "v_s_m_s", None))
 
     def warm_up(self) -> None:
         """Run the decision's code once on a nominal ball (the strike window's centre, a target at the middle of the
@@ -295,6 +296,8 @@ class Agent:
         self._a_plans = 0
         """Stage A: the contact-ready plans tried (each aimed face, each fallback)."""
         self._a_bases: set[tuple[Hand, bool]] = set()
+        self._a_fastest: tuple[float, Any, str | None, bool] | None = None
+        """Stage A's late fallbacks: the fastest too-late move tried (duration, snapshot, label, blade at p_s)."""
         """Stage A: the hands whose base pose was planned (blade at p_s or not): the same plan is not made twice."""
         self._a_cut: str | None = None
         """Why stage A stopped trying candidates (:meth:`_spent`): ``plans`` (the count cap), ``time`` (the guard)."""
@@ -611,8 +614,8 @@ class Agent:
             self._rec["over_budget"] = True
         if plan.kind == "too_late" and self.tracks and self._tau_correct is not None:
             plan = self._torque_timed(plan)
-        if plan.kind == "too_late" and self.tracks and \
-                plan.duration_s <= float(est.t_s) - t_go - self.cfg.agent.tracking_arrival_margin_s:
+        if plan.kind == "too_late" and self.tracks and plan.duration_s <= float(est.t_s) - t_go - min(
+                self.cfg.agent.tracking_arrival_margin_s, self._last_resort_margin_s or np.inf):
             # the tracking agent fixes its strike late from the latest estimate: it needs the arm in place
             # only tracking_arrival_margin_s before the ball, not the planner's arrival margin
             plan = _LatePlan(plan.trajectory, plan.trajectory.q_end, plan.duration_s, plan.hand)
@@ -657,10 +660,20 @@ class Agent:
             # the first hand's aimed move cannot arrive in time (the whole-table launcher): an aimed face can cost
             # ~0.1 s of wrist turn, and the other hand's move may be shorter; the first of these in time is taken
             keep = self._snapshot(plan)
+            self._a_fastest = None
+            self._note_late(plan, None, False)
             got = self._late_fallback(q, est, t_budget_s, first, second)
             if got is not None:
                 return got
             plan = self._restore(keep)
+            lr, fast = self._last_resort_margin_s, self._a_fastest
+            if lr > 0.0 and fast is not None and not self._late(fast[1][0], t_budget_s, lr):
+                # no move arrives by the tracking margin: the fastest tried, when it arrives by the last resort's (the
+                # strike velocity is fixed 51 ms before the ball; a refused ball is lost for sure). Measured: README
+                plan = self._restore(fast[1])
+                self._rec["late_fallback"] = "last resort" + ("" if fast[2] is None else f": {fast[2]}")
+                if fast[3]:
+                    self._blade_pinned = True
         elif self._rec.get("aim_tries") == -1 and plan.kind != "unreachable" and self.target is not None \
                 and getattr(self.contact_ready, "hand_by_time", False):
             # no aimed face of the first hand is reachable here (near its reach, e.g. a forehand at y ~0.45 m): it
@@ -699,6 +712,7 @@ class Agent:
                 continue  # the same plan again
             other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed, at_p_s=at_p_s)
             if not self._in_time(other, t_budget_s):
+                self._note_late(other, label, at_p_s)
                 continue
             if not searched and hand is second and not at_p_s:
                 searched = True
@@ -719,6 +733,7 @@ class Agent:
             return None
         face = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, base_fallback=False)
         if not self._in_time(face, t_budget_s):
+            self._note_late(face, "other hand", False)
             return None
         self._rec["late_fallback"] = "other hand"
         return face
@@ -738,11 +753,25 @@ class Agent:
         """A fallback's plan that arrives in time for this agent (:meth:`_late`)."""
         return plan.kind == "ok" or (plan.kind == "too_late" and not self._late(plan, t_budget_s))
 
-    def _late(self, plan: ContactReadyOutcome, t_budget_s: float) -> bool:
-        """Too late for this agent: the planner's arrival margin, or the tracking agent's (smaller) one when it tracks."""
+    def _late(self, plan: ContactReadyOutcome, t_budget_s: float, margin_s: float | None = None) -> bool:
+        """Too late for this agent: the planner's arrival margin, or the tracking agent's (smaller) one when it tracks
+        (``margin_s``: another one, the last resort's)."""
         if plan.kind != "too_late":
             return False
-        return not (self.tracks and plan.duration_s <= t_budget_s - self.cfg.agent.tracking_arrival_margin_s)
+        m = self.cfg.agent.tracking_arrival_margin_s if margin_s is None else margin_s
+        return not (self.tracks and plan.duration_s <= t_budget_s - m)
+
+    @property
+    def _last_resort_margin_s(self) -> float:
+        """``[agent] whole_table_last_resort_margin_s`` under the whole-table launcher (0: off; always off otherwise)."""
+        if self.cfg.launcher.mode != "whole_table":
+            return 0.0
+        return float(self.cfg.agent.whole_table_last_resort_margin_s)
+
+    def _note_late(self, plan: ContactReadyOutcome, label: str | None, at_p_s: bool) -> None:
+        """Stage A: keep the fastest too-late move tried so far (its snapshot), for the last resort."""
+        if plan.kind == "too_late" and (self._a_fastest is None or plan.duration_s < self._a_fastest[0]):
+            self._a_fastest = (float(plan.duration_s), self._snapshot(plan), label, at_p_s)
 
     def _spent(self) -> bool:
         """Stage A tries no further candidate (aimed face or fallback): ``decision_max_plans`` plans are made (the count
@@ -861,6 +890,8 @@ class Agent:
         kw = self._ball_at_plane(est)
         if getattr(self.strike_planner, "aims_orientation", False):
             kw["p0_m"] = getattr(est, "p0_m", None)
+            # the prior's incoming ball where its flight from p0 never reaches the plane (incoming_velocity)
+            kw.setdefault("v_s_m_s", getattr(est, "v_s_m_s", None))
         return kw
 
     def _ball_at_plane(self, est: Estimate) -> dict[str, Any]:

@@ -260,3 +260,49 @@ def test_a_model_whose_strikes_placed_the_blade_otherwise_is_refused_on_the_whol
         else:
             with pytest.raises(ModelError, match="whole-table rule"):
                 AimPlanner.load(d, whole)
+
+
+def test_a_ball_the_prior_cannot_fly_to_the_plane_takes_the_estimators_velocity_there(aim_cfg: Config, aim_dir: Path) -> None:
+    # a slow ball whose flight from the first sample bounces twice before the plane (the bounce model's rebound of a
+    # filtered pre-bounce flight can stall where the ball itself, seen after the bounce, still crosses)
+    from ttrobot.physics.shooting import FlightModel
+
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    v0, ps, p0, target = np.array([-0.3, 0.0, 0.0]), np.array([0.4, 0.75, 0.22]), np.array([2.7, 0.75, 0.55]), np.array([2.0, 0.8])
+    assert not np.all(np.isfinite(FlightModel.from_config(aim_cfg).fly(p0, v0).crossing_v_m_s))
+    r = planner.aims(v0, ps, target, p0_m=p0)
+    assert isinstance(r, Refusal) and r.reason == "bad_input"  # no incoming velocity known: refused, as before
+    v_s = np.array([-4.0, 0.0, 1.0])
+    aims = planner.aims(v0, ps, target, p0_m=p0, v_s_m_s=v_s)
+    assert not isinstance(aims, Refusal)
+    a = next(aims)
+    assert np.all(np.isfinite(a.omega_rad_s)) and np.all(np.isfinite(a.predicted_pL_m))
+    np.testing.assert_array_equal(planner.incoming(v0, ps, p0, v_s), v_s)
+    w = planner.try_plan(v0, ps, target, offset=a.offset, p0_m=p0, v_s_m_s=v_s)
+    assert isinstance(w, np.ndarray) and np.all(np.isfinite(w))
+    # a malformed or non-finite v_s is no answer: the refusal stands
+    for bad in (np.array([np.nan, 0.0, 1.0]), [1.0, 2.0]):
+        r = planner.try_plan(v0, ps, target, p0_m=p0, v_s_m_s=bad)
+        assert isinstance(r, Refusal) and r.reason == "bad_input"
+
+
+def test_an_action_with_no_landing_is_never_the_choice(aim_cfg: Config, aim_dir: Path) -> None:
+    # the prior finds no landing for some actions (NaN); np.argmin picks a NaN, and a refinement holding one kept none of
+    # its finite actions: the searches must go round them
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    real = planner.predict
+
+    def predict(ctx: np.ndarray, A: np.ndarray) -> np.ndarray:
+        out = real(ctx, A)
+        out[::3] = np.nan  # every third action, the best of the coarse set among them
+        return out
+
+    planner.predict = predict  # type: ignore[method-assign]
+    v0, ps, target = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22]), np.array([2.0, 0.8])
+    aims = planner.aims(v0, ps, target)
+    assert not isinstance(aims, Refusal)
+    a = next(aims)
+    assert np.all(np.isfinite(a.predicted_pL_m)) and float(np.hypot(*(a.predicted_pL_m - target))) < 0.05
+    b = planner.try_aim(v0, ps, target)
+    assert not isinstance(b, Refusal) and np.all(np.isfinite(b.predicted_pL_m))
+    assert float(np.hypot(*(b.predicted_pL_m - target))) < 0.05

@@ -324,19 +324,21 @@ class AimPlanner:
         w = np.clip(a[2:5], -self._vmax, self._vmax)
         return Aim(float(a[0]), float(a[1]), w, np.asarray(pred, float).copy())
 
-    def incoming(self, v0: np.ndarray, p_s: np.ndarray, p0: Any) -> np.ndarray:
+    def incoming(self, v0: np.ndarray, p_s: np.ndarray, p0: Any, v_s: Any = None) -> np.ndarray:
         """The ball's velocity at the plane (3,): the world's flight model from the first camera sample ``p0`` with v0
-        (kept for the next call with the same ball: stage C asks again); without ``p0``, from the launcher's x (see
-        :func:`ttrobot.strike.aim_prior.incoming_velocity`)."""
+        (kept for the next call with the same ball: stage C asks again); without ``p0``, from the launcher's x; the
+        estimator's ``v_s`` where that flight never crosses (see :func:`ttrobot.strike.aim_prior.incoming_velocity`)."""
         key = tuple(float(x) for x in v0) + tuple(float(x) for x in p_s) + \
-            (() if p0 is None else tuple(float(x) for x in np.asarray(p0, float).reshape(3)))
+            (() if p0 is None else tuple(float(x) for x in np.asarray(p0, float).reshape(3))) + \
+            (() if v_s is None else tuple(float(x) for x in np.asarray(v_s, float).ravel()))
         if key != self._v_in_key:
             if self._flight is None:
                 from ttrobot.physics.shooting import FlightModel
 
                 self._flight = FlightModel.from_config(self.cfg)
             x0 = float(np.mean(self.cfg.launcher.x_m))
-            self._v_in = incoming_velocity(self._flight, v0, p_s, None if p0 is None else np.asarray(p0, float).reshape(3), x0)
+            self._v_in = incoming_velocity(self._flight, v0, p_s, None if p0 is None else np.asarray(p0, float).reshape(3), x0,
+                                           None if v_s is None else np.asarray(v_s, float))
             self._v_in_key = key
         return self._v_in
 
@@ -385,7 +387,13 @@ class AimPlanner:
                 return Refusal("bad_input", f"the first camera sample p0 {p0!r} must be a finite vector of 3 (m)")
             if not np.all(np.isfinite(p0)):
                 return Refusal("bad_input", f"the first camera sample p0 {p0!r} must be a finite vector of 3 (m)")
-        vin = self.incoming(v, p, p0)
+        vs = None  # the estimator's velocity at the plane, where the flight from p0 never crosses (a finite 3-vector or unused)
+        if v_s is not None:
+            try:
+                vs = np.asarray(v_s, float).reshape(3)
+            except (TypeError, ValueError):
+                vs = None
+        vin = self.incoming(v, p, p0, vs if vs is not None and np.all(np.isfinite(vs)) else None)
         if not np.all(np.isfinite(vin)):
             return Refusal("bad_input", f"the ball of v0 {v.tolist()} never reaches the striking plane in the flight model")
         # the model's features, then the prior's ball: its incoming velocity and p_s

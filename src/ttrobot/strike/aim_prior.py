@@ -375,29 +375,41 @@ def blade_point(p_s: np.ndarray, v_in: np.ndarray, normal: np.ndarray, gap_m: fl
 
 
 def blade_target(cfg: Config, flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: np.ndarray | None,
-                 normal: np.ndarray) -> np.ndarray:
+                 normal: np.ndarray, v_s: np.ndarray | None = None) -> np.ndarray:
     """Where the blade's centre waits for this ball with the face's ``normal`` (3,), by this config's rule
     (:func:`blade_point`, :func:`contact_advance_s`): the incoming velocity flown as the aim planner's prior flies it
     (:func:`incoming_velocity`, from the first camera sample ``p0`` with v0), so the strike data, the agent and the
-    prior place it alike. p_s itself under the narrow launcher, or when the flight never reaches the plane."""
+    prior place it alike (``v_s``: as there, the estimator's own velocity at the plane when that flight never reaches
+    it). p_s itself under the narrow launcher, or when no incoming velocity is known."""
     p = np.asarray(p_s, float).reshape(3)
     adv = contact_advance_s(cfg)
     if adv < 0.0:
         return p
     v = incoming_velocity(flight, np.asarray(v0, float).reshape(3), p, None if p0 is None else np.asarray(p0, float).reshape(3),
-                          float(np.mean(cfg.launcher.x_m)))
+                          float(np.mean(cfg.launcher.x_m)), v_s)
     if not np.all(np.isfinite(v)):
         return p
     return blade_point(p, v, np.asarray(normal, float).reshape(3), cfg.ball.radius_m + cfg.arm.blade_thickness_m / 2, adv,
                        cfg.strike_window.z_min_m, cfg.strike.whole_table_contact_drop_m)
 
 
-def incoming_velocity(flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: np.ndarray | None, x0_m: float) -> np.ndarray:
+def incoming_velocity(flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: np.ndarray | None, x0_m: float,
+                      v_s: np.ndarray | None = None) -> np.ndarray:
     """The ball's velocity where it crosses the plane (3,), flown by the world's flight model from the first camera sample
     ``p0`` with ``v0`` (NaN if it never crosses). Without ``p0`` (a caller that has only v0 and p_s) the flight starts at
-    x = ``x0_m`` at the height and side that bring it through p_s (a few secant steps)."""
+    x = ``x0_m`` at the height and side that bring it through p_s (a few secant steps).
+
+    ``v_s``: the estimator's own velocity at the plane (a tracking estimate's ``v_s_m_s``), the answer when the flight from
+    ``p0`` never crosses: a slow ball after the bounce (v_x ~ -0.1 m/s at the plane) that the samples after the bounce
+    bring to the plane while the bounce model's rebound from the filtered pre-bounce flight stalls before it, or bounces
+    twice (measured: 2 of 1000 whole-table throws refused ``bad_input`` at stage C, the arm in place)."""
     if p0 is not None:
-        return np.asarray(flight.fly(p0, v0).crossing_v_m_s, float)
+        v = np.asarray(flight.fly(p0, v0).crossing_v_m_s, float)
+        if v_s is not None and not np.all(np.isfinite(v)):
+            vs = np.asarray(v_s, float).reshape(3)
+            if np.all(np.isfinite(vs)):
+                return vs.copy()
+        return v
     y, z = float(p_s[1]), 0.6
     prev: tuple[float, float] | None = None
     fl = flight.fly(np.array([x0_m, y, z]), v0)
