@@ -228,8 +228,12 @@ class Agent:
 
             self._flight = FlightModel.from_config(self.cfg)
         R = self.contact_ready.rotations[hand or Hand.FOREHAND] if rotation is None else rotation
-        return blade_target(self.cfg, self._flight, est.v0_m_s, p_s, getattr(est, "p0_m", None), np.asarray(R)[:, 2],
-                            getattr(est, "v_s_m_s", None))
+        p0, v_s = getattr(est, "p0_m", None), getattr(est, "v_s_m_s", None)
+        # the aim planner's incoming ball, flown once per estimate (the same flight: a correction's re-aim check asks it
+        # too; in lab.toml an RK4 flight in Python, ~1 ms)
+        incoming = getattr(self.aimer, "incoming", None) if p0 is not None else None
+        v_in = None if incoming is None else incoming(np.asarray(est.v0_m_s, float), p_s, p0, v_s)
+        return blade_target(self.cfg, self._flight, est.v0_m_s, p_s, p0, np.asarray(R)[:, 2], v_s, v_in)
 
     def warm_up(self) -> None:
         """Run the decision's code once on a nominal ball (the strike window's centre, a target at the middle of the

@@ -370,3 +370,65 @@ def test_can_wait_answers_as_the_torque_timing_does(whole: tuple[Config, World, 
             assert a == slow._can_wait(0.0, ball, q0)  # type: ignore[arg-type]
             answers.add(a)
     assert answers == {True, False}  # both answers met
+
+
+class _AllLate:
+    """Every move too late by the tracking margin; the backhand's the fastest."""
+
+    hand_by_time = True
+
+    def __init__(self, fore_s: float, back_s: float) -> None:
+        self.fore_s, self.back_s, self.calls = fore_s, back_s, []  # type: ignore[var-annotated]
+        self.rotations = {h: np.eye(3)[:, [1, 2, 0]] for h in Hand}
+
+    def plan(self, q, p, budget, rng=None, *, hand=None, rotation=None):  # type: ignore[no-untyped-def]
+        from ttrobot.planning.contact_ready import StepTimes, TooLate  # noqa: PLC0415
+
+        self.calls.append(hand)
+        d = self.back_s if hand is Hand.BACKHAND else self.fore_s
+        return TooLate(d, budget - 0.12, None, StepTimes(), hand or Hand.FOREHAND)
+
+
+@pytest.mark.parametrize(("back_s", "taken"), [
+    (0.30, True),    # 0.30 <= 0.36 - 0.055: the fastest move tried arrives by the last resort's margin
+    (0.31, False),   # 0.31 > 0.305: refused, too late
+])
+def test_no_move_in_time_takes_the_fastest_by_the_last_resorts_margin(cfg: Config, back_s: float, taken: bool) -> None:
+    import dataclasses  # noqa: PLC0415
+    from types import SimpleNamespace  # noqa: PLC0415
+
+    from ttrobot.agent import Agent  # noqa: PLC0415
+
+    wt, ball = _whole_table_ball(cfg)
+    ball.p_s_m = np.array([0.4, 0.9, 0.3])  # type: ignore[attr-defined]  # the forehand's side: it is tried first
+    assert wt.agent.whole_table_last_resort_margin_s == 0.055
+    crp = _AllLate(0.33, back_s)
+    agent = Agent(wt, SimpleNamespace(tracks=True), crp, SimpleNamespace(), lambda q, qd, qdd: np.zeros(6))  # type: ignore[arg-type]
+    agent.begin(np.zeros(6), None)
+    plan = agent._plan_with_aim(np.zeros(6), ball, 0.36)
+    assert plan.kind == "too_late"
+    assert Hand.BACKHAND in crp.calls  # the other hand was tried (late by the tracking margin: 0.30 > 0.285)
+    if taken:
+        assert plan.hand is Hand.BACKHAND and plan.duration_s == back_s
+        assert agent.record()["late_fallback"] == "last resort: other hand"
+        assert not agent._late(plan, 0.36, agent._last_resort_margin_s)
+    else:  # the first hand's move, refused by the caller (too late by every margin)
+        assert plan.hand is Hand.FOREHAND and "late_fallback" not in agent.record()
+    # off (0), the first hand's move stands: too late
+    off = dataclasses.replace(wt, agent=dataclasses.replace(wt.agent, whole_table_last_resort_margin_s=0.0))
+    a2 = Agent(off, SimpleNamespace(tracks=True), _AllLate(0.33, back_s), SimpleNamespace(), lambda q, qd, qdd: np.zeros(6))  # type: ignore[arg-type]
+    a2.begin(np.zeros(6), None)
+    assert a2._plan_with_aim(np.zeros(6), ball, 0.36).hand is Hand.FOREHAND and a2._last_resort_margin_s == 0.0
+    # under the narrow launcher it is never on
+    narrow = dataclasses.replace(wt, launcher=dataclasses.replace(wt.launcher, mode="ranges"))
+    assert Agent(narrow, SimpleNamespace(tracks=True), crp, SimpleNamespace(),  # type: ignore[arg-type]
+                 lambda q, qd, qdd: np.zeros(6))._last_resort_margin_s == 0.0
+
+
+def test_the_last_resorts_margin_is_at_least_the_strikes_deadline(cfg: Config) -> None:
+    import dataclasses  # noqa: PLC0415
+
+    from ttrobot.errors import ConfigError  # noqa: PLC0415
+
+    with pytest.raises(ConfigError, match="whole_table_last_resort_margin_s"):
+        dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, whole_table_last_resort_margin_s=0.04))

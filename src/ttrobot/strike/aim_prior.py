@@ -375,18 +375,20 @@ def blade_point(p_s: np.ndarray, v_in: np.ndarray, normal: np.ndarray, gap_m: fl
 
 
 def blade_target(cfg: Config, flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: np.ndarray | None,
-                 normal: np.ndarray, v_s: np.ndarray | None = None) -> np.ndarray:
+                 normal: np.ndarray, v_s: np.ndarray | None = None, v_in: np.ndarray | None = None) -> np.ndarray:
     """Where the blade's centre waits for this ball with the face's ``normal`` (3,), by this config's rule
     (:func:`blade_point`, :func:`contact_advance_s`): the incoming velocity flown as the aim planner's prior flies it
     (:func:`incoming_velocity`, from the first camera sample ``p0`` with v0), so the strike data, the agent and the
     prior place it alike (``v_s``: as there, the estimator's own velocity at the plane when that flight never reaches
-    it). p_s itself under the narrow launcher, or when no incoming velocity is known."""
+    it; ``v_in``: that velocity when the caller has flown it already). p_s itself under the narrow launcher, or when no
+    incoming velocity is known."""
     p = np.asarray(p_s, float).reshape(3)
     adv = contact_advance_s(cfg)
     if adv < 0.0:
         return p
-    v = incoming_velocity(flight, np.asarray(v0, float).reshape(3), p, None if p0 is None else np.asarray(p0, float).reshape(3),
-                          float(np.mean(cfg.launcher.x_m)), v_s)
+    v = v_in if v_in is not None else incoming_velocity(
+        flight, np.asarray(v0, float).reshape(3), p, None if p0 is None else np.asarray(p0, float).reshape(3),
+        float(np.mean(cfg.launcher.x_m)), v_s)
     if not np.all(np.isfinite(v)):
         return p
     return blade_point(p, v, np.asarray(normal, float).reshape(3), cfg.ball.radius_m + cfg.arm.blade_thickness_m / 2, adv,
