@@ -767,10 +767,13 @@ class Agent:
 
     @property
     def _last_resort_margin_s(self) -> float:
-        """``[agent] whole_table_last_resort_margin_s`` under the whole-table launcher (0: off; always off otherwise)."""
-        if self.cfg.launcher.mode != "whole_table":
+        """``[agent] whole_table_last_resort_margin_s`` under the whole-table launcher (0: off; always off otherwise), never
+        less than the time before the ball at which the strike velocity is fixed (:meth:`_t_aim`)."""
+        ag = self.cfg.agent
+        if self.cfg.launcher.mode != "whole_table" or ag.whole_table_last_resort_margin_s <= 0.0:
             return 0.0
-        return float(self.cfg.agent.whole_table_last_resort_margin_s)
+        return max(float(ag.whole_table_last_resort_margin_s),
+                   self.cfg.control.strike_lead_s + ag.strike_budget_s + ag.aim_margin_s)
 
     def _note_late(self, plan: ContactReadyOutcome, label: str | None, at_p_s: bool) -> None:
         """Stage A: keep the fastest too-late move tried so far (its snapshot), for the last resort."""

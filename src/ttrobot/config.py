@@ -488,8 +488,9 @@ class AgentConfig:
     tracking_arrival_margin_s: float = num(0.0, 1.0, doc="tracking: the arm is in place this long before the ball")
     whole_table_last_resort_margin_s: float = num(0.0, 1.0, doc="tracking, whole-table launcher: when no move of stage A "
                                                   "arrives by tracking_arrival_margin_s, the fastest tried is taken if it "
-                                                  "arrives this long before the ball (0: off; else at least "
-                                                  "control.strike_lead_s + strike_budget_s + aim_margin_s)")
+                                                  "arrives this long before the ball (0: off; never less than "
+                                                  "control.strike_lead_s + strike_budget_s + aim_margin_s, when the strike "
+                                                  "velocity is fixed)")
     correction_torque_share: float = num(0.0, 1.0, doc="tracking: a correction's sum with the moving trajectory asks at "
                                          "most this share of every motor's peak torque of the arm's own model, within "
                                          "[planning] whole_table_acceleration_cap_rad_s2 (0: the fixed limits, 1.3 x "
@@ -679,13 +680,6 @@ def _check_cross(c: Config) -> None:
         )
     if not sw.z_min_m < sw.z_max_m:
         raise ConfigError(f"strike_window z range [{sw.z_min_m}, {sw.z_max_m}] must be increasing")
-    ag, strike_deadline = c.agent, c.control.strike_lead_s + c.agent.strike_budget_s + c.agent.aim_margin_s
-    if 0.0 < ag.whole_table_last_resort_margin_s < strike_deadline:
-        raise ConfigError(
-            f"agent.whole_table_last_resort_margin_s = {ag.whole_table_last_resort_margin_s!r} must be 0 (off) or at least "
-            f"control.strike_lead_s + agent.strike_budget_s + agent.aim_margin_s = {strike_deadline:.4g} s (the arm in "
-            "place when the strike velocity is fixed)"
-        )
     if c.arm.base_xyz_m[0] >= 0.0:
         raise ConfigError(
             f"arm.base_xyz_m = {list(c.arm.base_xyz_m)} must stand behind the robot's end line (x < 0)"

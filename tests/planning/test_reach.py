@@ -425,10 +425,14 @@ def test_no_move_in_time_takes_the_fastest_by_the_last_resorts_margin(cfg: Confi
                  lambda q, qd, qdd: np.zeros(6))._last_resort_margin_s == 0.0
 
 
-def test_the_last_resorts_margin_is_at_least_the_strikes_deadline(cfg: Config) -> None:
+def test_the_last_resorts_margin_is_never_less_than_the_strikes_deadline(cfg: Config) -> None:
     import dataclasses  # noqa: PLC0415
+    from types import SimpleNamespace  # noqa: PLC0415
 
-    from ttrobot.errors import ConfigError  # noqa: PLC0415
+    from ttrobot.agent import Agent  # noqa: PLC0415
 
-    with pytest.raises(ConfigError, match="whole_table_last_resort_margin_s"):
-        dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, whole_table_last_resort_margin_s=0.04))
+    wt, _ = _whole_table_ball(cfg)
+    low = dataclasses.replace(wt, agent=dataclasses.replace(wt.agent, whole_table_last_resort_margin_s=0.01))
+    agent = Agent(low, SimpleNamespace(tracks=True), _AllLate(0.3, 0.3), SimpleNamespace(), lambda q, qd, qdd: np.zeros(6))  # type: ignore[arg-type]
+    deadline = low.control.strike_lead_s + low.agent.strike_budget_s + low.agent.aim_margin_s
+    assert agent._last_resort_margin_s == pytest.approx(deadline) and deadline > 0.05
