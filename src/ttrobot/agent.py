@@ -301,6 +301,8 @@ class Agent:
         """Stage A: the contact-ready plans tried (each aimed face, each fallback)."""
         self._a_bases: set[tuple[Hand, bool]] = set()
         self._a_fastest: tuple[float, Any, str | None, bool] | None = None
+        self._a_hand_cpu_s = 0.0
+        """Stage A: the CPU time (s) of the first hand's aim search and plan."""
         """Stage A's late fallbacks: the fastest too-late move tried (duration, snapshot, label, blade at p_s)."""
         """Stage A: the hands whose base pose was planned (blade at p_s or not): the same plan is not made twice."""
         self._a_cut: str | None = None
@@ -659,7 +661,9 @@ class Agent:
         """
 
         first, second = hand_order(self.cfg, np.asarray(est.p_s_m, float))
+        c0 = time.thread_time()
         plan = self._plan_hand(q, est, t_budget_s, first)
+        self._a_hand_cpu_s = time.thread_time() - c0  # what the other hand's aim search and plan will cost, about
         if self._late(plan, t_budget_s) and getattr(self.contact_ready, "hand_by_time", False):
             # the first hand's aimed move cannot arrive in time (the whole-table launcher): an aimed face can cost
             # ~0.1 s of wrist turn, and the other hand's move may be shorter; the first of these in time is taken
@@ -684,8 +688,8 @@ class Agent:
             # would strike at its base pose, wherever that sends the ball; the other hand's aimed face, when reachable
             # and in time, aims (the whole-table launcher: measured, README "The whole table")
             keep = self._snapshot(plan)
-            other = plan if self._spent() else self._plan_hand(q, est, t_budget_s, second, fixed_hand=True,
-                                                               base_fallback=False)
+            other = plan if self._spent(self._a_hand_cpu_s) else \
+                self._plan_hand(q, est, t_budget_s, second, fixed_hand=True, base_fallback=False)
             if other is not plan and self._rec.get("aim_tries", -1) > 0 and self._in_time(other, t_budget_s):
                 self._rec["unreachable_fallback"] = "other hand"
                 return other
@@ -732,8 +736,9 @@ class Agent:
         return None if searched else self._other_face(q, est, t_budget_s, second)
 
     def _other_face(self, q: np.ndarray, est: Estimate, t_budget_s: float, hand: Hand) -> ContactReadyOutcome | None:
-        """The late fallback's aimed face of ``hand`` (its base pose is planned on its own): the plan when in time."""
-        if self._spent():
+        """The late fallback's aimed face of ``hand`` (its base pose is planned on its own): the plan when in time. Not
+        begun when the first hand's search and plan (their CPU time) would not fit before stage A's time guard."""
+        if self._spent(self._a_hand_cpu_s):
             return None
         face = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, base_fallback=False)
         if not self._in_time(face, t_budget_s):
@@ -780,16 +785,17 @@ class Agent:
         if plan.kind == "too_late" and (self._a_fastest is None or plan.duration_s < self._a_fastest[0]):
             self._a_fastest = (float(plan.duration_s), self._snapshot(plan), label, at_p_s)
 
-    def _spent(self) -> bool:
+    def _spent(self, need_s: float = 0.0) -> bool:
         """Stage A tries no further candidate (aimed face or fallback): ``decision_max_plans`` plans are made (the count
         cap, with ``decision_aim_tries`` faces per hand), or ``decision_deadline_share`` of the decision budget is spent
         (the thread's CPU time since the decision's start, the clock of the record's ``decision_total_cpu``). The caps
         keep the decision under the guard in the common case: only a rare, slow decision (or a loaded core) meets the
-        guard, and only there does the outcome depend on the machine. The best plan so far is then the answer."""
+        guard, and only there does the outcome depend on the machine. The best plan so far is then the answer.
+        ``need_s``: the candidate's expected CPU time, which must fit before the guard too (an aimed face's search)."""
         ag = self.cfg.agent
         if self._a_plans >= ag.decision_max_plans:
             self._a_cut = "plans"
-        elif time.thread_time() - self._a_c0 > ag.decision_deadline_share * ag.decision_budget_s:
+        elif time.thread_time() - self._a_c0 + need_s > ag.decision_deadline_share * ag.decision_budget_s:
             self._a_cut = "time"
         else:
             return False
