@@ -300,11 +300,11 @@ class Agent:
         self._a_plans = 0
         """Stage A: the contact-ready plans tried (each aimed face, each fallback)."""
         self._a_bases: set[tuple[Hand, bool]] = set()
+        """Stage A: the hands whose base pose was planned (blade at p_s or not): the same plan is not made twice."""
         self._a_fastest: tuple[float, Any, str | None, bool] | None = None
+        """Stage A's late fallbacks: the fastest too-late move tried (duration, snapshot, label, blade at p_s)."""
         self._a_hand_cpu_s = 0.0
         """Stage A: the CPU time (s) of the first hand's aim search and plan."""
-        """Stage A's late fallbacks: the fastest too-late move tried (duration, snapshot, label, blade at p_s)."""
-        """Stage A: the hands whose base pose was planned (blade at p_s or not): the same plan is not made twice."""
         self._a_cut: str | None = None
         """Why stage A stopped trying candidates (:meth:`_spent`): ``plans`` (the count cap), ``time`` (the guard)."""
         self._pending: tuple[float, Estimate] | None = None
@@ -657,7 +657,8 @@ class Agent:
         Otherwise (the paper's forest, no target, or no aimed orientation reachable) the contact-ready
         planner's own choice of hand at its base pre-strike rotation. Under the whole-table launcher
         (``ContactReadyPlanner.hand_by_time``), a first hand that cannot arrive in time (not even by the tracking
-        agent's arrival margin) gives way to the other hand when that one's move is in time or shorter.
+        agent's arrival margin) gives way to the fallbacks of :meth:`_late_fallback`; when none is in time either, the
+        fastest move tried is the answer if it arrives by ``[agent] whole_table_last_resort_margin_s`` (the last resort).
         """
 
         first, second = hand_order(self.cfg, np.asarray(est.p_s_m, float))
