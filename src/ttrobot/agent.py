@@ -73,6 +73,13 @@ class _LatePlan:
     kind: Literal["ok"] = "ok"
 
 
+def _no_face(detail: str) -> ContactReadyOutcome:
+    """Stage A's ``unreachable`` for a hand whose aimed faces are all out of reach when its base pose is not asked for."""
+    from ttrobot.planning.contact_ready import StepTimes, Unreachable  # noqa: PLC0415
+
+    return Unreachable("no_aimed_face", detail, StepTimes())
+
+
 def ready_pose(cfg: Config) -> np.ndarray:
     """The pose the agent waits for a ball in: ``[agent] whole_table_ready_q_rad`` under the whole-table launcher,
     ``ready_q_rad`` (the paper's) otherwise. IK branches are chosen nearest the current joints; the strike data's
@@ -221,7 +228,12 @@ class Agent:
 
             self._flight = FlightModel.from_config(self.cfg)
         R = self.contact_ready.rotations[hand or Hand.FOREHAND] if rotation is None else rotation
-        return blade_target(self.cfg, self._flight, est.v0_m_s, p_s, getattr(est, "p0_m", None), np.asarray(R)[:, 2])
+        p0, v_s = getattr(est, "p0_m", None), getattr(est, "v_s_m_s", None)
+        # the aim planner's incoming ball, flown once per estimate (the same flight: a correction's re-aim check asks it
+        # too; in lab.toml an RK4 flight in Python, ~1 ms)
+        incoming = getattr(self.aimer, "incoming", None) if p0 is not None else None
+        v_in = None if incoming is None else incoming(np.asarray(est.v0_m_s, float), p_s, p0, v_s)
+        return blade_target(self.cfg, self._flight, est.v0_m_s, p_s, p0, np.asarray(R)[:, 2], v_s, v_in)
 
     def warm_up(self) -> None:
         """Run the decision's code once on a nominal ball (the strike window's centre, a target at the middle of the
@@ -289,6 +301,10 @@ class Agent:
         """Stage A: the contact-ready plans tried (each aimed face, each fallback)."""
         self._a_bases: set[tuple[Hand, bool]] = set()
         """Stage A: the hands whose base pose was planned (blade at p_s or not): the same plan is not made twice."""
+        self._a_fastest: tuple[float, Any, str | None, bool] | None = None
+        """Stage A's late fallbacks: the fastest too-late move tried (duration, snapshot, label, blade at p_s)."""
+        self._a_hand_cpu_s = 0.0
+        """Stage A: the CPU time (s) of the first hand's aim search and plan."""
         self._a_cut: str | None = None
         """Why stage A stopped trying candidates (:meth:`_spent`): ``plans`` (the count cap), ``time`` (the guard)."""
         self._pending: tuple[float, Estimate] | None = None
@@ -604,8 +620,8 @@ class Agent:
             self._rec["over_budget"] = True
         if plan.kind == "too_late" and self.tracks and self._tau_correct is not None:
             plan = self._torque_timed(plan)
-        if plan.kind == "too_late" and self.tracks and \
-                plan.duration_s <= float(est.t_s) - t_go - self.cfg.agent.tracking_arrival_margin_s:
+        if plan.kind == "too_late" and self.tracks and plan.duration_s <= float(est.t_s) - t_go - min(
+                self.cfg.agent.tracking_arrival_margin_s, self._last_resort_margin_s or np.inf):
             # the tracking agent fixes its strike late from the latest estimate: it needs the arm in place
             # only tracking_arrival_margin_s before the ball, not the planner's arrival margin
             plan = _LatePlan(plan.trajectory, plan.trajectory.q_end, plan.duration_s, plan.hand)
@@ -641,44 +657,96 @@ class Agent:
         Otherwise (the paper's forest, no target, or no aimed orientation reachable) the contact-ready
         planner's own choice of hand at its base pre-strike rotation. Under the whole-table launcher
         (``ContactReadyPlanner.hand_by_time``), a first hand that cannot arrive in time (not even by the tracking
-        agent's arrival margin) gives way to the other hand when that one's move is in time or shorter.
+        agent's arrival margin) gives way to the fallbacks of :meth:`_late_fallback`; when none is in time either, the
+        fastest move tried is the answer if it arrives by ``[agent] whole_table_last_resort_margin_s`` (the last resort).
         """
 
         first, second = hand_order(self.cfg, np.asarray(est.p_s_m, float))
+        c0 = time.thread_time()
         plan = self._plan_hand(q, est, t_budget_s, first)
+        self._a_hand_cpu_s = time.thread_time() - c0  # what the other hand's aim search and plan will cost, about
         if self._late(plan, t_budget_s) and getattr(self.contact_ready, "hand_by_time", False):
             # the first hand's aimed move cannot arrive in time (the whole-table launcher): an aimed face can cost
             # ~0.1 s of wrist turn, and the other hand's move may be shorter; the first of these in time is taken
             keep = self._snapshot(plan)
-            # last, the base poses with the blade at p_s itself (not where the ball meets the face: for a fast low
-            # ball rising at the window's floor that point is lower, a longer move; measured: README "The whole table")
-            for hand, aimed, label, at_p_s in ((first, False, "base pose", False), (second, True, "other hand", False),
-                                               (second, False, "other hand, base pose", False),
-                                               (first, False, "base pose at p_s", True),
-                                               (second, False, "other hand, base pose at p_s", True)):
-                if (at_p_s and self._advance_s < 0.0) or self._spent():
-                    break
-                if not aimed and (hand, at_p_s) in self._a_bases:
-                    continue  # the other hand's aimed search ended at this base pose already: the same plan again
-                other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed, at_p_s=at_p_s)
-                if self._in_time(other, t_budget_s):
-                    self._rec["late_fallback"] = label
-                    if at_p_s:
-                        self._blade_pinned = True  # the corrections keep the blade at p_s too
-                    return other
+            self._a_fastest = None
+            self._note_late(plan, None, False)
+            got = self._late_fallback(q, est, t_budget_s, first, second)
+            if got is not None:
+                return got
             plan = self._restore(keep)
+            lr, fast = self._last_resort_margin_s, self._a_fastest
+            if lr > 0.0 and fast is not None and not self._late(fast[1][0], t_budget_s, lr):
+                # no move arrives by the tracking margin: the fastest tried, when it arrives by the last resort's (the
+                # strike velocity is fixed 51 ms before the ball; a refused ball is lost for sure). Measured: README
+                plan = self._restore(fast[1])
+                self._rec["late_fallback"] = "last resort" + ("" if fast[2] is None else f": {fast[2]}")
+                if fast[3]:
+                    self._blade_pinned = True
         elif self._rec.get("aim_tries") == -1 and plan.kind != "unreachable" and self.target is not None \
                 and getattr(self.contact_ready, "hand_by_time", False):
             # no aimed face of the first hand is reachable here (near its reach, e.g. a forehand at y ~0.45 m): it
             # would strike at its base pose, wherever that sends the ball; the other hand's aimed face, when reachable
             # and in time, aims (the whole-table launcher: measured, README "The whole table")
             keep = self._snapshot(plan)
-            other = plan if self._spent() else self._plan_hand(q, est, t_budget_s, second, fixed_hand=True)
+            other = plan if self._spent(self._a_hand_cpu_s) else \
+                self._plan_hand(q, est, t_budget_s, second, fixed_hand=True, base_fallback=False)
             if other is not plan and self._rec.get("aim_tries", -1) > 0 and self._in_time(other, t_budget_s):
                 self._rec["unreachable_fallback"] = "other hand"
                 return other
             plan = self._restore(keep)
         return plan
+
+    def _late_fallback(self, q: np.ndarray, est: Estimate, t_budget_s: float, first: Hand,
+                       second: Hand) -> ContactReadyOutcome | None:
+        """Stage A's fallbacks when the first hand's aimed move is too late (the whole-table launcher): the first of
+        them in time, in this order of preference -- the first hand's base pose, the other hand's aimed face, its base
+        pose, then the base poses with the blade at p_s itself (not where the ball meets the face: for a fast low ball
+        rising at the window's floor that point is lower, a longer move; measured: README "The whole table") -- or None.
+
+        The cheap ones are planned first: a base pose is one plan (~0.5 ms of CPU), an aimed face an aim search too
+        (~2 ms). So the other hand's aimed face is searched for right after its base pose proves in time (the face
+        preferred, the base pose kept for when it is not), else only last: its base pose late, its aimed face is
+        rarely in time (a face differs from the base pose by up to ~0.02 s of move, measured). Without an aiming
+        strike planner the other hand's "aimed" move is its base pose."""
+        aiming = self.aimer is not None and self.target is not None
+        cands = [(first, False, "base pose", False),
+                 (second, not aiming, "other hand, base pose" if aiming else "other hand", False),
+                 (first, False, "base pose at p_s", True), (second, False, "other hand, base pose at p_s", True)]
+        searched = not aiming
+        for hand, aimed, label, at_p_s in cands:
+            if (at_p_s and self._advance_s < 0.0) or self._spent():
+                break
+            if not aimed and (hand, at_p_s) in self._a_bases:
+                continue  # the same plan again
+            other = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, aimed=aimed, at_p_s=at_p_s)
+            if not self._in_time(other, t_budget_s):
+                self._note_late(other, label, at_p_s)
+                continue
+            if not searched and hand is second and not at_p_s:
+                searched = True
+                base = self._snapshot(other)
+                face = self._other_face(q, est, t_budget_s, second)
+                if face is not None:
+                    return face
+                other = self._restore(base)
+            self._rec["late_fallback"] = label
+            if at_p_s:
+                self._blade_pinned = True  # the corrections keep the blade at p_s too
+            return other
+        return None if searched else self._other_face(q, est, t_budget_s, second)
+
+    def _other_face(self, q: np.ndarray, est: Estimate, t_budget_s: float, hand: Hand) -> ContactReadyOutcome | None:
+        """The late fallback's aimed face of ``hand`` (its base pose is planned on its own): the plan when in time. Not
+        begun when the first hand's search and plan (their CPU time) would not fit before stage A's time guard."""
+        if self._spent(self._a_hand_cpu_s):
+            return None
+        face = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, base_fallback=False)
+        if not self._in_time(face, t_budget_s):
+            self._note_late(face, "other hand", False)
+            return None
+        self._rec["late_fallback"] = "other hand"
+        return face
 
     def _snapshot(self, plan: ContactReadyOutcome) -> tuple[ContactReadyOutcome, Any, Any, dict[str, Any]]:
         """Stage A's choice so far (the plan, its aim offset and rotation, the record), to fall back on."""
@@ -695,22 +763,40 @@ class Agent:
         """A fallback's plan that arrives in time for this agent (:meth:`_late`)."""
         return plan.kind == "ok" or (plan.kind == "too_late" and not self._late(plan, t_budget_s))
 
-    def _late(self, plan: ContactReadyOutcome, t_budget_s: float) -> bool:
-        """Too late for this agent: the planner's arrival margin, or the tracking agent's (smaller) one when it tracks."""
+    def _late(self, plan: ContactReadyOutcome, t_budget_s: float, margin_s: float | None = None) -> bool:
+        """Too late for this agent: the planner's arrival margin, or the tracking agent's (smaller) one when it tracks
+        (``margin_s``: another one, the last resort's)."""
         if plan.kind != "too_late":
             return False
-        return not (self.tracks and plan.duration_s <= t_budget_s - self.cfg.agent.tracking_arrival_margin_s)
+        m = self.cfg.agent.tracking_arrival_margin_s if margin_s is None else margin_s
+        return not (self.tracks and plan.duration_s <= t_budget_s - m)
 
-    def _spent(self) -> bool:
+    @property
+    def _last_resort_margin_s(self) -> float:
+        """``[agent] whole_table_last_resort_margin_s`` under the whole-table launcher (0: off; always off otherwise), never
+        less than the time before the ball at which the strike velocity is fixed (:meth:`_t_aim`)."""
+        ag = self.cfg.agent
+        if self.cfg.launcher.mode != "whole_table" or ag.whole_table_last_resort_margin_s <= 0.0:
+            return 0.0
+        return max(float(ag.whole_table_last_resort_margin_s),
+                   self.cfg.control.strike_lead_s + ag.strike_budget_s + ag.aim_margin_s)
+
+    def _note_late(self, plan: ContactReadyOutcome, label: str | None, at_p_s: bool) -> None:
+        """Stage A: keep the fastest too-late move tried so far (its snapshot), for the last resort."""
+        if plan.kind == "too_late" and (self._a_fastest is None or plan.duration_s < self._a_fastest[0]):
+            self._a_fastest = (float(plan.duration_s), self._snapshot(plan), label, at_p_s)
+
+    def _spent(self, need_s: float = 0.0) -> bool:
         """Stage A tries no further candidate (aimed face or fallback): ``decision_max_plans`` plans are made (the count
         cap, with ``decision_aim_tries`` faces per hand), or ``decision_deadline_share`` of the decision budget is spent
         (the thread's CPU time since the decision's start, the clock of the record's ``decision_total_cpu``). The caps
         keep the decision under the guard in the common case: only a rare, slow decision (or a loaded core) meets the
-        guard, and only there does the outcome depend on the machine. The best plan so far is then the answer."""
+        guard, and only there does the outcome depend on the machine. The best plan so far is then the answer.
+        ``need_s``: the candidate's expected CPU time, which must fit before the guard too (an aimed face's search)."""
         ag = self.cfg.agent
         if self._a_plans >= ag.decision_max_plans:
             self._a_cut = "plans"
-        elif time.thread_time() - self._a_c0 > ag.decision_deadline_share * ag.decision_budget_s:
+        elif time.thread_time() - self._a_c0 + need_s > ag.decision_deadline_share * ag.decision_budget_s:
             self._a_cut = "time"
         else:
             return False
@@ -722,10 +808,11 @@ class Agent:
         return self.contact_ready.plan(q, p, t_budget_s, **kw)
 
     def _plan_hand(self, q: np.ndarray, est: Estimate, t_budget_s: float, hand: Hand, *, fixed_hand: bool = False,
-                   aimed: bool = True, at_p_s: bool = False) -> ContactReadyOutcome:
+                   aimed: bool = True, at_p_s: bool = False, base_fallback: bool = True) -> ContactReadyOutcome:
         """:meth:`_plan_with_aim` for one hand first (``fixed_hand``: that hand only, its base pose as the fallback;
         ``aimed`` False: that hand's base pose at once, omega then chosen for it at stage C; ``at_p_s``: the blade at
-        p_s itself, :meth:`_blade`)."""
+        p_s itself, :meth:`_blade`; ``base_fallback`` False: no base pose when no aimed face is reachable, the caller
+        plans it on its own, an ``unreachable`` answer instead)."""
         from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
 
         self._offset = None
@@ -745,6 +832,8 @@ class Agent:
                           **self._strike_kw(est))
         self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
         if isinstance(aims, Refusal):
+            if not base_fallback:
+                return _no_face(aims.detail)
             return self._cr_plan(q, p_base, t_budget_s, **base_kw)
         R_base = self.contact_ready.rotations[hand]
         last: ContactReadyOutcome | None = None
@@ -760,8 +849,10 @@ class Agent:
                 self._rec["aim_predicted_pL_m"] = [float(x) for x in a.predicted_pL_m]
                 return plan
         # no aimed orientation is reachable here: a hand's base pose (omega then chosen for it at stage C)
-        if last is not None and self._spent():
+        if last is not None and (self._spent() or not base_fallback):
             return last
+        if not base_fallback:
+            return _no_face("the aim planner yielded no face")
         if fixed_hand:
             self._a_bases.add((hand, at_p_s))
         return self._at_base(self._cr_plan(q, p_base, t_budget_s, **base_kw))
@@ -813,6 +904,8 @@ class Agent:
         kw = self._ball_at_plane(est)
         if getattr(self.strike_planner, "aims_orientation", False):
             kw["p0_m"] = getattr(est, "p0_m", None)
+            # the prior's incoming ball where its flight from p0 never reaches the plane (incoming_velocity)
+            kw.setdefault("v_s_m_s", getattr(est, "v_s_m_s", None))
         return kw
 
     def _ball_at_plane(self, est: Estimate) -> dict[str, Any]:
