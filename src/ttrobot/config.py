@@ -394,6 +394,8 @@ class ControlConfig:
     """Damping per joint (1/s)."""
     ki: tuple[float, ...]
     """Integral gain per joint (1/s^3)."""
+    control_hz: float = num(1.0, 20000.0, doc="the controllers' rate: the robot reads its sensors and commands its drives at "
+                            "these ticks, the drives hold each command to the next (a whole fraction of sim.physics_hz)")
     track_integral_limit_rad_s: float = num(0.0, 10.0, doc="the tracking integral of each joint's error is clamped to this")
     track_settle_m: float = num(0.0, 0.1, lo_open=True, doc="settled: the paddle stays within this of the trajectory's end pose")
     track_hold_s: float = num(0.0, 10.0, doc="how long the execution check holds the final pose after the trajectory")
@@ -722,6 +724,12 @@ def _check_cross(c: Config) -> None:
     if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi <= 10.0):
         raise ConfigError(f"camera.outlier_distance_m = {list(c.camera.outlier_distance_m)} must be [low, high] "
                           "with 0 <= low <= high <= 10 (m)")
+    ratio = c.sim.physics_hz / c.control.control_hz
+    if c.control.control_hz > c.sim.physics_hz or abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ConfigError(
+            f"control.control_hz = {c.control.control_hz} must divide sim.physics_hz = {c.sim.physics_hz} into a whole "
+            "number of physics steps per control tick (e.g. 960, 480, 320 or 240 at 960 Hz)"
+        )
     if c.camera.rate_hz > c.sim.physics_hz:
         raise ConfigError(
             f"camera.rate_hz = {c.camera.rate_hz} exceeds sim.physics_hz = {c.sim.physics_hz}; "

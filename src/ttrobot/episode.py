@@ -153,10 +153,12 @@ class EpisodeRunner:
         w = self.world
         return w.t, self.camera.delivered(w.t), self.arm.state()
 
-    def step(self, tau_n_m: np.ndarray) -> None:
-        """Command the motors (clipped to their limits by the arm handle) and advance one physics step."""
+    def step(self, tau_n_m: np.ndarray | None) -> None:
+        """Command the motors (clipped to their limits by the arm handle; None: the drives hold the standing
+        command) and advance one physics step."""
         w = self.world
-        self.arm.command_torques(tau_n_m)
+        if tau_n_m is not None:
+            self.arm.command_torques(tau_n_m)
         w.step()
         if not self.ball:
             return
@@ -277,10 +279,19 @@ def run_episode(
     return runner.result(agent.record(), trace)
 
 
+def control_steps(cfg: Config) -> int:
+    """Physics steps per control tick (``sim.physics_hz / control.control_hz``, a whole number: config.py checks it)."""
+    return round(cfg.sim.physics_hz / cfg.control.control_hz)
+
+
 def play(runner: EpisodeRunner, agent: EpisodeAgent, q_start_rad: np.ndarray, *,
          on_step: Callable[[EpisodeRunner], None] | None = None,
          stop: Callable[[EpisodeRunner], bool] | None = None) -> None:
-    """The one control loop: ``agent`` commands the motors every physics step until the episode is over.
+    """The one control loop: ``agent`` commands the motors at every control tick until the episode is over.
+
+    The ticks are every ``sim.physics_hz / control.control_hz`` physics steps from the launch (the first at t = 0):
+    at a tick the agent sees the time, the camera samples delivered by then and the encoders, and its torques
+    stand (the drives' zero-order hold) over the physics steps to the next tick.
 
     Every command that plays a throw runs it (``evaluate``, ``demo``, Fig. 7, ``throw``, the strike
     data and Fig. 6). The episode is over when ``runner.done`` says so, or, when a caller gives its own
@@ -290,8 +301,9 @@ def play(runner: EpisodeRunner, agent: EpisodeAgent, q_start_rad: np.ndarray, *,
     if not runner.ball and stop is None:
         raise InputError("a run without a ball never ends by itself: give play() a stop rule")
     agent.begin(np.asarray(q_start_rad, float), runner.target_pL_m)
+    world, every = runner.world, control_steps(runner.cfg)
     while not runner.done or stop is not None:
-        runner.step(agent.control(*runner.observe()))
+        runner.step(agent.control(*runner.observe()) if world.step_count % every == 0 else None)
         if on_step is not None:
             on_step(runner)
         if stop is not None and stop(runner):

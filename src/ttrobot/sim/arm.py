@@ -1,9 +1,17 @@
 """The arm handle: the one door to the simulated arm (joint encoders, limits, paddle pose, motor commands).
 
 Nothing else touches the arm's PyBullet body. During an episode the arm moves only through
-:meth:`ArmHandle.command_torques` (clipped to each motor's peak torque, and to zero torque in the
-direction of motion at the motor's top speed) or :meth:`ArmHandle.hold` (the drive's own position
+:meth:`ArmHandle.command_torques` (clipped to each motor's peak torque; each drive delivers its torque up to its
+motor's top speed and never drives the joint past it) or :meth:`ArmHandle.hold` (the drive's own position
 loop, same torque limit). :meth:`ArmHandle.reset` places the arm and is for setting up before a launch only.
+
+The drives are Bullet's joint motors, solved inside every physics step with the contacts and the joints:
+a torque command ``tau`` is the velocity motor ``target = sign(tau) v_max, max force = |tau|``. Below top
+speed the motor delivers exactly ``tau`` (it cannot reach its target within the step); where ``tau`` would carry the
+joint past ``v_max`` within the step (the wrist's tiny inertia: J6 gains tens of rad/s in one step at its peak
+torque), the motor gives what reaches ``v_max`` exactly, the coupling with the other joints included; at top
+speed it holds it. A command stands until the next one (the controller's zero-order hold between its
+ticks, ``[control] control_hz``): nothing of the arm is computed in Python on the physics steps between.
 """
 
 from __future__ import annotations
@@ -31,50 +39,6 @@ _ZEROS6 = [0.0] * 6
 
 
 @numba.njit(cache=True)
-def _speed_cut(M: np.ndarray, bias: np.ndarray, qd: np.ndarray, tau: np.ndarray, v_max: np.ndarray,
-               tau_max: np.ndarray, dt: float) -> np.ndarray:  # pragma: no cover (compiled)
-    """The drives' speed limit of :meth:`ArmHandle._speed_limited`, compiled: the torques (6,) after the cut.
-
-    Joint by joint, each cut taking the others' torques as they now stand (two passes), then
-    clipped to the peaks.
-    """
-    Minv = np.linalg.inv(M)
-    out = tau.copy()
-    n = len(tau)
-    for _ in range(2):
-        qdd = Minv @ (out - bias)
-        any_over = False
-        for i in range(n):
-            if abs(qd[i] + dt * qdd[i]) > v_max[i]:
-                any_over = True
-        if not any_over:
-            break
-        over = np.abs(qd + dt * qdd) > v_max
-        for i in range(n):
-            if not over[i]:
-                continue
-            qdd = Minv @ (out - bias)
-            sgn = np.sign(qd[i] + dt * qdd[i])
-            a_room = (sgn * v_max[i] - qd[i]) / dt
-            others = qdd[i] - Minv[i, i] * (out[i] - bias[i])
-            cap = bias[i] + (a_room - others) / Minv[i, i]
-            out[i] = min(out[i], cap) if sgn > 0 else max(out[i], cap)
-    return np.minimum(np.maximum(out, -tau_max), tau_max)
-
-
-@numba.njit(cache=True)
-def _drive(M: np.ndarray, bias: np.ndarray, qd: np.ndarray, tau: np.ndarray, v_max: np.ndarray,
-           tau_max: np.ndarray, dt: float) -> np.ndarray:  # pragma: no cover (compiled)
-    """What the drives apply for the commanded ``tau``: the speed cut, and no torque left to push a
-    joint at its top speed further in its direction of motion."""
-    out = _speed_cut(M, bias, qd, tau, v_max, tau_max, dt)
-    for i in range(len(tau)):
-        if abs(qd[i]) >= v_max[i] and tau[i] * qd[i] >= 0.0:
-            out[i] = 0.0
-    return out
-
-
-@numba.njit(cache=True)
 def _monitor(q: np.ndarray, qd: np.ndarray, tau: np.ndarray, peak_tau: np.ndarray, peak_v: np.ndarray,
              v_bad: np.ndarray, q_low_bad: np.ndarray, q_high_bad: np.ndarray,
              tau_bad: np.ndarray) -> bool:  # pragma: no cover (compiled)
@@ -95,7 +59,6 @@ def _warm_up_kernels() -> None:
     z = np.zeros(6)
     ro = np.zeros(6)
     ro.flags.writeable = False
-    _drive(np.eye(6), z, ro, z, np.ones(6), np.ones(6), 1e-3)
     _monitor(ro, ro, z, z.copy(), z.copy(), np.ones(6), -np.ones(6), np.ones(6), np.ones(6))
 
 
@@ -121,8 +84,8 @@ class ArmHandle:
 
     def __init__(self, client: int, body: int, cfg: ArmConfig, dt_s: float, clock: Callable[[], float]) -> None:
         """``client``, ``body``: the PyBullet client and the arm's body in it; ``dt_s``: the physics step;
-        ``clock()``: the world's simulated time (for the limit record). The world calls :meth:`before_step`
-        and :meth:`after_step` around each physics step."""
+        ``clock()``: the world's simulated time (for the limit record). The world calls :meth:`after_step`
+        after each physics step."""
         self._c = client
         self._dt = float(dt_s)
         self._clock = clock
@@ -138,6 +101,7 @@ class ArmHandle:
         self.max_velocity = cfg.max_velocity_rad_s
         self.max_torque = cfg.max_torque_n_m
         self._neg_max_torque = -self.max_torque
+        self._neg_max_velocity = -self.max_velocity
         self.lower = cfg.lower_rad
         self.upper = cfg.upper_rad
         self._v_violation = self.max_velocity * (1 + VELOCITY_TOLERANCE)
@@ -150,18 +114,20 @@ class ArmHandle:
         self._dyn: tuple[np.ndarray, np.ndarray] = (np.eye(6), np.zeros(6))
         self._tau = np.zeros(6)
         self._mode = "torque"
+        self._idle: np.ndarray | None = None
+        """Torque mode: the joints commanded no torque (their motors are off), or None when none is."""
         self._hold_q = np.zeros(6)
         self.applied_torque = np.zeros(6)
         self.peak_abs_torque = np.zeros(6)
         self.peak_abs_velocity = np.zeros(6)
         # Bullet's maxJointVelocity is one number for the whole body (the last call wins), so it can
         # not hold six different limits: it is only a safety net above the fastest motor, and the
-        # per-joint limits are kept by the torque cut in before_step.
+        # per-joint limits are kept by each joint's drive (its velocity motor, see command_torques).
         pb.changeDynamics(body, self.joint_ids[0], maxJointVelocity=float(SAFETY_NET_FACTOR * self.max_velocity.max()),
                           physicsClientId=self._c)
         pb.changeDynamics(body, self.paddle_link, restitution=cfg.paddle_restitution,
                           lateralFriction=cfg.paddle_lateral_friction, physicsClientId=self._c)
-        # Bullet gives every joint a velocity motor by default; switch them off for torque control.
+        # Bullet gives every joint a velocity motor at its URDF limits by default: no torque until commanded.
         self._release_motors()
         _warm_up_kernels()
 
@@ -172,8 +138,9 @@ class ArmHandle:
         self.peak_abs_velocity = np.zeros(6)
 
     def _release_motors(self) -> None:
-        pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL,
-                                     forces=[0.0] * 6, physicsClientId=self._c)
+        self._idle = np.ones(6, bool)
+        pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL, targetVelocities=_ZEROS6,
+                                     forces=_ZEROS6, physicsClientId=self._c)
 
     # ------------------------------------------------------------------ encoders
     def state(self) -> JointState:
@@ -183,7 +150,7 @@ class ArmHandle:
         return self._state
 
     def _read_state(self) -> tuple[JointState, list[float]]:
-        """The joints' angles and velocities, and the torques their position loops applied (for ``hold``)."""
+        """The joints' angles and velocities, and the torques their drives applied in the last step."""
         js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
         q, qd, _, tau = zip(*js)
         q_a, qd_a = np.array(q), np.array(qd)
@@ -224,18 +191,27 @@ class ArmHandle:
 
     # ------------------------------------------------------------------ commands
     def command_torques(self, tau: np.ndarray) -> None:
-        """Set the motor torques (N m) for the following steps; clipped to each motor's limits."""
+        """Set the motor torques (N m), clipped to each motor's peak, until the next command.
+
+        Each drive delivers its torque up to its motor's top speed and never past it (see the module docstring):
+        the joint's velocity motor with the target ``sign(tau) v_max`` and the force limit ``|tau|``.
+        """
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
             tau = np.zeros(6)  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
-        if self._mode != "torque":
-            self._release_motors()
-            self._mode = "torque"
-        self._tau = np.minimum(np.maximum(tau, self._neg_max_torque), self.max_torque)
+        tau = np.minimum(np.maximum(tau, self._neg_max_torque), self.max_torque)
+        self._mode = "torque"
+        self._tau = tau
+        idle = tau == 0.0
+        self._idle = idle if idle.any() else None
+        target = np.where(tau > 0.0, self.max_velocity, np.where(tau < 0.0, self._neg_max_velocity, 0.0))
+        pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL, targetVelocities=target.tolist(),
+                                     forces=np.abs(tau).tolist(), physicsClientId=self._c)
 
     def hold(self, q: np.ndarray) -> None:
         """Hold ``q`` with the drives' own position loop, within their peak torque."""
         self._mode = "hold"
+        self._idle = None
         self._hold_q = np.asarray(q, dtype=float)
         pb.setJointMotorControlArray(
             self.body, self.joint_ids, pb.POSITION_CONTROL, targetPositions=self._hold_q.tolist(),
@@ -244,41 +220,15 @@ class ArmHandle:
         )
 
     def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
-        """Place the arm at ``q`` (setting up before a launch only: never during an episode)."""
+        """Place the arm at ``q`` (setting up before a launch only: never during an episode); a torque command
+        is dropped (the drives give no torque until the next), a hold goes on."""
         qd = np.zeros(6) if qd is None else qd
         for j, qi, qdi in zip(self.joint_ids, q, qd):
             pb.resetJointState(self.body, j, float(qi), float(qdi), physicsClientId=self._c)
         self._state = None
+        if self._mode == "torque":
+            self._release_motors()
         self._tau = np.zeros(6)
-
-    # ------------------------------------------------------------------ stepping hooks
-    def before_step(self) -> None:
-        """The drives' part of a physics step, before it: apply the commanded torques through the speed limit."""
-        if self._mode != "torque":
-            return
-        js = self.state()
-        M, bias = self._dynamics(js.q_rad, js.qd_rad_s)
-        # the speed cut (see _speed_limited), and at top speed a motor has no torque left to push
-        # further in the direction of motion
-        tau = _drive(M, bias, js.qd_rad_s, self._tau, self.max_velocity, self.max_torque, self._dt)
-        self.applied_torque = tau
-        pb.setJointMotorControlArray(self.body, self.joint_ids, pb.TORQUE_CONTROL, forces=tau.tolist(),
-                                     physicsClientId=self._c)
-
-    def _speed_limited(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Cut the torque of any joint that one step would carry past its top speed to what reaches it exactly.
-
-        Also a joint its own motor does not push: the others' motion can whirl it past its top speed
-        (J4 carrying the paddle round at speed), and its drive then brakes, within its peak torque.
-
-        A real drive cannot spin its joint faster than its top speed; the wrist's inertia is so small
-        (J6: ~1e-4 kg m^2) that its peak torque adds tens of rad/s in one 1 ms step, so the cut must
-        look one step ahead. The joint's acceleration is predicted from the arm's
-        mass matrix (inverted: on the wrist the coupling to J4 matters) and its gravity and Coriolis
-        torques, in one compiled call (:func:`_speed_cut`).
-        """
-        M, bias = self._dynamics(q, qd)
-        return _speed_cut(M, bias, qd, np.asarray(tau, float), self.max_velocity, self.max_torque, self._dt)
 
     def _dynamics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mass matrix M(q) (6, 6) and bias torques (gravity, Coriolis) at ``(q, qd)``, computed once per joint reading."""
@@ -296,11 +246,12 @@ class ArmHandle:
 
     def after_step(self) -> None:
         """After a physics step: read the encoders (for the next control step), record peaks and limit violations."""
-        js, tau_hold = self._read_state()
+        js, tau_applied = self._read_state()
         self._state = js  # the encoders' reading until the next step
         q, qd = js.q_rad, js.qd_rad_s
-        if self._mode == "hold":
-            self.applied_torque = np.array(tau_hold)
+        self.applied_torque = np.array(tau_applied)  # what the drives gave in this step (Bullet's motor torques)
+        if self._idle is not None:  # Bullet skips a motor of force limit 0 and reports its last torque: it gave none
+            self.applied_torque[self._idle] = 0.0
         if _monitor(q, qd, self.applied_torque, self.peak_abs_torque, self.peak_abs_velocity, self._v_violation,
                     self._q_low_violation, self._q_high_violation, self._tau_violation):
             abs_tau, abs_qd = np.abs(self.applied_torque), np.abs(qd)

@@ -272,7 +272,7 @@ class World:
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
-        """Advance one physics step: drag on the ball, motor commands already set, then contacts."""
+        """Advance one physics step: drag on the ball, the drives on their standing commands, then contacts."""
         c, b = self.client, self._b
         p, v = self._ball_now
         w = self._spin_now
@@ -289,8 +289,6 @@ class World:
         if self._aero.k_spin_1_s:
             torque = self._inertia * self._aero.spin_rate(w)
             pb.applyExternalTorque(b.ball, -1, torque.tolist(), pb.WORLD_FRAME, physicsClientId=c)
-        if self.arm is not None:
-            self.arm.before_step()
         pb.stepSimulation(physicsClientId=c)
         self.step_count += 1
         self._ball_now, self._spin_now = self._read_ball()
