@@ -143,7 +143,7 @@ class EpisodeRunner:
         a ball below the net's top + r there touches it (the aim planner learns this clearance)."""
         self._r = cfg.ball.radius_m
         self._x_net_front = cfg.table.length_m / 2 - cfg.ball.radius_m - cfg.net.thickness_m / 2
-        self._prev_ball = np.asarray(world.ball_truth()[0], float)
+        self._prev_ball = world.ball_truth_floats()[0]
         self.done = False
         self._t_stop: float | None = None
         self._n_seen = 0
@@ -162,15 +162,16 @@ class EpisodeRunner:
         w.step()
         if not self.ball:
             return
-        p_ball = w.ball_truth_view()[0]
+        p_ball = w.ball_truth_floats()[0]
         self.camera.observe(w.t, p_ball, w.dt)
         flight_over = self.tracker.update(w)
-        for e in w.contacts[self._n_seen:]:
-            if e.kind == "ball-paddle" and self.contact is None:
-                self.contact = e
-            elif e.kind == "ball-table" and self.contact is not None and self.landing is None:
-                self.landing = e
-        self._n_seen = len(w.contacts)
+        if len(w.contacts) > self._n_seen:  # (most steps start no contact)
+            for e in w.contacts[self._n_seen:]:
+                if e.kind == "ball-paddle" and self.contact is None:
+                    self.contact = e
+                elif e.kind == "ball-table" and self.contact is not None and self.landing is None:
+                    self.landing = e
+            self._n_seen = len(w.contacts)
         if self.contact is not None:  # after the paddle only
             prev = self._prev_ball
             if self.landing is None and self.off_table is None:
@@ -178,16 +179,17 @@ class EpisodeRunner:
             if self.z_net_m is None and prev[0] < self._x_net_front <= p_ball[0]:
                 s = (self._x_net_front - prev[0]) / (p_ball[0] - prev[0])
                 self.z_net_m = float(prev[2] + s * (p_ball[2] - prev[2]))
-        self._prev_ball = p_ball  # (a view the world never changes later: each step makes a new one)
+        self._prev_ball = p_ball  # (floats the world never changes later: each step makes new ones)
         if self.landing is not None and self._t_stop is None:
             self._t_stop = w.t + self.after_landing_s
         self.done = (self._t_stop is not None and w.t >= self._t_stop) or (flight_over and self.landing is None)
 
-    def _watch_off_table(self, p: np.ndarray) -> None:
+    def _watch_off_table(self, p: tuple[float, float, float]) -> None:
         prev, r, tab = self._prev_ball, self._r, self.cfg.table
         if prev[2] >= r > p[2] and not (0.0 <= p[0] <= tab.length_m and 0.0 <= p[1] <= tab.width_m):
             s = (prev[2] - r) / (prev[2] - p[2])
-            self.off_table = (prev + s * (p - prev), self.world.t - (1.0 - s) * self.world.dt)
+            pa = np.array(prev)
+            self.off_table = (pa + s * (np.array(p) - pa), self.world.t - (1.0 - s) * self.world.dt)
 
     def landing_point(self) -> tuple[str, np.ndarray, float] | None:
         """Where the struck ball landed: ``("table", p, t)`` (its first table contact after the paddle),

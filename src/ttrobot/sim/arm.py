@@ -21,7 +21,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import chain
 
-import numba
 import numpy as np
 import pybullet as pb
 
@@ -36,30 +35,6 @@ POSITION_TOLERANCE_RAD = 0.01
 SAFETY_NET_FACTOR = 1.25
 _chain = chain.from_iterable
 _ZEROS6 = [0.0] * 6
-
-
-@numba.njit(cache=True)
-def _monitor(q: np.ndarray, qd: np.ndarray, tau: np.ndarray, peak_tau: np.ndarray, peak_v: np.ndarray,
-             v_bad: np.ndarray, q_low_bad: np.ndarray, q_high_bad: np.ndarray,
-             tau_bad: np.ndarray) -> bool:  # pragma: no cover (compiled)
-    """Raise the peaks (in place); True if any joint is past a limit's violation threshold."""
-    bad = False
-    for i in range(len(q)):
-        a_tau, a_v = abs(tau[i]), abs(qd[i])
-        peak_tau[i] = max(peak_tau[i], a_tau)
-        peak_v[i] = max(peak_v[i], a_v)
-        if a_v > v_bad[i] or q[i] < q_low_bad[i] or q[i] > q_high_bad[i] or a_tau > tau_bad[i]:
-            bad = True
-    return bad
-
-
-def _warm_up_kernels() -> None:
-    """Call each compiled kernel once with the argument types of a step (read-only encoder arrays), so that
-    loading or compiling them happens when the arm is built, not inside the first episode's clock."""
-    z = np.zeros(6)
-    ro = np.zeros(6)
-    ro.flags.writeable = False
-    _monitor(ro, ro, z, z.copy(), z.copy(), np.ones(6), -np.ones(6), np.ones(6), np.ones(6))
 
 
 @dataclass(frozen=True)
@@ -101,25 +76,31 @@ class ArmHandle:
         self.max_velocity = cfg.max_velocity_rad_s
         self.max_torque = cfg.max_torque_n_m
         self._neg_max_torque = -self.max_torque
-        self._neg_max_velocity = -self.max_velocity
         self.lower = cfg.lower_rad
         self.upper = cfg.upper_rad
         self._v_violation = self.max_velocity * (1 + VELOCITY_TOLERANCE)
         self._q_low_violation = self.lower - POSITION_TOLERANCE_RAD
         self._q_high_violation = self.upper + POSITION_TOLERANCE_RAD
         self._tau_violation = self.max_torque * (1 + 1e-9)
+        self._bad = list(zip(self._v_violation.tolist(), self._q_low_violation.tolist(), self._q_high_violation.tolist(),
+                             self._tau_violation.tolist()))
+        """Per joint, in floats: the speed, the angles and the torque past which a step is a limit violation."""
+        self._max_velocity_l = self.max_velocity.tolist()
         self.violations: list[LimitViolation] = []
         self._state: JointState | None = None
+        self._js: tuple[tuple[float, float, tuple[float, ...], float], ...] | None = None
+        """The encoders' last raw reading (Bullet's joint states), made into :class:`JointState` when asked."""
         self._dyn_key: tuple[np.ndarray, np.ndarray] | None = None
         self._dyn: tuple[np.ndarray, np.ndarray] = (np.eye(6), np.zeros(6))
         self._tau = np.zeros(6)
         self._mode = "torque"
-        self._idle: np.ndarray | None = None
-        """Torque mode: the joints commanded no torque (their motors are off), or None when none is."""
+        self._idle = [False] * 6
+        """Torque mode: the joints commanded no torque (their motors are off)."""
+        self._idle_step = self._idle
+        """``_idle`` as it stood in the last physics step (a new command makes a new list)."""
         self._hold_q = np.zeros(6)
-        self.applied_torque = np.zeros(6)
-        self.peak_abs_torque = np.zeros(6)
-        self.peak_abs_velocity = np.zeros(6)
+        self._peak_tau = [0.0] * 6
+        self._peak_v = [0.0] * 6
         # Bullet's maxJointVelocity is one number for the whole body (the last call wins), so it can
         # not hold six different limits: it is only a safety net above the fastest motor, and the
         # per-joint limits are kept by each joint's drive (its velocity motor, see command_torques).
@@ -129,16 +110,32 @@ class ArmHandle:
                           lateralFriction=cfg.paddle_lateral_friction, physicsClientId=self._c)
         # Bullet gives every joint a velocity motor at its URDF limits by default: no torque until commanded.
         self._release_motors()
-        _warm_up_kernels()
 
     def clear_records(self) -> None:
         """Forget the limit violations and peaks recorded so far (a new episode starts)."""
         self.violations = []
-        self.peak_abs_torque = np.zeros(6)
-        self.peak_abs_velocity = np.zeros(6)
+        self._peak_tau = [0.0] * 6
+        self._peak_v = [0.0] * 6
+
+    @property
+    def applied_torque(self) -> np.ndarray:
+        """The torques (N m, (6,)) the drives gave in the last physics step."""
+        if self._js is None:
+            return np.zeros(6)
+        return np.array([0.0 if idle else s[3] for s, idle in zip(self._js, self._idle_step)])
+
+    @property
+    def peak_abs_torque(self) -> np.ndarray:
+        """The largest |torque| each drive gave since the episode began (N m, (6,))."""
+        return np.array(self._peak_tau)
+
+    @property
+    def peak_abs_velocity(self) -> np.ndarray:
+        """The largest |speed| of each joint since the episode began (rad/s, (6,))."""
+        return np.array(self._peak_v)
 
     def _release_motors(self) -> None:
-        self._idle = np.ones(6, bool)
+        self._idle = [True] * 6
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL, targetVelocities=_ZEROS6,
                                      forces=_ZEROS6, physicsClientId=self._c)
 
@@ -146,17 +143,14 @@ class ArmHandle:
     def state(self) -> JointState:
         """The joint encoders: angles and velocities (read once per physics step; read-only arrays)."""
         if self._state is None:
-            self._state = self._read_state()[0]
+            if self._js is None:
+                self._js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
+            q, qd, _, _ = zip(*self._js)
+            q_a, qd_a = np.array(q), np.array(qd)
+            q_a.flags.writeable = False
+            qd_a.flags.writeable = False
+            self._state = JointState(q_a, qd_a)
         return self._state
-
-    def _read_state(self) -> tuple[JointState, list[float]]:
-        """The joints' angles and velocities, and the torques their drives applied in the last step."""
-        js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
-        q, qd, _, tau = zip(*js)
-        q_a, qd_a = np.array(q), np.array(qd)
-        q_a.flags.writeable = False
-        qd_a.flags.writeable = False
-        return JointState(q_a, qd_a), list(tau)
 
     def paddle_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Blade centre (m) and rotation matrix world<-paddle (columns: handle, across, face normal)."""
@@ -202,16 +196,16 @@ class ArmHandle:
         tau = np.minimum(np.maximum(tau, self._neg_max_torque), self.max_torque)
         self._mode = "torque"
         self._tau = tau
-        idle = tau == 0.0
-        self._idle = idle if idle.any() else None
-        target = np.where(tau > 0.0, self.max_velocity, np.where(tau < 0.0, self._neg_max_velocity, 0.0))
-        pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL, targetVelocities=target.tolist(),
-                                     forces=np.abs(tau).tolist(), physicsClientId=self._c)
+        tl = tau.tolist()
+        self._idle = [x == 0.0 for x in tl]
+        target = [v if x > 0.0 else (-v if x < 0.0 else 0.0) for x, v in zip(tl, self._max_velocity_l)]
+        pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL, targetVelocities=target,
+                                     forces=[abs(x) for x in tl], physicsClientId=self._c)
 
     def hold(self, q: np.ndarray) -> None:
         """Hold ``q`` with the drives' own position loop, within their peak torque."""
         self._mode = "hold"
-        self._idle = None
+        self._idle = [False] * 6
         self._hold_q = np.asarray(q, dtype=float)
         pb.setJointMotorControlArray(
             self.body, self.joint_ids, pb.POSITION_CONTROL, targetPositions=self._hold_q.tolist(),
@@ -225,7 +219,7 @@ class ArmHandle:
         qd = np.zeros(6) if qd is None else qd
         for j, qi, qdi in zip(self.joint_ids, q, qd):
             pb.resetJointState(self.body, j, float(qi), float(qdi), physicsClientId=self._c)
-        self._state = None
+        self._state = self._js = None
         if self._mode == "torque":
             self._release_motors()
         self._tau = np.zeros(6)
@@ -245,20 +239,31 @@ class ArmHandle:
         return M, bias
 
     def after_step(self) -> None:
-        """After a physics step: read the encoders (for the next control step), record peaks and limit violations."""
-        js, tau_applied = self._read_state()
-        self._state = js  # the encoders' reading until the next step
-        q, qd = js.q_rad, js.qd_rad_s
-        self.applied_torque = np.array(tau_applied)  # what the drives gave in this step (Bullet's motor torques)
-        if self._idle is not None:  # Bullet skips a motor of force limit 0 and reports its last torque: it gave none
-            self.applied_torque[self._idle] = 0.0
-        if _monitor(q, qd, self.applied_torque, self.peak_abs_torque, self.peak_abs_velocity, self._v_violation,
-                    self._q_low_violation, self._q_high_violation, self._tau_violation):
-            abs_tau, abs_qd = np.abs(self.applied_torque), np.abs(qd)
-            over_v = abs_qd > self._v_violation
-            over_q = (q < self._q_low_violation) | (q > self._q_high_violation)
-            over_tau = abs_tau > self._tau_violation
-            self._record_violations(q, qd, over_v, over_q, over_tau)
+        """After a physics step: read the encoders (for the next control tick), record peaks and limit violations.
+
+        In Python floats on Bullet's own tuples (six joints: cheaper than making arrays every step); the arrays of
+        :meth:`state` are made only when asked.
+        """
+        js = self._js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
+        self._state = None
+        self._idle_step = self._idle
+        peak_tau, peak_v, bad = self._peak_tau, self._peak_v, False
+        # Bullet skips a motor of force limit 0 and reports its last torque: an idle drive gave none
+        for i, (s, idle, (v_bad, q_lo, q_hi, tau_bad)) in enumerate(zip(js, self._idle, self._bad)):
+            q, a_v, a_tau = s[0], abs(s[1]), 0.0 if idle else abs(s[3])
+            if a_tau > peak_tau[i]:
+                peak_tau[i] = a_tau
+            if a_v > peak_v[i]:
+                peak_v[i] = a_v
+            if a_v > v_bad or q < q_lo or q > q_hi or a_tau > tau_bad:
+                bad = True
+        if bad:
+            st = self.state()
+            q_a, qd_a, tau_a = st.q_rad, st.qd_rad_s, self.applied_torque
+            over_v = np.abs(qd_a) > self._v_violation
+            over_q = (q_a < self._q_low_violation) | (q_a > self._q_high_violation)
+            over_tau = np.abs(tau_a) > self._tau_violation
+            self._record_violations(q_a, qd_a, over_v, over_q, over_tau)
 
     def _record_violations(self, q: np.ndarray, qd: np.ndarray, over_v: np.ndarray, over_q: np.ndarray,
                            over_tau: np.ndarray) -> None:

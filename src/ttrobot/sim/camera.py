@@ -84,7 +84,7 @@ class Camera:
         self._n_delivered = 0
         self._t_asked = -np.inf
 
-    def observe(self, t: float, p_true: np.ndarray, step_dt: float) -> None:
+    def observe(self, t: float, p_true: np.ndarray | tuple[float, float, float], step_dt: float) -> None:
         """Offer the world's state at time ``t``; the camera takes a frame when one is due."""
         due = self._t0 + self._next_k * self._period
         if t + 1e-9 * step_dt < due:

@@ -72,40 +72,42 @@ class FlightTracker:
         self.crossing: TimedPoint | None = None
         self.end: TimedPoint | None = None
         self.end_reason = ""
-        self._prev: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._prev: tuple[float, tuple[float, float, float], tuple[float, float, float]] | None = None
         self._n_seen = n_contacts_before
 
     def update(self, world: World) -> bool:
         """Record what happened in the last step; True when the flight is over."""
         t = world.t - self.t0
-        p, v = world.ball_truth_view()  # read-only, never changed later: kept as the previous step's without a copy
+        p, v = world.ball_truth_floats()  # floats (never changed later): kept as the previous step's
+        A = np.array
         if self._prev is not None:
             tp, pp, vp = self._prev
             if self.crossing is None and pp[0] >= self.plane_x > p[0]:
                 s = (pp[0] - self.plane_x) / (pp[0] - p[0])
-                self.crossing = TimedPoint(tp + s * (t - tp), pp + s * (p - pp), vp + s * (v - vp))
+                self.crossing = TimedPoint(tp + s * (t - tp), A(pp) + s * (A(p) - A(pp)), A(vp) + s * (A(v) - A(vp)))
             tab = self.cfg.table
             outside = p[0] < 0.0 or p[0] > tab.length_m or p[1] < 0.0 or p[1] > tab.width_m
             if p[2] < 0.0 and outside and pp[2] >= 0.0:
                 s = pp[2] / (pp[2] - p[2])
-                self.end = TimedPoint(tp + s * (t - tp), pp + s * (p - pp), v.copy())
+                self.end = TimedPoint(tp + s * (t - tp), A(pp) + s * (A(p) - A(pp)), A(v))
                 self.end_reason = "left_table_area"
         self._prev = (t, p, v)
         if self.end is not None:
             return True
-        for e in world.contacts[self._n_seen:]:
-            if e.kind in ("ball-floor", "ball-pedestal", "ball-arm"):
-                self.end, self.end_reason = TimedPoint(e.t_s - self.t0, np.array(e.p_m)), "hit_" + e.kind[5:]
-                return True
-        self._n_seen = len(world.contacts)
+        if len(world.contacts) > self._n_seen:  # (most steps start no contact)
+            for e in world.contacts[self._n_seen:]:
+                if e.kind in ("ball-floor", "ball-pedestal", "ball-arm"):
+                    self.end, self.end_reason = TimedPoint(e.t_s - self.t0, np.array(e.p_m)), "hit_" + e.kind[5:]
+                    return True
+            self._n_seen = len(world.contacts)
         if p[2] < -self.cfg.table.height_m:
-            self.end, self.end_reason = TimedPoint(t, p.copy(), v.copy()), "below_floor"
+            self.end, self.end_reason = TimedPoint(t, A(p), A(v)), "below_floor"
             return True
-        if p[2] < 2 * self.cfg.ball.radius_m and float(np.linalg.norm(v)) < 0.05:
-            self.end, self.end_reason = TimedPoint(t, p.copy(), v.copy()), "at_rest"
+        if p[2] < 2 * self.cfg.ball.radius_m and float(np.linalg.norm(A(v))) < 0.05:
+            self.end, self.end_reason = TimedPoint(t, A(p), A(v)), "at_rest"
             return True
         if t >= self.cfg.sim.max_episode_s:
-            self.end, self.end_reason = TimedPoint(t, p.copy(), v.copy()), "timeout"
+            self.end, self.end_reason = TimedPoint(t, A(p), A(v)), "timeout"
             return True
         return False
 
@@ -143,7 +145,7 @@ def run_throw(
         world.step()
         if realtime:
             time.sleep(world.dt)
-        camera.observe(world.t, world.ball_truth()[0], world.dt)
+        camera.observe(world.t, world.ball_truth_floats()[0], world.dt)
         done = tracker.update(world)
         if stop_after_crossing and tracker.crossing is not None:
             tracker.end, tracker.end_reason = TimedPoint(world.t - t0, world.ball_truth()[0]), "crossed_plane"

@@ -68,8 +68,19 @@ PARKED_BALL_Z_M = 1000.0
 """Where :meth:`World.park_ball` puts the ball: in 10 s of free fall it drops 0.5 km, still far above the scene."""
 
 
-def _triple(x: np.ndarray) -> tuple[float, float, float]:
+_BallFloats = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+"""The ball's centre (m), velocity (m/s) and spin (rad/s), world frame, as floats."""
+
+
+def _triple(x: np.ndarray | tuple[float, float, float]) -> tuple[float, float, float]:
     return (float(x[0]), float(x[1]), float(x[2]))
+
+
+def _as_arrays(b: _BallFloats) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """The ball's state as read-only arrays ((p, v), w) of the same floats."""
+    p, v, w = np.array(b[0]), np.array(b[1]), np.array(b[2])
+    p.flags.writeable = v.flags.writeable = w.flags.writeable = False
+    return (p, v), w
 
 
 class World:
@@ -95,11 +106,12 @@ class World:
         self._open_ball: dict[str, int] = {}  # ball contact kind -> its index in self.contacts
         self._b = _Bodies()
         self._build(with_arm)
-        self._ball_prev: tuple[np.ndarray, np.ndarray] | None = None
-        self._spin_prev = np.zeros(3)
-        self._ball_lists: tuple[list[float], tuple[float, float, float]] = ([0.0] * 3, (0.0, 0.0, 0.0))
-        """The ball's position and velocity now as floats (for the next step's force)."""
-        self._ball_now, self._spin_now = self._read_ball()
+        self._now: _BallFloats = ((0.0,) * 3, (0.0,) * 3, (0.0,) * 3)
+        """The ball's position, velocity and spin now, as floats (what every step needs; arrays only when asked)."""
+        self._now_arrays: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None
+        self._prev: _BallFloats | None = None
+        """The same at the step before (None right after a launch)."""
+        self._read_ball()
         self.arm: ArmHandle | None = (ArmHandle(self.client, self._b.arm, cfg.arm, self.dt, lambda: self.t)
                                       if with_arm else None)
 
@@ -210,8 +222,8 @@ class World:
         pb.resetBaseVelocity(self._b.ball, list(map(float, v_stored)), list(map(float, w_stored)),
                              physicsClientId=self.client)
         self._touching = {k for k in self._touching if not k[0].startswith("ball")}
-        self._ball_prev = None
-        self._ball_now, self._spin_now = self._read_ball()
+        self._prev = None
+        self._read_ball()
 
     def park_ball(self) -> None:
         """No ball in play: the ball is set at rest high above the scene (it falls freely, far from every body),
@@ -231,15 +243,33 @@ class World:
         return self._ball_now[0].copy(), self._ball_now[1].copy()
 
     def ball_truth_view(self) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`ball_truth` without the copies, for the per-step scoring and the camera model: read-only
-        arrays, never changed later (each step makes new ones)."""
+        """:meth:`ball_truth` without the copies: read-only arrays, never changed later (each step makes new ones)."""
         return self._ball_now
+
+    def ball_truth_floats(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """:meth:`ball_truth` as two tuples of floats, for the per-step scoring and the camera model (the same values;
+        making arrays every step costs more than the step's physics)."""
+        return self._now[0], self._now[1]
 
     def ball_spin(self) -> np.ndarray:
         """Ground-truth angular velocity of the ball now (rad/s, world frame); labels and records only."""
         return self._spin_now.copy()
 
-    def _read_ball(self) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+    @property
+    def _ball_now(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._arrays()[0]
+
+    @property
+    def _spin_now(self) -> np.ndarray:
+        return self._arrays()[1]
+
+    def _arrays(self) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+        """The ball's state now as read-only arrays (made once per step, when first asked)."""
+        if self._now_arrays is None:
+            self._now_arrays = _as_arrays(self._now)
+        return self._now_arrays
+
+    def _read_ball(self) -> None:
         pos, _ = pb.getBasePositionAndOrientation(self._b.ball, physicsClientId=self.client)
         vel, ang = pb.getBaseVelocity(self._b.ball, physicsClientId=self.client)
         if self._aero.linear_only and not self._aero.k_spin_1_s:
@@ -247,19 +277,17 @@ class World:
             # a = -k v, a_z -= g; v + (dt / 2) a. Three-element numpy ops cost more than the step's physics.
             h, k, g = 0.5 * self.dt, -self._aero.k_lin_1_s, self._aero.g_m_s2
             vx, vy, vz = vel
-            v_now = (vx + h * (k * vx), vy + h * (k * vy), vz + h * (k * vz - g))
-            self._ball_lists = (list(pos), v_now)
-            p_a, v_a = np.array(pos), np.array(v_now)
-            p_a.flags.writeable = v_a.flags.writeable = False
-            return (p_a, v_a), np.array(ang)
+            self._now = (pos, (vx + h * (k * vx), vy + h * (k * vy), vz + h * (k * vz - g)), ang)
+            self._now_arrays = None
+            return
         v, w = np.array(vel), np.array(ang)
         if self._aero.k_spin_1_s:
             w = w + 0.5 * self.dt * self._aero.spin_rate(w)
         v = v + 0.5 * self.dt * self._ball_accel(v, w)
         p = np.array(pos)
-        self._ball_lists = (p.tolist(), tuple(v.tolist()))
+        self._now = (pos, tuple(v.tolist()), tuple(w.tolist()))
         p.flags.writeable = v.flags.writeable = False
-        return (p, v), w
+        self._now_arrays = ((p, v), w)
 
     @property
     def t(self) -> float:
@@ -274,24 +302,22 @@ class World:
     def step(self) -> None:
         """Advance one physics step: drag on the ball, the drives on their standing commands, then contacts."""
         c, b = self.client, self._b
-        p, v = self._ball_now
-        w = self._spin_now
-        self._ball_prev = (p, v)
-        self._spin_prev = w
+        now = self._prev = self._now
         # leapfrog: the kick from v(t - dt/2) to v(t + dt/2) uses the air's force at the step time t
-        p_list, v_now = self._ball_lists
+        p_now, v_now = now[0], now[1]
         if self._aero.linear_only:  # -(c_air / m * m) v, in floats as BallAero.force_n computes it (bit for bit)
             kf = -(self._aero.k_lin_1_s * self._mass)
             force = [kf * v_now[0], kf * v_now[1], kf * v_now[2]]
         else:
+            (_, v), w = self._arrays()
             force = self._aero.force_n(v, w, self._mass).tolist()
-        pb.applyExternalForce(b.ball, -1, force, p_list, pb.WORLD_FRAME, physicsClientId=c)
+        pb.applyExternalForce(b.ball, -1, force, p_now, pb.WORLD_FRAME, physicsClientId=c)
         if self._aero.k_spin_1_s:
-            torque = self._inertia * self._aero.spin_rate(w)
+            torque = self._inertia * self._aero.spin_rate(self._spin_now)
             pb.applyExternalTorque(b.ball, -1, torque.tolist(), pb.WORLD_FRAME, physicsClientId=c)
         pb.stepSimulation(physicsClientId=c)
         self.step_count += 1
-        self._ball_now, self._spin_now = self._read_ball()
+        self._read_ball()
         self._record_contacts()
         if self.arm is not None:
             self.arm.after_step()
@@ -319,8 +345,8 @@ class World:
                 if key not in now:
                     now.add(key)
                     events.append((kind, key[1], tuple(cp[5])))
-        ball_pos = self._ball_now[0]
-        w_now = _triple(self._spin_now)
+        ball_pos = self._now[0]
+        w_now = _triple(self._now[2])
         for kind, i in list(self._open_ball.items()):
             if (kind, 0) in now:  # the contact goes on: its spin after is that of this step
                 self.contacts[i] = replace(self.contacts[i], w_after_rad_s=w_now)
@@ -330,20 +356,21 @@ class World:
             kind = key[0]
             if kind.startswith("ball"):
                 t, p = self.t, (float(ball_pos[0]), float(ball_pos[1]), float(ball_pos[2]))
-                if kind == "ball-table" and self._ball_prev is not None:
-                    t, p = self._refine_table_contact()
+                if kind == "ball-table" and self._prev is not None:
+                    t, p = self._refine_table_contact(self._prev)
+                w_before = w_now if self._prev is None else _triple(self._prev[2])
                 self._open_ball[kind] = len(self.contacts)
-                self.contacts.append(ContactEvent(t, kind, p, _triple(self._spin_prev), w_now))
+                self.contacts.append(ContactEvent(t, kind, p, w_before, w_now))
             else:
                 p = next(e[2] for e in events if e[0] == kind and e[1] == key[1])
                 self.contacts.append(ContactEvent(self.t, kind, p))
         self._touching = now
 
-    def _refine_table_contact(self) -> tuple[float, tuple[float, float, float]]:
-        """When within the last step the ball's centre came down to z = r (ballistic interpolation)."""
-        assert self._ball_prev is not None
-        p, v = self._ball_prev
-        a = self._ball_accel(v, self._spin_prev)
+    def _refine_table_contact(self, prev: _BallFloats) -> tuple[float, tuple[float, float, float]]:
+        """When within the last step (from the state ``prev`` before it) the ball's centre came down to z = r
+        (ballistic interpolation)."""
+        (p, v), w = _as_arrays(prev)
+        a = self._ball_accel(v, w)
         r = self.cfg.ball.radius_m
         # z(tau) = p_z + v_z tau + a_z tau^2 / 2 = r
         A, B, C = 0.5 * a[2], v[2], p[2] - r
