@@ -65,3 +65,11 @@ def test_worlds_that_cannot_work_are_refused_with_what_to_change(name: str, muta
 
 def test_the_paper_world_passes_every_check(cfg: Config) -> None:
     assert with_launcher(config_from_dict(_data()), "ranges") == cfg
+
+
+def test_the_control_rate_must_divide_the_physics_rate(cfg: Config) -> None:
+    with pytest.raises(ConfigError, match=r"control\.control_hz = 700\.0 must divide sim\.physics_hz = 960\.0"):
+        replace(cfg, control=dataclasses.replace(cfg.control, control_hz=700.0))
+    with pytest.raises(ConfigError, match=r"control\.control_hz = 1920\.0 must divide"):
+        replace(cfg, control=dataclasses.replace(cfg.control, control_hz=1920.0))
+    assert replace(cfg, control=dataclasses.replace(cfg.control, control_hz=240.0)).control.control_hz == 240.0

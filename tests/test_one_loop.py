@@ -147,3 +147,46 @@ def test_the_agents_collaborators_meet_their_protocols(cfg) -> None:  # type: ig
         assert name in OrientationAimer.__dict__ or name in OrientationAimer.__annotations__
         assert hasattr(AimPlanner, name)
     assert not hasattr(StrikeVelocityPlanner, "aims")  # the paper's forest does not aim: the agent's aimer is None
+
+
+def test_the_controller_ticks_at_control_hz_and_the_drives_hold_its_command(cfg) -> None:  # type: ignore[no-untyped-def]
+    """play() asks the agent every physics_hz / control_hz steps, from t = 0; between ticks the command stands."""
+    import dataclasses
+
+    import numpy as np
+
+    from ttrobot.config import replace
+    from ttrobot.episode import EpisodeRunner, HoldPose, control_steps, play
+    from ttrobot.sim.world import World
+
+    q = np.asarray(cfg.agent.ready_q_rad, float)
+    for hz, every in ((cfg.sim.physics_hz, 1), (cfg.sim.physics_hz / 4, 4)):
+        c = replace(cfg, control=dataclasses.replace(cfg.control, control_hz=hz))
+        assert control_steps(c) == every
+        with World(c) as w:
+            hold = HoldPose(c, w)
+            ticks: list[tuple[int, float]] = []
+            torques: list[np.ndarray] = []
+
+            class Counting:
+                def begin(self, q_rad: np.ndarray, target: np.ndarray | None) -> None:
+                    hold.begin(q_rad, target)
+
+                def control(self, t_s, samples, joints):  # type: ignore[no-untyped-def]
+                    ticks.append((w.step_count, t_s))
+                    return hold.control(t_s, samples, joints)
+
+                def record(self) -> dict:
+                    return {}
+
+            runner = EpisodeRunner(c, w, 3, q_start_rad=q, target_pL_m=None, ball=False)
+            assert w.arm is not None
+            play(runner, Counting(), q, on_step=lambda r: torques.append(r.arm.applied_torque),
+                 stop=lambda r: r.world.step_count >= 40)
+            assert [n for n, _ in ticks] == list(range(0, 40, every))
+            assert all(t == n * w.dt for n, t in ticks)
+            # J1 holds the base yaw against nothing but the others' coupling: well below its top speed, its drive
+            # delivers the command, the same torque over every step of a tick
+            for k in range(0, 40, every):
+                assert all(abs(torques[i][0] - torques[k][0]) == 0.0 for i in range(k, k + every))
+            assert float(np.max(np.abs(w.arm.state().q_rad - q))) < 1e-3  # and still holds the pose at 240 Hz

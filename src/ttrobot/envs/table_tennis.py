@@ -132,9 +132,9 @@ class TableTennisEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         a = np.asarray(action, float).reshape(-1)
         tau = np.clip(a, -1.0, 1.0) * self.max_torque_n_m if a.shape == (6,) else np.zeros(6)  # a bad action: no torque
         reward = 0.0
-        for _ in range(self.action_repeat):
+        for k in range(self.action_repeat):
             had_contact, had_landing = r.contact is not None, r.landing is not None
-            r.step(tau)
+            r.step(tau if k == 0 else None)  # the drives hold the command over the repeats
             if r.contact is not None and not had_contact:
                 reward += self.rewards["contact"]
             if r.landing is not None and not had_landing:
