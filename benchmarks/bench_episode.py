@@ -1,13 +1,17 @@
 """Episode cost: a full agent episode against PyBullet alone stepping the same scene for the same simulated time.
 
 Run: .venv/bin/python benchmarks/bench_episode.py [--episodes 60] [--models models] [--profile]
-                                                  [--before /path/to/old/src] [--rounds 3]
+                                                  [--before /path/to/old/src] [--rounds 3] [--hold]
 
 Needs trained models (``make run`` or ``ttrobot reproduce``). One process, one core. For each seed,
 side by side: (1) ``Player.play(seed)``, the whole episode (camera, agent, motor commands, drag,
 contacts, scoring); (2) the same world with the same ball launched and the arm holding its ready pose,
 stepped with bare ``pybullet.stepSimulation`` for as many steps as the episode took. The ratio of the
 two is the per-step overhead of our Python on top of the physics (aim: <= 2).
+
+With ``--hold`` (1) is the same throw with the arm holding its ready pose through the trajectory tracker (the agent's
+``wait`` controller at ``[control] control_hz``) and no robot perception or decision: the world, the drives, the
+encoders' check, the scoring and the controller alone.
 
 With ``--before SRC`` (a ``src`` folder of another version, e.g. ``git archive <commit> src | tar -x -C /tmp/old``),
 the episodes are played in rounds alternating between that tree and this one, each round in a fresh process for each
@@ -32,6 +36,7 @@ import pybullet as pb
 
 from ttrobot.agent import Player
 from ttrobot.config import load_config
+from ttrobot.episode import FollowTrajectory
 from ttrobot.rng import episode_streams, throw_seeds
 from ttrobot.sim.launcher import Launcher
 
@@ -52,11 +57,27 @@ def bare_steps(player: Player, seed: int, n_steps: int) -> tuple[float, float]:
     return time.perf_counter() - t0, time.thread_time() - c0
 
 
+def _held(player: Player) -> FollowTrajectory:
+    """The arm holding the ready pose: the tracker on a trajectory that stays there."""
+    q = np.asarray(player.cfg.agent.ready_q_rad, float)
+    zero = np.zeros(6)
+
+    class Stay:
+        duration_s = 0.0
+
+        def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            return q, zero, zero
+
+    return FollowTrajectory(player.cfg, player.world, Stay())
+
+
 def play(a: argparse.Namespace, seeds: list[int]) -> tuple[str, dict[str, list[float]]]:
     """Play ``seeds`` (after one warm-up episode): per episode, the episode's and the bare stepping's wall and CPU ms
     and the steps; and the estimator's name."""
     cfg = load_config()
     player = Player(cfg, a.models, estimator=a.estimator)
+    if a.hold:
+        player.agent = _held(player)  # type: ignore[assignment]
     player.play(seeds[0])  # warm-up (first-use allocations, OMPL's first load)
     out: dict[str, list[float]] = {k: [] for k in ("ep", "ep_cpu", "bare", "bare_cpu", "steps")}
     prof = cProfile.Profile() if a.profile else None
@@ -102,6 +123,7 @@ def main() -> None:
                     help="the agent's striking point estimator (default: the config's [agent] estimator)")
     ap.add_argument("--before", type=Path, default=None, help="a src folder of the version to compare with")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--hold", action="store_true", help="the arm only holds its ready pose (no perception, no decision)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child is not None:  # one round of one variant: its seeds' figures as one JSON line
@@ -123,13 +145,15 @@ def main() -> None:
                     env["PYTHONPATH"] = str(a.before) + os.pathsep + env.get("PYTHONPATH", "")
                 cmd = [sys.executable, __file__, "--models", str(a.models), "--child", ",".join(map(str, chunk))]
                 cmd += ["--estimator", a.estimator] if a.estimator else []
+                cmd += ["--hold"] if a.hold else []
                 line = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
                 est, got = json.loads(line)
                 for k, v in got.items():
                     variants[name].setdefault(k, []).extend(v)
             load.append(os.getloadavg()[0])
     n = len(next(iter(variants.values()))["steps"])
-    print(f"{n} episodes each, default world, {est} estimator, one process at a time; median "
+    who = "the arm holding its ready pose (--hold)" if a.hold else f"{est} estimator"
+    print(f"{n} episodes each, default world, {who}, one process at a time; median "
           f"{np.median(next(iter(variants.values()))['steps']):.0f} physics steps per episode; load average "
           f"{min(load):.1f}-{max(load):.1f} on {os.cpu_count()} cores")
     print("wall time (perf_counter) and, beside it, this thread's CPU time (thread_time: without the waits of a shared machine)")

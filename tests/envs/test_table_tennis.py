@@ -98,13 +98,14 @@ def test_async_vector_env_steps() -> None:
 def test_paper_agent_as_scripted_policy_equals_evaluate(small_models: tuple[Path, Path]) -> None:
     from ttrobot.agent import Player
     from ttrobot.envs.scripted import AgentPolicy
+    from ttrobot.episode import control_steps
     from ttrobot.experiments.evaluate import run
 
     cfg_path, models = small_models
     cfg = load_config(cfg_path)
     _, episodes = run(cfg, 3, 4, models_dir=models, show_progress=False)
     player = Player(cfg, models)
-    env = TableTennisEnv(cfg)
+    env = TableTennisEnv(cfg, action_repeat=control_steps(cfg))  # an env step per tick of the robot's controllers
     try:
         policy = AgentPolicy(player.agent, env.max_torque_n_m)
         for ep in episodes:

@@ -14,8 +14,8 @@ a policy here meets exactly the balls of ``evaluate`` for the same throw seeds.
 * ``q_rad`` (6,), ``qd_rad_s`` (6,): the joint encoders;
 * ``target_m`` (2,): where on the opponent's half the ball should land (x, y).
 
-**Action** (6,) in [-1, 1]: each motor's torque as a fraction of its peak torque. The arm handle
-also cuts the torque that would carry a joint past its top speed, as for every controller.
+**Action** (6,) in [-1, 1]: each motor's torque as a fraction of its peak torque. The drives never carry a
+joint past its top speed, as for every controller; they hold the action over the env step's physics steps.
 
 **Reward** (sparse, documented in the README): ``contact_reward`` (1.0) on the step the ball
 first touches the paddle; on the step of the first table contact after the paddle, if it is on
@@ -54,7 +54,8 @@ class TableTennisEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     Args:
         config: a :class:`Config`, a TOML path, or None for the packaged ``configs/paper.toml``.
         camera_history: K, how many of the latest camera samples the observation holds.
-        action_repeat: physics steps per env step (the action held); 1 is the robot's own rate.
+        action_repeat: physics steps per env step (the action held); the robot's own controllers tick every
+            ``physics_hz / control_hz`` steps (:func:`ttrobot.episode.control_steps`).
         contact_reward, return_reward, landing_reward, landing_sigma_m: the reward (see the module).
         render_mode: None or ``"rgb_array"`` (PyBullet's TinyRenderer, 640x400).
     """
