@@ -92,7 +92,6 @@ class ArmHandle:
         """The encoders' last raw reading (Bullet's joint states), made into :class:`JointState` when asked."""
         self._dyn_key: tuple[np.ndarray, np.ndarray] | None = None
         self._dyn: tuple[np.ndarray, np.ndarray] = (np.eye(6), np.zeros(6))
-        self._tau = np.zeros(6)
         self._mode = "torque"
         self._idle = [False] * 6
         """Torque mode: the joints commanded no torque (their motors are off)."""
@@ -195,7 +194,6 @@ class ArmHandle:
             tau = np.zeros(6)  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
         tau = np.minimum(np.maximum(tau, self._neg_max_torque), self.max_torque)
         self._mode = "torque"
-        self._tau = tau
         tl = tau.tolist()
         self._idle = [x == 0.0 for x in tl]
         target = [v if x > 0.0 else (-v if x < 0.0 else 0.0) for x, v in zip(tl, self._max_velocity_l)]
@@ -222,7 +220,6 @@ class ArmHandle:
         self._state = self._js = None
         if self._mode == "torque":
             self._release_motors()
-        self._tau = np.zeros(6)
 
     def _dynamics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mass matrix M(q) (6, 6) and bias torques (gravity, Coriolis) at ``(q, qd)``, computed once per joint reading."""
