@@ -149,6 +149,24 @@ def test_the_agents_collaborators_meet_their_protocols(cfg) -> None:  # type: ig
     assert not hasattr(StrikeVelocityPlanner, "aims")  # the paper's forest does not aim: the agent's aimer is None
 
 
+class _Counting:
+    """An :class:`ttrobot.episode.EpisodeAgent` holding a pose, which records the step and time of each call."""
+
+    def __init__(self, hold, world) -> None:  # type: ignore[no-untyped-def]
+        self.hold, self.world = hold, world
+        self.ticks: list[tuple[int, float]] = []
+
+    def begin(self, q_rad, target) -> None:  # type: ignore[no-untyped-def]
+        self.hold.begin(q_rad, target)
+
+    def control(self, t_s, samples, joints):  # type: ignore[no-untyped-def]
+        self.ticks.append((self.world.step_count, t_s))
+        return self.hold.control(t_s, samples, joints)
+
+    def record(self) -> dict:
+        return {}
+
+
 def test_the_controller_ticks_at_control_hz_and_the_drives_hold_its_command(cfg) -> None:  # type: ignore[no-untyped-def]
     """play() asks the agent every physics_hz / control_hz steps, from t = 0; between ticks the command stands."""
     import dataclasses
@@ -164,27 +182,14 @@ def test_the_controller_ticks_at_control_hz_and_the_drives_hold_its_command(cfg)
         c = replace(cfg, control=dataclasses.replace(cfg.control, control_hz=hz))
         assert control_steps(c) == every
         with World(c) as w:
-            hold = HoldPose(c, w)
-            ticks: list[tuple[int, float]] = []
+            agent = _Counting(HoldPose(c, w), w)
             torques: list[np.ndarray] = []
-
-            class Counting:
-                def begin(self, q_rad: np.ndarray, target: np.ndarray | None) -> None:
-                    hold.begin(q_rad, target)
-
-                def control(self, t_s, samples, joints):  # type: ignore[no-untyped-def]
-                    ticks.append((w.step_count, t_s))
-                    return hold.control(t_s, samples, joints)
-
-                def record(self) -> dict:
-                    return {}
-
             runner = EpisodeRunner(c, w, 3, q_start_rad=q, target_pL_m=None, ball=False)
             assert w.arm is not None
-            play(runner, Counting(), q, on_step=lambda r: torques.append(r.arm.applied_torque),
+            play(runner, agent, q, on_step=lambda r, out=torques: out.append(r.arm.applied_torque),
                  stop=lambda r: r.world.step_count >= 40)
-            assert [n for n, _ in ticks] == list(range(0, 40, every))
-            assert all(t == n * w.dt for n, t in ticks)
+            assert [n for n, _ in agent.ticks] == list(range(0, 40, every))
+            assert all(t == n * w.dt for n, t in agent.ticks)
             # J1 holds the base yaw against nothing but the others' coupling: well below its top speed, its drive
             # delivers the command, the same torque over every step of a tick
             for k in range(0, 40, every):
