@@ -186,7 +186,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--executions", type=int, default=None,
                    help="how many of the targets to execute in PyBullet (default: all; 0: none)")
-    _pool(p, "planners run in parallel processes (one planner per task; same runs, wall times a little noisier)")
+    p.add_argument("--budget-targets", type=_positive_int, default=None,
+                   help="the budget mode (optimising planners until the time limit) plans to the first N targets only "
+                        "(default: all; each of its runs costs the whole limit)")
+    _pool(p, "planners run in parallel processes (a planner's slice of the targets per task; same runs, wall times a little "
+             "noisier)")
     p.add_argument("--time-limit", type=float, default=None, help="planning time limit in s (default: [planning] planning_time_s)")
     p = _cmd(exp, "landing", "ttrobot.experiments.landing:cli", "Fig. 6: landing targets against landings")
     p.add_argument("--throws", type=_positive_int, default=1000)
@@ -196,6 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0)
     _models(p)
     _pool(p)
+    p.add_argument("--episodes-from", type=Path, nargs="+", default=None, metavar="FILE",
+                   help="read the episodes from an `evaluate --episodes-out` FILE made under the same config, models, "
+                        "estimator and --seed (the same episodes) instead of playing them; played where none matches")
     p = _cmd(exp, "fig7", "ttrobot.experiments.fig7:cli", "Fig. 7: paddle speed over one episode, stages A-D")
     p.add_argument("--out", type=_out_dir, required=True)
     p.add_argument("--seed", type=_seed, default=0)
@@ -211,6 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0)
     _models(p)
     _pool(p)
+    p.add_argument("--episodes-from", type=Path, nargs="+", default=None, metavar="FILE",
+                   help="read the episodes from an `evaluate --episodes-out` FILE made under the same config, models, "
+                        "estimator and --seed (the same episodes) instead of playing them; played where none matches")
 
     p = _cmd(sub, "evaluate", "ttrobot.experiments.evaluate:cli", "run N complete episodes and summarise them")
     p.add_argument("--throws", type=_positive_int, default=1000)
@@ -221,6 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: the config's [agent] estimator)")
     _pool(p)
     p.add_argument("--json", type=_out_file(), default=None)
+    p.add_argument("--episodes-out", type=_out_file(), default=None, metavar="FILE",
+                   help="keep every episode (and its Fig. 6 row) in FILE (JSON lines), for `experiment landing` and "
+                        "`experiment noise --episodes-from FILE` to read rather than play again")
     _models(p)
     p.add_argument("--record", type=_out_dir, default=None, metavar="DIR",
                    help="write a Rerun recording (.rrd) of chosen episodes into DIR (see --record-episodes)")

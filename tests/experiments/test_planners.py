@@ -58,3 +58,26 @@ def test_fig5_says_which_ompl_each_planner_comes_from(cfg: Config, tmp_path: Pat
         assert rows["EST"]["success_rate"] == 1.0  # two easy targets from the ready pose, 0.3 s each
     meta = json.loads((tmp_path / "planners.json").read_text())
     assert meta["ompl"] == res.ompl
+
+
+def test_fig5_budget_mode_plans_to_the_first_targets_only_and_says_so(cfg: Config, tmp_path: Path) -> None:
+    res = run(cfg, np.random.default_rng(4), targets=3, planners=["RRTConnect", "PRM"], time_limit_s=0.05,
+              budget_targets=2, show_progress=False)
+    runs = {(r.planner, r.mode): sorted(x.target for x in res.runs if (x.planner, x.mode) == (r.planner, r.mode))
+            for r in res.runs}
+    assert runs == {("RRTConnect", "first"): [0, 1, 2], ("PRM", "first"): [0, 1, 2], ("PRM", "budget"): [0, 1]}
+    write(res, tmp_path, cfg)
+    report = (tmp_path / "report.md").read_text()
+    assert "The budget mode plans to the first 2 of the targets" in report
+    assert "| PRM | " in report and "% [" in report  # the budget rate's interval
+
+
+def test_fig5_runs_do_not_depend_on_the_task_split(cfg: Config, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A planner's targets cut into several tasks plan the same paths as one task (each target has its own seed)."""
+    from ttrobot.experiments import planners
+
+    one = run(cfg, np.random.default_rng(9), targets=4, planners=["RRTConnect"], show_progress=False)
+    monkeypatch.setattr(planners, "_TARGETS_PER_TASK", 1)
+    cut = run(cfg, np.random.default_rng(9), targets=4, planners=["RRTConnect"], show_progress=False)
+    assert [(r.target, r.status, r.raw_waypoints, r.path_length_rad) for r in one.runs] == \
+        [(r.target, r.status, r.raw_waypoints, r.path_length_rad) for r in cut.runs]

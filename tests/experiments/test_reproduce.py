@@ -120,3 +120,23 @@ def test_a_step_with_its_own_config_runs_under_it(cfg: Config, tmp_path: Path) -
     run_step(step, lab, force=False)
     marker = json.loads((tmp_path / ".done-throw.json.json").read_text())
     assert marker["config_hash"] == load_config(nf).hash() != lab.hash()
+
+
+def test_fig6_and_the_noise_rows_read_the_evaluations_episodes(tmp_path: Path) -> None:
+    by_name = {s.name: s for s in build_steps(tmp_path, Sizes.for_throws(1000), workers=2, config=None)}
+    ev = tmp_path / "evaluation"
+    assert "evaluate, tracking estimator" in by_name["Fig. 6 landing"].needs
+    assert {"evaluate with the residual", "evaluate, tracking estimator"} <= set(by_name["camera noise"].needs)
+    fig6, tracking = by_name["Fig. 6 landing"].argv, by_name["evaluate, tracking estimator"].argv
+    assert fig6[fig6.index("--seed") + 1] == tracking[tracking.index("--seed") + 1]  # the same episodes
+    assert str(ev / "tracking.episodes.jsonl") in fig6
+    fig5 = by_name["Fig. 5 planners"].argv
+    assert fig5[fig5.index("--budget-targets") + 1] == "200"
+
+
+def test_cpu_time_counts_the_workers(cfg: Config) -> None:
+    from ttrobot.experiments.reproduce import cpu_time
+
+    a = cpu_time()
+    sum(i * i for i in range(200_000))
+    assert cpu_time() > a

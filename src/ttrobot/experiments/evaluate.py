@@ -32,6 +32,9 @@ class EvalContext:
     use_residual: bool
     estimator: str | None = None
     """``paper`` or ``tracking``; None: the config's ``[agent] estimator``."""
+    landing_rows: bool = False
+    """Also record each episode's Fig. 6 row (``experiment landing``'s, under ``landing_row``), to be kept with
+    ``--episodes-out`` for a Fig. 6 of the same episodes."""
 
 
 _WORKER: dict[str, Any] = {}
@@ -80,11 +83,21 @@ def _true_crossing(cfg: Config, seed: int) -> tuple[list[float] | None, str]:
     return (None if c is None else [float(x) for x in c.p_m]), why
 
 
-def _episodes(ctx: EvalContext, seeds: Sequence[int]) -> list[dict[str, Any]]:
-    player = _worker_player(ctx)
+def _episodes(ctxs: Sequence[EvalContext], batch: Sequence[tuple[int, int, int]]) -> list[dict[str, Any]]:
+    """The episodes ``(context k, throw index, throw seed)`` of one batch (a worker's task)."""
     out = []
-    for s in seeds:
-        e = player.play(s).to_json()
+    for k, i, s in batch:
+        ctx = ctxs[k]
+        player = _worker_player(ctx)
+        if ctx.landing_rows:
+            from ttrobot.experiments.landing import _ContactWatch, episode_row  # noqa: PLC0415
+
+            watch = _ContactWatch()
+            res = player.play(s, on_runner_step=watch)
+            e = res.to_json()
+            e["landing_row"] = episode_row(i, s, res, player.agent.hitting, watch)
+        else:
+            e = player.play(s).to_json()
         e["crossing_no_arm_m"], why = _true_crossing(ctx.cfg, s)
         e["playable"] = not why
         e["unplayable_reason"] = why or None
@@ -92,13 +105,12 @@ def _episodes(ctx: EvalContext, seeds: Sequence[int]) -> list[dict[str, Any]]:
     return out
 
 
-def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: bool = True, workers: int = 1,
-        show_progress: bool = True, backend: str = "local", ray_address: str | None = None,
-        estimator: str | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Play ``throws`` episodes; return the summary (the JSON of the issue) and every episode's record."""
+def prepare(cfg: Config, models_dir: Path, *, use_residual: bool = True, estimator: str | None = None,
+            landing_rows: bool = False) -> tuple[EvalContext, bool, list[str]]:
+    """The context of an evaluation, whether it uses the residual, and the notes on its models' conditions; refuses a
+    missing model here, with the message that says which command makes it, before any worker starts."""
     name = estimator or cfg.agent.estimator
-    ctx = EvalContext(cfg, Path(models_dir), use_residual, name)
-    # fail early, with the message that says which command makes a missing model
+    ctx = EvalContext(cfg, Path(models_dir), use_residual, name, landing_rows)
     from ttrobot.agent import build_estimator, check_models, model_condition_notes  # noqa: PLC0415
     from ttrobot.strike import aim, planner  # noqa: PLC0415
 
@@ -108,12 +120,47 @@ def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: 
     notes = model_condition_notes(cfg, getattr(est, "card", {}), "residual") if need_residual else []
     strike_card = aim.read_card(ctx.models_dir / "aim") if cfg.strike.planner == "aim" else planner.read_card(ctx.models_dir / "strike")
     notes += model_condition_notes(cfg, strike_card, "strike")
+    return ctx, need_residual, notes
+
+
+def play_many(ctxs: Sequence[EvalContext], seed: int, throws: int, *, workers: int = 1, show_progress: bool = True,
+              backend: str = "local", ray_address: str | None = None, description: str = "episodes"
+              ) -> list[list[dict[str, Any]]]:
+    """The throws ``throw_seeds(seed, throws)`` played under each context, all in one parallel map (no pool started
+    and drained per context); each context's episodes in throw order."""
+    seeds = throw_seeds(seed, throws)
+    items = [(k, i, seeds[i]) for k in range(len(ctxs)) for i in range(throws)]
+    flat = run_tasks(_episodes, list(ctxs), items, workers=workers, description=description, chunk=20,
+                     show_progress=show_progress, backend=backend, ray_address=ray_address)
+    return [flat[k * throws:(k + 1) * throws] for k in range(len(ctxs))]
+
+
+def episodes_key(ctx: EvalContext, need_residual: bool, seed: int) -> dict[str, Any]:
+    """The key under which this context's episodes of run ``seed`` are kept (:mod:`ttrobot.experiments.episodes`)."""
+    from ttrobot.experiments.episodes import play_key  # noqa: PLC0415
+
+    return play_key(ctx.cfg, ctx.models_dir, estimator=str(ctx.estimator), use_residual=need_residual, seed=seed)
+
+
+def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: bool = True, workers: int = 1,
+        show_progress: bool = True, backend: str = "local", ray_address: str | None = None,
+        estimator: str | None = None, episodes_out: Path | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Play ``throws`` episodes; return the summary (the JSON of the issue) and every episode's record.
+
+    ``episodes_out``: keep every episode's record there, with its Fig. 6 row (:mod:`ttrobot.experiments.episodes`).
+    """
+    ctx, need_residual, notes = prepare(cfg, models_dir, use_residual=use_residual, estimator=estimator,
+                                        landing_rows=episodes_out is not None)
+    name = str(ctx.estimator)
     for n in notes:
         print(f"note: {n}")
-    seeds = throw_seeds(seed, throws)
     label = f"episodes ({name} estimator" + ("" if need_residual or name == "tracking" else ", physics prior only") + ")"
-    episodes = run_tasks(_episodes, ctx, seeds, workers=workers, description=label, chunk=20,
-                         show_progress=show_progress, backend=backend, ray_address=ray_address)
+    (episodes,) = play_many([ctx], seed, throws, workers=workers, show_progress=show_progress, backend=backend,
+                            ray_address=ray_address, description=label)
+    if episodes_out is not None:
+        from ttrobot.experiments.episodes import save  # noqa: PLC0415
+
+        save(episodes_out, episodes_key(ctx, need_residual, seed), episodes)
     summary = summarise(episodes)
     summary["estimator"] = name
     summary["residual"] = need_residual
@@ -235,8 +282,11 @@ def summary_text(summary: dict[str, Any], *, title: str = "evaluation") -> str:
 def cli(args: argparse.Namespace, cfg: Config) -> int:
     if getattr(args, "record", None) is not None:
         record_indices(str(args.record_episodes), args.throws)  # refuse bad indices before the run
+    out = getattr(args, "episodes_out", None)
     summary, episodes = run(cfg, args.seed, args.throws, models_dir=args.models, use_residual=not args.no_residual,
-                            estimator=args.estimator, **pool_options(args))
+                            estimator=args.estimator, episodes_out=out, **pool_options(args))
+    if out is not None:
+        print(f"wrote {out}")
     title = f"ttrobot evaluate --estimator {summary['estimator']}" + (" --no-residual" if args.no_residual else "")
     print(summary_text(summary, title=title))
     if args.json is not None:

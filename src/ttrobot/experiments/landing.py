@@ -176,8 +176,13 @@ def summarise(cfg: Config, rows: list[dict[str, Any]], envelope: dict[str, list[
 
 
 def run(cfg: Config, throws: int, seed: int, models_dir: Path, *, workers: int = 1, show_progress: bool = True,
-        backend: str = "local", ray_address: str | None = None) -> LandingResult:
-    """``throws`` full agent episodes for run ``seed`` with the models in ``models_dir`` (residual and strike)."""
+        backend: str = "local", ray_address: str | None = None,
+        episodes_from: Sequence[Path] | None = None) -> LandingResult:
+    """``throws`` full agent episodes for run ``seed`` with the models in ``models_dir`` (residual and strike).
+
+    ``episodes_from``: ``evaluate --episodes-out`` files; the first whose episodes are these (same config, models,
+    estimator, seed; :mod:`ttrobot.experiments.episodes`) gives the rows, and nothing is played.
+    """
     from ttrobot.agent import AIM_DIR, STRIKE_DIR, check_models
     from ttrobot.data.parallel import run_tasks
     from ttrobot.strike.aim import AimPlanner
@@ -191,15 +196,30 @@ def run(cfg: Config, throws: int, seed: int, models_dir: Path, *, workers: int =
     else:
         planner, where = StrikeVelocityPlanner.load(Path(models_dir) / STRIKE_DIR, cfg), Path(models_dir) / STRIKE_DIR
     job = LandingJob(cfg, Path(models_dir))
-    items = IndexedSeeds(throw_seeds(seed, throws))  # lazy: no list of every seed up front
     t0 = time.perf_counter()
-    rows = run_tasks(landing_batch, job, items, workers=workers, description="agent episodes",
-                     chunk=cfg.strike.collect_batch_throws, show_progress=show_progress, backend=backend,
-                     ray_address=ray_address)
+    found = None
+    if episodes_from:
+        from ttrobot.experiments.episodes import load, play_key  # noqa: PLC0415
+
+        name = cfg.agent.estimator
+        key = play_key(cfg, Path(models_dir), estimator=name, use_residual=name == "paper" or cfg.agent.tracking_residual,
+                       seed=seed)
+        found = load(episodes_from, key, throws)
+        if found is not None and not all("landing_row" in e for e in found[0]):
+            found = None
+    if found is not None:
+        rows = [e["landing_row"] for e in found[0]]
+        print(f"the {throws} episodes of {found[1]} (the same config, models, estimator and seed): read, not played again")
+    else:
+        items = IndexedSeeds(throw_seeds(seed, throws))  # lazy: no list of every seed up front
+        rows = run_tasks(landing_batch, job, items, workers=workers, description="agent episodes",
+                         chunk=cfg.strike.collect_batch_throws, show_progress=show_progress, backend=backend,
+                         ray_address=ray_address)
     wall = time.perf_counter() - t0
     summary = summarise(cfg, rows, planner.card.get("landing_envelope_m"))
     summary.update({"seed": seed, "strike_point_source": f"the agent's estimator ({cfg.agent.estimator})",
                     "workers": workers, "wall_s": wall, "strikes_per_s": throws / wall, "planner": str(where),
+                    "episodes_from": None if found is None else str(found[1]),
                     "strike_planner": cfg.strike.planner,
                     "target_region_m": vars_region(cfg)})
     return LandingResult(rows, summary)
@@ -308,7 +328,8 @@ def summary_markdown(s: dict[str, Any]) -> str:
         "| contact time - predicted t_s, p5 / p50 / p95 | "
         + " / ".join(f"{v:.1f}" for v in s["contact_minus_ts_ms_p5_p50_p95"]) + " ms |",
         f"| strike planner ({s.get('strike_planner', 'forest')}), stage C call, median wall time | {s['plan_wall_us_median']:.0f} us |",
-        f"| throughput | {s['strikes_per_s']:.1f} episodes/s with {s['workers']} worker(s) |",
+        (f"| episodes | those of `{s['episodes_from']}` (the same config, models, estimator and seed), read |"
+         if s.get("episodes_from") else f"| throughput | {s['strikes_per_s']:.1f} episodes/s with {s['workers']} worker(s) |"),
         "",
     ]
     return "\n".join(lines)
@@ -335,7 +356,7 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
         cfg = dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, planner=args.strike_planner))
     from ttrobot.data.parallel import pool_options  # noqa: PLC0415
 
-    res = run(cfg, args.throws, args.seed, models, **pool_options(args))
+    res = run(cfg, args.throws, args.seed, models, episodes_from=getattr(args, "episodes_from", None), **pool_options(args))
     write(cfg, res, Path(args.out))
     print(summary_markdown(res.summary))
     print(f"wrote {args.out}/fig6_landing.png, landing_error_hist.png, landing.csv, landing_summary.json/.md")

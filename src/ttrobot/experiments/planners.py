@@ -32,6 +32,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.errors import InputError
+from ttrobot.experiments.stats import ci_text
 from ttrobot.files import atomic_open, atomic_path, write_text
 from ttrobot.planning import ompl_extra
 from ttrobot.planning.contact_ready import ContactReadyPlanner, PlanResult
@@ -193,17 +194,24 @@ class _JobContext:
     limit_s: float
 
 
-def _plan_jobs(ctx: _JobContext, jobs: list[tuple[str, str]]) -> list[PlannerRun]:
-    """Plan to every target with each (planner, mode) of ``jobs`` (a worker's task)."""
+_TARGETS_PER_TASK = 250
+"""Targets of one (planner, mode) per task: a planner's 1000 targets in four tasks, so the two workers share the slow
+planners' work to the end rather than one worker finishing the last whole planner alone."""
+
+
+def _plan_jobs(ctx: _JobContext, jobs: list[tuple[str, str, int, int]]) -> list[PlannerRun]:
+    """Plan to targets ``lo`` .. ``hi - 1`` with each (planner, mode, lo, hi) of ``jobs`` (a worker's task).
+
+    Each target's plan has its own seed, so a run is the same whichever task (and worker) makes it."""
     cfg = ctx.cfg
     crp = ContactReadyPlanner(cfg)
     runs: list[PlannerRun] = []
-    for name, mode in jobs:
+    for name, mode, lo, hi in jobs:
         jp = JointPlanner(crp.collision, crp.kin.lower_rad, crp.kin.upper_rad, name, range_rad=cfg.planning.range_rad,
                           stop_at_first=(mode == "first"), quiet=True, params=PLANNER_PARAMS.get(name))
-        for i in range(min(_WARM_UP, len(ctx.Qg))):  # a fresh worker's first plans pay for cold caches: untimed
+        for i in range(lo, min(lo + _WARM_UP, hi)):  # a fresh planner's first plans pay for cold caches: untimed
             jp.plan(ctx.q_ready, ctx.Qg[i], ctx.limit_s, int(ctx.seeds[i]), goal_checked=True)
-        for i in range(len(ctx.Qg)):
+        for i in range(lo, hi):
             c0 = time.thread_time()
             out = jp.plan(ctx.q_ready, ctx.Qg[i], ctx.limit_s, int(ctx.seeds[i]), goal_checked=True)
             cpu = time.thread_time() - c0
@@ -223,6 +231,7 @@ def run(
     planners: list[str] | None = None,
     time_limit_s: float | None = None,
     budget_mode: bool = True,
+    budget_targets: int | None = None,
     executions: int = 0,
     show_progress: bool = True,
     seed: int = 0,
@@ -230,8 +239,13 @@ def run(
     backend: str = "local",
     ray_address: str | None = None,
 ) -> PlannersResult:
-    """Plan to the same ``targets`` random reachable targets with each planner (and execute ``executions`` of them)."""
-    from ttrobot.data.parallel import run_tasks
+    """Plan to the same ``targets`` random reachable targets with each planner (and execute ``executions`` of them).
+
+    ``budget_targets``: the budget mode plans to the first that many targets only (None: all). Its planners run until
+    the time limit by construction, so each of its runs costs the whole limit while it measures only success within the
+    limit and path length, which need fewer samples than the first mode's time distribution (its p99).
+    """
+    from ttrobot.data.parallel import make_backend, run_tasks
 
     crp = ContactReadyPlanner(cfg)
     P, Qg, draws = reachable_targets(cfg, rng, targets, crp)
@@ -239,25 +253,28 @@ def run(
     names = planners or list(available_planners())
     limit = cfg.planning.planning_time_s if time_limit_s is None else time_limit_s
     q_ready = np.asarray(cfg.agent.ready_q_rad, float)
-    jobs: list[tuple[str, str]] = [(n, "first") for n in names]
+    n_budget = targets if budget_targets is None else max(1, min(targets, budget_targets))
+    modes = [(n, "first", targets) for n in names]
     if budget_mode:
-        jobs += [(n, "budget") for n in names if n in OPTIMIZING and n not in EXCLUDED_IN_BUDGET_MODE]
+        modes += [(n, "budget", n_budget) for n in names if n in OPTIMIZING and n not in EXCLUDED_IN_BUDGET_MODE]
+    jobs = [(n, mode, lo, min(lo + _TARGETS_PER_TASK, k)) for n, mode, k in modes for lo in range(0, k, _TARGETS_PER_TASK)]
     ctx = _JobContext(cfg, q_ready, Qg, seeds, limit)
-    # one planner (and mode) per task: every planner plans to the same targets with the same seeds,
+    # a task per planner, mode and slice of the targets: every planner plans to the same targets with the same seeds,
     # so the result does not depend on the number of workers (the wall times do, a little)
-    per_job = run_tasks(_plan_jobs, ctx, jobs, workers=workers, description="planning", chunk=1,
-                        show_progress=show_progress, backend=backend, ray_address=ray_address)
+    be = make_backend(workers, backend, ray_address)
+    per_job = run_tasks(_plan_jobs, ctx, jobs, description="planning", chunk=1, show_progress=show_progress, backend=be)
     runs: list[PlannerRun] = list(per_job)
     excluded = {n: r for n, r in EXCLUDED_IN_BUDGET_MODE.items() if n in names and budget_mode}
     res = PlannersResult(seed, limit, P, Qg, draws, runs, names, unavailable_paper_planners(), excluded,
                          ompl=ompl_sources(names))
     if executions > 0:
-        res.executions = run_execution(cfg, P[:executions], show_progress=show_progress, crp=crp)
+        res.executions = run_execution(cfg, P[:executions], show_progress=show_progress, backend=be)
     return res
 
 
 def run_execution(
-    cfg: Config, targets_m: np.ndarray, *, show_progress: bool = True, crp: ContactReadyPlanner | None = None
+    cfg: Config, targets_m: np.ndarray, *, show_progress: bool = True, workers: int = 1, backend: Any = None,
+    ray_address: str | None = None,
 ) -> list[ExecutionRun]:
     """Plan from the ready pose to each target and execute it in PyBullet; measure how well the paddle gets there.
 
@@ -265,29 +282,39 @@ def run_execution(
     (``EpisodeRunner(..., ball=False)``): it starts from the ready pose at rest (set up with ``ArmHandle.reset``
     before the move; the move itself is torques only), tracks the trajectory (:class:`ttrobot.episode.FollowTrajectory`)
     and holds its end for ``control.track_hold_s``. The time budget given to the planner is the latest ball arrival
-    after launch ever seen (0.65 s), so that only plans the arm cannot make in time come back late.
+    after launch ever seen (0.65 s), so that only plans the arm cannot make in time come back late. The executions run
+    in batches over the workers (each plan is seeded by the config, each execution starts at rest: the same runs
+    whatever the number of workers).
     """
-    from ttrobot.data.parallel import progress_bar
+    from ttrobot.data.parallel import run_tasks
+
+    items = list(enumerate(np.asarray(targets_m, float)))
+    return run_tasks(_execute_batch, cfg, items, workers=workers, description="executing", chunk=10,
+                     show_progress=show_progress, backend=backend, ray_address=ray_address)
+
+
+_EXEC_WORKER: dict[str, Any] = {}
+
+
+def _execute_batch(cfg: Config, batch: list[tuple[int, np.ndarray]]) -> list[ExecutionRun]:
+    """Executions of one batch in this process's world (built on first use, and again for another config)."""
     from ttrobot.sim.world import World
 
-    crp = crp or ContactReadyPlanner(cfg)
+    if _EXEC_WORKER.get("key") != cfg.hash():
+        if "world" in _EXEC_WORKER:
+            _EXEC_WORKER["world"].close()
+        _EXEC_WORKER.update(key=cfg.hash(), world=World(cfg, with_arm=True), crp=ContactReadyPlanner(cfg))
+    world, crp = _EXEC_WORKER["world"], _EXEC_WORKER["crp"]
     q_ready = np.asarray(cfg.agent.ready_q_rad, float)
-    budget = _LATEST_ARRIVAL_S
     out: list[ExecutionRun] = []
-    with World(cfg, with_arm=True) as world, progress_bar("executing") as bar:
-        arm = world.arm
-        assert arm is not None
-        task = bar.add_task("executing", total=len(targets_m), visible=show_progress)
-        for i, p in enumerate(np.asarray(targets_m, float)):
-            plan = crp.plan(q_ready, p, budget, hand=Hand.FOREHAND)  # Fig. 5 is the paper's one pre-strike pose
-            if not isinstance(plan, PlanResult):
-                nan = float("nan")
-                out.append(ExecutionRun(i, plan.kind, nan, nan, nan, nan, nan, nan, 0, 0, plan.times.ik_s, plan.times.plan_s,
-                                        plan.times.timing_s))
-                bar.advance(task)
-                continue
-            out.append(_execute(cfg, world, crp, plan, p, i))
-            bar.advance(task)
+    for i, p in batch:
+        plan = crp.plan(q_ready, p, _LATEST_ARRIVAL_S, hand=Hand.FOREHAND)  # Fig. 5 is the paper's one pre-strike pose
+        if not isinstance(plan, PlanResult):
+            nan = float("nan")
+            out.append(ExecutionRun(i, plan.kind, nan, nan, nan, nan, nan, nan, 0, 0, plan.times.ik_s, plan.times.plan_s,
+                                    plan.times.timing_s))
+            continue
+        out.append(_execute(cfg, world, crp, plan, p, i))
     return out
 
 
@@ -483,13 +510,21 @@ def _report(res: PlannersResult, rows: list[dict[str, Any]], ex: dict[str, Any],
                  "until the limit (their time is the limit). CPU: the planning thread's CPU time over the same call (PRM's "
                  "second thread, which checks for a solution, not counted); wall time also counts waiting for a core "
                  "on a loaded machine, and the time limit is wall time.")
-    lines += ["", "| planner | OMPL | mode | success | p50 ms | p99 ms | mean ms | max ms | CPU p50 / p99 ms | "
-              "path rad (raw -> simplified) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    budget_runs = {r["runs"] for r in rows if r["mode"] == "budget"}
+    if budget_runs and budget_runs != {len(res.targets_m)}:
+        lines.append("")
+        lines.append(f"The budget mode plans to the first {', '.join(map(str, sorted(budget_runs)))} of the targets: each of "
+                     "its runs costs the whole limit by construction and it measures a success rate and a path length, not "
+                     "a time distribution; the success column gives the rate's exact 95% interval (Clopper-Pearson).")
+    lines += ["", "| planner | OMPL | mode | runs | success | p50 ms | p99 ms | mean ms | max ms | CPU p50 / p99 ms | "
+              "path rad (raw -> simplified) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     def num(x: float) -> str:
         return "-" if not math.isfinite(x) else f"{x:.2f}"
 
     for r in rows:
-        lines.append(f"| {r['planner']} | {r['ompl']} | {r['mode']} | {r['success_rate']:.1%} | {num(r['p50_ms'])} | {num(r['p99_ms'])} | "
+        ok = round(r["success_rate"] * r["runs"])
+        rate = f"{r['success_rate']:.1%}" + (f" {ci_text(ok, r['runs'])}" if r["mode"] == "budget" else "")
+        lines.append(f"| {r['planner']} | {r['ompl']} | {r['mode']} | {r['runs']} | {rate} | {num(r['p50_ms'])} | {num(r['p99_ms'])} | "
                      f"{num(r['mean_ms'])} | {num(r['max_ms'])} | {num(r['cpu_p50_ms'])} / {num(r['cpu_p99_ms'])} | "
                      f"{num(r['raw_length_rad_mean'])} -> {num(r['path_length_rad_mean'])} |")
     sources = sorted(set(res.ompl.values()))
@@ -517,8 +552,9 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     from ttrobot.data.parallel import pool_options  # noqa: PLC0415
 
     executions = args.targets if getattr(args, "executions", None) is None else args.executions
+    budget = getattr(args, "budget_targets", None)
     res = run(cfg, make_rng(args.seed), args.targets, time_limit_s=getattr(args, "time_limit", None),
-              executions=min(executions, args.targets), seed=args.seed, **pool_options(args))
+              executions=min(executions, args.targets), seed=args.seed, budget_targets=budget, **pool_options(args))
     for p in write(res, args.out, cfg):
         print(f"wrote {p}")
     for r in summary(res):

@@ -46,6 +46,11 @@ class Sizes:
     """Fig. 6 again with the paper's forest aiming (the new planner's baseline); 0: not run (the quick mode)."""
     whole_table_strike_throws: int = 0
     """Strikes of the whole-table data (the default models/strike and models/aim); 0: as ``strike_throws``."""
+    planner_budget_targets: int = 0
+    """Fig. 5's budget mode plans to the first this many targets (0: all ``planner_targets``). Each of its runs waits
+    out the whole time limit (50 ms) and it measures success within the limit and path length: 200 runs put an exact
+    95% interval of [98.2%, 100%] around a 200 of 200 and +-7 points around 50%, where the first mode's time
+    distribution (its p99) needs the 1000."""
 
     def __post_init__(self) -> None:
         if self.whole_table_strike_throws <= 0:
@@ -58,8 +63,8 @@ class Sizes:
                          landing_throws=min(throws, 80), timing_calls=2000, noise_throws=10,
                          whole_table_strike_throws=400)  # quick: make run stays within ~5 min from a fresh clone
         return Sizes(throws, residual_throws=12000, strike_throws=2000, planner_targets=1000, planner_executions=200,
-                     landing_throws=throws, timing_calls=10000, noise_throws=max(40, throws // 5),
-                     landing_forest_throws=max(100, throws // 2))
+                     landing_throws=throws, timing_calls=10000, noise_throws=max(40, min(100, throws // 5)),
+                     landing_forest_throws=max(100, throws // 2), planner_budget_targets=200)
 
 
 @dataclass
@@ -70,9 +75,13 @@ class Step:
     argv: list[str]
     output: Path
     seconds: float | None = None
+    cpu_seconds: float | None = None
+    """CPU time of this process and of the worker processes it ended during the step (user + system)."""
     skipped: bool = False
     needs: list[str] = field(default_factory=list)
     """Names of the earlier steps whose output this one reads (found from its argv by :func:`build_steps`)."""
+    also: list[Path] = field(default_factory=list)
+    """Other files it makes that later steps may read (an evaluation's episodes)."""
 
 
 def strike_point_source(cfg: Config) -> str:
@@ -130,7 +139,10 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
         Step("Table I", ["experiment", "table1", "--data", str(d / "residual.parquet"), "--out", str(out / "table1"),
                          "--model", str(mp / "residual"), *nar], out / "table1"),
         Step("Fig. 5 planners", ["experiment", "planners", "--targets", str(sizes.planner_targets), "--out", str(out / "fig5"),
-                                 "--executions", str(sizes.planner_executions), *w, *nar], out / "fig5"),
+                                 "--executions", str(sizes.planner_executions),
+                                 *(["--budget-targets", str(sizes.planner_budget_targets)]
+                                   if 0 < sizes.planner_budget_targets < sizes.planner_targets else []), *w, *nar],
+             out / "fig5"),
         Step("collect strike data", ["collect", "strike", "--throws", str(sizes.strike_throws), "--seed", "1",
                                      "--out", str(d / "strike.parquet"), "--strike-point", strike_point,
                                      "--estimator", str(mp / "residual"), "--resume", *w, *nar], d / "strike.parquet"),
@@ -140,29 +152,35 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
              mp / "aim"),
         Step("Table II", ["experiment", "table2", "--data", str(d / "strike.parquet"), "--out", str(out / "table2"),
                           "--aim-model", str(mp / "aim"), *nar], out / "table2"),
-        Step("Fig. 6 landing", ["experiment", "landing", "--throws", str(sizes.landing_throws), "--out", str(out / "fig6"),
-                                "--seed", "2", "--models", str(mp), *w, *nar], out / "fig6"),
-        *([Step("Fig. 6 landing, the paper's forest", ["experiment", "landing", "--throws", str(sizes.landing_forest_throws),
-                                                        "--out", str(out / "fig6_forest"), "--seed", "2", "--models", str(mp),
-                                                        "--strike-planner", "forest", *w, *nar], out / "fig6_forest")]
-          if sizes.landing_forest_throws > 0 else []),
         Step("Fig. 7 paddle speed", ["experiment", "fig7", "--out", str(out / "fig7"), "--seed", "3", "--models", str(mp),
                                      *nar], out / "fig7"),
         Step("Fig. 8 inference times", ["experiment", "timing", "--out", str(out / "fig8"), "--models", str(mp),
                                         "--calls", str(sizes.timing_calls), *nar], out / "fig8"),
         # the paper's figures with the paper's estimator; the robot's own (tracking) beside them
+        # the two evaluations keep their episodes: Fig. 6 and the noise rows at σ = 0 are the same episodes (the same
+        # agent, models, config and throw seeds), read rather than played again
         Step("evaluate with the residual", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(mp),
-                                            "--estimator", "paper", "--json", str(ev / "residual.json"), *w, *nar],
-             ev / "residual.json"),
+                                            "--estimator", "paper", "--json", str(ev / "residual.json"),
+                                            "--episodes-out", str(ev / "residual.episodes.jsonl"), *w, *nar],
+             ev / "residual.json", also=[ev / "residual.episodes.jsonl"]),
         Step("evaluate, physics prior only", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--no-residual",
                                               "--estimator", "paper", "--models", str(mp),
                                               "--json", str(ev / "prior_only.json"), *w, *nar],
              ev / "prior_only.json"),
         Step("evaluate, tracking estimator", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(mp),
-                                              "--estimator", "tracking", "--json", str(ev / "tracking.json"), *w, *nar],
-             ev / "tracking.json"),
-        Step("camera noise", ["experiment", "noise", "--throws", str(sizes.noise_throws), "--seed", "8", "--models", str(mp),
-                              "--out", str(out / "noise"), *w, *nar], out / "noise"),
+                                              "--estimator", "tracking", "--json", str(ev / "tracking.json"),
+                                              "--episodes-out", str(ev / "tracking.episodes.jsonl"), *w, *nar],
+             ev / "tracking.json", also=[ev / "tracking.episodes.jsonl"]),
+        Step("Fig. 6 landing", ["experiment", "landing", "--throws", str(sizes.landing_throws), "--out", str(out / "fig6"),
+                                "--seed", "7", "--models", str(mp), "--episodes-from", str(ev / "tracking.episodes.jsonl"), *w, *nar],
+             out / "fig6"),
+        *([Step("Fig. 6 landing, the paper's forest", ["experiment", "landing", "--throws", str(sizes.landing_forest_throws),
+                                                        "--out", str(out / "fig6_forest"), "--seed", "7", "--models", str(mp),
+                                                        "--strike-planner", "forest", *w, *nar], out / "fig6_forest")]
+          if sizes.landing_forest_throws > 0 else []),
+        Step("camera noise", ["experiment", "noise", "--throws", str(sizes.noise_throws), "--seed", "7", "--models", str(mp),
+                              "--out", str(out / "noise"), "--episodes-from", str(ev / "residual.episodes.jsonl"),
+                              str(ev / "tracking.episodes.jsonl"), *w, *nar], out / "noise"),
         # the whole table (issue 13), the default launcher: strikes over the whole window, both hands, into models/strike
         # and models/aim (what evaluate and demo read by default)
         Step("collect strike data, whole table", ["collect", "strike", "--throws", str(sizes.whole_table_strike_throws),
@@ -194,7 +212,8 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
     for i, s in enumerate(steps):
         paths = [Path(a) for a in s.argv]
         # an argument that is an earlier step's output, or a folder holding it (``--models m``)
-        s.needs = [e.name for e in steps[:i] if any(p == e.output or p in e.output.parents for p in paths)]
+        s.needs = [e.name for e in steps[:i]
+                   if any(p == o or p in o.parents for p in paths for o in (e.output, *e.also))]
     return steps
 
 
@@ -227,15 +246,24 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
             pass
     module, func = args.target.split(":")
     handler = getattr(importlib.import_module(module), func)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu_time()
     from ttrobot.config import with_launcher  # noqa: PLC0415
 
     code = int(handler(args, with_launcher(cfg, getattr(args, "launcher", None))) or 0)  # the step's --launcher
-    step.seconds = time.perf_counter() - t0
+    step.seconds, step.cpu_seconds = time.perf_counter() - t0, cpu_time() - c0
     if code != 0:
         raise TTRobotError(f"step '{step.name}' (ttrobot {' '.join(step.argv)}) exited with code {code}; see its output above")
     marker.parent.mkdir(parents=True, exist_ok=True)
-    write_text(marker, json.dumps({"argv": step.argv, "config_hash": cfg.hash(), "seconds": step.seconds}, indent=2) + "\n")
+    write_text(marker, json.dumps({"argv": step.argv, "config_hash": cfg.hash(), "seconds": step.seconds,
+                                   "cpu_seconds": step.cpu_seconds}, indent=2) + "\n")
+
+
+def cpu_time() -> float:
+    """User + system CPU time of this process and of its ended (waited-for) children, in s."""
+    import resource  # noqa: PLC0415
+
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path | None, force: bool,
@@ -254,7 +282,8 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
         write_text(noise_free, noise_free_camera_toml(src_text.decode(), cfg))
     steps = build_steps(out, sizes, workers, config_path, models=models, backend=backend, ray_address=ray_address,
                         strike_point=strike_point_source(cfg), noise_free=noise_free)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu_time()
+    load0 = _load_average()
     ran: set[str] = set()
     with _backend_session(backend, workers, ray_address):
         for i, s in enumerate(steps, 1):
@@ -263,14 +292,26 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
             run_step(s, cfg, force or any(n in ran for n in s.needs))
             if not s.skipped:
                 ran.add(s.name)
-            print(f"    {'done before, skipped' if s.skipped else f'{s.seconds:.1f} s'}", flush=True)
-    total = time.perf_counter() - t0
-    info = {"total_s": total, "steps": [{"name": s.name, "seconds": s.seconds, "skipped": s.skipped} for s in steps],
+            print(f"    {'done before, skipped' if s.skipped else f'{s.seconds:.1f} s (CPU {s.cpu_seconds:.1f} s)'}", flush=True)
+    total, total_cpu = time.perf_counter() - t0, cpu_time() - c0
+    info = {"total_s": total, "total_cpu_s": total_cpu, "load_average": {"start": load0, "end": _load_average()},
+            "steps": [{"name": s.name, "seconds": s.seconds, "cpu_seconds": s.cpu_seconds, "skipped": s.skipped}
+                      for s in steps],
             "sizes": sizes.__dict__, "workers": workers, "models": str(models), "version": __version__,
             "config_hash": cfg.hash()}
     write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
     write_report(out, cfg, info, beside=beside)
     return info
+
+
+def _load_average() -> list[float] | None:
+    """The machine's 1, 5 and 15 min load averages (what else ran beside the reproduction), or None where unknown."""
+    import os  # noqa: PLC0415
+
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None
 
 
 def _backend_session(backend: str, workers: int, ray_address: str | None) -> Any:
@@ -446,10 +487,18 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any], beside: Path | No
         for n, s in f8.items():
             paper = "— (not in the paper's figure)" if s["paper_median_ms"] is None else f"{s['paper_median_ms']} ms"
             lines.append(f"| {n} | {s['p50_ms'] * 1e3:.1f} µs | {s['p99_ms'] * 1e3:.1f} µs | {paper} |")
-    lines.append("\n## Steps\n\n| step | seconds |\n|---|---|")
+    la = info.get("load_average") or {}
+    lines.append("\n## Steps\n")
+    if la.get("start") and la.get("end"):
+        lines.append(f"Load average (1 / 5 / 15 min) at the start {' / '.join(map(str, la['start']))}, at the end "
+                     f"{' / '.join(map(str, la['end']))}; CPU: this process and its workers, user + system.\n")
+    lines.append("| step | wall s | CPU s |\n|---|---|---|")
     for s in info["steps"]:
-        took = "skipped (done before)" if s["skipped"] else f"{s['seconds']:.1f}"
-        lines.append(f"| {s['name']} | {took} |")
+        if s["skipped"]:
+            lines.append(f"| {s['name']} | skipped (done before) | |")
+        else:
+            cpu = s.get("cpu_seconds")
+            lines.append(f"| {s['name']} | {s['seconds']:.1f} | {'' if cpu is None else f'{cpu:.1f}'} |")
     p = out / "report.md"
     write_text(p, "\n".join(lines) + "\n")
     return p
