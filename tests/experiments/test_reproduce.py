@@ -16,7 +16,7 @@ def test_finished_steps_are_skipped_unless_forced_or_changed(cfg: Config, tmp_pa
     assert out.is_file() and not step.skipped and step.seconds is not None
     again = Step("one throw", list(step.argv), out)
     run_step(again, cfg, force=False)
-    assert again.skipped
+    assert again.skipped and again.made_s == step.seconds and again.made_cpu_s == step.cpu_seconds  # from the marker
     forced = Step("one throw", list(step.argv), out)
     run_step(forced, cfg, force=True)
     assert not forced.skipped

@@ -78,6 +78,9 @@ class Step:
     cpu_seconds: float | None = None
     """CPU time of this process and of the worker processes it ended during the step (user + system)."""
     skipped: bool = False
+    made_s: float | None = None
+    """A skipped step: the wall time it took when it was made (from its marker)."""
+    made_cpu_s: float | None = None
     needs: list[str] = field(default_factory=list)
     """Names of the earlier steps whose output this one reads (found from its argv by :func:`build_steps`)."""
     also: list[Path] = field(default_factory=list)
@@ -241,6 +244,7 @@ def run_step(step: Step, cfg: Config, force: bool) -> None:
             done = json.loads(marker.read_text())
             if done.get("argv") == step.argv and done.get("config_hash") == cfg.hash():
                 step.skipped = True
+                step.made_s, step.made_cpu_s = done.get("seconds"), done.get("cpu_seconds")
                 return
         except (json.JSONDecodeError, OSError, AttributeError):
             pass
@@ -295,8 +299,8 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
             print(f"    {'done before, skipped' if s.skipped else f'{s.seconds:.1f} s (CPU {s.cpu_seconds:.1f} s)'}", flush=True)
     total, total_cpu = time.perf_counter() - t0, cpu_time() - c0
     info = {"total_s": total, "total_cpu_s": total_cpu, "load_average": {"start": load0, "end": _load_average()},
-            "steps": [{"name": s.name, "seconds": s.seconds, "cpu_seconds": s.cpu_seconds, "skipped": s.skipped}
-                      for s in steps],
+            "steps": [{"name": s.name, "seconds": s.seconds, "cpu_seconds": s.cpu_seconds, "skipped": s.skipped,
+                       **({"made_s": s.made_s, "made_cpu_s": s.made_cpu_s} if s.skipped else {})} for s in steps],
             "sizes": sizes.__dict__, "workers": workers, "models": str(models), "version": __version__,
             "config_hash": cfg.hash()}
     write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
@@ -495,7 +499,9 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any], beside: Path | No
     lines.append("| step | wall s | CPU s |\n|---|---|---|")
     for s in info["steps"]:
         if s["skipped"]:
-            lines.append(f"| {s['name']} | skipped (done before) | |")
+            made = s.get("made_s")
+            lines.append(f"| {s['name']} | skipped (done before" + ("" if made is None else f", in {made:.1f} s") + ") | "
+                         + ("" if s.get("made_cpu_s") is None else f"({s['made_cpu_s']:.1f})") + " |")
         else:
             cpu = s.get("cpu_seconds")
             lines.append(f"| {s['name']} | {s['seconds']:.1f} | {'' if cpu is None else f'{cpu:.1f}'} |")
