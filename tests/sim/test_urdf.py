@@ -85,3 +85,20 @@ def test_each_joint_keeps_its_own_top_speed_under_peak_torque(cfg: Config) -> No
             # within the handle's 2% tolerance of the joint's own limit, and not held at 8.05 for J4
             assert peak <= arm.max_velocity[j] * 1.02
             assert peak >= arm.max_velocity[j] * 0.95
+
+
+def test_a_drive_the_coupling_overpowers_is_clamped_at_its_top_speed(cfg: Config) -> None:
+    """A joint carried past its top speed while its drive gives no torque (or too little to brake it) is held at
+    v_max by the driver's full peak torque: without the clamp an idle joint coasts on past the limit."""
+    with World(cfg, with_arm=True) as w:
+        arm = w.arm
+        assert arm is not None
+        w.launch_ball(np.array([2.6, 0.7, 0.3]), np.zeros(3))
+        qd = np.zeros(6)
+        qd[4] = 1.10 * arm.max_velocity[4]  # set up past the limit (a reset, before any command)
+        arm.reset(np.array([0.0, 0.554, 1.677, 0.0, -0.66, 0.0]), qd)
+        arm.command_torques(np.zeros(6))
+        for _ in range(3):
+            w.step()
+        assert arm.clamps >= 1
+        assert abs(arm.state().qd_rad_s[4]) <= arm.max_velocity[4] * 1.002

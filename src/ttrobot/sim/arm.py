@@ -10,8 +10,11 @@ a torque command ``tau`` is the velocity motor ``target = sign(tau) v_max, max f
 speed the motor delivers exactly ``tau`` (it cannot reach its target within the step); where ``tau`` would carry the
 joint past ``v_max`` within the step (the wrist's tiny inertia: J6 gains tens of rad/s in one step at its peak
 torque), the motor gives what reaches ``v_max`` exactly, the coupling with the other joints included; at top
-speed it holds it. A command stands until the next one (the controller's zero-order hold between its
-ticks, ``[control] control_hz``): nothing of the arm is computed in Python on the physics steps between.
+speed it holds it. A drive the other joints' coupling carries past its top speed (its force limit |tau| is too
+small to hold it there or to brake it, or it was commanded no torque) is in the driver's speed clamp for the
+following steps: the target ``sign(qd) v_max`` with the motor's full peak torque, until the next command. A
+command stands until the next one (the controller's zero-order hold between its ticks, ``[control] control_hz``):
+nothing of the arm is computed in Python on the physics steps between.
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ from ttrobot.sim.urdf import JOINT_NAMES, PADDLE_CENTER_LINK, PADDLE_LINK
 # A joint is counted over its velocity limit only past this share above it: one step of a
 # saturated drive can overshoot by a fraction of a percent before the cap bites.
 VELOCITY_TOLERANCE = 0.02
+# A drive whose joint runs this share past its top speed is overpowered (a drive at its target sits within Bullet's
+# solver tolerance of it, far below this): its speed clamp takes over (see the module docstring).
+CLAMP_SHARE = 0.002
 # Position limits of J5/J6 are enforced by Bullet's joint-limit constraint, which is soft by ~1e-3 rad.
 POSITION_TOLERANCE_RAD = 0.01
 SAFETY_NET_FACTOR = 1.25
@@ -86,6 +92,10 @@ class ArmHandle:
                              self._tau_violation.tolist()))
         """Per joint, in floats: the speed, the angles and the torque past which a step is a limit violation."""
         self._max_velocity_l = self.max_velocity.tolist()
+        self._clamp_l = (self.max_velocity * (1 + CLAMP_SHARE)).tolist()
+        self._max_torque_l = self.max_torque.tolist()
+        self.clamps = 0
+        """How many times a drive's speed clamp took over since the records were cleared."""
         self.violations: list[LimitViolation] = []
         self._state: JointState | None = None
         self._js: tuple[tuple[float, float, tuple[float, ...], float], ...] | None = None
@@ -113,6 +123,7 @@ class ArmHandle:
     def clear_records(self) -> None:
         """Forget the limit violations and peaks recorded so far (a new episode starts)."""
         self.violations = []
+        self.clamps = 0
         self._peak_tau = [0.0] * 6
         self._peak_v = [0.0] * 6
 
@@ -254,6 +265,8 @@ class ArmHandle:
                 peak_v[i] = a_v
             if a_v > v_bad or q < q_lo or q > q_hi or a_tau > tau_bad:
                 bad = True
+            if a_v > self._clamp_l[i] and self._mode == "torque":
+                self._clamp(i, s[1])
         if bad:
             st = self.state()
             q_a, qd_a, tau_a = st.q_rad, st.qd_rad_s, self.applied_torque
@@ -261,6 +274,15 @@ class ArmHandle:
             over_q = (q_a < self._q_low_violation) | (q_a > self._q_high_violation)
             over_tau = np.abs(tau_a) > self._tau_violation
             self._record_violations(q_a, qd_a, over_v, over_q, over_tau)
+
+    def _clamp(self, i: int, qd: float) -> None:
+        """Joint ``i`` is past its top speed with its drive overpowered: hold ``v_max`` with the full peak torque."""
+        self.clamps += 1
+        self._idle = list(self._idle)
+        self._idle[i] = False
+        pb.setJointMotorControl2(self.body, self.joint_ids[i], pb.VELOCITY_CONTROL,
+                                 targetVelocity=math.copysign(self._max_velocity_l[i], qd),
+                                 force=self._max_torque_l[i], physicsClientId=self._c)
 
     def _record_violations(self, q: np.ndarray, qd: np.ndarray, over_v: np.ndarray, over_q: np.ndarray,
                            over_tau: np.ndarray) -> None:
