@@ -131,7 +131,36 @@ class FlightModel:
         if self.aero.linear_only:
             return self._fly_linear(np.asarray(p0_m, float), np.asarray(v0_m_s, float),
                                     np.zeros(3) if w0_rad_s is None else np.asarray(w0_rad_s, float))
-        return self._fly_rk4(p0_m, v0_m_s, w0_rad_s)
+        return self._fly_kernel(p0_m, v0_m_s, w0_rad_s)
+
+    def _fly_kernel(self, p0_m: np.ndarray, v0_m_s: np.ndarray, w0_rad_s: np.ndarray | None) -> Flight:
+        """:meth:`_fly_rk4` (the reference) with its RK4 loop in numba (:mod:`ttrobot.physics._flight_kernel`): the same
+        floats, ~100 times faster; the bounce between the two segments is the same :meth:`TableBounce.apply`."""
+        from ttrobot.physics._flight_kernel import PLANE, TABLE, fly_segment  # noqa: PLC0415
+
+        a = self.aero
+        prm = np.array([a.g_m_s2, a.k_lin_1_s, a.k_drag_1_m, a.k_lift, a.k_spin_1_s, self.radius_m, self.plane_x_m,
+                        self.net_x_m, self.dt_s, self.t_max_s], float)
+        s = np.empty(9)
+        s[0:3], s[3:6] = np.asarray(p0_m, float).reshape(3), np.asarray(v0_m_s, float).reshape(3)
+        s[6:9] = 0.0 if w0_rad_s is None else np.asarray(w0_rad_s, float).reshape(3)
+        nan3 = np.full(3, np.nan)
+        bounce, t_b, net_z, bounces, t = nan3, math.nan, math.nan, 0, 0.0
+        while True:
+            out = fly_segment(s, t, net_z, prm)
+            event, t, net_z = int(out[0]), float(out[1]), float(out[11])
+            if event == TABLE:
+                bounces += 1
+                if bounces > 1:
+                    break
+                bounce, t_b = out[2:5].copy(), t
+                vo, wo = self.table.apply(out[5:8].copy(), out[8:11].copy())
+                s[0:2], s[2], s[3:6], s[6:9] = out[2:4], self.radius_m, vo, wo
+                continue
+            if event == PLANE:
+                return Flight(bounce, t_b, out[2:5].copy(), t, net_z, bounces, out[5:8].copy())
+            break
+        return Flight(bounce, t_b, nan3, math.nan, net_z, bounces)
 
     def _fly_rk4(self, p0_m: np.ndarray, v0_m_s: np.ndarray, w0_rad_s: np.ndarray | None) -> Flight:
         """:meth:`fly` for any force law: RK4 steps, the bounce and the crossing found within their step."""
