@@ -230,7 +230,7 @@ class Agent:
         R = self.contact_ready.rotations[hand or Hand.FOREHAND] if rotation is None else rotation
         p0, v_s = getattr(est, "p0_m", None), getattr(est, "v_s_m_s", None)
         # the aim planner's incoming ball, flown once per estimate (the same flight: a correction's re-aim check asks it
-        # too; in lab.toml an RK4 flight in Python, ~1 ms)
+        # too; in lab.toml an RK4 flight, ~0.1 ms in numba)
         incoming = getattr(self.aimer, "incoming", None) if p0 is not None else None
         v_in = None if incoming is None else incoming(np.asarray(est.v0_m_s, float), p_s, p0, v_s)
         return blade_target(self.cfg, self._flight, est.v0_m_s, p_s, p0, np.asarray(R)[:, 2], v_s, v_in)

@@ -12,7 +12,9 @@ from the drag-free, frictionless closed form.
 
 We wrote our own instead of calling ``scipy.integrate.solve_ivp`` / ``scipy.optimize.root``:
 the flight has an impact in the middle (an event that changes the state), and a fixed-step RK4 in
-plain floats costs ~3 ms per flight, a few times less than solve_ivp's event machinery here.
+plain floats costs ~1-3 ms per flight, a few times less than solve_ivp's event machinery here. That loop now
+runs in numba (:mod:`ttrobot.physics._flight_kernel`, ~0.1 ms a flight: a correction's re-aim check flies one per
+estimate within a 5 ms budget); ``FlightModel._fly_rk4`` stays as its reference, the same floats bit for bit.
 """
 
 from __future__ import annotations
