@@ -268,6 +268,10 @@ class Agent:
         dt, g = 1.0 / self.cfg.camera.rate_hz, np.array([0.0, 0.0, -self.cfg.sim.gravity_m_s2])
         p0, v_in = np.array([self.cfg.table.length_m, p[1], 0.4]), np.array([-6.0, 0.0, 1.0])
         self.estimator.estimate([Sample(k * dt, p0 + v_in * k * dt + 0.5 * g * (k * dt) ** 2) for k in range(12)])
+        # the flight model's compiled flight (a non-linear force law's: the re-aim checks and the blade's point fly it)
+        from ttrobot.physics.shooting import FlightModel  # noqa: PLC0415
+
+        FlightModel.from_config(self.cfg).fly(p0, v_in)
         if self.aimer is not None:
             aims = self.aimer.aims(v0, p, target)
             if not isinstance(aims, Refusal):
