@@ -238,10 +238,10 @@ class Agent:
     def warm_up(self) -> None:
         """Run the decision's code once on a nominal ball (the strike window's centre, a target at the middle of the
         target region), outside any episode, so that no episode pays the first-call costs: the collision kernels'
-        motion checks loaded from numba's cache (~13 ms of CPU at the first plan), the torque timing's and the aim prior's
-        kernels, the estimator's filter (~18 ms at its first sample), ONNX's first run, the search's first allocations.
-        Leaves no state behind: every plan is a pure function of its inputs and seed, and the estimator starts afresh
-        on a new throw's samples."""
+        motion checks loaded from numba's cache (~13 ms of CPU at the first plan), the torque timing's, the aim prior's
+        and the flight model's kernels, the estimator's filter (~18 ms at its first sample), ONNX's first run, the
+        search's first allocations. Leaves no state behind: every plan is a pure function of its inputs and seed, and
+        the estimator starts afresh on a new throw's samples."""
         from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
         from ttrobot.planning.retarget import sample_positions  # noqa: PLC0415
         from ttrobot.sim.camera import Sample  # noqa: PLC0415
