@@ -63,12 +63,10 @@ class LimitViolation:
 class ArmHandle:
     """Joint states, limits, forward kinematics and motor commands of the simulated arm."""
 
-    def __init__(self, client: int, body: int, cfg: ArmConfig, dt_s: float, clock: Callable[[], float]) -> None:
-        """``client``, ``body``: the PyBullet client and the arm's body in it; ``dt_s``: the physics step;
-        ``clock()``: the world's simulated time (for the limit record). The world calls :meth:`after_step`
-        after each physics step."""
+    def __init__(self, client: int, body: int, cfg: ArmConfig, clock: Callable[[], float]) -> None:
+        """``client``, ``body``: the PyBullet client and the arm's body in it; ``clock()``: the world's simulated time
+        (for the limit record). The world calls :meth:`after_step` after each physics step."""
         self._c = client
-        self._dt = float(dt_s)
         self._clock = clock
         self.body = body
         names = {pb.getJointInfo(body, j, physicsClientId=self._c)[1].decode(): j
@@ -179,15 +177,10 @@ class ArmHandle:
 
         This is the robot's model of itself (a real arm has one too); it does not move anything.
         """
-        key = self._dyn_key
-        if key is not None and q is key[0] and qd is key[1]:
-            # at the encoders' reading of this step (the control loop's case): M(q) qdd + bias, with M and
-            # the bias computed once per reading and shared with the drives' speed limit
-            M, bias = self._dyn
-            return M @ np.asarray(qdd, float) + bias
-        st = self._state
-        if st is not None and q is st.q_rad and qd is st.qd_rad_s:
-            M, bias = self._dynamics(st.q_rad, st.qd_rad_s)
+        key, st = self._dyn_key, self._state
+        if (key is not None and q is key[0] and qd is key[1]) or (st is not None and q is st.q_rad and qd is st.qd_rad_s):
+            # at an encoders' reading (the control loop's case): M(q) qdd + bias, M and the bias computed once per reading
+            M, bias = self._dynamics(q, qd)
             return M @ np.asarray(qdd, float) + bias
         tau = pb.calculateInverseDynamics(self.body, np.asarray(q, float).tolist(), np.asarray(qd, float).tolist(),
                                           np.asarray(qdd, float).tolist(), physicsClientId=self._c)

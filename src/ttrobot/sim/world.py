@@ -112,7 +112,7 @@ class World:
         self._prev: _BallFloats | None = None
         """The same at the step before (None right after a launch)."""
         self._read_ball()
-        self.arm: ArmHandle | None = (ArmHandle(self.client, self._b.arm, cfg.arm, self.dt, lambda: self.t)
+        self.arm: ArmHandle | None = (ArmHandle(self.client, self._b.arm, cfg.arm, lambda: self.t)
                                       if with_arm else None)
 
     # ------------------------------------------------------------------ building
