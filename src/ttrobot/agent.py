@@ -213,6 +213,14 @@ class Agent:
         self._blade_pinned = False
         """This throw's blade waits at p_s (that fallback was taken)."""
 
+    def _flight_model(self) -> Any:
+        """The world's flight model (:class:`ttrobot.physics.shooting.FlightModel`), built at its first use."""
+        if self._flight is None:
+            from ttrobot.physics.shooting import FlightModel  # noqa: PLC0415
+
+            self._flight = FlightModel.from_config(self.cfg)
+        return self._flight
+
     def _blade(self, est: Any, rotation: np.ndarray | None, hand: Hand | None, *, at_p_s: bool = False) -> np.ndarray:
         """Where the blade's centre waits for the estimated ball with the face at ``rotation`` (None: ``hand``'s base
         pose; both hands' base faces share one normal): p_s, or under the whole-table launcher where the ball meets the
@@ -223,17 +231,13 @@ class Agent:
             return p_s
         from ttrobot.strike.aim_prior import blade_target  # noqa: PLC0415
 
-        if self._flight is None:
-            from ttrobot.physics.shooting import FlightModel  # noqa: PLC0415
-
-            self._flight = FlightModel.from_config(self.cfg)
         R = self.contact_ready.rotations[hand or Hand.FOREHAND] if rotation is None else rotation
         p0, v_s = getattr(est, "p0_m", None), getattr(est, "v_s_m_s", None)
         # the aim planner's incoming ball, flown once per estimate (the same flight: a correction's re-aim check asks it
         # too; in lab.toml an RK4 flight, ~0.1 ms in numba)
         incoming = getattr(self.aimer, "incoming", None) if p0 is not None else None
         v_in = None if incoming is None else incoming(np.asarray(est.v0_m_s, float), p_s, p0, v_s)
-        return blade_target(self.cfg, self._flight, est.v0_m_s, p_s, p0, np.asarray(R)[:, 2], v_s, v_in)
+        return blade_target(self.cfg, self._flight_model(), est.v0_m_s, p_s, p0, np.asarray(R)[:, 2], v_s, v_in)
 
     def warm_up(self) -> None:
         """Run the decision's code once on a nominal ball (the strike window's centre, a target at the middle of the
@@ -269,9 +273,7 @@ class Agent:
         p0, v_in = np.array([self.cfg.table.length_m, p[1], 0.4]), np.array([-6.0, 0.0, 1.0])
         self.estimator.estimate([Sample(k * dt, p0 + v_in * k * dt + 0.5 * g * (k * dt) ** 2) for k in range(12)])
         # the flight model's compiled flight (a non-linear force law's: the re-aim checks and the blade's point fly it)
-        from ttrobot.physics.shooting import FlightModel  # noqa: PLC0415
-
-        FlightModel.from_config(self.cfg).fly(p0, v_in)
+        self._flight_model().fly(p0, v_in)
         if self.aimer is not None:
             aims = self.aimer.aims(v0, p, target)
             if not isinstance(aims, Refusal):
@@ -624,8 +626,8 @@ class Agent:
             self._rec["over_budget"] = True
         if plan.kind == "too_late" and self.tracks and self._tau_correct is not None:
             plan = self._torque_timed(plan)
-        if plan.kind == "too_late" and self.tracks and plan.duration_s <= float(est.t_s) - t_go - min(
-                self.cfg.agent.tracking_arrival_margin_s, self._last_resort_margin_s or np.inf):
+        if plan.kind == "too_late" and not self._late(plan, float(est.t_s) - t_go, min(
+                self.cfg.agent.tracking_arrival_margin_s, self._last_resort_margin_s or np.inf)):
             # the tracking agent fixes its strike late from the latest estimate: it needs the arm in place
             # only tracking_arrival_margin_s before the ball, not the planner's arrival margin
             plan = _LatePlan(plan.trajectory, plan.trajectory.q_end, plan.duration_s, plan.hand)
@@ -906,7 +908,7 @@ class Agent:
         """The strike planner's keywords beyond (v0, p_s, target): the ball at the plane (:meth:`_ball_at_plane`) and,
         for the aim planner, the first camera sample its physics prior flies from (the estimate's ``p0_m``)."""
         kw = self._ball_at_plane(est)
-        if getattr(self.strike_planner, "aims_orientation", False):
+        if self.aimer is not None:
             kw["p0_m"] = getattr(est, "p0_m", None)
             # the prior's incoming ball where its flight from p0 never reaches the plane (incoming_velocity)
             kw.setdefault("v_s_m_s", getattr(est, "v_s_m_s", None))
