@@ -258,25 +258,27 @@ def test_a_corrected_trajectory_has_arrived_once_its_tail_is_within_a_milliradia
     assert not _settled(traj, end - 0.1)
 
 
-class _NeverReachable:
-    """A contact-ready planner that reaches no pose, each plan costing ``cpu_s`` of the thread's CPU time."""
+class _NeverInTime:
+    """A contact-ready planner that answers every plan alike (``kind``: never reachable, too late, or the planner ran
+    out), counting its calls."""
 
     hand_by_time = True
 
-    def __init__(self, cfg: Config, cpu_s: float) -> None:
+    def __init__(self, cfg: Config, kind: str = "unreachable") -> None:
         from ttrobot.planning.hands import Hand
+        from ttrobot.planning.timing import time_parameterize
 
         self.rotations = {h: np.eye(3) for h in Hand}
-        self.cpu_s, self.calls = cpu_s, 0
+        self.kind, self.calls = kind, 0
         self.a_correct = np.ones(6)
+        self.traj = time_parameterize(np.array([np.zeros(6), np.full(6, 0.5)]), np.full(6, 3.0), np.full(6, 10.0))
 
     def plan(self, q, p, t_budget_s, hand=None, rotation=None):  # noqa: ANN001, ANN201
-        import time
-
         self.calls += 1
-        t0 = time.thread_time()
-        while time.thread_time() - t0 < self.cpu_s:
-            pass
+        if self.kind == "too_late":
+            return TooLate(5.0, float(t_budget_s), self.traj, _T, hand)
+        if self.kind == "plan_failed":
+            return PlanFailed("timeout", "test", _T)
         return Unreachable("out_of_reach", "test", _T)
 
 
@@ -290,26 +292,63 @@ class _ManyAims:
         return (Aim(0.1 * i, 0.0, np.zeros(3), np.asarray(p_L, float)) for i in range(k))
 
 
-@pytest.mark.parametrize("tries,plans,cpu_s,expect_plans,cut", [(2, 32, 0.0, 3, None), (8, 4, 0.0, 4, "plans"),
-                                                                 (8, 32, 0.004, 2, "time")])
-def test_stage_a_stops_trying_at_its_count_cap_or_its_time_guard(cfg: Config, tries: int, plans: int, cpu_s: float,
+_EST = Estimate(np.array([0.4, 0.75, 0.25]), 1.0, np.array([-5.8, 0.0, 0.2]), np.zeros(3), np.zeros(3), 1.0,
+                np.zeros(3), 0.0, 0.1, False)
+
+
+@pytest.mark.parametrize("tries,plans,expect_plans,cut", [(2, 32, 3, None), (8, 4, 4, "plans"), (8, 32, 5, "work")])
+def test_stage_a_stops_trying_at_its_count_cap_or_its_work_guard(cfg: Config, tries: int, plans: int,
                                                                  expect_plans: int, cut: str | None) -> None:
     """Stage A's anytime decision: at most ``decision_aim_tries`` faces per hand and ``decision_max_plans`` plans, and
-    no further candidate once ``decision_deadline_share`` of the budget's CPU time is spent; the refusal stays typed."""
-    import time
-
-    import ttrobot.strike.aim  # noqa: F401  (its first import, outside the timed decision)
-
-    ag = dataclasses.replace(cfg.agent, decision_aim_tries=tries, decision_max_plans=plans, decision_deadline_share=0.7)
+    no further candidate once ``decision_deadline_share`` of the budget is spent by the counted work (here 1.5 ms a
+    plan, nothing else: the guard at 7 ms stops after the fifth plan); the refusal stays typed."""
+    ag = dataclasses.replace(cfg.agent, decision_aim_tries=tries, decision_max_plans=plans, decision_deadline_share=0.7,
+                             decision_budget_s=0.010, decision_base_cost_s=0.0, decision_aim_cost_s=0.0,
+                             decision_plan_cost_s=0.0015)
     c = dataclasses.replace(cfg, agent=ag)
-    cr = _NeverReachable(c, cpu_s)
-    est = Estimate(np.array([0.4, 0.75, 0.25]), 0.5, np.array([-5.8, 0.0, 0.2]), np.zeros(3), np.zeros(3), 0.5,
-                   np.zeros(3), 0.0, 0.1, False)
-    agent = Agent(c, OracleEstimator(est.p_s_m, 0.5, est.v0_m_s), cr, _ManyAims(), lambda *a: np.zeros(6))
+    cr = _NeverInTime(c)
+    agent = Agent(c, OracleEstimator(_EST.p_s_m, 1.0, _EST.v0_m_s), cr, _ManyAims(), lambda *a: np.zeros(6))
     agent.begin(np.asarray(c.agent.ready_q_rad), np.array([2.0, 0.7]))
-    agent._blade(est, None, None)  # its flight model's first call, outside the timed decision (as warm_up and an episode do)
-    agent._a_c0 = time.thread_time()
-    out = agent._plan_with_aim(np.asarray(c.agent.ready_q_rad), est, 1.0)
+    agent._a_work_s = 0.0
+    out = agent._plan_with_aim(np.asarray(c.agent.ready_q_rad), _EST, 1.0)
     # within the caps: the first hand's two faces and its base pose (unreachable too: no other hand is tried)
     assert out.kind == "unreachable" and out.refusal.reason == "unreachable"
     assert cr.calls == agent._a_plans == expect_plans and agent._a_cut == cut, (agent._a_cut, agent.record())
+
+
+def _untimed(rec: dict) -> dict:
+    """A record less what was measured (wall and CPU times, the over-budget flag)."""
+    return {k: v for k, v in rec.items() if k not in ("timings_ms", "over_budget")}
+
+
+@pytest.mark.parametrize("kind", ["unreachable", "too_late", "plan_failed"])
+def test_stage_a_decides_alike_however_slow_the_machine(cfg: Config, monkeypatch: pytest.MonkeyPatch, kind: str) -> None:
+    """Issue 10's "same seed, same results": stage A's decision (its candidates, its cut, the replan's time on the
+    simulated clock) reads no clock. Played twice, the second time on a machine 1000x slower (every reading of
+    ``time.thread_time`` and ``time.perf_counter`` a second after the last), it tries the same plans and ends alike."""
+    import time
+
+    c = dataclasses.replace(cfg, launcher=dataclasses.replace(cfg.launcher, mode="whole_table"))
+
+    def decide() -> tuple[int, str | None, float, dict]:
+        cr = _NeverInTime(c, kind)
+        est = OracleEstimator(_EST.p_s_m, 1.0, _EST.v0_m_s)
+        est.tracks = True  # type: ignore[attr-defined]  # the tracking agent: a failed plan is tried again later
+        agent = Agent(c, est, cr, _ManyAims(), lambda *a: np.zeros(6))
+        q = np.asarray(c.agent.ready_q_rad)
+        agent.begin(q, np.array([2.0, 0.7]))
+        agent._decide(0.05, [], q, est=_EST)
+        return cr.calls, agent._a_cut, agent._t_next_decision, _untimed(agent.record())
+
+    import ttrobot.strike.aim  # noqa: F401  (its first import, outside the decisions)
+
+    quick = decide()
+    clock = iter(range(10**6, 10**9))
+    monkeypatch.setattr(time, "thread_time", lambda: float(next(clock)))
+    monkeypatch.setattr(time, "perf_counter", lambda: float(next(clock)))
+    slow = decide()
+    monkeypatch.undo()
+    assert quick[0] >= (1 if kind == "plan_failed" else 2)  # the decision tried fallbacks (each behind the guard)
+    assert slow == quick
+    if kind == "plan_failed":  # the failed attempt was charged its counted work, never less than the budget
+        assert quick[2] >= 0.05 + c.agent.decision_budget_s

@@ -7,7 +7,8 @@ Stages (the paper's Fig. 7 letters):
   RRT-Connect and the time parameterisation (:mod:`ttrobot.planning.contact_ready`). The decision is
   computed at once but takes effect only ``agent.decision_budget_s`` later on the simulated clock: the
   arm keeps holding meanwhile. The measured wall time is recorded beside the budget, and a decision
-  that took longer than its budget is flagged (``over_budget``);
+  that took longer than its budget is flagged (``over_budget``). No decision reads a clock: stage A's
+  guard counts its work (:meth:`Agent._spent`), so the same inputs give the same decision on any machine;
 * ``B`` — track the trajectory to the contact-ready pose (:mod:`ttrobot.control.tracking`);
 * ``C`` — compute the wrist velocities with the striking velocity planner (charged
   ``agent.strike_budget_s``) and wait, holding, for the trigger ``t_s - control.strike_lead_s``;
@@ -300,19 +301,18 @@ class Agent:
         self._t_s_seen: float | None = None
         """The latest t_s an estimate gave (tracking, before the decision)."""
         self._replans = 0
-        self._a_c0 = float("inf")
-        """Stage A: the thread's CPU time (``time.thread_time``) at the decision's start, its estimate included (set by
-        :meth:`_decide`; inf: no timed decision, no time guard)."""
+        self._a_work_s = 0.0
+        """Stage A: its counted work so far (s), by the cost model of ``[agent] decision_*_cost_s`` (:meth:`_spent`)."""
         self._a_plans = 0
         """Stage A: the contact-ready plans tried (each aimed face, each fallback)."""
         self._a_bases: set[tuple[Hand, bool]] = set()
         """Stage A: the hands whose base pose was planned (blade at p_s or not): the same plan is not made twice."""
         self._a_fastest: tuple[float, Any, str | None, bool] | None = None
         """Stage A's late fallbacks: the fastest too-late move tried (duration, snapshot, label, blade at p_s)."""
-        self._a_hand_cpu_s = 0.0
-        """Stage A: the CPU time (s) of the first hand's aim search and plan."""
+        self._a_hand_work_s = 0.0
+        """Stage A: the counted work (s) of the first hand's aim search and plans."""
         self._a_cut: str | None = None
-        """Why stage A stopped trying candidates (:meth:`_spent`): ``plans`` (the count cap), ``time`` (the guard)."""
+        """Why stage A stopped trying candidates (:meth:`_spent`): ``plans`` (the count cap), ``work`` (the guard)."""
         self._pending: tuple[float, Estimate] | None = None
         self._t_next_decision = 0.0
         self._t_next_correction = 0.0
@@ -607,10 +607,11 @@ class Agent:
         self._rec["t_s_est_s"] = float(est.t_s)
         self._rec["v0_est_m_s"] = [float(x) for x in est.v0_m_s]
         t_go = t_s + budget
-        self._a_c0, self._a_plans, self._a_cut = c0, 0, None
+        self._a_work_s, self._a_plans, self._a_cut = self.cfg.agent.decision_base_cost_s, 0, None
         self._a_bases.clear()
         out = self._plan_with_aim(q, est, float(est.t_s) - t_go)
         self._rec["stage_a_plans"] = self._a_plans
+        self._rec["stage_a_work_ms"] = 1e3 * self._a_work_s  # the guard's count (deterministic), beside the CPU measured
         if self._a_cut is not None:
             self._rec["stage_a_cut"] = self._a_cut
         w2 = time.perf_counter()
@@ -632,12 +633,13 @@ class Agent:
             # only tracking_arrival_margin_s before the ball, not the planner's arrival margin
             plan = _LatePlan(plan.trajectory, plan.trajectory.q_end, plan.duration_s, plan.hand)
         if plan.kind == "plan_failed" and self.tracks and self._replans < 3 and float(est.t_s) - t_s > self.cfg.agent.decide_latest_s:
-            # the tracking agent has time: a planner that ran out of (wall) time tries again at the next sample
+            # the tracking agent has time: a planner that ran out of its work (or time) tries again at the next sample
             self._replans += 1
             self._rec["replans"] = self._replans
             self._est = None
             self.stage_name = Stage.WAIT
-            self._t_next_decision = t_s + max(w2 - w0, budget)  # the failed attempt's time is spent on the clock
+            # the failed attempt's counted work is spent on the clock, never less than the budget (no clock read)
+            self._t_next_decision = t_s + max(self._a_work_s, budget)
             return
         if plan.kind != "ok":
             no = plan.refusal  # the one refusal type (errors.Refusal): reason = unreachable / plan_failed / too_late
@@ -668,9 +670,9 @@ class Agent:
         """
 
         first, second = hand_order(self.cfg, np.asarray(est.p_s_m, float))
-        c0 = time.thread_time()
+        w0 = self._a_work_s
         plan = self._plan_hand(q, est, t_budget_s, first)
-        self._a_hand_cpu_s = time.thread_time() - c0  # what the other hand's aim search and plan will cost, about
+        self._a_hand_work_s = self._a_work_s - w0  # what the other hand's aim search and plans will cost, counted
         if self._late(plan, t_budget_s) and getattr(self.contact_ready, "hand_by_time", False):
             # the first hand's aimed move cannot arrive in time (the whole-table launcher): an aimed face can cost
             # ~0.1 s of wrist turn, and the other hand's move may be shorter; the first of these in time is taken
@@ -695,7 +697,7 @@ class Agent:
             # would strike at its base pose, wherever that sends the ball; the other hand's aimed face, when reachable
             # and in time, aims (the whole-table launcher: measured, README "The whole table")
             keep = self._snapshot(plan)
-            other = plan if self._spent(self._a_hand_cpu_s) else \
+            other = plan if self._spent(self._a_hand_work_s) else \
                 self._plan_hand(q, est, t_budget_s, second, fixed_hand=True, base_fallback=False)
             if other is not plan and self._rec.get("aim_tries", -1) > 0 and self._in_time(other, t_budget_s):
                 self._rec["unreachable_fallback"] = "other hand"
@@ -744,8 +746,8 @@ class Agent:
 
     def _other_face(self, q: np.ndarray, est: Estimate, t_budget_s: float, hand: Hand) -> ContactReadyOutcome | None:
         """The late fallback's aimed face of ``hand`` (its base pose is planned on its own): the plan when in time. Not
-        begun when the first hand's search and plan (their CPU time) would not fit before stage A's time guard."""
-        if self._spent(self._a_hand_cpu_s):
+        begun when the first hand's search and plans (their counted work) would not fit before stage A's guard."""
+        if self._spent(self._a_hand_work_s):
             return None
         face = self._plan_hand(q, est, t_budget_s, hand, fixed_hand=True, base_fallback=False)
         if not self._in_time(face, t_budget_s):
@@ -795,23 +797,30 @@ class Agent:
     def _spent(self, need_s: float = 0.0) -> bool:
         """Stage A tries no further candidate (aimed face or fallback): ``decision_max_plans`` plans are made (the count
         cap, with ``decision_aim_tries`` faces per hand), or ``decision_deadline_share`` of the decision budget is spent
-        (the thread's CPU time since the decision's start, the clock of the record's ``decision_total_cpu``). The caps
-        keep the decision under the guard in the common case: only a rare, slow decision (or a loaded core) meets the
-        guard, and only there does the outcome depend on the machine. The best plan so far is then the answer.
-        ``need_s``: the candidate's expected CPU time, which must fit before the guard too (an aimed face's search)."""
+        by the counted work (``_a_work_s``: ``decision_base_cost_s`` for the estimate and the decision's own work, then
+        ``decision_plan_cost_s`` per contact-ready plan and ``decision_aim_cost_s`` per aim search or face drawn, each
+        charge the measured CPU p90 of that unit here: paper.toml's notes). Counted, not timed: the same inputs give the
+        same decision on any machine and load (the measured CPU and wall times stay in the record, ``over_budget`` too).
+        The best plan so far is then the answer. ``need_s``: the candidate's own counted work, which must fit before the
+        guard too (the other hand's search and plans: the first hand's)."""
         ag = self.cfg.agent
         if self._a_plans >= ag.decision_max_plans:
             self._a_cut = "plans"
-        elif time.thread_time() - self._a_c0 + need_s > ag.decision_deadline_share * ag.decision_budget_s:
-            self._a_cut = "time"
+        elif self._a_work_s + need_s > ag.decision_deadline_share * ag.decision_budget_s:
+            self._a_cut = "work"
         else:
             return False
         return True
 
     def _cr_plan(self, q: np.ndarray, p: np.ndarray, t_budget_s: float, **kw: Any) -> ContactReadyOutcome:
-        """One contact-ready plan of stage A, counted (``stage_a_plans`` in the record)."""
+        """One contact-ready plan of stage A, counted (``stage_a_plans`` in the record) and charged
+        (``decision_plan_cost_s``; a plan whose planner ran out of its work or time: ``planning.planning_time_s``,
+        the most it may take)."""
         self._a_plans += 1
-        return self.contact_ready.plan(q, p, t_budget_s, **kw)
+        out = self.contact_ready.plan(q, p, t_budget_s, **kw)
+        ran_out = out.kind == "plan_failed" and getattr(out, "reason", "") == "timeout"
+        self._a_work_s += self.cfg.planning.planning_time_s if ran_out else self.cfg.agent.decision_plan_cost_s
+        return out
 
     def _plan_hand(self, q: np.ndarray, est: Estimate, t_budget_s: float, hand: Hand, *, fixed_hand: bool = False,
                    aimed: bool = True, at_p_s: bool = False, base_fallback: bool = True) -> ContactReadyOutcome:
@@ -836,7 +845,8 @@ class Agent:
         w0 = time.perf_counter()
         aims = aimer.aims(est.v0_m_s, est.p_s_m, self.target, k=self.cfg.agent.decision_aim_tries, hand=hand,
                           **self._strike_kw(est))
-        self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)
+        self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)  # measured: recorded only
+        self._a_work_s += self.cfg.agent.decision_aim_cost_s  # counted: the search (its coarse pass, the first face)
         if isinstance(aims, Refusal):
             if not base_fallback:
                 return _no_face(aims.detail)
@@ -844,6 +854,8 @@ class Agent:
         R_base = self.contact_ready.rotations[hand]
         last: ContactReadyOutcome | None = None
         for i, a in enumerate(aims):
+            if i > 0:  # a further face (decision_aim_tries > 1): its own refinement, charged as a search (errs early)
+                self._a_work_s += self.cfg.agent.decision_aim_cost_s
             if last is not None and self._spent():
                 return last  # the last face's refusal (unreachable): no further face, nor the base pose
             R = offset_rotation(R_base, a.yaw_rad, a.tilt_rad)

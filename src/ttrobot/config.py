@@ -372,6 +372,9 @@ class PlanningConfig:
     """0-based continuous joints whose goal stays in the current turn (J2, J3: through +-pi the arm
     would pass through its pedestal / the elbow through its fold)."""
     planning_time_s: float = num(0.0, 10.0, lo_open=True, doc="wall-time budget of one OMPL solve")
+    max_states_checked: int = num(0, 10**7, doc="the agent's OMPL solve ends once it has checked this many configurations "
+                                  "(counted work: the same answer on any machine), planning_time_s then a safety net "
+                                  "only; 0: the time limit only")
     velocity_scale: float = num(0.0, 1.0, lo_open=True, doc="fraction of each joint's velocity limit")
     arrival_margin_s: float = num(0.0, 1.0, doc="the paddle must be at p_s this long before the ball")
     collision_margin_m: float = num(0.0, 0.2, doc="clearance every point of the arm keeps along a planned motion")
@@ -473,7 +476,14 @@ class AgentConfig:
     decision_aim_tries: int = num(1, 16, doc="stage A: the aim planner's orientations tried per hand (best first)")
     decision_max_plans: int = num(1, 32, doc="stage A: at most this many contact-ready plans (aimed faces and fallbacks)")
     decision_deadline_share: float = num(0.0, 1.0, lo_open=True, doc="stage A tries no further candidate once this "
-                                         "share of decision_budget_s is spent (the thread's CPU time): a safety net")
+                                         "share of decision_budget_s is spent by its counted work (the decision_*_cost_s "
+                                         "charges; no clock): a safety net")
+    decision_base_cost_s: float = num(0.0, 1.0, doc="stage A's guard charges the estimate and the decision's own work this "
+                                      "much (a count, not a clock: agent._spent)")
+    decision_plan_cost_s: float = num(0.0, 1.0, doc="... each contact-ready plan (IK, straight motion or OMPL, timing, the "
+                                      "blade's point) this much")
+    decision_aim_cost_s: float = num(0.0, 1.0, doc="... each aim search (its coarse pass and first face's refinement) and "
+                                     "each further face drawn this much")
     ready_q_rad: tuple[float, ...]
     whole_table_ready_q_rad: tuple[float, ...]
     """The ready pose under the whole-table launcher (``ready_pose``); ``ready_q_rad`` stays the IK branch reference."""

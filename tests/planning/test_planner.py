@@ -61,6 +61,24 @@ def test_an_impossible_problem_is_a_typed_timeout(model: ArmCollisionModel) -> N
     assert out.path_rad.shape == (0, 6)
 
 
+@pytest.mark.parametrize("name", ["RRTConnect", *(() if ompl_extra.unavailable_reason() else ("TRRT",))])
+def test_a_solve_ends_on_its_work_cap_alike_on_any_machine(model: ArmCollisionModel, name: str) -> None:
+    """``max_states``: a solve ends once it has checked that many configurations, a count, not a clock: the impossible
+    problem above ends on the cap (long before its generous time limit for the bindings' planner), with the same count
+    every time; the shim's planner, which cannot be stopped, finds nothing past the cap and runs out its time limit."""
+    q_a = np.array([0.0, 0.3, 1.9, 0.0, 0.0, 0.0])
+    q_b = q_a.copy()
+    q_b[2] = 2 * np.pi - 1.9
+    limit = 30.0 if name == "RRTConnect" else 0.1
+    jp = JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, name, range_rad=1.0, max_states=2000, quiet=True)
+    a, b = jp.plan(q_a, q_b, limit, seed=1), jp.plan(q_a, q_b, limit, seed=1)
+    assert a.status == b.status == "timeout" and "the cap" in a.ompl_status
+    # it ended on the count (its 30 s would check millions), the same count each time
+    assert 2000 <= a.states_checked == b.states_checked < 2100
+    with pytest.raises(ConfigError, match="max_states"):
+        JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, max_states=-1)
+
+
 def test_invalid_start_and_goal_are_reported(model: ArmCollisionModel) -> None:
     in_table = _Q_START + np.array([0.0, 0.9, 0.0, 0.0, 0.0, 0.0])
     assert _planner(model).plan(in_table, _Q_GOAL, 0.05, seed=1).status == "invalid_start"

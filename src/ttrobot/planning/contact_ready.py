@@ -151,7 +151,8 @@ class ContactReadyPlanner:
         self.R_pre = self.rotations[Hand.FOREHAND]
         # the straight motion first (the answer any planner's shortcut path would give when it is free)
         self.joint_planner = JointPlanner(self.collision, self.kin.lower_rad, self.kin.upper_rad,
-                                          planner or pc.planner, range_rad=pc.range_rad, try_direct=True)
+                                          planner or pc.planner, range_rad=pc.range_rad, try_direct=True,
+                                          max_states=pc.max_states_checked)
         self.v_max = cfg.arm.max_velocity_rad_s * pc.velocity_scale
         self.a_max = np.asarray(pc.acceleration_limit_rad_s2, float)
         whole = cfg.launcher.mode == "whole_table"
@@ -249,7 +250,8 @@ class ContactReadyPlanner:
         out = self.joint_planner.plan(q0, sol.q_rad, self.cfg.planning.planning_time_s, seed, goal_checked=True)
         t2 = time.perf_counter()
         if not out.ok:
-            detail = {"timeout": f"{self.joint_planner.planner_name} found no path within {self.cfg.planning.planning_time_s} s",
+            detail = {"timeout": f"{self.joint_planner.planner_name} found no path within {self.cfg.planning.max_states_checked} "
+                                 f"configurations or {self.cfg.planning.planning_time_s} s: {out.ompl_status}",
                       "failed": f"{self.joint_planner.planner_name} gave up: {out.ompl_status}",
                       "invalid_start": "the arm's current configuration is not collision-free by the planning margin",
                       "invalid_goal": "the IK goal is not collision-free"}.get(out.status, out.status)

@@ -9,7 +9,10 @@ between its samples (so OMPL's own discrete checker, one Python call per sample,
 
 Determinism: OMPL seeds every planner's sampler from one global seed generator; each plan
 reseeds it (``ompl.util.RNG.setSeed``; the shim reseeds its own OMPL's the same way) and builds a fresh
-planner, so a plan depends only on its inputs and its seed.
+planner, so a plan depends only on its inputs and its seed -- as long as it does not end on its wall-time limit.
+``max_states`` gives a planner a deterministic end too: its solve stops once that many configurations are checked
+(the agent's, ``[planning] max_states_checked``), the time limit then only a safety net. Fig. 5's planners
+(``experiments/planners.py``) are measured by time on purpose and have no such cap.
 """
 
 from __future__ import annotations
@@ -142,6 +145,10 @@ class JointPlanner:
             exactly that straight motion whenever it is valid. Off for comparing planners (Fig. 5).
         params: the planner's own settings by OMPL's setter name without ``set`` (e.g. ``{"NumSamples": 50}`` calls
             ``setNumSamples(50)``); a name the planner has no setter for is a ConfigError.
+        max_states: a solve ends once it has checked this many configurations (``states_checked``, counted work: the
+            same inputs and seed end alike on any machine), or at its time limit, whichever comes first; 0: the time
+            limit only. The shim's planners (:mod:`ompl_extra`) cannot be stopped from Python: past the cap their
+            checks answer "invalid", so they find nothing more and run out their time limit (the same answer).
     """
 
     def __init__(
@@ -156,6 +163,7 @@ class JointPlanner:
         quiet: bool = False,
         try_direct: bool = False,
         params: dict[str, float] | None = None,
+        max_states: int = 0,
     ) -> None:
         ob, og, ou = _ompl()
         if not _has(og, planner):
@@ -173,6 +181,9 @@ class JointPlanner:
         self.quiet = quiet
         self.try_direct = try_direct and simplify
         self.params = dict(params or {})
+        if max_states < 0:
+            raise ConfigError(f"max_states = {max_states} must be >= 0 (0: no cap)")
+        self.max_states = int(max_states)
         bad = [k for k in self.params if not hasattr(getattr(og, planner, object), "set" + k)]
         if bad:
             raise ConfigError(f"planner {planner} has no setting {', '.join(bad)} (OMPL setters set<Name>)")
@@ -269,11 +280,12 @@ class JointPlanner:
         planner.setup()
         t0 = time.perf_counter()
         setup_s = t0 - t_enter
-        status = str(planner.solve(float(time_limit_s)))
+        status = str(planner.solve(self._termination(time_limit_s)))
         solve_s = time.perf_counter() - t0
         exact = bool(pdef.hasExactSolution()) and "Exact" in status
         if not exact:
             kind = "timeout" if ("Timeout" in status or "Approximate" in status) else "failed"
+            status += self._capped()
             return PlannerOutput(kind, empty, 0, 0.0, setup_s, solve_s, 0.0, None, self.states_checked, status)
         path = pdef.getSolutionPath()
         raw = int(path.getStateCount())
@@ -286,6 +298,21 @@ class JointPlanner:
         simplify_s = time.perf_counter() - t1
         P[0], P[-1] = q0, q1  # exactly the requested ends (OMPL copies them bit for bit anyway)
         return PlannerOutput("exact", P, raw, raw_len, setup_s, solve_s, simplify_s, first, self.states_checked, status)
+
+    def _termination(self, time_limit_s: float) -> Any:
+        """The solve's end: its time limit, or, with ``max_states``, the count of configurations checked first."""
+        ob = self._ob
+        timed = ob.timedPlannerTerminationCondition(float(time_limit_s))
+        if self.max_states <= 0:
+            return timed
+        cap = self.max_states
+        return ob.plannerOrTerminationCondition(timed, ob.PlannerTerminationCondition(lambda: self.states_checked >= cap))
+
+    def _capped(self) -> str:
+        """A failed solve's note when it ended on ``max_states`` (the deterministic end), not on its time."""
+        if 0 < self.max_states <= self.states_checked:
+            return f" (the cap: {self.states_checked} configurations checked, max_states {self.max_states})"
+        return ""
 
     def _reseed(self, seed: int) -> None:
         """Reseed OMPL's seed generator; it logs an error when seeds were drawn before, which is
@@ -300,14 +327,19 @@ class JointPlanner:
         """The same problem solved by one of OMPL's planners behind the C shim (see :mod:`ompl_extra`)."""
         model = self.collision
         known = (q0.tolist(), q1.tolist())
+        cap = self.max_states if self.max_states > 0 else None
 
         def state_valid(q: np.ndarray) -> bool:
             if q.tolist() in known:
                 return True
+            if cap is not None and self.states_checked >= cap:
+                return False  # past the cap nothing is valid: the planner finds nothing more (see max_states)
             self.states_checked += 1
             return bool(model.valid(q)[0])
 
         def motion_fraction(a: np.ndarray, b: np.ndarray) -> float:
+            if cap is not None and self.states_checked >= cap:
+                return 0.0
             Q = model.motion_states(a, b)
             self.states_checked += len(Q)
             return model.valid_fraction(Q)
@@ -318,7 +350,7 @@ class JointPlanner:
         setup_s += max(0.0, res.call_s - res.solve_s)  # the C++ side's set-up, as the bindings' planners count theirs
         empty = np.zeros((0, 6))
         if res.n_waypoints == 0:
-            st = res.ompl_status
+            st = res.ompl_status + self._capped()
             kind = "timeout" if ("Timeout" in st or "Approximate" in st) else "failed"
             return PlannerOutput(kind, empty, 0, 0.0, setup_s, res.solve_s, 0.0, None, self.states_checked, st)
         t1 = time.perf_counter()
