@@ -798,8 +798,8 @@ class Agent:
         """Stage A tries no further candidate (aimed face or fallback): ``decision_max_plans`` plans are made (the count
         cap, with ``decision_aim_tries`` faces per hand), or ``decision_deadline_share`` of the decision budget is spent
         by the counted work (``_a_work_s``: ``decision_base_cost_s`` for the estimate and the decision's own work, then
-        ``decision_plan_cost_s`` per contact-ready plan and ``decision_aim_cost_s`` per aim search or face drawn, each
-        charge the measured CPU p90 of that unit here: paper.toml's notes). Counted, not timed: the same inputs give the
+        ``decision_plan_cost_s`` per contact-ready plan and ``decision_aim_cost_s`` per aim search or further face
+        drawn, each from that unit's CPU measured in play: paper.toml's notes). Counted, not timed: the same inputs give the
         same decision on any machine and load (the measured CPU and wall times stay in the record, ``over_budget`` too).
         The best plan so far is then the answer. ``need_s``: the candidate's own counted work, which must fit before the
         guard too (the other hand's search and plans: the first hand's)."""
