@@ -53,6 +53,9 @@ BAD_CASES = [
     ("base on the table", lambda d: d["arm"].update(base_xyz_m=[0.2, 0.7, 0.2]), r"behind the robot's end line"),
     ("launcher range reversed", lambda d: d["launcher"].update(vx_m_s=[-5.0, -6.0]), r"launcher\.vx_m_s"),
     ("camera faster than physics", lambda d: d["camera"].update(rate_hz=5000.0), r"exceeds sim\.physics_hz"),
+    ("negative plan charge", lambda d: d["agent"].update(decision_plan_cost_s=-0.001),
+     r"agent\.decision_plan_cost_s = -0\.001 is out of range"),
+    ("negative state cap", lambda d: d["planning"].update(max_states_checked=-1), r"planning\.max_states_checked = -1 is out of range"),
 ]
 
 
