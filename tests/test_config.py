@@ -27,7 +27,7 @@ def test_default_config_loads_and_hash_is_stable() -> None:
     # Pinned, so that a hash that changed between processes or versions (set ordering, float
     # formatting) is caught, not only one that changed within a process. Update these two literals
     # when configs/paper.toml (or a Config field) is changed on purpose.
-    assert a.hash() == "67844f4560f59da6"
+    assert a.hash() == "d2f4756e7f49447c"
     assert a.world_hash() == "62154dc8a1a1b03d"
     assert a.strike_window.plane_x_m == 0.40
     assert a.ball.mass_kg == 0.0027
@@ -53,6 +53,9 @@ BAD_CASES = [
     ("base on the table", lambda d: d["arm"].update(base_xyz_m=[0.2, 0.7, 0.2]), r"behind the robot's end line"),
     ("launcher range reversed", lambda d: d["launcher"].update(vx_m_s=[-5.0, -6.0]), r"launcher\.vx_m_s"),
     ("camera faster than physics", lambda d: d["camera"].update(rate_hz=5000.0), r"exceeds sim\.physics_hz"),
+    ("negative plan charge", lambda d: d["agent"].update(decision_plan_cost_s=-0.001),
+     r"agent\.decision_plan_cost_s = -0\.001 is out of range"),
+    ("negative state cap", lambda d: d["planning"].update(max_states_checked=-1), r"planning\.max_states_checked = -1 is out of range"),
 ]
 
 
