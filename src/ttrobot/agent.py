@@ -193,6 +193,8 @@ class Agent:
         self.hitting = HittingController(cfg, inverse_dynamics)
         self.q_ready = ready_pose(cfg)
         self.tracks = bool(getattr(estimator, "tracks", False))
+        self._spread_optional = bool(getattr(estimator, "spread_optional", False))
+        """The estimator's ``estimate`` takes ``spread=False`` (no standard deviations: the corrections')."""
         """The estimator reads every sample: decide from its uncertainty and correct the target as it tightens."""
         self.v_correct = cfg.arm.max_velocity_rad_s * 0.95
         self.a_correct = np.asarray(getattr(contact_ready, "a_correct", np.asarray(cfg.planning.acceleration_limit_rad_s2) * 1.3), float)
@@ -509,7 +511,8 @@ class Agent:
         ag = self.cfg.agent
         rec = self._rec
         w0, c0 = time.perf_counter(), time.thread_time()
-        est = self.estimator.estimate(samples)
+        # a correction reads no standard deviation: an estimator that can leave it out does (SpinEKF: ~40% of its call)
+        est = self.estimator.estimate(samples, spread=False) if self._spread_optional else self.estimator.estimate(samples)
         self._t_next_correction = t_s + ag.correction_period_s
         if not est.ok:
             return

@@ -236,6 +236,37 @@ def advance(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarra
 
 
 @numba.njit(cache=True)
+def advance_state(x: np.ndarray, dt: float, hmax: float, prm: np.ndarray, bounced: bool,
+                  xm_out: np.ndarray) -> tuple[np.ndarray, bool, float]:
+    """:func:`advance` without the covariance: the same state, bounce and bounce time (the same floats, in the same
+    order: the state's path never reads the covariance)."""
+    r = prm[7]
+    n = max(1, int(math.ceil(dt / hmax - 1e-9)))
+    h = dt / n
+    tb = -1.0
+    for i in range(n):
+        x1 = rk4(x, h, prm)
+        if (not bounced) and x1[2] < r and x1[5] < 0.0:
+            tau = h * (x[2] - r) / (x[2] - x1[2]) if x[2] > x1[2] else h
+            tau = min(max(tau, 0.0), h)
+            for _ in range(4):
+                xt = rk4(x, tau, prm)
+                vz = xt[5] if xt[5] < -1e-6 else -1e-6
+                tau = min(max(tau - (xt[2] - r) / vz, 0.0), h)
+            xt = rk4(x, tau, prm)
+            xt[2] = r
+            for j in range(N):
+                xm_out[j] = xt[j]
+            xp = bounce(xt, prm)
+            bounced = True
+            tb = i * h + tau
+            x = rk4(xp, h - tau, prm)
+        else:
+            x = x1
+    return x, bounced, tb
+
+
+@numba.njit(cache=True)
 def _inv3(S: np.ndarray) -> np.ndarray:
     a, b, c = S[0, 0], S[0, 1], S[0, 2]
     d, e, f = S[1, 0], S[1, 1], S[1, 2]
@@ -310,11 +341,12 @@ def run(T: np.ndarray, Y: np.ndarray, start: int, x: np.ndarray, P: np.ndarray, 
 
 @numba.njit(cache=True)
 def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: float, t_max: float,
-            prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray) -> np.ndarray:
+            prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray, spread: bool = True) -> np.ndarray:
     """Where, when and how fast the flight from (x, P) crosses x = plane_x (through the bounce if one is ahead).
 
     Returns [ok, y, z, t (from now), vx, vy, vz, then the covariance of (y, z, t) row by row (9), bounce time
-    from now or -1, then the spin wx, wy, wz at the crossing]: 20 numbers.
+    from now or -1, then the spin wx, wy, wz at the crossing]: 20 numbers. ``spread`` False: the covariance is not
+    carried (NaN in the answer; ~85% of the call's time is its 9 x 9 products), the rest the same floats.
     """
     out = np.zeros(20)
     out[16] = -1.0
@@ -323,8 +355,12 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
     xm = np.empty(N)
     t = 0.0
     n = int(math.ceil(t_max / hmax))
+    P1 = P
     for _ in range(n):
-        x1, P1, b1, tb = advance(x, P, hmax, hmax, prm, qa, qw, bounced, Qb, xm)
+        if spread:
+            x1, P1, b1, tb = advance(x, P, hmax, hmax, prm, qa, qw, bounced, Qb, xm)
+        else:
+            x1, b1, tb = advance_state(x, hmax, hmax, prm, bounced, xm)
         if tb >= 0.0:
             out[16] = t + tb
         if x1[0] <= plane_x:
@@ -337,15 +373,18 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
                 vx = xs[3] if xs[3] < -1e-9 else -1e-9
                 tau = tau - (xs[0] - plane_x) / vx
             xs = rk4(x, tau, prm)
-            Ps = _cov_step(P, x, tau, prm, qa, qw)
-            vx = xs[3]
-            G = np.zeros((3, N))
-            G[0, 1] = 1.0
-            G[0, 0] = -xs[4] / vx
-            G[1, 2] = 1.0
-            G[1, 0] = -xs[5] / vx
-            G[2, 0] = -1.0 / vx
-            C = G @ Ps @ G.T
+            if spread:
+                Ps = _cov_step(P, x, tau, prm, qa, qw)
+                vx = xs[3]
+                G = np.zeros((3, N))
+                G[0, 1] = 1.0
+                G[0, 0] = -xs[4] / vx
+                G[1, 2] = 1.0
+                G[1, 0] = -xs[5] / vx
+                G[2, 0] = -1.0 / vx
+                C = G @ Ps @ G.T
+            else:
+                C = np.full((3, 3), np.nan)
             out[0] = 1.0
             out[1] = xs[1]
             out[2] = xs[2]

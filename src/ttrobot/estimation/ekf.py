@@ -81,6 +81,8 @@ class SpinEKF:
 
     tracks = True
     """The agent reads this: decide from the estimate's uncertainty and keep correcting."""
+    spread_optional = True
+    """:meth:`estimate` takes ``spread=False`` (the agent's corrections, which read no standard deviation)."""
 
     def __init__(self, cfg: Config, settings: EKFSettings | None = None, card: dict[str, Any] | None = None) -> None:
         self.cfg = cfg
@@ -113,6 +115,8 @@ class SpinEKF:
         self._st = np.zeros(5)
         self._xm = np.zeros(K.N)
         self._D = np.zeros((0, 4))
+        self._flow_key: tuple[float, float, bytes] | None = None
+        self._flow = (np.zeros(K.N), np.zeros(K.N))
         self._warm()
 
     def _warm(self) -> None:
@@ -156,8 +160,12 @@ class SpinEKF:
         self._D = np.zeros((0, 4))
 
     # ------------------------------------------------------------------ the estimate
-    def estimate(self, samples: Sequence[Any] | np.ndarray) -> Estimate | NoStrike:
-        """Filter the samples not yet filtered and predict the crossing; never raises on bad samples."""
+    def estimate(self, samples: Sequence[Any] | np.ndarray, *, spread: bool = True) -> Estimate | NoStrike:
+        """Filter the samples not yet filtered and predict the crossing; never raises on bad samples.
+
+        ``spread`` False: the prediction carries no covariance to the plane (``p_s_std_m``, ``t_s_std_s`` None), for
+        a caller that does not read them (the agent's corrections): the same estimate otherwise, in ~40% of the time
+        (the filter itself is unchanged: its covariance is the state's)."""
         try:
             n = len(samples)
             D = self._continued(samples, n)
@@ -184,7 +192,7 @@ class SpinEKF:
         self._x, self._P = K.run(T, Y, self._n, self._x, self._P, self._st, self._xm, self.prm, self.kcfg, self.Qb)
         self._n = n
         self._D = D
-        return self._answer(T)
+        return self._answer(T, spread)
 
     @staticmethod
     def _rows(samples: Sequence[Any] | np.ndarray, i0: int, i1: int) -> np.ndarray:
@@ -206,7 +214,7 @@ class SpinEKF:
             return None
         return np.vstack([self._D, new]) if len(new) else self._D
 
-    def _answer(self, T: np.ndarray) -> Estimate | NoStrike:
+    def _answer(self, T: np.ndarray, spread: bool = True) -> Estimate | NoStrike:
         x, P, st = self._x, self._P, self._st
         if x[3] >= 0.0:
             return NoStrike("moving_away", f"filtered v_x = {x[3]:.4g} m/s: the ball does not come toward the robot")
@@ -214,7 +222,7 @@ class SpinEKF:
             return NoStrike("past_plane", f"the ball is at x = {x[0]:.4g} m, not beyond the plane x = {self._a} m")
         s = self.s
         out = K.predict(x, P, self._a, st[1] > 0.5, s.predict_step_s, s.horizon_s, self.prm, s.accel_noise_m2_s3,
-                        self.qw, self.Qb)
+                        self.qw, self.Qb, spread)
         if out[0] < 0.5:
             return NoStrike("past_plane", "the filtered flight does not reach the striking plane")
         t_now = float(st[0])
@@ -228,17 +236,32 @@ class SpinEKF:
                                               f"window y [{y_lo}, {y_hi}], z [{z_lo}, {z_hi}]")
         # p0 and v0 as the paper's estimator gives them (the strike planner learnt on them): the filtered
         # flight before the bounce carried back to the first sample and half a frame after it
-        xb, tb = (self._xm, float(st[2])) if st[1] > 0.5 else (x, t_now)
-        t0 = float(T[0])
-        x0 = K.flow(xb, t0 - tb, s.step_s, self.prm)
-        xv = K.flow(x0, 0.5 * self.frame_s, s.step_s, self.prm)
+        x0, xv = self._first_state(float(T[0]), t_now)
         n_rej = int(st[3])
         return Estimate(
             p_s_m=p_s, t_s=t_s, v0_m_s=xv[3:6].copy(), p0_m=x0[0:3].copy(), p_k_m=p_s.copy(), t_k=t_s,
             delta_m=np.zeros(3), delta_t_s=0.0, t_data_s=float(T[-1]), used_residual=False,
-            p_s_std_m=np.array([0.0, std[0], std[1]]), t_s_std_s=float(std[2]), v_s_m_s=out[4:7].copy(),
+            p_s_std_m=np.array([0.0, std[0], std[1]]) if spread else None, t_s_std_s=float(std[2]) if spread else None,
+            v_s_m_s=out[4:7].copy(),
             w_s_rad_s=out[17:20].copy(), n_samples=int(len(T) - n_rej), n_rejected=n_rej, method="tracking",
         )
+
+    def _first_state(self, t0: float, t_now: float) -> tuple[np.ndarray, np.ndarray]:
+        """The filtered flight before the bounce carried back to the first sample ``t0`` and half a frame after it (each
+        RK4 at ``step_s``: ~200 steps from the bounce). After the bounce the pre-bounce state and its time no longer
+        change between samples: the two flows are kept (the same floats) until they do."""
+        st, s = self._st, self.s
+        if st[1] > 0.5:
+            key = (t0, float(st[2]), self._xm.tobytes())
+            if key == self._flow_key:
+                return self._flow
+            xb, tb = self._xm, float(st[2])
+        else:
+            key, xb, tb = None, self._x, t_now
+        x0 = K.flow(xb, t0 - tb, s.step_s, self.prm)
+        xv = K.flow(x0, 0.5 * self.frame_s, s.step_s, self.prm)
+        self._flow_key, self._flow = key, (x0, xv)
+        return x0, xv
 
     @property
     def spin_rad_s(self) -> np.ndarray:

@@ -103,6 +103,17 @@ def _ik_row(p0: float, p1: float, p2: float, R: np.ndarray, q_ref: np.ndarray, s
 
 
 @numba.njit(cache=True)
+def ik_pose(p: np.ndarray, R: np.ndarray, q_ref: np.ndarray, shoulder: np.ndarray, lp: float, L2: float, L3: float,
+            lower: np.ndarray, upper: np.ndarray, continuous: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
+    """:func:`_ik_row` for one pose (6,), NaN where there is none: stage C's held orientation (one IK for every action;
+    ``StrikePrior.ik_one``'s branch, within an ulp or two of its floats, in a fraction of its ~35 us of Python)."""
+    out = np.empty(6)
+    if not _ik_row(p[0], p[1], p[2], R, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, out):
+        out[:] = math.nan
+    return out
+
+
+@numba.njit(cache=True)
 def _sign(x: float) -> float:  # pragma: no cover (compiled)
     """``np.sign`` of a scalar (0 at 0, NaN for NaN)."""
     if x > 0.0:

@@ -39,7 +39,7 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.physics.shooting import FlightModel
 from ttrobot.planning.kinematics import ArmKinematics
-from ttrobot.strike._prior_kernel import _SCAN, prior_batch
+from ttrobot.strike._prior_kernel import _SCAN, ik_pose, prior_batch
 
 PRIOR_OUTPUTS: tuple[str, ...] = ("prior_pL_x_m", "prior_pL_y_m", "prior_z_net_m")
 """What the prior gives per action: the landing (x, y) and the height at the net's front plane."""
@@ -198,8 +198,9 @@ class StrikePrior:
         has_q = q_cr is not None or self._orientation_held(p, A)
         if q_cr is None and has_q:  # stage C: the orientation is held (one IK for all)
             R0 = self.rotations(A[:1, 0], A[:1, 1])[0]
-            q_cr = self.ik_one(blade_point(p[0], v[0], R0[:, 2], self.gap_m, float(adv[0]), self.blade_z_min_m,
-                                             self.blade_drop_m), R0)[None, :]
+            a = self._arm_args
+            q_cr = ik_pose(_c(blade_point(p[0], v[0], R0[:, 2], self.gap_m, float(adv[0]), self.blade_z_min_m,
+                                          self.blade_drop_m)), _c(R0), *a[1:9])[None, :]
         Q = _c(np.atleast_2d(q_cr)) if q_cr is not None else _NO_Q
         if any(len(x) not in (1, n) for x in (v, p, Q, adv)) or A.shape[1:] != (5,):
             raise ValueError(f"the prior's rows: v_in {v.shape}, p_s {p.shape}, q_cr {Q.shape} must have 1 or {n} rows, A (n, 5)")
