@@ -68,8 +68,9 @@ def _replay(args: argparse.Namespace) -> None:
     cfg = with_launcher(load_config(None), args.launcher)
     calls = pickle.loads(Path(args.calls).read_bytes())
     warm = AimPlanner.load(Path(args.models) / "aim", cfg)  # the compiled kernels loaded before timing
-    for c in calls[:20]:
-        w = warm.aims(*c["a"], **c["k"]) if c["kind"] == "aims" else None
+    for c in calls[:20]:  # stage A's and stage C's kernels (stage C's held-orientation IK among them)
+        w = warm.aims(*c["a"], **c["k"]) if c["kind"] == "aims" else warm.try_aim(*c["a"], **c["k"]) \
+            if c["kind"] == "try_aim" else None
         if w is not None and hasattr(w, "__next__"):
             next(w, None)
     ap = AimPlanner.load(Path(args.models) / "aim", cfg)

@@ -828,14 +828,17 @@ class Agent:
         self._rotation = None
         aimer = self.aimer if self.target is not None else None
         aims_orientation = aimer is not None
-        p_base = self._blade(est, None, hand, at_p_s=at_p_s)
+
+        def p_base() -> np.ndarray:  # the base pose's blade point, made only when that pose is planned (~0.1 ms in play)
+            return self._blade(est, None, hand, at_p_s=at_p_s)
+
         base_kw: dict[str, Any] = {"hand": hand} if fixed_hand else {}  # else the contact-ready planner's choice
         if not aimed:
             self._a_bases.add((hand, at_p_s))
-            plan = self._cr_plan(q, p_base, t_budget_s, hand=hand)
+            plan = self._cr_plan(q, p_base(), t_budget_s, hand=hand)
             return self._at_base(plan) if aims_orientation else plan
         if aimer is None:
-            return self._cr_plan(q, p_base, t_budget_s, **base_kw)
+            return self._cr_plan(q, p_base(), t_budget_s, **base_kw)
         w0 = time.perf_counter()
         aims = aimer.aims(est.v0_m_s, est.p_s_m, self.target, k=self.cfg.agent.decision_aim_tries, hand=hand,
                           **self._strike_kw(est))
@@ -843,7 +846,7 @@ class Agent:
         if isinstance(aims, Refusal):
             if not base_fallback:
                 return _no_face(aims.detail)
-            return self._cr_plan(q, p_base, t_budget_s, **base_kw)
+            return self._cr_plan(q, p_base(), t_budget_s, **base_kw)
         R_base = self.contact_ready.rotations[hand]
         last: ContactReadyOutcome | None = None
         for i, a in enumerate(aims):
@@ -864,7 +867,7 @@ class Agent:
             return _no_face("the aim planner yielded no face")
         if fixed_hand:
             self._a_bases.add((hand, at_p_s))
-        return self._at_base(self._cr_plan(q, p_base, t_budget_s, **base_kw))
+        return self._at_base(self._cr_plan(q, p_base(), t_budget_s, **base_kw))
 
     def _at_base(self, plan: ContactReadyOutcome) -> ContactReadyOutcome:
         """``plan`` at a hand's base pose: when it is not unreachable, the aim's offset is (0, 0) (omega chosen for that
