@@ -171,6 +171,25 @@ def test_incremental_is_the_same_as_from_scratch(lab: Config) -> None:
     assert np.array_equal(ekf.estimate(other).p_s_m, SpinEKF(c).estimate(other).p_s_m)
 
 
+def test_without_the_spread_the_same_estimate(lab: Config) -> None:
+    """``spread=False`` (the agent's corrections) leaves the covariance to the plane out and nothing else: the same floats
+    before and after the bounce, whose pre-bounce flows are kept between calls (and made anew for another throw)."""
+    c = _camera(lab, 0.002)
+    t = np.arange(90) / RATE
+    P, _, _ = _flight(c, X0, t)
+    rng = np.random.default_rng(6)
+    S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]
+    lean, full = SpinEKF(c), SpinEKF(c)
+    fields = ("p_s_m", "t_s", "v0_m_s", "p0_m", "v_s_m_s", "w_s_rad_s", "n_samples", "n_rejected")
+    for k in (12, 30, 60, 75, 90):  # the bounce is at ~0.2 s (sample ~48)
+        a, b = lean.estimate(S[:k], spread=False), full.estimate(S[:k])
+        assert a.ok and b.ok and a.p_s_std_m is None and a.t_s_std_s is None and b.p_s_std_m is not None
+        for f in fields:
+            assert np.array_equal(getattr(a, f), getattr(b, f)), f
+        fresh = SpinEKF(c).estimate(S[:k])
+        assert np.array_equal(b.p0_m, fresh.p0_m) and np.array_equal(b.v0_m_s, fresh.v0_m_s)
+
+
 @pytest.mark.parametrize("bad,reason", [([], "too_few_samples"), ([(0.0, [1, 2])] * 10, "malformed"),
                                         ([(0.0, [np.nan, 0, 0])] * 10, "non_finite"),
                                         ([(0.0, [2.0, 0.7, 0.3])] * 10, "bad_time_step")])

@@ -26,6 +26,24 @@ def test_batched_ik_is_the_arms_nearest_branch(cfg: Config) -> None:
         assert np.allclose(P, p[i], atol=1e-9)
 
 
+def test_the_held_orientations_compiled_ik_is_ik_one(cfg: Config) -> None:
+    """Stage C's one IK for every action (``ik_pose``) is :meth:`StrikePrior.ik_one`'s branch, to an ulp or two; NaN
+    where there is none."""
+    from ttrobot.strike._prior_kernel import ik_pose
+
+    pr = StrikePrior.from_config(cfg)
+    rng = np.random.default_rng(1)
+    none = 0
+    for _ in range(300):
+        R = offset_rotation(pr.R_base, *rng.uniform(-0.6, 0.6, 2))
+        p = np.array([cfg.strike_window.plane_x_m, rng.uniform(-0.2, 1.8), rng.uniform(0.0, 0.7)])
+        a, b = ik_pose(p, np.ascontiguousarray(R), *pr._arm_args[1:9]), pr.ik_one(p, R)
+        assert np.array_equal(np.isnan(a), np.isnan(b))
+        assert np.allclose(a, b, atol=1e-13, equal_nan=True)
+        none += int(np.isnan(a[0]))
+    assert 0 < none < 300  # both kinds were asked
+
+
 def test_the_prior_returns_a_ball_over_the_net_and_faster_swings_send_it_further(cfg: Config) -> None:
     pr = StrikePrior.from_config(cfg)
     v_in, p_s = np.array([-2.5, 0.0, 0.8]), np.array([cfg.strike_window.plane_x_m, 0.8, 0.25])
