@@ -171,6 +171,20 @@ def test_incremental_is_the_same_as_from_scratch(lab: Config) -> None:
     assert np.array_equal(ekf.estimate(other).p_s_m, SpinEKF(c).estimate(other).p_s_m)
 
 
+@pytest.mark.parametrize("world", ["paper", "lab"])
+def test_the_covariance_step_skips_only_exact_zeros(world: str, cfg: Config, lab: Config) -> None:
+    """:func:`_cov_step` (its products over the terms that can be nonzero) is the full products' bit for bit."""
+    prm = SpinEKF(cfg if world == "paper" else lab).prm
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        x = np.r_[rng.uniform(0.3, 2.7, 3), rng.normal(-5.0, 2.0, 3), rng.normal(0.0, 100.0, 3)]
+        M = rng.normal(size=(9, 9))
+        P = M @ M.T
+        h = float(rng.choice([1 / 120, 1 / 480, rng.uniform(-0.01, 0.01)]))
+        a, b = K._cov_step(P, x, h, prm, 4e-4, 1.0), K._cov_step_dense(P, x, h, prm, 4e-4, 1.0)
+        assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+
+
 def test_without_the_spread_the_same_estimate(lab: Config) -> None:
     """``spread=False`` (the agent's corrections) leaves the covariance to the plane out and nothing else: the same floats
     before and after the bounce, whose pre-bounce flows are kept between calls (and made anew for another throw)."""

@@ -106,12 +106,82 @@ def _jac_f(x: np.ndarray, prm: np.ndarray) -> np.ndarray:
     return A
 
 
+@numba.njit(cache=True, inline="always")
+def _nz(i: int) -> tuple[int, int, int]:
+    """Row ``i``'s nonzero columns of Phi = I + A h + (A h)^2 / 2 (any state, any world): ``first`` (or -1), then
+    ``lo..hi-1``. Position rows: themselves and the velocity and spin columns; velocity rows: velocity and spin; spin
+    rows: themselves (A's rows: a position row has its velocity's column only, the others as Phi's)."""
+    if i < 3:
+        return i, 3, N
+    if i < 6:
+        return -1, 3, N
+    return i, 0, 0
+
+
 @numba.njit(cache=True)
 def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, qw: float) -> np.ndarray:
     """P after ``h`` s from state ``x``: Phi P Phi^T + Q, Phi = I + A h + (A h)^2 / 2, white acceleration noise.
 
-    Written as loops: numba's ``@`` on 9 x 9 arrays goes through BLAS and cost more than the arithmetic.
+    Written as loops: numba's ``@`` on 9 x 9 arrays goes through BLAS and cost more than the arithmetic. Each product
+    sums only the terms whose factor of A or Phi can be nonzero (:func:`_nz`), in the same order as the full products
+    (:func:`_cov_step_dense`): a term left out is an exact zero, and a sum from 0.0 is the same floats without it
+    (a test holds the two equal bit for bit), at ~40% of the multiplications.
     """
+    A = _jac_f(x, prm)
+    hh = 0.5 * h * h
+    Phi = np.zeros((N, N))
+    for i in range(N):
+        for j in range(N):
+            acc = 0.0
+            if i < 3:
+                acc += A[i, i + 3] * A[i + 3, j]
+            elif i < 6:
+                for k in range(3, N):
+                    acc += A[i, k] * A[k, j]
+            else:
+                acc += A[i, i] * A[i, j]
+            Phi[i, j] = A[i, j] * h + hh * acc
+        Phi[i, i] += 1.0
+    T = np.empty((N, N))
+    for i in range(N):
+        first, lo, hi = _nz(i)
+        for j in range(N):
+            acc = 0.0
+            if first >= 0:
+                acc += Phi[i, first] * P[first, j]
+            for k in range(lo, hi):
+                acc += Phi[i, k] * P[k, j]
+            T[i, j] = acc
+    Pn = np.empty((N, N))
+    for j in range(N):
+        first, lo, hi = _nz(j)
+        for i in range(j + 1):
+            acc = 0.0
+            if first >= 0:
+                acc += T[i, first] * Phi[j, first]
+            for k in range(lo, hi):
+                acc += T[i, k] * Phi[j, k]
+            Pn[i, j] = acc
+            Pn[j, i] = acc
+    _add_noise(Pn, h, qa, qw)
+    return Pn
+
+
+@numba.njit(cache=True)
+def _add_noise(Pn: np.ndarray, h: float, qa: float, qw: float) -> None:
+    """The white acceleration (and spin) noise of ``h`` s added to ``Pn`` (in place)."""
+    ah = abs(h)
+    for i in range(3):
+        Pn[i, i] += qa * ah * ah * ah / 3.0
+        Pn[i, 3 + i] += qa * ah * ah / 2.0
+        Pn[3 + i, i] += qa * ah * ah / 2.0
+        Pn[3 + i, 3 + i] += qa * ah
+        Pn[6 + i, 6 + i] += qw * ah
+
+
+@numba.njit(cache=True)
+def _cov_step_dense(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, qw: float) -> np.ndarray:
+    """:func:`_cov_step` with the full 9 x 9 products (the reference the sparse one is tested against)."""
     A = _jac_f(x, prm)
     Phi = np.empty((N, N))
     for i in range(N):
@@ -136,13 +206,7 @@ def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float
                 acc += T[i, k] * Phi[j, k]
             Pn[i, j] = acc
             Pn[j, i] = acc
-    ah = abs(h)
-    for i in range(3):
-        Pn[i, i] += qa * ah * ah * ah / 3.0
-        Pn[i, 3 + i] += qa * ah * ah / 2.0
-        Pn[3 + i, i] += qa * ah * ah / 2.0
-        Pn[3 + i, 3 + i] += qa * ah
-        Pn[6 + i, 6 + i] += qw * ah
+    _add_noise(Pn, h, qa, qw)
     return Pn
 
 
