@@ -512,7 +512,8 @@ class Agent:
         rec = self._rec
         w0, c0 = time.perf_counter(), time.thread_time()
         # a correction reads no standard deviation: an estimator that can leave it out does (SpinEKF: ~40% of its call)
-        est = self.estimator.estimate(samples, spread=False) if self._spread_optional else self.estimator.estimate(samples)
+        est: Estimate | Refusal = cast(Any, self.estimator).estimate(samples, spread=False) if self._spread_optional \
+            else self.estimator.estimate(samples)
         self._t_next_correction = t_s + ag.correction_period_s
         if not est.ok:
             return
