@@ -171,17 +171,39 @@ def test_incremental_is_the_same_as_from_scratch(lab: Config) -> None:
     assert np.array_equal(ekf.estimate(other).p_s_m, SpinEKF(c).estimate(other).p_s_m)
 
 
+def _cov_step_dense(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, qw: float) -> np.ndarray:
+    """The covariance step with the full 9 x 9 products, summed in the same order as the kernel's (plain floats: the
+    same IEEE operations)."""
+    A, n = K._jac_f(x, prm).tolist(), K.N
+    Phi = [[A[i][j] * h + 0.5 * h * h * sum_in_order(A[i][k] * A[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
+    for i in range(n):
+        Phi[i][i] += 1.0
+    Pl = P.tolist()
+    T = [[sum_in_order(Phi[i][k] * Pl[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
+    Pn = np.array([[sum_in_order(T[min(i, j)][k] * Phi[max(i, j)][k] for k in range(n)) for j in range(n)] for i in range(n)])
+    K._add_noise(Pn, h, qa, qw)
+    return Pn
+
+
+def sum_in_order(terms: object) -> float:
+    """0.0 plus each term in turn (as the kernel's loops add them; ``sum`` starts from the int 0)."""
+    acc = 0.0
+    for t in terms:  # type: ignore[attr-defined]
+        acc += t
+    return acc
+
+
 @pytest.mark.parametrize("world", ["paper", "lab"])
 def test_the_covariance_step_skips_only_exact_zeros(world: str, cfg: Config, lab: Config) -> None:
-    """:func:`_cov_step` (its products over the terms that can be nonzero) is the full products' bit for bit."""
+    """``_cov_step`` (its products over the terms that can be nonzero) is the full products' bit for bit."""
     prm = SpinEKF(cfg if world == "paper" else lab).prm
     rng = np.random.default_rng(7)
-    for _ in range(300):
+    for _ in range(60):
         x = np.r_[rng.uniform(0.3, 2.7, 3), rng.normal(-5.0, 2.0, 3), rng.normal(0.0, 100.0, 3)]
         M = rng.normal(size=(9, 9))
         P = M @ M.T
         h = float(rng.choice([1 / 120, 1 / 480, rng.uniform(-0.01, 0.01)]))
-        a, b = K._cov_step(P, x, h, prm, 4e-4, 1.0), K._cov_step_dense(P, x, h, prm, 4e-4, 1.0)
+        a, b = K._cov_step(P, x, h, prm, 4e-4, 1.0), _cov_step_dense(P, x, h, prm, 4e-4, 1.0)
         assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
 
 

@@ -124,7 +124,7 @@ def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float
 
     Written as loops: numba's ``@`` on 9 x 9 arrays goes through BLAS and cost more than the arithmetic. Each product
     sums only the terms whose factor of A or Phi can be nonzero (:func:`_nz`), in the same order as the full products
-    (:func:`_cov_step_dense`): a term left out is an exact zero, and a sum from 0.0 is the same floats without it
+    (``tests/estimation/test_ekf.py``): a term left out is an exact zero, and a sum from 0.0 is the same floats without it
     (a test holds the two equal bit for bit), at ~40% of the multiplications.
     """
     A = _jac_f(x, prm)
@@ -180,37 +180,6 @@ def _add_noise(Pn: np.ndarray, h: float, qa: float, qw: float) -> None:
 
 
 @numba.njit(cache=True)
-def _cov_step_dense(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, qw: float) -> np.ndarray:
-    """:func:`_cov_step` with the full 9 x 9 products (the reference the sparse one is tested against)."""
-    A = _jac_f(x, prm)
-    Phi = np.empty((N, N))
-    for i in range(N):
-        for j in range(N):
-            acc = 0.0
-            for k in range(N):
-                acc += A[i, k] * A[k, j]
-            Phi[i, j] = A[i, j] * h + 0.5 * h * h * acc
-        Phi[i, i] += 1.0
-    T = np.empty((N, N))
-    for i in range(N):
-        for j in range(N):
-            acc = 0.0
-            for k in range(N):
-                acc += Phi[i, k] * P[k, j]
-            T[i, j] = acc
-    Pn = np.empty((N, N))
-    for i in range(N):
-        for j in range(i, N):
-            acc = 0.0
-            for k in range(N):
-                acc += T[i, k] * Phi[j, k]
-            Pn[i, j] = acc
-            Pn[j, i] = acc
-    _add_noise(Pn, h, qa, qw)
-    return Pn
-
-
-@numba.njit(cache=True)
 def bounce(x: np.ndarray, prm: np.ndarray) -> np.ndarray:
     """The state just after a table bounce (TableBounce.apply on v and w; z set to r)."""
     e, mu, r, kappa, cap = prm[5], prm[6], prm[7], prm[8], prm[9]
@@ -262,11 +231,13 @@ def _saltation(xm: np.ndarray, prm: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def advance(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarray, qa: float, qw: float,
-            bounced: bool, Qb: np.ndarray, xm_out: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, float]:
+            bounced: bool, Qb: np.ndarray, xm_out: np.ndarray,
+            spread: bool = True) -> tuple[np.ndarray, np.ndarray, bool, float]:
     """State and covariance ``dt`` s on, through the table bounce if the flight meets z = r on the way down.
 
     Returns (x, P, bounced, time of the bounce from the start or -1). ``xm_out`` receives the state
-    just before the bounce when there is one.
+    just before the bounce when there is one. ``spread`` False: the covariance is not carried (``P`` comes back as it
+    went in); the state is the same floats (its path never reads the covariance).
     """
     r = prm[7]
     n = max(1, int(math.ceil(dt / hmax - 1e-9)))
@@ -282,52 +253,25 @@ def advance(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarra
                 vz = xt[5] if xt[5] < -1e-6 else -1e-6
                 tau = min(max(tau - (xt[2] - r) / vz, 0.0), h)
             xt = rk4(x, tau, prm)
-            P = _cov_step(P, x, tau, prm, qa, qw)
+            if spread:
+                P = _cov_step(P, x, tau, prm, qa, qw)
             xt[2] = r
             for j in range(N):
                 xm_out[j] = xt[j]
-            S = _saltation(xt, prm)
-            P = S @ P @ S.T + Qb
+            if spread:
+                S = _saltation(xt, prm)
+                P = S @ P @ S.T + Qb
             xp = bounce(xt, prm)
             bounced = True
             tb = i * h + tau
-            P = _cov_step(P, xp, h - tau, prm, qa, qw)
+            if spread:
+                P = _cov_step(P, xp, h - tau, prm, qa, qw)
             x = rk4(xp, h - tau, prm)
         else:
-            P = _cov_step(P, x, h, prm, qa, qw)
+            if spread:
+                P = _cov_step(P, x, h, prm, qa, qw)
             x = x1
     return x, P, bounced, tb
-
-
-@numba.njit(cache=True)
-def advance_state(x: np.ndarray, dt: float, hmax: float, prm: np.ndarray, bounced: bool,
-                  xm_out: np.ndarray) -> tuple[np.ndarray, bool, float]:
-    """:func:`advance` without the covariance: the same state, bounce and bounce time (the same floats, in the same
-    order: the state's path never reads the covariance)."""
-    r = prm[7]
-    n = max(1, int(math.ceil(dt / hmax - 1e-9)))
-    h = dt / n
-    tb = -1.0
-    for i in range(n):
-        x1 = rk4(x, h, prm)
-        if (not bounced) and x1[2] < r and x1[5] < 0.0:
-            tau = h * (x[2] - r) / (x[2] - x1[2]) if x[2] > x1[2] else h
-            tau = min(max(tau, 0.0), h)
-            for _ in range(4):
-                xt = rk4(x, tau, prm)
-                vz = xt[5] if xt[5] < -1e-6 else -1e-6
-                tau = min(max(tau - (xt[2] - r) / vz, 0.0), h)
-            xt = rk4(x, tau, prm)
-            xt[2] = r
-            for j in range(N):
-                xm_out[j] = xt[j]
-            xp = bounce(xt, prm)
-            bounced = True
-            tb = i * h + tau
-            x = rk4(xp, h - tau, prm)
-        else:
-            x = x1
-    return x, bounced, tb
 
 
 @numba.njit(cache=True)
@@ -419,12 +363,8 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
     xm = np.empty(N)
     t = 0.0
     n = int(math.ceil(t_max / hmax))
-    P1 = P
     for _ in range(n):
-        if spread:
-            x1, P1, b1, tb = advance(x, P, hmax, hmax, prm, qa, qw, bounced, Qb, xm)
-        else:
-            x1, b1, tb = advance_state(x, hmax, hmax, prm, bounced, xm)
+        x1, P1, b1, tb = advance(x, P, hmax, hmax, prm, qa, qw, bounced, Qb, xm, spread)
         if tb >= 0.0:
             out[16] = t + tb
         if x1[0] <= plane_x:
