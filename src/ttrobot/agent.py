@@ -484,14 +484,17 @@ class Agent:
             other = cr.ik(est.p_s_m, q, hand=Hand.BACKHAND if hand is Hand.FOREHAND else Hand.FOREHAND)
             if isinstance(other, IKSolution):
                 paths.append(np.vstack([q, other.q_rad]))
-        if bounds is not None:
-            b = [bounds(P) for P in paths]
-            if slack(min(x[1] for x in b)) > need + _WAIT_EPS_S:
+        if bounds is None:
+            return slack(min(timed(P).duration_s for P in paths)) > need
+        b = [bounds(P) for P in paths]
+        if slack(min(x[1] for x in b)) > need + _WAIT_EPS_S:
+            return True
+        # the slack of the faster move: the first timed one that leaves it answers (the faster lower bound first); a
+        # move whose lower bound leaves too little is not timed (its timing could not leave it either)
+        for (lo, _), P in sorted(zip(b, paths), key=lambda x: x[0][0]):
+            if slack(lo) > need - _WAIT_EPS_S and slack(timed(P).duration_s) > need:
                 return True
-            if slack(min(x[0] for x in b)) <= need - _WAIT_EPS_S:
-                return False  # even the fastest timing leaves too little
-        dur = min(timed(P).duration_s for P in paths)
-        return slack(dur) > need
+        return False
 
     def _t_aim(self) -> float:
         """Tracking: when the strike velocity is fixed from the latest estimate (stage C)."""
