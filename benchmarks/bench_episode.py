@@ -1,6 +1,6 @@
 """Episode cost: a full agent episode against PyBullet alone stepping the same scene for the same simulated time.
 
-Run: .venv/bin/python benchmarks/bench_episode.py [--episodes 60] [--models models] [--profile]
+Run: .venv/bin/python benchmarks/bench_episode.py [--episodes 60] [--models models] [--profile (CPU time)]
                                                   [--before /path/to/old/src] [--rounds 3] [--hold]
 
 Needs trained models (``make run`` or ``ttrobot reproduce``). One process, one core. For each seed,
@@ -80,7 +80,7 @@ def play(a: argparse.Namespace, seeds: list[int]) -> tuple[str, dict[str, list[f
         player.agent = _held(player)  # type: ignore[assignment]
     player.play(seeds[0])  # warm-up (first-use allocations, OMPL's first load)
     out: dict[str, list[float]] = {k: [] for k in ("ep", "ep_cpu", "bare", "bare_cpu", "steps")}
-    prof = cProfile.Profile() if a.profile else None
+    prof = cProfile.Profile(time.thread_time) if a.profile else None  # CPU time, as the table beside it
     for s in seeds:
         if prof is not None:
             prof.enable()
