@@ -194,6 +194,8 @@ class Agent:
         self.hitting = HittingController(cfg, inverse_dynamics)
         self.q_ready = ready_pose(cfg)
         self.tracks = bool(getattr(estimator, "tracks", False))
+        self._spread_optional = bool(getattr(estimator, "spread_optional", False))
+        """The estimator's ``estimate`` takes ``spread=False`` (no standard deviations: the corrections')."""
         """The estimator reads every sample: decide from its uncertainty and correct the target as it tightens."""
         self.v_correct = cfg.arm.max_velocity_rad_s * 0.95
         self.a_correct = np.asarray(getattr(contact_ready, "a_correct", np.asarray(cfg.planning.acceleration_limit_rad_s2) * 1.3), float)
@@ -482,14 +484,17 @@ class Agent:
             other = cr.ik(est.p_s_m, q, hand=Hand.BACKHAND if hand is Hand.FOREHAND else Hand.FOREHAND)
             if isinstance(other, IKSolution):
                 paths.append(np.vstack([q, other.q_rad]))
-        if bounds is not None:
-            b = [bounds(P) for P in paths]
-            if slack(min(x[1] for x in b)) > need + _WAIT_EPS_S:
+        if bounds is None:
+            return slack(min(timed(P).duration_s for P in paths)) > need
+        b = [bounds(P) for P in paths]
+        if slack(min(x[1] for x in b)) > need + _WAIT_EPS_S:
+            return True
+        # the slack of the faster move: the first timed one that leaves it answers (the faster lower bound first); a
+        # move whose lower bound leaves too little is not timed (its timing could not leave it either)
+        for (lo, _), P in sorted(zip(b, paths), key=lambda x: x[0][0]):
+            if slack(lo) > need - _WAIT_EPS_S and slack(timed(P).duration_s) > need:
                 return True
-            if slack(min(x[0] for x in b)) <= need - _WAIT_EPS_S:
-                return False  # even the fastest timing leaves too little
-        dur = min(timed(P).duration_s for P in paths)
-        return slack(dur) > need
+        return False
 
     def _t_aim(self) -> float:
         """Tracking: when the strike velocity is fixed from the latest estimate (stage C)."""
@@ -509,7 +514,9 @@ class Agent:
         ag = self.cfg.agent
         rec = self._rec
         w0, c0 = time.perf_counter(), time.thread_time()
-        est = self.estimator.estimate(samples)
+        # a correction reads no standard deviation: an estimator that can leave it out does (SpinEKF: ~40% of its call)
+        est: Estimate | Refusal = cast(Any, self.estimator).estimate(samples, spread=False) if self._spread_optional \
+            else self.estimator.estimate(samples)
         self._t_next_correction = t_s + ag.correction_period_s
         if not est.ok:
             return
@@ -834,14 +841,17 @@ class Agent:
         self._rotation = None
         aimer = self.aimer if self.target is not None else None
         aims_orientation = aimer is not None
-        p_base = self._blade(est, None, hand, at_p_s=at_p_s)
+
+        def p_base() -> np.ndarray:  # the base pose's blade point, made only when that pose is planned (~0.1 ms in play)
+            return self._blade(est, None, hand, at_p_s=at_p_s)
+
         base_kw: dict[str, Any] = {"hand": hand} if fixed_hand else {}  # else the contact-ready planner's choice
         if not aimed:
             self._a_bases.add((hand, at_p_s))
-            plan = self._cr_plan(q, p_base, t_budget_s, hand=hand)
+            plan = self._cr_plan(q, p_base(), t_budget_s, hand=hand)
             return self._at_base(plan) if aims_orientation else plan
         if aimer is None:
-            return self._cr_plan(q, p_base, t_budget_s, **base_kw)
+            return self._cr_plan(q, p_base(), t_budget_s, **base_kw)
         w0 = time.perf_counter()
         aims = aimer.aims(est.v0_m_s, est.p_s_m, self.target, k=self.cfg.agent.decision_aim_tries, hand=hand,
                           **self._strike_kw(est))
@@ -850,7 +860,7 @@ class Agent:
         if isinstance(aims, Refusal):
             if not base_fallback:
                 return _no_face(aims.detail)
-            return self._cr_plan(q, p_base, t_budget_s, **base_kw)
+            return self._cr_plan(q, p_base(), t_budget_s, **base_kw)
         R_base = self.contact_ready.rotations[hand]
         last: ContactReadyOutcome | None = None
         for i, a in enumerate(aims):
@@ -873,7 +883,7 @@ class Agent:
             return _no_face("the aim planner yielded no face")
         if fixed_hand:
             self._a_bases.add((hand, at_p_s))
-        return self._at_base(self._cr_plan(q, p_base, t_budget_s, **base_kw))
+        return self._at_base(self._cr_plan(q, p_base(), t_budget_s, **base_kw))
 
     def _at_base(self, plan: ContactReadyOutcome) -> ContactReadyOutcome:
         """``plan`` at a hand's base pose: when it is not unreachable, the aim's offset is (0, 0) (omega chosen for that

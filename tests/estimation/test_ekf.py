@@ -171,6 +171,61 @@ def test_incremental_is_the_same_as_from_scratch(lab: Config) -> None:
     assert np.array_equal(ekf.estimate(other).p_s_m, SpinEKF(c).estimate(other).p_s_m)
 
 
+def _cov_step_dense(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, qw: float) -> np.ndarray:
+    """The covariance step with the full 9 x 9 products, summed in the same order as the kernel's (plain floats: the
+    same IEEE operations)."""
+    A, n = K._jac_f(x, prm).tolist(), K.N
+    Phi = [[A[i][j] * h + 0.5 * h * h * sum_in_order(A[i][k] * A[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
+    for i in range(n):
+        Phi[i][i] += 1.0
+    Pl = P.tolist()
+    T = [[sum_in_order(Phi[i][k] * Pl[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
+    Pn = np.array([[sum_in_order(T[min(i, j)][k] * Phi[max(i, j)][k] for k in range(n)) for j in range(n)] for i in range(n)])
+    K._add_noise(Pn, h, qa, qw)
+    return Pn
+
+
+def sum_in_order(terms: object) -> float:
+    """0.0 plus each term in turn (as the kernel's loops add them; ``sum`` starts from the int 0)."""
+    acc = 0.0
+    for t in terms:  # type: ignore[attr-defined]
+        acc += t
+    return acc
+
+
+@pytest.mark.parametrize("world", ["paper", "lab"])
+def test_the_covariance_step_skips_only_exact_zeros(world: str, cfg: Config, lab: Config) -> None:
+    """``_cov_step`` (its products over the terms that can be nonzero) is the full products' bit for bit."""
+    prm = SpinEKF(cfg if world == "paper" else lab).prm
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        x = np.r_[rng.uniform(0.3, 2.7, 3), rng.normal(-5.0, 2.0, 3), rng.normal(0.0, 100.0, 3)]
+        M = rng.normal(size=(9, 9))
+        P = M @ M.T
+        h = float(rng.choice([1 / 120, 1 / 480, rng.uniform(-0.01, 0.01)]))
+        a, b = K._cov_step(P, x, h, prm, 4e-4, 1.0), _cov_step_dense(P, x, h, prm, 4e-4, 1.0)
+        assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+
+
+def test_without_the_spread_the_same_estimate(lab: Config) -> None:
+    """``spread=False`` (the agent's corrections) leaves the covariance to the plane out and nothing else: the same floats
+    before and after the bounce, whose pre-bounce flows are kept between calls (and made anew for another throw)."""
+    c = _camera(lab, 0.002)
+    t = np.arange(90) / RATE
+    P, _, _ = _flight(c, X0, t)
+    rng = np.random.default_rng(6)
+    S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]
+    lean, full = SpinEKF(c), SpinEKF(c)
+    fields = ("p_s_m", "t_s", "v0_m_s", "p0_m", "v_s_m_s", "w_s_rad_s", "n_samples", "n_rejected")
+    for k in (12, 30, 60, 75, 90):  # the bounce is at ~0.2 s (sample ~48)
+        a, b = lean.estimate(S[:k], spread=False), full.estimate(S[:k])
+        assert a.ok and b.ok and a.p_s_std_m is None and a.t_s_std_s is None and b.p_s_std_m is not None
+        for f in fields:
+            assert np.array_equal(getattr(a, f), getattr(b, f)), f
+        fresh = SpinEKF(c).estimate(S[:k])
+        assert np.array_equal(b.p0_m, fresh.p0_m) and np.array_equal(b.v0_m_s, fresh.v0_m_s)
+
+
 @pytest.mark.parametrize("bad,reason", [([], "too_few_samples"), ([(0.0, [1, 2])] * 10, "malformed"),
                                         ([(0.0, [np.nan, 0, 0])] * 10, "non_finite"),
                                         ([(0.0, [2.0, 0.7, 0.3])] * 10, "bad_time_step")])

@@ -106,36 +106,70 @@ def _jac_f(x: np.ndarray, prm: np.ndarray) -> np.ndarray:
     return A
 
 
+@numba.njit(cache=True, inline="always")
+def _nz(i: int) -> tuple[int, int, int]:
+    """Row ``i``'s nonzero columns of Phi = I + A h + (A h)^2 / 2 (any state, any world): ``first`` (or -1), then
+    ``lo..hi-1``. Position rows: themselves and the velocity and spin columns; velocity rows: velocity and spin; spin
+    rows: themselves (A's rows: a position row has its velocity's column only, the others as Phi's)."""
+    if i < 3:
+        return i, 3, N
+    if i < 6:
+        return -1, 3, N
+    return i, 0, 0
+
+
 @numba.njit(cache=True)
 def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, qw: float) -> np.ndarray:
     """P after ``h`` s from state ``x``: Phi P Phi^T + Q, Phi = I + A h + (A h)^2 / 2, white acceleration noise.
 
-    Written as loops: numba's ``@`` on 9 x 9 arrays goes through BLAS and cost more than the arithmetic.
+    Written as loops: numba's ``@`` on 9 x 9 arrays goes through BLAS and cost more than the arithmetic. Each product
+    sums only the terms whose factor of A or Phi can be nonzero (:func:`_nz`), in the same order as the full products
+    (``tests/estimation/test_ekf.py``): a term left out is an exact zero, and a sum from 0.0 is the same floats without it
+    (a test holds the two equal bit for bit), at ~40% of the multiplications.
     """
     A = _jac_f(x, prm)
-    Phi = np.empty((N, N))
+    hh = 0.5 * h * h
+    Phi = np.zeros((N, N))
     for i in range(N):
         for j in range(N):
             acc = 0.0
-            for k in range(N):
-                acc += A[i, k] * A[k, j]
-            Phi[i, j] = A[i, j] * h + 0.5 * h * h * acc
+            if i < 3:
+                acc += A[i, i + 3] * A[i + 3, j]
+            elif i < 6:
+                for k in range(3, N):
+                    acc += A[i, k] * A[k, j]
+            else:
+                acc += A[i, i] * A[i, j]
+            Phi[i, j] = A[i, j] * h + hh * acc
         Phi[i, i] += 1.0
     T = np.empty((N, N))
     for i in range(N):
+        first, lo, hi = _nz(i)
         for j in range(N):
             acc = 0.0
-            for k in range(N):
+            if first >= 0:
+                acc += Phi[i, first] * P[first, j]
+            for k in range(lo, hi):
                 acc += Phi[i, k] * P[k, j]
             T[i, j] = acc
     Pn = np.empty((N, N))
-    for i in range(N):
-        for j in range(i, N):
+    for j in range(N):
+        first, lo, hi = _nz(j)
+        for i in range(j + 1):
             acc = 0.0
-            for k in range(N):
+            if first >= 0:
+                acc += T[i, first] * Phi[j, first]
+            for k in range(lo, hi):
                 acc += T[i, k] * Phi[j, k]
             Pn[i, j] = acc
             Pn[j, i] = acc
+    _add_noise(Pn, h, qa, qw)
+    return Pn
+
+
+@numba.njit(cache=True)
+def _add_noise(Pn: np.ndarray, h: float, qa: float, qw: float) -> None:
+    """The white acceleration (and spin) noise of ``h`` s added to ``Pn`` (in place)."""
     ah = abs(h)
     for i in range(3):
         Pn[i, i] += qa * ah * ah * ah / 3.0
@@ -143,7 +177,6 @@ def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float
         Pn[3 + i, i] += qa * ah * ah / 2.0
         Pn[3 + i, 3 + i] += qa * ah
         Pn[6 + i, 6 + i] += qw * ah
-    return Pn
 
 
 @numba.njit(cache=True)
@@ -198,11 +231,13 @@ def _saltation(xm: np.ndarray, prm: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def advance(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarray, qa: float, qw: float,
-            bounced: bool, Qb: np.ndarray, xm_out: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, float]:
+            bounced: bool, Qb: np.ndarray, xm_out: np.ndarray,
+            spread: bool = True) -> tuple[np.ndarray, np.ndarray, bool, float]:
     """State and covariance ``dt`` s on, through the table bounce if the flight meets z = r on the way down.
 
     Returns (x, P, bounced, time of the bounce from the start or -1). ``xm_out`` receives the state
-    just before the bounce when there is one.
+    just before the bounce when there is one. ``spread`` False: the covariance is not carried (``P`` comes back as it
+    went in); the state is the same floats (its path never reads the covariance).
     """
     r = prm[7]
     n = max(1, int(math.ceil(dt / hmax - 1e-9)))
@@ -218,19 +253,23 @@ def advance(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarra
                 vz = xt[5] if xt[5] < -1e-6 else -1e-6
                 tau = min(max(tau - (xt[2] - r) / vz, 0.0), h)
             xt = rk4(x, tau, prm)
-            P = _cov_step(P, x, tau, prm, qa, qw)
+            if spread:
+                P = _cov_step(P, x, tau, prm, qa, qw)
             xt[2] = r
             for j in range(N):
                 xm_out[j] = xt[j]
-            S = _saltation(xt, prm)
-            P = S @ P @ S.T + Qb
+            if spread:
+                S = _saltation(xt, prm)
+                P = S @ P @ S.T + Qb
             xp = bounce(xt, prm)
             bounced = True
             tb = i * h + tau
-            P = _cov_step(P, xp, h - tau, prm, qa, qw)
+            if spread:
+                P = _cov_step(P, xp, h - tau, prm, qa, qw)
             x = rk4(xp, h - tau, prm)
         else:
-            P = _cov_step(P, x, h, prm, qa, qw)
+            if spread:
+                P = _cov_step(P, x, h, prm, qa, qw)
             x = x1
     return x, P, bounced, tb
 
@@ -310,11 +349,12 @@ def run(T: np.ndarray, Y: np.ndarray, start: int, x: np.ndarray, P: np.ndarray, 
 
 @numba.njit(cache=True)
 def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: float, t_max: float,
-            prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray) -> np.ndarray:
+            prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray, spread: bool = True) -> np.ndarray:
     """Where, when and how fast the flight from (x, P) crosses x = plane_x (through the bounce if one is ahead).
 
     Returns [ok, y, z, t (from now), vx, vy, vz, then the covariance of (y, z, t) row by row (9), bounce time
-    from now or -1, then the spin wx, wy, wz at the crossing]: 20 numbers.
+    from now or -1, then the spin wx, wy, wz at the crossing]: 20 numbers. ``spread`` False: the covariance is not
+    carried (NaN in the answer; ~85% of the call's time is its 9 x 9 products), the rest the same floats.
     """
     out = np.zeros(20)
     out[16] = -1.0
@@ -324,7 +364,7 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
     t = 0.0
     n = int(math.ceil(t_max / hmax))
     for _ in range(n):
-        x1, P1, b1, tb = advance(x, P, hmax, hmax, prm, qa, qw, bounced, Qb, xm)
+        x1, P1, b1, tb = advance(x, P, hmax, hmax, prm, qa, qw, bounced, Qb, xm, spread)
         if tb >= 0.0:
             out[16] = t + tb
         if x1[0] <= plane_x:
@@ -337,15 +377,18 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
                 vx = xs[3] if xs[3] < -1e-9 else -1e-9
                 tau = tau - (xs[0] - plane_x) / vx
             xs = rk4(x, tau, prm)
-            Ps = _cov_step(P, x, tau, prm, qa, qw)
-            vx = xs[3]
-            G = np.zeros((3, N))
-            G[0, 1] = 1.0
-            G[0, 0] = -xs[4] / vx
-            G[1, 2] = 1.0
-            G[1, 0] = -xs[5] / vx
-            G[2, 0] = -1.0 / vx
-            C = G @ Ps @ G.T
+            if spread:
+                Ps = _cov_step(P, x, tau, prm, qa, qw)
+                vx = xs[3]
+                G = np.zeros((3, N))
+                G[0, 1] = 1.0
+                G[0, 0] = -xs[4] / vx
+                G[1, 2] = 1.0
+                G[1, 0] = -xs[5] / vx
+                G[2, 0] = -1.0 / vx
+                C = G @ Ps @ G.T
+            else:
+                C = np.full((3, 3), np.nan)
             out[0] = 1.0
             out[1] = xs[1]
             out[2] = xs[2]
