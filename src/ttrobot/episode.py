@@ -163,7 +163,8 @@ class EpisodeRunner:
         if not self.ball:
             return
         p_ball = w.ball_truth_floats()[0]
-        self.camera.observe(w.t, p_ball, w.dt)
+        t = w.t
+        self.camera.observe(t, p_ball, w.dt)
         flight_over = self.tracker.update(w)
         if len(w.contacts) > self._n_seen:  # (most steps start no contact)
             for e in w.contacts[self._n_seen:]:
@@ -181,8 +182,8 @@ class EpisodeRunner:
                 self.z_net_m = float(prev[2] + s * (p_ball[2] - prev[2]))
         self._prev_ball = p_ball  # (floats the world never changes later: each step makes new ones)
         if self.landing is not None and self._t_stop is None:
-            self._t_stop = w.t + self.after_landing_s
-        self.done = (self._t_stop is not None and w.t >= self._t_stop) or (flight_over and self.landing is None)
+            self._t_stop = t + self.after_landing_s
+        self.done = (self._t_stop is not None and t >= self._t_stop) or (flight_over and self.landing is None)
 
     def _watch_off_table(self, p: tuple[float, float, float]) -> None:
         prev, r, tab = self._prev_ball, self._r, self.cfg.table
@@ -277,7 +278,8 @@ def run_episode(
             trace["paddle_speed_m_s"].append(float(np.linalg.norm(arm.paddle_velocity())))
             trace["stage"].append(getattr(agent, "stage_name", ""))  # type: ignore[arg-type]
 
-    play(runner, agent, np.asarray(q_start_rad, float), on_step=each_step)
+    watched = on_step is not None or on_runner_step is not None or trace is not None
+    play(runner, agent, np.asarray(q_start_rad, float), on_step=each_step if watched else None)
     return runner.result(agent.record(), trace)
 
 
@@ -304,6 +306,11 @@ def play(runner: EpisodeRunner, agent: EpisodeAgent, q_start_rad: np.ndarray, *,
         raise InputError("a run without a ball never ends by itself: give play() a stop rule")
     agent.begin(np.asarray(q_start_rad, float), runner.target_pL_m)
     world, every = runner.world, control_steps(runner.cfg)
+    if on_step is None and stop is None:  # the plain loop (evaluate's): the same steps, fewer look-ups a step
+        step, control, observe = runner.step, agent.control, runner.observe
+        while not runner.done:
+            step(control(*observe()) if world.step_count % every == 0 else None)
+        return
     while not runner.done or stop is not None:
         runner.step(agent.control(*runner.observe()) if world.step_count % every == 0 else None)
         if on_step is not None:

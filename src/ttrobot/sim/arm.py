@@ -41,6 +41,7 @@ POSITION_TOLERANCE_RAD = 0.01
 SAFETY_NET_FACTOR = 1.25
 _chain = chain.from_iterable
 _ZEROS6 = [0.0] * 6
+_ONES6 = [1.0] * 6
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,10 @@ class ArmHandle:
         self._max_velocity_l = self.max_velocity.tolist()
         self._clamp_l = (self.max_velocity * (1 + CLAMP_SHARE)).tolist()
         self._max_torque_l = self.max_torque.tolist()
+        self._neg_max_torque_l = self._neg_max_torque.tolist()
+        self._watch = [(min(c, v), lo, hi, tau) for c, (v, lo, hi, tau) in zip(self._clamp_l, self._bad)]
+        """``_bad`` with, for the speed, the lower of the clamp's and the violation's thresholds: a step of no joint
+        past any of these needs neither the clamp nor a record."""
         self.clamps = 0
         """How many times a drive's speed clamp took over since the records were cleared."""
         self.violations: list[LimitViolation] = []
@@ -101,10 +106,11 @@ class ArmHandle:
         self._dyn_key: tuple[np.ndarray, np.ndarray] | None = None
         self._dyn: tuple[np.ndarray, np.ndarray] = (np.eye(6), np.zeros(6))
         self._mode = "torque"
-        self._idle = [False] * 6
-        """Torque mode: the joints commanded no torque (their motors are off)."""
-        self._idle_step = self._idle
-        """``_idle`` as it stood in the last physics step (a new command makes a new list)."""
+        self._on = _ONES6
+        """Per drive, 0.0 when it is idle (torque mode, commanded no torque: its motor is off), else 1.0 (a new
+        command makes a new list, never changed after)."""
+        self._on_step = self._on
+        """``_on`` as it stood in the last physics step."""
         self._hold_q = np.zeros(6)
         self._peak_tau = [0.0] * 6
         self._peak_v = [0.0] * 6
@@ -130,7 +136,7 @@ class ArmHandle:
         """The torques (N m, (6,)) the drives gave in the last physics step."""
         if self._js is None:
             return np.zeros(6)
-        return np.array([0.0 if idle else s[3] for s, idle in zip(self._js, self._idle_step)])
+        return np.array([s[3] if on else 0.0 for s, on in zip(self._js, self._on_step)])
 
     @property
     def peak_abs_torque(self) -> np.ndarray:
@@ -143,7 +149,7 @@ class ArmHandle:
         return np.array(self._peak_v)
 
     def _release_motors(self) -> None:
-        self._idle = [True] * 6
+        self._on = _ZEROS6
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL, targetVelocities=_ZEROS6,
                                      forces=_ZEROS6, physicsClientId=self._c)
 
@@ -178,8 +184,11 @@ class ArmHandle:
         This is the robot's model of itself (a real arm has one too); it does not move anything.
         """
         key, st = self._dyn_key, self._state
-        if (key is not None and q is key[0] and qd is key[1]) or (st is not None and q is st.q_rad and qd is st.qd_rad_s):
+        if key is not None and q is key[0] and qd is key[1]:
             # at an encoders' reading (the control loop's case): M(q) qdd + bias, M and the bias computed once per reading
+            M, bias = self._dyn
+            return M @ np.asarray(qdd, float) + bias
+        if st is not None and q is st.q_rad and qd is st.qd_rad_s:
             M, bias = self._dynamics(q, qd)
             return M @ np.asarray(qdd, float) + bias
         tau = pb.calculateInverseDynamics(self.body, np.asarray(q, float).tolist(), np.asarray(qd, float).tolist(),
@@ -195,19 +204,34 @@ class ArmHandle:
         """
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
-            tau = np.zeros(6)  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
-        tau = np.minimum(np.maximum(tau, self._neg_max_torque), self.max_torque)
+            tl = _ZEROS6  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
+        else:
+            tl = tau.tolist()
         self._mode = "torque"
-        tl = tau.tolist()
-        self._idle = [x == 0.0 for x in tl]
-        target = [v if x > 0.0 else (-v if x < 0.0 else 0.0) for x, v in zip(tl, self._max_velocity_l)]
+        on, target, force = [], [], []
+        # in floats, one pass: the clip to the peaks (on finite floats np.minimum(np.maximum(tau, -peak), peak)), the
+        # drive's target sign(tau) v_max and its force limit |tau|; a zero torque is an idle drive
+        for x, lo, hi, v in zip(tl, self._neg_max_torque_l, self._max_torque_l, self._max_velocity_l):
+            if x > 0.0:
+                force.append(hi if x > hi else x)
+                target.append(v)
+                on.append(1.0)
+            elif x < 0.0:
+                force.append(-lo if x < lo else -x)
+                target.append(-v)
+                on.append(1.0)
+            else:
+                force.append(0.0)
+                target.append(0.0)
+                on.append(0.0)
+        self._on = on
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL, targetVelocities=target,
-                                     forces=[abs(x) for x in tl], physicsClientId=self._c)
+                                     forces=force, physicsClientId=self._c)
 
     def hold(self, q: np.ndarray) -> None:
         """Hold ``q`` with the drives' own position loop, within their peak torque."""
         self._mode = "hold"
-        self._idle = [False] * 6
+        self._on = _ONES6
         self._hold_q = np.asarray(q, dtype=float)
         pb.setJointMotorControlArray(
             self.body, self.joint_ids, pb.POSITION_CONTROL, targetPositions=self._hold_q.tolist(),
@@ -242,20 +266,34 @@ class ArmHandle:
     def after_step(self) -> None:
         """After a physics step: read the encoders (for the next control tick), record peaks and limit violations.
 
-        In Python floats on Bullet's own tuples (six joints: cheaper than making arrays every step); the arrays of
-        :meth:`state` are made only when asked.
+        In Python floats on Bullet's own tuples (six joints: cheaper than making arrays every step), each joint tested
+        once against the lowest of its thresholds (its speed clamp's and its limits'); only a step past one of them
+        goes through the joints again (:meth:`_check`). The arrays of :meth:`state` are made only when asked.
         """
         js = self._js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
         self._state = None
-        self._idle_step = self._idle
-        peak_tau, peak_v, bad = self._peak_tau, self._peak_v, False
+        on = self._on_step = self._on
+        peak_tau, peak_v, past = self._peak_tau, self._peak_v, False
+        i = 0
         # Bullet skips a motor of force limit 0 and reports its last torque: an idle drive gave none
-        for i, (s, idle, (v_bad, q_lo, q_hi, tau_bad)) in enumerate(zip(js, self._idle, self._bad)):
-            q, a_v, a_tau = s[0], abs(s[1]), 0.0 if idle else abs(s[3])
+        for s, o, (v_watch, q_lo, q_hi, tau_bad) in zip(js, on, self._watch):
+            q, a_v = s[0], abs(s[1])
+            a_tau = abs(s[3]) if o else 0.0
             if a_tau > peak_tau[i]:
                 peak_tau[i] = a_tau
             if a_v > peak_v[i]:
                 peak_v[i] = a_v
+            if a_v > v_watch or q < q_lo or q > q_hi or a_tau > tau_bad:
+                past = True
+            i += 1
+        if past:
+            self._check(js, on)
+
+    def _check(self, js: tuple[tuple[float, float, tuple[float, ...], float], ...], on: list[float]) -> None:
+        """A step with a joint past a threshold: each drive's speed clamp, and the limit violations recorded."""
+        bad = False
+        for i, (s, o, (v_bad, q_lo, q_hi, tau_bad)) in enumerate(zip(js, on, self._bad)):
+            q, a_v, a_tau = s[0], abs(s[1]), abs(s[3]) if o else 0.0
             if a_v > v_bad or q < q_lo or q > q_hi or a_tau > tau_bad:
                 bad = True
             if a_v > self._clamp_l[i] and self._mode == "torque":
@@ -271,8 +309,8 @@ class ArmHandle:
     def _clamp(self, i: int, qd: float) -> None:
         """Joint ``i`` is past its top speed with its drive overpowered: hold ``v_max`` with the full peak torque."""
         self.clamps += 1
-        self._idle = list(self._idle)
-        self._idle[i] = False
+        self._on = list(self._on)
+        self._on[i] = 1.0
         pb.setJointMotorControl2(self.body, self.joint_ids[i], pb.VELOCITY_CONTROL,
                                  targetVelocity=math.copysign(self._max_velocity_l[i], qd),
                                  force=self._max_torque_l[i], physicsClientId=self._c)

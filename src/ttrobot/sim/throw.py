@@ -74,24 +74,29 @@ class FlightTracker:
         self.end_reason = ""
         self._prev: tuple[float, tuple[float, float, float], tuple[float, float, float]] | None = None
         self._n_seen = n_contacts_before
+        tab = cfg.table
+        self._length, self._width, self._z_floor = tab.length_m, tab.width_m, -tab.height_m
+        self._z_rest, self._t_max = 2 * cfg.ball.radius_m, cfg.sim.max_episode_s
 
     def update(self, world: World) -> bool:
-        """Record what happened in the last step; True when the flight is over."""
-        t = world.t - self.t0
+        """Record what happened in the last step; True when the flight is over.
+
+        Most steps are a few float comparisons (the thresholds are the config's, taken once).
+        """
+        t = world.step_count * world.dt - self.t0  # (world.t)
         p, v = world.ball_truth_floats()  # floats (never changed later): kept as the previous step's
         A = np.array
-        if self._prev is not None:
-            tp, pp, vp = self._prev
+        prev = self._prev
+        self._prev = (t, p, v)
+        if prev is not None:
+            tp, pp, vp = prev
             if self.crossing is None and pp[0] >= self.plane_x > p[0]:
                 s = (pp[0] - self.plane_x) / (pp[0] - p[0])
                 self.crossing = TimedPoint(tp + s * (t - tp), A(pp) + s * (A(p) - A(pp)), A(vp) + s * (A(v) - A(vp)))
-            tab = self.cfg.table
-            outside = p[0] < 0.0 or p[0] > tab.length_m or p[1] < 0.0 or p[1] > tab.width_m
-            if p[2] < 0.0 and outside and pp[2] >= 0.0:
+            if p[2] < 0.0 and pp[2] >= 0.0 and (p[0] < 0.0 or p[0] > self._length or p[1] < 0.0 or p[1] > self._width):
                 s = pp[2] / (pp[2] - p[2])
                 self.end = TimedPoint(tp + s * (t - tp), A(pp) + s * (A(p) - A(pp)), A(v))
                 self.end_reason = "left_table_area"
-        self._prev = (t, p, v)
         if self.end is not None:
             return True
         if len(world.contacts) > self._n_seen:  # (most steps start no contact)
@@ -100,13 +105,13 @@ class FlightTracker:
                     self.end, self.end_reason = TimedPoint(e.t_s - self.t0, np.array(e.p_m)), "hit_" + e.kind[5:]
                     return True
             self._n_seen = len(world.contacts)
-        if p[2] < -self.cfg.table.height_m:
+        if p[2] < self._z_floor:
             self.end, self.end_reason = TimedPoint(t, A(p), A(v)), "below_floor"
             return True
-        if p[2] < 2 * self.cfg.ball.radius_m and float(np.linalg.norm(A(v))) < 0.05:
+        if p[2] < self._z_rest and float(np.linalg.norm(A(v))) < 0.05:
             self.end, self.end_reason = TimedPoint(t, A(p), A(v)), "at_rest"
             return True
-        if t >= self.cfg.sim.max_episode_s:
+        if t >= self._t_max:
             self.end, self.end_reason = TimedPoint(t, A(p), A(v)), "timeout"
             return True
         return False

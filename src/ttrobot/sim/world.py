@@ -100,6 +100,11 @@ class World:
         self._aero = BallAero.from_config(cfg)
         self._mass = cfg.ball.mass_kg
         self._inertia = 2.0 / 3.0 * cfg.ball.mass_kg * cfg.ball.radius_m**2  # hollow shell
+        a = self._aero
+        self._paper_air = a.linear_only and not a.k_spin_1_s
+        """The paper's air (linear drag, no spin decay): the per-step force and the half kick in floats."""
+        self._kf = -(a.k_lin_1_s * self._mass)
+        self._kick = (0.5 * self.dt, -a.k_lin_1_s, a.g_m_s2)
         self.step_count = 0
         self.contacts: list[ContactEvent] = []
         self._touching: set[tuple[str, int]] = set()
@@ -270,12 +275,13 @@ class World:
         return self._now_arrays
 
     def _read_ball(self) -> None:
-        pos, _ = pb.getBasePositionAndOrientation(self._b.ball, physicsClientId=self.client)
-        vel, ang = pb.getBaseVelocity(self._b.ball, physicsClientId=self.client)
-        if self._aero.linear_only and not self._aero.k_spin_1_s:
+        ball, c = self._b.ball, self.client
+        pos = pb.getBasePositionAndOrientation(ball, physicsClientId=c)[0]
+        vel, ang = pb.getBaseVelocity(ball, physicsClientId=c)
+        if self._paper_air:
             # the paper's law in floats, the same operations in the same order as the arrays' below (bit for bit):
             # a = -k v, a_z -= g; v + (dt / 2) a. Three-element numpy ops cost more than the step's physics.
-            h, k, g = 0.5 * self.dt, -self._aero.k_lin_1_s, self._aero.g_m_s2
+            h, k, g = self._kick
             vx, vy, vz = vel
             self._now = (pos, (vx + h * (k * vx), vy + h * (k * vy), vz + h * (k * vz - g)), ang)
             self._now_arrays = None
@@ -306,7 +312,7 @@ class World:
         # leapfrog: the kick from v(t - dt/2) to v(t + dt/2) uses the air's force at the step time t
         p_now, v_now = now[0], now[1]
         if self._aero.linear_only:  # -(c_air / m * m) v, in floats as BallAero.force_n computes it (bit for bit)
-            kf = -(self._aero.k_lin_1_s * self._mass)
+            kf = self._kf
             force = [kf * v_now[0], kf * v_now[1], kf * v_now[2]]
         else:
             (_, v), w = self._arrays()
@@ -318,14 +324,13 @@ class World:
         pb.stepSimulation(physicsClientId=c)
         self.step_count += 1
         self._read_ball()
-        self._record_contacts()
+        if self._touching or self._open_ball or pb.getContactPoints(physicsClientId=c):
+            self._record_contacts()  # (most steps nothing touches anything, nor did at the last: no event starts or ends)
         if self.arm is not None:
             self.arm.after_step()
 
     def _record_contacts(self) -> None:
         c, b = self.client, self._b
-        if not (self._touching or self._open_ball) and not pb.getContactPoints(physicsClientId=c):
-            return  # nothing touches anything, nor did at the last step: no event starts or ends (most steps)
         now: set[tuple[str, int]] = set()
         events: list[tuple[str, int, tuple[float, float, float]]] = []
         for cp in pb.getContactPoints(bodyA=b.ball, physicsClientId=c):
