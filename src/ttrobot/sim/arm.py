@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from itertools import chain
 
 import numpy as np
 import pybullet as pb
@@ -39,7 +38,6 @@ CLAMP_SHARE = 0.002
 # Position limits of J5/J6 are enforced by Bullet's joint-limit constraint, which is soft by ~1e-3 rad.
 POSITION_TOLERANCE_RAD = 0.01
 SAFETY_NET_FACTOR = 1.25
-_chain = chain.from_iterable
 _ZEROS6 = [0.0] * 6
 _ONES6 = [1.0] * 6
 
@@ -159,8 +157,9 @@ class ArmHandle:
         if self._state is None:
             if self._js is None:
                 self._js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
-            q, qd, _, _ = zip(*self._js)
-            q_a, qd_a = np.array(q), np.array(qd)
+            s0, s1, s2, s3, s4, s5 = self._js
+            q_a = np.array((s0[0], s1[0], s2[0], s3[0], s4[0], s5[0]))
+            qd_a = np.array((s0[1], s1[1], s2[1], s3[1], s4[1], s5[1]))
             q_a.flags.writeable = False
             qd_a.flags.writeable = False
             self._state = JointState(q_a, qd_a)
@@ -256,8 +255,9 @@ class ArmHandle:
             return self._dyn
         c = self._c
         ql = q.tolist()
-        # fromiter over the rows: the same 36 floats as np.array(rows), in 60% of its time
-        M = np.fromiter(_chain(pb.calculateMassMatrix(self.body, ql, physicsClientId=c)), np.float64, 36).reshape(6, 6)
+        # the rows joined into one tuple: the same 36 floats as np.array(rows), in 60% of its time
+        r0, r1, r2, r3, r4, r5 = pb.calculateMassMatrix(self.body, ql, physicsClientId=c)
+        M = np.array(r0 + r1 + r2 + r3 + r4 + r5).reshape(6, 6)
         bias = np.array(pb.calculateInverseDynamics(self.body, ql, qd.tolist(), _ZEROS6, physicsClientId=c))
         if not (q.flags.writeable or qd.flags.writeable):  # only the encoders' read-only arrays are cached
             self._dyn_key, self._dyn = (q, qd), (M, bias)
