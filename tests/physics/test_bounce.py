@@ -110,14 +110,17 @@ def test_the_table_law_with_its_rolling_cap_is_nakashimas(cfg: Config) -> None:
 
 @pytest.mark.parametrize("rolling_cap", [True, False])
 def test_the_float_bounce_is_the_array_bounce_bit_for_bit(rolling_cap: bool) -> None:
-    """``TableBounce.apply_scalar`` (the launcher's search) gives the very floats of ``apply``, spin and slip of every
-    size (rolling and sliding), and no slip at all."""
+    """``TableBounce.apply_scalar`` (the launcher's search; compiled) and its Python reference ``apply_scalar_py`` give
+    the very floats of ``apply``, spin and slip of every size (rolling and sliding), no slip at all, and NaN in."""
     tb = TableBounce(0.75, 0.25, 0.02, rolling_cap=rolling_cap)
     rng = np.random.default_rng(3)
-    V = rng.normal(0.0, 4.0, (500, 3))
-    W = rng.normal(0.0, 200.0, (500, 3)) * rng.integers(0, 2, (500, 1))
+    V = rng.normal(0.0, 4.0, (2000, 3)) * 10.0 ** rng.integers(-3, 3, (2000, 1))
+    W = rng.normal(0.0, 200.0, (2000, 3)) * rng.integers(0, 2, (2000, 1))
     V[0], W[0] = [0.0, 0.0, -3.0], [0.0, 0.0, 0.0]  # no slip: u = 0
+    V[1], W[1] = [np.nan, 0.0, -3.0], [0.0, 0.0, 0.0]
+    V[2], W[2] = [-3.0, 0.0, np.nan], [0.0, 10.0, 0.0]
     for v, w in zip(V, W):
         vo, wo = tb.apply(v, w)
-        got = tb.apply_scalar(*v.tolist(), *w.tolist())
-        assert [float(x).hex() for x in got] == [float(x).hex() for x in (*vo, *wo)]
+        want = [float(x).hex() for x in (*vo, *wo)]
+        assert [float(x).hex() for x in tb.apply_scalar(*v.tolist(), *w.tolist())] == want
+        assert [float(x).hex() for x in tb.apply_scalar_py(*v.tolist(), *w.tolist())] == want

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ttrobot.physics._bounce_kernel import bounce_floats
+
 
 def nakashima_bounce(
     v_m_s: np.ndarray,
@@ -129,9 +131,16 @@ class TableBounce:
 
     def apply_scalar(self, vx: float, vy: float, vz: float, wx: float, wy: float,
                      wz: float) -> tuple[float, float, float, float, float, float]:
+        """:meth:`apply` for one ball in floats, compiled (:mod:`ttrobot.physics._bounce_kernel`): the same floats as
+        :meth:`apply_scalar_py` and :meth:`apply`, bit for bit (the launcher's search makes ~1000 a throw)."""
+        return bounce_floats(vx, vy, vz, wx, wy, wz, self.radius_m, self.friction, self.restitution, self.kappa,
+                             self.rolling_cap)
+
+    def apply_scalar_py(self, vx: float, vy: float, vz: float, wx: float, wy: float,
+                        wz: float) -> tuple[float, float, float, float, float, float]:
         """:meth:`apply` for one ball in Python floats: the same operations in the same order (the same floats, bit for
-        bit; ``hypot`` is numpy's, as there), without the ~20 numpy calls on 3-vectors (the launcher's search makes
-        hundreds per throw)."""
+        bit; ``hypot`` is numpy's, as there), without the ~20 numpy calls on 3-vectors; the reference of
+        :meth:`apply_scalar`."""
         r = self.radius_m
         ux = vx - r * wy
         uy = vy + r * wx
