@@ -270,7 +270,7 @@ class ArmHandle:
         once against the lowest of its thresholds (its speed clamp's and its limits'); only a step past one of them
         goes through the joints again (:meth:`_check`). The arrays of :meth:`state` are made only when asked.
         """
-        js = self._js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
+        js = self._js = pb.getJointStates(self.body, self.joint_ids, self._c)  # (the client positionally: see World.step)
         self._state = None
         on = self._on_step = self._on
         peak_tau, peak_v, past = self._peak_tau, self._peak_v, False

@@ -276,8 +276,9 @@ class World:
 
     def _read_ball(self) -> None:
         ball, c = self._b.ball, self.client
-        pos = pb.getBasePositionAndOrientation(ball, physicsClientId=c)[0]
-        vel, ang = pb.getBaseVelocity(ball, physicsClientId=c)
+        # (the per-step calls take the client positionally: the keywords' parsing costs ~0.2 µs a call)
+        pos = pb.getBasePositionAndOrientation(ball, c)[0]
+        vel, ang = pb.getBaseVelocity(ball, c)
         if self._paper_air:
             # the paper's law in floats, the same operations in the same order as the arrays' below (bit for bit):
             # a = -k v, a_z -= g; v + (dt / 2) a. Three-element numpy ops cost more than the step's physics.
@@ -317,11 +318,11 @@ class World:
         else:
             (_, v), w = self._arrays()
             force = self._aero.force_n(v, w, self._mass).tolist()
-        pb.applyExternalForce(b.ball, -1, force, p_now, pb.WORLD_FRAME, physicsClientId=c)
+        pb.applyExternalForce(b.ball, -1, force, p_now, pb.WORLD_FRAME, c)
         if self._aero.k_spin_1_s:
             torque = self._inertia * self._aero.spin_rate(self._spin_now)
             pb.applyExternalTorque(b.ball, -1, torque.tolist(), pb.WORLD_FRAME, physicsClientId=c)
-        pb.stepSimulation(physicsClientId=c)
+        pb.stepSimulation(c)
         self.step_count += 1
         self._read_ball()
         if self._touching or self._open_ball or pb.getContactPoints(physicsClientId=c):
