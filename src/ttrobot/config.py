@@ -543,9 +543,15 @@ class Config:
         return _to_plain(dataclasses.asdict(self))
 
     def hash(self) -> str:
-        """A short hash of every value: models and datasets record it to detect another config."""
-        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
+        """A short hash of every value: models and datasets record it to detect another config.
+
+        Computed once per instance (a frozen config of frozen sections; ~0.5 ms, and the evaluations ask per
+        episode): :meth:`replace` makes a new instance, with its own."""
+        got = self.__dict__.get("_hash")
+        if got is None:
+            got = hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+            object.__setattr__(self, "_hash", got)
+        return got
 
     def world_hash(self) -> str:
         """Hash of the world's *physics* (sim, table, net, ball, air, strike window, arm), for models of the world.
