@@ -162,6 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", type=_out_dir, default=None, help=f"model folder (default: MODELS/{what})")
         _models(p, "models folder the model goes into as MODELS/" + what + " (default: models/)")
         p.add_argument("--seed", type=_seed, default=0)
+        if what == "residual":
+            _pool(p, "train the candidate widths in parallel processes (the same networks)")
         if what == "aim":
             p.add_argument("--features", choices=("auto", "base", "spin"), default="auto",
                            help="the landing model's ball features: base (v0, p_s), spin (also the estimator's v_s and "
@@ -221,6 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes-from", type=Path, nargs="+", default=None, metavar="FILE",
                    help="read the episodes from an `evaluate --episodes-out` FILE made under the same config, models, "
                         "estimator and --seed (the same episodes) instead of playing them; played where none matches")
+    p.add_argument("--truth-from", type=Path, nargs="+", default=None, metavar="FILE",
+                   help="read the balls' true crossings with no arm from an `evaluate --episodes-out` FILE of the same "
+                        "balls (every config section but [camera], and --seed) instead of flying them again")
 
     p = _cmd(sub, "evaluate", "ttrobot.experiments.evaluate:cli", "run N complete episodes and summarise them")
     p.add_argument("--throws", type=_positive_int, default=1000)
@@ -234,6 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes-out", type=_out_file(), default=None, metavar="FILE",
                    help="keep every episode (and its Fig. 6 row) in FILE (JSON lines), for `experiment landing` and "
                         "`experiment noise --episodes-from FILE` to read rather than play again")
+    p.add_argument("--truth-from", type=Path, nargs="+", default=None, metavar="FILE",
+                   help="read the balls' true crossings with no arm from an `evaluate --episodes-out` FILE of the same "
+                        "balls (every config section but [camera], and --seed) instead of flying them again")
     _models(p)
     p.add_argument("--record", type=_out_dir, default=None, metavar="DIR",
                    help="write a Rerun recording (.rrd) of chosen episodes into DIR (see --record-episodes)")

@@ -42,6 +42,21 @@ def test_training_is_deterministic_for_a_seed(cfg, data_path):
     assert not np.array_equal(a.model.W1, other.model.W1) or a.hidden_width != other.hidden_width
 
 
+def test_the_widths_trained_over_two_workers_are_the_same_networks(cfg, data_path):
+    c = small_cfg(cfg)
+    d = load_residual_data(data_path, c)
+    rng1, rng2 = make_rng(7), make_rng(7)
+    split = split_data(len(d.row_index), c, rng1)
+    split_data(len(d.row_index), c, rng2)
+    one = train_residual(c, d, split, rng1, workers=1)
+    two = train_residual(c, d, split, rng2, workers=2)
+    assert [w["hidden_width"] for w in two.widths] == list(c.estimation.hidden_widths)  # reported in the config's order
+    assert [w["val_mse_normalised"] for w in one.widths] == [w["val_mse_normalised"] for w in two.widths]
+    assert one.hidden_width == two.hidden_width
+    for k, v in one.model.tensors().items():
+        np.testing.assert_array_equal(v, two.model.tensors()[k], err_msg=k)
+
+
 def test_training_learns_the_residual_and_keeps_the_best_width(cfg, data_path):
     c = small_cfg(cfg, lbfgs_iterations=200)
     d, split, res = _train(c, data_path, 0)

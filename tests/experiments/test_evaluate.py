@@ -86,3 +86,31 @@ def test_a_model_serves_under_another_camera_and_says_so(small: tuple[Path, Path
     data["table"]["restitution"] = 0.8  # physics: refused
     noisy.write_bytes(tomli_w.dumps(data).encode())
     assert main(["evaluate", "--throws", "2", "--models", str(models), "--config", str(noisy)]) == 2
+
+
+def test_true_crossings_read_from_an_episodes_file_are_those_flown(small: tuple[Path, Path], tmp_path: Path) -> None:
+    """The true crossings (each ball flown with no arm) of one evaluation serve another of the same balls, bit for bit:
+    the same seed and every config section but the camera; another seed or launcher flies its own."""
+    import dataclasses
+
+    from ttrobot.config import load_config, replace
+    from ttrobot.experiments import evaluate
+    from ttrobot.experiments.episodes import read
+
+    cfg_path, models = small
+    cfg = load_config(cfg_path)
+    kept = tmp_path / "ev.jsonl"
+    evaluate.run(cfg, 3, 4, models_dir=models, episodes_out=kept, show_progress=False)
+    head = json.loads(kept.read_text().splitlines()[0])
+    assert head["truth_key"] == evaluate.flight_key(cfg, 3)
+    flown = [evaluate._true_crossing(cfg, s) for s in evaluate.throw_seeds(3, 4)]
+    noisy = replace(cfg, camera=dataclasses.replace(cfg.camera, noise_std_m=0.002))
+    assert evaluate.flight_key(noisy, 3) == evaluate.flight_key(cfg, 3)  # the camera does not move the ball
+    assert evaluate.load_truths([kept], evaluate.flight_key(noisy, 3), 4) == flown
+    (played,) = evaluate.play_many([evaluate.prepare(noisy, models)[0]], 3, 4, show_progress=False, truth_from=[kept])
+    assert [(e["crossing_no_arm_m"], e["unplayable_reason"] or "") for e in played] == flown
+    assert read(kept, lambda h: True, 4) is not None
+    other = dataclasses.replace(cfg, launcher=dataclasses.replace(cfg.launcher, mode="whole_table"))
+    assert evaluate.load_truths([kept], evaluate.flight_key(other, 3), 4) is None  # other balls: flown again
+    assert evaluate.load_truths([kept], evaluate.flight_key(cfg, 4), 4) is None
+    assert evaluate.load_truths([kept], evaluate.flight_key(cfg, 3), 5) is None  # too few kept

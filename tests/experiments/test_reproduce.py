@@ -131,7 +131,7 @@ def test_fig6_and_the_noise_rows_read_the_evaluations_episodes(tmp_path: Path) -
     assert fig6[fig6.index("--seed") + 1] == tracking[tracking.index("--seed") + 1]  # the same episodes
     assert str(ev / "tracking.episodes.jsonl") in fig6
     fig5 = by_name["Fig. 5 planners"].argv
-    assert fig5[fig5.index("--budget-targets") + 1] == "200"
+    assert fig5[fig5.index("--budget-targets") + 1] == "100"
 
 
 def test_cpu_time_counts_the_workers(cfg: Config) -> None:

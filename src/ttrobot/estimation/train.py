@@ -73,21 +73,46 @@ def fit_width(Xn: np.ndarray, Yn: np.ndarray, width: int, cfg: Config, seed: int
     return net
 
 
+def _weights(net: Any) -> list[np.ndarray]:
+    """A trained ``Sequential(Linear, ReLU, Linear, Tanh)``'s weights and biases as float64 copies."""
+    l1, l2 = net[0], net[2]
+    return [x.detach().double().numpy() for x in (l1.weight, l1.bias, l2.weight, l2.bias)]
+
+
 def torch_to_numpy(net: Any, norm: Normaliser) -> ResidualMLP:
     """The numpy twin of a trained ``Sequential(Linear, ReLU, Linear, Tanh)`` (float64 copies of its weights)."""
-    l1, l2 = net[0], net[2]
-    return ResidualMLP(
-        l1.weight.detach().double().numpy(), l1.bias.detach().double().numpy(),
-        l2.weight.detach().double().numpy(), l2.bias.detach().double().numpy(), norm,
-    )
+    w1, b1, w2, b2 = _weights(net)
+    return ResidualMLP(w1, b1, w2, b2, norm)
 
 
-def train_residual(cfg: Config, data: ResidualData, split: Split, rng: np.random.Generator, *, log: Any = None) -> TrainResult:
+def _fit_widths(ctx: tuple[np.ndarray, np.ndarray, Config, int], widths: list[int]) -> list[tuple[int, list[Any], float]]:
+    """Train each of ``widths`` (a worker's task): the width, its layers' float64 weights and biases, the seconds."""
+    import torch
+
+    Xn, Yn, cfg, seed = ctx
+    threads = torch.get_num_threads()
+    torch.set_num_threads(cfg.estimation.train_threads)
+    deterministic = torch.are_deterministic_algorithms_enabled()
+    torch.use_deterministic_algorithms(True)
+    out = []
+    try:
+        for width in widths:
+            t0 = time.perf_counter()
+            out.append((int(width), _weights(fit_width(Xn, Yn, width, cfg, seed)), time.perf_counter() - t0))
+    finally:
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(deterministic)
+    return out
+
+
+def train_residual(cfg: Config, data: ResidualData, split: Split, rng: np.random.Generator, *, log: Any = None,
+                   workers: int = 1, backend: str = "local", ray_address: str | None = None) -> TrainResult:
     """Train every candidate width on the split's training rows; keep the best on validation.
 
-    One draw from ``rng`` seeds torch (every width starts from the same seed).
+    One draw from ``rng`` seeds torch (every width starts from the same seed). With ``workers`` > 1 the widths train
+    in worker processes, the widest first (each on the same rows, seed and thread count: the same networks).
     """
-    import torch
+    from ttrobot.data.parallel import run_tasks  # noqa: PLC0415
 
     seed = int(rng.integers(2**31 - 1))
     e = cfg.estimation
@@ -96,32 +121,26 @@ def train_residual(cfg: Config, data: ResidualData, split: Split, rng: np.random
     norm = Normaliser.fit(data.X[tr], data.Y[tr], e.output_margin, e.target_scale_floor)
     Xn_tr, Yn_tr = norm.x_to_n(data.X[tr]), norm.y_to_n(data.Y[tr])
     Xn_va, Yn_va = norm.x_to_n(data.X[va]), norm.y_to_n(data.Y[va])
-    threads = torch.get_num_threads()
-    torch.set_num_threads(e.train_threads)
-    deterministic = torch.are_deterministic_algorithms_enabled()
-    torch.use_deterministic_algorithms(True)
     t_all = time.perf_counter()
-    try:
-        results: list[dict[str, Any]] = []
-        best: tuple[float, int, ResidualMLP] | None = None
-        for width in e.hidden_widths:
-            t0 = time.perf_counter()
-            net = fit_width(Xn_tr, Yn_tr, width, cfg, seed)
-            model = torch_to_numpy(net, norm)
-            secs = time.perf_counter() - t0
-            val_mse = float(np.mean((model.predict_n(Xn_va) - Yn_va) ** 2))
-            mae = np.mean(np.abs(model.predict(data.X[va]) - data.Y[va]), axis=0)
-            row = {"hidden_width": int(width), "val_mse_normalised": val_mse, "seconds": round(secs, 2),
-                   **{f"val_mae_{n}": float(m) for n, m in zip(TARGET_NAMES, mae)}}
-            results.append(row)
-            if log is not None:
-                log(f"  width {width:4d}: val MSE {val_mse:.3e} (normalised), MAE y {mae[0] * 1e3:.3f} mm, "
-                    f"z {mae[1] * 1e3:.3f} mm, t {mae[2] * 1e3:.3f} ms  ({secs:.1f} s)")
-            if best is None or val_mse < best[0]:
-                best = (val_mse, int(width), model)
-    finally:
-        torch.set_num_threads(threads)
-        torch.use_deterministic_algorithms(deterministic)
+    order = sorted(range(len(e.hidden_widths)), key=lambda k: -e.hidden_widths[k])  # the slowest first
+    fitted = run_tasks(_fit_widths, (Xn_tr, Yn_tr, cfg, seed), [e.hidden_widths[k] for k in order], workers=workers,
+                       description="widths", chunk=1, show_progress=False, backend=backend, ray_address=ray_address)
+    by_k = {k: f for k, f in zip(order, fitted)}
+    results: list[dict[str, Any]] = []
+    best: tuple[float, int, ResidualMLP] | None = None
+    for k in range(len(e.hidden_widths)):  # in the config's order, as they were chosen from
+        width, (w1, b1, w2, b2), secs = by_k[k]
+        model = ResidualMLP(w1, b1, w2, b2, norm)
+        val_mse = float(np.mean((model.predict_n(Xn_va) - Yn_va) ** 2))
+        mae = np.mean(np.abs(model.predict(data.X[va]) - data.Y[va]), axis=0)
+        row = {"hidden_width": int(width), "val_mse_normalised": val_mse, "seconds": round(secs, 2),
+               **{f"val_mae_{n}": float(m) for n, m in zip(TARGET_NAMES, mae)}}
+        results.append(row)
+        if log is not None:
+            log(f"  width {width:4d}: val MSE {val_mse:.3e} (normalised), MAE y {mae[0] * 1e3:.3f} mm, "
+                f"z {mae[1] * 1e3:.3f} mm, t {mae[2] * 1e3:.3f} ms  ({secs:.1f} s)")
+        if best is None or val_mse < best[0]:
+            best = (val_mse, int(width), model)
     assert best is not None  # hidden_widths is non-empty (validated by the config)
     return TrainResult(best[2], best[1], results, int(len(tr)), int(len(va)), time.perf_counter() - t_all)
 
@@ -183,7 +202,9 @@ def cli_train(args: argparse.Namespace, cfg: Config) -> int:
     split = split_data(len(data.row_index), cfg, rng)
     print(f"{data.path}: {data.rows} throws, {len(data.row_index)} usable ({data.excluded}); "
           f"split train {len(split.train)} / val {len(split.val)} / test {len(split.test)} (seed {args.seed})")
-    res = train_residual(cfg, data, split, rng, log=print)
+    from ttrobot.data.parallel import pool_options  # noqa: PLC0415
+
+    res = train_residual(cfg, data, split, rng, log=print, **pool_options(args))
     test = evaluate_test(res.model, data, split)
     from ttrobot.models import RESIDUAL_DIR, created_utc, model_dir  # noqa: PLC0415
 

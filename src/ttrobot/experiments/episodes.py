@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -44,23 +44,33 @@ def play_key(cfg: Config, models_dir: Path, *, estimator: str, use_residual: boo
             "use_residual": bool(use_residual), "seed": int(seed)}
 
 
-def save(path: Path, key: dict[str, Any], episodes: Sequence[dict[str, Any]]) -> None:
-    """JSON lines: a header (format, key, number of episodes), then one episode record a line, in throw order."""
-    head = json.dumps({"format": FORMAT, "key": key, "episodes": len(episodes)})
+def save(path: Path, key: dict[str, Any], episodes: Sequence[dict[str, Any]], *,
+         truth_key: dict[str, Any] | None = None) -> None:
+    """JSON lines: a header (format, key, number of episodes; ``truth_key``: what the balls' true crossings kept in
+    the records fly by, :func:`ttrobot.experiments.evaluate.flight_key`), then one episode record a line, in throw order."""
+    head = json.dumps({"format": FORMAT, "key": key, "episodes": len(episodes),
+                       **({} if truth_key is None else {"truth_key": truth_key})})
     write_text(path, "\n".join([head, *(json.dumps(e) for e in episodes)]) + "\n")
+
+
+def read(path: Path, wanted: Callable[[dict[str, Any]], bool], n: int) -> list[dict[str, Any]] | None:
+    """The first ``n`` records of ``path`` when its header is ``wanted`` and it holds at least ``n``, else None
+    (a file missing, unreadable, unwanted or too short)."""
+    try:
+        with Path(path).open(encoding="utf-8") as f:
+            head = json.loads(f.readline())
+            if head.get("format") != FORMAT or not wanted(head) or int(head.get("episodes", 0)) < n:
+                return None
+            return [json.loads(f.readline()) for _ in range(n)]
+    except (OSError, ValueError, AttributeError, TypeError):
+        return None
 
 
 def load(paths: Sequence[Path], key: dict[str, Any], n: int) -> tuple[list[dict[str, Any]], Path] | None:
     """The first ``n`` episodes of the first file in ``paths`` made under ``key`` with at least ``n`` of them (and
     that file), or None: a file missing, unreadable, of another key or too short is passed over."""
     for p in paths:
-        try:
-            with Path(p).open(encoding="utf-8") as f:
-                head = json.loads(f.readline())
-                if head.get("format") != FORMAT or head.get("key") != key or int(head.get("episodes", 0)) < n:
-                    continue
-                out = [json.loads(f.readline()) for _ in range(n)]
-        except (OSError, ValueError, AttributeError, TypeError):
-            continue
-        return out, Path(p)
+        got = read(p, lambda head: head.get("key") == key, n)
+        if got is not None:
+            return got, Path(p)
     return None

@@ -83,8 +83,46 @@ def _true_crossing(cfg: Config, seed: int) -> tuple[list[float] | None, str]:
     return (None if c is None else [float(x) for x in c.p_m]), why
 
 
+def flight_key(cfg: Config, seed: int) -> dict[str, Any]:
+    """What the balls of run ``seed`` fly by with no arm in the way (:func:`_true_crossing`): every section of the
+    config but the camera (the ball-only world, the launcher, the strike window and the table rules read it; the
+    camera rows of ``experiment noise`` differ only there), and the seed."""
+    import hashlib  # noqa: PLC0415
+
+    d = {k: v for k, v in cfg.to_dict().items() if k != "camera"}
+    return {"flight": hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16],
+            "seed": int(seed)}
+
+
+Truth = tuple[list[float] | None, str]
+"""A throw's true crossing with no arm (None: it never crossed) and why it is unplayable ("" when playable)."""
+
+
+def _truth_batch(cfg: Config, seeds: Sequence[int]) -> list[Truth]:
+    """The true crossings of one batch of throw seeds (a worker's task, in its ball-only world)."""
+    return [_true_crossing(cfg, s) for s in seeds]
+
+
+def true_crossings(cfg: Config, seeds: Sequence[int], *, workers: int = 1, backend: str = "local",
+                   ray_address: str | None = None) -> list[Truth]:
+    """Each throw's true crossing with no arm (:func:`_true_crossing`), over the workers."""
+    return run_tasks(_truth_batch, cfg, list(seeds), workers=workers, description="true crossings", chunk=50,
+                     show_progress=False, backend=backend, ray_address=ray_address)
+
+
+def load_truths(paths: Sequence[Path], key: dict[str, Any], n: int) -> list[Truth] | None:
+    """The first ``n`` true crossings kept in an ``--episodes-out`` file made with the same :func:`flight_key`, or None."""
+    from ttrobot.experiments.episodes import read  # noqa: PLC0415
+
+    for p in paths:
+        got = read(p, lambda head: head.get("truth_key") == key, n)
+        if got is not None:
+            return [(e["crossing_no_arm_m"], e["unplayable_reason"] or "") for e in got]
+    return None
+
+
 def _episodes(ctxs: Sequence[EvalContext], batch: Sequence[tuple[int, int, int]]) -> list[dict[str, Any]]:
-    """The episodes ``(context k, throw index, throw seed)`` of one batch (a worker's task)."""
+    """The episodes ``(context k, throw index, throw seed)`` of one batch (a worker's task); their truths apart."""
     out = []
     for k, i, s in batch:
         ctx = ctxs[k]
@@ -98,9 +136,6 @@ def _episodes(ctxs: Sequence[EvalContext], batch: Sequence[tuple[int, int, int]]
             e["landing_row"] = episode_row(i, s, res, player.agent.hitting, watch)
         else:
             e = player.play(s).to_json()
-        e["crossing_no_arm_m"], why = _true_crossing(ctx.cfg, s)
-        e["playable"] = not why
-        e["unplayable_reason"] = why or None
         out.append(e)
     return out
 
@@ -124,15 +159,35 @@ def prepare(cfg: Config, models_dir: Path, *, use_residual: bool = True, estimat
 
 
 def play_many(ctxs: Sequence[EvalContext], seed: int, throws: int, *, workers: int = 1, show_progress: bool = True,
-              backend: str = "local", ray_address: str | None = None, description: str = "episodes"
-              ) -> list[list[dict[str, Any]]]:
+              backend: str = "local", ray_address: str | None = None, description: str = "episodes",
+              truth_from: Sequence[Path] | None = None) -> list[list[dict[str, Any]]]:
     """The throws ``throw_seeds(seed, throws)`` played under each context, all in one parallel map (no pool started
-    and drained per context); each context's episodes in throw order."""
+    and drained per context); each context's episodes in throw order.
+
+    Each episode's ball is also flown with no arm for its true crossing and playability (``crossing_no_arm_m``,
+    ``playable``, ``unplayable_reason``): once per throw for all the contexts that share a :func:`flight_key`, or read
+    from a ``truth_from`` file (an ``--episodes-out`` file) made with that key.
+    """
     seeds = throw_seeds(seed, throws)
     items = [(k, i, seeds[i]) for k in range(len(ctxs)) for i in range(throws)]
     flat = run_tasks(_episodes, list(ctxs), items, workers=workers, description=description, chunk=20,
                      show_progress=show_progress, backend=backend, ray_address=ray_address)
-    return [flat[k * throws:(k + 1) * throws] for k in range(len(ctxs))]
+    truths: dict[str, list[Truth]] = {}
+    for ctx in ctxs:
+        key = flight_key(ctx.cfg, seed)
+        if key["flight"] not in truths:
+            got = load_truths(truth_from, key, throws) if truth_from else None
+            truths[key["flight"]] = got if got is not None else true_crossings(
+                ctx.cfg, [seeds[i] for i in range(throws)], workers=workers, backend=backend, ray_address=ray_address)
+    out = []
+    for k, ctx in enumerate(ctxs):
+        episodes = flat[k * throws:(k + 1) * throws]
+        for e, (crossing, why) in zip(episodes, truths[flight_key(ctx.cfg, seed)["flight"]]):
+            e["crossing_no_arm_m"] = crossing
+            e["playable"] = not why
+            e["unplayable_reason"] = why or None
+        out.append(episodes)
+    return out
 
 
 def episodes_key(ctx: EvalContext, need_residual: bool, seed: int) -> dict[str, Any]:
@@ -144,10 +199,13 @@ def episodes_key(ctx: EvalContext, need_residual: bool, seed: int) -> dict[str, 
 
 def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: bool = True, workers: int = 1,
         show_progress: bool = True, backend: str = "local", ray_address: str | None = None,
-        estimator: str | None = None, episodes_out: Path | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        estimator: str | None = None, episodes_out: Path | None = None,
+        truth_from: Sequence[Path] | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Play ``throws`` episodes; return the summary (the JSON of the issue) and every episode's record.
 
     ``episodes_out``: keep every episode's record there, with its Fig. 6 row (:mod:`ttrobot.experiments.episodes`).
+    ``truth_from``: ``--episodes-out`` files; the true crossings of the same balls (:func:`flight_key`) are read from
+    the first that holds them rather than flown again.
     """
     ctx, need_residual, notes = prepare(cfg, models_dir, use_residual=use_residual, estimator=estimator,
                                         landing_rows=episodes_out is not None)
@@ -156,11 +214,11 @@ def run(cfg: Config, seed: int, throws: int, *, models_dir: Path, use_residual: 
         print(f"note: {n}")
     label = f"episodes ({name} estimator" + ("" if need_residual or name == "tracking" else ", physics prior only") + ")"
     (episodes,) = play_many([ctx], seed, throws, workers=workers, show_progress=show_progress, backend=backend,
-                            ray_address=ray_address, description=label)
+                            ray_address=ray_address, description=label, truth_from=truth_from)
     if episodes_out is not None:
         from ttrobot.experiments.episodes import save  # noqa: PLC0415
 
-        save(episodes_out, episodes_key(ctx, need_residual, seed), episodes)
+        save(episodes_out, episodes_key(ctx, need_residual, seed), episodes, truth_key=flight_key(cfg, seed))
     summary = summarise(episodes)
     summary["estimator"] = name
     summary["residual"] = need_residual
@@ -284,7 +342,8 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
         record_indices(str(args.record_episodes), args.throws)  # refuse bad indices before the run
     out = getattr(args, "episodes_out", None)
     summary, episodes = run(cfg, args.seed, args.throws, models_dir=args.models, use_residual=not args.no_residual,
-                            estimator=args.estimator, episodes_out=out, **pool_options(args))
+                            estimator=args.estimator, episodes_out=out, truth_from=getattr(args, "truth_from", None),
+                            **pool_options(args))
     if out is not None:
         print(f"wrote {out}")
     title = f"ttrobot evaluate --estimator {summary['estimator']}" + (" --no-residual" if args.no_residual else "")

@@ -32,11 +32,13 @@ COLUMNS = ("estimator", "sigma_mm", "throws", "interception_rate", "return_rate"
 
 def run(cfg: Config, *, throws: int, seed: int, models_dir: Path, workers: int, sigmas_mm: tuple[float, ...] = SIGMAS_MM,
         estimators: tuple[str, ...] = ESTIMATORS, backend: str = "local", ray_address: str | None = None,
-        episodes_from: Sequence[Path] | None = None) -> list[dict[str, Any]]:
+        episodes_from: Sequence[Path] | None = None, truth_from: Sequence[Path] | None = None) -> list[dict[str, Any]]:
     """One row per estimator and σ: ``throws`` episodes of run ``seed`` each, every row's episodes in one parallel map.
 
     ``episodes_from``: ``evaluate --episodes-out`` files; a row whose episodes one of them holds (the same config,
     models, estimator and seed: at σ = 0 in a noise-free world, the evaluations') is read from it, not played.
+    ``truth_from``: such files too; the played rows' true crossings (the same balls in every row: only the camera
+    differs) are read from the first that holds them (:func:`ttrobot.experiments.evaluate.play_many`).
     """
     from ttrobot.experiments.episodes import load  # noqa: PLC0415
 
@@ -49,7 +51,7 @@ def run(cfg: Config, *, throws: int, seed: int, models_dir: Path, workers: int, 
              for ctx, need, _ in prepared]
     to_play = [k for k, f in enumerate(found) if f is None]
     played = evaluate.play_many([prepared[k][0] for k in to_play], seed, throws, workers=workers, show_progress=False,
-                                backend=backend, ray_address=ray_address) if to_play else []
+                                backend=backend, ray_address=ray_address, truth_from=truth_from) if to_play else []
     episodes: dict[int, list[dict[str, Any]]] = dict(zip(to_play, played))
     rows = []
     for k, (name, s) in enumerate(specs):
@@ -154,7 +156,8 @@ def cli(args: argparse.Namespace, cfg: Config) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = run(cfg, throws=args.throws, seed=args.seed, models_dir=args.models,
-               episodes_from=getattr(args, "episodes_from", None), **pool_options(args))
+               episodes_from=getattr(args, "episodes_from", None), truth_from=getattr(args, "truth_from", None),
+               **pool_options(args))
     with (out / "noise.csv").open("w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=list(COLUMNS))
         w.writeheader()

@@ -48,9 +48,11 @@ class Sizes:
     """Strikes of the whole-table data (the default models/strike and models/aim); 0: as ``strike_throws``."""
     planner_budget_targets: int = 0
     """Fig. 5's budget mode plans to the first this many targets (0: all ``planner_targets``). Each of its runs waits
-    out the whole time limit (50 ms) and it measures success within the limit and path length: 200 runs put an exact
-    95% interval of [98.2%, 100%] around a 200 of 200 and +-7 points around 50%, where the first mode's time
-    distribution (its p99) needs the 1000."""
+    out the whole time limit (50 ms: 4 planners x 100 targets = 20 s of a worker) and it measures success within the
+    limit and path length, not a time distribution (the first mode's p99 needs the 1000): 100 runs put an exact 95%
+    interval of [96.4%, 100%] around a 100 of 100 and +-10 points around 50%. (With 200, the last full run: every
+    optimising planner 200 of 200, and every planner's simplified path the same straight motion on each target in
+    both modes, so the second hundred bought a narrower interval around the same 100%.)"""
 
     def __post_init__(self) -> None:
         if self.whole_table_strike_throws <= 0:
@@ -64,7 +66,7 @@ class Sizes:
                          whole_table_strike_throws=400)  # quick: make run stays within ~5 min from a fresh clone
         return Sizes(throws, residual_throws=12000, strike_throws=2000, planner_targets=1000, planner_executions=200,
                      landing_throws=throws, timing_calls=10000, noise_throws=max(40, min(100, throws // 5)),
-                     landing_forest_throws=max(100, throws // 2), planner_budget_targets=200)
+                     landing_forest_throws=max(100, throws // 2), planner_budget_targets=100)
 
 
 @dataclass
@@ -85,6 +87,9 @@ class Step:
     """Names of the earlier steps whose output this one reads (found from its argv by :func:`build_steps`)."""
     also: list[Path] = field(default_factory=list)
     """Other files it makes that later steps may read (an evaluation's episodes)."""
+    start_s: float | None = None
+    """When it started and ended, in seconds from the run's start (the steps of a graph run side by side)."""
+    end_s: float | None = None
 
 
 def strike_point_source(cfg: Config) -> str:
@@ -134,11 +139,12 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
     # paper's two-sample estimator is trained on the narrow launcher's balls); in a world with lift, the tracking
     # estimator's, whose incoming velocity and spin at the plane the aim planner's spin features are (never the truth)
     wt_point = "tracking" if strike_point == "tracking" else "truth"
+    truth = ["--truth-from", str(ev / "residual.episodes.jsonl")]
     steps = [
         Step("collect residual data", ["collect", "residual", "--throws", str(sizes.residual_throws), "--seed", "0",
                                        "--out", str(d / "residual.parquet"), "--resume", *w, *nar], d / "residual.parquet"),
         Step("train residual predictor", ["train", "residual", "--data", str(d / "residual.parquet"),
-                                          "--out", str(mp / "residual"), *nar], mp / "residual"),
+                                          "--out", str(mp / "residual"), *w, *nar], mp / "residual"),
         Step("Table I", ["experiment", "table1", "--data", str(d / "residual.parquet"), "--out", str(out / "table1"),
                          "--model", str(mp / "residual"), *nar], out / "table1"),
         Step("Fig. 5 planners", ["experiment", "planners", "--targets", str(sizes.planner_targets), "--out", str(out / "fig5"),
@@ -166,13 +172,15 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
                                             "--estimator", "paper", "--json", str(ev / "residual.json"),
                                             "--episodes-out", str(ev / "residual.episodes.jsonl"), *w, *nar],
              ev / "residual.json", also=[ev / "residual.episodes.jsonl"]),
+        # the three narrow evaluations and the noise rows fly the same balls: their true crossings (each ball flown
+        # with no arm) are the first evaluation's, read from its episodes
         Step("evaluate, physics prior only", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--no-residual",
                                               "--estimator", "paper", "--models", str(mp),
-                                              "--json", str(ev / "prior_only.json"), *w, *nar],
+                                              "--json", str(ev / "prior_only.json"), *truth, *w, *nar],
              ev / "prior_only.json"),
         Step("evaluate, tracking estimator", ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(mp),
                                               "--estimator", "tracking", "--json", str(ev / "tracking.json"),
-                                              "--episodes-out", str(ev / "tracking.episodes.jsonl"), *w, *nar],
+                                              "--episodes-out", str(ev / "tracking.episodes.jsonl"), *truth, *w, *nar],
              ev / "tracking.json", also=[ev / "tracking.episodes.jsonl"]),
         Step("Fig. 6 landing", ["experiment", "landing", "--throws", str(sizes.landing_throws), "--out", str(out / "fig6"),
                                 "--seed", "7", "--models", str(mp), "--episodes-from", str(ev / "tracking.episodes.jsonl"), *w, *nar],
@@ -183,7 +191,7 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
           if sizes.landing_forest_throws > 0 else []),
         Step("camera noise", ["experiment", "noise", "--throws", str(sizes.noise_throws), "--seed", "7", "--models", str(mp),
                               "--out", str(out / "noise"), "--episodes-from", str(ev / "residual.episodes.jsonl"),
-                              str(ev / "tracking.episodes.jsonl"), *w, *nar], out / "noise"),
+                              str(ev / "tracking.episodes.jsonl"), *truth, *w, *nar], out / "noise"),
         # the whole table (issue 13), the default launcher: strikes over the whole window, both hands, into models/strike
         # and models/aim (what evaluate and demo read by default)
         Step("collect strike data, whole table", ["collect", "strike", "--throws", str(sizes.whole_table_strike_throws),
@@ -210,7 +218,7 @@ def build_steps(out: Path, sizes: Sizes, workers: int, config: Path | None, *, m
         steps.insert(at, Step(
             "evaluate, tracking estimator, noise-free camera",
             ["evaluate", "--throws", str(sizes.throws), "--seed", "7", "--models", str(mp), "--estimator", "tracking",
-             "--json", str(ev / "tracking_noise_free.json"), *w, *nar, "--config", str(noise_free)],
+             "--json", str(ev / "tracking_noise_free.json"), *truth, *w, *nar, "--config", str(noise_free)],
             ev / "tracking_noise_free.json"))
     for i, s in enumerate(steps):
         paths = [Path(a) for a in s.argv]
@@ -225,29 +233,47 @@ def _marker(step: Step) -> Path:
     return base / f".done-{step.output.name}.json"
 
 
-def run_step(step: Step, cfg: Config, force: bool) -> None:
-    """Run one step through the CLI's own parser and handler (so every default is the command's own).
-
-    Skipped when its marker records the same argv and the same config hash and its output exists.
-    """
+def _step_config(step: Step, cfg: Config) -> tuple[argparse.Namespace, Config]:
+    """The step's parsed arguments and the config it runs under (its own ``--config``, e.g. the noise-free camera's)."""
     from ttrobot.cli import build_parser  # noqa: PLC0415
-    from ttrobot.errors import TTRobotError  # noqa: PLC0415
 
     args = build_parser().parse_args(step.argv)
     if getattr(args, "config", None) is not None:
         from ttrobot.config import load_config  # noqa: PLC0415
 
-        cfg = load_config(args.config)  # a step with a config of its own (the noise-free camera's) runs under it
+        cfg = load_config(args.config)
+    return args, cfg
+
+
+def is_done(step: Step, cfg: Config, force: bool) -> bool:
+    """Whether ``step`` is finished already: its marker records the same argv and the config hash it runs under, and
+    its output exists (then ``step.skipped`` and the times it took when made are set)."""
+    _, cfg = _step_config(step, cfg)
     marker = _marker(step)
-    if not force and marker.is_file() and step.output.exists():
-        try:
-            done = json.loads(marker.read_text())
-            if done.get("argv") == step.argv and done.get("config_hash") == cfg.hash():
-                step.skipped = True
-                step.made_s, step.made_cpu_s = done.get("seconds"), done.get("cpu_seconds")
-                return
-        except (json.JSONDecodeError, OSError, AttributeError):
-            pass
+    if force or not marker.is_file() or not step.output.exists():
+        return False
+    try:
+        done = json.loads(marker.read_text())
+        if done.get("argv") == step.argv and done.get("config_hash") == cfg.hash():
+            step.skipped = True
+            step.made_s, step.made_cpu_s = done.get("seconds"), done.get("cpu_seconds")
+            return True
+    except (json.JSONDecodeError, OSError, AttributeError):
+        pass
+    return False
+
+
+def run_step(step: Step, cfg: Config, force: bool) -> None:
+    """Run one step through the CLI's own parser and handler (so every default is the command's own).
+
+    Skipped when its marker records the same argv and the same config hash and its output exists (:func:`is_done`).
+    """
+    from ttrobot.errors import TTRobotError  # noqa: PLC0415
+
+    if is_done(step, cfg, force):
+        return
+    args, cfg = _step_config(step, cfg)  # a step with a config of its own (the noise-free camera's) runs under it
+    marker = _marker(step)
     module, func = args.target.split(":")
     handler = getattr(importlib.import_module(module), func)
     t0, c0 = time.perf_counter(), cpu_time()
@@ -288,18 +314,32 @@ def run(cfg: Config, out: Path, sizes: Sizes, *, workers: int, config_path: Path
                         strike_point=strike_point_source(cfg), noise_free=noise_free)
     t0, c0 = time.perf_counter(), cpu_time()
     load0 = _load_average()
-    ran: set[str] = set()
-    with _backend_session(backend, workers, ray_address):
-        for i, s in enumerate(steps, 1):
-            print(f"\n[{i}/{len(steps)}] {s.name}", flush=True)
-            # a step whose input was just made again is made again too, whatever its marker says
-            run_step(s, cfg, force or any(n in ran for n in s.needs))
-            if not s.skipped:
-                ran.add(s.name)
-            print(f"    {'done before, skipped' if s.skipped else f'{s.seconds:.1f} s (CPU {s.cpu_seconds:.1f} s)'}", flush=True)
+    side_by_side = backend == "local" and workers >= 2
+    if side_by_side:  # the dependency graph, two one-process steps (or one two-worker step) at a time
+        from ttrobot.experiments.schedule import run_graph  # noqa: PLC0415
+
+        run_graph(steps, cfg, slots=workers, force=force, logs=out / "logs")
+    else:
+        ran: set[str] = set()
+        with _backend_session(backend, workers, ray_address):
+            for i, s in enumerate(steps, 1):
+                print(f"\n[{i}/{len(steps)}] {s.name}", flush=True)
+                # a step whose input was just made again is made again too, whatever its marker says
+                s.start_s = time.perf_counter() - t0
+                run_step(s, cfg, force or any(n in ran for n in s.needs))
+                s.end_s = time.perf_counter() - t0
+                if not s.skipped:
+                    ran.add(s.name)
+                print(f"    {'done before, skipped' if s.skipped else f'{s.seconds:.1f} s (CPU {s.cpu_seconds:.1f} s)'}",
+                      flush=True)
     total, total_cpu = time.perf_counter() - t0, cpu_time() - c0
+    from ttrobot.experiments.schedule import critical_path_s  # noqa: PLC0415
+
+    crit, chain = critical_path_s(steps)
     info = {"total_s": total, "total_cpu_s": total_cpu, "load_average": {"start": load0, "end": _load_average()},
+            "side_by_side": side_by_side, "critical_path_s": crit, "critical_path": chain,
             "steps": [{"name": s.name, "seconds": s.seconds, "cpu_seconds": s.cpu_seconds, "skipped": s.skipped,
+                       "start_s": s.start_s, "end_s": s.end_s, "needs": s.needs,
                        **({"made_s": s.made_s, "made_cpu_s": s.made_cpu_s} if s.skipped else {})} for s in steps],
             "sizes": sizes.__dict__, "workers": workers, "models": str(models), "version": __version__,
             "config_hash": cfg.hash()}
@@ -496,15 +536,29 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any], beside: Path | No
     if la.get("start") and la.get("end"):
         lines.append(f"Load average (1 / 5 / 15 min) at the start {' / '.join(map(str, la['start']))}, at the end "
                      f"{' / '.join(map(str, la['end']))}; CPU: this process and its workers, user + system.\n")
-    lines.append("| step | wall s | CPU s |\n|---|---|---|")
+    if info.get("side_by_side"):
+        lines.append(f"The steps ran as their dependency graph, side by side where their inputs allowed: at most "
+                     f"{info['workers']} worker slots busy at once (a step with `--workers k` takes k, any other step one), so "
+                     "a step's wall time may overlap another's; start and end are seconds from the run's start.")
+    if info.get("total_cpu_s") is not None:
+        crit = info.get("critical_path_s")
+        lines.append(f"All steps: {info['total_s']:.1f} s of wall time, {info['total_cpu_s']:.1f} s of CPU"
+                     + ("" if crit is None else f"; the longest chain of steps that wait for each other (the critical "
+                        f"path, the wall time with unlimited cores) {crit:.1f} s: {' → '.join(info.get('critical_path', []))}")
+                     + ".\n")
+    lines.append("| step | start s | end s | wall s | CPU s |\n|---|---|---|---|---|")
+
+    def at(x: Any) -> str:
+        return "" if x is None else f"{x:.1f}"
+
     for s in info["steps"]:
         if s["skipped"]:
             made = s.get("made_s")
-            lines.append(f"| {s['name']} | skipped (done before" + ("" if made is None else f", in {made:.1f} s") + ") | "
+            lines.append(f"| {s['name']} | | | skipped (done before" + ("" if made is None else f", in {made:.1f} s") + ") | "
                          + ("" if s.get("made_cpu_s") is None else f"({s['made_cpu_s']:.1f})") + " |")
         else:
-            cpu = s.get("cpu_seconds")
-            lines.append(f"| {s['name']} | {s['seconds']:.1f} | {'' if cpu is None else f'{cpu:.1f}'} |")
+            lines.append(f"| {s['name']} | {at(s.get('start_s'))} | {at(s.get('end_s'))} | {at(s['seconds'])} | "
+                         f"{at(s.get('cpu_seconds'))} |")
     p = out / "report.md"
     write_text(p, "\n".join(lines) + "\n")
     return p
