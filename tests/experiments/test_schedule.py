@@ -62,7 +62,7 @@ def _throw(tmp_path: Path, name: str, seed: int) -> Step:
 def test_steps_run_side_by_side_keep_their_markers_and_redo_what_reads_a_redone_step(cfg: Config, tmp_path: Path) -> None:
     a, b, c = _throw(tmp_path, "a", 1), _throw(tmp_path, "b", 2), _throw(tmp_path, "c", 3)
     c.needs = ["a"]
-    run_graph([a, b, c], cfg, slots=2, force=False, logs=tmp_path / "logs", say=lambda _: None)
+    run_graph([a, b, c], cfg, slots=2, force=False, logs=tmp_path / "logs", say=lambda _: None, warm_up=False)
     assert all(s.output.is_file() and not s.skipped and s.cpu_seconds is not None for s in (a, b, c))
     assert a.start_s is not None and b.start_s is not None and a.end_s is not None and c.start_s is not None
     assert b.start_s < a.end_s <= c.start_s  # a and b beside each other, c after a
@@ -73,12 +73,12 @@ def test_steps_run_side_by_side_keep_their_markers_and_redo_what_reads_a_redone_
     again = [_throw(tmp_path, n, k) for n, k in (("a", 1), ("b", 2), ("c", 3))]
     again[2].needs = ["a"]
     again[0].argv[2] = "1"
-    run_graph(again, cfg, slots=2, force=False, logs=tmp_path / "logs", say=lambda _: None)
+    run_graph(again, cfg, slots=2, force=False, logs=tmp_path / "logs", say=lambda _: None, warm_up=False)
     assert all(s.skipped for s in again)
     (tmp_path / ".done-a.json.json").unlink()
     redo = [_throw(tmp_path, n, k) for n, k in (("a", 1), ("b", 2), ("c", 3))]
     redo[2].needs = ["a"]
-    run_graph(redo, cfg, slots=2, force=False, logs=tmp_path / "logs", say=lambda _: None)
+    run_graph(redo, cfg, slots=2, force=False, logs=tmp_path / "logs", say=lambda _: None, warm_up=False)
     assert [s.skipped for s in redo] == [False, True, False]  # c reads a, made again
 
 
@@ -87,6 +87,6 @@ def test_a_failed_step_is_named_with_its_log_and_the_others_finish(cfg: Config, 
                tmp_path / "m")
     good = _throw(tmp_path, "good", 1)
     with pytest.raises(TTRobotError, match="step 'bad'.*logs"):
-        run_graph([bad, good], cfg, slots=2, force=False, logs=tmp_path / "logs", say=lambda _: None)
+        run_graph([bad, good], cfg, slots=2, force=False, logs=tmp_path / "logs", say=lambda _: None, warm_up=False)
     assert good.output.is_file() and not (tmp_path / "m").exists()
     assert "missing" in next((tmp_path / "logs").glob("*bad.log")).read_text()

@@ -134,16 +134,16 @@ def _tail(log: Path, n: int = 15) -> str:
 
 
 def run_graph(steps: Sequence[Step], cfg: Config, *, slots: int, force: bool, logs: Path,
-              say: Callable[[str], None] = print) -> None:
+              say: Callable[[str], None] = print, warm_up: bool = True) -> None:
     """Run ``steps`` as their dependency graph, at most ``slots`` worker slots busy at once (see the module).
 
     Sets each step's times (and ``start_s``/``end_s``: seconds from this call's start); a step whose marker says it is
     done is skipped, unless forced or a step it reads was made again in this run. Raises :class:`TTRobotError` when a
-    step fails, after the steps running beside it have ended (each keeps its marker when it finished).
+    step fails, after the steps running beside it have ended (each keeps its marker when it finished). ``warm_up``:
+    import the steps' modules and load the kernels here (:func:`warm`) once the first steps run.
     """
     logs.mkdir(parents=True, exist_ok=True)
-    for module in sorted({_target_module(s) for s in steps}):  # imported once here, not once per forked step
-        importlib.import_module(module)
+    warmed = not warm_up
     index = {s.name: i for i, s in enumerate(steps, 1)}
     prio = priorities(steps, slots)
     pending = list(steps)
@@ -180,6 +180,10 @@ def run_graph(steps: Sequence[Step], cfg: Config, *, slots: int, force: bool, lo
                 running[here] = (nxt, proc, nxt.start_s)
                 say(f"[{index[nxt.name]}/{len(steps)}] {nxt.name}: started at {nxt.start_s:.0f} s "
                     f"({width(nxt, slots)} of {slots} slots; output in {log})")
+            if not warmed:  # once the first steps run (they need none of it): for every step forked from now on
+                warm(cfg, sorted({_target_module(s) for s in steps}))
+                warmed = True
+                continue
             if not running:
                 break
             for ended in wait(list(running)):
@@ -225,6 +229,40 @@ def _as_conn(x: Any) -> Connection:
     """What :func:`multiprocessing.connection.wait` returned, as the connection it is (it was given connections only)."""
     assert isinstance(x, Connection)
     return x
+
+
+HEAVY_MODULES = ("torch", "sklearn.ensemble", "onnxruntime", "ttrobot.agent", "ttrobot.episode",
+                 "ttrobot.estimation.ekf", "ttrobot.planning.contact_ready")
+"""Imported here once, before any step is forked (~1.4 s of CPU for torch, ~1.1 s for scikit-learn): when the steps ran
+in one process they were imported once, and every step's worker processes (forked from it) inherit them."""
+
+
+def warm(cfg: Config, modules: Sequence[str]) -> None:
+    """Import the steps' modules and :data:`HEAVY_MODULES`, and load the numba kernels every episode's world and agent
+    use (collision, IK, timing, the tracking filter's) from numba's cache, as a process that had played or planned once
+    would have them: the steps forked from here and their workers do not load them again. Nothing is computed that
+    any step reads."""
+    import matplotlib  # noqa: PLC0415
+    import numpy as np  # noqa: PLC0415
+
+    matplotlib.use("Agg")  # what every figure step sets
+    for m in (*HEAVY_MODULES, *modules):
+        with contextlib.suppress(ImportError):
+            importlib.import_module(m)
+    with contextlib.suppress(Exception):  # a world the kernels cannot serve: each step loads them itself as before
+        from ttrobot.estimation.ekf import SpinEKF  # noqa: PLC0415
+        from ttrobot.planning.contact_ready import ContactReadyPlanner  # noqa: PLC0415
+        from ttrobot.planning.hands import Hand  # noqa: PLC0415
+
+        SpinEKF(cfg)
+        crp = ContactReadyPlanner(cfg)
+        sw = cfg.strike_window
+        q = np.asarray(cfg.agent.ready_q_rad, float).copy()
+        q.flags.writeable = False  # as the encoders hand it out (numba loads another kernel for read-only arrays)
+        p = np.array([sw.plane_x_m, 0.5 * (sw.y_min_m + sw.y_max_m), 0.5 * (sw.z_min_m + sw.z_max_m)])
+        for hand in Hand:
+            crp.ik(p, q, hand=hand)
+            crp.plan(q, p, 1.0, hand=hand)
 
 
 def _target_module(step: Step) -> str:
