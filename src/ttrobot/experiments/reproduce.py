@@ -539,7 +539,7 @@ def write_report(out: Path, cfg: Config, info: dict[str, Any], beside: Path | No
     if info.get("side_by_side"):
         lines.append(f"The steps ran as their dependency graph, side by side where their inputs allowed: at most "
                      f"{info['workers']} worker slots busy at once (a step with `--workers k` takes k, any other step one), so "
-                     "a step's wall time may overlap another's; start and end are seconds from the run's start.")
+                     "a step's wall time may overlap another's; start and end are seconds from the run's start.\n")
     if info.get("total_cpu_s") is not None:
         crit = info.get("critical_path_s")
         lines.append(f"All steps: {info['total_s']:.1f} s of wall time, {info['total_cpu_s']:.1f} s of CPU"

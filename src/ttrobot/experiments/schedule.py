@@ -231,10 +231,12 @@ def _as_conn(x: Any) -> Connection:
     return x
 
 
-HEAVY_MODULES = ("torch", "sklearn.ensemble", "onnxruntime", "ttrobot.agent", "ttrobot.episode",
-                 "ttrobot.estimation.ekf", "ttrobot.planning.contact_ready")
-"""Imported here once, before any step is forked (~1.4 s of CPU for torch, ~1.1 s for scikit-learn): when the steps ran
-in one process they were imported once, and every step's worker processes (forked from it) inherit them."""
+HEAVY_MODULES = ("torch", "torch._dynamo", "sympy", "sklearn.ensemble", "skl2onnx", "skops.io", "onnxruntime",
+                 "pyarrow.parquet", "safetensors.numpy", "matplotlib.pyplot", "ttrobot.agent", "ttrobot.episode", "ttrobot.estimation.ekf",
+                 "ttrobot.planning.contact_ready")
+"""Imported here once, before the later steps are forked (measured, CPU: torch 1.4 s, torch._dynamo 1.3 s, scikit-learn
+1.1 s, skl2onnx 0.9 s, skops 0.7 s, sympy 0.3 s): when the steps ran in one process each was imported once, and every
+step's worker processes (forked from it) inherited them; a forked step imports only what is still missing."""
 
 
 def warm(cfg: Config, modules: Sequence[str]) -> None:
