@@ -55,6 +55,7 @@ WRIST = slice(3, 6)
 """J4-J6, the joints the strike drives."""
 
 WAIT, SWING, BRAKE, REST = "wait", "swing", "brake", "rest"
+_NO_ERROR = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -119,13 +120,13 @@ def joint_inertia_diagonal(inverse_dynamics: InverseDynamics, q: np.ndarray) -> 
                      for i in range(N_JOINTS)])
 
 
-def _largest_feasible_share(tau0: np.ndarray, dtau: np.ndarray, tmax: np.ndarray) -> float:
+def _largest_feasible_share(tau0: np.ndarray, dtau: np.ndarray, tmax: list[float]) -> float:
     """Largest s in [0, 1] with |tau0 + s dtau| <= tmax for every joint that tau0 itself respects.
 
     A joint already beyond its limit at s = 0 only forbids making it worse.
     """
     s = 1.0
-    for t0, d, m in zip(tau0.tolist(), dtau.tolist(), tmax.tolist()):  # Python floats: the same values, no numpy scalars
+    for t0, d, m in zip(tau0.tolist(), dtau.tolist(), tmax):  # Python floats: the same values, no numpy scalars
         if d == 0.0:
             continue
         if abs(t0) > m:
@@ -137,8 +138,8 @@ def _largest_feasible_share(tau0: np.ndarray, dtau: np.ndarray, tmax: np.ndarray
     return max(s, 0.0)
 
 
-def _feasible_shares(tau0: np.ndarray, D: np.ndarray, tmax: np.ndarray) -> np.ndarray:
-    """Shares s (3,) in [0, 1] of the wrist joints' demands with every |tau0 + D s| <= tmax.
+def _feasible_shares(tau0: np.ndarray, D: np.ndarray, tmax: list[float]) -> np.ndarray:
+    """Shares s (3,) in [0, 1] of the wrist joints' demands with every |tau0 + D s| <= tmax (in floats, (6,)).
 
     First the largest common share, then each joint in turn (J6, J5, J4) raised as far as the others allow:
     a joint whose demand cannot be met (e.g. far below its target speed) does not starve the others.
@@ -181,13 +182,19 @@ class HittingController:
         self._guard_range = [(float(lo) + m, float(hi) - m) for lo, hi in zip(self.limits.lower_rad, self.limits.upper_rad)]
         """Each joint's range less the brake margin, in floats (the range guard's)."""
         self._id = inverse_dynamics
+        self._reading = getattr(getattr(inverse_dynamics, "__self__", None), "reading_dynamics", None)
+        """The arm's ``(q, qd) -> (M, bias) | None`` beside its ``inverse_dynamics`` (``ArmHandle``'s), else None."""
+        self._tmax = self.limits.max_torque_n_m
+        self._neg_tmax = -self._tmax
+        self._tmax_l = self._tmax.tolist()
         self._damping = cfg.arm.damping_n_m_s
         self.schedule_: StrikeSchedule | None = None
         self._q_hold = np.zeros(N_JOINTS)
-        self._phase = np.array([WAIT] * 3, dtype=object)
+        self._phase = [WAIT] * 3
         self._phase_name = WAIT
-        self._integral = np.zeros(3)
-        self._prev: tuple[float, np.ndarray] | None = None
+        self._integral = [0.0] * 3
+        """J4-J6's PID integrals, in floats."""
+        self._prev: tuple[float, tuple[float, ...]] | None = None
         self.guard_tripped = np.zeros(3, dtype=bool)
         """Which of J4-J6 the range guard braked early (should stay False with a good schedule)."""
         self.swing_started_s: float | None = None
@@ -231,9 +238,9 @@ class HittingController:
     def hold(self, q_rad: np.ndarray) -> None:
         """Hold ``q_rad`` with every joint (no strike pending until the next :meth:`schedule`)."""
         self._q_hold = np.asarray(q_rad, float).copy()
-        self._phase[:] = WAIT
+        self._phase = [WAIT] * 3
         self._phase_name = WAIT
-        self._integral[:] = 0.0
+        self._integral = [0.0] * 3
         self._prev = None
         self.guard_tripped[:] = False
         self.swing_started_s = None
@@ -244,7 +251,7 @@ class HittingController:
         return self._phase_name
 
     def _update_phase_name(self) -> None:
-        ph = self._phase.tolist()
+        ph = self._phase
         self._phase_name = next((p for p in (SWING, BRAKE, REST) if p in ph), WAIT)
 
     # ------------------------------------------------------------------ control step
@@ -252,46 +259,83 @@ class HittingController:
         """Motor torques (N m, shape (6,)) for the joint state at time ``t_s`` (the episode's clock)."""
         q = np.asarray(q_rad, float)
         qd = np.asarray(qd_rad_s, float)
-        c, lim, s = self.c, self.limits, self.schedule_
+        c, s = self.c, self.schedule_
         if s is not None:
             self._advance(t_s, q, qd, s)
         a = c.strike_hold_kp * (self._q_hold - q) - c.strike_hold_kd * qd
         name = self._phase_name
-        tmax = lim.max_torque_n_m
-        e = np.zeros(3)
+        model = self._model_at(q, qd)
+        e = _NO_ERROR
         scale = 1.0
         if s is None or name == WAIT or name == REST:  # no wrist joint is swinging or braking
-            tau = self._model(q, qd, a)
+            tau = model(a)
         else:
-            swinging = self._phase == SWING
-            active = swinging | (self._phase == BRAKE)
-            target = np.where(swinging, s.omega_rad_s, 0.0)
-            e = np.where(active, target - qd[WRIST], 0.0)
-            de = np.zeros(3)
-            if self._prev is not None and c.strike_kd > 0.0 and t_s > self._prev[0]:
-                de = (e - self._prev[1]) / (t_s - self._prev[0])
-            pid = c.strike_kp * e + c.strike_ki * self._integral + c.strike_kd * de
-            a0 = a.copy()
-            a0[WRIST] = np.where(active, 0.0, a[WRIST])
-            tau0 = self._model(q, qd, a0)
-            # tau is affine in the wrist's accelerations: column i is what J(4+i)'s demand adds
-            D = np.zeros((6, 3))
-            for i in np.flatnonzero(active):
-                a1 = a0.copy()
-                a1[3 + i] = pid[i]
-                D[:, i] = self._model(q, qd, a1) - tau0
-            shares = _feasible_shares(tau0, D, tmax)
-            scale = float(shares[active].min())
-            tau = tau0 + D @ shares
-        tau = np.minimum(np.maximum(tau, -tmax), tmax)  # np.clip's result, for a third of its time on (6,)
+            tau, e, scale = self._drive(t_s, qd, a, s, model)
+        tau = np.minimum(np.maximum(tau, self._neg_tmax), self._tmax)  # np.clip's result, for a third of its time on (6,)
         if name == SWING and s is not None and self._prev is not None:  # (no joint swinging: nothing integrates)
             dt = max(t_s - self._prev[0], 0.0)
             # conditional integration (anti-windup): only near the target speed and while the motors
             # deliver the whole demand; integrating the run-up would overshoot by ki/kp^2 * its error
-            grow = swinging & (scale >= 1.0) & (np.abs(e) <= c.strike_integral_band_rad_s)
-            self._integral = np.where(grow, self._integral + e * dt, self._integral)
+            band, integral = c.strike_integral_band_rad_s, self._integral
+            for i, (ph, ei) in enumerate(zip(self._phase, e)):
+                if ph == SWING and scale >= 1.0 and abs(ei) <= band:
+                    integral[i] = integral[i] + ei * dt
         self._prev = (t_s, e)
         return tau
+
+    def _drive(self, t_s: float, qd: np.ndarray, a: np.ndarray, s: StrikeSchedule,
+               model: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, tuple[float, ...], float]:
+        """The torques while a wrist joint swings or brakes, the wrist's velocity errors and the share of the demand met.
+
+        In Python floats on the 3 wrist joints (each the same IEEE operation numpy made elementwise on 3-vectors, so
+        the same values); the model's products ``M a + bias`` stay numpy's, as before.
+        """
+        c = self.c
+        qdl, omega, integral = qd.tolist(), s.omega_rad_s.tolist(), self._integral
+        active = [ph == SWING or ph == BRAKE for ph in self._phase]
+        e = tuple((omega[i] if ph == SWING else 0.0) - qdl[3 + i] if on else 0.0
+                  for i, (ph, on) in enumerate(zip(self._phase, active)))
+        de = (0.0, 0.0, 0.0)
+        prev = self._prev
+        if prev is not None and c.strike_kd > 0.0 and t_s > prev[0]:
+            dt = t_s - prev[0]
+            de = tuple((ei - pi) / dt for ei, pi in zip(e, prev[1]))
+        kp, ki, kd = c.strike_kp, c.strike_ki, c.strike_kd
+        pid = [kp * e[i] + ki * integral[i] + kd * de[i] for i in range(3)]
+        a0 = a.copy()
+        for i in range(3):
+            if active[i]:
+                a0[3 + i] = 0.0
+        tau0 = model(a0)
+        # tau is affine in the wrist's accelerations: column i is what J(4+i)'s demand adds
+        D = np.zeros((6, 3))
+        for i in range(3):
+            if active[i]:
+                a1 = a0.copy()
+                a1[3 + i] = pid[i]
+                D[:, i] = model(a1) - tau0
+        shares = _feasible_shares(tau0, D, self._tmax_l)
+        sl = shares.tolist()
+        scale = min(sl[i] for i in range(3) if active[i])
+        return tau0 + D @ shares, e, scale
+
+    def _model_at(self, q: np.ndarray, qd: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """``a -> _model(q, qd, a)`` for this reading: at an encoders' reading of an arm that offers its ``M`` and bias
+        (``reading_dynamics``), ``M @ a + bias`` straight (what its ``inverse_dynamics`` computes there), with the
+        friction ``b qd`` made once; else through :meth:`_model`."""
+        md = None if self._reading is None else self._reading(q, qd)
+        if md is None:
+            return lambda a: self._model(q, qd, a)
+        M, bias = md
+        friction = self._damping * qd
+
+        def model(a: np.ndarray) -> np.ndarray:
+            tau = M @ a + bias
+            if not math.isfinite(float(tau @ tau)):
+                return np.zeros(6)
+            return tau + friction
+
+        return model
 
     def _model(self, q: np.ndarray, qd: np.ndarray, a: np.ndarray) -> np.ndarray:
         """The rigid-body model plus the motors' viscous friction (``[arm.motors] damping_n_m_s``).

@@ -182,17 +182,25 @@ class ArmHandle:
 
         This is the robot's model of itself (a real arm has one too); it does not move anything.
         """
-        key, st = self._dyn_key, self._state
-        if key is not None and q is key[0] and qd is key[1]:
+        md = self.reading_dynamics(q, qd)
+        if md is not None:
             # at an encoders' reading (the control loop's case): M(q) qdd + bias, M and the bias computed once per reading
-            M, bias = self._dyn
-            return M @ np.asarray(qdd, float) + bias
-        if st is not None and q is st.q_rad and qd is st.qd_rad_s:
-            M, bias = self._dynamics(q, qd)
+            M, bias = md
             return M @ np.asarray(qdd, float) + bias
         tau = pb.calculateInverseDynamics(self.body, np.asarray(q, float).tolist(), np.asarray(qd, float).tolist(),
                                           np.asarray(qdd, float).tolist(), physicsClientId=self._c)
         return np.array(tau)
+
+    def reading_dynamics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(M(q), bias(q, qd))`` when ``(q, qd)`` are an encoders' reading (:meth:`state`'s arrays), else None: there
+        :meth:`inverse_dynamics` is ``M @ qdd + bias`` (a controller that needs several accelerations at one reading
+        makes those products itself, the same floats without the calls)."""
+        key, st = self._dyn_key, self._state
+        if key is not None and q is key[0] and qd is key[1]:
+            return self._dyn
+        if st is not None and q is st.q_rad and qd is st.qd_rad_s:
+            return self._dynamics(q, qd)
+        return None
 
     # ------------------------------------------------------------------ commands
     def command_torques(self, tau: np.ndarray) -> None:
