@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from ttrobot.config import Config
+from ttrobot.control.hitting import HittingController
 from ttrobot.episode import strike_episode
 from ttrobot.sim.world import World
 from ttrobot.strike.striker import truth_source
@@ -30,3 +31,31 @@ def test_commanded_velocity_at_contact_in_pybullet(cfg: Config, omega: tuple[flo
     assert np.all(peak_tau <= tmax * (1 + 1e-9))
     assert np.all(peak_v <= vmax * 1.02)  # the arm handle's own tolerance for a saturated drive
     assert np.all(o.max_abs_q_rad[4:] < np.array([m.upper_rad for m in cfg.arm.motors[4:]]))
+
+
+def test_reading_model_gives_the_same_torques_as_the_model_calls(cfg: Config) -> None:
+    """At the encoders' reading the controller makes ``M a + bias`` itself (``ArmHandle.reading_dynamics``): the
+    same torques, bit for bit, as through ``inverse_dynamics`` one call at a time, through wait, swing, brake, rest."""
+    with World(cfg, with_arm=True) as world:
+        arm = world.arm
+        assert arm is not None
+        q0 = np.array([0.0, 0.66, 1.7, 0.0, -0.79, 0.04])
+        arm.reset(q0)
+        fast = HittingController(cfg, arm.inverse_dynamics)
+        slow = HittingController(cfg, lambda q, qd, qdd: arm.inverse_dynamics(q, qd, qdd))  # no reading_dynamics
+        assert fast._reading is not None and slow._reading is None
+        for ctrl in (fast, slow):
+            ctrl.schedule(q0, np.array([3.0, -6.5, -5.0]), 0.1)
+        dt = 1.0 / cfg.control.control_hz
+        phases = set()
+        for k in range(int(0.25 / dt)):
+            st = arm.state()
+            t = k * dt
+            tau = fast.torques(t, st.q_rad, st.qd_rad_s)
+            assert tau.tobytes() == slow.torques(t, st.q_rad, st.qd_rad_s).tobytes(), (t, fast.phase)
+            phases.add(fast.phase)
+            arm.command_torques(tau)
+            while world.t < t + dt - 1e-12:
+                world.step()
+        assert phases == {"wait", "swing", "brake", "rest"}
+        assert fast._integral == slow._integral and fast.guard_tripped.tolist() == slow.guard_tripped.tolist()

@@ -120,13 +120,13 @@ def joint_inertia_diagonal(inverse_dynamics: InverseDynamics, q: np.ndarray) -> 
                      for i in range(N_JOINTS)])
 
 
-def _largest_feasible_share(tau0: np.ndarray, dtau: np.ndarray, tmax: list[float]) -> float:
-    """Largest s in [0, 1] with |tau0 + s dtau| <= tmax for every joint that tau0 itself respects.
+def _largest_feasible_share(tau0: list[float], dtau: list[float], tmax: list[float]) -> float:
+    """Largest s in [0, 1] with |tau0 + s dtau| <= tmax for every joint that tau0 itself respects (in floats, (6,)).
 
     A joint already beyond its limit at s = 0 only forbids making it worse.
     """
     s = 1.0
-    for t0, d, m in zip(tau0.tolist(), dtau.tolist(), tmax):  # Python floats: the same values, no numpy scalars
+    for t0, d, m in zip(tau0, dtau, tmax):
         if d == 0.0:
             continue
         if abs(t0) > m:
@@ -144,11 +144,21 @@ def _feasible_shares(tau0: np.ndarray, D: np.ndarray, tmax: list[float]) -> np.n
     First the largest common share, then each joint in turn (J6, J5, J4) raised as far as the others allow:
     a joint whose demand cannot be met (e.g. far below its target speed) does not starve the others.
     """
-    s = np.full(D.shape[1], _largest_feasible_share(tau0, D.sum(axis=1), tmax))
+    s0 = _largest_feasible_share(tau0.tolist(), D.sum(axis=1).tolist(), tmax)
+    s = np.full(D.shape[1], s0)
+    if s0 >= 1.0:  # the whole demand is met: no share can rise (each is at most 1)
+        return s
+    cols = D.T.tolist()
     # the light joints first (J6, J5, J4): their demands cost the holding joints least
     for i in reversed(range(D.shape[1])):
-        base = tau0 + D @ s - D[:, i] * s[i]
-        s[i] = max(s[i], _largest_feasible_share(base, D[:, i], tmax))
+        col = cols[i]
+        if not any(col):  # no demand (a joint at rest): nothing bounds its share, the search's answer is 1
+            s[i] = 1.0
+            continue
+        si = float(s[i])
+        # tau0 + D s - D[:, i] s_i, the last two operations in floats (numpy's elementwise ones, the same values)
+        base = [x - d * si for x, d in zip((tau0 + D @ s).tolist(), col)]
+        s[i] = max(si, _largest_feasible_share(base, col, tmax))
     return s
 
 
