@@ -55,7 +55,7 @@ WRIST = slice(3, 6)
 """J4-J6, the joints the strike drives."""
 
 WAIT, SWING, BRAKE, REST = "wait", "swing", "brake", "rest"
-_NO_ERROR = (0.0, 0.0, 0.0)
+_NO_ERROR: tuple[float, ...] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -305,7 +305,7 @@ class HittingController:
         active = [ph == SWING or ph == BRAKE for ph in self._phase]
         e = tuple((omega[i] if ph == SWING else 0.0) - qdl[3 + i] if on else 0.0
                   for i, (ph, on) in enumerate(zip(self._phase, active)))
-        de = (0.0, 0.0, 0.0)
+        de = _NO_ERROR
         prev = self._prev
         if prev is not None and c.strike_kd > 0.0 and t_s > prev[0]:
             dt = t_s - prev[0]
