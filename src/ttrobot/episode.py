@@ -391,11 +391,23 @@ class _Lookahead(NamedTuple):
 
 def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool,
                 until: Callable[[list[Sample]], bool] | None = None) -> _Lookahead:
-    """Throw ``seed`` through the episode runner with the arm parked; take the first camera samples.
+    """Throw ``seed`` with the arm parked; take the first camera samples.
 
-    Runs until two camera samples are delivered (latency honoured, as in play), or to the true
-    plane crossing when ``need_truth``.
+    Runs until two camera samples are delivered (latency honoured, as in play), until ``until`` says the samples
+    delivered are enough, or to the true plane crossing when ``need_truth``.
+
+    The throw flies in this process's ball-only world (:func:`_ball_world`): the same launch, camera and steps as
+    in ``world`` with the parked arm, and the same floats, as long as the ball keeps clear of the parked arm's box;
+    a ball that comes near it is thrown again in ``world`` itself, the arm parked and held by its motors
+    (:func:`_look_ahead_parked`). ``tests/test_episode_lookahead.py`` checks the two give the same samples.
     """
+    got = _look_ahead_ball_only(cfg, world, seed, need_truth, until)
+    return got if got is not None else _look_ahead_parked(cfg, world, seed, need_truth, until)
+
+
+def _look_ahead_parked(cfg: Config, world: World, seed: int, need_truth: bool,
+                       until: Callable[[list[Sample]], bool] | None = None) -> _Lookahead:
+    """:func:`_look_ahead` through the episode runner in ``world``, the arm parked (held by HoldPose)."""
     from ttrobot.sim.throw import park_configuration
 
     park = park_configuration()
@@ -419,6 +431,91 @@ def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool,
     c = runner.tracker.crossing
     truth = None if c is None else StrikePoint(np.asarray(c.p_m, float), float(c.t_s))
     return _Lookahead(runner.p0_m, runner.v0_m_s, list(runner.camera.delivered(world.t)), truth, runner.w0_rad_s)
+
+
+PARKED_CLEARANCE_M = 0.05
+"""How far (beyond the ball's radius) the ball of a ball-only look-ahead keeps from the parked arm's box; nearer, the
+look-ahead is thrown again with the arm (the box is that of the arm held parked for :data:`_PARKED_HOLD_S`)."""
+_PARKED_HOLD_S = 1.0
+
+_BALL_WORLDS: dict[str, tuple[World, tuple[float, ...]]] = {}
+
+
+def _ball_world(cfg: Config) -> tuple[World, tuple[float, ...]]:
+    """This process's ball-only world for ``cfg`` and the box (x_lo, y_lo, z_lo, x_hi, y_hi, z_hi; m) the ball's
+    centre must keep out of: the parked arm's links' bounds over :data:`_PARKED_HOLD_S` of HoldPose in a world of
+    its own, grown by the ball's radius and :data:`PARKED_CLEARANCE_M`."""
+    import pybullet as pb
+
+    from ttrobot.sim.throw import park_configuration
+
+    key = cfg.hash()
+    if key not in _BALL_WORLDS:
+        for w_old, _ in _BALL_WORLDS.values():
+            w_old.close()
+        _BALL_WORLDS.clear()
+        lo, hi = [math.inf] * 3, [-math.inf] * 3
+        with World(cfg, with_arm=True) as arm_world:
+            assert arm_world.arm is not None
+            park = park_configuration()
+            runner = EpisodeRunner(cfg, arm_world, 0, q_start_rad=park, target_pL_m=None, ball=False)
+            body, c = arm_world.body_ids.arm, arm_world.client
+            n_links = pb.getNumJoints(body, physicsClientId=c)
+
+            def bounds(r: EpisodeRunner) -> bool:
+                for link in range(-1, n_links):
+                    a, b = pb.getAABB(body, link, physicsClientId=c)
+                    for i in range(3):
+                        lo[i], hi[i] = min(lo[i], a[i]), max(hi[i], b[i])
+                return r.world.t >= _PARKED_HOLD_S
+
+            bounds(runner)
+            play(runner, HoldPose(cfg, arm_world), park, stop=bounds)
+        m = cfg.ball.radius_m + PARKED_CLEARANCE_M
+        _BALL_WORLDS[key] = (World(cfg, with_arm=False), tuple([x - m for x in lo] + [x + m for x in hi]))
+    return _BALL_WORLDS[key]
+
+
+def _look_ahead_ball_only(cfg: Config, arm_world: World, seed: int, need_truth: bool,
+                          until: Callable[[list[Sample]], bool] | None) -> _Lookahead | None:
+    """:func:`_look_ahead_parked`'s steps in the ball-only world (None: the ball came near the parked arm's box).
+
+    Step by step what :class:`EpisodeRunner` does with a ball in play and no paddle contact (none can be: the ball
+    keeps clear of the arm), and what :func:`_look_ahead_parked`'s ``enough`` says after each step.
+    """
+    world, (x0, y0, z0, x1, y1, z1) = _ball_world(cfg)
+    rng_launch, rng_camera, _ = episode_streams(seed)
+    p0, v0, w0 = Launcher(cfg).sample(rng_launch)
+    camera = Camera(cfg.camera, rng_camera)
+    world.launch_ball(p0, v0, w0)
+    camera.start(world.t)
+    camera.observe(world.t, world.ball_truth()[0], world.dt)
+    tracker = FlightTracker(cfg, world.t)
+    done = tracker.update(world)
+    seen = -1
+    enough_now = False
+    while True:
+        p = world.ball_truth_floats()[0]
+        if x0 <= p[0] <= x1 and y0 <= p[1] <= y1 and z0 <= p[2] <= z1:
+            return None
+        d = camera.delivered(world.t)
+        if need_truth:
+            stop = (len(d) >= 2 and tracker.crossing is not None) or tracker.end is not None
+        elif until is not None:
+            if len(d) != seen:
+                seen = len(d)
+                enough_now = bool(until(list(d)))
+            stop = enough_now or done
+        else:
+            stop = len(d) >= 2 or done
+        if stop:
+            break
+        world.step()
+        camera.observe(world.t, world.ball_truth_floats()[0], world.dt)
+        done = tracker.update(world)
+    c = tracker.crossing
+    truth = None if c is None else StrikePoint(np.asarray(c.p_m, float), float(c.t_s))
+    return _Lookahead(p0, v0, list(camera.delivered(world.t)), truth, w0)
 
 
 def strike_episode(
