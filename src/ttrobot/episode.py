@@ -109,7 +109,8 @@ class EpisodeRunner:
     """
 
     def __init__(self, cfg: Config, world: World, seed: int, *, q_start_rad: np.ndarray,
-                 target_pL_m: np.ndarray | None, after_landing_s: float = 0.0, ball: bool = True) -> None:
+                 target_pL_m: np.ndarray | None, after_landing_s: float = 0.0, ball: bool = True,
+                 launch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
         assert world.arm is not None, "an episode needs the arm"
         self.cfg, self.world, self.seed = cfg, world, seed
         self.arm = world.arm
@@ -117,9 +118,11 @@ class EpisodeRunner:
         self.after_landing_s = after_landing_s
         self.ball = ball
         """False: no ball in play (the arm alone, e.g. the planners' executions): the ball is parked far above the
-        scene, the camera takes no sample, and only the caller's ``stop`` rule of :func:`play` ends the run."""
+        scene, the camera takes no sample, and only the caller's ``stop`` rule of :func:`play` ends the run.
+        ``launch``: the launcher's draw (p0, v0, w0) for ``seed`` when the caller has it already (the strike's
+        look-ahead drew it from the same stream): the launch stream is not drawn again."""
         rng_launch, rng_camera, _ = episode_streams(seed)
-        self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg).sample(rng_launch)
+        self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg).sample(rng_launch) if launch is None else launch
         self.camera = Camera(cfg.camera, rng_camera)
         self.arm.reset(np.asarray(q_start_rad, float))
         if ball:
@@ -306,13 +309,13 @@ def play(runner: EpisodeRunner, agent: EpisodeAgent, q_start_rad: np.ndarray, *,
         raise InputError("a run without a ball never ends by itself: give play() a stop rule")
     agent.begin(np.asarray(q_start_rad, float), runner.target_pL_m)
     world, every = runner.world, control_steps(runner.cfg)
-    if on_step is None and stop is None:  # the plain loop (evaluate's): the same steps, fewer look-ups a step
-        step, control, observe = runner.step, agent.control, runner.observe
+    step, control, observe = runner.step, agent.control, runner.observe  # (fewer look-ups a step)
+    if on_step is None and stop is None:  # the plain loop (evaluate's): the same steps
         while not runner.done:
             step(control(*observe()) if world.step_count % every == 0 else None)
         return
     while not runner.done or stop is not None:
-        runner.step(agent.control(*runner.observe()) if world.step_count % every == 0 else None)
+        step(control(*observe()) if world.step_count % every == 0 else None)
         if on_step is not None:
             on_step(runner)
         if stop is not None and stop(runner):
@@ -622,7 +625,7 @@ def strike_episode(
     out.omega_cmd_rad_s = sched.omega_rad_s  # type: ignore[union-attr]
     out.omega_limited = sched.limited  # type: ignore[union-attr]
     out.status = "ok"
-    _run_strike(cfg, world, seed, ctrl, q_ready, out, record_trace)
+    _run_strike(cfg, world, seed, ctrl, q_ready, out, record_trace, (look.p0, look.v0, look.w0))
     return out
 
 
@@ -659,19 +662,29 @@ class _StrikeWatch:
         self.give_up_s = out.t_s_est_s + cfg.control.strike_lead_s
         self.trace: dict[str, list[float]] | None = {"t_s": [], "paddle_speed_m_s": [], "phase": []} if record_trace else None
         self.n_seen = len(runner.world.contacts)
-        self.max_q = np.abs(self.arm.state().q_rad)
+        self._max_q = [abs(x) for x in self.arm.state().q_rad.tolist()]
+        self._x_gone = self.plane_x - 2 * self.r
+
+    @property
+    def max_q(self) -> np.ndarray:
+        """|q|'s peaks (rad, (6,)) over the encoders' readings so far."""
+        return np.array(self._max_q)
 
     def __call__(self, runner: Any) -> bool:
         world, arm, out = runner.world, self.arm, self.out
-        st = arm.state()
-        self.max_q = np.maximum(self.max_q, np.abs(st.q_rad))
+        m = self._max_q
+        for i, x in enumerate(arm.state().q_rad.tolist()):  # (in floats: np.maximum of six costs more than the step)
+            x = abs(x)
+            if x > m[i]:
+                m[i] = x
         if self.trace is not None:
             self.trace["t_s"].append(world.t)
             self.trace["paddle_speed_m_s"].append(float(np.linalg.norm(arm.paddle_velocity())))
             self.trace["phase"].append(self._PHASES[self.striker.ctrl.phase])
-        new = world.contacts[self.n_seen:]
-        self.n_seen = len(world.contacts)
         met = runner.contact is not None
+        n = len(world.contacts)
+        new = world.contacts[self.n_seen:] if n > self.n_seen else ()  # (most steps start no contact)
+        self.n_seen = n
         for e in new:
             if e.kind == "ball-paddle":
                 out.paddle_contacts += 1
@@ -686,12 +699,12 @@ class _StrikeWatch:
             elif e.kind in ("ball-arm", "ball-floor", "ball-pedestal") and runner.landing_point() is None:
                 out.end_reason = ("hit_" if met else "no_contact_") + e.kind[5:]
                 return True
-        landed = runner.landing_point()
+        landed = None if runner.landing is None and runner.off_table is None else runner.landing_point()
         if landed is not None:
             out.landing_kind, out.p_landing_m, out.t_landing_s = landed[0], landed[1], landed[2]
             out.end_reason = "landed" if landed[0] == "table" else "off_table"
             return True
-        if not met and (world.t > self.give_up_s or world.ball_truth()[0][0] < self.plane_x - 2 * self.r):
+        if not met and (world.t > self.give_up_s or world.ball_truth_floats()[0][0] < self._x_gone):
             out.end_reason = "no_contact"
             return True
         if world.t >= self.cfg.sim.max_episode_s or (runner.done and met):
@@ -701,9 +714,10 @@ class _StrikeWatch:
 
 
 def _run_strike(cfg: Config, world: World, seed: int, ctrl: Any, q_ready: np.ndarray, out: StrikeOutcome,
-                record_trace: bool) -> None:
-    """Throw ``seed`` again through the episode runner, the arm set up at ``q_ready``, the striker playing."""
-    runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_ready, target_pL_m=None)
+                record_trace: bool, launch: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    """Throw ``seed`` again through the episode runner (the look-ahead's ``launch``), the arm set up at ``q_ready``,
+    the striker playing."""
+    runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_ready, target_pL_m=None, launch=launch)
     striker = Striker(ctrl)
     watch = _StrikeWatch(cfg, runner, striker, out, record_trace)
     play(runner, striker, q_ready, stop=watch)
