@@ -104,7 +104,7 @@ def tracking_source(cfg: Config) -> StrikePointSource:
     def until(samples: list[Sample]) -> bool:
         if len(samples) < est.s.min_samples:
             return False
-        e = est.estimate(samples)
+        e = est.estimate(samples, spread=False)  # (t_s alone: no covariance carried to the plane, the same t_s)
         return isinstance(e, Estimate) and float(samples[-1].t_s) >= float(e.t_s) - lead - 1.5 / cfg.camera.rate_hz
 
     def fn(samples: list[Sample], _truth: StrikePoint | None) -> StrikePoint | None:
