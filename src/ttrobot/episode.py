@@ -664,6 +664,7 @@ class _StrikeWatch:
         self.n_seen = len(runner.world.contacts)
         self._max_q = [abs(x) for x in self.arm.state().q_rad.tolist()]
         self._x_gone = self.plane_x - 2 * self.r
+        self._t_max = cfg.sim.max_episode_s
 
     @property
     def max_q(self) -> np.ndarray:
@@ -672,43 +673,42 @@ class _StrikeWatch:
 
     def __call__(self, runner: Any) -> bool:
         world, arm, out = runner.world, self.arm, self.out
-        m = self._max_q
-        for i, x in enumerate(arm.state().q_rad.tolist()):  # (in floats: np.maximum of six costs more than the step)
-            x = abs(x)
-            if x > m[i]:
-                m[i] = x
+        # |q|'s peaks in floats (np.maximum of six costs more than the rest of the rule)
+        self._max_q = list(map(max, self._max_q, map(abs, arm.state().q_rad.tolist())))
         if self.trace is not None:
             self.trace["t_s"].append(world.t)
             self.trace["paddle_speed_m_s"].append(float(np.linalg.norm(arm.paddle_velocity())))
             self.trace["phase"].append(self._PHASES[self.striker.ctrl.phase])
         met = runner.contact is not None
-        n = len(world.contacts)
-        new = world.contacts[self.n_seen:] if n > self.n_seen else ()  # (most steps start no contact)
-        self.n_seen = n
-        for e in new:
-            if e.kind == "ball-paddle":
-                out.paddle_contacts += 1
-                if not out.contact:
-                    out.contact, out.t_contact_s = True, e.t_s
-                    # the encoders' last reading before the impact (the ball's impulse slows the
-                    # light wrist by up to ~0.7 rad/s within the contact step)
-                    out.qd_contact_rad_s = self.striker.joints.qd_rad_s.copy()
-                    out.paddle_speed_contact_m_s = float(np.linalg.norm(arm.paddle_velocity()))
-            elif e.kind == "ball-net" and met:
-                out.net = True
-            elif e.kind in ("ball-arm", "ball-floor", "ball-pedestal") and runner.landing_point() is None:
-                out.end_reason = ("hit_" if met else "no_contact_") + e.kind[5:]
-                return True
-        landed = None if runner.landing is None and runner.off_table is None else runner.landing_point()
-        if landed is not None:
+        contacts = world.contacts
+        if len(contacts) > self.n_seen:  # (most steps start no contact)
+            new = contacts[self.n_seen:]
+            self.n_seen = len(contacts)
+            for e in new:
+                if e.kind == "ball-paddle":
+                    out.paddle_contacts += 1
+                    if not out.contact:
+                        out.contact, out.t_contact_s = True, e.t_s
+                        # the encoders' last reading before the impact (the ball's impulse slows the
+                        # light wrist by up to ~0.7 rad/s within the contact step)
+                        out.qd_contact_rad_s = self.striker.joints.qd_rad_s.copy()
+                        out.paddle_speed_contact_m_s = float(np.linalg.norm(arm.paddle_velocity()))
+                elif e.kind == "ball-net" and met:
+                    out.net = True
+                elif e.kind in ("ball-arm", "ball-floor", "ball-pedestal") and runner.landing_point() is None:
+                    out.end_reason = ("hit_" if met else "no_contact_") + e.kind[5:]
+                    return True
+        if runner.landing is not None or runner.off_table is not None:
+            landed = runner.landing_point()
             out.landing_kind, out.p_landing_m, out.t_landing_s = landed[0], landed[1], landed[2]
             out.end_reason = "landed" if landed[0] == "table" else "off_table"
             return True
-        if not met and (world.t > self.give_up_s or world.ball_truth_floats()[0][0] < self._x_gone):
+        t = world.t
+        if not met and (t > self.give_up_s or world.ball_truth_floats()[0][0] < self._x_gone):
             out.end_reason = "no_contact"
             return True
-        if world.t >= self.cfg.sim.max_episode_s or (runner.done and met):
-            out.end_reason = "timeout" if world.t >= self.cfg.sim.max_episode_s else runner.end_reason
+        if t >= self._t_max or (runner.done and met):
+            out.end_reason = "timeout" if t >= self._t_max else runner.end_reason
             return True
         return False
 
