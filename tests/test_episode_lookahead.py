@@ -28,8 +28,12 @@ def test_ball_only_look_ahead_is_the_parked_throw(path: str | None, launcher: st
             for need_truth in (False, True):  # two samples; on to the true crossing (past the bounce)
                 fast = episode._look_ahead_ball_only(c, w, seed, need_truth, None)
                 slow = episode._look_ahead_parked(c, w, seed, need_truth, None)
-                assert fast is not None and _same(fast, slow), (seed, need_truth)
                 assert len(slow.samples) >= 2 and (slow.truth is not None or not need_truth)
+                if path == LAB:  # lab.toml's balls spin at the launch: they keep the arm world (episode.py says why)
+                    assert fast is None and np.any(slow.w0 != 0.0)
+                else:
+                    assert fast is not None and _same(fast, slow), (seed, need_truth)
+                    assert _same(episode._look_ahead(c, w, seed, need_truth), slow)
 
 
 def test_a_ball_near_the_parked_arm_is_thrown_with_the_arm(cfg: Config, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -485,10 +485,19 @@ def _look_ahead_ball_only(cfg: Config, arm_world: World, seed: int, need_truth: 
 
     Step by step what :class:`EpisodeRunner` does with a ball in play and no paddle contact (none can be: the ball
     keeps clear of the arm), and what :func:`_look_ahead_parked`'s ``enough`` says after each step.
+
+    Only a ball launched without spin flies here (None for a spinning one): with spin at the launch, a world's past
+    shows in its next flights (measured in lab.toml's world, 2 x 80 strikes: the second camera sample ~1e-11 m off in
+    a used world against a fresh one, and 3 strikes' landings off when the arm world had not flown the look-ahead
+    before them; our guess: Bullet's first step after a reset reads the ball's last orientation). A ball with no spin
+    at the launch does not feel it (600 strikes of paper.toml, both launchers: the same data), and a spinning one
+    keeps the arm world's look-ahead: the strike data stay the same either way.
     """
-    world, (x0, y0, z0, x1, y1, z1) = _ball_world(cfg)
     rng_launch, rng_camera, _ = episode_streams(seed)
     p0, v0, w0 = Launcher(cfg).sample(rng_launch)
+    if np.any(w0 != 0.0):
+        return None  # a spinning launch (see above)
+    world, (x0, y0, z0, x1, y1, z1) = _ball_world(cfg)
     camera = Camera(cfg.camera, rng_camera)
     world.launch_ball(p0, v0, w0)
     camera.start(world.t)
