@@ -109,7 +109,8 @@ class EpisodeRunner:
     """
 
     def __init__(self, cfg: Config, world: World, seed: int, *, q_start_rad: np.ndarray,
-                 target_pL_m: np.ndarray | None, after_landing_s: float = 0.0, ball: bool = True) -> None:
+                 target_pL_m: np.ndarray | None, after_landing_s: float = 0.0, ball: bool = True,
+                 launch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
         assert world.arm is not None, "an episode needs the arm"
         self.cfg, self.world, self.seed = cfg, world, seed
         self.arm = world.arm
@@ -117,9 +118,11 @@ class EpisodeRunner:
         self.after_landing_s = after_landing_s
         self.ball = ball
         """False: no ball in play (the arm alone, e.g. the planners' executions): the ball is parked far above the
-        scene, the camera takes no sample, and only the caller's ``stop`` rule of :func:`play` ends the run."""
+        scene, the camera takes no sample, and only the caller's ``stop`` rule of :func:`play` ends the run.
+        ``launch``: the launcher's draw (p0, v0, w0) for ``seed`` when the caller has it already (the strike's
+        look-ahead drew it from the same stream): the launch stream is not drawn again."""
         rng_launch, rng_camera, _ = episode_streams(seed)
-        self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg).sample(rng_launch)
+        self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg).sample(rng_launch) if launch is None else launch
         self.camera = Camera(cfg.camera, rng_camera)
         self.arm.reset(np.asarray(q_start_rad, float))
         if ball:
@@ -306,13 +309,13 @@ def play(runner: EpisodeRunner, agent: EpisodeAgent, q_start_rad: np.ndarray, *,
         raise InputError("a run without a ball never ends by itself: give play() a stop rule")
     agent.begin(np.asarray(q_start_rad, float), runner.target_pL_m)
     world, every = runner.world, control_steps(runner.cfg)
-    if on_step is None and stop is None:  # the plain loop (evaluate's): the same steps, fewer look-ups a step
-        step, control, observe = runner.step, agent.control, runner.observe
+    step, control, observe = runner.step, agent.control, runner.observe  # (fewer look-ups a step)
+    if on_step is None and stop is None:  # the plain loop (evaluate's): the same steps
         while not runner.done:
             step(control(*observe()) if world.step_count % every == 0 else None)
         return
     while not runner.done or stop is not None:
-        runner.step(agent.control(*runner.observe()) if world.step_count % every == 0 else None)
+        step(control(*observe()) if world.step_count % every == 0 else None)
         if on_step is not None:
             on_step(runner)
         if stop is not None and stop(runner):
@@ -391,11 +394,23 @@ class _Lookahead(NamedTuple):
 
 def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool,
                 until: Callable[[list[Sample]], bool] | None = None) -> _Lookahead:
-    """Throw ``seed`` through the episode runner with the arm parked; take the first camera samples.
+    """Throw ``seed`` with the arm parked; take the first camera samples.
 
-    Runs until two camera samples are delivered (latency honoured, as in play), or to the true
-    plane crossing when ``need_truth``.
+    Runs until two camera samples are delivered (latency honoured, as in play), until ``until`` says the samples
+    delivered are enough, or to the true plane crossing when ``need_truth``.
+
+    The throw flies in this process's ball-only world (:func:`_ball_world`): the same launch, camera and steps as
+    in ``world`` with the parked arm, and the same floats, as long as the ball keeps clear of the parked arm's box;
+    a ball that comes near it is thrown again in ``world`` itself, the arm parked and held by its motors
+    (:func:`_look_ahead_parked`). ``tests/test_episode_lookahead.py`` checks the two give the same samples.
     """
+    got = _look_ahead_ball_only(cfg, world, seed, need_truth, until)
+    return got if got is not None else _look_ahead_parked(cfg, world, seed, need_truth, until)
+
+
+def _look_ahead_parked(cfg: Config, world: World, seed: int, need_truth: bool,
+                       until: Callable[[list[Sample]], bool] | None = None) -> _Lookahead:
+    """:func:`_look_ahead` through the episode runner in ``world``, the arm parked (held by HoldPose)."""
     from ttrobot.sim.throw import park_configuration
 
     park = park_configuration()
@@ -419,6 +434,100 @@ def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool,
     c = runner.tracker.crossing
     truth = None if c is None else StrikePoint(np.asarray(c.p_m, float), float(c.t_s))
     return _Lookahead(runner.p0_m, runner.v0_m_s, list(runner.camera.delivered(world.t)), truth, runner.w0_rad_s)
+
+
+PARKED_CLEARANCE_M = 0.05
+"""How far (beyond the ball's radius) the ball of a ball-only look-ahead keeps from the parked arm's box; nearer, the
+look-ahead is thrown again with the arm (the box is that of the arm held parked for :data:`_PARKED_HOLD_S`)."""
+_PARKED_HOLD_S = 1.0
+
+_BALL_WORLDS: dict[str, tuple[World, tuple[float, ...]]] = {}
+
+
+def _ball_world(cfg: Config) -> tuple[World, tuple[float, ...]]:
+    """This process's ball-only world for ``cfg`` and the box (x_lo, y_lo, z_lo, x_hi, y_hi, z_hi; m) the ball's
+    centre must keep out of: the parked arm's links' bounds over :data:`_PARKED_HOLD_S` of HoldPose in a world of
+    its own, grown by the ball's radius and :data:`PARKED_CLEARANCE_M`."""
+    import pybullet as pb
+
+    from ttrobot.sim.throw import park_configuration
+
+    key = cfg.hash()
+    if key not in _BALL_WORLDS:
+        for w_old, _ in _BALL_WORLDS.values():
+            w_old.close()
+        _BALL_WORLDS.clear()
+        lo, hi = [math.inf] * 3, [-math.inf] * 3
+        with World(cfg, with_arm=True) as arm_world:
+            assert arm_world.arm is not None
+            park = park_configuration()
+            runner = EpisodeRunner(cfg, arm_world, 0, q_start_rad=park, target_pL_m=None, ball=False)
+            body, c = arm_world.body_ids.arm, arm_world.client
+            n_links = pb.getNumJoints(body, physicsClientId=c)
+
+            def bounds(r: EpisodeRunner) -> bool:
+                for link in range(-1, n_links):
+                    a, b = pb.getAABB(body, link, physicsClientId=c)
+                    for i in range(3):
+                        lo[i], hi[i] = min(lo[i], a[i]), max(hi[i], b[i])
+                return r.world.t >= _PARKED_HOLD_S
+
+            bounds(runner)
+            play(runner, HoldPose(cfg, arm_world), park, stop=bounds)
+        m = cfg.ball.radius_m + PARKED_CLEARANCE_M
+        _BALL_WORLDS[key] = (World(cfg, with_arm=False), tuple([x - m for x in lo] + [x + m for x in hi]))
+    return _BALL_WORLDS[key]
+
+
+def _look_ahead_ball_only(cfg: Config, arm_world: World, seed: int, need_truth: bool,
+                          until: Callable[[list[Sample]], bool] | None) -> _Lookahead | None:
+    """:func:`_look_ahead_parked`'s steps in the ball-only world (None: the ball came near the parked arm's box).
+
+    Step by step what :class:`EpisodeRunner` does with a ball in play and no paddle contact (none can be: the ball
+    keeps clear of the arm), and what :func:`_look_ahead_parked`'s ``enough`` says after each step.
+
+    Only a ball launched without spin flies here (None for a spinning one): with spin at the launch, a world's past
+    shows in its next flights (measured in lab.toml's world, 2 x 80 strikes: the second camera sample ~1e-11 m off in
+    a used world against a fresh one, and 3 strikes' landings off when the arm world had not flown the look-ahead
+    before them; our guess: Bullet's first step after a reset reads the ball's last orientation). A ball with no spin
+    at the launch does not feel it (600 strikes of paper.toml, both launchers: the same data), and a spinning one
+    keeps the arm world's look-ahead: the strike data stay the same either way.
+    """
+    rng_launch, rng_camera, _ = episode_streams(seed)
+    p0, v0, w0 = Launcher(cfg).sample(rng_launch)
+    if np.any(w0 != 0.0):
+        return None  # a spinning launch (see above)
+    world, (x0, y0, z0, x1, y1, z1) = _ball_world(cfg)
+    camera = Camera(cfg.camera, rng_camera)
+    world.launch_ball(p0, v0, w0)
+    camera.start(world.t)
+    camera.observe(world.t, world.ball_truth()[0], world.dt)
+    tracker = FlightTracker(cfg, world.t)
+    done = tracker.update(world)
+    seen = -1
+    enough_now = False
+    while True:
+        p = world.ball_truth_floats()[0]
+        if x0 <= p[0] <= x1 and y0 <= p[1] <= y1 and z0 <= p[2] <= z1:
+            return None
+        d = camera.delivered(world.t)
+        if need_truth:
+            stop = (len(d) >= 2 and tracker.crossing is not None) or tracker.end is not None
+        elif until is not None:
+            if len(d) != seen:
+                seen = len(d)
+                enough_now = bool(until(list(d)))
+            stop = enough_now or done
+        else:
+            stop = len(d) >= 2 or done
+        if stop:
+            break
+        world.step()
+        camera.observe(world.t, world.ball_truth_floats()[0], world.dt)
+        done = tracker.update(world)
+    c = tracker.crossing
+    truth = None if c is None else StrikePoint(np.asarray(c.p_m, float), float(c.t_s))
+    return _Lookahead(p0, v0, list(camera.delivered(world.t)), truth, w0)
 
 
 def strike_episode(
@@ -525,7 +634,7 @@ def strike_episode(
     out.omega_cmd_rad_s = sched.omega_rad_s  # type: ignore[union-attr]
     out.omega_limited = sched.limited  # type: ignore[union-attr]
     out.status = "ok"
-    _run_strike(cfg, world, seed, ctrl, q_ready, out, record_trace)
+    _run_strike(cfg, world, seed, ctrl, q_ready, out, record_trace, (look.p0, look.v0, look.w0))
     return out
 
 
@@ -562,51 +671,62 @@ class _StrikeWatch:
         self.give_up_s = out.t_s_est_s + cfg.control.strike_lead_s
         self.trace: dict[str, list[float]] | None = {"t_s": [], "paddle_speed_m_s": [], "phase": []} if record_trace else None
         self.n_seen = len(runner.world.contacts)
-        self.max_q = np.abs(self.arm.state().q_rad)
+        self._max_q = [abs(x) for x in self.arm.state().q_rad.tolist()]
+        self._x_gone = self.plane_x - 2 * self.r
+        self._t_max = cfg.sim.max_episode_s
+
+    @property
+    def max_q(self) -> np.ndarray:
+        """|q|'s peaks (rad, (6,)) over the encoders' readings so far."""
+        return np.array(self._max_q)
 
     def __call__(self, runner: Any) -> bool:
         world, arm, out = runner.world, self.arm, self.out
-        st = arm.state()
-        self.max_q = np.maximum(self.max_q, np.abs(st.q_rad))
+        # |q|'s peaks in floats (np.maximum of six costs more than the rest of the rule)
+        self._max_q = list(map(max, self._max_q, map(abs, arm.state().q_rad.tolist())))
         if self.trace is not None:
             self.trace["t_s"].append(world.t)
             self.trace["paddle_speed_m_s"].append(float(np.linalg.norm(arm.paddle_velocity())))
             self.trace["phase"].append(self._PHASES[self.striker.ctrl.phase])
-        new = world.contacts[self.n_seen:]
-        self.n_seen = len(world.contacts)
         met = runner.contact is not None
-        for e in new:
-            if e.kind == "ball-paddle":
-                out.paddle_contacts += 1
-                if not out.contact:
-                    out.contact, out.t_contact_s = True, e.t_s
-                    # the encoders' last reading before the impact (the ball's impulse slows the
-                    # light wrist by up to ~0.7 rad/s within the contact step)
-                    out.qd_contact_rad_s = self.striker.joints.qd_rad_s.copy()
-                    out.paddle_speed_contact_m_s = float(np.linalg.norm(arm.paddle_velocity()))
-            elif e.kind == "ball-net" and met:
-                out.net = True
-            elif e.kind in ("ball-arm", "ball-floor", "ball-pedestal") and runner.landing_point() is None:
-                out.end_reason = ("hit_" if met else "no_contact_") + e.kind[5:]
-                return True
-        landed = runner.landing_point()
-        if landed is not None:
+        contacts = world.contacts
+        if len(contacts) > self.n_seen:  # (most steps start no contact)
+            new = contacts[self.n_seen:]
+            self.n_seen = len(contacts)
+            for e in new:
+                if e.kind == "ball-paddle":
+                    out.paddle_contacts += 1
+                    if not out.contact:
+                        out.contact, out.t_contact_s = True, e.t_s
+                        # the encoders' last reading before the impact (the ball's impulse slows the
+                        # light wrist by up to ~0.7 rad/s within the contact step)
+                        out.qd_contact_rad_s = self.striker.joints.qd_rad_s.copy()
+                        out.paddle_speed_contact_m_s = float(np.linalg.norm(arm.paddle_velocity()))
+                elif e.kind == "ball-net" and met:
+                    out.net = True
+                elif e.kind in ("ball-arm", "ball-floor", "ball-pedestal") and runner.landing_point() is None:
+                    out.end_reason = ("hit_" if met else "no_contact_") + e.kind[5:]
+                    return True
+        if runner.landing is not None or runner.off_table is not None:
+            landed = runner.landing_point()
             out.landing_kind, out.p_landing_m, out.t_landing_s = landed[0], landed[1], landed[2]
             out.end_reason = "landed" if landed[0] == "table" else "off_table"
             return True
-        if not met and (world.t > self.give_up_s or world.ball_truth()[0][0] < self.plane_x - 2 * self.r):
+        t = world.t
+        if not met and (t > self.give_up_s or world.ball_truth_floats()[0][0] < self._x_gone):
             out.end_reason = "no_contact"
             return True
-        if world.t >= self.cfg.sim.max_episode_s or (runner.done and met):
-            out.end_reason = "timeout" if world.t >= self.cfg.sim.max_episode_s else runner.end_reason
+        if t >= self._t_max or (runner.done and met):
+            out.end_reason = "timeout" if t >= self._t_max else runner.end_reason
             return True
         return False
 
 
 def _run_strike(cfg: Config, world: World, seed: int, ctrl: Any, q_ready: np.ndarray, out: StrikeOutcome,
-                record_trace: bool) -> None:
-    """Throw ``seed`` again through the episode runner, the arm set up at ``q_ready``, the striker playing."""
-    runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_ready, target_pL_m=None)
+                record_trace: bool, launch: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    """Throw ``seed`` again through the episode runner (the look-ahead's ``launch``), the arm set up at ``q_ready``,
+    the striker playing."""
+    runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_ready, target_pL_m=None, launch=launch)
     striker = Striker(ctrl)
     watch = _StrikeWatch(cfg, runner, striker, out, record_trace)
     play(runner, striker, q_ready, stop=watch)
