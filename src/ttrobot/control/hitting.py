@@ -330,33 +330,35 @@ class HittingController:
         return tau0 + D @ shares, e, scale
 
     def _model_at(self, q: np.ndarray, qd: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-        """``a -> _model(q, qd, a)`` for this reading: at an encoders' reading of an arm that offers its ``M`` and bias
-        (``reading_dynamics``), ``M @ a + bias`` straight (what its ``inverse_dynamics`` computes there), with the
-        friction ``b qd`` made once; else through :meth:`_model`."""
+        """``a -> tau``: the rigid-body model at this reading plus the motors' viscous friction
+        (``[arm.motors] damping_n_m_s``, ``b qd``, made once per reading); no torque where the model gives a non-finite
+        or misshapen answer.
+
+        At an encoders' reading of an arm that offers its ``M`` and bias (``reading_dynamics``) the model is
+        ``M @ a + bias`` straight (what its ``inverse_dynamics`` computes there, without the call); else the
+        ``inverse_dynamics`` given. PyBullet's inverse dynamics leaves joint damping out; on J6 (3.5e-4 kg m^2) the
+        missing 0.06 N m at 6 rad/s would otherwise cost 0.6 rad/s of tracking error at kp = 300 1/s.
+        """
         md = None if self._reading is None else self._reading(q, qd)
         if md is None:
-            return lambda a: self._model(q, qd, a)
-        M, bias = md
+            inverse_dynamics = self._id
+
+            def rigid(a: np.ndarray) -> np.ndarray:
+                return np.asarray(inverse_dynamics(q, qd, a), float)
+        else:
+            M, bias = md
+
+            def rigid(a: np.ndarray) -> np.ndarray:
+                return M @ a + bias
         friction = self._damping * qd
 
         def model(a: np.ndarray) -> np.ndarray:
-            tau = M @ a + bias
-            if not math.isfinite(float(tau @ tau)):
+            tau = rigid(a)
+            if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
                 return np.zeros(6)
             return tau + friction
 
         return model
-
-    def _model(self, q: np.ndarray, qd: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """The rigid-body model plus the motors' viscous friction (``[arm.motors] damping_n_m_s``).
-
-        PyBullet's inverse dynamics leaves joint damping out; on J6 (3.5e-4 kg m^2) the missing
-        0.06 N m at 6 rad/s would otherwise cost 0.6 rad/s of tracking error at kp = 300 1/s.
-        """
-        tau = np.asarray(self._id(q, qd, a), float)
-        if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
-            return np.zeros(6)
-        return tau + self._damping * qd
 
     def _advance(self, t: float, q: np.ndarray, qd: np.ndarray, s: StrikeSchedule) -> None:
         c = self.c
