@@ -408,6 +408,27 @@ def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool,
     return got if got is not None else _look_ahead_parked(cfg, world, seed, need_truth, until)
 
 
+class _LookAheadStop:
+    """When a look-ahead has seen enough (both look-aheads' rule): the true crossing and two samples delivered when
+    ``need_truth``; else ``until(samples)`` (asked again only when a new sample is delivered) or two samples, or the
+    flight ``done``."""
+
+    def __init__(self, need_truth: bool, until: Callable[[list[Sample]], bool] | None) -> None:
+        self.need_truth, self.until = need_truth, until
+        self._seen = -1
+        self._enough = False
+
+    def __call__(self, delivered: Sequence[Sample], tracker: FlightTracker, done: bool) -> bool:
+        if self.need_truth:
+            return (len(delivered) >= 2 and tracker.crossing is not None) or tracker.end is not None
+        if self.until is not None:
+            if len(delivered) != self._seen:
+                self._seen = len(delivered)
+                self._enough = bool(self.until(list(delivered)))
+            return self._enough or done
+        return len(delivered) >= 2 or done
+
+
 def _look_ahead_parked(cfg: Config, world: World, seed: int, need_truth: bool,
                        until: Callable[[list[Sample]], bool] | None = None) -> _Lookahead:
     """:func:`_look_ahead` through the episode runner in ``world``, the arm parked (held by HoldPose)."""
@@ -415,19 +436,10 @@ def _look_ahead_parked(cfg: Config, world: World, seed: int, need_truth: bool,
 
     park = park_configuration()
     runner = EpisodeRunner(cfg, world, seed, q_start_rad=park, target_pL_m=None)
+    stop = _LookAheadStop(need_truth, until)
 
     def enough(r: EpisodeRunner) -> bool:
-        if need_truth:
-            return (len(r.camera.delivered(r.world.t)) >= 2 and r.tracker.crossing is not None) or r.tracker.end is not None
-        if until is not None:
-            d = r.camera.delivered(r.world.t)
-            if len(d) != seen[0]:
-                seen[0] = len(d)
-                seen[1] = until(list(d))
-            return bool(seen[1]) or r.done
-        return len(r.camera.delivered(r.world.t)) >= 2 or r.done
-
-    seen: list[Any] = [-1, False]
+        return stop(r.camera.delivered(r.world.t), r.tracker, r.done)
 
     if not enough(runner):
         play(runner, HoldPose(cfg, world), park, stop=enough)
@@ -504,23 +516,12 @@ def _look_ahead_ball_only(cfg: Config, arm_world: World, seed: int, need_truth: 
     camera.observe(world.t, world.ball_truth()[0], world.dt)
     tracker = FlightTracker(cfg, world.t)
     done = tracker.update(world)
-    seen = -1
-    enough_now = False
+    stop = _LookAheadStop(need_truth, until)
     while True:
         p = world.ball_truth_floats()[0]
         if x0 <= p[0] <= x1 and y0 <= p[1] <= y1 and z0 <= p[2] <= z1:
             return None
-        d = camera.delivered(world.t)
-        if need_truth:
-            stop = (len(d) >= 2 and tracker.crossing is not None) or tracker.end is not None
-        elif until is not None:
-            if len(d) != seen:
-                seen = len(d)
-                enough_now = bool(until(list(d)))
-            stop = enough_now or done
-        else:
-            stop = len(d) >= 2 or done
-        if stop:
+        if stop(camera.delivered(world.t), tracker, done):
             break
         world.step()
         camera.observe(world.t, world.ball_truth_floats()[0], world.dt)
