@@ -25,6 +25,11 @@ from ttrobot.errors import ConfigError
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent / "configs" / "paper.toml"
 
 
+def short_hash(obj: Any, *, default: Any = None) -> str:
+    """The first 16 hex digits of the sha256 of ``obj``'s JSON with sorted keys: the short hash of a config, its world,
+    its conditions, a strike model's inputs and a flight's key (``default``: json.dumps's, for values JSON has no form for)."""
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=default).encode()).hexdigest()[:16]
+
 def num(
     lo: float | None = None,
     hi: float | None = None,
@@ -549,7 +554,7 @@ class Config:
         episode): :meth:`replace` makes a new instance, with its own."""
         got = self.__dict__.get("_hash")
         if got is None:
-            got = hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+            got = short_hash(self.to_dict())
             object.__setattr__(self, "_hash", got)
         return got
 
@@ -561,7 +566,7 @@ class Config:
         """
         d = self.to_dict()
         world = {k: d[k] for k in PHYSICS_SECTIONS}
-        return hashlib.sha256(json.dumps(world, sort_keys=True).encode()).hexdigest()[:16]
+        return short_hash(world)
 
     def conditions(self) -> dict[str, Any]:
         """The sensing and throwing conditions (``[camera]``, ``[launcher]``) as a plain dict."""
@@ -570,7 +575,7 @@ class Config:
 
     def conditions_hash(self) -> str:
         """Hash of :meth:`conditions`; a model's card records it beside its ``world_hash``."""
-        return hashlib.sha256(json.dumps(self.conditions(), sort_keys=True).encode()).hexdigest()[:16]
+        return short_hash(self.conditions())
 
 
 PHYSICS_SECTIONS: tuple[str, ...] = ("sim", "table", "net", "ball", "air", "strike_window", "arm")

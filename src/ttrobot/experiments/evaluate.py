@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ttrobot.config import Config
+from ttrobot.config import Config, short_hash
 from ttrobot.data.parallel import pool_options, run_tasks
 from ttrobot.errors import InputError
 from ttrobot.files import write_text
@@ -87,10 +87,8 @@ def flight_key(cfg: Config, seed: int) -> dict[str, Any]:
     """What the balls of run ``seed`` fly by with no arm in the way (:func:`_true_crossing`): every section of the
     config but the camera (the ball-only world, the launcher, the strike window and the table rules read it; the
     camera rows of ``experiment noise`` differ only there), and the seed."""
-    import hashlib  # noqa: PLC0415
-
     d = {k: v for k, v in cfg.to_dict().items() if k != "camera"}
-    return {"flight": hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16],
+    return {"flight": short_hash(d, default=str),
             "seed": int(seed)}
 
 

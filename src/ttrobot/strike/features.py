@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
 from typing import Any
 
 import numpy as np
 
-from ttrobot.config import Config
+from ttrobot.config import Config, short_hash
 
 FEATURES: tuple[str, ...] = ("v0_x_m_s", "v0_y_m_s", "v0_z_m_s", "ps_x_m", "ps_y_m", "ps_z_m", "pL_x_m", "pL_y_m")
 """Paper eq. 5's inputs in this order: the robot's v0 (eq. 1), the striking point p_s, the landing point p_L."""
@@ -73,4 +71,4 @@ def strike_hash(cfg: Config) -> str:
         "pre_strike": [d["planning"]["pre_strike_normal"], d["planning"]["pre_strike_handle"]],
         "ready_q": d["agent"]["ready_q_rad"],
     }
-    return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]
+    return short_hash(blob)
