@@ -34,10 +34,66 @@ def _clip(x: float, lo: float, hi: float) -> float:  # pragma: no cover (compile
 
 
 @numba.njit(cache=True)
+def _joint(x: float, j: int, q_ref: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+           continuous: np.ndarray) -> tuple[float, bool, float]:  # pragma: no cover (compiled)
+    """One joint of an IK branch as :meth:`StrikePrior.ik` takes it: wrapped to (-pi, pi], shifted by whole turns toward
+    ``q_ref`` when continuous; whether it is within the limits; its squared distance from ``q_ref``."""
+    y = math.pi - x
+    # numpy's mod of a y in (0, 2 pi) is y itself (fmod is exact and returns its argument below the divisor, and the
+    # signs agree): the same floats without the costly fmod, which most joints never need
+    v = math.pi - (y if 0.0 < y < _TWO_PI else _np_mod(y, _TWO_PI))
+    if continuous[j]:
+        v = v - np.rint((v - q_ref[j]) / _TWO_PI) * _TWO_PI
+    else:
+        v = v - 0.0
+    d = v - q_ref[j]
+    return v, v >= lower[j] - 1e-9 and v <= upper[j] + 1e-9, d * d
+
+
+@numba.njit(cache=True)
+def _wrists(q1: float, q2: float, q3: float, part: float, R: np.ndarray, q_ref: np.ndarray, lower: np.ndarray,
+            upper: np.ndarray, continuous: np.ndarray) -> tuple[float, float, float, float]:  # pragma: no cover
+    """The nearer of an arm branch's two wrists (J4-J6): its joints and the branch's whole cost (``part``, J1-J3's,
+    then J4's, J5's, J6's squares added in order: numpy's sum); the first on a tie; cost inf when neither is within
+    the limits."""
+    R00, R10, R20 = R[0, 0], R[1, 0], R[2, 0]
+    c1, s1 = math.cos(q1), math.sin(q1)
+    ca, sa = math.cos(q2 + q3), math.sin(q2 + q3)
+    m00 = c1 * ca * R00 + s1 * ca * R10 - sa * R20
+    m10 = -s1 * R00 + c1 * R10
+    c1sa, s1sa = c1 * sa, s1 * sa
+    m20 = c1sa * R00 + s1sa * R10 + ca * R20
+    m21 = c1sa * R[0, 1] + s1sa * R[1, 1] + ca * R[2, 1]
+    m22 = c1sa * R[0, 2] + s1sa * R[1, 2] + ca * R[2, 2]
+    aa = math.atan2(m10, m00)
+    bb = math.atan2(-m20, math.hypot(m00, m10))
+    cc = math.atan2(m21, m22)
+    best, b4, b5, b6 = math.inf, 0.0, 0.0, 0.0
+    for w_ in range(2):
+        if w_ == 0:
+            x4, x5, x6 = aa, bb, cc
+        else:
+            x4, x5, x6 = aa + math.pi, math.pi - bb, cc + math.pi
+        v4, ok4, d4 = _joint(x4, 3, q_ref, lower, upper, continuous)
+        v5, ok5, d5 = _joint(x5, 4, q_ref, lower, upper, continuous)
+        v6, ok6, d6 = _joint(x6, 5, q_ref, lower, upper, continuous)
+        cost = part + d4 + d5 + d6
+        if ok4 and ok5 and ok6 and cost < best:
+            best, b4, b5, b6 = cost, v4, v5, v6
+    return best, b4, b5, b6
+
+
+@numba.njit(cache=True)
 def _ik_row(p0: float, p1: float, p2: float, R: np.ndarray, q_ref: np.ndarray, shoulder: np.ndarray, lp: float,
             L2: float, L3: float, lower: np.ndarray, upper: np.ndarray, continuous: np.ndarray,
-            out: np.ndarray) -> bool:  # pragma: no cover (compiled)
-    """``StrikePrior.ik`` of one row into ``out`` (6,): the branch nearest ``q_ref`` within the limits; False if none."""
+            out: np.ndarray, work: np.ndarray) -> bool:  # pragma: no cover (compiled)
+    """``StrikePrior.ik`` of one row into ``out`` (6,): the branch nearest ``q_ref`` within the limits; False if none.
+
+    Bounded, and bit for bit the reference's choice: the four arm branches' J1-J3 first (``work`` (4, 7) holds them:
+    raw q1-q3, wrapped q1-q3, their share of the cost), then the wrists of the branch whose share is least, whose cost
+    bounds the answer's; a branch whose J1-J3 alone cost more than that cannot be the answer and its wrist (3 atan2, a
+    hypot, a sine and cosine: most of the IK's time) is not solved. The rest in the reference's order (the first of
+    equal costs)."""
     dx = p0 - lp * R[0, 0] - shoulder[0]
     dy = p1 - lp * R[1, 0] - shoulder[1]
     dz = p2 - lp * R[2, 0] - shoulder[2]
@@ -47,59 +103,45 @@ def _ik_row(p0: float, p1: float, p2: float, R: np.ndarray, q_ref: np.ndarray, s
         return False
     c3 = min(max(c3, -1.0), 1.0)
     q1f = math.atan2(dy, dx)
-    R00, R10, R20 = R[0, 0], R[1, 0], R[2, 0]
-    R01, R11, R21 = R[0, 1], R[1, 1], R[2, 1]
-    R02, R12, R22 = R[0, 2], R[1, 2], R[2, 2]
-    best = math.inf
-    q = np.empty(6)
-    found = False
     ac3 = math.acos(c3)
-    # the parts of q2 that depend on one of the two branch choices only (the same calls, made once each)
+    # the parts of q2 that depend on one of the two branch choices only, each made once: the other branch's are their
+    # negatives (the C library's sin, atan2 are odd and cos even to the bit: it works on |x| and sets the sign; checked
+    # on 25 million arguments), so atan2(L3 sin(-a), L2 + L3 cos(-a)) = -atan2(L3 sin a, L2 + L3 cos a) exactly
     elbow_p = math.atan2(L3 * math.sin(ac3), L2 + L3 * math.cos(ac3))
-    elbow_m = math.atan2(L3 * math.sin(-ac3), L2 + L3 * math.cos(-ac3))
+    elbow_m = -elbow_p
+    shoulder_p = math.atan2(r_xy, dz)
+    first, least = -1, math.inf
     for a_ in range(2):
         q1 = q1f if a_ == 0 else q1f + math.pi
-        rr = r_xy if a_ == 0 else -r_xy
-        c1, s1 = math.cos(q1), math.sin(q1)
-        shoulder_q2 = math.atan2(rr, dz)
+        shoulder_q2 = shoulder_p if a_ == 0 else -shoulder_p
+        v1, ok1, d1 = _joint(q1, 0, q_ref, lower, upper, continuous)
         for b_ in range(2):
+            k = 2 * a_ + b_
             q3 = ac3 if b_ == 0 else -ac3
             q2 = shoulder_q2 - (elbow_p if b_ == 0 else elbow_m)
-            ca, sa = math.cos(q2 + q3), math.sin(q2 + q3)
-            m00 = c1 * ca * R00 + s1 * ca * R10 - sa * R20
-            m10 = -s1 * R00 + c1 * R10
-            c1sa, s1sa = c1 * sa, s1 * sa
-            m20 = c1sa * R00 + s1sa * R10 + ca * R20
-            m21 = c1sa * R01 + s1sa * R11 + ca * R21
-            m22 = c1sa * R02 + s1sa * R12 + ca * R22
-            aa = math.atan2(m10, m00)
-            bb = math.atan2(-m20, math.hypot(m00, m10))
-            cc = math.atan2(m21, m22)
-            for w_ in range(2):
-                q[0], q[1], q[2] = q1, q2, q3
-                if w_ == 0:
-                    q[3], q[4], q[5] = aa, bb, cc
-                else:
-                    q[3], q[4], q[5] = aa + math.pi, math.pi - bb, cc + math.pi
-                ok = True
-                cost = 0.0
-                for j in range(6):
-                    v = math.pi - _np_mod(math.pi - q[j], _TWO_PI)
-                    if continuous[j]:
-                        v = v - np.rint((v - q_ref[j]) / _TWO_PI) * _TWO_PI
-                    else:
-                        v = v - 0.0
-                    q[j] = v
-                    if not (v >= lower[j] - 1e-9 and v <= upper[j] + 1e-9):
-                        ok = False
-                    d = v - q_ref[j]
-                    cost += d * d
-                if ok and cost < best:  # np.argmin: the first of equal costs
-                    best = cost
-                    found = True
-                    for j in range(6):
-                        out[j] = q[j]
-    return found
+            v2, ok2, d2 = _joint(q2, 1, q_ref, lower, upper, continuous)
+            v3, ok3, d3 = _joint(q3, 2, q_ref, lower, upper, continuous)
+            part = 0.0 + d1 + d2 + d3
+            work[k, 0], work[k, 1], work[k, 2], work[k, 3], work[k, 4], work[k, 5] = q1, q2, q3, v1, v2, v3
+            work[k, 6] = part if ok1 and ok2 and ok3 else math.nan
+            if ok1 and ok2 and ok3 and part < least:
+                first, least = k, part
+    if first < 0:
+        return False
+    bound, f4, f5, f6 = _wrists(work[first, 0], work[first, 1], work[first, 2], least, R, q_ref, lower, upper, continuous)
+    best = math.inf
+    for k in range(4):
+        part = work[k, 6]
+        if not part <= bound:  # outside the limits, or dearer than an answer already known
+            continue
+        if k == first:
+            c, v4, v5, v6 = bound, f4, f5, f6
+        else:
+            c, v4, v5, v6 = _wrists(work[k, 0], work[k, 1], work[k, 2], part, R, q_ref, lower, upper, continuous)
+        if c < best:  # np.argmin: the first of equal costs
+            best = c
+            out[0], out[1], out[2], out[3], out[4], out[5] = work[k, 3], work[k, 4], work[k, 5], v4, v5, v6
+    return best < math.inf
 
 
 @numba.njit(cache=True)
@@ -108,7 +150,7 @@ def ik_pose(p: np.ndarray, R: np.ndarray, q_ref: np.ndarray, shoulder: np.ndarra
     """:func:`_ik_row` for one pose (6,), NaN where there is none: stage C's held orientation (one IK for every action;
     ``StrikePrior.ik_one``'s branch, within an ulp or two of its floats, in a fraction of its ~35 us of Python)."""
     out = np.empty(6)
-    if not _ik_row(p[0], p[1], p[2], R, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, out):
+    if not _ik_row(p[0], p[1], p[2], R, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, out, np.empty((4, 7))):
         out[:] = math.nan
     return out
 
@@ -209,6 +251,7 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
     q = np.empty(6)
     Rr = np.empty((3, 3))
     T1 = np.empty((3, 3))
+    work = np.empty((4, 7))
     alpha = np.array([a4, a56, a56])
     vt = -g / k if k else 0.0
     lo_t, hi_t = -lead - 0.03, 0.03
@@ -247,7 +290,7 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
                 cx_ = px - gap_m * nx_ - s_ * (vx - vn_ * nx_)
                 cy_b = py - gap_m * ny_ - s_ * (vy - vn_ * ny_)
                 cz_ = max(pz - gap_m * nz_ - s_ * (vz - vn_ * nz_) - drop, z_min)
-            found = _ik_row(cx_, cy_b, cz_, Rr, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, q)
+            found = _ik_row(cx_, cy_b, cz_, Rr, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, q, work)
         if not found:  # what numpy's NaN pose gives: no landing, and "as low as can be" at the net
             out[i, 0], out[i, 1], out[i, 2] = math.nan, math.nan, -1.0
             continue
