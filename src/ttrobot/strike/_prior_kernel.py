@@ -255,6 +255,9 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
     alpha = np.array([a4, a56, a56])
     vt = -g / k if k else 0.0
     lo_t, hi_t = -lead - 0.03, 0.03
+    shared = has_q and q_cr.shape[0] == 1  # stage C's held orientation: one pose for every row
+    made = False
+    F00 = F01 = F02 = F10 = F11 = F12 = F20 = F21 = F22 = Wx = Wy = Wz = 0.0
     for i in range(n):
         iv = i if v_in.shape[0] > 1 else 0
         ip = i if p_s.shape[0] > 1 else 0
@@ -294,16 +297,18 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
         if not found:  # what numpy's NaN pose gives: no landing, and "as low as can be" at the net
             out[i, 0], out[i, 1], out[i, 2] = math.nan, math.nan, -1.0
             continue
-        # ---- the arm's fixed part at this pose (J1-J3 do not move during the swing)
-        c1, s1 = math.cos(q[0]), math.sin(q[0])
-        c2, s2 = math.cos(q[1]), math.sin(q[1])
-        aq = q[1] + q[2]
-        ca, sa = math.cos(aq), math.sin(aq)
-        F00, F01, F02 = c1 * ca, -s1, c1 * sa  # R_fore
-        F10, F11, F12 = s1 * ca, c1, s1 * sa
-        F20, F21, F22 = -sa, 0.0, ca
-        ex, ey, ez = shoulder[0] + L2 * (c1 * s2), shoulder[1] + L2 * (s1 * s2), shoulder[2] + L2 * c2
-        Wx, Wy, Wz = ex + L3 * F02, ey + L3 * F12, ez + L3 * F22  # the wrist centre
+        # ---- the arm's fixed part at this pose (J1-J3 do not move during the swing): once for a pose every row shares
+        if not (shared and made):
+            c1, s1 = math.cos(q[0]), math.sin(q[0])
+            c2, s2 = math.cos(q[1]), math.sin(q[1])
+            aq = q[1] + q[2]
+            ca, sa = math.cos(aq), math.sin(aq)
+            F00, F01, F02 = c1 * ca, -s1, c1 * sa  # R_fore
+            F10, F11, F12 = s1 * ca, c1, s1 * sa
+            F20, F21, F22 = -sa, 0.0, ca
+            ex, ey, ez = shoulder[0] + L2 * (c1 * s2), shoulder[1] + L2 * (s1 * s2), shoulder[2] + L2 * c2
+            Wx, Wy, Wz = ex + L3 * F02, ey + L3 * F12, ez + L3 * F22  # the wrist centre
+            made = True
         w4, w5, w6 = A[i, 2], A[i, 3], A[i, 4]
         T4, T5, T6 = abs(w4) / alpha[0], abs(w5) / alpha[1], abs(w6) / alpha[2]
         g4, g5, g6 = _sign(w4), _sign(w5), _sign(w6)
@@ -336,7 +341,10 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
             cx, cy_, cz = oy * rz - oz * ry, oz * rx - ox * rz, ox * ry - oy * rx  # om x (P - W)
             kx, ky, kz = oy * Nz - oz * Ny, oz * Nx - ox * Nz, ox * Ny - oy * Nx  # om x N
             rate = _dot(vx - cx, vy - cy_, vbz - cz, Nx, Ny, Nz) + _dot(dx, dy, dz, kx, ky, kz)
-            t_c = _clip(t_c - gap / (rate if rate < -1e-3 else -1e-3), lo_t, hi_t)
+            t_next = _clip(t_c - gap / (rate if rate < -1e-3 else -1e-3), lo_t, hi_t)
+            if t_next == t_c:  # a fixed point (or held at a bound): the state in hand is the contact's, as the steps left
+                break  # would find it again
+            t_c = t_next
         # ---- the reflection at t_c
         bx, by, bz = px + vx * t_c, py + vy * t_c, pz + vz * t_c - 0.5 * g * (t_c * t_c)
         vbz = vz - g * t_c
@@ -360,7 +368,10 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
             else:
                 ek = math.exp(-k * t)
                 z, zd = bz + vt * t + (Vz - vt) * (1.0 - ek) / k, vt + (Vz - vt) * ek
-            t = t - (z - r) / (zd if abs(zd) > 1e-6 else -1e-6)
+            t_next = t - (z - r) / (zd if abs(zd) > 1e-6 else -1e-6)
+            if t_next == t:  # a fixed point: the steps left would give it again (the same floats, fewer exp)
+                break
+            t = t_next
         t = max(t, 0.0)
         fx = (1.0 - math.exp(-k * t)) / k if k else t
         out[i, 0], out[i, 1] = bx + Vx * fx, by + Vy * fx
