@@ -51,6 +51,7 @@ from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files, read_model_card
 from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset, mirror_y_m
+from ttrobot.strike._aim_kernel import search_cost
 from ttrobot.strike.aim_prior import CONSTANTS, PRIOR_OUTPUTS, StrikePrior, incoming_velocity
 from ttrobot.strike.features import strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
@@ -314,7 +315,24 @@ class AimPlanner:
         return out
 
     def _cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The search's cost of actions ``A`` and their predicted landing (n, 2)."""
+        """The search's cost of actions ``A`` and their predicted landing (n, 2): :meth:`_cost_numpy`'s floats, its
+        arithmetic after the networks compiled (:func:`ttrobot.strike._aim_kernel.search_cost`)."""
+        nf, na = len(self.features), len(ACTIONS)
+        A = np.ascontiguousarray(A, dtype=np.float64)
+        pri = self.prior(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A)
+        X = np.empty((len(A), nf + na + len(PRIOR_OUTPUTS)), dtype=np.float32)  # the networks' fast form (float32)
+        X[:, :nf] = ctx[:nf]
+        X[:, nf:nf + na] = A
+        X[:, nf + na:] = pri
+        outs = np.empty((len(self.model.members), len(A), len(AIM_OUTPUTS)), dtype=np.float32)
+        for i, m in enumerate(self.model.members):
+            outs[i] = m.fast(X)
+        kernel: Any = search_cost
+        return kernel(pri, outs, self.net.fast(X), A, float(target[0]), float(target[1]), self.center, self.half,
+                      self._z_net_min, _NET_COST, _SPREAD_COST, _TIE_COST_M2)
+
+    def _cost_numpy(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_cost` in numpy (the readable reference the compiled one is tested against)."""
         pred = self.predict(ctx, A)
         d = pred[:, :2] - target
         low = np.maximum(self._z_net_min - pred[:, 2], 0.0)
