@@ -104,6 +104,31 @@ def test_the_search_runs_the_networks_in_float32_within_micrometres(aim_cfg: Con
     assert float(np.max(np.abs(m_fast - m_ref))) < 2e-5 and float(np.max(np.abs(v_fast - v_ref))) < 1e-6
 
 
+def test_the_compiled_search_cost_is_the_numpy_one_bit_for_bit(aim_cfg: Config, aim_dir: Path) -> None:
+    """The search's cost (:meth:`AimPlanner._cost`: the prior's kernel, the networks in numpy, the rest compiled) gives
+    :meth:`AimPlanner._cost_numpy`'s floats exactly, over a three-member ensemble (its mean and variance in float32),
+    actions of the coarse set, refined ones and stage C's held orientation, and a target the net cost weighs on."""
+    from ttrobot.strike.aim import Ensemble, LandingMLP
+
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    rng = np.random.default_rng(5)
+    t = planner.model.members[0].t
+    planner.model = Ensemble([LandingMLP({k: v + (0.05 * rng.normal(size=v.shape) if k.startswith(("W", "b")) else 0.0)
+                                          for k, v in t.items()}) for _ in range(3)])
+    v0, ps = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22])
+    chk = planner._check(v0, ps, np.array([2.0, 0.8]))
+    assert not isinstance(chk, Refusal)
+    ctx, _ = chk
+    held = planner.coarse[:65].copy()
+    held[:, :2] = planner.coarse[3, :2]
+    for A in (planner.coarse, np.clip(planner.coarse[7] + planner.steps[0], planner.lo, planner.hi), held):
+        for target in (np.array([2.0, 0.8]), np.array([1.45, 0.1])):
+            (c, p), (c_ref, p_ref) = planner._cost(ctx, A, target), planner._cost_numpy(ctx, A, target)
+            assert np.all(np.isfinite(c_ref)) and np.ptp(c_ref) > 0.01
+            np.testing.assert_array_equal(c, c_ref)
+            np.testing.assert_array_equal(p, p_ref)
+
+
 def test_bad_input_is_refused_not_raised(aim_cfg: Config, aim_dir: Path) -> None:
     planner = AimPlanner.load(aim_dir, aim_cfg)
     v0, ps = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22])

@@ -44,6 +44,27 @@ def test_the_held_orientations_compiled_ik_is_ik_one(cfg: Config) -> None:
     assert 0 < none < 300  # both kinds were asked
 
 
+def test_the_c_librarys_trig_is_odd_and_even_to_the_bit() -> None:
+    """The compiled IK makes each of its elbow's and shoulder's angles once and takes the other branch's as their negative
+    (``_ik_row``): sin and atan2 odd, cos even, exactly, in the C library numba calls. A library where that fails would
+    change the prior's floats (the reference test would still hold them within ~1e-12); this says so first."""
+    import math
+
+    import numba
+
+    @numba.njit
+    def asymmetric(x: np.ndarray, y: np.ndarray) -> int:
+        bad = 0
+        for i in range(x.shape[0]):
+            bad += (math.sin(-x[i]) != -math.sin(x[i])) + (math.cos(-x[i]) != math.cos(x[i])) \
+                + (math.atan2(-y[i], x[i] - 1.5) != -math.atan2(y[i], x[i] - 1.5))
+        return bad
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.uniform(0.0, np.pi, 200_000), np.exp(rng.uniform(-30.0, 1.1, 50_000))])
+    assert asymmetric(x, rng.uniform(-2.0, 2.0, len(x))) == 0
+
+
 def test_the_prior_returns_a_ball_over_the_net_and_faster_swings_send_it_further(cfg: Config) -> None:
     pr = StrikePrior.from_config(cfg)
     v_in, p_s = np.array([-2.5, 0.0, 0.8]), np.array([cfg.strike_window.plane_x_m, 0.8, 0.25])
