@@ -288,6 +288,8 @@ class AimPlanner:
         self._mirror_y = mirror_y_m(cfg)
         self.prior = StrikePrior.from_config(cfg, tuple(card["prior"]["constants"]))
         self._flight: Any = None
+        self._x0 = float(np.mean(cfg.launcher.x_m))
+        """The launcher's x, where a flight without a first camera sample starts (made once: ~13 us of numpy a call)."""
         self._v_in_key: tuple[float, ...] | None = None
         self._v_in = np.zeros(3)
 
@@ -369,9 +371,8 @@ class AimPlanner:
                 from ttrobot.physics.shooting import FlightModel
 
                 self._flight = FlightModel.from_config(self.cfg)
-            x0 = float(np.mean(self.cfg.launcher.x_m))
-            self._v_in = incoming_velocity(self._flight, v0, p_s, None if p0 is None else np.asarray(p0, float).reshape(3), x0,
-                                           None if v_s is None else np.asarray(v_s, float))
+            self._v_in = incoming_velocity(self._flight, v0, p_s, None if p0 is None else np.asarray(p0, float).reshape(3),
+                                           self._x0, None if v_s is None else np.asarray(v_s, float))
             self._v_in_key = key
         return self._v_in
 
