@@ -11,6 +11,11 @@ Not bit for bit: numpy evaluates ``sin``, ``cos``, ``exp``, ``arctan2`` ... with
 on this CPU and its 3x3 matrix products through BLAS, numba with the C library's scalar ones; both are correctly
 rounded to within an ulp or two, and the outputs agree to ~1e-13 m (a test). The search's choices are the same
 (measured: the same evaluate JSON less timings, README "The decision ...").
+
+Work the answer does not need is skipped, never changed (the same floats as the exhaustive loop, bit for bit on the
+recorded searches of 120 episodes: README "The aim search, bit for bit cheaper"): the IK solves the wrist only of the
+arm branches that can still be the nearest (:func:`_ik_row`), a pose every row shares (stage C's) has its fixed part
+made once, and the contact's and the flight's Newton steps stop at a fixed point.
 """
 
 from __future__ import annotations
