@@ -31,7 +31,7 @@ from ttrobot.sim.arm import JointState
 from ttrobot.sim.camera import Camera, Sample
 from ttrobot.sim.launcher import Launcher
 from ttrobot.sim.throw import FlightTracker
-from ttrobot.sim.world import World
+from ttrobot.sim.world import BallState, World
 from ttrobot.strike.striker import (
     OFFSET_TRIES,
     OffsetRule,
@@ -110,7 +110,7 @@ class EpisodeRunner:
 
     def __init__(self, cfg: Config, world: World, seed: int, *, q_start_rad: np.ndarray,
                  target_pL_m: np.ndarray | None, after_landing_s: float = 0.0, ball: bool = True,
-                 launch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+                 launch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, start: BallState | None = None) -> None:
         assert world.arm is not None, "an episode needs the arm"
         self.cfg, self.world, self.seed = cfg, world, seed
         self.arm = world.arm
@@ -120,19 +120,24 @@ class EpisodeRunner:
         """False: no ball in play (the arm alone, e.g. the planners' executions): the ball is parked far above the
         scene, the camera takes no sample, and only the caller's ``stop`` rule of :func:`play` ends the run.
         ``launch``: the launcher's draw (p0, v0, w0) for ``seed`` when the caller has it already (the strike's
-        look-ahead drew it from the same stream): the launch stream is not drawn again."""
+        look-ahead drew it from the same stream): the launch stream is not drawn again.
+        ``start``: the strike data's harness only (never the robot's episode): the throw goes on from this state of the
+        same ball read at that step in another world (:meth:`World.place_ball`: the same physics, started later); the
+        camera's frames start there (the random striker reads none) and the flight's clock is still the launch's."""
         rng_launch, rng_camera, _ = episode_streams(seed)
         self.p0_m, self.v0_m_s, self.w0_rad_s = Launcher(cfg).sample(rng_launch) if launch is None else launch
         self.camera = Camera(cfg.camera, rng_camera)
         self.arm.reset(np.asarray(q_start_rad, float))
-        if ball:
+        if start is not None:
+            world.place_ball(start)
+        elif ball:
             world.launch_ball(self.p0_m, self.v0_m_s, self.w0_rad_s)
         else:
             world.park_ball()
         self.camera.start(world.t)
         if ball:
             self.camera.observe(world.t, world.ball_truth()[0], world.dt)
-        self.tracker = FlightTracker(cfg, world.t)
+        self.tracker = FlightTracker(cfg, 0.0)  # (the launch's clock: t = 0 there)
         self.tracker.update(world)
         self.half_m = cfg.table.length_m / 2
         self.contact: Any = None
@@ -390,6 +395,33 @@ class _Lookahead(NamedTuple):
     samples: list[Sample]
     truth: StrikePoint | None
     w0: np.ndarray
+    flight: _BallFlight | None = None
+    """The ball-only world's flight of this throw (the strike's late start, :func:`_late_start`); None: the look-ahead
+    flew in the arm world (the strike throws the ball from the launch)."""
+
+
+class _BallFlight:
+    """The look-ahead's throw in the ball-only world, kept for the strike's late start: the ball's state
+    (:meth:`World.ball_state`) at every step so far, flown on in that world when a later step is asked."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.states = [world.ball_state()]
+
+    def record(self) -> None:
+        """After each step of the look-ahead."""
+        self.states.append(self.world.ball_state())
+
+    def state_at(self, k: int) -> BallState:
+        """The state at step ``k``, the flight flown on to it if it stopped before (cheap: no arm, no camera)."""
+        if k >= len(self.states):
+            w = self.world
+            if w.ball_state() != self.states[-1]:
+                raise RuntimeError("the ball-only world has flown another throw since this look-ahead")
+            while k >= len(self.states):
+                w.step()
+                self.states.append(w.ball_state())
+        return self.states[k]
 
 
 def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool,
@@ -460,8 +492,6 @@ def _ball_world(cfg: Config) -> tuple[World, tuple[float, ...]]:
     """This process's ball-only world for ``cfg`` and the box (x_lo, y_lo, z_lo, x_hi, y_hi, z_hi; m) the ball's
     centre must keep out of: the parked arm's links' bounds over :data:`_PARKED_HOLD_S` of HoldPose in a world of
     its own, grown by the ball's radius and :data:`PARKED_CLEARANCE_M`."""
-    import pybullet as pb
-
     from ttrobot.sim.throw import park_configuration
 
     key = cfg.hash()
@@ -474,12 +504,9 @@ def _ball_world(cfg: Config) -> tuple[World, tuple[float, ...]]:
             assert arm_world.arm is not None
             park = park_configuration()
             runner = EpisodeRunner(cfg, arm_world, 0, q_start_rad=park, target_pL_m=None, ball=False)
-            body, c = arm_world.body_ids.arm, arm_world.client
-            n_links = pb.getNumJoints(body, physicsClientId=c)
 
             def bounds(r: EpisodeRunner) -> bool:
-                for link in range(-1, n_links):
-                    a, b = pb.getAABB(body, link, physicsClientId=c)
+                for a, b in _link_boxes(arm_world):
                     for i in range(3):
                         lo[i], hi[i] = min(lo[i], a[i]), max(hi[i], b[i])
                 return r.world.t >= _PARKED_HOLD_S
@@ -489,6 +516,14 @@ def _ball_world(cfg: Config) -> tuple[World, tuple[float, ...]]:
         m = cfg.ball.radius_m + PARKED_CLEARANCE_M
         _BALL_WORLDS[key] = (World(cfg, with_arm=False), tuple([x - m for x in lo] + [x + m for x in hi]))
     return _BALL_WORLDS[key]
+
+
+def _link_boxes(world: World) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+    """The arm's links' bounds (lower, upper corner; m) in ``world`` now, as Bullet's broadphase has them."""
+    import pybullet as pb
+
+    body, c = world.body_ids.arm, world.client
+    return [pb.getAABB(body, link, physicsClientId=c) for link in range(-1, pb.getNumJoints(body, physicsClientId=c))]
 
 
 def _look_ahead_ball_only(cfg: Config, arm_world: World, seed: int, need_truth: bool,
@@ -517,6 +552,7 @@ def _look_ahead_ball_only(cfg: Config, arm_world: World, seed: int, need_truth: 
     tracker = FlightTracker(cfg, world.t)
     done = tracker.update(world)
     stop = _LookAheadStop(need_truth, until)
+    flight = _BallFlight(world)
     while True:
         p = world.ball_truth_floats()[0]
         if x0 <= p[0] <= x1 and y0 <= p[1] <= y1 and z0 <= p[2] <= z1:
@@ -524,11 +560,12 @@ def _look_ahead_ball_only(cfg: Config, arm_world: World, seed: int, need_truth: 
         if stop(camera.delivered(world.t), tracker, done):
             break
         world.step()
+        flight.record()
         camera.observe(world.t, world.ball_truth_floats()[0], world.dt)
         done = tracker.update(world)
     c = tracker.crossing
     truth = None if c is None else StrikePoint(np.asarray(c.p_m, float), float(c.t_s))
-    return _Lookahead(p0, v0, list(camera.delivered(world.t)), truth, w0)
+    return _Lookahead(p0, v0, list(camera.delivered(world.t)), truth, w0, flight)
 
 
 def strike_episode(
@@ -635,8 +672,50 @@ def strike_episode(
     out.omega_cmd_rad_s = sched.omega_rad_s  # type: ignore[union-attr]
     out.omega_limited = sched.limited  # type: ignore[union-attr]
     out.status = "ok"
-    _run_strike(cfg, world, seed, ctrl, q_ready, out, record_trace, (look.p0, look.v0, look.w0))
+    start = None if record_trace else _late_start(cfg, world, look.flight, q_ready, sched.t_trigger_s)  # type: ignore[union-attr]
+    _run_strike(cfg, world, seed, ctrl, q_ready, out, record_trace, (look.p0, look.v0, look.w0), start)
     return out
+
+
+LATE_START_SETTLE_S = 0.01
+"""How long before the swing's trigger the strike's late start sets the arm at ``q_ready`` (at rest) and places the
+ball (:func:`_late_start`): the hold's settling before the swing. Measured (``benchmarks/check_late_start.py``)."""
+
+
+ARM_CLEARANCE_M = 0.005
+"""How far (beyond the ball's radius) the ball keeps from the bounds of each of the arm's links at ``q_ready`` up to
+the late start (ten times Bullet's contact distance, ``contactBreakingThreshold``: nearer, a contact point could
+form); a ball that comes nearer is thrown from the launch."""
+
+
+def _late_start(cfg: Config, world: World, flight: _BallFlight | None, q_ready: np.ndarray,
+                t_trigger_s: float) -> BallState | None:
+    """Where the strike's arm-world throw starts: the ball-only flight's state at the last control tick at least
+    :data:`LATE_START_SETTLE_S` before the trigger at which the ball is in free flight (no contact open); None: the
+    throw is played from the launch (no ball-only flight: a spinning ball or one near the parked arm; no such step
+    after the launch; or the ball comes near the arm's links at ``q_ready`` by then, where the held arm could meet it).
+
+    Before that step the arm only holds ``q_ready`` while the ball flies: the ball's steps are the same floats in the
+    ball-only world as in the arm world (the arm never touches it), so they are flown there, where they are cheap.
+    """
+    if flight is None:
+        return None
+    every = control_steps(cfg)
+    k = math.floor((t_trigger_s - LATE_START_SETTLE_S) * cfg.sim.physics_hz) // every * every
+    if k * world.dt > cfg.sim.max_episode_s:
+        return None
+    while k > 0 and not flight.state_at(k).free:
+        k -= every
+    if k <= 0:
+        return None
+    assert world.arm is not None
+    world.arm.reset(q_ready)
+    m = cfg.ball.radius_m + ARM_CLEARANCE_M
+    boxes = np.array([(*a, *b) for a, b in _link_boxes(world)])
+    lo, hi = boxes[:, :3] - m, boxes[:, 3:] + m
+    p = np.array([st.p_m for st in flight.states[:k + 1]])
+    near = np.all((p[:, None, :] >= lo[None]) & (p[:, None, :] <= hi[None]), axis=2)
+    return None if near.any() else flight.states[k]
 
 
 _FLIGHTS: dict[str, Any] = {}
@@ -724,10 +803,10 @@ class _StrikeWatch:
 
 
 def _run_strike(cfg: Config, world: World, seed: int, ctrl: Any, q_ready: np.ndarray, out: StrikeOutcome,
-                record_trace: bool, launch: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+                record_trace: bool, launch: tuple[np.ndarray, np.ndarray, np.ndarray], start: BallState | None) -> None:
     """Throw ``seed`` again through the episode runner (the look-ahead's ``launch``), the arm set up at ``q_ready``,
-    the striker playing."""
-    runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_ready, target_pL_m=None, launch=launch)
+    the striker playing: from the launch, or from the ball's state ``start`` (:func:`_late_start`)."""
+    runner = EpisodeRunner(cfg, world, seed, q_start_rad=q_ready, target_pL_m=None, launch=launch, start=start)
     striker = Striker(ctrl)
     watch = _StrikeWatch(cfg, runner, striker, out, record_trace)
     play(runner, striker, q_ready, stop=watch)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 import pybullet as pb
@@ -72,6 +73,23 @@ _BallFloats = tuple[tuple[float, float, float], tuple[float, float, float], tupl
 """The ball's centre (m), velocity (m/s) and spin (rad/s), world frame, as floats."""
 
 
+class BallState(NamedTuple):
+    """The ball as Bullet keeps it at one step of a throw, with the world's clock there (:meth:`World.ball_state`):
+    what :meth:`World.place_ball` needs for the ball's next steps to be the same floats as in the world it was read in."""
+
+    step_count: int
+    p_m: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+    """Bullet's quaternion (x, y, z, w)."""
+    v_stored_m_s: tuple[float, float, float]
+    """Bullet's stored velocity: the leapfrog's, half a step back (see the module docstring)."""
+    w_stored_rad_s: tuple[float, float, float]
+    prev: _BallFloats | None
+    """The world's reading of the step before (the table contact's refinement and the spin before a contact read it)."""
+    free: bool
+    """No contact of the ball is open at this step (only such a state can be placed: Bullet's contact manifold is not)."""
+
+
 def _triple(x: np.ndarray | tuple[float, float, float]) -> tuple[float, float, float]:
     return (float(x[0]), float(x[1]), float(x[2]))
 
@@ -112,6 +130,8 @@ class World:
         self._b = _Bodies()
         self._build(with_arm)
         self._now: _BallFloats = ((0.0,) * 3, (0.0,) * 3, (0.0,) * 3)
+        self._raw: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]] = ((), (), (), ())
+        """Bullet's own ball state now: position, orientation, stored velocity and spin (:meth:`ball_state`)."""
         """The ball's position, velocity and spin now, as floats (what every step needs; arrays only when asked)."""
         self._now_arrays: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None
         self._prev: _BallFloats | None = None
@@ -230,6 +250,34 @@ class World:
         self._prev = None
         self._read_ball()
 
+    def ball_state(self) -> BallState:
+        """The ball's state now as Bullet keeps it, with the clock (for :meth:`place_ball`; the data harness's late start)."""
+        pos, orn, vel, ang = self._raw
+        return BallState(self.step_count, pos, orn, vel, ang, self._prev, not self._open_ball)  # type: ignore[arg-type]
+
+    def place_ball(self, state: BallState) -> None:
+        """Go on with a throw read in another world of this config (:meth:`ball_state`): the ball set to Bullet's state
+        there (position, orientation, stored velocity and spin), the clock at its step; a new episode starts as
+        :meth:`launch_ball` starts one (the contact and limit records cleared).
+
+        For the strike data's harness only (the throw is the same physics, started later): with no force on the ball
+        that reads its orientation (the paper's air, no spin decay) and no contact open, its next steps are the same
+        floats as they are in the world the state was read in (``tests/test_episode_lookahead.py``).
+        """
+        if not state.free:
+            raise ValueError("a ball in contact cannot be placed (Bullet's contact manifold is not part of the state)")
+        self.step_count = state.step_count
+        self.contacts = []
+        self._open_ball = {}
+        if self.arm is not None:
+            self.arm.clear_records()
+        c, ball = self.client, self._b.ball
+        pb.resetBasePositionAndOrientation(ball, list(state.p_m), list(state.orientation), physicsClientId=c)
+        pb.resetBaseVelocity(ball, list(state.v_stored_m_s), list(state.w_stored_rad_s), physicsClientId=c)
+        self._touching = {k for k in self._touching if not k[0].startswith("ball")}
+        self._prev = state.prev
+        self._read_ball()
+
     def park_ball(self) -> None:
         """No ball in play: the ball is set at rest high above the scene (it falls freely, far from every body),
         and a new episode starts as :meth:`launch_ball` starts one (clock at 0, records cleared).
@@ -277,8 +325,9 @@ class World:
     def _read_ball(self) -> None:
         ball, c = self._b.ball, self.client
         # (the per-step calls take the client positionally: the keywords' parsing costs ~0.2 µs a call)
-        pos = pb.getBasePositionAndOrientation(ball, c)[0]
+        pos, orn = pb.getBasePositionAndOrientation(ball, c)
         vel, ang = pb.getBaseVelocity(ball, c)
+        self._raw = (pos, orn, vel, ang)
         if self._paper_air:
             # the paper's law in floats, the same operations in the same order as the arrays' below (bit for bit):
             # a = -k v, a_z -= g; v + (dt / 2) a. Three-element numpy ops cost more than the step's physics.
