@@ -596,6 +596,14 @@ def strike_episode(
 
     The loop, step by step, is the control loop of the agent's stage D: read the encoders,
     ask :class:`~ttrobot.control.hitting.HittingController` for torques, command them, step.
+
+    This is the strike data's harness, not the robot's episode (the robot never plays it; the arm is set up at
+    ``q_ready``). The throw is the same physics, started later: the look-ahead flies the ball in a ball-only world on
+    to :data:`LATE_START_SETTLE_S` before the swing's trigger, and the arm world takes the throw up from there (the
+    ball placed at that step's state, Bullet's own, the clock at that step, the arm set at ``q_ready`` at rest) rather
+    than flying it again from the launch with the arm holding still; the ball's steps to the paddle are the same floats
+    (``tests/test_episode_lookahead.py``). The throw is played from the launch where that cannot hold
+    (:func:`_late_start`: a spinning ball, a ball near the parked or the waiting arm) and with ``record_trace``.
     """
     from ttrobot.control.hitting import HittingController
     from ttrobot.planning.contact_ready import ContactReadyPlanner
@@ -678,8 +686,11 @@ def strike_episode(
 
 
 LATE_START_SETTLE_S = 0.01
-"""How long before the swing's trigger the strike's late start sets the arm at ``q_ready`` (at rest) and places the
-ball (:func:`_late_start`): the hold's settling before the swing. Measured (``benchmarks/check_late_start.py``)."""
+"""How long (at least) before the swing's trigger the strike's late start sets the arm at ``q_ready`` at rest and
+places the ball (:func:`_late_start`): five control ticks of the hold before the swing. Measured
+(``benchmarks/check_late_start.py``, 2 x 40 strikes, seed 7): the arm set at rest at ``q_ready`` stays there to the
+float (|q - q_ready| <= 2e-17 rad at the trigger after the whole flight's hold), so every settle tried (2.1 to 40 ms)
+gives the full hold's reading at the trigger to 8e-16 rad/s and its landings to 1e-11 mm; a longer settle only costs."""
 
 
 ARM_CLEARANCE_M = 0.005
