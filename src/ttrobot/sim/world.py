@@ -130,9 +130,9 @@ class World:
         self._b = _Bodies()
         self._build(with_arm)
         self._now: _BallFloats = ((0.0,) * 3, (0.0,) * 3, (0.0,) * 3)
+        """The ball's position, velocity and spin now, as floats (what every step needs; arrays only when asked)."""
         self._raw: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]] = ((), (), (), ())
         """Bullet's own ball state now: position, orientation, stored velocity and spin (:meth:`ball_state`)."""
-        """The ball's position, velocity and spin now, as floats (what every step needs; arrays only when asked)."""
         self._now_arrays: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None
         self._prev: _BallFloats | None = None
         """The same at the step before (None right after a launch)."""
