@@ -260,9 +260,10 @@ class World:
         there (position, orientation, stored velocity and spin), the clock at its step; a new episode starts as
         :meth:`launch_ball` starts one (the contact and limit records cleared).
 
-        For the strike data's harness only (the throw is the same physics, started later): with no force on the ball
-        that reads its orientation (the paper's air, no spin decay) and no contact open, its next steps are the same
-        floats as they are in the world the state was read in (``tests/test_episode_lookahead.py``).
+        For the strike data's harness only (the throw is the same physics, started later): in the paper's air (no
+        spin decay, no lift) and with no contact open, its next steps are the same floats as they are in the world the
+        state was read in (``tests/test_episode_lookahead.py``); a spinning ball in lab.toml's air may be an ulp off
+        (measured: 3 of 20 throws 1e-16 m off 100 steps on, a used world's past, see ``episode._look_ahead_ball_only``).
         """
         if not state.free:
             raise ValueError("a ball in contact cannot be placed (Bullet's contact manifold is not part of the state)")
