@@ -147,6 +147,7 @@ class EpisodeRunner:
         self._r = cfg.ball.radius_m
         self._x_net_front = cfg.table.length_m / 2 - cfg.ball.radius_m - cfg.net.thickness_m / 2
         self._prev_ball = world.ball_truth_floats()[0]
+        self._frame_slack = 1e-9 * world.dt
         self.done = False
         self._t_stop: float | None = None
         self._n_seen = 0
@@ -166,8 +167,10 @@ class EpisodeRunner:
         if not self.ball:
             return
         p_ball = w.ball_truth_floats()[0]
-        t = w.t
-        self.camera.observe(t, p_ball, w.dt)
+        t = w.step_count * w.dt  # (w.t)
+        camera = self.camera
+        if t + self._frame_slack >= camera.next_frame_s:  # (Camera.observe's own test: most steps take no frame)
+            camera.observe(t, p_ball, w.dt)
         flight_over = self.tracker.update(w)
         if len(w.contacts) > self._n_seen:  # (most steps start no contact)
             for e in w.contacts[self._n_seen:]:

@@ -40,6 +40,8 @@ POSITION_TOLERANCE_RAD = 0.01
 SAFETY_NET_FACTOR = 1.25
 _ZEROS6 = [0.0] * 6
 _ONES6 = [1.0] * 6
+_KP_DEFAULT = [0.1] * 6
+_VELOCITY_CONTROL = pb.VELOCITY_CONTROL
 
 
 @dataclass(frozen=True)
@@ -95,6 +97,10 @@ class ArmHandle:
         self._watch = [(min(c, v), lo, hi, tau) for c, (v, lo, hi, tau) in zip(self._clamp_l, self._bad)]
         """``_bad`` with, for the speed, the lower of the clamp's and the violation's thresholds: a step of no joint
         past any of these needs neither the clamp nor a record."""
+        self._bars: tuple[tuple[float, float, float, float, float, float], ...] = ()
+        """Per joint, ``(v, -v, q_lo, q_hi, tau, -tau)``: ``_watch``'s speed and torque each lowered to the peak so far
+        (:meth:`_set_bars`). A step of every joint within them sets no new peak and needs neither the clamp nor a
+        record: :meth:`after_step` looks no further."""
         self.clamps = 0
         """How many times a drive's speed clamp took over since the records were cleared."""
         self.violations: list[LimitViolation] = []
@@ -112,6 +118,7 @@ class ArmHandle:
         self._hold_q = np.zeros(6)
         self._peak_tau = [0.0] * 6
         self._peak_v = [0.0] * 6
+        self._set_bars()
         # Bullet's maxJointVelocity is one number for the whole body (the last call wins), so it can
         # not hold six different limits: it is only a safety net above the fastest motor, and the
         # per-joint limits are kept by each joint's drive (its velocity motor, see command_torques).
@@ -128,6 +135,14 @@ class ArmHandle:
         self.clamps = 0
         self._peak_tau = [0.0] * 6
         self._peak_v = [0.0] * 6
+        self._set_bars()
+
+    def _set_bars(self) -> None:
+        bars = []
+        for (v_watch, q_lo, q_hi, tau_bad), pv, pt in zip(self._watch, self._peak_v, self._peak_tau):
+            v, tau = min(pv, v_watch), min(pt, tau_bad)
+            bars.append((v, -v, q_lo, q_hi, tau, -tau))
+        self._bars = tuple(bars)
 
     @property
     def applied_torque(self) -> np.ndarray:
@@ -160,8 +175,8 @@ class ArmHandle:
             s0, s1, s2, s3, s4, s5 = self._js
             q_a = np.array((s0[0], s1[0], s2[0], s3[0], s4[0], s5[0]))
             qd_a = np.array((s0[1], s1[1], s2[1], s3[1], s4[1], s5[1]))
-            q_a.flags.writeable = False
-            qd_a.flags.writeable = False
+            q_a.setflags(write=False)  # (half the time of flags.writeable = False)
+            qd_a.setflags(write=False)
             self._state = JointState(q_a, qd_a)
         return self._state
 
@@ -210,30 +225,53 @@ class ArmHandle:
         the joint's velocity motor with the target ``sign(tau) v_max`` and the force limit ``|tau|``.
         """
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
-            tl = _ZEROS6  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
-        else:
-            tl = tau.tolist()
         self._mode = "torque"
-        on, target, force = [], [], []
-        # in floats, one pass: the clip to the peaks (on finite floats np.minimum(np.maximum(tau, -peak), peak)), the
-        # drive's target sign(tau) v_max and its force limit |tau|; a zero torque is an idle drive
-        for x, lo, hi, v in zip(tl, self._neg_max_torque_l, self._max_torque_l, self._max_velocity_l):
-            if x > 0.0:
-                force.append(hi if x > hi else x)
-                target.append(v)
-                on.append(1.0)
-            elif x < 0.0:
-                force.append(-lo if x < lo else -x)
-                target.append(-v)
-                on.append(1.0)
-            else:
-                force.append(0.0)
-                target.append(0.0)
-                on.append(0.0)
+        got = self._drives(tau.tolist()) if tau.shape == (6,) else None
+        if got is None:  # past a peak or not a number: the whole command checked
+            if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
+                tau = np.zeros(6)  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
+            got = self._drives(tau.tolist(), clip=True)
+            assert got is not None
+        on, target, force = got
         self._on = on
-        pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL, targetVelocities=target,
-                                     forces=force, physicsClientId=self._c)
+        # (all arguments positionally, the client too: the position targets (Bullet reads but does not use them in
+        # velocity mode) and the gains at Bullet's own defaults, 0.1 and 1.0 (its velocity motor uses the 1.0))
+        pb.setJointMotorControlArray(self.body, self.joint_ids, _VELOCITY_CONTROL, target, target, force, _KP_DEFAULT,
+                                     _ONES6, self._c)
+
+    def _drives(self, tl: list[float], clip: bool = False) -> tuple[list[float], list[float], list[float]] | None:
+        """The drives' ``(on, target, force)`` for the torques ``tl`` in floats, one pass: the clip to the peaks (on
+        finite floats np.minimum(np.maximum(tau, -peak), peak)), the drive's target sign(tau) v_max and its force limit
+        |tau|; a zero torque is an idle drive. Unless ``clip``, None when a torque is past its peak or NaN."""
+        on: list[float] = []
+        target: list[float] = []
+        force: list[float] = []
+        add_on, add_target, add_force = on.append, target.append, force.append
+        for x, hi, v in zip(tl, self._max_torque_l, self._max_velocity_l):
+            if x > 0.0:
+                if x > hi:
+                    if not clip:
+                        return None
+                    x = hi
+                add_force(x)
+                add_target(v)
+                add_on(1.0)
+            elif x < 0.0:
+                x = -x
+                if x > hi:
+                    if not clip:
+                        return None
+                    x = hi
+                add_force(x)
+                add_target(-v)
+                add_on(1.0)
+            elif x == 0.0:
+                add_force(0.0)
+                add_target(0.0)
+                add_on(0.0)
+            else:
+                return None  # NaN (only before the check: it makes the command zero)
+        return on, target, force
 
     def hold(self, q: np.ndarray) -> None:
         """Hold ``q`` with the drives' own position loop, within their peak torque."""
@@ -264,6 +302,7 @@ class ArmHandle:
         c = self._c
         ql = q.tolist()
         # the rows joined into one tuple: the same 36 floats as np.array(rows), in 60% of its time
+        # (the client by keyword: both calls take a ``flags`` argument before it)
         r0, r1, r2, r3, r4, r5 = pb.calculateMassMatrix(self.body, ql, physicsClientId=c)
         M = np.array(r0 + r1 + r2 + r3 + r4 + r5).reshape(6, 6)
         bias = np.array(pb.calculateInverseDynamics(self.body, ql, qd.tolist(), _ZEROS6, physicsClientId=c))
@@ -274,16 +313,26 @@ class ArmHandle:
     def after_step(self) -> None:
         """After a physics step: read the encoders (for the next control tick), record peaks and limit violations.
 
-        In Python floats on Bullet's own tuples (six joints: cheaper than making arrays every step), each joint tested
-        once against the lowest of its thresholds (its speed clamp's and its limits'); only a step past one of them
-        goes through the joints again (:meth:`_check`). The arrays of :meth:`state` are made only when asked.
+        In Python floats on Bullet's own tuples (six joints: cheaper than making arrays every step), each joint's
+        angle, speed and torque tested once against its :attr:`_bars` (its thresholds, the speed's and the torque's
+        lowered to their peaks so far); only a step past one of them records peaks (:meth:`_past_bar`, ~1 step in 5 of
+        an agent's episode, 1 in 30 of a hold) and, past a threshold, goes through the joints again (:meth:`_check`).
+        The arrays of :meth:`state` are made only when asked.
         """
         js = self._js = pb.getJointStates(self.body, self.joint_ids, self._c)  # (the client positionally: see World.step)
         self._state = None
         on = self._on_step = self._on
+        # Bullet skips a motor of force limit 0 and reports its last torque: an idle drive gave none
+        for (q, v, _, tau), o, (v_hi, v_lo, q_lo, q_hi, tau_hi, tau_lo) in zip(js, on, self._bars):
+            if v > v_hi or v < v_lo or q < q_lo or q > q_hi or (o and (tau > tau_hi or tau < tau_lo)):
+                self._past_bar(js, on)  # (most steps no joint is: no new peak, nothing past a threshold)
+                return
+
+    def _past_bar(self, js: tuple[tuple[float, float, tuple[float, ...], float], ...], on: list[float]) -> None:
+        """A step with a joint past one of its :attr:`_bars`: the peaks recorded, and a joint past a threshold
+        checked (:meth:`_check`)."""
         peak_tau, peak_v, past = self._peak_tau, self._peak_v, False
         i = 0
-        # Bullet skips a motor of force limit 0 and reports its last torque: an idle drive gave none
         for s, o, (v_watch, q_lo, q_hi, tau_bad) in zip(js, on, self._watch):
             q, a_v = s[0], abs(s[1])
             a_tau = abs(s[3]) if o else 0.0
@@ -294,6 +343,7 @@ class ArmHandle:
             if a_v > v_watch or q < q_lo or q > q_hi or a_tau > tau_bad:
                 past = True
             i += 1
+        self._set_bars()
         if past:
             self._check(js, on)
 

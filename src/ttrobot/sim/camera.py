@@ -72,25 +72,32 @@ class Camera:
         self._period = 1.0 / cfg.rate_hz
         self._t0 = 0.0
         self._next_k = 0
+        self.next_frame_s = 0.0
+        """When the next frame falls due (``t0 + k / rate``): :meth:`observe` at an earlier time takes none, so a
+        caller may skip the call (the physics steps between frames)."""
         self._taken: list[Sample] = []
         self._n_delivered = 0
         self._t_asked = -np.inf
+        self._view = Delivered(self._taken, 0)
+        """The last view :meth:`delivered` gave (the same samples: given again while no new one is delivered)."""
 
     def start(self, t0: float) -> None:
         """Start the frame clock at ``t0`` (the launch)."""
         self._t0 = t0
         self._next_k = 0
+        self.next_frame_s = self._t0 + self._next_k * self._period
         self._taken = []
         self._n_delivered = 0
         self._t_asked = -np.inf
+        self._view = Delivered(self._taken, 0)
 
     def observe(self, t: float, p_true: np.ndarray | tuple[float, float, float], step_dt: float) -> None:
         """Offer the world's state at time ``t``; the camera takes a frame when one is due."""
-        due = self._t0 + self._next_k * self._period
-        if t + 1e-9 * step_dt < due:
+        if t + 1e-9 * step_dt < self.next_frame_s:
             return
         # a frame falls due at most once per step: the camera is slower than the physics
         self._next_k += 1
+        self.next_frame_s = self._t0 + self._next_k * self._period
         if self.cfg.drop_probability > 0.0 and self._rng.random() < self.cfg.drop_probability:
             return
         p = np.array(p_true, dtype=float)
@@ -121,7 +128,10 @@ class Camera:
         while n < len(taken) and taken[n].t_s + lat <= t_now + 1e-12:
             n += 1
         self._n_delivered = n
-        return Delivered(taken, n)
+        view = self._view
+        if view._n != n or view._samples is not taken:
+            view = self._view = Delivered(taken, n)
+        return view
 
     @property
     def all_samples(self) -> list[Sample]:

@@ -62,6 +62,10 @@ def _contact_json(e: ContactEvent) -> dict[str, Any]:
     return d
 
 
+_NEAR_REST = 0.051
+"""m/s: a ball with a velocity component past this is not at rest (its speed is at least that, > 0.05)."""
+
+
 class FlightTracker:
     """Watches the ground-truth ball each step for the plane crossing and the end of the flight."""
 
@@ -108,7 +112,10 @@ class FlightTracker:
         if p[2] < self._z_floor:
             self.end, self.end_reason = TimedPoint(t, A(p), A(v)), "below_floor"
             return True
-        if p[2] < self._z_rest and float(np.linalg.norm(A(v))) < 0.05:
+        # (the speed only when no component is past 0.051 m/s, which alone makes it >= 0.05: a falling ball's steps
+        # below the table's plane do not make arrays)
+        if p[2] < self._z_rest and -_NEAR_REST < v[0] < _NEAR_REST and -_NEAR_REST < v[1] < _NEAR_REST \
+                and -_NEAR_REST < v[2] < _NEAR_REST and float(np.linalg.norm(A(v))) < 0.05:
             self.end, self.end_reason = TimedPoint(t, A(p), A(v)), "at_rest"
             return True
         if t >= self._t_max:

@@ -64,6 +64,8 @@ class _Bodies:
     names: dict[int, str] = field(default_factory=dict)
 
 
+_WORLD_FRAME = pb.WORLD_FRAME
+
 PARKED_BALL_Z_M = 1000.0
 """Where :meth:`World.park_ball` puts the ball: in 10 s of free fall it drops 0.5 km, still far above the scene."""
 
@@ -105,12 +107,16 @@ class World:
         """The paper's air (linear drag, no spin decay): the per-step force and the half kick in floats."""
         self._kf = -(a.k_lin_1_s * self._mass)
         self._kick = (0.5 * self.dt, -a.k_lin_1_s, a.g_m_s2)
+        self._linear = a.linear_only
+        self._spin_decay = bool(a.k_spin_1_s)
+        """The air's law as two flags, read every step (``BallAero.linear_only`` is a property)."""
         self.step_count = 0
         self.contacts: list[ContactEvent] = []
         self._touching: set[tuple[str, int]] = set()
         self._open_ball: dict[str, int] = {}  # ball contact kind -> its index in self.contacts
         self._b = _Bodies()
         self._build(with_arm)
+        self._ball_id = self._b.ball
         self._now: _BallFloats = ((0.0,) * 3, (0.0,) * 3, (0.0,) * 3)
         """The ball's position, velocity and spin now, as floats (what every step needs; arrays only when asked)."""
         self._now_arrays: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None
@@ -308,27 +314,35 @@ class World:
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
         """Advance one physics step: drag on the ball, the drives on their standing commands, then contacts."""
-        c, b = self.client, self._b
+        c, ball = self.client, self._ball_id
         now = self._prev = self._now
         # leapfrog: the kick from v(t - dt/2) to v(t + dt/2) uses the air's force at the step time t
-        p_now, v_now = now[0], now[1]
-        if self._aero.linear_only:  # -(c_air / m * m) v, in floats as BallAero.force_n computes it (bit for bit)
-            kf = self._kf
-            force = [kf * v_now[0], kf * v_now[1], kf * v_now[2]]
+        if self._linear:  # -(c_air / m * m) v, in floats as BallAero.force_n computes it (bit for bit)
+            kf, v_now = self._kf, now[1]
+            pb.applyExternalForce(ball, -1, (kf * v_now[0], kf * v_now[1], kf * v_now[2]), now[0], _WORLD_FRAME, c)
         else:
             (_, v), w = self._arrays()
-            force = self._aero.force_n(v, w, self._mass).tolist()
-        pb.applyExternalForce(b.ball, -1, force, p_now, pb.WORLD_FRAME, c)
-        if self._aero.k_spin_1_s:
+            pb.applyExternalForce(ball, -1, self._aero.force_n(v, w, self._mass).tolist(), now[0], _WORLD_FRAME, c)
+        if self._spin_decay:
             torque = self._inertia * self._aero.spin_rate(self._spin_now)
-            pb.applyExternalTorque(b.ball, -1, torque.tolist(), pb.WORLD_FRAME, physicsClientId=c)
+            pb.applyExternalTorque(ball, -1, torque.tolist(), _WORLD_FRAME, c)
         pb.stepSimulation(c)
         self.step_count += 1
-        self._read_ball()
-        if self._touching or self._open_ball or pb.getContactPoints(physicsClientId=c):
-            self._record_contacts()  # (most steps nothing touches anything, nor did at the last: no event starts or ends)
-        if self.arm is not None:
-            self.arm.after_step()
+        if self._paper_air:  # (_read_ball's first case, inline: the same floats)
+            pos = pb.getBasePositionAndOrientation(ball, c)[0]
+            (vx, vy, vz), ang = pb.getBaseVelocity(ball, c)
+            h, k, g = self._kick
+            self._now = (pos, (vx + h * (k * vx), vy + h * (k * vy), vz + h * (k * vz - g)), ang)
+            self._now_arrays = None
+        else:
+            self._read_ball()
+        # (getContactPoints' defaults positionally: any bodies, any links; most steps nothing touches anything, nor
+        # did at the last: no event starts or ends)
+        if self._touching or self._open_ball or pb.getContactPoints(-1, -1, -2, -2, c):
+            self._record_contacts()
+        arm = self.arm
+        if arm is not None:
+            arm.after_step()
 
     def _record_contacts(self) -> None:
         c, b = self.client, self._b
