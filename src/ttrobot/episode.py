@@ -155,7 +155,8 @@ class EpisodeRunner:
     def observe(self) -> tuple[float, Sequence[Sample], JointState]:
         """What the robot may see now: the time (s), the camera samples delivered by then, the joint encoders."""
         w = self.world
-        return w.t, self.camera.delivered(w.t), self.arm.state()
+        t = w.step_count * w.dt  # (w.t)
+        return t, self.camera.delivered(t), self.arm.state()
 
     def step(self, tau_n_m: np.ndarray | None) -> None:
         """Command the motors (clipped to their limits by the arm handle; None: the drives hold the standing

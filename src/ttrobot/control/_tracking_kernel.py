@@ -1,7 +1,7 @@
 """Our own: the computed-torque tracker's per-step arithmetic compiled with numba (the tracker runs every physics step).
 
 The same operations, in the same order, as :meth:`ttrobot.control.tracking.TrajectoryTracker.torque_numpy` (the
-readable reference; ``tests/control/test_tracking_kernel.py`` holds the two equal bit for bit): elementwise IEEE
+readable reference; ``tests/control/test_tracking.py`` holds the two equal bit for bit): elementwise IEEE
 arithmetic only. The model's product ``M(q) a + bias`` stays outside, in numpy (``ArmHandle.inverse_dynamics``),
 where its sums are made in BLAS's order. In numpy the law is ~15 calls on 6-vectors, most of its cost their overhead.
 """
@@ -13,14 +13,16 @@ import math
 import numba
 import numpy as np
 
-_EMPTY = np.zeros(0)
-
-
 @numba.njit(cache=True)
-def pd_acceleration(q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray, q: np.ndarray, qd: np.ndarray,
-                    kp: np.ndarray, kd: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
-    """``qdd_d + kd (qd_d - qd) + kp (q_d - q)`` (6,); an empty array when the reading (q, qd) is not finite
-    (``q @ q + qd @ qd`` overflows or is NaN)."""
+def pd_acceleration(out: np.ndarray, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray, q: np.ndarray,
+                    qd: np.ndarray, gains: np.ndarray) -> bool:  # pragma: no cover (compiled)
+    """``out <- qdd_d + kd (qd_d - qd) + kp (q_d - q)`` (6,) with ``gains = [kp, kd]`` (2, 6); False (``out``
+    untouched) when the reading (q, qd) is not finite (``q @ q + qd @ qd`` overflows or is NaN).
+
+    Into the caller's array, and the constants as one: a returned array costs its boxing (a call back into Python
+    each time) and each array argument ~0.1 us a call."""
+    kp = gains[0]
+    kd = gains[1]
     n = len(q)
     ss = 0.0
     for i in range(n):
@@ -29,26 +31,26 @@ def pd_acceleration(q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray, q: np.
     for i in range(n):
         sd += qd[i] * qd[i]
     if not math.isfinite(ss + sd):
-        return np.zeros(0)
-    a = np.empty(n)
+        return False
     for i in range(n):
-        a[i] = qdd_d[i] + kd[i] * (qd_d[i] - qd[i]) + kp[i] * (q_d[i] - q[i])
-    return a
+        out[i] = qdd_d[i] + kd[i] * (qd_d[i] - qd[i]) + kp[i] * (q_d[i] - q[i])
+    return True
 
 
 @numba.njit(cache=True)
-def finish_torque(tau_model: np.ndarray, friction: np.ndarray, qd: np.ndarray,
-                  tau_max: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
-    """``tau_model + friction qd`` clipped to ``±tau_max`` (6,); an empty array when it is not finite."""
-    n = len(tau_model)
-    tau = np.empty(n)
+def finish_torque(tau: np.ndarray, qd: np.ndarray, motors: np.ndarray) -> bool:  # pragma: no cover (compiled)
+    """In place: ``tau <- tau + friction qd`` clipped to ``±tau_max`` (6,) with ``motors = [friction, tau_max]``
+    (2, 6); False when the sum is not finite (``tau`` then holds it unclipped)."""
+    friction = motors[0]
+    tau_max = motors[1]
+    n = len(tau)
     for i in range(n):
-        tau[i] = tau_model[i] + friction[i] * qd[i]
+        tau[i] = tau[i] + friction[i] * qd[i]
     s = 0.0
     for i in range(n):
         s += tau[i] * tau[i]
     if not math.isfinite(s):
-        return np.zeros(0)
+        return False
     for i in range(n):
         lo = -tau_max[i]
         x = tau[i]
@@ -57,7 +59,7 @@ def finish_torque(tau_model: np.ndarray, friction: np.ndarray, qd: np.ndarray,
         if x > tau_max[i]:
             x = tau_max[i]
         tau[i] = x
-    return tau
+    return True
 
 
 _WARM = [False]
@@ -72,8 +74,9 @@ def warm_up() -> None:
     rw = np.zeros(6)
     ro = np.zeros(6)
     ro.flags.writeable = False
+    two = np.ones((2, 6))
     for qd_ in (rw, ro):
         for des in (rw, ro):
             for rates in (rw, ro):
-                pd_acceleration(des, rates, rates, qd_, qd_, rw, rw)
-        finish_torque(rw, rw, qd_, np.ones(6))
+                pd_acceleration(np.zeros(6), des, rates, rates, qd_, qd_, two)
+        finish_torque(np.zeros(6), qd_, two)

@@ -77,6 +77,14 @@ class TrajectoryTracker:
         self._saturated = np.zeros(6, bool)
         self._uses_integral = bool(np.any(self.ki > 0))
         self._neg_max_torque = -self.max_torque
+        self._gains = np.array([self.kp, self.kd])
+        self._motors = np.array([self.friction, self.max_torque])
+        self._a = np.zeros(6)
+        """The law's acceleration, made in place at each call (only read there: by the model's product)."""
+        """The compiled law's constants, (2, 6) each: ``[kp, kd]`` and ``[friction, max_torque]``."""
+        self._reading = getattr(getattr(inverse_dynamics, "__self__", None), "reading_dynamics", None)
+        """The arm's ``(q, qd) -> (M, bias) | None`` beside its ``inverse_dynamics`` (``ArmHandle``'s), else None: at an
+        encoders' reading the model is ``M @ qdd + bias`` (what ``ArmHandle.inverse_dynamics`` computes there)."""
         warm_up()
 
     @classmethod
@@ -108,15 +116,18 @@ class TrajectoryTracker:
         if q.shape != (6,) or qd.shape != (6,):
             return np.zeros(6)
         q_d, qd_d, qdd_d = self.trajectory.sample(t_s - self.t0_s)
-        a = pd_acceleration(q_d, qd_d, qdd_d, q, qd, self.kp, self.kd)
-        if a.shape != (6,):
+        a = self._a
+        if not pd_acceleration(a, q_d, qd_d, qdd_d, q, qd, self._gains):
             return np.zeros(6)  # a non-finite reading
         self._t_last = t_s
-        tau = np.asarray(self.inverse_dynamics(q, qd, a), float)
-        if tau.shape != (6,):
-            return np.zeros(6)
-        out = finish_torque(tau, self.friction, qd, self.max_torque)
-        return out if out.shape == (6,) else np.zeros(6)
+        md = None if self._reading is None else self._reading(q, qd)
+        if md is not None:
+            tau = md[0] @ a + md[1]  # (a new array: the law finishes in it)
+        else:
+            tau = np.array(self.inverse_dynamics(q, qd, a.copy()), float)  # (copies: the model's array stays its own)
+            if tau.shape != (6,):
+                return np.zeros(6)
+        return tau if finish_torque(tau, qd, self._motors) else np.zeros(6)
 
     def torque_numpy(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """:meth:`torque` in numpy, with the integral term (the reference the compiled law is tested against)."""

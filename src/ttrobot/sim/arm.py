@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pybullet as pb
@@ -44,8 +45,10 @@ _KP_DEFAULT = [0.1] * 6
 _VELOCITY_CONTROL = pb.VELOCITY_CONTROL
 
 
-@dataclass(frozen=True)
-class JointState:
+class JointState(NamedTuple):
+    """One reading of the joint encoders (a named tuple: made at every control tick, in 40% of a frozen dataclass's
+    time)."""
+
     q_rad: np.ndarray
     """Joint angles, shape (6,)."""
     qd_rad_s: np.ndarray
@@ -302,10 +305,10 @@ class ArmHandle:
         c = self._c
         ql = q.tolist()
         # the rows joined into one tuple: the same 36 floats as np.array(rows), in 60% of its time
-        # (the client by keyword: both calls take a ``flags`` argument before it)
-        r0, r1, r2, r3, r4, r5 = pb.calculateMassMatrix(self.body, ql, physicsClientId=c)
+        # (all arguments positionally, the client after both calls' ``flags``, at their default 0: see after_step)
+        r0, r1, r2, r3, r4, r5 = pb.calculateMassMatrix(self.body, ql, 0, c)
         M = np.array(r0 + r1 + r2 + r3 + r4 + r5).reshape(6, 6)
-        bias = np.array(pb.calculateInverseDynamics(self.body, ql, qd.tolist(), _ZEROS6, physicsClientId=c))
+        bias = np.array(pb.calculateInverseDynamics(self.body, ql, qd.tolist(), _ZEROS6, 0, c))
         if not (q.flags.writeable or qd.flags.writeable):  # only the encoders' read-only arrays are cached
             self._dyn_key, self._dyn = (q, qd), (M, bias)
         return M, bias
