@@ -13,6 +13,7 @@ import math
 import numba
 import numpy as np
 
+
 @numba.njit(cache=True)
 def pd_acceleration(out: np.ndarray, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray, q: np.ndarray,
                     qd: np.ndarray, gains: np.ndarray) -> bool:  # pragma: no cover (compiled)

@@ -20,6 +20,7 @@ nothing of the arm is computed in Python on the physics steps between.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -100,7 +101,7 @@ class ArmHandle:
         self._watch = [(min(c, v), lo, hi, tau) for c, (v, lo, hi, tau) in zip(self._clamp_l, self._bad)]
         """``_bad`` with, for the speed, the lower of the clamp's and the violation's thresholds: a step of no joint
         past any of these needs neither the clamp nor a record."""
-        self._bars: tuple[tuple[float, float, float, float, float, float], ...] = ()
+        self._bars: list[tuple[float, float, float, float, float, float]] = []
         """Per joint, ``(v, -v, q_lo, q_hi, tau, -tau)``: ``_watch``'s speed and torque each lowered to the peak so far
         (:meth:`_set_bars`). A step of every joint within them sets no new peak and needs neither the clamp nor a
         record: :meth:`after_step` looks no further."""
@@ -141,11 +142,13 @@ class ArmHandle:
         self._set_bars()
 
     def _set_bars(self) -> None:
-        bars = []
-        for (v_watch, q_lo, q_hi, tau_bad), pv, pt in zip(self._watch, self._peak_v, self._peak_tau):
-            v, tau = min(pv, v_watch), min(pt, tau_bad)
-            bars.append((v, -v, q_lo, q_hi, tau, -tau))
-        self._bars = tuple(bars)
+        self._bars = [self._bar(i) for i in range(6)]
+
+    def _bar(self, i: int) -> tuple[float, float, float, float, float, float]:
+        """Joint ``i``'s :attr:`_bars` at its peaks now."""
+        v_watch, q_lo, q_hi, tau_bad = self._watch[i]
+        v, tau = min(self._peak_v[i], v_watch), min(self._peak_tau[i], tau_bad)
+        return (v, -v, q_lo, q_hi, tau, -tau)
 
     @property
     def applied_torque(self) -> np.ndarray:
@@ -229,51 +232,42 @@ class ArmHandle:
         """
         tau = np.asarray(tau, dtype=float)
         self._mode = "torque"
-        got = self._drives(tau.tolist()) if tau.shape == (6,) else None
-        if got is None:  # past a peak or not a number: the whole command checked
-            if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
-                tau = np.zeros(6)  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
-            got = self._drives(tau.tolist(), clip=True)
-            assert got is not None
-        on, target, force = got
+        tl = tau.tolist() if tau.shape == (6,) else None
+        force: list[float] | None = None
+        if tl is not None and 0.0 not in tl:  # (the usual command, C loops: every drive on and within its peak)
+            force = list(map(abs, tl))
+            if all(map(operator.le, force, self._max_torque_l)):  # (NaN fails it)
+                on, target = _ONES6, list(map(math.copysign, self._max_velocity_l, tl))
+            else:
+                force = None
+        if force is None:  # an idle drive, one past its peak or not a number: the whole command checked
+            if tl is None or not math.isfinite(float(tau @ tau)):
+                tl = _ZEROS6  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
+            on, target, force = self._drives(tl)
         self._on = on
         # (all arguments positionally, the client too: the position targets (Bullet reads but does not use them in
         # velocity mode) and the gains at Bullet's own defaults, 0.1 and 1.0 (its velocity motor uses the 1.0))
         pb.setJointMotorControlArray(self.body, self.joint_ids, _VELOCITY_CONTROL, target, target, force, _KP_DEFAULT,
                                      _ONES6, self._c)
 
-    def _drives(self, tl: list[float], clip: bool = False) -> tuple[list[float], list[float], list[float]] | None:
-        """The drives' ``(on, target, force)`` for the torques ``tl`` in floats, one pass: the clip to the peaks (on
-        finite floats np.minimum(np.maximum(tau, -peak), peak)), the drive's target sign(tau) v_max and its force limit
-        |tau|; a zero torque is an idle drive. Unless ``clip``, None when a torque is past its peak or NaN."""
-        on: list[float] = []
-        target: list[float] = []
-        force: list[float] = []
-        add_on, add_target, add_force = on.append, target.append, force.append
-        for x, hi, v in zip(tl, self._max_torque_l, self._max_velocity_l):
+    def _drives(self, tl: list[float]) -> tuple[list[float], list[float], list[float]]:
+        """The drives' ``(on, target, force)`` for the finite torques ``tl``, in floats, one pass: the clip to the peaks
+        (np.minimum(np.maximum(tau, -peak), peak)), the drive's target sign(tau) v_max and its force limit |tau|; a zero
+        torque is an idle drive."""
+        on, target, force = [], [], []
+        for x, lo, hi, v in zip(tl, self._neg_max_torque_l, self._max_torque_l, self._max_velocity_l):
             if x > 0.0:
-                if x > hi:
-                    if not clip:
-                        return None
-                    x = hi
-                add_force(x)
-                add_target(v)
-                add_on(1.0)
+                force.append(hi if x > hi else x)
+                target.append(v)
+                on.append(1.0)
             elif x < 0.0:
-                x = -x
-                if x > hi:
-                    if not clip:
-                        return None
-                    x = hi
-                add_force(x)
-                add_target(-v)
-                add_on(1.0)
-            elif x == 0.0:
-                add_force(0.0)
-                add_target(0.0)
-                add_on(0.0)
+                force.append(-lo if x < lo else -x)
+                target.append(-v)
+                on.append(1.0)
             else:
-                return None  # NaN (only before the check: it makes the command zero)
+                force.append(0.0)
+                target.append(0.0)
+                on.append(0.0)
         return on, target, force
 
     def hold(self, q: np.ndarray) -> None:
@@ -298,10 +292,8 @@ class ArmHandle:
             self._release_motors()
 
     def _dynamics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mass matrix M(q) (6, 6) and bias torques (gravity, Coriolis) at ``(q, qd)``, computed once per joint reading."""
-        key = self._dyn_key
-        if key is not None and key[0] is q and key[1] is qd:
-            return self._dyn
+        """Mass matrix M(q) (6, 6) and bias torques (gravity, Coriolis) at the encoders' reading ``(q, qd)`` (the
+        read-only arrays of :meth:`state`), computed once per reading (:meth:`reading_dynamics` asks)."""
         c = self._c
         ql = q.tolist()
         # the rows joined into one tuple: the same 36 floats as np.array(rows), in 60% of its time
@@ -309,8 +301,7 @@ class ArmHandle:
         r0, r1, r2, r3, r4, r5 = pb.calculateMassMatrix(self.body, ql, 0, c)
         M = np.array(r0 + r1 + r2 + r3 + r4 + r5).reshape(6, 6)
         bias = np.array(pb.calculateInverseDynamics(self.body, ql, qd.tolist(), _ZEROS6, 0, c))
-        if not (q.flags.writeable or qd.flags.writeable):  # only the encoders' read-only arrays are cached
-            self._dyn_key, self._dyn = (q, qd), (M, bias)
+        self._dyn_key, self._dyn = (q, qd), (M, bias)
         return M, bias
 
     def after_step(self) -> None:
@@ -334,19 +325,23 @@ class ArmHandle:
     def _past_bar(self, js: tuple[tuple[float, float, tuple[float, ...], float], ...], on: list[float]) -> None:
         """A step with a joint past one of its :attr:`_bars`: the peaks recorded, and a joint past a threshold
         checked (:meth:`_check`)."""
-        peak_tau, peak_v, past = self._peak_tau, self._peak_v, False
+        peak_tau, peak_v, bars, past = self._peak_tau, self._peak_v, self._bars, False
         i = 0
         for s, o, (v_watch, q_lo, q_hi, tau_bad) in zip(js, on, self._watch):
             q, a_v = s[0], abs(s[1])
             a_tau = abs(s[3]) if o else 0.0
+            new = False
             if a_tau > peak_tau[i]:
                 peak_tau[i] = a_tau
+                new = True
             if a_v > peak_v[i]:
                 peak_v[i] = a_v
+                new = True
+            if new:
+                bars[i] = self._bar(i)
             if a_v > v_watch or q < q_lo or q > q_hi or a_tau > tau_bad:
                 past = True
             i += 1
-        self._set_bars()
         if past:
             self._check(js, on)
 

@@ -70,6 +70,10 @@ class Camera:
         self.cfg = cfg
         self._rng = rng
         self._period = 1.0 / cfg.rate_hz
+        self._clean = not (cfg.drop_probability > 0.0 or cfg.noise_std_m > 0.0 or cfg.outlier_probability > 0.0
+                           or cfg.clock_jitter_s > 0.0)
+        """No drops, noise, outliers nor jitter (the paper's camera): a frame is the true position at its step."""
+        self._latency = cfg.latency_s
         self._t0 = 0.0
         self._next_k = 0
         self.next_frame_s = 0.0
@@ -98,6 +102,13 @@ class Camera:
         # a frame falls due at most once per step: the camera is slower than the physics
         self._next_k += 1
         self.next_frame_s = self._t0 + self._next_k * self._period
+        if not self._clean:
+            self._take_imperfect(t, p_true)
+            return
+        self._taken.append(Sample(float(t), np.array(p_true, dtype=float)))  # (the paper's camera: no draw)
+
+    def _take_imperfect(self, t: float, p_true: np.ndarray | tuple[float, float, float]) -> None:
+        """A frame due at ``t`` with the config's drops, noise, outliers and clock jitter."""
         if self.cfg.drop_probability > 0.0 and self._rng.random() < self.cfg.drop_probability:
             return
         p = np.array(p_true, dtype=float)
@@ -119,7 +130,7 @@ class Camera:
         Samples are taken in time order and share one latency, so the delivered ones are a prefix
         of those taken: the count only moves forward as the clock does (O(1) per control step).
         """
-        lat = self.cfg.latency_s
+        lat = self._latency
         taken = self._taken
         if t_now < self._t_asked:  # asked about an earlier time: count again from the start
             self._n_delivered = 0
