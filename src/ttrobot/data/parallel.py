@@ -195,6 +195,13 @@ def _terminate(pool: ProcessPoolExecutor) -> None:
             if p.is_alive():
                 p.kill()
                 p.join(timeout=1.0)
+    # and its manager thread ended too: Python 3.11's exit hook (concurrent.futures.process._python_exit) wakes every
+    # pool's manager thread without its lock, and a thread still closing its wake-up pipe then made the exit print
+    # "OSError: Bad file descriptor" with a traceback after an interrupted run (seen under load)
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        with contextlib.suppress(Exception):
+            manager.join(timeout=5.0)
 
 
 def make_backend(workers: int = 1, backend: Backend | str | None = None, ray_address: str | None = None) -> Backend:
