@@ -37,13 +37,10 @@ def _deriv(x: np.ndarray, prm: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
-def rk4(x: np.ndarray, h: float, prm: np.ndarray) -> np.ndarray:
-    """One RK4 step of length ``h`` (may be negative) from state ``x`` (9,)."""
-    k1 = np.empty(N)
-    k2 = np.empty(N)
-    k3 = np.empty(N)
-    k4 = np.empty(N)
-    tmp = np.empty(N)
+def _rk4_into(x: np.ndarray, h: float, prm: np.ndarray, out: np.ndarray, w: np.ndarray) -> None:
+    """One RK4 step of length ``h`` from ``x`` (9,) into ``out`` (may be ``x`` itself); ``w`` (5, 9): scratch rows (not
+    ``x`` or ``out``). The same arithmetic as :func:`rk4` without its six allocations (a prediction makes ~100 steps)."""
+    k1, k2, k3, k4, tmp = w[0], w[1], w[2], w[3], w[4]
     _deriv(x, prm, k1)
     for i in range(N):
         tmp[i] = x[i] + 0.5 * h * k1[i]
@@ -54,9 +51,15 @@ def rk4(x: np.ndarray, h: float, prm: np.ndarray) -> np.ndarray:
     for i in range(N):
         tmp[i] = x[i] + h * k3[i]
     _deriv(tmp, prm, k4)
-    out = np.empty(N)
     for i in range(N):
         out[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@numba.njit(cache=True)
+def rk4(x: np.ndarray, h: float, prm: np.ndarray) -> np.ndarray:
+    """One RK4 step of length ``h`` (may be negative) from state ``x`` (9,)."""
+    out = np.empty(N)
+    _rk4_into(x, h, prm, out, np.empty((5, N)))
     return out
 
 
@@ -66,18 +69,27 @@ def flow(x: np.ndarray, dt: float, hmax: float, prm: np.ndarray) -> np.ndarray:
     n = max(1, int(math.ceil(abs(dt) / hmax - 1e-9)))
     h = dt / n
     y = x.copy()
+    w = np.empty((5, N))
     for _ in range(n):
-        y = rk4(y, h, prm)
+        _rk4_into(y, h, prm, y, w)
     return y
 
 
 @numba.njit(cache=True)
 def _jac_f(x: np.ndarray, prm: np.ndarray) -> np.ndarray:
     """df/dx (9, 9) of the flight law."""
+    A = np.empty((N, N))
+    _jac_f_into(x, prm, A)
+    return A
+
+
+@numba.njit(cache=True)
+def _jac_f_into(x: np.ndarray, prm: np.ndarray, A: np.ndarray) -> None:
+    """:func:`_jac_f` written into ``A`` (9, 9)."""
     kl, kd, kL, ks = prm[1], prm[2], prm[3], prm[4]
     vx, vy, vz = x[3], x[4], x[5]
     wx, wy, wz = x[6], x[7], x[8]
-    A = np.zeros((N, N))
+    A[:, :] = 0.0
     A[0, 3] = 1.0
     A[1, 4] = 1.0
     A[2, 5] = 1.0
@@ -103,7 +115,6 @@ def _jac_f(x: np.ndarray, prm: np.ndarray) -> np.ndarray:
     A[5, 7] = -kL * vx
     for i in range(3):
         A[6 + i, 6 + i] = -ks
-    return A
 
 
 @numba.njit(cache=True, inline="always")
@@ -127,34 +138,48 @@ def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float
     (``tests/estimation/test_ekf.py``): a term left out is an exact zero, and a sum from 0.0 is the same floats without it
     (a test holds the two equal bit for bit), at ~40% of the multiplications.
     """
-    A = _jac_f(x, prm)
+    Pn = np.empty((N, N))
+    _cov_step_into(P, x, h, prm, qa, qw, Pn, np.empty((3, N, N)))
+    return Pn
+
+
+@numba.njit(cache=True)
+def _cov_step_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, qw: float, Pn: np.ndarray,
+                   M: np.ndarray, nc: int = N) -> None:
+    """:func:`_cov_step` written into ``Pn`` (may be ``P`` itself: ``P`` is read before ``Pn`` is written); ``M`` (3, 9,
+    9): scratch.
+
+    ``nc`` 6: only the (p, v) block, for a world without lift (k_lift 0), where Phi's (p, v) rows have exact zeros in
+    the spin columns: the block is then the same floats as with ``nc`` 9 (the terms left out are exact zeros, summed
+    after the others), and ``Pn``'s spin rows and columns are left as they were (``Pn`` is ``P``: unchanged)."""
+    A, Phi, T = M[0], M[1], M[2]
+    _jac_f_into(x, prm, A)
     hh = 0.5 * h * h
-    Phi = np.zeros((N, N))
-    for i in range(N):
-        for j in range(N):
+    for i in range(nc):
+        for j in range(nc):
             acc = 0.0
             if i < 3:
                 acc += A[i, i + 3] * A[i + 3, j]
             elif i < 6:
-                for k in range(3, N):
+                for k in range(3, nc):
                     acc += A[i, k] * A[k, j]
             else:
                 acc += A[i, i] * A[i, j]
             Phi[i, j] = A[i, j] * h + hh * acc
         Phi[i, i] += 1.0
-    T = np.empty((N, N))
-    for i in range(N):
+    for i in range(nc):
         first, lo, hi = _nz(i)
-        for j in range(N):
+        hi = min(hi, nc)
+        for j in range(nc):
             acc = 0.0
             if first >= 0:
                 acc += Phi[i, first] * P[first, j]
             for k in range(lo, hi):
                 acc += Phi[i, k] * P[k, j]
             T[i, j] = acc
-    Pn = np.empty((N, N))
-    for j in range(N):
+    for j in range(nc):
         first, lo, hi = _nz(j)
+        hi = min(hi, nc)
         for i in range(j + 1):
             acc = 0.0
             if first >= 0:
@@ -163,8 +188,7 @@ def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float
                 acc += T[i, k] * Phi[j, k]
             Pn[i, j] = acc
             Pn[j, i] = acc
-    _add_noise(Pn, h, qa, qw)
-    return Pn
+    _add_noise(Pn, h, qa, qw if nc == N else 0.0)
 
 
 @numba.njit(cache=True)
@@ -239,39 +263,55 @@ def advance(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarra
     just before the bounce when there is one. ``spread`` False: the covariance is not carried (``P`` comes back as it
     went in); the state is the same floats (its path never reads the covariance).
     """
+    y = x.copy()
+    Q = P.copy() if spread else P
+    b, tb = _advance_into(y, Q, dt, hmax, prm, qa, qw, bounced, Qb, xm_out, spread, np.empty((8, N)), np.empty((3, N, N)))
+    return y, Q, b, tb
+
+
+@numba.njit(cache=True)
+def _advance_into(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarray, qa: float, qw: float,
+                  bounced: bool, Qb: np.ndarray, xm_out: np.ndarray, spread: bool, w: np.ndarray,
+                  M: np.ndarray, nc: int = N) -> tuple[bool, float]:
+    """:func:`advance` in place: ``x`` (9,) and (``spread``) ``P`` (9, 9) are moved on; returns (bounced, bounce time
+    or -1). ``w`` (8, 9) and ``M`` (3, 9, 9): scratch. The same arithmetic in the same order. ``nc``: the covariance's
+    block carried between bounces (:func:`_cov_step_into`); the bounce's saltation maps all of ``P``."""
     r = prm[7]
     n = max(1, int(math.ceil(dt / hmax - 1e-9)))
     h = dt / n
     tb = -1.0
+    x1, xt = w[5], w[6]
+    rw = w[0:5]
     for i in range(n):
-        x1 = rk4(x, h, prm)
+        _rk4_into(x, h, prm, x1, rw)
         if (not bounced) and x1[2] < r and x1[5] < 0.0:
             tau = h * (x[2] - r) / (x[2] - x1[2]) if x[2] > x1[2] else h
             tau = min(max(tau, 0.0), h)
             for _ in range(4):
-                xt = rk4(x, tau, prm)
+                _rk4_into(x, tau, prm, xt, rw)
                 vz = xt[5] if xt[5] < -1e-6 else -1e-6
                 tau = min(max(tau - (xt[2] - r) / vz, 0.0), h)
-            xt = rk4(x, tau, prm)
+            _rk4_into(x, tau, prm, xt, rw)
             if spread:
-                P = _cov_step(P, x, tau, prm, qa, qw)
+                _cov_step_into(P, x, tau, prm, qa, qw, P, M, nc)
             xt[2] = r
             for j in range(N):
                 xm_out[j] = xt[j]
             if spread:
                 S = _saltation(xt, prm)
-                P = S @ P @ S.T + Qb
+                P[:, :] = S @ P @ S.T + Qb
             xp = bounce(xt, prm)
             bounced = True
             tb = i * h + tau
             if spread:
-                P = _cov_step(P, xp, h - tau, prm, qa, qw)
-            x = rk4(xp, h - tau, prm)
+                _cov_step_into(P, xp, h - tau, prm, qa, qw, P, M, nc)
+            _rk4_into(xp, h - tau, prm, x, rw)
         else:
             if spread:
-                P = _cov_step(P, x, h, prm, qa, qw)
-            x = x1
-    return x, P, bounced, tb
+                _cov_step_into(P, x, h, prm, qa, qw, P, M, nc)
+            for j in range(N):
+                x[j] = x1[j]
+    return bounced, tb
 
 
 @numba.njit(cache=True)
@@ -308,10 +348,14 @@ def run(T: np.ndarray, Y: np.ndarray, start: int, x: np.ndarray, P: np.ndarray, 
     """
     R, gate2, floor, qa, qw, hmax = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5]
     max_consec, inflate = int(cfg[6]), cfg[7]
+    x = x.copy()  # moved on in place (the caller's arrays are left as they were)
+    P = P.copy()
+    w = np.empty((8, N))
+    M = np.empty((3, N, N))
     for k in range(start, T.shape[0]):
         dt = T[k] - st[0]
         if dt > 0.0:
-            x, P, b, tb = advance(x, P, dt, hmax, prm, qa, qw, st[1] > 0.5, Qb, xm)
+            _, tb = _advance_into(x, P, dt, hmax, prm, qa, qw, st[1] > 0.5, Qb, xm, True, w, M)
             if tb >= 0.0:
                 st[1] = 1.0
                 st[2] = st[0] + tb
@@ -348,6 +392,21 @@ def run(T: np.ndarray, Y: np.ndarray, start: int, x: np.ndarray, P: np.ndarray, 
 
 
 @numba.njit(cache=True)
+def _carried_block(P: np.ndarray, prm: np.ndarray, bounced: bool) -> int:
+    """The covariance block a prediction carries (:func:`_cov_step_into`'s ``nc``): 6 in a world without lift when the
+    spin's rows and columns cannot change the (p, v) block on the way, i.e. after the bounce (no other is ahead) or when
+    they are zero (the filter's in a world without lift, before the bounce: zero they stay zero); else 9."""
+    if prm[3] != 0.0:
+        return N
+    if not bounced:
+        for i in range(N):
+            for j in range(6, N):
+                if P[i, j] != 0.0 or P[j, i] != 0.0:
+                    return N
+    return 6
+
+
+@numba.njit(cache=True)
 def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: float, t_max: float,
             prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray, spread: bool = True) -> np.ndarray:
     """Where, when and how fast the flight from (x, P) crosses x = plane_x (through the bounce if one is ahead).
@@ -355,30 +414,46 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
     Returns [ok, y, z, t (from now), vx, vy, vz, then the covariance of (y, z, t) row by row (9), bounce time
     from now or -1, then the spin wx, wy, wz at the crossing]: 20 numbers. ``spread`` False: the covariance is not
     carried (NaN in the answer; ~85% of the call's time is its 9 x 9 products), the rest the same floats.
+
+    Steps in place between two buffers (the step's start is kept for the crossing's Newton), without allocations.
     """
     out = np.zeros(20)
     out[16] = -1.0
     if x[3] >= 0.0 or x[0] <= plane_x:
         return out
     xm = np.empty(N)
+    w = np.empty((8, N))
+    M = np.empty((3, N, N))
+    xa, xb = x.copy(), np.empty(N)  # the step's start and its end
+    Pa = P.copy()
+    nc = _carried_block(P, prm, bounced)
+    Pb = np.empty((N, N)) if spread else Pa
     t = 0.0
     n = int(math.ceil(t_max / hmax))
     for _ in range(n):
-        x1, P1, b1, tb = advance(x, P, hmax, hmax, prm, qa, qw, bounced, Qb, xm, spread)
+        for i in range(N):
+            xb[i] = xa[i]
+        if spread:
+            for i in range(N):
+                for j in range(N):
+                    Pb[i, j] = Pa[i, j]
+        b1, tb = _advance_into(xb, Pb, hmax, hmax, prm, qa, qw, bounced, Qb, xm, spread, w, M, nc)
         if tb >= 0.0:
             out[16] = t + tb
-        if x1[0] <= plane_x:
-            # Newton for the crossing inside this step (from x, without a bounce in it; a bounce inside the
+        if xb[0] <= plane_x:
+            # Newton for the crossing inside this step (from xa, without a bounce in it; a bounce inside the
             # same step as the crossing is not met: the bounce is ~0.2 s before the plane)
-            tau = hmax * (x[0] - plane_x) / (x[0] - x1[0])
-            xs = x.copy()
+            tau = hmax * (xa[0] - plane_x) / (xa[0] - xb[0])
+            xs = w[6]
+            rw = w[0:5]
             for _ in range(4):
-                xs = rk4(x, tau, prm)
+                _rk4_into(xa, tau, prm, xs, rw)
                 vx = xs[3] if xs[3] < -1e-9 else -1e-9
                 tau = tau - (xs[0] - plane_x) / vx
-            xs = rk4(x, tau, prm)
+            _rk4_into(xa, tau, prm, xs, rw)
             if spread:
-                Ps = _cov_step(P, x, tau, prm, qa, qw)
+                Ps = Pa.copy()  # every entry finite: G's zero columns meet the block left as it was
+                _cov_step_into(Ps, xa, tau, prm, qa, qw, Ps, M, nc)
                 vx = xs[3]
                 G = np.zeros((3, N))
                 G[0, 1] = 1.0
@@ -403,8 +478,10 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
             out[18] = xs[7]
             out[19] = xs[8]
             return out
-        if x1[3] >= 0.0:
+        if xb[3] >= 0.0:
             return out
-        x, P, bounced = x1, P1, b1
+        xa, xb = xb, xa
+        Pa, Pb = Pb, Pa
+        bounced = b1
         t += hmax
     return out
