@@ -152,6 +152,9 @@ def _cov_step_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: 
     ``nc`` 6: only the (p, v) block, for a world without lift (k_lift 0), where Phi's (p, v) rows have exact zeros in
     the spin columns: the block is then the same floats as with ``nc`` 9 (the terms left out are exact zeros, summed
     after the others), and ``Pn``'s spin rows and columns are left as they were (``Pn`` is ``P``: unchanged)."""
+    if nc == 6:
+        _cov_step6_into(P, x, h, prm, qa, Pn, M)
+        return
     A, Phi, T = M[0], M[1], M[2]
     _jac_f_into(x, prm, A)
     hh = 0.5 * h * h
@@ -189,6 +192,46 @@ def _cov_step_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: 
             Pn[i, j] = acc
             Pn[j, i] = acc
     _add_noise(Pn, h, qa, qw if nc == N else 0.0)
+
+
+@numba.njit(cache=True)
+def _cov_step6_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, Pn: np.ndarray,
+                    M: np.ndarray) -> None:
+    """:func:`_cov_step_into` with ``nc`` 6 written out: each sum the same terms from 0.0 in the same order (a position
+    row of Phi: itself and the velocity columns; a velocity row: the velocity columns), in ~40% of the loops' time."""
+    A, Phi, T = M[0], M[1], M[2]
+    _jac_f_into(x, prm, A)
+    hh = 0.5 * h * h
+    for i in range(3):
+        for j in range(6):
+            Phi[i, j] = A[i, j] * h + hh * (0.0 + A[i, i + 3] * A[i + 3, j])
+        Phi[i, i] += 1.0
+    for i in range(3, 6):
+        for j in range(6):
+            Phi[i, j] = A[i, j] * h + hh * (0.0 + A[i, 3] * A[3, j] + A[i, 4] * A[4, j] + A[i, 5] * A[5, j])
+        Phi[i, i] += 1.0
+    for i in range(3):
+        for j in range(6):
+            T[i, j] = 0.0 + Phi[i, i] * P[i, j] + Phi[i, 3] * P[3, j] + Phi[i, 4] * P[4, j] + Phi[i, 5] * P[5, j]
+    for i in range(3, 6):
+        for j in range(6):
+            T[i, j] = 0.0 + Phi[i, 3] * P[3, j] + Phi[i, 4] * P[4, j] + Phi[i, 5] * P[5, j]
+    for j in range(3):
+        for i in range(j + 1):
+            acc = 0.0 + T[i, j] * Phi[j, j] + T[i, 3] * Phi[j, 3] + T[i, 4] * Phi[j, 4] + T[i, 5] * Phi[j, 5]
+            Pn[i, j] = acc
+            Pn[j, i] = acc
+    for j in range(3, 6):
+        for i in range(j + 1):
+            acc = 0.0 + T[i, 3] * Phi[j, 3] + T[i, 4] * Phi[j, 4] + T[i, 5] * Phi[j, 5]
+            Pn[i, j] = acc
+            Pn[j, i] = acc
+    ah = abs(h)
+    for i in range(3):  # _add_noise's (p, v) terms
+        Pn[i, i] += qa * ah * ah * ah / 3.0
+        Pn[i, 3 + i] += qa * ah * ah / 2.0
+        Pn[3 + i, i] += qa * ah * ah / 2.0
+        Pn[3 + i, 3 + i] += qa * ah
 
 
 @numba.njit(cache=True)
@@ -485,3 +528,45 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
         bounced = b1
         t += hmax
     return out
+
+
+@numba.njit(cache=True)
+def answer(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: float, t_max: float, prm: np.ndarray,
+           qa: float, qw: float, Qb: np.ndarray, spread: bool, window: np.ndarray, xb: np.ndarray, dt_back: float,
+           step_s: float, dt_half: float, flows: bool) -> np.ndarray:
+    """:func:`predict`, and when its crossing is inside ``window`` (y_lo, y_hi, z_lo, z_hi) and ``flows``, the first
+    sample's position and velocity (``xb`` flown ``dt_back`` s, then ``dt_half`` s on, by :func:`flow` at ``step_s``):
+    an estimate's numbers in one buffer of 28 (one call, the estimate's vectors views of it).
+
+    [p_s (3), p_k (3), delta (3, zeros), v0 (3), p0 (3), std of p_s (0, y, z), v_s (3), w_s (3), reached (0/1), t_s from
+    now, std of t_s, inside the window (0/1)]; the std's zeros without ``spread``, v0 and p0 zeros without the flows."""
+    buf = np.zeros(28)
+    out = predict(x, P, plane_x, bounced, hmax, t_max, prm, qa, qw, Qb, spread)
+    if out[0] < 0.5:
+        return buf
+    y, z = out[1], out[2]
+    buf[0] = plane_x
+    buf[1] = y
+    buf[2] = z
+    buf[3] = plane_x
+    buf[4] = y
+    buf[5] = z
+    for i in range(3):
+        buf[18 + i] = out[4 + i]
+        buf[21 + i] = out[17 + i]
+    if spread:
+        buf[16] = math.sqrt(max(out[7], 0.0))
+        buf[17] = math.sqrt(max(out[11], 0.0))
+        buf[26] = math.sqrt(max(out[15], 0.0))
+    buf[24] = 1.0
+    buf[25] = out[3]
+    inside = window[0] <= y and y <= window[1] and window[2] <= z and z <= window[3]
+    if inside:
+        buf[27] = 1.0
+        if flows:
+            x0 = flow(xb, dt_back, step_s, prm)
+            xv = flow(x0, dt_half, step_s, prm)
+            for i in range(3):
+                buf[9 + i] = xv[3 + i]
+                buf[12 + i] = x0[i]
+    return buf

@@ -26,6 +26,7 @@ per sample in the control loop: the loops are in :mod:`ttrobot.estimation._ekf_k
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -37,6 +38,16 @@ from ttrobot.estimation import _ekf_kernel as K
 from ttrobot.estimation.estimator import Estimate, NoStrike, _unpack
 from ttrobot.physics.bounce import TableBounce
 from ttrobot.physics.forces import BallAero
+
+
+def _finite_increasing(rows: list[tuple[float, ...]]) -> bool:
+    """Every number of ``rows`` finite and their times (first) strictly increasing (a few rows: plain floats)."""
+    t_prev = -math.inf
+    for r in rows:
+        if not all(map(math.isfinite, r)) or not r[0] > t_prev:
+            return False
+        t_prev = r[0]
+    return True
 
 
 @dataclass(frozen=True)
@@ -108,15 +119,22 @@ class SpinEKF:
         sw = cfg.strike_window
         self._a = float(sw.plane_x_m)
         self._window = (float(sw.y_min_m), float(sw.y_max_m), float(sw.z_min_m), float(sw.z_max_m))
+        self._window_arr = np.array(self._window)
         self._key: tuple[float, ...] | None = None
         self._n = 0
         self._x = np.zeros(K.N)
         self._P = np.eye(K.N)
         self._st = np.zeros(5)
         self._xm = np.zeros(K.N)
-        self._D = np.zeros((0, 4))
+        self._T, self._Y = np.empty(0), np.empty((0, 3))
+        """The rows so far: their times and positions (the first ``_m``; capacity doubled as they come)."""
+        self._m = 0
+        self._first: tuple[float, ...] = ()
+        self._last: tuple[float, ...] = ()
+        """The first and the latest filtered row (t, x, y, z): a call whose samples hold both continues the filter."""
         self._flow_key: tuple[float, float, bytes] | None = None
-        self._flow = (np.zeros(K.N), np.zeros(K.N))
+        self._flow = np.zeros(6)
+        """The kept (v0, p0) of the flows after the bounce, for ``_flow_key``."""
         self._warm()
 
     def _warm(self) -> None:
@@ -157,7 +175,6 @@ class SpinEKF:
         self._st = np.array([float(T[0]), 0.0, -1.0, 0.0, 0.0])
         self._xm = np.zeros(K.N)
         self._n = 0
-        self._D = np.zeros((0, 4))
 
     # ------------------------------------------------------------------ the estimate
     def estimate(self, samples: Sequence[Any] | np.ndarray, *, spread: bool = True) -> Estimate | NoStrike:
@@ -166,33 +183,62 @@ class SpinEKF:
         ``spread`` False: the prediction carries no covariance to the plane (``p_s_std_m``, ``t_s_std_s`` None), for
         a caller that does not read them (the agent's corrections): the same estimate otherwise, in ~40% of the time
         (the filter itself is unchanged: its covariance is the state's)."""
+        D: np.ndarray | None = None
         try:
             n = len(samples)
-            D = self._continued(samples, n)
-            if D is None:
+            new = self._continued(samples, n)
+            if new is None:
                 D = self._rows(samples, 0, n)
                 self._key = None
         except (TypeError, ValueError, IndexError) as exc:
             return NoStrike("malformed", f"a sample must be (t_s, p_m) with a 3-vector p_m: {exc}")
         if n < self.s.min_samples:
             return NoStrike("too_few_samples", f"the tracker needs {self.s.min_samples} samples, got {n}")
-        if not np.all(np.isfinite(D)):
-            self._key = None
-            return NoStrike("non_finite", "samples hold NaN or infinity")
-        if np.any(np.diff(D[:, 0]) <= 0.0):
-            D = D[np.argsort(D[:, 0], kind="stable")]
-            if np.any(np.diff(D[:, 0]) <= 0.0):
+        if new is not None:
+            # the rows filtered so far were finite and in order, and the first new one comes after them: only the new
+            # ones are checked (a continuation that fails the check takes the whole rows' way below, as it did)
+            if _finite_increasing(new):
+                self._append(np.asarray(new, float).reshape(len(new), 4))
+            else:
+                D = np.vstack([self._rows_so_far(), np.asarray(new, float).reshape(len(new), 4)])
+        if D is not None:
+            if not np.all(np.isfinite(D)):
                 self._key = None
-                return NoStrike("bad_time_step", "two samples carry the same time stamp")
-            self._key = None  # out of order: filter them again in order
-        if self._key is None:
-            self._key = tuple(float(v) for v in D[0])
-            self._start(D[:, 0], D[:, 1:4])
-        T, Y = np.ascontiguousarray(D[:, 0]), np.ascontiguousarray(D[:, 1:4])
+                return NoStrike("non_finite", "samples hold NaN or infinity")
+            if np.any(np.diff(D[:, 0]) <= 0.0):
+                D = D[np.argsort(D[:, 0], kind="stable")]
+                if np.any(np.diff(D[:, 0]) <= 0.0):
+                    self._key = None
+                    return NoStrike("bad_time_step", "two samples carry the same time stamp")
+                self._key = None  # out of order: filter them again in order
+            if self._key is None:
+                self._key = tuple(float(v) for v in D[0])
+                self._start(D[:, 0], D[:, 1:4])
+            self._m = 0
+            self._append(D)
+        T, Y = self._T[:n], self._Y[:n]
         self._x, self._P = K.run(T, Y, self._n, self._x, self._P, self._st, self._xm, self.prm, self.kcfg, self.Qb)
         self._n = n
-        self._D = D
+        self._last = (float(T[n - 1]), float(Y[n - 1, 0]), float(Y[n - 1, 1]), float(Y[n - 1, 2]))
         return self._answer(T, spread)
+
+    def _append(self, rows: np.ndarray) -> None:
+        """Rows (t, x, y, z) after the ``_m`` kept so far, into the growing time and position buffers."""
+        m, k = self._m, len(rows)
+        if m + k > len(self._T):
+            cap = max(2 * len(self._T), m + k, 64)
+            T, Y = np.empty(cap), np.empty((cap, 3))
+            T[:m], Y[:m] = self._T[:m], self._Y[:m]
+            self._T, self._Y = T, Y
+        self._T[m:m + k] = rows[:, 0]
+        self._Y[m:m + k] = rows[:, 1:4]
+        self._m = m + k
+        if m == 0 and k:
+            self._first = (float(rows[0, 0]), float(rows[0, 1]), float(rows[0, 2]), float(rows[0, 3]))
+
+    def _rows_so_far(self) -> np.ndarray:
+        """The rows kept so far, (t, x, y, z)."""
+        return np.column_stack([self._T[:self._m], self._Y[:self._m]])
 
     @staticmethod
     def _rows(samples: Sequence[Any] | np.ndarray, i0: int, i1: int) -> np.ndarray:
@@ -201,67 +247,65 @@ class SpinEKF:
             return np.asarray(samples[i0:i1], float)
         return np.asarray([_unpack(samples[i]) for i in range(i0, i1)], float).reshape(i1 - i0, 4)
 
-    def _continued(self, samples: Sequence[Any] | np.ndarray, n: int) -> np.ndarray | None:
-        """All rows, when ``samples`` are those filtered so far (same first and last) plus new ones; else None."""
+    def _continued(self, samples: Sequence[Any] | np.ndarray, n: int) -> list[tuple[float, ...]] | None:
+        """The new rows (t, x, y, z), when ``samples`` are those filtered so far (same first and last) plus new ones;
+        else None."""
         k = self._n
         if self._key is None or k == 0 or n < k:
             return None
-        first, last = self._rows(samples, 0, 1)[0], self._rows(samples, k - 1, k)[0]
-        if not (np.array_equal(first, self._D[0]) and np.array_equal(last, self._D[k - 1])):
+        if isinstance(samples, np.ndarray) and samples.ndim == 2 and samples.shape[1] == 4:
+            first, last = tuple(map(float, samples[0])), tuple(map(float, samples[k - 1]))
+            new = [tuple(map(float, r)) for r in samples[k:n]]
+        else:
+            first, last = _unpack(samples[0]), _unpack(samples[k - 1])
+            new = [_unpack(samples[i]) for i in range(k, n)]
+        if not (first == self._first and last == self._last):
             return None
-        new = self._rows(samples, k, n)
-        if len(new) and new[0, 0] <= last[0]:
+        if new and new[0][0] <= last[0]:
             return None
-        return np.vstack([self._D, new]) if len(new) else self._D
+        return new
 
     def _answer(self, T: np.ndarray, spread: bool = True) -> Estimate | NoStrike:
-        x, P, st = self._x, self._P, self._st
+        x, st, s = self._x, self._st, self.s
         if x[3] >= 0.0:
             return NoStrike("moving_away", f"filtered v_x = {x[3]:.4g} m/s: the ball does not come toward the robot")
         if x[0] <= self._a:
             return NoStrike("past_plane", f"the ball is at x = {x[0]:.4g} m, not beyond the plane x = {self._a} m")
-        s = self.s
-        out = K.predict(x, P, self._a, st[1] > 0.5, s.predict_step_s, s.horizon_s, self.prm, s.accel_noise_m2_s3,
-                        self.qw, self.Qb, spread)
-        if out[0] < 0.5:
-            return NoStrike("past_plane", "the filtered flight does not reach the striking plane")
-        t_now = float(st[0])
-        p_s = np.array([self._a, out[1], out[2]])
-        t_s = t_now + float(out[3])
-        C = out[7:16].reshape(3, 3)
-        std = np.sqrt(np.maximum(np.diag(C), 0.0))
-        y_lo, y_hi, z_lo, z_hi = self._window
-        if not (y_lo <= p_s[1] <= y_hi and z_lo <= p_s[2] <= z_hi):
-            return NoStrike("outside_window", f"predicted p_s = ({p_s[1]:.4f}, {p_s[2]:.4f}) (y, z) m is outside the strike "
-                                              f"window y [{y_lo}, {y_hi}], z [{z_lo}, {z_hi}]")
-        # p0 and v0 as the paper's estimator gives them (the strike planner learnt on them): the filtered
-        # flight before the bounce carried back to the first sample and half a frame after it
-        x0, xv = self._first_state(float(T[0]), t_now)
-        n_rej = int(st[3])
-        return Estimate(
-            p_s_m=p_s, t_s=t_s, v0_m_s=xv[3:6].copy(), p0_m=x0[0:3].copy(), p_k_m=p_s.copy(), t_k=t_s,
-            delta_m=np.zeros(3), delta_t_s=0.0, t_data_s=float(T[-1]), used_residual=False,
-            p_s_std_m=np.array([0.0, std[0], std[1]]) if spread else None, t_s_std_s=float(std[2]) if spread else None,
-            v_s_m_s=out[4:7].copy(),
-            w_s_rad_s=out[17:20].copy(), n_samples=int(len(T) - n_rej), n_rejected=n_rej, method="tracking",
-        )
-
-    def _first_state(self, t0: float, t_now: float) -> tuple[np.ndarray, np.ndarray]:
-        """The filtered flight before the bounce carried back to the first sample ``t0`` and half a frame after it (each
-        RK4 at ``step_s``: ~200 steps from the bounce). After the bounce the pre-bounce state and its time no longer
-        change between samples: the two flows are kept (the same floats) until they do."""
-        st, s = self._st, self.s
-        if st[1] > 0.5:
-            key = (t0, float(st[2]), self._xm.tobytes())
-            if key == self._flow_key:
-                return self._flow
+        # p0 and v0 as the paper's estimator gives them (the strike planner learnt on them): the filtered flight before
+        # the bounce carried back to the first sample and half a frame after it (each RK4 at ``step_s``: ~200 steps
+        # from the bounce). After the bounce the pre-bounce state and its time no longer change between samples: the
+        # two are kept (the same floats) until they do
+        t0, t_now = float(T[0]), float(st[0])
+        bounced = bool(st[1] > 0.5)
+        if bounced:
+            key: tuple[float, float, bytes] | None = (t0, float(st[2]), self._xm.tobytes())
             xb, tb = self._xm, float(st[2])
         else:
-            key, xb, tb = None, self._x, t_now
-        x0 = K.flow(xb, t0 - tb, s.step_s, self.prm)
-        xv = K.flow(x0, 0.5 * self.frame_s, s.step_s, self.prm)
-        self._flow_key, self._flow = key, (x0, xv)
-        return x0, xv
+            key, xb, tb = None, x, t_now
+        flows = key is None or key != self._flow_key
+        buf = K.answer(x, self._P, self._a, bounced, s.predict_step_s, s.horizon_s, self.prm, s.accel_noise_m2_s3,
+                       self.qw, self.Qb, spread, self._window_arr, xb, t0 - tb, s.step_s,
+                       0.5 * self.frame_s, flows)
+        if buf[24] < 0.5:
+            return NoStrike("past_plane", "the filtered flight does not reach the striking plane")
+        if buf[27] < 0.5:
+            y_lo, y_hi, z_lo, z_hi = self._window
+            return NoStrike("outside_window", f"predicted p_s = ({buf[1]:.4f}, {buf[2]:.4f}) (y, z) m is outside the "
+                                              f"strike window y [{y_lo}, {y_hi}], z [{z_lo}, {z_hi}]")
+        if flows:
+            self._flow_key, self._flow = key, buf[9:15].copy()
+        else:
+            buf[9:15] = self._flow
+        buf.flags.writeable = False  # the answer is frozen, its vectors (views of one buffer) too
+        t_s = t_now + float(buf[25])
+        n_rej = int(st[3])
+        return Estimate(
+            p_s_m=buf[0:3], t_s=t_s, v0_m_s=buf[9:12], p0_m=buf[12:15], p_k_m=buf[3:6], t_k=t_s,
+            delta_m=buf[6:9], delta_t_s=0.0, t_data_s=float(T[-1]), used_residual=False,
+            p_s_std_m=buf[15:18] if spread else None, t_s_std_s=float(buf[26]) if spread else None,
+            v_s_m_s=buf[18:21], w_s_rad_s=buf[21:24], n_samples=int(len(T) - n_rej), n_rejected=n_rej,
+            method="tracking",
+        )
 
     @property
     def spin_rad_s(self) -> np.ndarray:
