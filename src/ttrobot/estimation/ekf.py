@@ -26,6 +26,7 @@ per sample in the control loop: the loops are in :mod:`ttrobot.estimation._ekf_k
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -48,6 +49,43 @@ def _finite_increasing(rows: list[tuple[float, ...]]) -> bool:
             return False
         t_prev = r[0]
     return True
+
+
+class _FlownLater(Estimate):
+    """An estimate before the bounce whose ``v0_m_s`` and ``p0_m`` are flown when first read: the filtered state carried
+    back to the first sample and half a frame on (:func:`_ekf_kernel.flow`, ~150 RK4 steps: 10-30 µs), which the
+    agent's corrections read only for the estimate the strike is aimed from. The same floats as flown at once (the same
+    kernel on a copy of the same state); any read of the two (a field, ``==``, ``dataclasses.replace``, a pickle) flies
+    them first."""
+
+    def __init__(self, _flow_args: tuple[Any, ...] | None = None, **fields: Any) -> None:
+        super().__init__(**fields)
+        if _flow_args is not None:  # (else: made by ``dataclasses.replace``, every field given)
+            object.__delattr__(self, "v0_m_s")
+            object.__delattr__(self, "p0_m")
+            object.__setattr__(self, "_flow_args", _flow_args)
+
+    def __getattr__(self, name: str) -> Any:  # only for an attribute not set: the two before their first read
+        args = self.__dict__.get("_flow_args")
+        if name not in ("v0_m_s", "p0_m") or args is None:
+            raise AttributeError(name)
+        xb, dt_back, step_s, dt_half, prm = args
+        x0 = K.flow(xb, dt_back, step_s, prm)
+        xv = K.flow(x0, dt_half, step_s, prm)
+        buf = np.concatenate([xv[3:6], x0[0:3]])
+        buf.flags.writeable = False
+        object.__setattr__(self, "v0_m_s", buf[0:3])
+        object.__setattr__(self, "p0_m", buf[3:6])
+        object.__delattr__(self, "_flow_args")
+        return object.__getattribute__(self, name)
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return _estimate, (tuple((f.name, getattr(self, f.name)) for f in dataclasses.fields(Estimate)),)
+
+
+def _estimate(items: tuple[tuple[str, Any], ...]) -> Estimate:
+    """A plain :class:`Estimate` of ``items`` (an unpickled :class:`_FlownLater`)."""
+    return Estimate(**dict(items))
 
 
 @dataclass(frozen=True)
@@ -282,10 +320,9 @@ class SpinEKF:
             xb, tb = self._xm, float(st[2])
         else:
             key, xb, tb = None, x, t_now
-        flows = key is None or key != self._flow_key
+        flows = key is not None and key != self._flow_key
         buf = K.answer(x, self._P, self._a, bounced, s.predict_step_s, s.horizon_s, self.prm, s.accel_noise_m2_s3,
-                       self.qw, self.Qb, spread, self._window_arr, xb, t0 - tb, s.step_s,
-                       0.5 * self.frame_s, flows)
+                       self.qw, self.Qb, spread, self._window_arr, xb, t0 - tb, s.step_s, 0.5 * self.frame_s, flows)
         if buf[24] < 0.5:
             return NoStrike("past_plane", "the filtered flight does not reach the striking plane")
         if buf[27] < 0.5:
@@ -294,18 +331,21 @@ class SpinEKF:
                                               f"strike window y [{y_lo}, {y_hi}], z [{z_lo}, {z_hi}]")
         if flows:
             self._flow_key, self._flow = key, buf[9:15].copy()
-        else:
+        elif key is not None:
             buf[9:15] = self._flow
         buf.flags.writeable = False  # the answer is frozen, its vectors (views of one buffer) too
         t_s = t_now + float(buf[25])
         n_rej = int(st[3])
-        return Estimate(
+        fields = dict(
             p_s_m=buf[0:3], t_s=t_s, v0_m_s=buf[9:12], p0_m=buf[12:15], p_k_m=buf[3:6], t_k=t_s,
             delta_m=buf[6:9], delta_t_s=0.0, t_data_s=float(T[-1]), used_residual=False,
             p_s_std_m=buf[15:18] if spread else None, t_s_std_s=float(buf[26]) if spread else None,
             v_s_m_s=buf[18:21], w_s_rad_s=buf[21:24], n_samples=int(len(T) - n_rej), n_rejected=n_rej,
             method="tracking",
         )
+        if key is not None:
+            return Estimate(**fields)
+        return _FlownLater((x.copy(), t0 - tb, s.step_s, 0.5 * self.frame_s, self.prm), **fields)
 
     @property
     def spin_rad_s(self) -> np.ndarray:
