@@ -91,19 +91,19 @@ def main() -> None:
             rows[name] += json.loads(out.strip().splitlines()[-1])
         load.append(os.getloadavg()[0])
     print(f"{per * args.rounds} episodes per tree (default world, models {args.models}), load average "
-          f"{min(load):.1f}-{max(load):.1f} on {os.cpu_count()} cores; CPU ms per episode, median / mean")
-    print(f"{'':36s}" + "".join(f"{n:>20s}" for n, _ in variants))
+          f"{min(load):.1f}-{max(load):.1f} on {os.cpu_count()} cores; CPU ms per episode, median / mean / p99")
+    print(f"{'':36s}" + "".join(f"{n:>24s}" for n, _ in variants))
     for key, label in PARTS:
         cells = []
         for name, _ in variants:
             v = np.array([x.get(key, 0.0) for x in rows[name]])
-            cells.append(f"{np.median(v):7.2f} / {v.mean():7.2f}")
-        print(f"{label:36s}" + "".join(f"{c:>20s}" for c in cells))
+            cells.append(f"{np.median(v):6.2f} /{v.mean():6.2f} /{np.percentile(v, 99):6.2f}")
+        print(f"{label:36s}" + "".join(f"{c:>24s}" for c in cells))
     cells = []
     for name, _ in variants:
         us = np.array([1e3 * x.get("control", 0.0) / x["steps"] for x in rows[name]])
-        cells.append(f"{np.median(us):7.2f} / {us.mean():7.2f}")
-    print(f"{'agent.control per physics step (us)':36s}" + "".join(f"{c:>20s}" for c in cells))
+        cells.append(f"{np.median(us):6.2f} /{us.mean():6.2f} /{np.percentile(us, 99):6.2f}")
+    print(f"{'agent.control per physics step (us)':36s}" + "".join(f"{c:>24s}" for c in cells))
 
 
 if __name__ == "__main__":

@@ -244,3 +244,78 @@ def test_paper_world_holds_spin_at_zero(cfg: Config) -> None:
     rng = np.random.default_rng(5)
     assert ekf.estimate([(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]).ok
     assert np.all(ekf.spin_rad_s == 0.0)
+
+
+def test_the_lift_free_block_is_the_whole_steps(cfg: Config) -> None:
+    """Without lift the prediction carries the (p, v) block of the covariance only (``_cov_step_into`` with ``nc`` 6,
+    written out): the same floats as the whole 9 x 9 steps, before and after the bounce, with and without quadratic
+    drag; a covariance whose spin block is not zero before the bounce is carried whole."""
+    ekf = SpinEKF(_camera(cfg, 0.002))
+    rng = np.random.default_rng(11)
+    for k_drag in (0.0, 0.08):
+        prm = ekf.prm.copy()
+        prm[2] = k_drag
+        for _ in range(12):
+            M = rng.normal(size=(9, 9)) * 0.01
+            P = M @ M.T
+            P[6:, :] = P[:, 6:] = 0.0
+            for z, vz, bounced in ((0.35, 0.5, False), (0.12, -2.0, False), (0.1, 1.5, True)):
+                x = np.r_[rng.uniform(1.8, 2.6), rng.uniform(0.5, 1.0), z, rng.uniform(-7, -4), rng.normal(0, 0.3), vz,
+                          0.0, 0.0, 0.0]
+                args = (x, P, ekf._a, bounced, ekf.s.predict_step_s, ekf.s.horizon_s, prm, ekf.s.accel_noise_m2_s3,
+                        0.0, ekf.Qb, True)
+                assert K._carried_block(P, prm, bounced) == 6
+                a, b = K.predict(*args), K.predict(*args, 9)
+                assert a[0] == 1.0 and np.array_equal(a, b)
+                a6 = P.copy()
+                K._cov_step_into(a6, x, 1 / 120, prm, 4e-4, 0.0, a6, np.empty((3, 9, 9)), 6)
+                assert np.array_equal(a6[:6, :6], K._cov_step(P, x, 1 / 120, prm, 4e-4, 0.0)[:6, :6])
+        P[8, 8] = 1.0
+        assert K._carried_block(P, prm, False) == 9 and K._carried_block(P, prm, True) == 6
+    lab_prm = SpinEKF(load_config("configs/lab.toml")).prm
+    assert K._carried_block(np.zeros((9, 9)), lab_prm, True) == 9  # lift: the spin moves the flight
+
+
+def test_p0_and_v0_flown_when_read_are_those_flown_at_once(lab: Config) -> None:
+    """Before the bounce an estimate's ``p0_m`` and ``v0_m_s`` are flown when first read, from the filter's state of
+    that estimate (not of a later one): the same floats as a fresh filter's, read at once; a pickle or
+    ``dataclasses.replace`` of it holds them."""
+    import pickle  # noqa: PLC0415
+
+    c = _camera(lab, 0.002)
+    t = np.arange(40) / RATE
+    P, _, _ = _flight(c, X0, t)
+    rng = np.random.default_rng(8)
+    S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]
+    ekf = SpinEKF(c)
+    early = ekf.estimate(S[:20], spread=False)
+    kept = ekf.estimate(S[:25], spread=False)
+    ekf.estimate(S[:40])  # the filter moves on before the two are read
+    for est, k in ((early, 20), (kept, 25)):
+        fresh = SpinEKF(c).estimate(S[:k], spread=False)
+        assert fresh.ok and np.array_equal(est.p0_m, fresh.p0_m) and np.array_equal(est.v0_m_s, fresh.v0_m_s)
+    again = SpinEKF(c).estimate(S[:20])
+    for copy in (pickle.loads(pickle.dumps(again)), dataclasses.replace(again, t_k=0.0)):
+        assert np.array_equal(copy.v0_m_s, early.v0_m_s) and np.array_equal(copy.p0_m, early.p0_m)
+    with pytest.raises(ValueError):
+        early.v0_m_s[0] = 0.0  # read-only: the estimate is frozen, its vectors too
+
+
+def test_a_continuation_with_bad_new_rows_is_answered_as_from_scratch(lab: Config) -> None:
+    """The filter checks only the rows it has not filtered: new rows out of order are filtered again in order (the
+    same floats as a fresh filter on the sorted samples), a non-finite one is refused, a repeated time stamp too."""
+    c = _camera(lab, 0.002)
+    t = np.arange(30) / RATE
+    P, _, _ = _flight(c, X0, t)
+    S = [(float(x), p) for x, p in zip(t, P)]
+    for tail, reason in (([S[21], S[20]], None), ([S[20], (S[21][0], np.array([np.nan, 0.0, 0.0]))], "non_finite"),
+                         ([S[20], S[21], S[21]], "bad_time_step")):
+        ekf = SpinEKF(c)
+        assert ekf.estimate(S[:20]).ok
+        got = ekf.estimate(S[:20] + tail)
+        if reason is not None:
+            assert not got.ok and got.reason == reason
+            continue
+        fresh = SpinEKF(c).estimate(S[:22])
+        assert got.ok and np.array_equal(got.p_s_m, fresh.p_s_m) and got.t_s == fresh.t_s
+        assert np.array_equal(got.v0_m_s, fresh.v0_m_s)

@@ -451,7 +451,7 @@ def _carried_block(P: np.ndarray, prm: np.ndarray, bounced: bool) -> int:
 
 @numba.njit(cache=True)
 def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: float, t_max: float,
-            prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray, spread: bool = True) -> np.ndarray:
+            prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray, spread: bool = True, carried: int = 0) -> np.ndarray:
     """Where, when and how fast the flight from (x, P) crosses x = plane_x (through the bounce if one is ahead).
 
     Returns [ok, y, z, t (from now), vx, vy, vz, then the covariance of (y, z, t) row by row (9), bounce time
@@ -459,6 +459,8 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
     carried (NaN in the answer; ~85% of the call's time is its 9 x 9 products), the rest the same floats.
 
     Steps in place between two buffers (the step's start is kept for the crossing's Newton), without allocations.
+    ``carried``: the covariance block carried between bounces, 0 for :func:`_carried_block`'s (9: all of it, for the
+    test that holds the two the same floats).
     """
     out = np.zeros(20)
     out[16] = -1.0
@@ -469,7 +471,7 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
     M = np.empty((3, N, N))
     xa, xb = x.copy(), np.empty(N)  # the step's start and its end
     Pa = P.copy()
-    nc = _carried_block(P, prm, bounced)
+    nc = _carried_block(P, prm, bounced) if carried == 0 else carried
     Pb = np.empty((N, N)) if spread else Pa
     t = 0.0
     n = int(math.ceil(t_max / hmax))

@@ -336,7 +336,7 @@ class SpinEKF:
         buf.flags.writeable = False  # the answer is frozen, its vectors (views of one buffer) too
         t_s = t_now + float(buf[25])
         n_rej = int(st[3])
-        fields = dict(
+        fields: dict[str, Any] = dict(
             p_s_m=buf[0:3], t_s=t_s, v0_m_s=buf[9:12], p0_m=buf[12:15], p_k_m=buf[3:6], t_k=t_s,
             delta_m=buf[6:9], delta_t_s=0.0, t_data_s=float(T[-1]), used_residual=False,
             p_s_std_m=buf[15:18] if spread else None, t_s_std_s=float(buf[26]) if spread else None,
