@@ -248,8 +248,9 @@ def test_paper_world_holds_spin_at_zero(cfg: Config) -> None:
 
 def test_the_lift_free_block_is_the_whole_steps(cfg: Config) -> None:
     """Without lift the prediction carries the (p, v) block of the covariance only (``_cov_step_into`` with ``nc`` 6,
-    written out): the same floats as the whole 9 x 9 steps, before and after the bounce, with and without quadratic
-    drag; a covariance whose spin block is not zero before the bounce is carried whole."""
+    written out; 3, by axis, without quadratic drag): the same floats as the whole 9 x 9 steps (bit for bit, signs of
+    zero too), before and after the bounce, with and without quadratic drag; a covariance whose spin block is not zero
+    before the bounce is carried whole."""
     ekf = SpinEKF(_camera(cfg, 0.002))
     rng = np.random.default_rng(11)
     for k_drag in (0.0, 0.08):
@@ -264,14 +265,16 @@ def test_the_lift_free_block_is_the_whole_steps(cfg: Config) -> None:
                           0.0, 0.0, 0.0]
                 args = (x, P, ekf._a, bounced, ekf.s.predict_step_s, ekf.s.horizon_s, prm, ekf.s.accel_noise_m2_s3,
                         0.0, ekf.Qb, True)
-                assert K._carried_block(P, prm, bounced) == 6
+                assert K._carried_block(P, prm, bounced) == (3 if k_drag == 0.0 else 6)
                 a, b = K.predict(*args), K.predict(*args, 9)
-                assert a[0] == 1.0 and np.array_equal(a, b)
-                a6 = P.copy()
-                K._cov_step_into(a6, x, 1 / 120, prm, 4e-4, 0.0, a6, np.empty((3, 9, 9)), 6)
-                assert np.array_equal(a6[:6, :6], K._cov_step(P, x, 1 / 120, prm, 4e-4, 0.0)[:6, :6])
+                assert a[0] == 1.0 and a.tobytes() == b.tobytes()
+                whole = K._cov_step(P, x, 1 / 120, prm, 4e-4, 0.0)[:6, :6]
+                for nc in (6, 3) if k_drag == 0.0 else (6,):
+                    blk = P.copy()
+                    K._cov_step_into(blk, x, 1 / 120, prm, 4e-4, 0.0, blk, np.empty((3, 9, 9)), nc)
+                    assert blk[:6, :6].tobytes() == whole.tobytes(), nc
         P[8, 8] = 1.0
-        assert K._carried_block(P, prm, False) == 9 and K._carried_block(P, prm, True) == 6
+        assert K._carried_block(P, prm, False) == 9 and K._carried_block(P, prm, True) in (3, 6)
     lab_prm = SpinEKF(load_config("configs/lab.toml")).prm
     assert K._carried_block(np.zeros((9, 9)), lab_prm, True) == 9  # lift: the spin moves the flight
 

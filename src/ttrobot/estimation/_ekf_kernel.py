@@ -144,9 +144,13 @@ def _cov_step_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: 
     ``nc`` 6: only the (p, v) block (:func:`_cov_step6_into`), for a world without lift (k_lift 0), where Phi's (p, v)
     rows have exact zeros in the spin columns: the block is then the same floats as with ``nc`` 9 (the terms left out
     are exact zeros, summed after the others), and ``Pn``'s spin rows and columns are left as they were (``Pn`` is
-    ``P``: unchanged)."""
+    ``P``: unchanged). ``nc`` 3: the same block where there is no quadratic drag either (:func:`_cov_step_axes_into`).
+    """
     if nc == 6:
         _cov_step6_into(P, x, h, prm, qa, Pn, M)
+        return
+    if nc == 3:
+        _cov_step_axes_into(P, x, h, prm, qa, Pn, M)
         return
     A, Phi, T = M[0], M[1], M[2]
     _jac_f_into(x, prm, A)
@@ -216,6 +220,43 @@ def _cov_step6_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa:
     for j in range(3, 6):
         for i in range(j + 1):
             acc = 0.0 + T[i, 3] * Phi[j, 3] + T[i, 4] * Phi[j, 4] + T[i, 5] * Phi[j, 5]
+            Pn[i, j] = acc
+            Pn[j, i] = acc
+    ah = abs(h)
+    for i in range(3):  # _add_noise's (p, v) terms
+        Pn[i, i] += qa * ah * ah * ah / 3.0
+        Pn[i, 3 + i] += qa * ah * ah / 2.0
+        Pn[3 + i, i] += qa * ah * ah / 2.0
+        Pn[3 + i, 3 + i] += qa * ah
+
+
+@numba.njit(cache=True)
+def _cov_step_axes_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, Pn: np.ndarray,
+                        M: np.ndarray) -> None:
+    """:func:`_cov_step6_into` where there is neither lift nor quadratic drag (k_drag 0: the paper's world): the flight's
+    Jacobian couples each axis's position and velocity only (its velocity block -k_lin I, the rest exact zeros), so
+    Phi's (p, v) block is I on the positions, diagonal elsewhere; each sum keeps its nonzero terms in their order (a sum
+    from 0.0 never turns -0.0, so the exact zeros left out change no float), in about a third of the loops' time."""
+    A, Phi = M[0], M[1]
+    _jac_f_into(x, prm, A)
+    hh = 0.5 * h * h
+    for i in range(3):
+        Phi[i, i] = A[i, i] * h + hh * (0.0 + A[i, i + 3] * A[i + 3, i]) + 1.0
+        Phi[i, i + 3] = A[i, i + 3] * h + hh * (0.0 + A[i, i + 3] * A[i + 3, i + 3])
+        Phi[i + 3, i + 3] = A[i + 3, i + 3] * h + hh * (0.0 + A[i + 3, i + 3] * A[i + 3, i + 3]) + 1.0
+    T = M[2]
+    for j in range(6):
+        for i in range(3):
+            T[i, j] = 0.0 + Phi[i, i] * P[i, j] + Phi[i, i + 3] * P[i + 3, j]
+            T[i + 3, j] = 0.0 + Phi[i + 3, i + 3] * P[i + 3, j]
+    for j in range(3):
+        for i in range(j + 1):
+            acc = 0.0 + T[i, j] * Phi[j, j] + T[i, j + 3] * Phi[j, j + 3]
+            Pn[i, j] = acc
+            Pn[j, i] = acc
+    for j in range(3, 6):
+        for i in range(j + 1):
+            acc = 0.0 + T[i, j] * Phi[j, j]
             Pn[i, j] = acc
             Pn[j, i] = acc
     ah = abs(h)
@@ -416,7 +457,8 @@ def run(T: np.ndarray, Y: np.ndarray, start: int, x: np.ndarray, P: np.ndarray, 
 def _carried_block(P: np.ndarray, prm: np.ndarray, bounced: bool) -> int:
     """The covariance block a prediction carries (:func:`_cov_step_into`'s ``nc``): 6 in a world without lift when the
     spin's rows and columns cannot change the (p, v) block on the way, i.e. after the bounce (no other is ahead) or when
-    they are zero (the filter's in a world without lift, before the bounce: zero they stay zero); else 9."""
+    they are zero (the filter's in a world without lift, before the bounce: zero they stay zero), 3 for that block
+    without quadratic drag either; else 9."""
     if prm[3] != 0.0:
         return N
     if not bounced:
@@ -424,7 +466,7 @@ def _carried_block(P: np.ndarray, prm: np.ndarray, bounced: bool) -> int:
             for j in range(6, N):
                 if P[i, j] != 0.0 or P[j, i] != 0.0:
                     return N
-    return 6
+    return 3 if prm[2] == 0.0 else 6
 
 
 @numba.njit(cache=True)
