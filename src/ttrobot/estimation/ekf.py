@@ -179,7 +179,9 @@ class SpinEKF:
         """Compile (or load) the kernels now, so that no estimate pays for it in the control loop."""
         t = np.arange(self.s.min_samples + 2) / 240.0
         p = np.column_stack([2.7 - 5.8 * t, 0.7 + 0.0 * t, 0.5 - 4.9 * t * t])
-        self.estimate(np.column_stack([t, p]))
+        est = self.estimate(np.column_stack([t, p]))
+        if est.ok:
+            est.v0_m_s  # noqa: B018 -- flown when first read (_FlownLater): its kernel too
         self._key = None
 
     # ------------------------------------------------------------------ start
