@@ -37,13 +37,10 @@ def _deriv(x: np.ndarray, prm: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
-def rk4(x: np.ndarray, h: float, prm: np.ndarray) -> np.ndarray:
-    """One RK4 step of length ``h`` (may be negative) from state ``x`` (9,)."""
-    k1 = np.empty(N)
-    k2 = np.empty(N)
-    k3 = np.empty(N)
-    k4 = np.empty(N)
-    tmp = np.empty(N)
+def _rk4_into(x: np.ndarray, h: float, prm: np.ndarray, out: np.ndarray, w: np.ndarray) -> None:
+    """One RK4 step of length ``h`` (may be negative) from state ``x`` (9,) into ``out`` (may be ``x`` itself); ``w``
+    (5, 9): scratch rows (not ``x`` or ``out``). Nothing allocated: a prediction makes ~100 steps."""
+    k1, k2, k3, k4, tmp = w[0], w[1], w[2], w[3], w[4]
     _deriv(x, prm, k1)
     for i in range(N):
         tmp[i] = x[i] + 0.5 * h * k1[i]
@@ -54,10 +51,8 @@ def rk4(x: np.ndarray, h: float, prm: np.ndarray) -> np.ndarray:
     for i in range(N):
         tmp[i] = x[i] + h * k3[i]
     _deriv(tmp, prm, k4)
-    out = np.empty(N)
     for i in range(N):
         out[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    return out
 
 
 @numba.njit(cache=True)
@@ -66,18 +61,27 @@ def flow(x: np.ndarray, dt: float, hmax: float, prm: np.ndarray) -> np.ndarray:
     n = max(1, int(math.ceil(abs(dt) / hmax - 1e-9)))
     h = dt / n
     y = x.copy()
+    w = np.empty((5, N))
     for _ in range(n):
-        y = rk4(y, h, prm)
+        _rk4_into(y, h, prm, y, w)
     return y
 
 
 @numba.njit(cache=True)
 def _jac_f(x: np.ndarray, prm: np.ndarray) -> np.ndarray:
     """df/dx (9, 9) of the flight law."""
+    A = np.empty((N, N))
+    _jac_f_into(x, prm, A)
+    return A
+
+
+@numba.njit(cache=True)
+def _jac_f_into(x: np.ndarray, prm: np.ndarray, A: np.ndarray) -> None:
+    """:func:`_jac_f` written into ``A`` (9, 9)."""
     kl, kd, kL, ks = prm[1], prm[2], prm[3], prm[4]
     vx, vy, vz = x[3], x[4], x[5]
     wx, wy, wz = x[6], x[7], x[8]
-    A = np.zeros((N, N))
+    A[:, :] = 0.0
     A[0, 3] = 1.0
     A[1, 4] = 1.0
     A[2, 5] = 1.0
@@ -103,7 +107,6 @@ def _jac_f(x: np.ndarray, prm: np.ndarray) -> np.ndarray:
     A[5, 7] = -kL * vx
     for i in range(3):
         A[6 + i, 6 + i] = -ks
-    return A
 
 
 @numba.njit(cache=True, inline="always")
@@ -127,9 +130,31 @@ def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float
     (``tests/estimation/test_ekf.py``): a term left out is an exact zero, and a sum from 0.0 is the same floats without it
     (a test holds the two equal bit for bit), at ~40% of the multiplications.
     """
-    A = _jac_f(x, prm)
+    Pn = np.empty((N, N))
+    _cov_step_into(P, x, h, prm, qa, qw, Pn, np.empty((3, N, N)))
+    return Pn
+
+
+@numba.njit(cache=True)
+def _cov_step_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, qw: float, Pn: np.ndarray,
+                   M: np.ndarray, nc: int = N) -> None:
+    """:func:`_cov_step` written into ``Pn`` (may be ``P`` itself: ``P`` is read before ``Pn`` is written); ``M`` (3, 9,
+    9): scratch.
+
+    ``nc`` 6: only the (p, v) block (:func:`_cov_step6_into`), for a world without lift (k_lift 0), where Phi's (p, v)
+    rows have exact zeros in the spin columns: the block is then the same floats as with ``nc`` 9 (the terms left out
+    are exact zeros, summed after the others), and ``Pn``'s spin rows and columns are left as they were (``Pn`` is
+    ``P``: unchanged). ``nc`` 3: the same block where there is no quadratic drag either (:func:`_cov_step_axes_into`).
+    """
+    if nc == 6:
+        _cov_step6_into(P, x, h, prm, qa, Pn, M)
+        return
+    if nc == 3:
+        _cov_step_axes_into(P, x, h, prm, qa, Pn, M)
+        return
+    A, Phi, T = M[0], M[1], M[2]
+    _jac_f_into(x, prm, A)
     hh = 0.5 * h * h
-    Phi = np.zeros((N, N))
     for i in range(N):
         for j in range(N):
             acc = 0.0
@@ -142,7 +167,6 @@ def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float
                 acc += A[i, i] * A[i, j]
             Phi[i, j] = A[i, j] * h + hh * acc
         Phi[i, i] += 1.0
-    T = np.empty((N, N))
     for i in range(N):
         first, lo, hi = _nz(i)
         for j in range(N):
@@ -152,7 +176,6 @@ def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float
             for k in range(lo, hi):
                 acc += Phi[i, k] * P[k, j]
             T[i, j] = acc
-    Pn = np.empty((N, N))
     for j in range(N):
         first, lo, hi = _nz(j)
         for i in range(j + 1):
@@ -164,7 +187,84 @@ def _cov_step(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float
             Pn[i, j] = acc
             Pn[j, i] = acc
     _add_noise(Pn, h, qa, qw)
-    return Pn
+
+
+@numba.njit(cache=True)
+def _cov_step6_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, Pn: np.ndarray,
+                    M: np.ndarray) -> None:
+    """The (p, v) block of :func:`_cov_step_into` (``nc`` 6), its sums written out: each the same terms from 0.0 in the
+    same order as the loops' (a position row of Phi: itself and the velocity columns; a velocity row: the velocity
+    columns), in two thirds of their time (measured: 0.27 against 0.41 µs; the whole 9 x 9 step 0.69 µs)."""
+    A, Phi, T = M[0], M[1], M[2]
+    _jac_f_into(x, prm, A)
+    hh = 0.5 * h * h
+    for i in range(3):
+        for j in range(6):
+            Phi[i, j] = A[i, j] * h + hh * (0.0 + A[i, i + 3] * A[i + 3, j])
+        Phi[i, i] += 1.0
+    for i in range(3, 6):
+        for j in range(6):
+            Phi[i, j] = A[i, j] * h + hh * (0.0 + A[i, 3] * A[3, j] + A[i, 4] * A[4, j] + A[i, 5] * A[5, j])
+        Phi[i, i] += 1.0
+    for i in range(3):
+        for j in range(6):
+            T[i, j] = 0.0 + Phi[i, i] * P[i, j] + Phi[i, 3] * P[3, j] + Phi[i, 4] * P[4, j] + Phi[i, 5] * P[5, j]
+    for i in range(3, 6):
+        for j in range(6):
+            T[i, j] = 0.0 + Phi[i, 3] * P[3, j] + Phi[i, 4] * P[4, j] + Phi[i, 5] * P[5, j]
+    for j in range(3):
+        for i in range(j + 1):
+            acc = 0.0 + T[i, j] * Phi[j, j] + T[i, 3] * Phi[j, 3] + T[i, 4] * Phi[j, 4] + T[i, 5] * Phi[j, 5]
+            Pn[i, j] = acc
+            Pn[j, i] = acc
+    for j in range(3, 6):
+        for i in range(j + 1):
+            acc = 0.0 + T[i, 3] * Phi[j, 3] + T[i, 4] * Phi[j, 4] + T[i, 5] * Phi[j, 5]
+            Pn[i, j] = acc
+            Pn[j, i] = acc
+    ah = abs(h)
+    for i in range(3):  # _add_noise's (p, v) terms
+        Pn[i, i] += qa * ah * ah * ah / 3.0
+        Pn[i, 3 + i] += qa * ah * ah / 2.0
+        Pn[3 + i, i] += qa * ah * ah / 2.0
+        Pn[3 + i, 3 + i] += qa * ah
+
+
+@numba.njit(cache=True)
+def _cov_step_axes_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa: float, Pn: np.ndarray,
+                        M: np.ndarray) -> None:
+    """:func:`_cov_step6_into` where there is neither lift nor quadratic drag (k_drag 0: the paper's world): the flight's
+    Jacobian couples each axis's position and velocity only (its velocity block -k_lin I, the rest exact zeros), so
+    Phi's (p, v) block is I on the positions, diagonal elsewhere; each sum keeps its nonzero terms in their order (a sum
+    from 0.0 never turns -0.0, so the exact zeros left out change no float), in about a third of the loops' time."""
+    A, Phi = M[0], M[1]
+    _jac_f_into(x, prm, A)
+    hh = 0.5 * h * h
+    for i in range(3):
+        Phi[i, i] = A[i, i] * h + hh * (0.0 + A[i, i + 3] * A[i + 3, i]) + 1.0
+        Phi[i, i + 3] = A[i, i + 3] * h + hh * (0.0 + A[i, i + 3] * A[i + 3, i + 3])
+        Phi[i + 3, i + 3] = A[i + 3, i + 3] * h + hh * (0.0 + A[i + 3, i + 3] * A[i + 3, i + 3]) + 1.0
+    T = M[2]
+    for j in range(6):
+        for i in range(3):
+            T[i, j] = 0.0 + Phi[i, i] * P[i, j] + Phi[i, i + 3] * P[i + 3, j]
+            T[i + 3, j] = 0.0 + Phi[i + 3, i + 3] * P[i + 3, j]
+    for j in range(3):
+        for i in range(j + 1):
+            acc = 0.0 + T[i, j] * Phi[j, j] + T[i, j + 3] * Phi[j, j + 3]
+            Pn[i, j] = acc
+            Pn[j, i] = acc
+    for j in range(3, 6):
+        for i in range(j + 1):
+            acc = 0.0 + T[i, j] * Phi[j, j]
+            Pn[i, j] = acc
+            Pn[j, i] = acc
+    ah = abs(h)
+    for i in range(3):  # _add_noise's (p, v) terms
+        Pn[i, i] += qa * ah * ah * ah / 3.0
+        Pn[i, 3 + i] += qa * ah * ah / 2.0
+        Pn[3 + i, i] += qa * ah * ah / 2.0
+        Pn[3 + i, 3 + i] += qa * ah
 
 
 @numba.njit(cache=True)
@@ -230,48 +330,50 @@ def _saltation(xm: np.ndarray, prm: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def advance(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarray, qa: float, qw: float,
-            bounced: bool, Qb: np.ndarray, xm_out: np.ndarray,
-            spread: bool = True) -> tuple[np.ndarray, np.ndarray, bool, float]:
-    """State and covariance ``dt`` s on, through the table bounce if the flight meets z = r on the way down.
-
-    Returns (x, P, bounced, time of the bounce from the start or -1). ``xm_out`` receives the state
-    just before the bounce when there is one. ``spread`` False: the covariance is not carried (``P`` comes back as it
-    went in); the state is the same floats (its path never reads the covariance).
-    """
+def _advance_into(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarray, qa: float, qw: float,
+                  bounced: bool, Qb: np.ndarray, xm_out: np.ndarray, spread: bool, w: np.ndarray,
+                  M: np.ndarray, nc: int = N) -> tuple[bool, float]:
+    """State ``x`` (9,) and covariance ``P`` (9, 9) moved ``dt`` s on in place, through the table bounce if the flight
+    meets z = r on the way down. Returns (bounced, time of the bounce from the start or -1); ``xm_out`` receives the
+    state just before the bounce when there is one. ``spread`` False: ``P`` is not carried (the state is the same
+    floats: its path never reads the covariance). ``nc``: the covariance's block carried between bounces
+    (:func:`_cov_step_into`); the bounce's saltation maps all of ``P``. ``w`` (8, 9) and ``M`` (3, 9, 9): scratch."""
     r = prm[7]
     n = max(1, int(math.ceil(dt / hmax - 1e-9)))
     h = dt / n
     tb = -1.0
+    x1, xt = w[5], w[6]
+    rw = w[0:5]
     for i in range(n):
-        x1 = rk4(x, h, prm)
+        _rk4_into(x, h, prm, x1, rw)
         if (not bounced) and x1[2] < r and x1[5] < 0.0:
             tau = h * (x[2] - r) / (x[2] - x1[2]) if x[2] > x1[2] else h
             tau = min(max(tau, 0.0), h)
             for _ in range(4):
-                xt = rk4(x, tau, prm)
+                _rk4_into(x, tau, prm, xt, rw)
                 vz = xt[5] if xt[5] < -1e-6 else -1e-6
                 tau = min(max(tau - (xt[2] - r) / vz, 0.0), h)
-            xt = rk4(x, tau, prm)
+            _rk4_into(x, tau, prm, xt, rw)
             if spread:
-                P = _cov_step(P, x, tau, prm, qa, qw)
+                _cov_step_into(P, x, tau, prm, qa, qw, P, M, nc)
             xt[2] = r
             for j in range(N):
                 xm_out[j] = xt[j]
             if spread:
                 S = _saltation(xt, prm)
-                P = S @ P @ S.T + Qb
+                P[:, :] = S @ P @ S.T + Qb
             xp = bounce(xt, prm)
             bounced = True
             tb = i * h + tau
             if spread:
-                P = _cov_step(P, xp, h - tau, prm, qa, qw)
-            x = rk4(xp, h - tau, prm)
+                _cov_step_into(P, xp, h - tau, prm, qa, qw, P, M, nc)
+            _rk4_into(xp, h - tau, prm, x, rw)
         else:
             if spread:
-                P = _cov_step(P, x, h, prm, qa, qw)
-            x = x1
-    return x, P, bounced, tb
+                _cov_step_into(P, x, h, prm, qa, qw, P, M, nc)
+            for j in range(N):
+                x[j] = x1[j]
+    return bounced, tb
 
 
 @numba.njit(cache=True)
@@ -308,10 +410,14 @@ def run(T: np.ndarray, Y: np.ndarray, start: int, x: np.ndarray, P: np.ndarray, 
     """
     R, gate2, floor, qa, qw, hmax = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5]
     max_consec, inflate = int(cfg[6]), cfg[7]
+    x = x.copy()  # moved on in place (the caller's arrays are left as they were)
+    P = P.copy()
+    w = np.empty((8, N))
+    M = np.empty((3, N, N))
     for k in range(start, T.shape[0]):
         dt = T[k] - st[0]
         if dt > 0.0:
-            x, P, b, tb = advance(x, P, dt, hmax, prm, qa, qw, st[1] > 0.5, Qb, xm)
+            _, tb = _advance_into(x, P, dt, hmax, prm, qa, qw, st[1] > 0.5, Qb, xm, True, w, M)
             if tb >= 0.0:
                 st[1] = 1.0
                 st[2] = st[0] + tb
@@ -348,37 +454,71 @@ def run(T: np.ndarray, Y: np.ndarray, start: int, x: np.ndarray, P: np.ndarray, 
 
 
 @numba.njit(cache=True)
+def _carried_block(P: np.ndarray, prm: np.ndarray, bounced: bool) -> int:
+    """The covariance block a prediction carries (:func:`_cov_step_into`'s ``nc``): 6 in a world without lift when the
+    spin's rows and columns cannot change the (p, v) block on the way, i.e. after the bounce (no other is ahead) or when
+    they are zero (the filter's in a world without lift, before the bounce: zero they stay zero), 3 for that block
+    without quadratic drag either; else 9."""
+    if prm[3] != 0.0:
+        return N
+    if not bounced:
+        for i in range(N):
+            for j in range(6, N):
+                if P[i, j] != 0.0 or P[j, i] != 0.0:
+                    return N
+    return 3 if prm[2] == 0.0 else 6
+
+
+@numba.njit(cache=True)
 def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: float, t_max: float,
-            prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray, spread: bool = True) -> np.ndarray:
+            prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray, spread: bool = True, carried: int = 0) -> np.ndarray:
     """Where, when and how fast the flight from (x, P) crosses x = plane_x (through the bounce if one is ahead).
 
     Returns [ok, y, z, t (from now), vx, vy, vz, then the covariance of (y, z, t) row by row (9), bounce time
     from now or -1, then the spin wx, wy, wz at the crossing]: 20 numbers. ``spread`` False: the covariance is not
     carried (NaN in the answer; ~85% of the call's time is its 9 x 9 products), the rest the same floats.
+
+    Steps in place between two buffers (the step's start is kept for the crossing's Newton), without allocations.
+    ``carried``: the covariance block carried between bounces, 0 for :func:`_carried_block`'s (9: all of it, for the
+    test that holds the two the same floats).
     """
     out = np.zeros(20)
     out[16] = -1.0
     if x[3] >= 0.0 or x[0] <= plane_x:
         return out
     xm = np.empty(N)
+    w = np.empty((8, N))
+    M = np.empty((3, N, N))
+    xa, xb = x.copy(), np.empty(N)  # the step's start and its end
+    Pa = P.copy()
+    nc = _carried_block(P, prm, bounced) if carried == 0 else carried
+    Pb = np.empty((N, N)) if spread else Pa
     t = 0.0
     n = int(math.ceil(t_max / hmax))
     for _ in range(n):
-        x1, P1, b1, tb = advance(x, P, hmax, hmax, prm, qa, qw, bounced, Qb, xm, spread)
+        for i in range(N):
+            xb[i] = xa[i]
+        if spread:
+            for i in range(N):
+                for j in range(N):
+                    Pb[i, j] = Pa[i, j]
+        b1, tb = _advance_into(xb, Pb, hmax, hmax, prm, qa, qw, bounced, Qb, xm, spread, w, M, nc)
         if tb >= 0.0:
             out[16] = t + tb
-        if x1[0] <= plane_x:
-            # Newton for the crossing inside this step (from x, without a bounce in it; a bounce inside the
+        if xb[0] <= plane_x:
+            # Newton for the crossing inside this step (from xa, without a bounce in it; a bounce inside the
             # same step as the crossing is not met: the bounce is ~0.2 s before the plane)
-            tau = hmax * (x[0] - plane_x) / (x[0] - x1[0])
-            xs = x.copy()
+            tau = hmax * (xa[0] - plane_x) / (xa[0] - xb[0])
+            xs = w[6]
+            rw = w[0:5]
             for _ in range(4):
-                xs = rk4(x, tau, prm)
+                _rk4_into(xa, tau, prm, xs, rw)
                 vx = xs[3] if xs[3] < -1e-9 else -1e-9
                 tau = tau - (xs[0] - plane_x) / vx
-            xs = rk4(x, tau, prm)
+            _rk4_into(xa, tau, prm, xs, rw)
             if spread:
-                Ps = _cov_step(P, x, tau, prm, qa, qw)
+                Ps = Pa.copy()  # every entry finite: G's zero columns meet the block left as it was
+                _cov_step_into(Ps, xa, tau, prm, qa, qw, Ps, M, nc)
                 vx = xs[3]
                 G = np.zeros((3, N))
                 G[0, 1] = 1.0
@@ -403,8 +543,52 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
             out[18] = xs[7]
             out[19] = xs[8]
             return out
-        if x1[3] >= 0.0:
+        if xb[3] >= 0.0:
             return out
-        x, P, bounced = x1, P1, b1
+        xa, xb = xb, xa
+        Pa, Pb = Pb, Pa
+        bounced = b1
         t += hmax
     return out
+
+
+@numba.njit(cache=True)
+def answer(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: float, t_max: float, prm: np.ndarray,
+           qa: float, qw: float, Qb: np.ndarray, spread: bool, window: np.ndarray, xb: np.ndarray, dt_back: float,
+           step_s: float, dt_half: float, flows: bool) -> np.ndarray:
+    """:func:`predict`, and when its crossing is inside ``window`` (y_lo, y_hi, z_lo, z_hi) and ``flows``, the first
+    sample's position and velocity (``xb`` flown ``dt_back`` s, then ``dt_half`` s on, by :func:`flow` at ``step_s``):
+    an estimate's numbers in one buffer of 28 (one call, the estimate's vectors views of it).
+
+    [p_s (3), p_k (3), delta (3, zeros), v0 (3), p0 (3), std of p_s (0, y, z), v_s (3), w_s (3), reached (0/1), t_s from
+    now, std of t_s, inside the window (0/1)]; the std's zeros without ``spread``, v0 and p0 zeros without the flows."""
+    buf = np.zeros(28)
+    out = predict(x, P, plane_x, bounced, hmax, t_max, prm, qa, qw, Qb, spread)
+    if out[0] < 0.5:
+        return buf
+    y, z = out[1], out[2]
+    buf[0] = plane_x
+    buf[1] = y
+    buf[2] = z
+    buf[3] = plane_x
+    buf[4] = y
+    buf[5] = z
+    for i in range(3):
+        buf[18 + i] = out[4 + i]
+        buf[21 + i] = out[17 + i]
+    if spread:
+        buf[16] = math.sqrt(max(out[7], 0.0))
+        buf[17] = math.sqrt(max(out[11], 0.0))
+        buf[26] = math.sqrt(max(out[15], 0.0))
+    buf[24] = 1.0
+    buf[25] = out[3]
+    inside = window[0] <= y and y <= window[1] and window[2] <= z and z <= window[3]
+    if inside:
+        buf[27] = 1.0
+        if flows:
+            x0 = flow(xb, dt_back, step_s, prm)
+            xv = flow(x0, dt_half, step_s, prm)
+            for i in range(3):
+                buf[9 + i] = xv[3 + i]
+                buf[12 + i] = x0[i]
+    return buf
