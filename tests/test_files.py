@@ -61,7 +61,8 @@ def test_many_paired_writers_never_corrupt_each_other_or_the_old_file(tmp_path: 
         for p in pair:
             p.start()
         while any(p.is_alive() for p in pair):
-            v = set(pq.read_table(out).column("v").to_pylist())  # readable at every moment, one writer's data
+            with pa.memory_map(str(out)) as src:  # one open file (by name pyarrow opens the path twice: footer, pages)
+                v = set(pq.read_table(src).column("v").to_pylist())  # readable at every moment, one writer's data
             assert len(v) == 1
             seen |= v
         for p in pair:

@@ -66,6 +66,7 @@ def read_dataset(path: str | Path, cfg: Config, *, kind: str, what: str, columns
     the file is missing, damaged, of another kind, lacks one of ``columns``, or was collected in
     another world (its ``world_hash`` differs from ``cfg``'s).
     """
+    import pyarrow as pa  # noqa: PLC0415
     import pyarrow.parquet as pq  # noqa: PLC0415
 
     p = Path(path)
@@ -74,7 +75,10 @@ def read_dataset(path: str | Path, cfg: Config, *, kind: str, what: str, columns
     if not p.is_file():
         raise DataError(f"{what} {p} does not exist; make it with `{command} --throws N --out {p}`")
     try:
-        table = pq.read_table(p)
+        # one open file for the whole read: by name, pyarrow opens the path more than once (footer, then pages), and a
+        # writer's atomic replace between the two opens mixed two files (seen under load in tests/test_files.py)
+        with pa.memory_map(str(p)) as src:
+            table = pq.read_table(src)
     except Exception as exc:  # pyarrow raises several types for damaged files
         raise DataError(f"{what} {p} is not a readable Parquet file ({exc}); collect it again") from None
     raw = table.schema.metadata or {}
