@@ -42,6 +42,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ttrobot.config import Config
@@ -56,6 +57,74 @@ WRIST = slice(3, 6)
 
 WAIT, SWING, BRAKE, REST = "wait", "swing", "brake", "rest"
 _NO_ERROR: tuple[float, ...] = (0.0, 0.0, 0.0)
+_ONES3 = np.ones(3)
+_ONES3.flags.writeable = False  # the shares when the whole demand is met (only read: by ``D @ shares``)
+
+
+@numba.njit(cache=True)
+def _hold_acceleration(out: np.ndarray, q_hold: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                       gains: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """``out <- kp (q_hold - q) - kd qd`` (6,) with ``gains = [kp, kd]``: numpy's elementwise operations, in its order."""
+    kp = gains[0]
+    kd = gains[1]
+    for i in range(6):
+        out[i] = kp * (q_hold[i] - q[i]) - kd * qd[i]
+
+
+@numba.njit(cache=True)
+def _model_finish(tau: np.ndarray, bias: np.ndarray, qd: np.ndarray, damping: np.ndarray) -> None:  # pragma: no cover
+    """In place, ``tau`` holding ``M a``: the model's answer ``M a + bias + b qd`` (:meth:`HittingController._model_at`),
+    zeros where ``M a + bias`` is not finite (its sum of squares: any NaN or inf, or |tau| ~1e154, as ``tau @ tau``)."""
+    ss = 0.0
+    for i in range(6):
+        x = tau[i] + bias[i]
+        tau[i] = x
+        ss += x * x
+    if not math.isfinite(ss):
+        for i in range(6):
+            tau[i] = 0.0
+        return
+    for i in range(6):
+        tau[i] = tau[i] + damping[i] * qd[i]
+
+
+@numba.njit(cache=True)
+def _clip(tau: np.ndarray, tmax: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """In place, ``np.minimum(np.maximum(tau, -tmax), tmax)`` (a NaN stays NaN, as numpy's)."""
+    for i in range(6):
+        lo = -tmax[i]
+        x = tau[i]
+        if x < lo:
+            x = lo
+        if x > tmax[i]:
+            x = tmax[i]
+        tau[i] = x
+
+
+@numba.njit(cache=True)
+def _sum_clip(tau: np.ndarray, tau0: np.ndarray, tmax: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """In place, ``tau`` holding ``D @ shares``: ``tau0 + D @ shares`` clipped (:func:`_clip`)."""
+    for i in range(6):
+        tau[i] = tau0[i] + tau[i]
+    _clip(tau, tmax)
+
+
+_WARM = [False]
+
+
+def _warm_up() -> None:
+    """Load (or compile) the kernels once per process, for the encoders' read-only arrays and writable ones (numba
+    makes a kernel for each mix), so that no episode's tick pays it."""
+    if _WARM[0]:
+        return
+    _WARM[0] = True
+    rw, ro = np.zeros(6), np.zeros(6)
+    ro.flags.writeable = False
+    for x in (rw, ro):
+        for y in (rw, ro):
+            _hold_acceleration(np.zeros(6), rw, x, y, np.ones(2))
+        _model_finish(np.zeros(6), rw, x, rw)
+    _sum_clip(np.zeros(6), rw, np.ones(6))
 
 
 @dataclass(frozen=True)
@@ -145,9 +214,9 @@ def _feasible_shares(tau0: np.ndarray, D: np.ndarray, tmax: list[float]) -> np.n
     a joint whose demand cannot be met (e.g. far below its target speed) does not starve the others.
     """
     s0 = _largest_feasible_share(tau0.tolist(), D.sum(axis=1).tolist(), tmax)
-    s = np.full(D.shape[1], s0)
-    if s0 >= 1.0:  # the whole demand is met: no share can rise (each is at most 1)
-        return s
+    if s0 >= 1.0:  # the whole demand is met: no share can rise (each is at most 1; s0 is 1.0 then)
+        return _ONES3
+    s = np.array([s0] * D.shape[1])
     cols = D.T.tolist()
     # the light joints first (J6, J5, J4): their demands cost the holding joints least
     for i in reversed(range(D.shape[1])):
@@ -198,6 +267,11 @@ class HittingController:
         self._neg_tmax = -self._tmax
         self._tmax_l = self._tmax.tolist()
         self._damping = cfg.arm.damping_n_m_s
+        self._hold_gains = np.array([self.c.strike_hold_kp, self.c.strike_hold_kd], float)
+        """``[kp, kd]`` of the pose-holding PD (the compiled law's constants)."""
+        self._sched_floats: tuple[StrikeSchedule | None, list[float], list[float]] = (None, [], [])
+        """The schedule's omega and brake decelerations as floats, made once per schedule (``_floats``)."""
+        _warm_up()
         self.schedule_: StrikeSchedule | None = None
         self._q_hold = np.zeros(N_JOINTS)
         self._phase = [WAIT] * 3
@@ -262,7 +336,13 @@ class HittingController:
 
     def _update_phase_name(self) -> None:
         ph = self._phase
-        self._phase_name = next((p for p in (SWING, BRAKE, REST) if p in ph), WAIT)
+        self._phase_name = SWING if SWING in ph else BRAKE if BRAKE in ph else REST if REST in ph else WAIT
+
+    def _floats(self, s: StrikeSchedule) -> tuple[list[float], list[float]]:
+        """``s``'s omega and brake decelerations (J4-J6) as Python floats, converted once per schedule."""
+        if self._sched_floats[0] is not s:
+            self._sched_floats = (s, s.omega_rad_s.tolist(), s.brake_accel_rad_s2.tolist())
+        return self._sched_floats[1], self._sched_floats[2]
 
     # ------------------------------------------------------------------ control step
     def torques(self, t_s: float, q_rad: np.ndarray, qd_rad_s: np.ndarray) -> np.ndarray:
@@ -272,6 +352,9 @@ class HittingController:
         c, s = self.c, self.schedule_
         if s is not None:
             self._advance(t_s, q, qd, s)
+        md = None if self._reading is None else self._reading(q, qd)
+        if md is not None:
+            return self._torques_at(t_s, q, qd, s, md[0], md[1])
         a = c.strike_hold_kp * (self._q_hold - q) - c.strike_hold_kd * qd
         name = self._phase_name
         model = self._model_at(q, qd)
@@ -288,6 +371,59 @@ class HittingController:
             # deliver the whole demand; integrating the run-up would overshoot by ki/kp^2 * its error
             band, integral = c.strike_integral_band_rad_s, self._integral
             for i, (ph, ei) in enumerate(zip(self._phase, e)):
+                if ph == SWING and scale >= 1.0 and abs(ei) <= band:
+                    integral[i] = integral[i] + ei * dt
+        self._prev = (t_s, e)
+        return tau
+
+    def _torques_at(self, t_s: float, q: np.ndarray, qd: np.ndarray, s: StrikeSchedule | None, M: np.ndarray,
+                    bias: np.ndarray) -> np.ndarray:
+        """:meth:`torques` at an encoders' reading whose ``M`` and bias the arm hands out (``reading_dynamics``): the
+        same floats as the model-call path (:meth:`_drive` with :meth:`_model_at`), the elementwise parts compiled and
+        the products ``M a`` and ``D @ shares`` numpy's (BLAS's summation order) at the same inputs."""
+        a = np.empty(6)
+        _hold_acceleration(a, self._q_hold, q, qd, self._hold_gains)
+        name = self._phase_name
+        if s is None or name == WAIT or name == REST:  # no wrist joint is swinging or braking: the hold alone
+            tau = M @ a
+            _model_finish(tau, bias, qd, self._damping)
+            _clip(tau, self._tmax)
+            self._prev = (t_s, _NO_ERROR)
+            return tau
+        c, phase, integral = self.c, self._phase, self._integral
+        qdl = qd.tolist()
+        omega = self._floats(s)[0]
+        active = [ph == SWING or ph == BRAKE for ph in phase]
+        e = tuple((omega[i] if ph == SWING else 0.0) - qdl[3 + i] if on else 0.0
+                  for i, (ph, on) in enumerate(zip(phase, active)))
+        de = _NO_ERROR
+        prev = self._prev
+        if prev is not None and c.strike_kd > 0.0 and t_s > prev[0]:
+            dt = t_s - prev[0]
+            de = tuple((ei - pi) / dt for ei, pi in zip(e, prev[1]))
+        kp, ki, kd = c.strike_kp, c.strike_ki, c.strike_kd
+        for i in range(3):
+            if active[i]:
+                a[3 + i] = 0.0
+        tau0 = M @ a
+        _model_finish(tau0, bias, qd, self._damping)
+        # tau is affine in the wrist's accelerations: column i is what J(4+i)'s demand adds
+        D = np.zeros((6, 3))
+        for i in range(3):
+            if active[i]:
+                a1 = a.copy()
+                a1[3 + i] = kp * e[i] + ki * integral[i] + kd * de[i]
+                col = M @ a1
+                _model_finish(col, bias, qd, self._damping)
+                D[:, i] = col - tau0
+        shares = _feasible_shares(tau0, D, self._tmax_l)
+        scale = 1.0 if shares is _ONES3 else min(x for x, on in zip(shares.tolist(), active) if on)
+        tau = D @ shares
+        _sum_clip(tau, tau0, self._tmax)
+        if name == SWING and self._prev is not None:  # conditional integration, as in :meth:`torques`
+            dt = max(t_s - self._prev[0], 0.0)
+            band = c.strike_integral_band_rad_s
+            for i, (ph, ei) in enumerate(zip(phase, e)):
                 if ph == SWING and scale >= 1.0 and abs(ei) <= band:
                     integral[i] = integral[i] + ei * dt
         self._prev = (t_s, e)
@@ -361,11 +497,15 @@ class HittingController:
         return model
 
     def _advance(self, t: float, q: np.ndarray, qd: np.ndarray, s: StrikeSchedule) -> None:
+        phase = self._phase
+        if phase[0] == phase[1] == phase[2] and (phase[0] == REST or (phase[0] == WAIT and t < s.t_trigger_s)):
+            return  # every joint at rest, or all waiting for the trigger: nothing can change
         c = self.c
-        ql, qdl, decel = q.tolist(), qd.tolist(), s.brake_accel_rad_s2.tolist()  # Python floats: the same values
+        ql, qdl = q.tolist(), qd.tolist()  # Python floats: the same values
+        decel = self._floats(s)[1]
         for i in range(3):
             j = 3 + i
-            ph = self._phase[i]
+            ph = phase[i]
             if ph == WAIT and t >= s.t_trigger_s:
                 ph = SWING
                 self._integral[i] = 0.0
