@@ -26,6 +26,7 @@ controller that holds or tracks within the torque limits.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -294,6 +295,8 @@ class Agent:
         self._plan: PlanResult | _LatePlan | None = None
         self._est: Estimate | None = None
         """The estimate the agent acts on (stage A's, then the corrections'); None before a decision."""
+        self._t_aim_of: tuple[Estimate | None, float] = (None, 0.0)
+        """The estimate :meth:`_t_aim` was made for, and its answer."""
         self._n_seen = 0
         self._reaim_ready: tuple[tuple[float, float], np.ndarray] | None = None
         """Tracking, stage B: the orientation the last correction's re-aim search found: this correction moves to it."""
@@ -347,20 +350,21 @@ class Agent:
     def control(self, t_s: float, samples: Sequence[Any], joints: Any) -> np.ndarray:
         """One physics step: the current stage's handler (and, when it moves the agent on, the next stage's, in
         the order of Fig. 7, within this same step), then the torques of the controller the stage holds."""
-        q, qd = joints.q_rad, joints.qd_rad_s
-        if self._pending is not None and t_s >= self._pending[0]:
-            self._est = self._pending[1]  # a correction's estimate counts from when its budget has passed
+        q = joints.q_rad
+        pending = self._pending
+        if pending is not None and t_s >= pending[0]:
+            self._est = pending[1]  # a correction's estimate counts from when its budget has passed
             self._pending = None
         st = self.stage_name
-        while True:
+        _HANDLERS[st](self, t_s, samples, q)
+        nxt = self.stage_name
+        while nxt is not st and _ORDER[nxt] > _ORDER[st]:  # moved on (not back to wait: that is the next ball's)
+            st = nxt
             _HANDLERS[st](self, t_s, samples, q)
             nxt = self.stage_name
-            if nxt is st or _ORDER[nxt] < _ORDER[st]:
-                break  # the stage stayed, or the agent went back to wait (for the next ball's next step)
-            st = nxt
-        if (st is Stage.C or st is Stage.D) and t_s >= self._t_strike_ready:
-            return self.hitting.torques(t_s, q, qd)
-        return self._tracker.torque(t_s, q, qd)
+        if st in _STRIKING and t_s >= self._t_strike_ready:
+            return self.hitting.torques(t_s, q, joints.qd_rad_s)
+        return self._tracker.torque(t_s, q, joints.qd_rad_s)
 
     # ------------------------------------------------------------------ one handler per stage
     def _on_wait(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
@@ -384,14 +388,15 @@ class Agent:
     def _on_b(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
         """``B``: track to the contact-ready pose (the tracking agent correcting its target); there, plan the
         strike velocity (stage C)."""
-        if self.tracks and len(samples) > self._n_seen and t_s >= self._t_next_correction:
-            self._n_seen = len(samples)
-            self._correct(t_s, samples)
         if not self.tracks:
             if t_s >= self._tracker.end_time_s:
                 self._aim(t_s, q)
-        elif t_s >= self._t_aim() and (t_s >= self._tracker.end_time_s or
-                                       _settled(self._tracker.trajectory, t_s - self._tracker.t0_s)):
+            return
+        if t_s >= self._t_next_correction and len(samples) > self._n_seen:
+            self._n_seen = len(samples)
+            self._correct(t_s, samples)
+        if t_s >= self._t_aim() and (t_s >= self._tracker.end_time_s or
+                                     _settled(self._tracker.trajectory, t_s - self._tracker.t0_s)):
             self._aim(t_s, q)
 
     def _on_c(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
@@ -497,10 +502,14 @@ class Agent:
         return False
 
     def _t_aim(self) -> float:
-        """Tracking: when the strike velocity is fixed from the latest estimate (stage C)."""
-        c, ag = self.cfg.control, self.cfg.agent
-        assert self._est is not None  # after a decision
-        return float(self._est.t_s) - c.strike_lead_s - ag.strike_budget_s - ag.aim_margin_s
+        """Tracking: when the strike velocity is fixed from the latest estimate (stage C); made once per estimate
+        (stage B asks every tick)."""
+        est = self._est
+        if est is not self._t_aim_of[0]:
+            c, ag = self.cfg.control, self.cfg.agent
+            assert est is not None  # after a decision
+            self._t_aim_of = (est, float(est.t_s) - c.strike_lead_s - ag.strike_budget_s - ag.aim_margin_s)
+        return self._t_aim_of[1]
 
     def _correct(self, t_s: float, samples: Sequence[Any]) -> None:
         """Tracking, stage B: re-estimate; move the target of the moving trajectory when p_s moved.
@@ -508,9 +517,6 @@ class Agent:
         The new tail starts ``correction_budget_s`` after now (the correction's charge); it must stay
         within the joints' limits, clear the planning scene, and end before the strike velocity is fixed.
         """
-        from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
-        from ttrobot.planning.retarget import retarget, sample_positions  # noqa: PLC0415
-
         ag = self.cfg.agent
         rec = self._rec
         w0, c0 = time.perf_counter(), time.thread_time()
@@ -521,7 +527,7 @@ class Agent:
         if not est.ok:
             return
         self._pending = (t_s + ag.correction_budget_s, est)
-        rec["p_s_final_m"], rec["t_s_final_s"] = [float(x) for x in est.p_s_m], float(est.t_s)
+        rec["p_s_final_m"], rec["t_s_final_s"] = np.asarray(est.p_s_m, float).tolist(), float(est.t_s)
         rec["final_samples"], rec["rejected_samples"] = int(est.n_samples), int(est.n_rejected)
         searched = self._reaim_miss is not None
         reaim = self._reaim(est)
@@ -532,8 +538,13 @@ class Agent:
             return
         if reaim is None and self._reaim_ready is not None:
             reaim, self._reaim_ready = self._reaim_ready, None
-        if reaim is None and float(np.linalg.norm(est.p_s_m - self._p_target)) < ag.correction_min_shift_m:
-            return
+        if reaim is None:
+            d = est.p_s_m - self._p_target
+            if math.sqrt(float(d.dot(d))) < ag.correction_min_shift_m:  # (np.linalg.norm's own sum: the same float)
+                return
+        from ttrobot.planning.kinematics import IKSolution  # noqa: PLC0415
+        from ttrobot.planning.retarget import retarget, sample_positions  # noqa: PLC0415
+
         assert self._q_goal is not None
         # the hand stays; the orientation chosen at stage A too, unless the ball now known asks for another
         rotation = self._rotation if reaim is None else reaim[1]
@@ -903,8 +914,6 @@ class Agent:
         the rebound is known only after the bounce, long after stage A chose the orientation; in the paper's world
         the ball at the plane is known from the first samples and stage A's choice stands.
         """
-        from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
-
         sp = self.aimer
         miss, self._reaim_miss = self._reaim_miss, None  # a check's miss is this correction's to search for, or dropped
         if sp is None or self._offset is None or self.target is None or not getattr(sp, "uses_ball_at_plane", False) \
@@ -920,6 +929,8 @@ class Agent:
                 m = float(np.linalg.norm(held.predicted_pL_m - self.target))
                 self._reaim_miss = m if m > _REAIM_MISS_M else None
             return None
+        from ttrobot.planning.kinematics import offset_rotation  # noqa: PLC0415
+
         aims = sp.aims(est.v0_m_s, est.p_s_m, self.target, k=1, hand=self._hand, **ball)
         best = None if isinstance(aims, Refusal) else next(aims, None)
         if best is None or float(np.linalg.norm(best.predicted_pL_m - self.target)) > miss - _REAIM_GAIN_M:
@@ -1003,6 +1014,9 @@ _HANDLERS: dict[Stage, _HandlerFn] = {
 """Each stage's handler; a handler may move the agent on, and the next stage's runs in the same step."""
 _ORDER = {st: i for i, st in enumerate(Stage)}
 """Fig. 7's order (wait, A, B, C, D, return, safe): a step falls through forwards only."""
+_STRIKING = frozenset({Stage.C, Stage.D})
+"""The stages whose torques are the hitting controller's once the strike budget has passed (a set: one hash, not two
+enum look-ups, a tick)."""
 
 
 def build_estimator(cfg: Config, models_dir: Path, name: str, *, use_residual: bool) -> StrikePointEstimator:
