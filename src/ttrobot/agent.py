@@ -209,6 +209,8 @@ class Agent:
             self.a_correct = np.asarray(cfg.planning.whole_table_acceleration_cap_rad_s2, float)
         self._rec: dict[str, Any] = {}
         self.stage_name = Stage.WAIT
+        self._tracker_base: Any = None
+        """A tracker of the config's gains and limits, which :meth:`_track` retracks (built at its first use)."""
         from ttrobot.strike.aim_prior import contact_advance_s  # noqa: PLC0415
 
         self._advance_s = contact_advance_s(cfg)
@@ -431,9 +433,13 @@ class Agent:
         self._enter(Stage.SAFE, t_s)
 
     def _track(self, trajectory: Any, t0_s: float) -> Any:
-        from ttrobot.control.tracking import TrajectoryTracker  # noqa: PLC0415
+        """The tracker of ``trajectory`` from ``t0_s`` (the config's gains and limits, converted once per agent)."""
+        base = self._tracker_base
+        if base is None:
+            from ttrobot.control.tracking import TrajectoryTracker  # noqa: PLC0415
 
-        return TrajectoryTracker.from_config(self.cfg, trajectory, self.inverse_dynamics, t0_s)
+            base = self._tracker_base = TrajectoryTracker.from_config(self.cfg, _Hold(self.q_ready), self.inverse_dynamics)
+        return base.retrack(trajectory, t0_s)
 
     def _maybe_decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
         """Tracking: estimate from every sample; decide once p_s is known well enough or time runs short."""

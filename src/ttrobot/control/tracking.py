@@ -97,6 +97,20 @@ class TrajectoryTracker:
         return cls(trajectory, inverse_dynamics, np.array(c.kp), np.array(c.kd), np.array(c.ki), tau_max,
                    c.track_integral_limit_rad_s, friction, t0_s)
 
+    def retrack(self, trajectory: TimedTrajectory, t0_s: float) -> TrajectoryTracker:
+        """A tracker of ``trajectory`` from ``t0_s`` with this one's gains, limits and model (their arrays shared: only
+        read) and its own state (integral, last call, saturation, the law's array): what :meth:`from_config` would
+        build, without converting the config again (the agent starts a tracker at each stage that moves or holds)."""
+        new = object.__new__(TrajectoryTracker)
+        new.__dict__.update(self.__dict__)
+        new.trajectory = trajectory
+        new.t0_s = float(t0_s)
+        new._integral = np.zeros(6)
+        new._t_last = None
+        new._saturated = np.zeros(6, bool)
+        new._a = np.zeros(6)
+        return new
+
     @property
     def end_time_s(self) -> float:
         """When the trajectory ends on the caller's clock (the hold starts)."""
