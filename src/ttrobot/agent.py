@@ -438,7 +438,7 @@ class Agent:
         if base is None:
             from ttrobot.control.tracking import TrajectoryTracker  # noqa: PLC0415
 
-            base = self._tracker_base = TrajectoryTracker.from_config(self.cfg, _Hold(self.q_ready), self.inverse_dynamics)
+            base = self._tracker_base = TrajectoryTracker.from_config(self.cfg, trajectory, self.inverse_dynamics)
         return base.retrack(trajectory, t0_s)
 
     def _maybe_decide(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
