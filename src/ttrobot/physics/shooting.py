@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -128,41 +129,32 @@ class FlightModel:
                 hi, f_hi = s, fs
         return s, ps, vs, ws
 
+    @cached_property
+    def prm(self) -> np.ndarray:
+        """The compiled flight's parameters (:mod:`ttrobot.physics._launch_kernel`'s ``prm``)."""
+        a, tb = self.aero, self.table
+        return np.array([a.g_m_s2, a.k_lin_1_s, a.k_drag_1_m, a.k_lift, a.k_spin_1_s, self.radius_m, self.plane_x_m,
+                         self.net_x_m, self.dt_s, self.t_max_s, tb.radius_m, tb.friction, tb.restitution, tb.kappa,
+                         float(tb.rolling_cap), float(a.linear_only)], float)
+
     def fly(self, p0_m: np.ndarray, v0_m_s: np.ndarray, w0_rad_s: np.ndarray | None = None) -> Flight:
-        """The flight from ``p0, v0, w0`` until it crosses x = a (or bounces a second time, or ``t_max_s``)."""
+        """The flight from ``p0, v0, w0`` until it crosses x = a (or bounces a second time, or ``t_max_s``).
+
+        Compiled (:func:`ttrobot.physics._launch_kernel.fly`): the floats of :meth:`_fly_linear` in the paper's air,
+        of :meth:`_fly_rk4` in any other, bit for bit (``tests/physics/test_launch_kernel.py``)."""
+        from ttrobot.physics._launch_kernel import N_REC, fly  # noqa: PLC0415
+
+        rec = np.empty(N_REC)
+        fly(np.asarray(p0_m, float).reshape(3), np.asarray(v0_m_s, float).reshape(3),
+            np.zeros(3) if w0_rad_s is None else np.asarray(w0_rad_s, float).reshape(3), self.prm, rec)
+        return _flight(rec)
+
+    def fly_py(self, p0_m: np.ndarray, v0_m_s: np.ndarray, w0_rad_s: np.ndarray | None = None) -> Flight:
+        """:meth:`fly` in Python, the reference: :meth:`_fly_linear` in the paper's air, else :meth:`_fly_rk4`."""
         if self.aero.linear_only:
             return self._fly_linear(np.asarray(p0_m, float), np.asarray(v0_m_s, float),
                                     np.zeros(3) if w0_rad_s is None else np.asarray(w0_rad_s, float))
-        return self._fly_kernel(p0_m, v0_m_s, w0_rad_s)
-
-    def _fly_kernel(self, p0_m: np.ndarray, v0_m_s: np.ndarray, w0_rad_s: np.ndarray | None) -> Flight:
-        """:meth:`_fly_rk4` (the reference) with its RK4 loop in numba (:mod:`ttrobot.physics._flight_kernel`): the same
-        floats, ~100 times faster; the bounce between the two segments is the same :meth:`TableBounce.apply`."""
-        from ttrobot.physics._flight_kernel import PLANE, TABLE, fly_segment  # noqa: PLC0415
-
-        a = self.aero
-        prm = np.array([a.g_m_s2, a.k_lin_1_s, a.k_drag_1_m, a.k_lift, a.k_spin_1_s, self.radius_m, self.plane_x_m,
-                        self.net_x_m, self.dt_s, self.t_max_s], float)
-        s = np.empty(9)
-        s[0:3], s[3:6] = np.asarray(p0_m, float).reshape(3), np.asarray(v0_m_s, float).reshape(3)
-        s[6:9] = 0.0 if w0_rad_s is None else np.asarray(w0_rad_s, float).reshape(3)
-        nan3 = np.full(3, np.nan)
-        bounce, t_b, net_z, bounces, t = nan3, math.nan, math.nan, 0, 0.0
-        while True:
-            out = fly_segment(s, t, net_z, prm)
-            event, t, net_z = int(out[0]), float(out[1]), float(out[11])
-            if event == TABLE:
-                bounces += 1
-                if bounces > 1:
-                    break
-                bounce, t_b = out[2:5].copy(), t
-                vo, wo = self.table.apply(out[5:8].copy(), out[8:11].copy())
-                s[0:2], s[2], s[3:6], s[6:9] = out[2:4], self.radius_m, vo, wo
-                continue
-            if event == PLANE:
-                return Flight(bounce, t_b, out[2:5].copy(), t, net_z, bounces, out[5:8].copy())
-            break
-        return Flight(bounce, t_b, nan3, math.nan, net_z, bounces)
+        return self._fly_rk4(p0_m, v0_m_s, w0_rad_s)
 
     def _fly_rk4(self, p0_m: np.ndarray, v0_m_s: np.ndarray, w0_rad_s: np.ndarray | None) -> Flight:
         """:meth:`fly` for any force law: RK4 steps, the bounce and the crossing found within their step."""
@@ -322,17 +314,50 @@ def _guesses(p0: np.ndarray, w0: np.ndarray, bounce_x_m: float, cross_y_m: float
     return out
 
 
+def _flight(rec: np.ndarray) -> Flight:
+    """The :class:`Flight` of a compiled flight's record (:mod:`ttrobot.physics._launch_kernel`'s layout)."""
+    return Flight(rec[0:3].copy(), float(rec[3]), rec[4:7].copy(), float(rec[7]), float(rec[8]), int(rec[9]),
+                  rec[10:13].copy())
+
+
+_GRID = np.linspace(0.08, 1.5, 48)
+"""``_guesses``' grid of the flight time to the bounce (s)."""
+
+
+def _guesses_compiled(p0: np.ndarray, w0: np.ndarray, bounce_x_m: float, cross_y_m: float, cross_z_m: float,
+                      model: FlightModel) -> list[np.ndarray]:
+    """:func:`_guesses`, its grid and bisections compiled (:func:`ttrobot.physics._launch_kernel.guesses`); the sort
+    by ``np.linalg.norm`` as there (a stable sort of the same list)."""
+    from ttrobot.physics._launch_kernel import guesses  # noqa: PLC0415
+
+    out = [v.copy() for v in guesses(p0, w0, float(bounce_x_m), float(cross_y_m), float(cross_z_m), _GRID, model.prm)]
+    out.sort(key=lambda v: float(np.linalg.norm(v)))
+    return out
+
+
 def solve_launch(p0_m: np.ndarray, w0_rad_s: np.ndarray, bounce_x_m: float, cross_y_m: float, cross_z_m: float,
                  model: FlightModel, *, speed_m_s: tuple[float, float] | None = None,
-                 tol_m: float = 1e-5, max_iter: int = 12) -> tuple[np.ndarray, Flight] | None:
+                 tol_m: float = 1e-5, max_iter: int = 12, reference: bool = False) -> tuple[np.ndarray, Flight] | None:
     """The launch velocity (m/s) whose flight from ``p0`` with spin ``w0`` bounces at x = ``bounce_x_m`` and
-    crosses x = a at (``cross_y_m``, ``cross_z_m``), and that flight; None when Newton's method finds none."""
+    crosses x = a at (``cross_y_m``, ``cross_z_m``), and that flight; None when Newton's method finds none.
+
+    The guesses and Newton's residuals and Jacobians run compiled (:mod:`ttrobot.physics._launch_kernel`; ~2.5 ms
+    of CPU a throw in Python floats); ``reference=True`` runs :func:`_guesses` and :func:`_newton` in Python, the
+    same floats bit for bit (``tests/physics/test_launch_kernel.py``)."""
     p0 = np.asarray(p0_m, float)
     w0 = np.asarray(w0_rad_s, float)
     goal = np.array([bounce_x_m, cross_y_m, cross_z_m])
+    if not reference:
+        for v in _guesses_compiled(p0, w0, bounce_x_m, cross_y_m, cross_z_m, model):
+            if speed_m_s is not None and not speed_m_s[0] * 0.9 <= float(np.linalg.norm(v)) <= speed_m_s[1] * 1.1:
+                continue
+            got = _newton_compiled(v, p0, w0, goal, model.prm, tol_m, max_iter)
+            if got is not None:
+                return got
+        return None
 
     def resid(vv: np.ndarray) -> tuple[np.ndarray, Flight]:
-        fl = model.fly(p0, vv, w0)
+        fl = model.fly_py(p0, vv, w0)
         if fl.bounces != 1:
             return np.full(3, np.nan), fl
         return np.array([fl.bounce_m[0], fl.crossing_m[1], fl.crossing_m[2]]) - goal, fl
@@ -344,6 +369,27 @@ def solve_launch(p0_m: np.ndarray, w0_rad_s: np.ndarray, bounce_x_m: float, cros
         if got is not None:
             return got
     return None
+
+
+def _newton_compiled(v: np.ndarray, p0: np.ndarray, w0: np.ndarray, goal: np.ndarray, prm: np.ndarray, tol_m: float,
+                     max_iter: int) -> tuple[np.ndarray, Flight] | None:
+    """:func:`_newton` with each residual and Jacobian compiled (:func:`ttrobot.physics._launch_kernel.newton_eval`);
+    the solve and the step as there (numpy's LAPACK)."""
+    from ttrobot.physics._launch_kernel import DONE, MORE, N_REC, newton_eval  # noqa: PLC0415
+
+    F, J, rec = np.empty(3), np.empty((3, 3)), np.empty(N_REC)
+    st = newton_eval(v, p0, w0, goal, tol_m, prm, max_iter > 0, F, J, rec)
+    for it in range(max_iter):
+        if st != MORE:
+            return (v, _flight(rec)) if st == DONE else None
+        try:
+            step = np.linalg.solve(J, -F)
+        except np.linalg.LinAlgError:
+            return None
+        scale = min(1.0, 1.5 / max(float(np.max(np.abs(step))), 1e-12))  # at most 1.5 m/s a step
+        v = v + scale * step
+        st = newton_eval(v, p0, w0, goal, tol_m, prm, it + 1 < max_iter, F, J, rec)
+    return (v, _flight(rec)) if st == DONE else None
 
 
 def _newton(v: np.ndarray, resid: object, tol_m: float, max_iter: int) -> tuple[np.ndarray, Flight] | None:
