@@ -3,9 +3,9 @@
 A lab-world flight (quadratic drag, Magnus) is ~700 RK4 steps; in Python floats that is ~1-3 ms, and a correction's
 re-aim check flies one per estimate (``[agent] correction_budget_s`` is 5 ms). This kernel runs the same operations in
 the same order on IEEE doubles (no fastmath, so no reassociation or fused multiply-adds) from the start of a segment
-to its first event: the table (z = r, falling) or the plane (x = a). The bounce itself stays in Python
-(:meth:`ttrobot.physics.bounce.TableBounce.apply`), as in the reference. Tested against ``_fly_rk4`` in
-``tests/physics/test_flight_kernel.py``.
+to its first event: the table (z = r, falling) or the plane (x = a). The bounce between two segments is the caller's
+(:mod:`ttrobot.physics._launch_kernel`'s ``_fly_rk4``, with the compiled ``TableBounce.apply``). Tested against
+``_fly_rk4`` in ``tests/physics/test_flight_kernel.py``.
 
 ``prm`` holds, in order: g, k_lin (1/s), k_drag (1/m), k_lift, k_spin (1/s), ball radius r, plane x a, net x,
 RK4 step h, t_max.

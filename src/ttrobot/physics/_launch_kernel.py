@@ -7,18 +7,19 @@ in the same order on IEEE doubles (no fastmath: no reassociation, no fused multi
 are the C library's, as Python's; ``math.sqrt`` is IEEE's correctly rounded root in both):
 
 - :func:`guesses` is ``_guesses`` without its sort (the sort by ``np.linalg.norm`` stays in numpy);
-- :func:`fly` is ``FlightModel._fly_linear`` (the paper's air, closed form) or ``FlightModel._fly_rk4`` (any other
-  air: the RK4 segments of :mod:`ttrobot.physics._flight_kernel` with the table's bounce between them), as a record;
-- :func:`newton_eval` is one pass of ``_newton``'s loop body: the residual at v and, unless it has converged or is
-  not finite, its forward-difference Jacobian. The 3x3 solve stays ``np.linalg.solve`` (numpy's LAPACK; numba's
-  ``np.linalg.solve`` calls SciPy's copy, another build), and so does the step's scaling.
+- :func:`fly_linear` is ``FlightModel._fly_linear`` (the paper's air, closed form), :func:`fly_rk4`
+  ``FlightModel._fly_rk4`` (any other air: the RK4 segments of :mod:`ttrobot.physics._flight_kernel` with the table's
+  bounce between them), each as a record;
+- :func:`newton_eval_linear` (:func:`newton_eval_rk4` in another air) is one pass of ``_newton``'s loop body: the
+  residual at v and, unless it has converged or is not finite, its forward-difference Jacobian. The 3x3 solve stays
+  ``np.linalg.solve`` (numpy's OpenBLAS; numba's ``np.linalg.solve`` calls SciPy's, another build: equal on 200,000
+  random systems here, but not the same library), and so does the step's scaling.
 
 The Python forms stay as the references; ``tests/physics/test_launch_kernel.py`` holds the two equal bit for bit.
 Where Python's ``math.exp`` raises ``OverflowError`` this kernel raises it too.
 
 ``prm`` (:data:`N_PRM` floats), in order: the 10 of ``_flight_kernel`` (g, k_lin, k_drag, k_lift, k_spin, ball radius r,
-plane x a, net x, RK4 step, t_max), then the table's bounce (its radius, mu, e, kappa, rolling cap as 1/0), then
-1 where the air is the paper's (gravity and linear drag: the closed form), else 0.
+plane x a, net x, RK4 step, t_max), then the table's bounce (its radius, mu, e, kappa, rolling cap as 1/0).
 
 A flight's record (:data:`N_REC` floats): bounce (3), bounce time, crossing (3), crossing time, net z, bounces,
 crossing velocity (3); NaN where ``Flight`` has NaN.
@@ -35,10 +36,10 @@ from ttrobot.physics._bounce_kernel import bounce_floats
 from ttrobot.physics._flight_kernel import PLANE, TABLE, fly_segment
 
 G, K_LIN, R, PLANE_X, NET_X, T_MAX = 0, 1, 5, 6, 7, 9
-TB_R, TB_MU, TB_E, TB_KAPPA, TB_CAP, LINEAR = 10, 11, 12, 13, 14, 15
-N_PRM, N_REC = 16, 13
+TB_R, TB_MU, TB_E, TB_KAPPA, TB_CAP = 10, 11, 12, 13, 14
+N_PRM, N_REC = 15, 13
 BAD, DONE, MORE = 0, 1, 2
-""":func:`newton_eval`'s answers: the residual (or a Jacobian column's) is not finite; converged; a step to take."""
+""":func:`newton_eval_linear`'s answers: the residual (or a Jacobian column's) is not finite; converged; a step to take."""
 EPS = 1e-5
 """``_newton``'s forward-difference step (m/s)."""
 
@@ -112,8 +113,8 @@ def _put(rec: np.ndarray, i: int, x: float, y: float, z: float) -> None:  # prag
 
 
 @numba.njit(cache=True)
-def _fly_linear(p: np.ndarray, v: np.ndarray, w: np.ndarray, prm: np.ndarray, rec: np.ndarray) -> None:  # pragma: no cover
-    """``FlightModel._fly_linear`` into ``rec``."""
+def fly_linear(p: np.ndarray, v: np.ndarray, w: np.ndarray, prm: np.ndarray, rec: np.ndarray) -> None:  # pragma: no cover
+    """``FlightModel._fly_linear`` from p, v, w (3,) each into the record ``rec`` (:data:`N_REC`)."""
     g, k, r = prm[G], prm[K_LIN], prm[R]
     nan = math.nan
     rec[:] = nan
@@ -158,7 +159,7 @@ def _fly_linear(p: np.ndarray, v: np.ndarray, w: np.ndarray, prm: np.ndarray, re
 
 
 @numba.njit(cache=True)
-def _fly_rk4(p: np.ndarray, v: np.ndarray, w: np.ndarray, prm: np.ndarray, rec: np.ndarray) -> None:  # pragma: no cover
+def fly_rk4(p: np.ndarray, v: np.ndarray, w: np.ndarray, prm: np.ndarray, rec: np.ndarray) -> None:  # pragma: no cover
     """``FlightModel._fly_rk4`` into ``rec``: ``fly_segment`` to each event, the table's bounce between."""
     nan = math.nan
     rec[:] = nan
@@ -188,19 +189,8 @@ def _fly_rk4(p: np.ndarray, v: np.ndarray, w: np.ndarray, prm: np.ndarray, rec: 
 
 
 @numba.njit(cache=True)
-def fly(p: np.ndarray, v: np.ndarray, w: np.ndarray, prm: np.ndarray, rec: np.ndarray) -> None:  # pragma: no cover
-    """``FlightModel.fly`` from p, v, w (3,) each into the record ``rec`` (:data:`N_REC`)."""
-    if prm[LINEAR] != 0.0:
-        _fly_linear(p, v, w, prm, rec)
-    else:
-        _fly_rk4(p, v, w, prm, rec)
-
-
-@numba.njit(cache=True)
-def _resid(v: np.ndarray, p: np.ndarray, w: np.ndarray, goal: np.ndarray, prm: np.ndarray, rec: np.ndarray,
-           F: np.ndarray) -> bool:  # pragma: no cover
-    """``solve_launch``'s ``resid`` into F (NaN unless one bounce); whether all of F is finite."""
-    fly(p, v, w, prm, rec)
+def _fill(rec: np.ndarray, goal: np.ndarray, F: np.ndarray) -> bool:  # pragma: no cover
+    """``solve_launch``'s ``resid`` of a flown record into F (NaN unless one bounce); whether all of F is finite."""
     if rec[9] != 1.0:
         F[:] = math.nan
         return False
@@ -209,26 +199,57 @@ def _resid(v: np.ndarray, p: np.ndarray, w: np.ndarray, goal: np.ndarray, prm: n
 
 
 @numba.njit(cache=True)
-def newton_eval(v: np.ndarray, p: np.ndarray, w: np.ndarray, goal: np.ndarray, tol: float, prm: np.ndarray,
-                jac: bool, F: np.ndarray, J: np.ndarray, rec: np.ndarray) -> int:  # pragma: no cover
-    """``_newton`` at v: the residual F (its flight's record into ``rec``) and, if ``jac``, the Jacobian J.
+def _nudge(v: np.ndarray, i: int, vd: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """``v + d`` with ``d`` zero but ``d[i]`` = :data:`EPS` (``_newton``'s Jacobian column i)."""
+    for j in range(3):
+        vd[j] = v[j] + (EPS if j == i else 0.0)
+    return vd
 
-    :data:`BAD` where the reference returns None (F, or a Jacobian column's residual, not finite), :data:`DONE` where
-    it returns (v, flight) (max |F| < tol), else :data:`MORE` (J filled when ``jac``)."""
-    if not _resid(v, p, w, goal, prm, rec, F):
+
+@numba.njit(cache=True)
+def _column(J: np.ndarray, i: int, Fi: np.ndarray, F: np.ndarray) -> None:  # pragma: no cover
+    for j in range(3):
+        J[j, i] = (Fi[j] - F[j]) / EPS
+
+
+# Two entry points per use, one per air, so that the paper's world never compiles the RK4 flight (~5 s cold).
+@numba.njit(cache=True)
+def newton_eval_linear(v: np.ndarray, p: np.ndarray, w: np.ndarray, goal: np.ndarray, tol: float, prm: np.ndarray,
+                       jac: bool, F: np.ndarray, J: np.ndarray, rec: np.ndarray) -> int:  # pragma: no cover
+    """``_newton`` at v in the paper's air: the residual F (its flight's record into ``rec``) and, if ``jac``, the
+    Jacobian J. :data:`BAD` where the reference returns None (F, or a Jacobian column's residual, not finite),
+    :data:`DONE` where it returns (v, flight) (max |F| < tol), else :data:`MORE` (J filled when ``jac``)."""
+    fly_linear(p, v, w, prm, rec)
+    if not _fill(rec, goal, F):
         return BAD
     if max(abs(F[0]), abs(F[1]), abs(F[2])) < tol:
         return DONE
-    if not jac:
-        return MORE
-    vd, Fi, tmp = np.empty(3), np.empty(3), np.empty(N_REC)
-    for i in range(3):
-        for j in range(3):
-            vd[j] = v[j] + (EPS if j == i else 0.0)
-        if not _resid(vd, p, w, goal, prm, tmp, Fi):
-            return BAD
-        for j in range(3):
-            J[j, i] = (Fi[j] - F[j]) / EPS
+    if jac:
+        vd, Fi, tmp = np.empty(3), np.empty(3), np.empty(N_REC)
+        for i in range(3):
+            fly_linear(p, _nudge(v, i, vd), w, prm, tmp)
+            if not _fill(tmp, goal, Fi):
+                return BAD
+            _column(J, i, Fi, F)
+    return MORE
+
+
+@numba.njit(cache=True)
+def newton_eval_rk4(v: np.ndarray, p: np.ndarray, w: np.ndarray, goal: np.ndarray, tol: float, prm: np.ndarray,
+                    jac: bool, F: np.ndarray, J: np.ndarray, rec: np.ndarray) -> int:  # pragma: no cover
+    """:func:`newton_eval_linear` in any other air (the RK4 flight)."""
+    fly_rk4(p, v, w, prm, rec)
+    if not _fill(rec, goal, F):
+        return BAD
+    if max(abs(F[0]), abs(F[1]), abs(F[2])) < tol:
+        return DONE
+    if jac:
+        vd, Fi, tmp = np.empty(3), np.empty(3), np.empty(N_REC)
+        for i in range(3):
+            fly_rk4(p, _nudge(v, i, vd), w, prm, tmp)
+            if not _fill(tmp, goal, Fi):
+                return BAD
+            _column(J, i, Fi, F)
     return MORE
 
 

@@ -15,6 +15,9 @@ the flight has an impact in the middle (an event that changes the state), and a 
 plain floats costs ~1-3 ms per flight, a few times less than solve_ivp's event machinery here. That loop now
 runs in numba (:mod:`ttrobot.physics._flight_kernel`, ~0.1 ms a flight: a correction's re-aim check flies one per
 estimate within a 5 ms budget); ``FlightModel._fly_rk4`` stays as its reference, the same floats bit for bit.
+The whole solve does too (:mod:`ttrobot.physics._launch_kernel`: the guesses, both airs' flights, Newton's residuals
+and Jacobians; the 3x3 solve stays numpy's), ~1.5 → ~0.2 ms of CPU a whole-table throw; :meth:`FlightModel.fly_py`,
+:func:`_guesses` and :func:`_newton` are the Python references (``solve_launch(..., reference=True)``).
 """
 
 from __future__ import annotations
@@ -135,18 +138,19 @@ class FlightModel:
         a, tb = self.aero, self.table
         return np.array([a.g_m_s2, a.k_lin_1_s, a.k_drag_1_m, a.k_lift, a.k_spin_1_s, self.radius_m, self.plane_x_m,
                          self.net_x_m, self.dt_s, self.t_max_s, tb.radius_m, tb.friction, tb.restitution, tb.kappa,
-                         float(tb.rolling_cap), float(a.linear_only)], float)
+                         float(tb.rolling_cap)], float)
 
     def fly(self, p0_m: np.ndarray, v0_m_s: np.ndarray, w0_rad_s: np.ndarray | None = None) -> Flight:
         """The flight from ``p0, v0, w0`` until it crosses x = a (or bounces a second time, or ``t_max_s``).
 
-        Compiled (:func:`ttrobot.physics._launch_kernel.fly`): the floats of :meth:`_fly_linear` in the paper's air,
-        of :meth:`_fly_rk4` in any other, bit for bit (``tests/physics/test_launch_kernel.py``)."""
-        from ttrobot.physics._launch_kernel import N_REC, fly  # noqa: PLC0415
+        Compiled (:mod:`ttrobot.physics._launch_kernel`): the floats of :meth:`_fly_linear` in the paper's air, of
+        :meth:`_fly_rk4` in any other, bit for bit (``tests/physics/test_launch_kernel.py``)."""
+        from ttrobot.physics._launch_kernel import N_REC, fly_linear, fly_rk4  # noqa: PLC0415
 
         rec = np.empty(N_REC)
-        fly(np.asarray(p0_m, float).reshape(3), np.asarray(v0_m_s, float).reshape(3),
-            np.zeros(3) if w0_rad_s is None else np.asarray(w0_rad_s, float).reshape(3), self.prm, rec)
+        w0 = np.zeros(3) if w0_rad_s is None else np.asarray(w0_rad_s, float).reshape(3)
+        fly = fly_linear if self.aero.linear_only else fly_rk4
+        fly(np.asarray(p0_m, float).reshape(3), np.asarray(v0_m_s, float).reshape(3), w0, self.prm, rec)
         return _flight(rec)
 
     def fly_py(self, p0_m: np.ndarray, v0_m_s: np.ndarray, w0_rad_s: np.ndarray | None = None) -> Flight:
@@ -351,7 +355,7 @@ def solve_launch(p0_m: np.ndarray, w0_rad_s: np.ndarray, bounce_x_m: float, cros
         for v in _guesses_compiled(p0, w0, bounce_x_m, cross_y_m, cross_z_m, model):
             if speed_m_s is not None and not speed_m_s[0] * 0.9 <= float(np.linalg.norm(v)) <= speed_m_s[1] * 1.1:
                 continue
-            got = _newton_compiled(v, p0, w0, goal, model.prm, tol_m, max_iter)
+            got = _newton_compiled(v, p0, w0, goal, model, tol_m, max_iter)
             if got is not None:
                 return got
         return None
@@ -371,11 +375,13 @@ def solve_launch(p0_m: np.ndarray, w0_rad_s: np.ndarray, bounce_x_m: float, cros
     return None
 
 
-def _newton_compiled(v: np.ndarray, p0: np.ndarray, w0: np.ndarray, goal: np.ndarray, prm: np.ndarray, tol_m: float,
-                     max_iter: int) -> tuple[np.ndarray, Flight] | None:
-    """:func:`_newton` with each residual and Jacobian compiled (:func:`ttrobot.physics._launch_kernel.newton_eval`);
-    the solve and the step as there (numpy's LAPACK)."""
-    from ttrobot.physics._launch_kernel import DONE, MORE, N_REC, newton_eval  # noqa: PLC0415
+def _newton_compiled(v: np.ndarray, p0: np.ndarray, w0: np.ndarray, goal: np.ndarray, model: FlightModel,
+                     tol_m: float, max_iter: int) -> tuple[np.ndarray, Flight] | None:
+    """:func:`_newton` with each residual and Jacobian compiled
+    (:func:`ttrobot.physics._launch_kernel.newton_eval_linear`); the solve and the step as there (numpy's LAPACK)."""
+    from ttrobot.physics._launch_kernel import DONE, MORE, N_REC, newton_eval_linear, newton_eval_rk4  # noqa: PLC0415
+
+    newton_eval, prm = newton_eval_linear if model.aero.linear_only else newton_eval_rk4, model.prm
 
     F, J, rec = np.empty(3), np.empty((3, 3)), np.empty(N_REC)
     st = newton_eval(v, p0, w0, goal, tol_m, prm, max_iter > 0, F, J, rec)
