@@ -388,12 +388,10 @@ def _newton_compiled(v: np.ndarray, p0: np.ndarray, w0: np.ndarray, goal: np.nda
     for it in range(max_iter):
         if st != MORE:
             return (v, _flight(rec)) if st == DONE else None
-        try:
-            step = np.linalg.solve(J, -F)
-        except np.linalg.LinAlgError:
+        got = _step(v, J, F)
+        if got is None:
             return None
-        scale = min(1.0, 1.5 / max(float(np.max(np.abs(step))), 1e-12))  # at most 1.5 m/s a step
-        v = v + scale * step
+        v = got
         st = newton_eval(v, p0, w0, goal, tol_m, prm, it + 1 < max_iter, F, J, rec)
     return (v, _flight(rec)) if st == DONE else None
 
@@ -414,11 +412,19 @@ def _newton(v: np.ndarray, resid: object, tol_m: float, max_iter: int) -> tuple[
             if not np.all(np.isfinite(Fi)):
                 return None
             J[:, i] = (Fi - F) / eps
-        try:
-            step = np.linalg.solve(J, -F)
-        except np.linalg.LinAlgError:
+        got = _step(v, J, F)
+        if got is None:
             return None
-        scale = min(1.0, 1.5 / max(float(np.max(np.abs(step))), 1e-12))  # at most 1.5 m/s a step
-        v = v + scale * step
+        v = got
         F, fl = resid(v)  # type: ignore[operator]
     return (v, fl) if np.all(np.isfinite(F)) and float(np.max(np.abs(F))) < tol_m else None
+
+
+def _step(v: np.ndarray, J: np.ndarray, F: np.ndarray) -> np.ndarray | None:
+    """Newton's next v from the Jacobian J and residual F (None where J is singular), at most 1.5 m/s a step."""
+    try:
+        step = np.linalg.solve(J, -F)
+    except np.linalg.LinAlgError:
+        return None
+    scale = min(1.0, 1.5 / max(float(np.max(np.abs(step))), 1e-12))
+    return v + scale * step
