@@ -39,7 +39,7 @@ its range, and while swinging a guard brakes any joint whose stopping distance (
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numba
@@ -391,16 +391,7 @@ class HittingController:
             self._prev = (t_s, _NO_ERROR)
             return tau
         c, phase, integral = self.c, self._phase, self._integral
-        qdl = qd.tolist()
-        omega = self._floats(s)[0]
-        active = [ph == SWING or ph == BRAKE for ph in phase]
-        e = tuple((omega[i] if ph == SWING else 0.0) - qdl[3 + i] if on else 0.0
-                  for i, (ph, on) in enumerate(zip(phase, active)))
-        de = _NO_ERROR
-        prev = self._prev
-        if prev is not None and c.strike_kd > 0.0 and t_s > prev[0]:
-            dt = t_s - prev[0]
-            de = tuple((ei - pi) / dt for ei, pi in zip(e, prev[1]))
+        active, e, de = self._errors(t_s, qd, self._floats(s)[0])
         kp, ki, kd = c.strike_kp, c.strike_ki, c.strike_kd
         for i in range(3):
             if active[i]:
@@ -429,6 +420,20 @@ class HittingController:
         self._prev = (t_s, e)
         return tau
 
+    def _errors(self, t_s: float, qd: np.ndarray, omega: Sequence[float]
+                ) -> tuple[list[bool], tuple[float, ...], tuple[float, ...]]:
+        """The PID's inputs at this tick, in floats: which wrist joints swing or brake, their velocity errors (to
+        ``omega`` while swinging, to rest while braking; 0 for the others) and the errors' rates since the last tick."""
+        qdl, phase = qd.tolist(), self._phase
+        active = [ph == SWING or ph == BRAKE for ph in phase]
+        e = tuple((omega[i] if ph == SWING else 0.0) - qdl[3 + i] if on else 0.0
+                  for i, (ph, on) in enumerate(zip(phase, active)))
+        prev = self._prev
+        if prev is not None and self.c.strike_kd > 0.0 and t_s > prev[0]:
+            dt = t_s - prev[0]
+            return active, e, tuple((ei - pi) / dt for ei, pi in zip(e, prev[1]))
+        return active, e, _NO_ERROR
+
     def _drive(self, t_s: float, qd: np.ndarray, a: np.ndarray, s: StrikeSchedule,
                model: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, tuple[float, ...], float]:
         """The torques while a wrist joint swings or brakes, the wrist's velocity errors and the share of the demand met.
@@ -436,16 +441,8 @@ class HittingController:
         In Python floats on the 3 wrist joints (each the same IEEE operation numpy made elementwise on 3-vectors, so
         the same values); the model's products ``M a + bias`` stay numpy's, as before.
         """
-        c = self.c
-        qdl, omega, integral = qd.tolist(), s.omega_rad_s.tolist(), self._integral
-        active = [ph == SWING or ph == BRAKE for ph in self._phase]
-        e = tuple((omega[i] if ph == SWING else 0.0) - qdl[3 + i] if on else 0.0
-                  for i, (ph, on) in enumerate(zip(self._phase, active)))
-        de = _NO_ERROR
-        prev = self._prev
-        if prev is not None and c.strike_kd > 0.0 and t_s > prev[0]:
-            dt = t_s - prev[0]
-            de = tuple((ei - pi) / dt for ei, pi in zip(e, prev[1]))
+        c, integral = self.c, self._integral
+        active, e, de = self._errors(t_s, qd, s.omega_rad_s.tolist())
         kp, ki, kd = c.strike_kp, c.strike_ki, c.strike_kd
         pid = [kp * e[i] + ki * integral[i] + kd * de[i] for i in range(3)]
         a0 = a.copy()

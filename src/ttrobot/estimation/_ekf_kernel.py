@@ -222,12 +222,7 @@ def _cov_step6_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray, qa:
             acc = 0.0 + T[i, 3] * Phi[j, 3] + T[i, 4] * Phi[j, 4] + T[i, 5] * Phi[j, 5]
             Pn[i, j] = acc
             Pn[j, i] = acc
-    ah = abs(h)
-    for i in range(3):  # _add_noise's (p, v) terms
-        Pn[i, i] += qa * ah * ah * ah / 3.0
-        Pn[i, 3 + i] += qa * ah * ah / 2.0
-        Pn[3 + i, i] += qa * ah * ah / 2.0
-        Pn[3 + i, 3 + i] += qa * ah
+    _add_pv_noise(Pn, h, qa)
 
 
 @numba.njit(cache=True)
@@ -259,8 +254,14 @@ def _cov_step_axes_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray,
             acc = 0.0 + T[i, j] * Phi[j, j]
             Pn[i, j] = acc
             Pn[j, i] = acc
+    _add_pv_noise(Pn, h, qa)
+
+
+@numba.njit(cache=True)
+def _add_pv_noise(Pn: np.ndarray, h: float, qa: float) -> None:  # pragma: no cover (compiled)
+    """:func:`_add_noise`'s (p, v) terms, the white acceleration noise of ``h`` s (in place, the same operations)."""
     ah = abs(h)
-    for i in range(3):  # _add_noise's (p, v) terms
+    for i in range(3):
         Pn[i, i] += qa * ah * ah * ah / 3.0
         Pn[i, 3 + i] += qa * ah * ah / 2.0
         Pn[3 + i, i] += qa * ah * ah / 2.0
@@ -269,13 +270,10 @@ def _cov_step_axes_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray,
 
 @numba.njit(cache=True)
 def _add_noise(Pn: np.ndarray, h: float, qa: float, qw: float) -> None:
-    """The white acceleration (and spin) noise of ``h`` s added to ``Pn`` (in place)."""
+    """The white acceleration (and spin) noise of ``h`` s added to ``Pn`` (in place; each entry its one term)."""
+    _add_pv_noise(Pn, h, qa)
     ah = abs(h)
     for i in range(3):
-        Pn[i, i] += qa * ah * ah * ah / 3.0
-        Pn[i, 3 + i] += qa * ah * ah / 2.0
-        Pn[3 + i, i] += qa * ah * ah / 2.0
-        Pn[3 + i, 3 + i] += qa * ah
         Pn[6 + i, 6 + i] += qw * ah
 
 
