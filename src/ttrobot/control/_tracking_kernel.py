@@ -52,7 +52,15 @@ def finish_torque(tau: np.ndarray, qd: np.ndarray, motors: np.ndarray) -> bool: 
         s += tau[i] * tau[i]
     if not math.isfinite(s):
         return False
-    for i in range(n):
+    clip_into(tau, tau_max)
+    return True
+
+
+@numba.njit(cache=True)
+def clip_into(tau: np.ndarray, tau_max: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """In place, ``np.minimum(np.maximum(tau, -tau_max), tau_max)`` (a NaN stays NaN, as numpy's): the drives' peaks,
+    for the trajectory tracker's torques and the hitting controller's."""
+    for i in range(len(tau)):
         lo = -tau_max[i]
         x = tau[i]
         if x < lo:
@@ -60,7 +68,6 @@ def finish_torque(tau: np.ndarray, qd: np.ndarray, motors: np.ndarray) -> bool: 
         if x > tau_max[i]:
             x = tau_max[i]
         tau[i] = x
-    return True
 
 
 _WARM = [False]

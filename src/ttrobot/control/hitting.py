@@ -46,6 +46,7 @@ import numba
 import numpy as np
 
 from ttrobot.config import Config
+from ttrobot.control._tracking_kernel import clip_into
 from ttrobot.errors import Refusal
 
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -89,24 +90,11 @@ def _model_finish(tau: np.ndarray, bias: np.ndarray, qd: np.ndarray, damping: np
 
 
 @numba.njit(cache=True)
-def _clip(tau: np.ndarray, tmax: np.ndarray) -> None:  # pragma: no cover (compiled)
-    """In place, ``np.minimum(np.maximum(tau, -tmax), tmax)`` (a NaN stays NaN, as numpy's)."""
-    for i in range(6):
-        lo = -tmax[i]
-        x = tau[i]
-        if x < lo:
-            x = lo
-        if x > tmax[i]:
-            x = tmax[i]
-        tau[i] = x
-
-
-@numba.njit(cache=True)
 def _sum_clip(tau: np.ndarray, tau0: np.ndarray, tmax: np.ndarray) -> None:  # pragma: no cover (compiled)
-    """In place, ``tau`` holding ``D @ shares``: ``tau0 + D @ shares`` clipped (:func:`_clip`)."""
+    """In place, ``tau`` holding ``D @ shares``: ``tau0 + D @ shares`` clipped to the peaks (``clip_into``)."""
     for i in range(6):
         tau[i] = tau0[i] + tau[i]
-    _clip(tau, tmax)
+    clip_into(tau, tmax)
 
 
 _WARM = [False]
@@ -387,7 +375,7 @@ class HittingController:
         if s is None or name == WAIT or name == REST:  # no wrist joint is swinging or braking: the hold alone
             tau = M @ a
             _model_finish(tau, bias, qd, self._damping)
-            _clip(tau, self._tmax)
+            clip_into(tau, self._tmax)
             self._prev = (t_s, _NO_ERROR)
             return tau
         c, phase, integral = self.c, self._phase, self._integral
