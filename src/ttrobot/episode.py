@@ -440,8 +440,9 @@ def _look_ahead(cfg: Config, world: World, seed: int, need_truth: bool,
     a ball that comes near it is thrown again in ``world`` itself, the arm parked and held by its motors
     (:func:`_look_ahead_parked`). ``tests/test_episode_lookahead.py`` checks the two give the same samples.
     """
-    got = _look_ahead_ball_only(cfg, world, seed, need_truth, until)
-    return got if got is not None else _look_ahead_parked(cfg, world, seed, need_truth, until)
+    launch = Launcher(cfg).sample(episode_streams(seed)[0])  # drawn once: the fallback throws the same ball
+    got = _look_ahead_ball_only(cfg, world, seed, need_truth, until, launch)
+    return got if got is not None else _look_ahead_parked(cfg, world, seed, need_truth, until, launch)
 
 
 class _LookAheadStop:
@@ -466,12 +467,14 @@ class _LookAheadStop:
 
 
 def _look_ahead_parked(cfg: Config, world: World, seed: int, need_truth: bool,
-                       until: Callable[[list[Sample]], bool] | None = None) -> _Lookahead:
-    """:func:`_look_ahead` through the episode runner in ``world``, the arm parked (held by HoldPose)."""
+                       until: Callable[[list[Sample]], bool] | None = None,
+                       launch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> _Lookahead:
+    """:func:`_look_ahead` through the episode runner in ``world``, the arm parked (held by HoldPose); ``launch``: the
+    launcher's draw for ``seed`` if made already (None: drawn here)."""
     from ttrobot.sim.throw import park_configuration
 
     park = park_configuration()
-    runner = EpisodeRunner(cfg, world, seed, q_start_rad=park, target_pL_m=None)
+    runner = EpisodeRunner(cfg, world, seed, q_start_rad=park, target_pL_m=None, launch=launch)
     stop = _LookAheadStop(need_truth, until)
 
     def enough(r: EpisodeRunner) -> bool:
@@ -531,8 +534,10 @@ def _link_boxes(world: World) -> list[tuple[tuple[float, ...], tuple[float, ...]
 
 
 def _look_ahead_ball_only(cfg: Config, arm_world: World, seed: int, need_truth: bool,
-                          until: Callable[[list[Sample]], bool] | None) -> _Lookahead | None:
-    """:func:`_look_ahead_parked`'s steps in the ball-only world (None: the ball came near the parked arm's box).
+                          until: Callable[[list[Sample]], bool] | None,
+                          launch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> _Lookahead | None:
+    """:func:`_look_ahead_parked`'s steps in the ball-only world (None: the ball came near the parked arm's box;
+    ``launch`` as there).
 
     Step by step what :class:`EpisodeRunner` does with a ball in play and no paddle contact (none can be: the ball
     keeps clear of the arm), and what :func:`_look_ahead_parked`'s ``enough`` says after each step.
@@ -545,7 +550,7 @@ def _look_ahead_ball_only(cfg: Config, arm_world: World, seed: int, need_truth: 
     keeps the arm world's look-ahead: the strike data stay the same either way.
     """
     rng_launch, rng_camera, _ = episode_streams(seed)
-    p0, v0, w0 = Launcher(cfg).sample(rng_launch)
+    p0, v0, w0 = Launcher(cfg).sample(rng_launch) if launch is None else launch
     if np.any(w0 != 0.0):
         return None  # a spinning launch (see above)
     world, (x0, y0, z0, x1, y1, z1) = _ball_world(cfg)
