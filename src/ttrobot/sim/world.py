@@ -330,13 +330,21 @@ class World:
         return self._now_arrays
 
     def _read_ball(self) -> None:
-        """The ball's state now, from Bullet's (the velocity half a step on: see the module docstring), in arrays (the
-        paper's air reads it in floats in :meth:`step`)."""
-        ball, c = self._b.ball, self.client
+        """The ball's state now, from Bullet's (the velocity half a step on: see the module docstring); Bullet's own
+        kept for :meth:`ball_state`."""
+        ball, c = self._ball_id, self.client
         # (the per-step calls take the client positionally: the keywords' parsing costs ~0.2 µs a call)
         pos, orn = pb.getBasePositionAndOrientation(ball, c)
         vel, ang = pb.getBaseVelocity(ball, c)
         self._raw = (pos, orn, vel, ang)
+        if self._paper_air:
+            # the paper's law in floats, the same operations in the same order as the arrays' below (bit for bit):
+            # a = -k v, a_z -= g; v + (dt / 2) a. Three-element numpy ops cost more than the step's physics.
+            h, k, g = self._kick
+            vx, vy, vz = vel
+            self._now = (pos, (vx + h * (k * vx), vy + h * (k * vy), vz + h * (k * vz - g)), ang)
+            self._now_arrays = None
+            return
         v, w = np.array(vel), np.array(ang)
         if self._aero.k_spin_1_s:
             w = w + 0.5 * self.dt * self._aero.spin_rate(w)
@@ -372,18 +380,7 @@ class World:
             pb.applyExternalTorque(ball, -1, torque.tolist(), _WORLD_FRAME, c)
         pb.stepSimulation(c)
         self.step_count += 1
-        if self._paper_air:
-            # _read_ball in floats, the same operations in the same order as its arrays' (bit for bit): a = -k v,
-            # a_z -= g; v + (dt / 2) a. Three-element numpy ops cost more than the step's physics.
-            pos, orn = pb.getBasePositionAndOrientation(ball, c)
-            vel, ang = pb.getBaseVelocity(ball, c)
-            self._raw = (pos, orn, vel, ang)  # Bullet's own state (ball_state)
-            vx, vy, vz = vel
-            h, k, g = self._kick
-            self._now = (pos, (vx + h * (k * vx), vy + h * (k * vy), vz + h * (k * vz - g)), ang)
-            self._now_arrays = None
-        else:
-            self._read_ball()
+        self._read_ball()
         # (getContactPoints' defaults positionally: any bodies, any links; most steps nothing touches anything, nor
         # did at the last: no event starts or ends)
         if self._touching or self._open_ball or pb.getContactPoints(-1, -1, -2, -2, c):
