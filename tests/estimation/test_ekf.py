@@ -57,6 +57,12 @@ def _flight(cfg: Config, x0: np.ndarray, t: np.ndarray, spin: list | None = None
 X0 = np.r_[2.70, 0.75, 0.55, -5.8, 0.1, 0.3, 0.0, -250.0, 80.0]
 
 
+def _noisy(t: np.ndarray, P: np.ndarray, seed: int) -> list[tuple[float, np.ndarray]]:
+    """Camera samples (t, p) of the flight ``P`` at times ``t`` with 2 mm of noise per axis, drawn from ``seed``."""
+    rng = np.random.default_rng(seed)
+    return [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]
+
+
 def test_compiled_flight_and_bounce_are_ballaero_and_tablebounce(lab: Config) -> None:
     ekf = SpinEKF(lab)
     aero = BallAero.from_config(lab)
@@ -141,8 +147,7 @@ def test_a_wrong_detection_among_the_first_samples_does_not_throw_the_start(lab:
     c = _camera(lab, 0.002)
     t = np.arange(40) / RATE
     P, _, _ = _flight(c, X0, t)
-    rng = np.random.default_rng(5)
-    S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]
+    S = _noisy(t, P, 5)
     clean = SpinEKF(c).estimate(S)
     dropped = SpinEKF(c).estimate(S[:first_wrong] + S[first_wrong + 1:])  # that frame lost instead
     S[first_wrong] = (S[first_wrong][0], S[first_wrong][1] + np.array([0.0, -0.25, 0.3]))
@@ -157,8 +162,7 @@ def test_incremental_is_the_same_as_from_scratch(lab: Config) -> None:
     c = _camera(lab, 0.002)
     t = np.arange(90) / RATE
     P, _, _ = _flight(c, X0, t)
-    rng = np.random.default_rng(4)
-    S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]
+    S = _noisy(t, P, 4)
     ekf = SpinEKF(c)
     for k in range(8, len(S)):
         inc = ekf.estimate(S[:k])
@@ -213,8 +217,7 @@ def test_without_the_spread_the_same_estimate(lab: Config) -> None:
     c = _camera(lab, 0.002)
     t = np.arange(90) / RATE
     P, _, _ = _flight(c, X0, t)
-    rng = np.random.default_rng(6)
-    S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]
+    S = _noisy(t, P, 6)
     lean, full = SpinEKF(c), SpinEKF(c)
     fields = ("p_s_m", "t_s", "v0_m_s", "p0_m", "v_s_m_s", "w_s_rad_s", "n_samples", "n_rejected")
     for k in (12, 30, 60, 75, 90):  # the bounce is at ~0.2 s (sample ~48)
@@ -288,8 +291,7 @@ def test_p0_and_v0_flown_when_read_are_those_flown_at_once(lab: Config) -> None:
     c = _camera(lab, 0.002)
     t = np.arange(40) / RATE
     P, _, _ = _flight(c, X0, t)
-    rng = np.random.default_rng(8)
-    S = [(float(x), p + rng.normal(0, 0.002, 3)) for x, p in zip(t, P)]
+    S = _noisy(t, P, 8)
     ekf = SpinEKF(c)
     early = ekf.estimate(S[:20], spread=False)
     kept = ekf.estimate(S[:25], spread=False)
