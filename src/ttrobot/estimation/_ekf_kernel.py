@@ -15,6 +15,8 @@ import math
 
 import numba
 import numpy as np
+from numba.core import types
+from numba.extending import intrinsic
 
 N = 9
 
@@ -330,12 +332,13 @@ def _saltation(xm: np.ndarray, prm: np.ndarray) -> np.ndarray:
 @numba.njit(cache=True)
 def _advance_into(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.ndarray, qa: float, qw: float,
                   bounced: bool, Qb: np.ndarray, xm_out: np.ndarray, spread: bool, w: np.ndarray,
-                  M: np.ndarray, nc: int = N) -> tuple[bool, float]:
+                  M: np.ndarray, nc: int = N, nc_after: int = 0) -> tuple[bool, float]:
     """State ``x`` (9,) and covariance ``P`` (9, 9) moved ``dt`` s on in place, through the table bounce if the flight
     meets z = r on the way down. Returns (bounced, time of the bounce from the start or -1); ``xm_out`` receives the
     state just before the bounce when there is one. ``spread`` False: ``P`` is not carried (the state is the same
     floats: its path never reads the covariance). ``nc``: the covariance's block carried between bounces
-    (:func:`_cov_step_into`); the bounce's saltation maps all of ``P``. ``w`` (8, 9) and ``M`` (3, 9, 9): scratch."""
+    (:func:`_cov_step_into`), ``nc_after`` after a bounce met on the way (0: ``nc``; the filter's: all of it, the
+    bounce fills the spin rows); the bounce's saltation maps all of ``P``. ``w`` (8, 9) and ``M`` (3, 9, 9): scratch."""
     r = prm[7]
     n = max(1, int(math.ceil(dt / hmax - 1e-9)))
     h = dt / n
@@ -363,6 +366,8 @@ def _advance_into(x: np.ndarray, P: np.ndarray, dt: float, hmax: float, prm: np.
             xp = bounce(xt, prm)
             bounced = True
             tb = i * h + tau
+            if nc_after > 0:
+                nc = nc_after
             if spread:
                 _cov_step_into(P, xp, h - tau, prm, qa, qw, P, M, nc)
             _rk4_into(xp, h - tau, prm, x, rw)
@@ -397,25 +402,29 @@ def _inv3(S: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def run(T: np.ndarray, Y: np.ndarray, start: int, x: np.ndarray, P: np.ndarray, st: np.ndarray, xm: np.ndarray,
-        prm: np.ndarray, cfg: np.ndarray, Qb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Filter samples ``start:`` (times ``T``, positions ``Y`` (M, 3)) from state ``x``, ``P`` at time ``st[0]``.
+def _run_into(T: np.ndarray, Y: np.ndarray, start: int, stop: int, x: np.ndarray, P: np.ndarray, st: np.ndarray,
+              xm: np.ndarray, prm: np.ndarray, cfg: np.ndarray, Qb: np.ndarray) -> None:
+    """Filter samples ``start:stop`` (times ``T``, positions ``Y`` (M, 3)) from state ``x``, ``P`` at time ``st[0]``
+    (both moved on in place).
 
     ``st`` (in/out): [time of the state, bounced (0/1), bounce time (or -1), rejected, consecutive rejections].
     ``xm`` (out): the state just before the bounce (at st[2]).
     ``cfg``: [measurement variance, gate (Mahalanobis, squared), gate floor (m), qa, qw, hmax, max consecutive
-    rejections, covariance inflation on a lost track].
+    rejections, covariance inflation on a lost track, ...] (:data:`CFG`).
     """
     R, gate2, floor, qa, qw, hmax = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5]
     max_consec, inflate = int(cfg[6]), cfg[7]
-    x = x.copy()  # moved on in place (the caller's arrays are left as they were)
-    P = P.copy()
     w = np.empty((8, N))
     M = np.empty((3, N, N))
-    for k in range(start, T.shape[0]):
+    G = np.empty((N, 3))
+    Q = np.empty((N, N))
+    for k in range(start, stop):
         dt = T[k] - st[0]
         if dt > 0.0:
-            _, tb = _advance_into(x, P, dt, hmax, prm, qa, qw, st[1] > 0.5, Qb, xm, True, w, M)
+            # the block carried: (p, v) where there is no lift while the spin's rows are zero (before the bounce: the
+            # same floats, :func:`_carried_block`), all of it from a bounce on
+            nc = _carried_block(P, prm, False)
+            _, tb = _advance_into(x, P, dt, hmax, prm, qa, qw, st[1] > 0.5, Qb, xm, True, w, M, nc, N)
             if tb >= 0.0:
                 st[1] = 1.0
                 st[2] = st[0] + tb
@@ -443,12 +452,43 @@ def run(T: np.ndarray, Y: np.ndarray, start: int, x: np.ndarray, P: np.ndarray, 
                 st[4] = 0.0
             continue
         st[4] = 0.0
-        K = P[:, 0:3].copy() @ Si  # (9, 3)
+        _gain_into(P, Si, G)
         for i in range(N):
-            x[i] += K[i, 0] * y0 + K[i, 1] * y1 + K[i, 2] * y2
-        P = P - K @ P[0:3, :].copy()
-        P = 0.5 * (P + P.T)
-    return x, P
+            x[i] += G[i, 0] * y0 + G[i, 1] * y1 + G[i, 2] * y2
+        _update_into(P, G, Q)
+
+
+@numba.njit(cache=True)
+def _gain_into(P: np.ndarray, Si: np.ndarray, G: np.ndarray) -> None:
+    """The Kalman gain ``P[:, 0:3] @ Si`` (9, 3) into ``G``: each entry's sum as OpenBLAS's kernel makes it (numba's ``@``
+    goes to it: fused, in order from the first term), the same floats without its call (:func:`_update_reference`)."""
+    for i in range(N):
+        for j in range(3):
+            G[i, j] = _fma(P[i, 2], Si[2, j], _fma(P[i, 1], Si[1, j], P[i, 0] * Si[0, j]))
+
+
+@numba.njit(cache=True)
+def _update_into(P: np.ndarray, G: np.ndarray, Q: np.ndarray) -> None:
+    """``P`` (in place) after the update with gain ``G``: ``P - G @ P[0:3, :]``, then its symmetric part
+    ``0.5 * (P + P.T)``; ``Q`` (9, 9): scratch. The same floats as the two products in numpy form
+    (:func:`_update_reference`)."""
+    for i in range(N):
+        for j in range(N):
+            Q[i, j] = P[i, j] - _fma(G[i, 2], P[2, j], _fma(G[i, 1], P[1, j], G[i, 0] * P[0, j]))
+    for i in range(N):
+        for j in range(i, N):
+            v = 0.5 * (Q[i, j] + Q[j, i])
+            P[i, j] = v
+            P[j, i] = v
+
+
+@numba.njit(cache=True)
+def _update_reference(P: np.ndarray, Si: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The gain and the updated covariance by numba's matrix products (BLAS), the reference of :func:`_gain_into` and
+    :func:`_update_into` (``tests/estimation/test_ekf.py`` holds them equal bit for bit)."""
+    G = P[:, 0:3].copy() @ Si
+    Pn = P - G @ P[0:3, :].copy()
+    return G, 0.5 * (Pn + Pn.T)
 
 
 @numba.njit(cache=True)
@@ -551,19 +591,18 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
 
 
 @numba.njit(cache=True)
-def answer(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: float, t_max: float, prm: np.ndarray,
-           qa: float, qw: float, Qb: np.ndarray, spread: bool, window: np.ndarray, xb: np.ndarray, dt_back: float,
-           step_s: float, dt_half: float, flows: bool) -> np.ndarray:
+def _answer_into(buf: np.ndarray, x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: float,
+                 t_max: float, prm: np.ndarray, qa: float, qw: float, Qb: np.ndarray, spread: bool, window: np.ndarray,
+                 xb: np.ndarray, dt_back: float, step_s: float, dt_half: float, flows: bool) -> None:
     """:func:`predict`, and when its crossing is inside ``window`` (y_lo, y_hi, z_lo, z_hi) and ``flows``, the first
     sample's position and velocity (``xb`` flown ``dt_back`` s, then ``dt_half`` s on, by :func:`flow` at ``step_s``):
-    an estimate's numbers in one buffer of 28 (one call, the estimate's vectors views of it).
+    an estimate's numbers in ``buf[0:28]`` (zeros before; the estimate's vectors views of it).
 
     [p_s (3), p_k (3), delta (3, zeros), v0 (3), p0 (3), std of p_s (0, y, z), v_s (3), w_s (3), reached (0/1), t_s from
     now, std of t_s, inside the window (0/1)]; the std's zeros without ``spread``, v0 and p0 zeros without the flows."""
-    buf = np.zeros(28)
     out = predict(x, P, plane_x, bounced, hmax, t_max, prm, qa, qw, Qb, spread)
     if out[0] < 0.5:
-        return buf
+        return
     y, z = out[1], out[2]
     buf[0] = plane_x
     buf[1] = y
@@ -589,4 +628,221 @@ def answer(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: fl
             for i in range(3):
                 buf[9 + i] = xv[3 + i]
                 buf[12 + i] = x0[i]
+
+
+CFG = ("R", "gate2", "floor", "qa", "qw", "hmax", "max_consec", "inflate", "start_gate", "n_init", "plane_x",
+       "predict_step", "horizon", "dt_half")
+""":func:`estimate`'s ``cfg``, in order: :func:`_run_into`'s eight, then the robust start's gate (m) and samples, the
+striking plane's x, the prediction's RK4 step and horizon, and half a camera frame (s)."""
+
+NB = 33
+"""An estimate's buffer: :func:`_answer_into`'s 28, then the time of the state, the first sample's and the latest
+sample's times, the samples set aside, and why there is no crossing (0: there may be one, 1: moving away, 2: at or past
+the plane)."""
+
+
+@numba.njit(cache=True)
+def estimate(T: np.ndarray, Y: np.ndarray, n: int, done: int, x: np.ndarray, P: np.ndarray, st: np.ndarray,
+             xm: np.ndarray, kept: np.ndarray, kept_bits: np.ndarray, prm: np.ndarray, cfg: np.ndarray, Qb: np.ndarray,
+             P0: np.ndarray, w_mean: np.ndarray, window: np.ndarray, spread: bool) -> np.ndarray:
+    """The filter's estimate in one call: the robust start when none of the ``n`` samples is filtered yet (``done``
+    0: :func:`start`), samples ``done:n`` filtered (:func:`_run_into`; ``x``, ``P``, ``st``, ``xm`` moved on in
+    place), the crossing predicted (:func:`_answer_into`) -> the estimate's buffer (:data:`NB`).
+
+    After the bounce the pre-bounce flows (v0, p0) do not change while the pre-bounce state and its time do not:
+    ``kept`` [made (0/1), the first sample's time, the bounce's, v0 (3), p0 (3)] and ``kept_bits`` (the pre-bounce
+    state's bits) hold the last ones flown, reused while they are the same (the same floats), made anew otherwise."""
+    if done == 0:
+        start(T, Y, int(cfg[9]), cfg[8], w_mean, P0, x, P, st, xm)
+    _run_into(T, Y, done, n, x, P, st, xm, prm, cfg, Qb)
+    buf = np.zeros(NB)
+    buf[28] = st[0]
+    buf[29] = T[0]
+    buf[30] = T[n - 1]
+    buf[31] = st[3]
+    plane_x = cfg[10]
+    if x[3] >= 0.0:
+        buf[32] = 1.0
+        return buf
+    if x[0] <= plane_x:
+        buf[32] = 2.0
+        return buf
+    bounced = st[1] > 0.5
+    flows = False
+    if bounced:
+        bits = xm.view(np.int64)
+        flows = not (kept[0] > 0.5 and kept[1] == T[0] and kept[2] == st[2])
+        for i in range(N):
+            flows = flows or bits[i] != kept_bits[i]
+        _answer_into(buf, x, P, plane_x, True, cfg[11], cfg[12], prm, cfg[3], cfg[4], Qb, spread, window, xm,
+                     T[0] - st[2], cfg[5], cfg[13], flows)
+        if buf[24] > 0.5 and buf[27] > 0.5:
+            if flows:
+                kept[0] = 1.0
+                kept[1] = T[0]
+                kept[2] = st[2]
+                for i in range(N):
+                    kept_bits[i] = bits[i]
+                for i in range(6):
+                    kept[3 + i] = buf[9 + i]
+            else:
+                for i in range(6):
+                    buf[9 + i] = kept[3 + i]
+    else:
+        _answer_into(buf, x, P, plane_x, False, cfg[11], cfg[12], prm, cfg[3], cfg[4], Qb, spread, window, x,
+                     T[0] - st[0], cfg[5], cfg[13], False)
     return buf
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover (compiled)
+    """a * b + c rounded once (LLVM's fma): the step of OpenBLAS's matrix product on this machine's FMA kernels."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True)
+def _fit_rows(A: np.ndarray, B: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """numpy's ``lstsq(A[keep], B[keep], rcond=None)[0]`` (3, 3): the same LAPACK solver (gelsd) on the same rows."""
+    m = 0
+    for i in range(keep.shape[0]):
+        m += keep[i]
+    Ak = np.empty((m, 3))
+    Bk = np.empty((m, 3))
+    r = 0
+    for i in range(keep.shape[0]):
+        if keep[i]:
+            for j in range(3):
+                Ak[r, j] = A[i, j]
+                Bk[r, j] = B[i, j]
+            r += 1
+    return _qr_solve(Ak, Bk)
+
+
+@numba.njit(cache=True)
+def _qr_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Least squares by Householder QR (in place on copies)."""
+    A = A.copy()
+    B = B.copy()
+    m = A.shape[0]
+    for k in range(3):
+        nrm = 0.0
+        for i in range(k, m):
+            nrm += A[i, k] * A[i, k]
+        nrm = math.sqrt(nrm)
+        alpha = -nrm if A[k, k] >= 0.0 else nrm
+        v0 = A[k, k] - alpha
+        # v = [v0, A[k+1:, k]]
+        vn = v0 * v0
+        for i in range(k + 1, m):
+            vn += A[i, k] * A[i, k]
+        if vn == 0.0:
+            continue
+        for j in range(k + 1, 3):
+            s = v0 * A[k, j]
+            for i in range(k + 1, m):
+                s += A[i, k] * A[i, j]
+            f = 2.0 * s / vn
+            A[k, j] -= f * v0
+            for i in range(k + 1, m):
+                A[i, j] -= f * A[i, k]
+        for j in range(3):
+            s = v0 * B[k, j]
+            for i in range(k + 1, m):
+                s += A[i, k] * B[i, j]
+            f = 2.0 * s / vn
+            B[k, j] -= f * v0
+            for i in range(k + 1, m):
+                B[i, j] -= f * A[i, k]
+        A[k, k] = alpha
+    c = np.empty((3, 3))
+    for j in range(3):
+        for k in range(2, -1, -1):
+            s = B[k, j]
+            for l in range(k + 1, 3):
+                s -= A[k, l] * c[l, j]
+            c[k, j] = s / A[k, k]
+    return c
+
+
+@numba.njit(cache=True)
+def _misfit(A: np.ndarray, Y: np.ndarray, c: np.ndarray, i: int) -> float:
+    """``np.linalg.norm(Y[i] - A[i] @ c)``: the product's sums as OpenBLAS's kernel makes them (fused, in order from the
+    first term), the norm's in numpy's order."""
+    acc = 0.0
+    for j in range(3):
+        d = Y[i, j] - _fma(A[i, 2], c[2, j], _fma(A[i, 1], c[1, j], A[i, 0] * c[0, j]))
+        acc += d * d
+    return math.sqrt(acc)
+
+
+@numba.njit(cache=True)
+def start_fit(T: np.ndarray, Y: np.ndarray, n: int, gate: float) -> tuple[np.ndarray, np.ndarray]:
+    """The robust quadratic fit of the first ``n`` samples (times ``T``, positions ``Y``: at least ``n`` rows) ->
+    (its coefficients c (3, 3): p(t) = c[0] + c[1] t + c[2] t^2 from ``T[0]``, the samples kept (n,)).
+
+    The median of three of each inner sample (its middle value), the first fit on those (the inner samples only, when
+    there are 5 or more), then the samples within ``gate`` of it refit, and at most twice the worst beyond the gate of
+    the refit set aside, while more than 4 are kept: :func:`ttrobot.estimation.ekf._start_fit_reference` in one call,
+    the same floats (``tests/estimation/test_ekf.py``)."""
+    A = np.empty((n, 3))
+    Ym = np.empty((n, 3))
+    for i in range(n):
+        t = T[i] - T[0]
+        A[i, 0] = 1.0
+        A[i, 1] = t
+        A[i, 2] = t * t
+        for j in range(3):
+            Ym[i, j] = Y[i, j]
+    for i in range(1, n - 1):
+        for j in range(3):
+            a, b, c = Y[i - 1, j], Y[i, j], Y[i + 1, j]
+            Ym[i, j] = max(min(a, b), min(max(a, b), c))
+    keep = np.ones(n, np.bool_)
+    if n >= 5:
+        keep[0] = False
+        keep[n - 1] = False
+    c = _fit_rows(A, Ym, keep)
+    m = 0
+    for i in range(n):
+        keep[i] = _misfit(A, Y, c, i) <= gate
+        m += keep[i]
+    if m >= 4:
+        c = _fit_rows(A, Y, keep)
+        for _ in range(2):
+            worst, r_worst = 0, -1.0
+            for i in range(n):
+                r = _misfit(A, Y, c, i) if keep[i] else -1.0
+                if r > r_worst or i == 0:
+                    worst, r_worst = i, r
+            if r_worst <= gate or m <= 4:
+                break
+            keep[worst] = False
+            m -= 1
+            c = _fit_rows(A, Y, keep)
+    return c, keep
+
+
+@numba.njit(cache=True)
+def start(T: np.ndarray, Y: np.ndarray, n: int, gate: float, w_mean: np.ndarray, P0: np.ndarray, x: np.ndarray,
+          P: np.ndarray, st: np.ndarray, xm: np.ndarray) -> None:
+    """The filter's state at the first sample, in place: p and v of :func:`start_fit` of the first ``n`` samples, the
+    spin ``w_mean``, the covariance ``P0``; ``st`` (:func:`run`'s) at ``T[0]``, ``xm`` zeros."""
+    c = start_fit(T, Y, n, gate)[0]
+    for j in range(3):
+        x[j] = c[0, j]
+        x[3 + j] = c[1, j]
+        x[6 + j] = w_mean[j]
+    for i in range(N):
+        xm[i] = 0.0
+        for j in range(N):
+            P[i, j] = P0[i, j]
+    st[0] = T[0]
+    st[1] = 0.0
+    st[2] = -1.0
+    st[3] = 0.0
+    st[4] = 0.0

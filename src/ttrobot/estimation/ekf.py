@@ -88,6 +88,31 @@ def _estimate(items: tuple[tuple[str, Any], ...]) -> Estimate:
     return Estimate(**dict(items))
 
 
+def _start_fit_reference(T: np.ndarray, Y: np.ndarray, n: int, gate: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_ekf_kernel.start_fit` in numpy, its reference (the same floats): the robust quadratic fit of the first
+    ``n`` samples -> (c (3, 3), the samples kept)."""
+    Tn, Yn = T[:n] - T[0], Y[:n]
+    Ym = Yn.copy()
+    Ym[1:-1] = np.median(np.stack([Yn[:-2], Yn[1:-1], Yn[2:]]), axis=0)
+    A = np.column_stack([np.ones_like(Tn), Tn, Tn * Tn])
+    # the first guess from the filtered inner samples only: an end sample has no median of three, and a wrong first
+    # detection left in pulled the fit by centimetres (measured in lab.toml: v_x +11 m/s, 14 good samples set aside
+    # before the track was given up and found again, 0.35 s before the plane)
+    inner = slice(1, n - 1) if n >= 5 else slice(0, n)
+    c = np.linalg.lstsq(A[inner], Ym[inner], rcond=None)[0]
+    keep = np.linalg.norm(Yn - A @ c, axis=1) <= gate
+    if keep.sum() >= 4:
+        c = np.linalg.lstsq(A[keep], Yn[keep], rcond=None)[0]
+        for _ in range(2):  # then the worst sample beyond the gate of the refit, while one is
+            res = np.where(keep, np.linalg.norm(Yn - A @ c, axis=1), -1.0)
+            worst = int(np.argmax(res))
+            if res[worst] <= gate or keep.sum() <= 4:
+                break
+            keep[worst] = False
+            c = np.linalg.lstsq(A[keep], Yn[keep], rcond=None)[0]
+    return c, keep
+
+
 @dataclass(frozen=True)
 class EKFSettings:
     """The filter's own constants (what a real tracker would be configured with)."""
@@ -144,8 +169,14 @@ class SpinEKF:
         self.sigma = max(float(cfg.camera.noise_std_m), s.noise_floor_m)
         self.frame_s = 1.0 / float(cfg.camera.rate_hz)
         self.qw = s.spin_noise_rad2_s3 if self.spin else 0.0
+        self._gate = s.gate_sigmas * self.sigma + s.gate_floor_m
+        """The robust start's gate (m): a sample farther from the fit is set aside."""
+        sw = cfg.strike_window
+        self._a = float(sw.plane_x_m)
         self.kcfg = np.array([self.sigma ** 2, s.gate_sigmas ** 2, s.gate_floor_m, s.accel_noise_m2_s3, self.qw,
-                              s.step_s, float(s.max_consecutive), s.lost_inflation])
+                              s.step_s, float(s.max_consecutive), s.lost_inflation, self._gate, float(s.min_samples),
+                              self._a, s.predict_step_s, s.horizon_s, 0.5 * self.frame_s])
+        """:func:`_ekf_kernel.estimate`'s constants (:data:`_ekf_kernel.CFG`)."""
         qb = np.r_[np.full(3, s.bounce_position_std_m ** 2), np.full(3, s.bounce_velocity_std_m_s ** 2),
                    np.full(3, s.bounce_spin_std_rad_s ** 2 if self.spin else 0.0)]
         self.Qb = np.diag(qb)
@@ -154,8 +185,9 @@ class SpinEKF:
         hi = np.array([la.spin_x_rad_s[1], la.spin_y_rad_s[1], la.spin_z_rad_s[1]], float)
         self.w_mean = 0.5 * (lo + hi) if self.spin else np.zeros(3)
         self.w_std = np.maximum((hi - lo) / np.sqrt(12.0), s.spin_floor_rad_s) if self.spin else np.zeros(3)
-        sw = cfg.strike_window
-        self._a = float(sw.plane_x_m)
+        self._P0 = np.diag(np.r_[np.full(3, max(s.init_position_std_m, 2 * self.sigma) ** 2),
+                                 np.full(3, s.init_velocity_std_m_s ** 2), self.w_std ** 2])
+        """The covariance at the first sample (the robust start's, :func:`_ekf_kernel.start`)."""
         self._window = (float(sw.y_min_m), float(sw.y_max_m), float(sw.z_min_m), float(sw.z_max_m))
         self._window_arr = np.array(self._window)
         self._key: tuple[float, ...] | None = None
@@ -169,10 +201,10 @@ class SpinEKF:
         self._m = 0
         self._first: tuple[float, ...] = ()
         self._last: tuple[float, ...] = ()
-        """The first and the latest filtered row (t, x, y, z): a call whose samples hold both continues the filter."""
-        self._flow_key: tuple[float, float, bytes] | None = None
-        self._flow = np.zeros(6)
-        """The kept (v0, p0) of the flows after the bounce, for ``_flow_key``."""
+        """The first and the latest row kept (t, x, y, z): a call whose samples hold both continues from them."""
+        self._kept = np.zeros(9)
+        self._kept_bits = np.zeros(K.N, np.int64)
+        """The kept flows (v0, p0) after the bounce and what they were flown from (:func:`_ekf_kernel.estimate`)."""
         self._warm()
 
     def _warm(self) -> None:
@@ -185,37 +217,6 @@ class SpinEKF:
         self._key = None
 
     # ------------------------------------------------------------------ start
-    def _start(self, T: np.ndarray, Y: np.ndarray) -> None:
-        """The state at the first sample from a robust quadratic fit of the first samples."""
-        n = self.s.min_samples
-        Tn, Yn = T[:n] - T[0], Y[:n]
-        Ym = Yn.copy()
-        Ym[1:-1] = np.median(np.stack([Yn[:-2], Yn[1:-1], Yn[2:]]), axis=0)
-        A = np.column_stack([np.ones_like(Tn), Tn, Tn * Tn])
-        # the first guess from the filtered inner samples only: an end sample has no median of three, and a wrong first
-        # detection left in pulled the fit by centimetres (measured in lab.toml: v_x +11 m/s, 14 good samples set aside
-        # before the track was given up and found again, 0.35 s before the plane)
-        inner = slice(1, n - 1) if n >= 5 else slice(0, n)
-        c = np.linalg.lstsq(A[inner], Ym[inner], rcond=None)[0]
-        gate = self.s.gate_sigmas * self.sigma + self.s.gate_floor_m
-        keep = np.linalg.norm(Yn - A @ c, axis=1) <= gate
-        if keep.sum() >= 4:
-            c = np.linalg.lstsq(A[keep], Yn[keep], rcond=None)[0]
-            for _ in range(2):  # then the worst sample beyond the gate of the refit, while one is
-                res = np.where(keep, np.linalg.norm(Yn - A @ c, axis=1), -1.0)
-                worst = int(np.argmax(res))
-                if res[worst] <= gate or keep.sum() <= 4:
-                    break
-                keep[worst] = False
-                c = np.linalg.lstsq(A[keep], Yn[keep], rcond=None)[0]
-        s = self.s
-        self._x = np.r_[c[0], c[1], self.w_mean]
-        self._P = np.diag(np.r_[np.full(3, max(s.init_position_std_m, 2 * self.sigma) ** 2),
-                                np.full(3, s.init_velocity_std_m_s ** 2), self.w_std ** 2])
-        self._st = np.array([float(T[0]), 0.0, -1.0, 0.0, 0.0])
-        self._xm = np.zeros(K.N)
-        self._n = 0
-
     # ------------------------------------------------------------------ the estimate
     def estimate(self, samples: Sequence[Any] | np.ndarray, *, spread: bool = True) -> Estimate | NoStrike:
         """Filter the samples not yet filtered and predict the crossing; never raises on bad samples.
@@ -232,15 +233,18 @@ class SpinEKF:
                 self._key = None
         except (TypeError, ValueError, IndexError) as exc:
             return NoStrike("malformed", f"a sample must be (t_s, p_m) with a 3-vector p_m: {exc}")
-        if n < self.s.min_samples:
-            return NoStrike("too_few_samples", f"the tracker needs {self.s.min_samples} samples, got {n}")
         if new is not None:
-            # the rows filtered so far were finite and in order, and the first new one comes after them: only the new
-            # ones are checked (a continuation that fails the check takes the whole rows' way below, as it did)
+            # the rows kept so far were finite and in order, and the first new one comes after them: only the new ones
+            # are checked (a continuation that fails the check takes the whole rows' way below, as it did)
             if _finite_increasing(new):
                 self._append(np.asarray(new, float).reshape(len(new), 4))
             else:
                 D = np.vstack([self._rows_so_far(), np.asarray(new, float).reshape(len(new), 4)])
+                self._key = None
+        if n < self.s.min_samples:
+            if D is not None and n and np.all(np.isfinite(D)) and not np.any(np.diff(D[:, 0]) <= 0.0):
+                self._keep(D)  # kept for the next call, which then reads its new samples only
+            return NoStrike("too_few_samples", f"the tracker needs {self.s.min_samples} samples, got {n}")
         if D is not None:
             if not np.all(np.isfinite(D)):
                 self._key = None
@@ -250,17 +254,17 @@ class SpinEKF:
                 if np.any(np.diff(D[:, 0]) <= 0.0):
                     self._key = None
                     return NoStrike("bad_time_step", "two samples carry the same time stamp")
-                self._key = None  # out of order: filter them again in order
-            if self._key is None:
-                self._key = tuple(float(v) for v in D[0])
-                self._start(D[:, 0], D[:, 1:4])
-            self._m = 0
-            self._append(D)
-        T, Y = self._T[:n], self._Y[:n]
-        self._x, self._P = K.run(T, Y, self._n, self._x, self._P, self._st, self._xm, self.prm, self.kcfg, self.Qb)
+            self._keep(D)  # (out of order: filtered again in order)
+        buf = K.estimate(self._T, self._Y, n, self._n, self._x, self._P, self._st, self._xm, self._kept,
+                         self._kept_bits, self.prm, self.kcfg, self.Qb, self._P0, self.w_mean, self._window_arr, spread)
         self._n = n
-        self._last = (float(T[n - 1]), float(Y[n - 1, 0]), float(Y[n - 1, 1]), float(Y[n - 1, 2]))
-        return self._answer(T, spread)
+        return self._answer(buf, n, spread)
+
+    def _keep(self, D: np.ndarray) -> None:
+        """A new throw's rows ``D`` (finite, in order), kept as the only ones; none filtered yet."""
+        self._key = tuple(float(v) for v in D[0])
+        self._m = self._n = 0
+        self._append(D)
 
     def _append(self, rows: np.ndarray) -> None:
         """Rows (t, x, y, z) after the ``_m`` kept so far, into the growing time and position buffers."""
@@ -275,6 +279,8 @@ class SpinEKF:
         self._m = m + k
         if m == 0 and k:
             self._first = (float(rows[0, 0]), float(rows[0, 1]), float(rows[0, 2]), float(rows[0, 3]))
+        if k:
+            self._last = (float(rows[k - 1, 0]), float(rows[k - 1, 1]), float(rows[k - 1, 2]), float(rows[k - 1, 3]))
 
     def _rows_so_far(self) -> np.ndarray:
         """The rows kept so far, (t, x, y, z)."""
@@ -288,9 +294,9 @@ class SpinEKF:
         return np.asarray([_unpack(samples[i]) for i in range(i0, i1)], float).reshape(i1 - i0, 4)
 
     def _continued(self, samples: Sequence[Any] | np.ndarray, n: int) -> list[tuple[float, ...]] | None:
-        """The new rows (t, x, y, z), when ``samples`` are those filtered so far (same first and last) plus new ones;
-        else None."""
-        k = self._n
+        """The new rows (t, x, y, z), when ``samples`` are those kept so far (same first and last) plus new ones; else
+        None."""
+        k = self._m
         if self._key is None or k == 0 or n < k:
             return None
         if isinstance(samples, np.ndarray) and samples.ndim == 2 and samples.shape[1] == 4:
@@ -305,49 +311,39 @@ class SpinEKF:
             return None
         return new
 
-    def _answer(self, T: np.ndarray, spread: bool = True) -> Estimate | NoStrike:
-        x, st, s = self._x, self._st, self.s
-        if x[3] >= 0.0:
-            return NoStrike("moving_away", f"filtered v_x = {x[3]:.4g} m/s: the ball does not come toward the robot")
-        if x[0] <= self._a:
+    def _answer(self, buf: np.ndarray, n: int, spread: bool) -> Estimate | NoStrike:
+        """The estimate of :func:`_ekf_kernel.estimate`'s buffer ``buf`` (its vectors views of it), or why there is none.
+
+        p0 and v0 as the paper's estimator gives them (the strike planner learnt on them): the filtered flight before
+        the bounce carried back to the first sample and half a frame after it (each RK4 at ``step_s``: ~200 steps from
+        the bounce). After the bounce the pre-bounce state and its time no longer change between samples: the kernel
+        keeps the two (the same floats) until they do; before it they are flown when first read (:class:`_FlownLater`).
+        """
+        x = self._x
+        if buf[32] > 0.5:
+            if buf[32] < 1.5:
+                return NoStrike("moving_away", f"filtered v_x = {x[3]:.4g} m/s: the ball does not come toward the robot")
             return NoStrike("past_plane", f"the ball is at x = {x[0]:.4g} m, not beyond the plane x = {self._a} m")
-        # p0 and v0 as the paper's estimator gives them (the strike planner learnt on them): the filtered flight before
-        # the bounce carried back to the first sample and half a frame after it (each RK4 at ``step_s``: ~200 steps
-        # from the bounce). After the bounce the pre-bounce state and its time no longer change between samples: the
-        # two are kept (the same floats) until they do
-        t0, t_now = float(T[0]), float(st[0])
-        bounced = bool(st[1] > 0.5)
-        if bounced:
-            key: tuple[float, float, bytes] | None = (t0, float(st[2]), self._xm.tobytes())
-            xb, tb = self._xm, float(st[2])
-        else:
-            key, xb, tb = None, x, t_now
-        flows = key is not None and key != self._flow_key
-        buf = K.answer(x, self._P, self._a, bounced, s.predict_step_s, s.horizon_s, self.prm, s.accel_noise_m2_s3,
-                       self.qw, self.Qb, spread, self._window_arr, xb, t0 - tb, s.step_s, 0.5 * self.frame_s, flows)
         if buf[24] < 0.5:
             return NoStrike("past_plane", "the filtered flight does not reach the striking plane")
         if buf[27] < 0.5:
             y_lo, y_hi, z_lo, z_hi = self._window
             return NoStrike("outside_window", f"predicted p_s = ({buf[1]:.4f}, {buf[2]:.4f}) (y, z) m is outside the "
                                               f"strike window y [{y_lo}, {y_hi}], z [{z_lo}, {z_hi}]")
-        if flows:
-            self._flow_key, self._flow = key, buf[9:15].copy()
-        elif key is not None:
-            buf[9:15] = self._flow
         buf.flags.writeable = False  # the answer is frozen, its vectors (views of one buffer) too
+        t_now = float(buf[28])
         t_s = t_now + float(buf[25])
-        n_rej = int(st[3])
+        n_rej = int(buf[31])
         fields: dict[str, Any] = dict(
             p_s_m=buf[0:3], t_s=t_s, v0_m_s=buf[9:12], p0_m=buf[12:15], p_k_m=buf[3:6], t_k=t_s,
-            delta_m=buf[6:9], delta_t_s=0.0, t_data_s=float(T[-1]), used_residual=False,
+            delta_m=buf[6:9], delta_t_s=0.0, t_data_s=float(buf[30]), used_residual=False,
             p_s_std_m=buf[15:18] if spread else None, t_s_std_s=float(buf[26]) if spread else None,
-            v_s_m_s=buf[18:21], w_s_rad_s=buf[21:24], n_samples=int(len(T) - n_rej), n_rejected=n_rej,
+            v_s_m_s=buf[18:21], w_s_rad_s=buf[21:24], n_samples=n - n_rej, n_rejected=n_rej,
             method="tracking",
         )
-        if key is not None:
+        if self._st[1] > 0.5:
             return Estimate(**fields)
-        return _FlownLater((x.copy(), t0 - tb, s.step_s, 0.5 * self.frame_s, self.prm), **fields)
+        return _FlownLater((x.copy(), float(buf[29]) - t_now, self.s.step_s, 0.5 * self.frame_s, self.prm), **fields)
 
     @property
     def spin_rad_s(self) -> np.ndarray:
