@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from ttrobot.config import Config, load_config, replace
 from ttrobot.estimation import _ekf_kernel as K
-from ttrobot.estimation.ekf import SpinEKF
+from ttrobot.estimation.ekf import EKFSettings, SpinEKF, _start_fit_reference
 from ttrobot.physics.bounce import TableBounce
 from ttrobot.physics.forces import BallAero
 
@@ -324,3 +324,96 @@ def test_a_continuation_with_bad_new_rows_is_answered_as_from_scratch(lab: Confi
         fresh = SpinEKF(c).estimate(S[:22])
         assert got.ok and np.array_equal(got.p_s_m, fresh.p_s_m) and got.t_s == fresh.t_s
         assert np.array_equal(got.v0_m_s, fresh.v0_m_s)
+
+
+def test_the_compiled_start_is_the_numpy_fit() -> None:
+    """``start_fit`` (one compiled call) against its numpy reference on throws with wrong detections, far off and near
+    the gate (whose refits set aside the worst sample): the same samples set aside every time, p to 1e-12 m and v to
+    1e-11 m/s (measured: 1e-13 m and 1.4e-12 m/s at most; its fits by QR, numpy's by LAPACK's SVD; the t^2 term, which
+    the filter does not read, to 1e-9)."""
+    rng = np.random.default_rng(21)
+    rejected = 0
+    for i in range(1200):
+        near = i % 2 == 1  # 2 mm of noise, wrong detections 4 mm off, the gate at 4 mm
+        n = int(rng.choice([8, 8, 6, 10, 5, 4]))
+        T = np.cumsum(rng.uniform(1 / 300, 1 / 100, n + 2)) + rng.uniform(0.0, 2.0)
+        t = T - T[0]
+        Y = np.column_stack([2.7 - 5.8 * t, 0.7 + 0.3 * t, 0.5 + t - 4.9 * t * t])
+        Y += rng.normal(0.0, 2e-3 if near else float(rng.choice([0.0, 3e-4, 2e-3])), Y.shape)
+        for _ in range(int(rng.integers(0, 6))):  # up to 5: the refits' floor of 4 kept samples met
+            Y[rng.integers(n + 2)] += rng.normal(0.0, 0.004 if near else float(rng.choice([0.01, 0.05])), 3)
+        gate = 0.004 if near else float(rng.choice([0.004, 0.0058, 0.016]))
+        (c, keep), (c_ref, keep_ref) = K.start_fit(T, Y, n, gate), _start_fit_reference(T, Y, n, gate)
+        assert np.array_equal(keep, keep_ref)
+        np.testing.assert_allclose(c[0], c_ref[0], rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(c[1], c_ref[1], rtol=0.0, atol=1e-11)
+        np.testing.assert_allclose(c[2], c_ref[2], rtol=0.0, atol=1e-9)
+        rejected += int(n - keep.sum())
+    assert rejected > 300  # the gate and the worst-sample steps were exercised
+
+
+def test_the_fit_is_lstsq() -> None:
+    """The start's least squares (Householder QR) is numpy's ``lstsq`` to 1e-13 on the start's systems (4-10 rows of
+    1, t, t^2 over 40 ms), and on ill-scaled ones."""
+    rng = np.random.default_rng(22)
+    for scale in (1.0, 1.0 / 240.0, 50.0):
+        for _ in range(200):
+            m = int(rng.integers(3, 11))
+            t = np.sort(rng.uniform(0.0, 10.0 * scale, m)) + np.arange(m) * 1e-3 * scale
+            A = np.column_stack([np.ones(m), t, t * t])
+            B = rng.normal(size=(m, 3))
+            keep = np.ones(m, bool)
+            want = np.linalg.lstsq(A, B, rcond=None)[0]
+            np.testing.assert_allclose(K._fit_rows(A, B, keep), want, rtol=1e-9, atol=1e-13 * np.abs(want).max())
+
+
+def test_the_update_without_blas_is_the_blas_products() -> None:
+    """The filter's gain and covariance update in loops are numba's ``@`` (OpenBLAS) bit for bit: each sum fused in its
+    order, the symmetric part as ``0.5 * (P + P.T)``."""
+    rng = np.random.default_rng(23)
+    G, Q = np.empty((9, 3)), np.empty((9, 9))
+    for _ in range(300):
+        M = rng.normal(size=(9, 9)) * np.exp(rng.normal(0.0, 2.0, 9))[:, None]
+        P = M @ M.T
+        Si = np.linalg.inv(P[:3, :3] + np.eye(3) * 1e-6)
+        G_ref, P_ref = K._update_reference(P, Si)
+        K._gain_into(P, Si, G)
+        K._update_into(P, G, Q)
+        assert G.tobytes() == G_ref.tobytes() and P.tobytes() == P_ref.tobytes()
+
+
+def test_rows_kept_before_the_start_are_those_read_at_once(lab: Config) -> None:
+    """The calls with too few samples keep their rows, so the first estimate reads only its new sample: the same
+    floats as a filter given all the samples at once; a bad sample among the kept ones or the new one is still a typed
+    refusal, and another throw's samples start afresh."""
+    c = _camera(lab, 0.002)
+    t = np.arange(30) / RATE
+    P, _, _ = _flight(c, X0, t)
+    S = _noisy(t, P, 12)
+    ekf = SpinEKF(c)
+    for k in range(1, 8):
+        assert ekf.estimate(S[:k]).reason == "too_few_samples"
+    for k in (8, 9, 14):
+        got, fresh = ekf.estimate(S[:k]), SpinEKF(c).estimate(S[:k])
+        assert got.ok and got.p_s_m.tobytes() == fresh.p_s_m.tobytes() and got.t_s == fresh.t_s
+        assert got.v0_m_s.tobytes() == fresh.v0_m_s.tobytes() and got.p_s_std_m.tobytes() == fresh.p_s_std_m.tobytes()
+    nan = (S[7][0], np.array([np.nan, 0.0, 0.0]))
+    for tail, reason in (([nan], "non_finite"), ([(S[7][0], [1.0, 2.0])], "malformed"), ([S[6]], "bad_time_step"),
+                         ([(S[5][0], S[7][1])], "bad_time_step")):
+        ekf = SpinEKF(c)
+        for k in range(1, 8):
+            ekf.estimate(S[:k])
+        got = ekf.estimate(S[:7] + tail)
+        assert not got.ok and got.reason == reason, (tail, got)
+    ekf = SpinEKF(c)
+    for k in range(1, 8):
+        ekf.estimate(S[:k])
+    swapped = S[:6] + [S[7], S[6]] + S[8:12]  # out of order: filtered again in order
+    assert ekf.estimate(swapped).p_s_m.tobytes() == SpinEKF(c).estimate(S[:12]).p_s_m.tobytes()
+    other = [(s[0] + 5.0, s[1] + np.array([0.0, 0.1, 0.0])) for s in S[:10]]
+    assert ekf.estimate(other).p_s_m.tobytes() == SpinEKF(c).estimate(other).p_s_m.tobytes()
+
+
+def test_the_start_needs_three_samples() -> None:
+    with pytest.raises(ValueError):
+        EKFSettings(min_samples=2)

@@ -707,65 +707,50 @@ def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cove
 
 @numba.njit(cache=True)
 def _fit_rows(A: np.ndarray, B: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """numpy's ``lstsq(A[keep], B[keep], rcond=None)[0]`` (3, 3): the same LAPACK solver (gelsd) on the same rows."""
+    """The least-squares c (3, 3) of ``A[keep] c = B[keep]`` (A: m x 3 of full rank, m >= 3) by Householder QR.
+
+    numpy's ``lstsq`` (LAPACK's gelsd, an SVD) gives the same c to rounding (~1e-13 relative on p and v), not the same
+    bits; LAPACK's call (numpy's or numba's) cost ~30 µs of CPU in the control loop (its code cold after the physics
+    steps), this under 1 µs."""
     m = 0
     for i in range(keep.shape[0]):
         m += keep[i]
-    Ak = np.empty((m, 3))
-    Bk = np.empty((m, 3))
+    R = np.empty((m, 3))
+    C = np.empty((m, 3))
     r = 0
     for i in range(keep.shape[0]):
         if keep[i]:
             for j in range(3):
-                Ak[r, j] = A[i, j]
-                Bk[r, j] = B[i, j]
+                R[r, j] = A[i, j]
+                C[r, j] = B[i, j]
             r += 1
-    return _qr_solve(Ak, Bk)
-
-
-@numba.njit(cache=True)
-def _qr_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Least squares by Householder QR (in place on copies)."""
-    A = A.copy()
-    B = B.copy()
-    m = A.shape[0]
-    for k in range(3):
+    for k in range(3):  # the reflection of column k's rows k: onto alpha e_k, applied to the columns after it and C
         nrm = 0.0
         for i in range(k, m):
-            nrm += A[i, k] * A[i, k]
-        nrm = math.sqrt(nrm)
-        alpha = -nrm if A[k, k] >= 0.0 else nrm
-        v0 = A[k, k] - alpha
-        # v = [v0, A[k+1:, k]]
-        vn = v0 * v0
+            nrm += R[i, k] * R[i, k]
+        alpha = -math.sqrt(nrm) if R[k, k] >= 0.0 else math.sqrt(nrm)
+        v0 = R[k, k] - alpha  # the reflection's vector: (v0, R[k + 1:, k])
+        vv = v0 * v0
         for i in range(k + 1, m):
-            vn += A[i, k] * A[i, k]
-        if vn == 0.0:
-            continue
-        for j in range(k + 1, 3):
-            s = v0 * A[k, j]
-            for i in range(k + 1, m):
-                s += A[i, k] * A[i, j]
-            f = 2.0 * s / vn
-            A[k, j] -= f * v0
-            for i in range(k + 1, m):
-                A[i, j] -= f * A[i, k]
-        for j in range(3):
-            s = v0 * B[k, j]
-            for i in range(k + 1, m):
-                s += A[i, k] * B[i, j]
-            f = 2.0 * s / vn
-            B[k, j] -= f * v0
-            for i in range(k + 1, m):
-                B[i, j] -= f * A[i, k]
-        A[k, k] = alpha
+            vv += R[i, k] * R[i, k]
+        if vv > 0.0:
+            for j in range(k + 1, 6):
+                M, jj = (R, j) if j < 3 else (C, j - 3)
+                acc = v0 * M[k, jj]
+                for i in range(k + 1, m):
+                    acc += R[i, k] * M[i, jj]
+                f = 2.0 * acc / vv
+                M[k, jj] -= f * v0
+                for i in range(k + 1, m):
+                    M[i, jj] -= f * R[i, k]
+            R[k, k] = alpha
     c = np.empty((3, 3))
-    for j in range(3):
+    for j in range(3):  # R c = Q^T B, upper triangular
         for k in range(2, -1, -1):
-            s = B[k, j]
-            for l in range(k + 1, 3):
-                s -= A[k, l] * c[l, j]
-            c[k, j] = s / A[k, k]
+            acc = C[k, j]
+            for i in range(k + 1, 3):
+                acc -= R[k, i] * c[i, j]
+            c[k, j] = acc / R[k, k]
     return c
 
 
@@ -787,8 +772,9 @@ def start_fit(T: np.ndarray, Y: np.ndarray, n: int, gate: float) -> tuple[np.nda
 
     The median of three of each inner sample (its middle value), the first fit on those (the inner samples only, when
     there are 5 or more), then the samples within ``gate`` of it refit, and at most twice the worst beyond the gate of
-    the refit set aside, while more than 4 are kept: :func:`ttrobot.estimation.ekf._start_fit_reference` in one call,
-    the same floats (``tests/estimation/test_ekf.py``)."""
+    the refit set aside, while more than 4 are kept: :func:`ttrobot.estimation.ekf._start_fit_reference` (numpy) in
+    one call: the same samples kept, p and v within 1e-12 m and 1e-11 m/s (its fits by QR, :func:`_fit_rows`;
+    ``tests/estimation/test_ekf.py``)."""
     A = np.empty((n, 3))
     Ym = np.empty((n, 3))
     for i in range(n):

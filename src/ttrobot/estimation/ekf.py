@@ -144,6 +144,10 @@ class EKFSettings:
     """RK4 step of the prediction to the plane (RK4 at 8 ms is within 1 µm of 2 ms on these flights; the bounce is met inside a step)."""
     horizon_s: float = 2.0
 
+    def __post_init__(self) -> None:
+        if self.min_samples < 3:
+            raise ValueError(f"min_samples = {self.min_samples}: the robust start fits a quadratic to at least 3 samples")
+
 
 class SpinEKF:
     """Every sample so far, filtered -> p_s, t_s, the incoming velocity and their standard deviations.
