@@ -12,6 +12,8 @@ friction mu, ball radius r, kappa (1 + m r^2 / I), rolling cap (1.0 or 0.0).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any, cast
 
 import numba
 import numpy as np
@@ -19,6 +21,20 @@ from numba.core import types
 from numba.extending import intrinsic
 
 N = 9
+
+
+def _fma_typing(typingctx: Any, a: Any, b: Any, c: Any) -> tuple[Any, Any]:  # pragma: no cover (compiled)
+    """a * b + c rounded once (LLVM's fma): the step of OpenBLAS's matrix product where it runs FMA kernels (this
+    machine's: numba's and numpy's ``@`` on the filter's small products give the same floats as these fused sums)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+_fma: Callable[[float, float, float], float] = cast(Any, intrinsic(_fma_typing))
 
 
 @numba.njit(cache=True, inline="always")
@@ -692,17 +708,6 @@ def estimate(T: np.ndarray, Y: np.ndarray, n: int, done: int, x: np.ndarray, P: 
         _answer_into(buf, x, P, plane_x, False, cfg[11], cfg[12], prm, cfg[3], cfg[4], Qb, spread, window, x,
                      T[0] - st[0], cfg[5], cfg[13], False)
     return buf
-
-
-@intrinsic
-def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover (compiled)
-    """a * b + c rounded once (LLVM's fma): the step of OpenBLAS's matrix product on this machine's FMA kernels."""
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        return builder.fma(*args)
-
-    return sig, codegen
 
 
 @numba.njit(cache=True)
