@@ -249,27 +249,34 @@ def _cov_step_axes_into(P: np.ndarray, x: np.ndarray, h: float, prm: np.ndarray,
     """:func:`_cov_step6_into` where there is neither lift nor quadratic drag (k_drag 0: the paper's world): the flight's
     Jacobian couples each axis's position and velocity only (its velocity block -k_lin I, the rest exact zeros), so
     Phi's (p, v) block is I on the positions, diagonal elsewhere; each sum keeps its nonzero terms in their order (a sum
-    from 0.0 never turns -0.0, so the exact zeros left out change no float), in about a third of the loops' time."""
-    A, Phi = M[0], M[1]
-    _jac_f_into(x, prm, A)
+    from 0.0 never turns -0.0, so the exact zeros left out change no float), in about a third of the loops' time.
+
+    The Jacobian's entries it reads are made here as :func:`_jac_f_into` makes them (its position rows' 1 and the
+    zeros, the velocity diagonal), and Phi's three per axis are kept in ``M[1]``'s first rows (a third of the time
+    again: the whole Jacobian and the matrices' views cost more than the sums)."""
+    kl, kd = prm[1], prm[2]
+    vx, vy, vz = x[3], x[4], x[5]
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
     hh = 0.5 * h * h
-    for i in range(3):
-        Phi[i, i] = A[i, i] * h + hh * (0.0 + A[i, i + 3] * A[i + 3, i]) + 1.0
-        Phi[i, i + 3] = A[i, i + 3] * h + hh * (0.0 + A[i, i + 3] * A[i + 3, i + 3])
-        Phi[i + 3, i + 3] = A[i + 3, i + 3] * h + hh * (0.0 + A[i + 3, i + 3] * A[i + 3, i + 3]) + 1.0
-    T = M[2]
-    for j in range(6):
+    for i in range(3):  # Phi[i, i], Phi[i, i + 3], Phi[i + 3, i + 3] into M[1, 0:3, i]
+        v = x[3 + i]
+        a = -kd * (v * v / s if s > 0.0 else 0.0)
+        a += -kl - kd * s
+        M[1, 0, i] = 0.0 * h + hh * (0.0 + 1.0 * 0.0) + 1.0
+        M[1, 1, i] = 1.0 * h + hh * (0.0 + 1.0 * a)
+        M[1, 2, i] = a * h + hh * (0.0 + a * a) + 1.0
+    for j in range(6):  # T = Phi P into M[2]
         for i in range(3):
-            T[i, j] = 0.0 + Phi[i, i] * P[i, j] + Phi[i, i + 3] * P[i + 3, j]
-            T[i + 3, j] = 0.0 + Phi[i + 3, i + 3] * P[i + 3, j]
+            M[2, i, j] = 0.0 + M[1, 0, i] * P[i, j] + M[1, 1, i] * P[i + 3, j]
+            M[2, i + 3, j] = 0.0 + M[1, 2, i] * P[i + 3, j]
     for j in range(3):
         for i in range(j + 1):
-            acc = 0.0 + T[i, j] * Phi[j, j] + T[i, j + 3] * Phi[j, j + 3]
+            acc = 0.0 + M[2, i, j] * M[1, 0, j] + M[2, i, j + 3] * M[1, 1, j]
             Pn[i, j] = acc
             Pn[j, i] = acc
     for j in range(3, 6):
         for i in range(j + 1):
-            acc = 0.0 + T[i, j] * Phi[j, j]
+            acc = 0.0 + M[2, i, j] * M[1, 2, j - 3]
             Pn[i, j] = acc
             Pn[j, i] = acc
     _add_pv_noise(Pn, h, qa)

@@ -18,7 +18,11 @@ per sample in the control loop: the loops are in :mod:`ttrobot.estimation._ekf_k
   **Drops** are simply a longer propagation.
 * **Incremental**: the filter keeps its state between calls; called with the samples of the same
   throw plus new ones, it filters only the new ones (the same arithmetic as from scratch, so the
-  answer is a pure function of the samples). Another throw's samples start it again.
+  answer is a pure function of the samples). The calls with too few samples keep their rows, so a
+  throw's first estimate reads only its new one. Another throw's samples start it again.
+* **One call**: start, filter and prediction are one kernel call (:func:`_ekf_kernel.estimate`): a
+  throw's first estimate, which half the decisions are made on, cost ~0.65 ms of CPU in play as numpy
+  calls (median of three, 2-4 ``lstsq``, checks) around three kernels, ~0.13 ms as one.
 * **Answer**: the same :class:`~ttrobot.estimation.estimator.Estimate` as the other estimators, with
   p_s, t_s, the incoming velocity v_s and the spin w_s at the plane (through the bounce model) and the
   standard deviations of p_s and t_s from the covariance carried to the crossing.
