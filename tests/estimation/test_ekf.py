@@ -10,7 +10,8 @@ from scipy.integrate import solve_ivp
 
 from ttrobot.config import Config, load_config, replace
 from ttrobot.estimation import _ekf_kernel as K
-from ttrobot.estimation.ekf import EKFSettings, SpinEKF, _start_fit_reference
+from ttrobot.estimation.ekf import EKFSettings, SpinEKF, _FlownLater, _made, _start_fit_reference
+from ttrobot.estimation.estimator import Estimate
 from ttrobot.physics.bounce import TableBounce
 from ttrobot.physics.forces import BallAero
 
@@ -417,3 +418,20 @@ def test_rows_kept_before_the_start_are_those_read_at_once(lab: Config) -> None:
 def test_the_start_needs_three_samples() -> None:
     with pytest.raises(ValueError):
         EKFSettings(min_samples=2)
+
+
+def test_an_estimate_set_slot_by_slot_is_the_dataclass_s() -> None:
+    """``_made`` (the filter's estimates, each field's slot set) gives what ``Estimate(...)`` gives, field by field, and
+    a ``_FlownLater`` whose p0 and v0 are flown when read; Estimate has no ``__post_init__`` that it would skip."""
+    assert not hasattr(Estimate, "__post_init__")
+    v = np.arange(3.0)
+    values = (v, 1.0, v + 1, v + 2, v + 3, 1.5, v * 0, 0.0, 0.9, False, v + 4, 0.01, v + 5, v + 6, 12, 1, "tracking")
+    names = [f.name for f in dataclasses.fields(Estimate)]
+    made, init = _made(Estimate, values), Estimate(*values)
+    assert type(made) is Estimate and all(getattr(made, k) is getattr(init, k) for k in names)
+    x = np.r_[2.7, 0.7, 0.5, -5.8, 0.1, 1.0, 0.0, 0.0, 0.0]
+    prm = SpinEKF(load_config(None)).prm
+    lazy = _made(_FlownLater, values, (x, -0.05, 1 / 480, 1 / 480, prm))
+    assert isinstance(lazy, _FlownLater) and lazy.t_s == 1.0 and lazy.n_rejected == 1
+    x0 = K.flow(x, -0.05, 1 / 480, prm)
+    assert lazy.p0_m.tobytes() == x0[0:3].tobytes() and lazy.v0_m_s.tobytes() == K.flow(x0, 1 / 480, 1 / 480, prm)[3:6].tobytes()

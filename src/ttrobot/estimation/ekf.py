@@ -87,6 +87,25 @@ class _FlownLater(Estimate):
         return _estimate, (tuple((f.name, getattr(self, f.name)) for f in dataclasses.fields(Estimate)),)
 
 
+_PUT = tuple(getattr(Estimate, f.name).__set__ for f in dataclasses.fields(Estimate))
+"""Each field's slot setter, in the fields' order (:func:`_made`)."""
+
+
+def _made(cls: type[Estimate], values: tuple[Any, ...], flow_args: tuple[Any, ...] | None = None) -> Estimate:
+    """``cls(*values)`` (every field of :class:`Estimate`, in order), set slot by slot: the frozen dataclass's
+    ``__init__`` (an ``object.__setattr__`` a field) and the dict of fields by name cost ~7 µs of an estimate's ~25
+    (warm; ~3 times that in play), this ~2 (``tests/estimation/test_ekf.py`` holds the two the same). With
+    ``flow_args``, a :class:`_FlownLater` whose ``v0_m_s`` and ``p0_m`` are flown when read."""
+    est = object.__new__(cls)
+    for put, v in zip(_PUT, values):
+        put(est, v)
+    if flow_args is not None:
+        object.__delattr__(est, "v0_m_s")
+        object.__delattr__(est, "p0_m")
+        object.__setattr__(est, "_flow_args", flow_args)
+    return est
+
+
 def _estimate(items: tuple[tuple[str, Any], ...]) -> Estimate:
     """A plain :class:`Estimate` of ``items`` (an unpickled :class:`_FlownLater`)."""
     return Estimate(**dict(items))
@@ -342,16 +361,12 @@ class SpinEKF:
         t_now = float(buf[28])
         t_s = t_now + float(buf[25])
         n_rej = int(buf[31])
-        fields: dict[str, Any] = dict(
-            p_s_m=buf[0:3], t_s=t_s, v0_m_s=buf[9:12], p0_m=buf[12:15], p_k_m=buf[3:6], t_k=t_s,
-            delta_m=buf[6:9], delta_t_s=0.0, t_data_s=float(buf[30]), used_residual=False,
-            p_s_std_m=buf[15:18] if spread else None, t_s_std_s=float(buf[26]) if spread else None,
-            v_s_m_s=buf[18:21], w_s_rad_s=buf[21:24], n_samples=n - n_rej, n_rejected=n_rej,
-            method="tracking",
-        )
+        values = (buf[0:3], t_s, buf[9:12], buf[12:15], buf[3:6], t_s, buf[6:9], 0.0, float(buf[30]), False,  # (p_s,
+                  buf[15:18] if spread else None, float(buf[26]) if spread else None,  # t_s, v0, p0, p_k, t_k, delta,
+                  buf[18:21], buf[21:24], n - n_rej, n_rej, "tracking")  # delta_t, t_data, used_residual, the stds, ...)
         if self._st[1] > 0.5:
-            return Estimate(**fields)
-        return _FlownLater((x.copy(), float(buf[29]) - t_now, self.s.step_s, 0.5 * self.frame_s, self.prm), **fields)
+            return _made(Estimate, values)
+        return _made(_FlownLater, values, (x.copy(), float(buf[29]) - t_now, self.s.step_s, 0.5 * self.frame_s, self.prm))
 
     @property
     def spin_rad_s(self) -> np.ndarray:
