@@ -370,7 +370,7 @@ def test_the_fit_is_lstsq() -> None:
 
 def test_the_update_without_blas_is_the_blas_products() -> None:
     """The filter's gain and covariance update in loops are numba's ``@`` (OpenBLAS) bit for bit: each sum fused in its
-    order, the symmetric part as ``0.5 * (P + P.T)``."""
+    order, the symmetric part as ``0.5 * (P + P.T)``; the prediction's G P G^T too."""
     rng = np.random.default_rng(23)
     G, Q = np.empty((9, 3)), np.empty((9, 9))
     for _ in range(300):
@@ -381,6 +381,18 @@ def test_the_update_without_blas_is_the_blas_products() -> None:
         K._gain_into(P, Si, G)
         K._update_into(P, G, Q)
         assert G.tobytes() == G_ref.tobytes() and P.tobytes() == P_ref.tobytes()
+    C, W = np.empty((3, 3)), np.empty((3, 9))
+    for i in range(300):  # the crossing's covariance of (y, z, t): G P G^T, G's zeros as the prediction's
+        M = rng.normal(size=(9, 9)) * np.exp(rng.normal(0.0, 2.0, 9))[:, None]
+        P = M @ M.T
+        if i % 2:
+            P[6:, :] = P[:, 6:] = 0.0
+        vx, vy, vz = -rng.uniform(3.0, 8.0), rng.normal(), rng.normal()
+        Gm = np.zeros((3, 9))
+        Gm[0, 1] = Gm[1, 2] = 1.0
+        Gm[0, 0], Gm[1, 0], Gm[2, 0] = -vy / vx, -vz / vx, -1.0 / vx
+        K._project_into(Gm, P, C, W)
+        assert C.tobytes() == K._project_reference(Gm, P).tobytes()
 
 
 def test_rows_kept_before_the_start_are_those_read_at_once(lab: Config) -> None:

@@ -506,6 +506,31 @@ def _update_into(P: np.ndarray, G: np.ndarray, Q: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
+def _project_into(G: np.ndarray, P: np.ndarray, C: np.ndarray, W: np.ndarray) -> None:
+    """``G @ P @ G.T`` (G (3, 9), P (9, 9)) into ``C`` (3, 3); ``W`` (3, 9): scratch. Each sum fused in order from its
+    first term as OpenBLAS's kernel makes it, zeros of G too: the same floats as numba's ``@`` without its two calls
+    (0.4 µs warm, more cold in the loop; :func:`_project_reference`)."""
+    for i in range(3):
+        for j in range(N):
+            acc = G[i, 0] * P[0, j]
+            for k in range(1, N):
+                acc = _fma(G[i, k], P[k, j], acc)
+            W[i, j] = acc
+    for i in range(3):
+        for j in range(3):
+            acc = W[i, 0] * G[j, 0]
+            for k in range(1, N):
+                acc = _fma(W[i, k], G[j, k], acc)
+            C[i, j] = acc
+
+
+@numba.njit(cache=True)
+def _project_reference(G: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """``G @ P @ G.T`` by numba's matrix products (BLAS), :func:`_project_into`'s reference."""
+    return G @ P @ G.T
+
+
+@numba.njit(cache=True)
 def _update_reference(P: np.ndarray, Si: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The gain and the updated covariance by numba's matrix products (BLAS), the reference of :func:`_gain_into` and
     :func:`_update_into` (``tests/estimation/test_ekf.py`` holds them equal bit for bit)."""
@@ -587,7 +612,8 @@ def predict(x: np.ndarray, P: np.ndarray, plane_x: float, bounced: bool, hmax: f
                 G[1, 2] = 1.0
                 G[1, 0] = -xs[5] / vx
                 G[2, 0] = -1.0 / vx
-                C = G @ Ps @ G.T
+                C = np.empty((3, 3))
+                _project_into(G, Ps, C, np.empty((3, N)))
             else:
                 C = np.full((3, 3), np.nan)
             out[0] = 1.0
