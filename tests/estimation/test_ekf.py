@@ -368,9 +368,18 @@ def test_the_fit_is_lstsq() -> None:
             np.testing.assert_allclose(K._fit_rows(A, B, keep), want, rtol=1e-9, atol=1e-13 * np.abs(want).max())
 
 
+def _same_sums(got: np.ndarray, ref: np.ndarray) -> None:
+    """The loops' sums are BLAS's to its last bits where BLAS fuses its multiply-adds in the same order (this machine's
+    OpenBLAS: checked when the branch was built, and by same-seed runs); a BLAS without FMA kernels rounds otherwise, so
+    the test holds them to the rounding of a 9-term sum (an error in a term or an index is orders beyond it)."""
+    scale = float(np.max(np.abs(ref)))
+    np.testing.assert_allclose(got, ref, rtol=0.0, atol=1e-13 * scale)
+
+
 def test_the_update_without_blas_is_the_blas_products() -> None:
-    """The filter's gain and covariance update in loops are numba's ``@`` (OpenBLAS) bit for bit: each sum fused in its
-    order, the symmetric part as ``0.5 * (P + P.T)``; the prediction's G P G^T too."""
+    """The filter's gain and covariance update in loops are numba's ``@`` (OpenBLAS) to its rounding (bit for bit on
+    this machine): each sum fused in its order, the symmetric part as ``0.5 * (P + P.T)``; the prediction's G P G^T
+    too."""
     rng = np.random.default_rng(23)
     G, Q = np.empty((9, 3)), np.empty((9, 9))
     for _ in range(300):
@@ -380,7 +389,8 @@ def test_the_update_without_blas_is_the_blas_products() -> None:
         G_ref, P_ref = K._update_reference(P, Si)
         K._gain_into(P, Si, G)
         K._update_into(P, G, Q)
-        assert G.tobytes() == G_ref.tobytes() and P.tobytes() == P_ref.tobytes()
+        _same_sums(G, G_ref)
+        _same_sums(P, P_ref)
     C, W = np.empty((3, 3)), np.empty((3, 9))
     for i in range(300):  # the crossing's covariance of (y, z, t): G P G^T, G's zeros as the prediction's
         M = rng.normal(size=(9, 9)) * np.exp(rng.normal(0.0, 2.0, 9))[:, None]
@@ -392,7 +402,7 @@ def test_the_update_without_blas_is_the_blas_products() -> None:
         Gm[0, 1] = Gm[1, 2] = 1.0
         Gm[0, 0], Gm[1, 0], Gm[2, 0] = -vy / vx, -vz / vx, -1.0 / vx
         K._project_into(Gm, P, C, W)
-        assert C.tobytes() == K._project_reference(Gm, P).tobytes()
+        _same_sums(C, K._project_reference(Gm, P))
 
 
 def test_rows_kept_before_the_start_are_those_read_at_once(lab: Config) -> None:
