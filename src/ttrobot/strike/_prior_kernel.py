@@ -15,7 +15,10 @@ rounded to within an ulp or two, and the outputs agree to ~1e-13 m (a test). The
 Work the answer does not need is skipped, never changed (the same floats as the exhaustive loop, bit for bit on the
 recorded searches of 120 episodes: README "The aim search, bit for bit cheaper"): the IK solves the wrist only of the
 arm branches that can still be the nearest (:func:`_ik_row`), a pose every row shares (stage C's) has its fixed part
-made once, and the contact's and the flight's Newton steps stop at a fixed point.
+made once, and the contact's and the flight's Newton steps stop at a fixed point. The helpers the batch calls per row
+(:func:`_joint`, :func:`_wrists`, :func:`_ik_row`, :func:`_state`, :func:`_first_touch`) take numbers and tuples, never
+arrays: each array argument costs an atomic reference count in and out of every call (numba's runtime), which was a
+seventh of the batch's time (perf) for no float of the answer.
 """
 
 from __future__ import annotations
@@ -39,37 +42,38 @@ def _clip(x: float, lo: float, hi: float) -> float:  # pragma: no cover (compile
 
 
 @numba.njit(cache=True)
-def _joint(x: float, j: int, q_ref: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-           continuous: np.ndarray) -> tuple[float, bool, float]:  # pragma: no cover (compiled)
+def _joint(x: float, q_ref: float, lower: float, upper: float, continuous: bool) -> tuple[float, bool, float]:  # pragma: no cover
     """One joint of an IK branch as :meth:`StrikePrior.ik` takes it: wrapped to (-pi, pi], shifted by whole turns toward
-    ``q_ref`` when continuous; whether it is within the limits; its squared distance from ``q_ref``."""
+    ``q_ref`` when continuous; whether it is within the limits ``[lower, upper]``; its squared distance from ``q_ref``.
+    (This joint's numbers, not the arrays: an array argument costs an atomic reference count in and out of every call,
+    which was a seventh of the prior's time.)"""
     y = math.pi - x
     # numpy's mod of a y in (0, 2 pi) is y itself (fmod is exact and returns its argument below the divisor, and the
     # signs agree): the same floats without the costly fmod, which most joints never need
     v = math.pi - (y if 0.0 < y < _TWO_PI else _np_mod(y, _TWO_PI))
-    if continuous[j]:
-        v = v - np.rint((v - q_ref[j]) / _TWO_PI) * _TWO_PI
+    if continuous:
+        v = v - np.rint((v - q_ref) / _TWO_PI) * _TWO_PI
     else:
         v = v - 0.0
-    d = v - q_ref[j]
-    return v, v >= lower[j] - 1e-9 and v <= upper[j] + 1e-9, d * d
+    d = v - q_ref
+    return v, v >= lower - 1e-9 and v <= upper + 1e-9, d * d
 
 
 @numba.njit(cache=True)
-def _wrists(q1: float, q2: float, q3: float, part: float, R: np.ndarray, q_ref: np.ndarray, lower: np.ndarray,
-            upper: np.ndarray, continuous: np.ndarray) -> tuple[float, float, float, float]:  # pragma: no cover
+def _wrists(q1: float, q2: float, q3: float, part: float, R: tuple, q_ref: tuple, lower: tuple, upper: tuple,
+            continuous: tuple) -> tuple[float, float, float, float]:  # pragma: no cover
     """The nearer of an arm branch's two wrists (J4-J6): its joints and the branch's whole cost (``part``, J1-J3's,
     then J4's, J5's, J6's squares added in order: numpy's sum); the first on a tie; cost inf when neither is within
-    the limits."""
-    R00, R10, R20 = R[0, 0], R[1, 0], R[2, 0]
+    the limits. ``R``: the rotation's entries row by row (9); the joints' as tuples (6 each): no array arguments."""
+    R00, R10, R20 = R[0], R[3], R[6]
     c1, s1 = math.cos(q1), math.sin(q1)
     ca, sa = math.cos(q2 + q3), math.sin(q2 + q3)
     m00 = c1 * ca * R00 + s1 * ca * R10 - sa * R20
     m10 = -s1 * R00 + c1 * R10
     c1sa, s1sa = c1 * sa, s1 * sa
     m20 = c1sa * R00 + s1sa * R10 + ca * R20
-    m21 = c1sa * R[0, 1] + s1sa * R[1, 1] + ca * R[2, 1]
-    m22 = c1sa * R[0, 2] + s1sa * R[1, 2] + ca * R[2, 2]
+    m21 = c1sa * R[1] + s1sa * R[4] + ca * R[7]
+    m22 = c1sa * R[2] + s1sa * R[5] + ca * R[8]
     aa = math.atan2(m10, m00)
     bb = math.atan2(-m20, math.hypot(m00, m10))
     cc = math.atan2(m21, m22)
@@ -79,9 +83,9 @@ def _wrists(q1: float, q2: float, q3: float, part: float, R: np.ndarray, q_ref: 
             x4, x5, x6 = aa, bb, cc
         else:
             x4, x5, x6 = aa + math.pi, math.pi - bb, cc + math.pi
-        v4, ok4, d4 = _joint(x4, 3, q_ref, lower, upper, continuous)
-        v5, ok5, d5 = _joint(x5, 4, q_ref, lower, upper, continuous)
-        v6, ok6, d6 = _joint(x6, 5, q_ref, lower, upper, continuous)
+        v4, ok4, d4 = _joint(x4, q_ref[3], lower[3], upper[3], continuous[3])
+        v5, ok5, d5 = _joint(x5, q_ref[4], lower[4], upper[4], continuous[4])
+        v6, ok6, d6 = _joint(x6, q_ref[5], lower[5], upper[5], continuous[5])
         cost = part + d4 + d5 + d6
         if ok4 and ok5 and ok6 and cost < best:
             best, b4, b5, b6 = cost, v4, v5, v6
@@ -89,19 +93,19 @@ def _wrists(q1: float, q2: float, q3: float, part: float, R: np.ndarray, q_ref: 
 
 
 @numba.njit(cache=True)
-def _ik_row(p0: float, p1: float, p2: float, R: np.ndarray, q_ref: np.ndarray, shoulder: np.ndarray, lp: float,
-            L2: float, L3: float, lower: np.ndarray, upper: np.ndarray, continuous: np.ndarray,
-            out: np.ndarray, work: np.ndarray) -> bool:  # pragma: no cover (compiled)
+def _ik_row(p0: float, p1: float, p2: float, R: tuple, q_ref: tuple, shoulder: tuple, lp: float, L2: float, L3: float,
+            lower: tuple, upper: tuple, continuous: tuple, out: np.ndarray, work: np.ndarray) -> bool:  # pragma: no cover
     """``StrikePrior.ik`` of one row into ``out`` (6,): the branch nearest ``q_ref`` within the limits; False if none.
+    ``R`` row by row (9), the arm's vectors as tuples (:func:`_arm`).
 
     Bounded, and bit for bit the reference's choice: the four arm branches' J1-J3 first (``work`` (4, 7) holds them:
     raw q1-q3, wrapped q1-q3, their share of the cost), then the wrists of the branch whose share is least, whose cost
     bounds the answer's; a branch whose J1-J3 alone cost more than that cannot be the answer and its wrist (3 atan2, a
     hypot, a sine and cosine: most of the IK's time) is not solved. The rest in the reference's order (the first of
     equal costs)."""
-    dx = p0 - lp * R[0, 0] - shoulder[0]
-    dy = p1 - lp * R[1, 0] - shoulder[1]
-    dz = p2 - lp * R[2, 0] - shoulder[2]
+    dx = p0 - lp * R[0] - shoulder[0]
+    dy = p1 - lp * R[3] - shoulder[1]
+    dz = p2 - lp * R[6] - shoulder[2]
     r_xy = math.hypot(dx, dy)
     c3 = (r_xy * r_xy + dz * dz - L2 * L2 - L3 * L3) / (2 * L2 * L3)
     if not abs(c3) <= 1.0 + 1e-12:
@@ -119,13 +123,13 @@ def _ik_row(p0: float, p1: float, p2: float, R: np.ndarray, q_ref: np.ndarray, s
     for a_ in range(2):
         q1 = q1f if a_ == 0 else q1f + math.pi
         shoulder_q2 = shoulder_p if a_ == 0 else -shoulder_p
-        v1, ok1, d1 = _joint(q1, 0, q_ref, lower, upper, continuous)
+        v1, ok1, d1 = _joint(q1, q_ref[0], lower[0], upper[0], continuous[0])
         for b_ in range(2):
             k = 2 * a_ + b_
             q3 = ac3 if b_ == 0 else -ac3
             q2 = shoulder_q2 - (elbow_p if b_ == 0 else elbow_m)
-            v2, ok2, d2 = _joint(q2, 1, q_ref, lower, upper, continuous)
-            v3, ok3, d3 = _joint(q3, 2, q_ref, lower, upper, continuous)
+            v2, ok2, d2 = _joint(q2, q_ref[1], lower[1], upper[1], continuous[1])
+            v3, ok3, d3 = _joint(q3, q_ref[2], lower[2], upper[2], continuous[2])
             part = 0.0 + d1 + d2 + d3
             work[k, 0], work[k, 1], work[k, 2], work[k, 3], work[k, 4], work[k, 5] = q1, q2, q3, v1, v2, v3
             work[k, 6] = part if ok1 and ok2 and ok3 else math.nan
@@ -150,12 +154,34 @@ def _ik_row(p0: float, p1: float, p2: float, R: np.ndarray, q_ref: np.ndarray, s
 
 
 @numba.njit(cache=True)
+def _six(a: np.ndarray) -> tuple:  # pragma: no cover (compiled)
+    return a[0], a[1], a[2], a[3], a[4], a[5]
+
+
+@numba.njit(cache=True)
+def _six_bool(a: np.ndarray) -> tuple:  # pragma: no cover (compiled)
+    return bool(a[0]), bool(a[1]), bool(a[2]), bool(a[3]), bool(a[4]), bool(a[5])
+
+
+@numba.njit(cache=True)
+def _three(a: np.ndarray) -> tuple:  # pragma: no cover (compiled)
+    return a[0], a[1], a[2]
+
+
+@numba.njit(cache=True)
+def _rows(R: np.ndarray) -> tuple:  # pragma: no cover (compiled)
+    """A 3x3 rotation's entries row by row (a tuple: passed by value, no reference count)."""
+    return R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2]
+
+
+@numba.njit(cache=True)
 def ik_pose(p: np.ndarray, R: np.ndarray, q_ref: np.ndarray, shoulder: np.ndarray, lp: float, L2: float, L3: float,
             lower: np.ndarray, upper: np.ndarray, continuous: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
     """:func:`_ik_row` for one pose (6,), NaN where there is none: stage C's held orientation (one IK for every action;
     ``StrikePrior.ik_one``'s branch, within an ulp or two of its floats, in a fraction of its ~35 us of Python)."""
     out = np.empty(6)
-    if not _ik_row(p[0], p[1], p[2], R, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, out, np.empty((4, 7))):
+    if not _ik_row(p[0], p[1], p[2], _rows(R), _six(q_ref), _three(shoulder), lp, L2, L3, _six(lower), _six(upper),
+                   _six_bool(continuous), out, np.empty((4, 7))):
         out[:] = math.nan
     return out
 
@@ -180,18 +206,20 @@ _SCAN = 12
 
 
 @numba.njit(cache=True)
-def _state(t_c: float, lead: float, q: np.ndarray, alpha: np.ndarray, w4: float, w5: float, w6: float, T4: float,
+def _state(t_c: float, lead: float, q3: float, q4_: float, q5_: float, al4: float, al56: float, w4: float, w5: float,
+           w6: float, T4: float,
            T5: float, T6: float, g4: float, g5: float, g6: float, F00: float, F01: float, F02: float, F10: float,
            F11: float, F12: float, F20: float, F21: float, F22: float, Wx: float, Wy: float, Wz: float,
            lp: float) -> tuple[float, float, float, float, float, float, float, float, float]:  # pragma: no cover
-    """The blade centre, face normal and the wrist's angular velocity at ``t_c`` (relative to t_s) of the swing."""
+    """The blade centre, face normal and the wrist's angular velocity at ``t_c`` (relative to t_s) of the swing from
+    the pose's wrist ``q3, q4_, q5_`` (J4-J6) at accelerations ``al4``, ``al56`` (numbers, not arrays: see :func:`_joint`)."""
     tau = max(t_c + lead, 0.0)
-    qd4 = g4 * min(abs(w4), alpha[0] * tau)
-    qd5 = g5 * min(abs(w5), alpha[1] * tau)
-    qd6 = g6 * min(abs(w6), alpha[2] * tau)
-    q4 = q[3] + g4 * (0.5 * alpha[0] * (tau * tau) if tau < T4 else abs(w4) * (tau - 0.5 * T4))
-    q5 = q[4] + g5 * (0.5 * alpha[1] * (tau * tau) if tau < T5 else abs(w5) * (tau - 0.5 * T5))
-    q6 = q[5] + g6 * (0.5 * alpha[2] * (tau * tau) if tau < T6 else abs(w6) * (tau - 0.5 * T6))
+    qd4 = g4 * min(abs(w4), al4 * tau)
+    qd5 = g5 * min(abs(w5), al56 * tau)
+    qd6 = g6 * min(abs(w6), al56 * tau)
+    q4 = q3 + g4 * (0.5 * al4 * (tau * tau) if tau < T4 else abs(w4) * (tau - 0.5 * T4))
+    q5 = q4_ + g5 * (0.5 * al56 * (tau * tau) if tau < T5 else abs(w5) * (tau - 0.5 * T5))
+    q6 = q5_ + g6 * (0.5 * al56 * (tau * tau) if tau < T6 else abs(w6) * (tau - 0.5 * T6))
     c4, s4, c5, s5, c6, s6 = math.cos(q4), math.sin(q4), math.cos(q5), math.sin(q5), math.cos(q6), math.sin(q6)
     s5c6 = s5 * c6
     M00, M02 = c4 * c5, c4 * s5c6 + s4 * s6
@@ -216,7 +244,8 @@ def _state(t_c: float, lead: float, q: np.ndarray, alpha: np.ndarray, w4: float,
 
 
 @numba.njit(cache=True)
-def _first_touch(t_rest: float, lead: float, hi_t: float, q: np.ndarray, alpha: np.ndarray, w4: float, w5: float,
+def _first_touch(t_rest: float, lead: float, hi_t: float, q3: float, q4: float, q5: float, al4: float, al56: float,
+                 w4: float, w5: float,
                  w6: float, T4: float, T5: float, T6: float, g4: float, g5: float, g6: float, F00: float, F01: float,
                  F02: float, F10: float, F11: float, F12: float, F20: float, F21: float, F22: float, Wx: float,
                  Wy: float, Wz: float, lp: float, px: float, py: float, pz: float, vx: float, vy: float, vz: float,
@@ -232,8 +261,8 @@ def _first_touch(t_rest: float, lead: float, hi_t: float, q: np.ndarray, alpha: 
     t_prev, g_prev = -lead, gap0
     for k in range(1, _SCAN + 1):
         t = -lead + k * dt
-        Px, Py, Pz, Nx, Ny, Nz, _, _, _ = _state(t, lead, q, alpha, w4, w5, w6, T4, T5, T6, g4, g5, g6, F00, F01, F02,
-                                                 F10, F11, F12, F20, F21, F22, Wx, Wy, Wz, lp)
+        Px, Py, Pz, Nx, Ny, Nz, _, _, _ = _state(t, lead, q3, q4, q5, al4, al56, w4, w5, w6, T4, T5, T6, g4, g5, g6, F00,
+                                                 F01, F02, F10, F11, F12, F20, F21, F22, Wx, Wy, Wz, lp)
         gap = _dot(px + vx * t - Px, py + vy * t - Py, pz + vz * t - 0.5 * g * (t * t) - Pz, Nx, Ny, Nz) - gap_m
         if gap <= 0.0:
             return t_prev + (t - t_prev) * g_prev / (g_prev - gap)
@@ -258,6 +287,7 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
     T1 = np.empty((3, 3))
     work = np.empty((4, 7))
     alpha = np.array([a4, a56, a56])
+    qr, lo_q, hi_q, co, sh = _six(q_ref), _six(lower), _six(upper), _six_bool(continuous), _three(shoulder)
     vt = -g / k if k else 0.0
     lo_t, hi_t = -lead - 0.03, 0.03
     shared = has_q and q_cr.shape[0] == 1  # stage C's held orientation: one pose for every row
@@ -298,7 +328,7 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
                 cx_ = px - gap_m * nx_ - s_ * (vx - vn_ * nx_)
                 cy_b = py - gap_m * ny_ - s_ * (vy - vn_ * ny_)
                 cz_ = max(pz - gap_m * nz_ - s_ * (vz - vn_ * nz_) - drop, z_min)
-            found = _ik_row(cx_, cy_b, cz_, Rr, q_ref, shoulder, lp, L2, L3, lower, upper, continuous, q, work)
+            found = _ik_row(cx_, cy_b, cz_, _rows(Rr), qr, sh, lp, L2, L3, lo_q, hi_q, co, q, work)
         if not found:  # what numpy's NaN pose gives: no landing, and "as low as can be" at the net
             out[i, 0], out[i, 1], out[i, 2] = math.nan, math.nan, -1.0
             continue
@@ -321,8 +351,8 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
         t_c = -lead
         Px = Py = Pz = Nx = Ny = Nz = ox = oy = oz = 0.0
         for it in range(n_newton + 2):
-            Px, Py, Pz, Nx, Ny, Nz, ox, oy, oz = _state(t_c, lead, q, alpha, w4, w5, w6, T4, T5, T6, g4, g5, g6, F00, F01,
-                                                        F02, F10, F11, F12, F20, F21, F22, Wx, Wy, Wz, lp)
+            Px, Py, Pz, Nx, Ny, Nz, ox, oy, oz = _state(t_c, lead, q[3], q[4], q[5], a4, a56, w4, w5, w6, T4, T5, T6, g4,
+                                                        g5, g6, F00, F01, F02, F10, F11, F12, F20, F21, F22, Wx, Wy, Wz, lp)
             if it == 0:  # the time it would reach the face at rest
                 vn0 = _dot(vx, vy, vz, Nx, Ny, Nz)
                 g0 = gap_m
@@ -333,8 +363,9 @@ def prior_batch(v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarr
                     t0 = -lead  # the scan's first time, where this state is (at rest until the trigger)
                     gap0 = _dot(px + vx * t0 - Px, py + vy * t0 - Py, pz + vz * t0 - 0.5 * g * (t0 * t0) - Pz,
                                 Nx, Ny, Nz) - gap_m
-                    t_c = _first_touch(t_c, lead, hi_t, q, alpha, w4, w5, w6, T4, T5, T6, g4, g5, g6, F00, F01, F02, F10,
-                                       F11, F12, F20, F21, F22, Wx, Wy, Wz, lp, px, py, pz, vx, vy, vz, g, gap_m, gap0)
+                    t_c = _first_touch(t_c, lead, hi_t, q[3], q[4], q[5], a4, a56, w4, w5, w6, T4, T5, T6, g4, g5, g6, F00,
+                                       F01, F02, F10, F11, F12, F20, F21, F22, Wx, Wy, Wz, lp, px, py, pz, vx, vy, vz, g,
+                                       gap_m, gap0)
                 continue
             if it == n_newton + 1:
                 break  # the state at the contact time
