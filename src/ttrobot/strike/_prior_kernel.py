@@ -187,6 +187,26 @@ def ik_pose(p: np.ndarray, R: np.ndarray, q_ref: np.ndarray, shoulder: np.ndarra
 
 
 @numba.njit(cache=True)
+def held_pose(p: np.ndarray, v: np.ndarray, R: np.ndarray, gap_m: float, advance: float, z_min: float, drop: float,
+              q_ref: np.ndarray, shoulder: np.ndarray, lp: float, L2: float, L3: float, lower: np.ndarray,
+              upper: np.ndarray, continuous: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
+    """Stage C's one contact-ready pose (6,) for the ball ``p`` (p_s), ``v`` (its incoming velocity) and the held
+    rotation ``R``: the blade where :func:`ttrobot.strike.aim_prior.blade_point` puts it (the same formulas, the same
+    floats: a test), then :func:`ik_pose`; NaN where there is none. One call for what took numpy ~14 us and a second
+    dispatch."""
+    c = np.empty(3)
+    if advance >= 0.0:
+        nx, ny, nz = R[0, 2], R[1, 2], R[2, 2]
+        vn = _dot(v[0], v[1], v[2], nx, ny, nz)
+        c[0] = p[0] - gap_m * nx - advance * (v[0] - vn * nx)
+        c[1] = p[1] - gap_m * ny - advance * (v[1] - vn * ny)
+        c[2] = max(p[2] - gap_m * nz - advance * (v[2] - vn * nz) - drop, z_min)
+    else:  # at p_s (blade_point's p + 0 n)
+        c[0], c[1], c[2] = p[0] + 0.0 * R[0, 2], p[1] + 0.0 * R[1, 2], p[2] + 0.0 * R[2, 2]
+    return ik_pose(c, R, q_ref, shoulder, lp, L2, L3, lower, upper, continuous)
+
+
+@numba.njit(cache=True)
 def _sign(x: float) -> float:  # pragma: no cover (compiled)
     """``np.sign`` of a scalar (0 at 0, NaN for NaN)."""
     if x > 0.0:

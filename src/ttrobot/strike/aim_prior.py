@@ -39,7 +39,7 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.physics.shooting import FlightModel
 from ttrobot.planning.kinematics import ArmKinematics
-from ttrobot.strike._prior_kernel import _SCAN, ik_pose, prior_batch
+from ttrobot.strike._prior_kernel import _SCAN, held_pose, prior_batch
 
 PRIOR_OUTPUTS: tuple[str, ...] = ("prior_pL_x_m", "prior_pL_y_m", "prior_z_net_m")
 """What the prior gives per action: the landing (x, y) and the height at the net's front plane."""
@@ -197,16 +197,27 @@ class StrikePrior:
         adv = self._own_advance if advance_s is None else self._advance(advance_s)
         has_q = q_cr is not None or self._orientation_held(p, A)
         if q_cr is None and has_q:  # stage C: the orientation is held (one IK for all)
-            R0 = self.rotations(A[:1, 0], A[:1, 1])[0]
-            a = self._arm_args
-            q_cr = ik_pose(_c(blade_point(p[0], v[0], R0[:, 2], self.gap_m, float(adv[0]), self.blade_z_min_m,
-                                          self.blade_drop_m)), _c(R0), *a[1:9])[None, :]
+            q_cr = self._held(v[0], p[0], A, float(adv[0]))[None, :]
         Q = _c(np.atleast_2d(q_cr)) if q_cr is not None else _NO_Q
         if any(len(x) not in (1, n) for x in (v, p, Q, adv)) or A.shape[1:] != (5,):
             raise ValueError(f"the prior's rows: v_in {v.shape}, p_s {p.shape}, q_cr {Q.shape} must have 1 or {n} rows, A (n, 5)")
         kernel: Any = prior_batch  # (numba's dispatcher is typed for its own arguments, not a star of them)
         return kernel(v, p, A, Q, has_q, *self._arm_args, a4, a56, e, kt, _NEWTON, adv, self.blade_z_min_m,
                       self.blade_drop_m)[:n]
+
+    def held_pose(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, advance_s: float | None = None) -> np.ndarray:
+        """The contact-ready pose (6,; NaN where there is none) every row of ``A`` (n, 5) shares when they hold row 0's
+        orientation at one ball (``v_in``, ``p_s`` (3,)): what :meth:`batch` finds for such rows itself, for a caller
+        that scores several batches at one held orientation (stage C's search) to make once. ``advance_s``: the blade
+        rule (None: this prior's)."""
+        adv = self._own_advance if advance_s is None else self._advance(np.array([advance_s]))
+        return self._held(np.asarray(v_in, float).reshape(3), np.asarray(p_s, float).reshape(3), _c(A), float(adv[0]))
+
+    def _held(self, v: np.ndarray, p: np.ndarray, A: np.ndarray, adv: float) -> np.ndarray:
+        """:meth:`held_pose` of checked arguments (``A`` C-contiguous, ``adv`` the kernel's)."""
+        R0 = self.rotations(A[:1, 0], A[:1, 1])[0]  # numpy's rotation (its floats: the kernel's own differs in the last bit)
+        a = self._arm_args
+        return held_pose(_c(p), _c(v), R0, self.gap_m, adv, self.blade_z_min_m, self.blade_drop_m, *a[1:9])
 
     @cached_property
     def _arm_args(self) -> tuple[Any, ...]:
