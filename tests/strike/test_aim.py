@@ -127,6 +127,35 @@ def test_the_compiled_search_cost_is_the_numpy_one_bit_for_bit(aim_cfg: Config, 
             assert np.all(np.isfinite(c_ref)) and np.ptp(c_ref) > 0.01
             np.testing.assert_array_equal(c, c_ref)
             np.testing.assert_array_equal(p, p_ref)
+    # stage C's search at a held orientation: its pose made once (held_pose) and handed to each batch, the same floats
+    for target in (np.array([2.0, 0.8]), np.array([1.45, 0.1])):
+        (c, p), (c_ref, p_ref) = planner._cost(ctx, held, target, planner._held(ctx, held)), planner._cost_numpy(ctx, held, target)
+        np.testing.assert_array_equal(c, c_ref)
+        np.testing.assert_array_equal(p, p_ref)
+
+
+def test_the_stacked_networks_give_each_networks_floats(aim_cfg: Config, aim_dir: Path) -> None:
+    """The search runs the landing members and the net model as one stack (:class:`StackedNets`: each layer one matmul
+    over the stacked weights, one tanh): each network's :meth:`LandingMLP.fast` floats exactly, at every row count the
+    search uses and others (BLAS picks its kernels by shape); networks of unlike sizes are run one by one, alike."""
+    from ttrobot.strike.aim import LandingMLP, StackedNets
+
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    rng = np.random.default_rng(8)
+    t = planner.model.members[0].t
+    members = [LandingMLP({k: v + (0.05 * rng.normal(size=v.shape) if k.startswith(("W", "b")) else 0.0)
+                           for k, v in t.items()}) for _ in range(3)]
+    narrow = LandingMLP({**t, "W1": t["W1"][:, :16], "b1": t["b1"][:16], "W2": t["W2"][:16, :16], "b2": t["b2"][:16],
+                         "W3": t["W3"][:16]})
+    for nets, stacked in ((StackedNets(members, planner.net), True), (StackedNets(members[:2] + [narrow], planner.net), False)):
+        assert nets.stacked is stacked
+        for n in (1, 2, 7, 16, 63, 64, 65, 129, 256, 300):
+            X = (t["x_mean"] + rng.normal(size=(n, len(t["x_mean"]))) * 2.0 * t["x_scale"]).astype(np.float32)
+            outs, net = nets(X)
+            assert outs.shape == (3, n, 2) and outs.dtype == np.float32
+            for i, m in enumerate(nets.members):
+                np.testing.assert_array_equal(outs[i], m.fast(X))
+            np.testing.assert_array_equal(net, planner.net.fast(X))
 
 
 def test_bad_input_is_refused_not_raised(aim_cfg: Config, aim_dir: Path) -> None:

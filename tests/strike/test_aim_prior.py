@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -42,6 +44,34 @@ def test_the_held_orientations_compiled_ik_is_ik_one(cfg: Config) -> None:
         assert np.allclose(a, b, atol=1e-13, equal_nan=True)
         none += int(np.isnan(a[0]))
     assert 0 < none < 300  # both kinds were asked
+
+
+def test_the_held_pose_is_the_blade_points_ik_bit_for_bit(cfg: Config) -> None:
+    """Stage C's held pose in one compiled call (``held_pose``: the blade point, then its IK) gives the floats of
+    numpy's :func:`blade_point` then ``ik_pose``, under both blade rules (the whole table's and at p_s), where the
+    floor holds the blade up, and NaN where the arm does not reach."""
+    from ttrobot.strike._prior_kernel import ik_pose
+    from ttrobot.strike.aim_prior import blade_point
+
+    rng = np.random.default_rng(4)
+    none = floor = 0
+    for advance in (0.017, -1.0):
+        pr = dataclasses.replace(StrikePrior.from_config(cfg), advance_s=advance, blade_z_min_m=0.12, blade_drop_m=0.02)
+        for _ in range(300):
+            A = np.zeros((4, 5))
+            A[:, :2] = rng.uniform([-0.6, -0.4], [0.6, 0.4])
+            A[:, 2:] = rng.uniform(-20.0, 20.0, (4, 3))
+            v = rng.uniform([-8.0, -1.5, -1.0], [-1.5, 1.5, 2.5])
+            p = np.array([cfg.strike_window.plane_x_m, rng.uniform(-0.2, 1.8), rng.uniform(0.0, 0.7)])
+            R0 = pr.rotations(A[:1, 0], A[:1, 1])[0]
+            c = blade_point(p, v, R0[:, 2], pr.gap_m, advance, pr.blade_z_min_m, pr.blade_drop_m)
+            ref = ik_pose(c, R0, *pr._arm_args[1:9])
+            got = pr.held_pose(v, p, A)
+            np.testing.assert_array_equal(got, ref)
+            none += int(np.isnan(ref[0]))
+            floor += int(advance > 0.0 and c[2] == pr.blade_z_min_m)
+            np.testing.assert_array_equal(pr(v, p, A), pr(v, p, A, got[None, :]))  # the batch finds the same pose itself
+    assert 0 < none < 600 and floor > 0
 
 
 def test_the_c_librarys_trig_is_odd_and_even_to_the_bit() -> None:

@@ -40,6 +40,7 @@ only omega for the latest estimate, the orientation held (:meth:`AimPlanner.try_
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -156,6 +157,56 @@ class LandingMLP:
         return np.tanh(np.tanh(X @ W1 + b1) @ W2 + b2) @ W3 + b3
 
 
+class StackedNets:
+    """The landing ensemble's members and the net clearance model run together in :meth:`LandingMLP.fast`'s float32
+    form: each layer one ``np.matmul`` over the stacked weights (the same BLAS kernel on each member's slice, of the
+    same shapes: the same floats, a test) and one ``tanh`` over all of them, into buffers kept per row count. Four
+    separate networks were 4 x 8 numpy calls per batch of the search; this is 9 (~35% less at 64 rows)."""
+
+    def __init__(self, members: list[LandingMLP], net: LandingMLP) -> None:
+        folds = [m._fold for m in members] + [net._fold]
+        self.k = len(members)
+        self.stacked = len({(f[0].shape, f[2].shape) for f in folds}) == 1 and all(f[4].shape[1] == 2 for f in folds[:-1])
+        """Every network of the same hidden sizes (else :meth:`__call__` runs them one by one)."""
+        self.members, self.net = members, net
+        if self.stacked:
+            self._W1 = np.stack([f[0] for f in folds])
+            self._b1 = np.stack([f[1] for f in folds])[:, None, :]
+            self._W2 = np.stack([f[2] for f in folds])
+            self._b2 = np.stack([f[3] for f in folds])[:, None, :]
+            self._W3 = np.stack([f[4] for f in folds[:-1]])
+            self._b3 = np.stack([f[5] for f in folds[:-1]])[:, None, :]
+            self._W3n, self._b3n = folds[-1][4], folds[-1][5]
+        self._bufs: dict[int, tuple[np.ndarray, ...]] = {}
+
+    def __call__(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The members' outputs (k, n, 2) and the net model's (n, 1) of float32 rows ``X`` (n, d): each
+        :meth:`LandingMLP.fast`'s floats. The arrays are this object's buffers, overwritten by the next call of n rows."""
+        n = len(X)
+        if not self.stacked:
+            outs = np.empty((self.k, n, 2), dtype=np.float32)
+            for i, m in enumerate(self.members):
+                outs[i] = m.fast(X)
+            return outs, self.net.fast(X)
+        b = self._bufs.get(n)
+        if b is None:
+            h = self._W1.shape[2], self._W2.shape[2]
+            b = self._bufs[n] = (np.empty((self.k + 1, n, h[0]), np.float32), np.empty((self.k + 1, n, h[1]), np.float32),
+                                 np.empty((self.k, n, self._W3.shape[2]), np.float32), np.empty((n, self._W3n.shape[1]), np.float32))
+        h1, h2, outs, net = b
+        np.matmul(X, self._W1, out=h1)
+        h1 += self._b1
+        np.tanh(h1, out=h1)
+        np.matmul(h1, self._W2, out=h2)
+        h2 += self._b2
+        np.tanh(h2, out=h2)
+        np.matmul(h2[:self.k], self._W3, out=outs)
+        outs += self._b3
+        np.matmul(h2[self.k], self._W3n, out=net)
+        net += self._b3n
+        return outs, net
+
+
 def feature_set_for(cfg: Config) -> str:
     """The world's feature set: ``spin`` where the air has lift (the spin is seen in flight and changes the rebound),
     ``base`` otherwise (the paper's world: its planner unchanged)."""
@@ -233,6 +284,15 @@ def model_inputs(features: tuple[str, ...] = AIM_FEATURES) -> tuple[str, ...]:
     return features + ACTIONS + PRIOR_OUTPUTS
 
 
+def _finite3(x: Any) -> np.ndarray | None:
+    """``x`` as 3 floats (an array), or None where it is not 3 finite numbers."""
+    try:
+        a = np.asarray(x, float).reshape(3)
+    except (TypeError, ValueError):
+        return None
+    return a if math.isfinite(a[0]) and math.isfinite(a[1]) and math.isfinite(a[2]) else None
+
+
 def _unit_sobol(n: int, d: int, seed: int) -> np.ndarray:
     """``n`` Latin-hypercube points in [0, 1)^d (fixed by ``seed``): every dimension's n strata hit once.
 
@@ -266,6 +326,7 @@ class AimPlanner:
         # a feature the estimator does not give (the paper's estimator has no v_s, no spin) is its training mean
         self._fill = np.asarray(self.model.members[0].t["x_mean"][:len(self.features)], float)
         self.net = LandingMLP({k[4:]: v for k, v in tensors.items() if k.startswith("net_")})
+        self._stack: StackedNets | None = None
         box = card["action_box"]
         self.lo = np.array(box["low"], float)
         self.hi = np.array(box["high"], float)
@@ -316,22 +377,30 @@ class AimPlanner:
         out[:, 3] = var
         return out
 
-    def _cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray,
+              q_held: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The search's cost of actions ``A`` and their predicted landing (n, 2): :meth:`_cost_numpy`'s floats, its
-        arithmetic after the networks compiled (:func:`ttrobot.strike._aim_kernel.search_cost`)."""
+        arithmetic after the networks compiled (:func:`ttrobot.strike._aim_kernel.search_cost`). ``q_held``: the
+        contact-ready pose (6,) of rows that all hold one orientation (:meth:`StrikePrior.held_pose`), made once by a
+        caller that scores several batches at it (else the prior finds it)."""
         nf, na = len(self.features), len(ACTIONS)
         A = np.ascontiguousarray(A, dtype=np.float64)
-        pri = self.prior(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A)
+        pri = self.prior(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A, None if q_held is None else q_held[None, :])
         X = np.empty((len(A), nf + na + len(PRIOR_OUTPUTS)), dtype=np.float32)  # the networks' fast form (float32)
         X[:, :nf] = ctx[:nf]
         X[:, nf:nf + na] = A
         X[:, nf + na:] = pri
-        outs = np.empty((len(self.model.members), len(A), len(AIM_OUTPUTS)), dtype=np.float32)
-        for i, m in enumerate(self.model.members):
-            outs[i] = m.fast(X)
+        outs, net = self._nets()(X)
         kernel: Any = search_cost
-        return kernel(pri, outs, self.net.fast(X), A, float(target[0]), float(target[1]), self.center, self.half,
+        return kernel(pri, outs, net, A, float(target[0]), float(target[1]), self.center, self.half,
                       self._z_net_min, _NET_COST, _SPREAD_COST, _TIE_COST_M2)
+
+    def _nets(self) -> StackedNets:
+        """The landing members and the net model stacked (:class:`StackedNets`), made again if either was replaced."""
+        s = self._stack
+        if s is None or s.members is not self.model.members or s.net is not self.net:
+            s = self._stack = StackedNets(self.model.members, self.net)
+        return s
 
     def _cost_numpy(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_cost` in numpy (the readable reference the compiled one is tested against)."""
@@ -345,11 +414,12 @@ class AimPlanner:
         return np.where(np.isfinite(c), c, np.inf), pred[:, :2]
 
     def _refine(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, free: np.ndarray, cost: float,
-                pred: np.ndarray, steps: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                pred: np.ndarray, steps: list[np.ndarray] | None = None,
+                q_held: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         best, best_c, best_p = a, cost, pred
         for step in self.steps if steps is None else steps:
             A = np.clip(best + step * free, self.lo, self.hi)
-            c, p = self._cost(ctx, A, target)
+            c, p = self._cost(ctx, A, target, q_held)
             i = int(np.argmin(c))
             if c[i] < best_c:
                 best, best_c, best_p = A[i], float(c[i]), p[i]
@@ -363,9 +433,9 @@ class AimPlanner:
         """The ball's velocity at the plane (3,): the world's flight model from the first camera sample ``p0`` with v0
         (kept for the next call with the same ball: stage C asks again); without ``p0``, from the launcher's x; the
         estimator's ``v_s`` where that flight never crosses (see :func:`ttrobot.strike.aim_prior.incoming_velocity`)."""
-        key = tuple(float(x) for x in v0) + tuple(float(x) for x in p_s) + \
-            (() if p0 is None else tuple(float(x) for x in np.asarray(p0, float).reshape(3))) + \
-            (() if v_s is None else tuple(float(x) for x in np.asarray(v_s, float).ravel()))
+        key = tuple(np.asarray(v0, float).ravel().tolist()) + tuple(np.asarray(p_s, float).ravel().tolist()) + \
+            (() if p0 is None else tuple(np.asarray(p0, float).reshape(3).tolist())) + \
+            (() if v_s is None else tuple(np.asarray(v_s, float).ravel().tolist()))
         if key != self._v_in_key:
             if self._flight is None:
                 from ttrobot.physics.shooting import FlightModel
@@ -397,12 +467,8 @@ class AimPlanner:
 
     def _check(self, v0: Any, p_s: Any, p_L: Any, hand: Hand = Hand.FOREHAND, v_s: Any = None,
                w_s: Any = None, p0: Any = None) -> tuple[np.ndarray, np.ndarray] | Refusal:
-        try:
-            v = np.asarray(v0, float).reshape(3)
-            p = np.asarray(p_s, float).reshape(3)
-        except (TypeError, ValueError):
-            return Refusal("bad_input", f"v0 {v0!r} and p_s {p_s!r} must be finite vectors of 3 (m/s, m)")
-        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(p))):
+        v, p = _finite3(v0), _finite3(p_s)
+        if v is None or p is None:
             return Refusal("bad_input", f"v0 {v0!r} and p_s {p_s!r} must be finite vectors of 3 (m/s, m)")
         ball = self._ball(v_s, w_s)
         if isinstance(ball, Refusal):
@@ -415,23 +481,17 @@ class AimPlanner:
         if not (self._half_x < t[0] <= tab.length_m and 0.0 <= t[1] <= tab.width_m):  # False for NaN too
             return Refusal("bad_target", f"landing target p_L = {p_L!r} is not on the opponent's half of the table")
         if p0 is not None:
-            try:
-                p0 = np.asarray(p0, float).reshape(3)
-            except (TypeError, ValueError):
+            p0_ = _finite3(p0)
+            if p0_ is None:
                 return Refusal("bad_input", f"the first camera sample p0 {p0!r} must be a finite vector of 3 (m)")
-            if not np.all(np.isfinite(p0)):
-                return Refusal("bad_input", f"the first camera sample p0 {p0!r} must be a finite vector of 3 (m)")
-        vs = None  # the estimator's velocity at the plane, where the flight from p0 never crosses (a finite 3-vector or unused)
-        if v_s is not None:
-            try:
-                vs = np.asarray(v_s, float).reshape(3)
-            except (TypeError, ValueError):
-                vs = None
-        vin = self.incoming(v, p, p0, vs if vs is not None and np.all(np.isfinite(vs)) else None)
-        if not np.all(np.isfinite(vin)):
+            p0 = p0_
+        # the estimator's velocity at the plane, where the flight from p0 never crosses (a finite 3-vector or unused)
+        vs = None if v_s is None else _finite3(v_s)
+        vin = self.incoming(v, p, p0, vs)
+        if _finite3(vin) is None:
             return Refusal("bad_input", f"the ball of v0 {v.tolist()} never reaches the striking plane in the flight model")
         # the model's features, then the prior's ball: its incoming velocity and p_s
-        ctx = np.r_[v, p[1], p[2], ball, vin, p]
+        ctx = np.concatenate((v, p[1:3], ball, vin, p))
         if hand is Hand.BACKHAND:  # the forehand strike this one mirrors (planning/hands.py)
             m = 2.0 * self._mirror_y
             mirror_features(ctx[None, :], self.features, self._mirror_y)
@@ -505,6 +565,7 @@ class AimPlanner:
         ctx, target = chk
         A = self.coarse
         free = np.ones(len(ACTIONS))
+        q_held = None
         if offset is not None:
             off = mirror_offset(offset) if hand is Hand.BACKHAND else (float(offset[0]), float(offset[1]))
             free[:2] = 0.0
@@ -514,15 +575,21 @@ class AimPlanner:
                 if np.array_equal(ctx0, ctx):
                     return self._as_hand(self._aim(a0, p0), hand)
                 A = np.clip(a0 + self.local_steps * free, self.lo, self.hi)  # row 0: stage A's own
-                c, pred = self._cost(ctx, A, target)
+                c, pred = self._cost(ctx, A, target, self._held(ctx, A))
                 i = int(np.argmin(c))
                 return self._as_hand(self._aim(A[i], pred[i]), hand)
             A = A.copy()  # no search before: omega alone over the candidates
             A[:, 0], A[:, 1] = off
-        c, pred = self._cost(ctx, A, target)
+            q_held = self._held(ctx, A)  # every batch below holds this orientation: its pose made once, not thrice
+        c, pred = self._cost(ctx, A, target, q_held)
         i = int(np.argmin(c))
-        best, p = self._refine(ctx, A[i], target, free, float(c[i]), pred[i])
+        best, p = self._refine(ctx, A[i], target, free, float(c[i]), pred[i], q_held=q_held)
         return self._as_hand(self._aim(best, p), hand)
+
+    def _held(self, ctx: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """The contact-ready pose (6,) of actions ``A`` that all hold row 0's orientation, for the ball ``ctx``."""
+        nf = len(self.features)
+        return self.prior.held_pose(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A)
 
     @staticmethod
     def _key(target: np.ndarray, offset: tuple[float, float]) -> tuple[float, ...]:

@@ -190,7 +190,7 @@ class StrikePrior:
         ``advance_s`` (n,) or (1,): each row's blade rule (:func:`blade_point`; NaN or < 0: at p_s); None: this prior's.
 
         Compiled (:func:`ttrobot.strike._prior_kernel.prior_batch`); :meth:`batch_numpy` is the same in numpy."""
-        a4, a56, e, kt = (float(c) for c in (self.constants if constants is None else constants))
+        a4, a56, e, kt = self._constants if constants is None else (float(c) for c in constants)
         A = _c(A)
         n = len(A)
         v, p = _c(np.atleast_2d(v_in)), _c(np.atleast_2d(p_s))
@@ -228,6 +228,11 @@ class StrikePrior:
                 self.x_net_front, self.kappa)
 
     @cached_property
+    def _constants(self) -> tuple[float, ...]:
+        """This prior's constants as floats (made once)."""
+        return tuple(float(c) for c in self.constants)
+
+    @cached_property
     def _own_advance(self) -> np.ndarray:
         """This prior's blade rule as the kernel takes it (:meth:`_advance` of None)."""
         return self._advance(None)
@@ -240,7 +245,9 @@ class StrikePrior:
     @staticmethod
     def _orientation_held(p_s: np.ndarray, A: np.ndarray) -> bool:
         """Every row the same orientation offset at the same p_s (stage C's omega search): one IK serves them all."""
-        return len(A) > 1 and bool(np.all(A[:, :2] == A[0, :2])) and bool(np.all(p_s == p_s[0]))
+        # (rows 0 and 1 first: the stage A searches' rows differ there, and the whole check costs ~5 us of numpy)
+        return len(A) > 1 and bool(A[1, 0] == A[0, 0] and A[1, 1] == A[0, 1]) and bool((A[:, :2] == A[0, :2]).all()) \
+            and bool((p_s == p_s[0]).all())
 
     def batch_numpy(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None,
                     constants: tuple[float, ...] | np.ndarray | None = None,
