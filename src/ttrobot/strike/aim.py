@@ -189,21 +189,22 @@ class StackedNets:
                 outs[i] = m.fast(X)
             return outs, self.net.fast(X)
         b = self._bufs.get(n)
-        if b is None:
-            h = self._W1.shape[2], self._W2.shape[2]
-            b = self._bufs[n] = (np.empty((self.k + 1, n, h[0]), np.float32), np.empty((self.k + 1, n, h[1]), np.float32),
-                                 np.empty((self.k, n, self._W3.shape[2]), np.float32), np.empty((n, self._W3n.shape[1]), np.float32))
-        h1, h2, outs, net = b
+        if b is None:  # the buffers, and the biases repeated over the rows (a flat add: a third of a broadcast one's time)
+            b = self._bufs[n] = tuple(np.empty(x.shape[:-2] + (n, x.shape[-1]), np.float32)
+                                      for x in (self._b1, self._b2, self._b3, self._b3n[None, :])) + tuple(
+                np.ascontiguousarray(np.broadcast_to(x, x.shape[:-2] + (n, x.shape[-1])))
+                for x in (self._b1, self._b2, self._b3, self._b3n[None, :]))
+        h1, h2, outs, net, b1, b2, b3, b3n = b
         np.matmul(X, self._W1, out=h1)
-        h1 += self._b1
+        h1 += b1
         np.tanh(h1, out=h1)
         np.matmul(h1, self._W2, out=h2)
-        h2 += self._b2
+        h2 += b2
         np.tanh(h2, out=h2)
         np.matmul(h2[:self.k], self._W3, out=outs)
-        outs += self._b3
+        outs += b3
         np.matmul(h2[self.k], self._W3n, out=net)
-        net += self._b3n
+        net += b3n
         return outs, net
 
 
