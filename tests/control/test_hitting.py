@@ -151,6 +151,9 @@ def test_bad_input_is_no_strike_and_holds(cfg: Config) -> None:
 def test_inertia_diagonal_from_inverse_dynamics(cfg: Config) -> None:
     arm = CoupledArm(cfg)
     assert np.allclose(joint_inertia_diagonal(arm.inverse_dynamics, Q_READY), np.diag(arm.M), atol=1e-12)
+    # the schedule's: the wrist's three alone (4 calls, not 7), the same floats as the whole diagonal's
+    full = joint_inertia_diagonal(arm.inverse_dynamics, Q_READY)
+    np.testing.assert_array_equal(joint_inertia_diagonal(arm.inverse_dynamics, Q_READY, (3, 4, 5)), full[3:6])
 
 
 def test_velocity_commands_clipped_to_top_speed(cfg: Config) -> None:

@@ -54,6 +54,7 @@ InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 N_JOINTS = 6
 WRIST = slice(3, 6)
+_WRIST_JOINTS = (3, 4, 5)
 """J4-J6, the joints the strike drives."""
 
 WAIT, SWING, BRAKE, REST = "wait", "swing", "brake", "rest"
@@ -169,12 +170,18 @@ class StrikeSchedule:
 
 
 
-def joint_inertia_diagonal(inverse_dynamics: InverseDynamics, q: np.ndarray) -> np.ndarray:
-    """Diagonal of the joint-space mass matrix at ``q`` (kg m^2), from six inverse-dynamics calls."""
+def joint_inertia_diagonal(inverse_dynamics: InverseDynamics, q: np.ndarray,
+                           joints: Sequence[int] = tuple(range(N_JOINTS))) -> np.ndarray:
+    """Diagonal of the joint-space mass matrix at ``q`` (kg m^2) at ``joints`` (all six by default), from one
+    inverse-dynamics call for the bias and one per joint (the schedule asks the wrist's three: 4 calls, not 7)."""
     z = np.zeros(N_JOINTS)
     bias = np.asarray(inverse_dynamics(q, z, z), float)
-    return np.array([float(np.asarray(inverse_dynamics(q, z, np.eye(N_JOINTS)[i]), float)[i] - bias[i])
-                     for i in range(N_JOINTS)])
+    out = np.empty(len(joints))
+    for k, i in enumerate(joints):
+        e = np.zeros(N_JOINTS)
+        e[i] = 1.0
+        out[k] = float(np.asarray(inverse_dynamics(q, z, e), float)[i] - bias[i])
+    return out
 
 
 def _largest_feasible_share(tau0: list[float], dtau: list[float], tmax: list[float]) -> float:
@@ -290,7 +297,7 @@ class HittingController:
         t_brake = t_trig + c.strike_swing_s
         vmax = lim.max_velocity_rad_s[WRIST] * (1.0 - c.strike_velocity_margin)
         w_cmd = np.clip(w, -vmax, vmax)
-        inertia = joint_inertia_diagonal(self._id, q)[WRIST]
+        inertia = joint_inertia_diagonal(self._id, q, _WRIST_JOINTS)
         decel = c.strike_brake_accel_fraction * lim.max_torque_n_m[WRIST] / np.maximum(inertia, 1e-9)
         cruise = t_brake - t_trig
         for i in range(3):
