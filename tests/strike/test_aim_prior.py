@@ -64,6 +64,7 @@ def test_the_held_pose_is_the_blade_points_ik_bit_for_bit(cfg: Config) -> None:
             v = rng.uniform([-8.0, -1.5, -1.0], [-1.5, 1.5, 2.5])
             p = np.array([cfg.strike_window.plane_x_m, rng.uniform(-0.2, 1.8), rng.uniform(0.0, 0.7)])
             R0 = pr.rotations(A[:1, 0], A[:1, 1])[0]
+            np.testing.assert_array_equal(pr._rotation(A[0, :2]), R0)  # the held pose's lean form, the same floats
             c = blade_point(p, v, R0[:, 2], pr.gap_m, advance, pr.blade_z_min_m, pr.blade_drop_m)
             ref = ik_pose(c, R0, *pr._arm_args[1:9])
             got = pr.held_pose(v, p, A)

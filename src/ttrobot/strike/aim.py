@@ -342,11 +342,14 @@ class AimPlanner:
         # stage C's: omega near stage A's choice, for an estimate that has moved a little since
         self.local_steps = np.concatenate([np.zeros((1, len(ACTIONS)))] + [
             (2.0 * _unit_sobol(32, len(ACTIONS), seed=s) - 1.0) * self.half * f for s, f in ((3, 0.08), (4, 0.03))])
+        self._local_omega = self.local_steps * np.array([0.0, 0.0, 1.0, 1.0, 1.0])
+        """:attr:`local_steps` with the orientation held (stage C's), made once."""
         self._chosen: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         """The actions stage A's search yielded (forehand frame), by target and offset: where stage C starts."""
         self._half_x = opponent_half(cfg).x_min_m
         self._z_net_min = cfg.net.height_m + cfg.ball.radius_m + cfg.strike.aim_net_clearance_m
         self._vmax = cfg.arm.max_velocity_rad_s[3:6]
+        self._neg_vmax = -self._vmax
         self._mirror_y = mirror_y_m(cfg)
         self.prior = StrikePrior.from_config(cfg, tuple(card["prior"]["constants"]))
         self._flight: Any = None
@@ -419,15 +422,19 @@ class AimPlanner:
                 q_held: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         best, best_c, best_p = a, cost, pred
         for step in self.steps if steps is None else steps:
-            A = np.clip(best + step * free, self.lo, self.hi)
+            A = self._clip(best + step * free)
             c, p = self._cost(ctx, A, target, q_held)
             i = int(np.argmin(c))
             if c[i] < best_c:
                 best, best_c, best_p = A[i], float(c[i]), p[i]
         return best, best_p
 
+    def _clip(self, A: np.ndarray) -> np.ndarray:
+        """``np.clip(A, lo, hi)`` (in place) as its two ufuncs: the same floats without its Python wrapper."""
+        return np.minimum(np.maximum(A, self.lo, out=A), self.hi, out=A)
+
     def _aim(self, a: np.ndarray, pred: np.ndarray) -> Aim:
-        w = np.clip(a[2:5], -self._vmax, self._vmax)
+        w = np.minimum(np.maximum(a[2:5], self._neg_vmax), self._vmax)
         return Aim(float(a[0]), float(a[1]), w, np.asarray(pred, float).copy())
 
     def incoming(self, v0: np.ndarray, p_s: np.ndarray, p0: Any, v_s: Any = None) -> np.ndarray:
@@ -575,7 +582,7 @@ class AimPlanner:
                 ctx0, a0, p0 = known
                 if np.array_equal(ctx0, ctx):
                     return self._as_hand(self._aim(a0, p0), hand)
-                A = np.clip(a0 + self.local_steps * free, self.lo, self.hi)  # row 0: stage A's own
+                A = self._clip(a0 + self._local_omega)  # row 0: stage A's own
                 c, pred = self._cost(ctx, A, target, self._held(ctx, A))
                 i = int(np.argmin(c))
                 return self._as_hand(self._aim(A[i], pred[i]), hand)

@@ -125,6 +125,14 @@ class StrikePrior:
         Rx[:, 0, 0], Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = 1.0, ct, -st, st, ct
         return Rz @ self.R_base @ Rx
 
+    def _rotation(self, offset: np.ndarray) -> np.ndarray:
+        """:meth:`rotations` of one offset (yaw, tilt) (3, 3), its floats in 6 numpy calls instead of ~20 (numpy's
+        cos and sin of the pair, the same two 3x3 products; a test holds it to :meth:`rotations`)."""
+        c, s = np.cos(offset), np.sin(offset)
+        Rz = np.array([[c[0], -s[0], 0.0], [s[0], c[0], 0.0], [0.0, 0.0, 1.0]])
+        Rx = np.array([[1.0, 0.0, 0.0], [0.0, c[1], -s[1]], [0.0, s[1], c[1]]])
+        return Rz @ self.R_base @ Rx
+
     def ik(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """The IK branch nearest ``q_ref`` within the joint limits for the blade at ``p`` ((3,) or (n, 3)) with rotations R (n, 3, 3):
         (n, 6); NaN rows where there is none (the same closed form as :meth:`ArmKinematics.ik_all`, batched)."""
@@ -215,7 +223,7 @@ class StrikePrior:
 
     def _held(self, v: np.ndarray, p: np.ndarray, A: np.ndarray, adv: float) -> np.ndarray:
         """:meth:`held_pose` of checked arguments (``A`` C-contiguous, ``adv`` the kernel's)."""
-        R0 = self.rotations(A[:1, 0], A[:1, 1])[0]  # numpy's rotation (its floats: the kernel's own differs in the last bit)
+        R0 = self._rotation(A[0, :2])  # numpy's rotation (its floats: the kernel's own differs in the last bit)
         a = self._arm_args
         return held_pose(_c(p), _c(v), R0, self.gap_m, adv, self.blade_z_min_m, self.blade_drop_m, *a[1:9])
 
