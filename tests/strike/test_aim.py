@@ -129,7 +129,9 @@ def test_the_compiled_search_cost_is_the_numpy_one_bit_for_bit(aim_cfg: Config, 
             np.testing.assert_array_equal(p, p_ref)
     # stage C's search at a held orientation: its pose made once (held_pose) and handed to each batch, the same floats
     for target in (np.array([2.0, 0.8]), np.array([1.45, 0.1])):
-        (c, p), (c_ref, p_ref) = planner._cost(ctx, held, target, planner._held(ctx, held)), planner._cost_numpy(ctx, held, target)
+        poses: dict[bytes, np.ndarray] = {}
+        (c, p), (c_ref, p_ref) = planner._cost(ctx, held, target, poses), planner._cost_numpy(ctx, held, target)
+        assert len(poses) == 1
         np.testing.assert_array_equal(c, c_ref)
         np.testing.assert_array_equal(p, p_ref)
 
@@ -374,3 +376,41 @@ def test_an_action_with_no_landing_is_never_the_choice(aim_cfg: Config, aim_dir:
     b = planner.try_aim(v0, ps, target)
     assert not isinstance(b, Refusal) and np.all(np.isfinite(b.predicted_pL_m))
     assert float(np.hypot(*(b.predicted_pL_m - target))) < 0.05
+
+
+def test_stage_c_makes_its_held_pose_once_with_the_priors_own_floats(aim_cfg: Config, aim_dir: Path) -> None:
+    """Stage C's omega search at a held orientation makes its contact-ready pose once per search (``held``) and gives
+    the floats of the prior finding it in every batch: a fresh search (no stage A entry: the base pose, the backhand's
+    a (-0.0, -0.0) offset, whose refinements' rows mix the zeros' signs) and stage A's entry searched again."""
+    from ttrobot.planning.hands import Hand
+
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    cost = planner._cost
+    calls: list[bool] = []
+
+    def own(ctx: np.ndarray, A: np.ndarray, target: np.ndarray, held: object = None) -> tuple[np.ndarray, np.ndarray]:
+        calls.append(held is not None)
+        return cost(ctx, A, target)  # the prior finds each batch's pose itself
+
+    v0, ps, p0 = np.array([-5.8, 0.1, 0.1]), np.array([aim_cfg.strike_window.plane_x_m, 0.75, 0.22]), np.array([2.7, 0.75, 0.55])
+    for hand in (Hand.FOREHAND, Hand.BACKHAND):
+        for target in (np.array([2.0, 0.8]), np.array([1.6, 0.3])):
+            a = planner.try_aim(v0, ps, target, (0.0, 0.0), hand, p0_m=p0)
+            planner._cost = own  # type: ignore[method-assign]
+            b = planner.try_aim(v0, ps, target, (0.0, 0.0), hand, p0_m=p0)
+            del planner._cost
+            assert not isinstance(a, Refusal) and not isinstance(b, Refusal)
+            np.testing.assert_array_equal(a.omega_rad_s, b.omega_rad_s)
+            np.testing.assert_array_equal(a.predicted_pL_m, b.predicted_pL_m)
+    assert len(calls) == 12 and all(calls)  # three batches a search, each handed the poses
+    aims = planner.aims(v0, ps, np.array([2.0, 0.8]), k=1, p0_m=p0)
+    assert not isinstance(aims, Refusal)
+    first = next(aims)
+    moved = np.array([-5.7, 0.12, 0.1])  # stage C's later estimate: stage A's entry searched again, its pose once
+    a = planner.try_aim(moved, ps, np.array([2.0, 0.8]), first.offset, p0_m=p0)
+    planner._cost = own  # type: ignore[method-assign]
+    b = planner.try_aim(moved, ps, np.array([2.0, 0.8]), first.offset, p0_m=p0)
+    del planner._cost
+    assert not isinstance(a, Refusal) and not isinstance(b, Refusal) and calls[-1]
+    np.testing.assert_array_equal(a.omega_rad_s, b.omega_rad_s)
+    np.testing.assert_array_equal(a.predicted_pL_m, b.predicted_pL_m)

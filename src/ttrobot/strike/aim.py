@@ -382,14 +382,21 @@ class AimPlanner:
         return out
 
     def _cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray,
-              q_held: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+              held: dict[bytes, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The search's cost of actions ``A`` and their predicted landing (n, 2): :meth:`_cost_numpy`'s floats, its
-        arithmetic after the networks compiled (:func:`ttrobot.strike._aim_kernel.search_cost`). ``q_held``: the
-        contact-ready pose (6,) of rows that all hold one orientation (:meth:`StrikePrior.held_pose`), made once by a
-        caller that scores several batches at it (else the prior finds it)."""
+        arithmetic after the networks compiled (:func:`ttrobot.strike._aim_kernel.search_cost`). ``held``: for rows
+        that all hold row 0's orientation (stage C's), their contact-ready poses by that orientation's bits
+        (:meth:`StrikePrior.held_pose`, the one the prior would find), kept by a caller that scores several batches
+        at it: made once, not once a batch."""
         nf, na = len(self.features), len(ACTIONS)
         A = np.ascontiguousarray(A, dtype=np.float64)
-        pri = self.prior(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A, None if q_held is None else q_held[None, :])
+        q_cr = None
+        if held is not None and len(A) > 1:  # (the prior's own rule: one row is its own IK)
+            key = A[0, :2].tobytes()
+            q_cr = held.get(key)
+            if q_cr is None:
+                q_cr = held[key] = self.prior.held_pose(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A)[None, :]
+        pri = self.prior(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A, q_cr)
         X = np.empty((len(A), nf + na + len(PRIOR_OUTPUTS)), dtype=np.float32)  # the networks' fast form (float32)
         X[:, :nf] = ctx[:nf]
         X[:, nf:nf + na] = A
@@ -419,11 +426,11 @@ class AimPlanner:
 
     def _refine(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, free: np.ndarray, cost: float,
                 pred: np.ndarray, steps: list[np.ndarray] | None = None,
-                q_held: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                held: dict[bytes, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
         best, best_c, best_p = a, cost, pred
         for step in self.steps if steps is None else steps:
             A = self._clip(best + step * free)
-            c, p = self._cost(ctx, A, target, q_held)
+            c, p = self._cost(ctx, A, target, held)
             i = int(np.argmin(c))
             if c[i] < best_c:
                 best, best_c, best_p = A[i], float(c[i]), p[i]
@@ -573,7 +580,7 @@ class AimPlanner:
         ctx, target = chk
         A = self.coarse
         free = np.ones(len(ACTIONS))
-        q_held = None
+        held: dict[bytes, np.ndarray] | None = None
         if offset is not None:
             off = mirror_offset(offset) if hand is Hand.BACKHAND else (float(offset[0]), float(offset[1]))
             free[:2] = 0.0
@@ -583,21 +590,16 @@ class AimPlanner:
                 if np.array_equal(ctx0, ctx):
                     return self._as_hand(self._aim(a0, p0), hand)
                 A = self._clip(a0 + self._local_omega)  # row 0: stage A's own
-                c, pred = self._cost(ctx, A, target, self._held(ctx, A))
+                c, pred = self._cost(ctx, A, target, {})
                 i = int(np.argmin(c))
                 return self._as_hand(self._aim(A[i], pred[i]), hand)
             A = A.copy()  # no search before: omega alone over the candidates
             A[:, 0], A[:, 1] = off
-            q_held = self._held(ctx, A)  # every batch below holds this orientation: its pose made once, not thrice
-        c, pred = self._cost(ctx, A, target, q_held)
+            held = {}  # every batch below holds this orientation: its pose made once (per bit pattern), not thrice
+        c, pred = self._cost(ctx, A, target, held)
         i = int(np.argmin(c))
-        best, p = self._refine(ctx, A[i], target, free, float(c[i]), pred[i], q_held=q_held)
+        best, p = self._refine(ctx, A[i], target, free, float(c[i]), pred[i], held=held)
         return self._as_hand(self._aim(best, p), hand)
-
-    def _held(self, ctx: np.ndarray, A: np.ndarray) -> np.ndarray:
-        """The contact-ready pose (6,) of actions ``A`` that all hold row 0's orientation, for the ball ``ctx``."""
-        nf = len(self.features)
-        return self.prior.held_pose(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A)
 
     @staticmethod
     def _key(target: np.ndarray, offset: tuple[float, float]) -> tuple[float, ...]:
