@@ -184,10 +184,10 @@ class StackedNets:
         :meth:`LandingMLP.fast`'s floats. The arrays are this object's buffers, overwritten by the next call of n rows."""
         n = len(X)
         if not self.stacked:
-            outs = np.empty((self.k, n, 2), dtype=np.float32)
+            each = np.empty((self.k, n, 2), dtype=np.float32)
             for i, m in enumerate(self.members):
-                outs[i] = m.fast(X)
-            return outs, self.net.fast(X)
+                each[i] = m.fast(X)
+            return each, self.net.fast(X)
         b = self._bufs.get(n)
         if b is None:  # the buffers, and the biases repeated over the rows (a flat add: a third of a broadcast one's time)
             b = self._bufs[n] = tuple(np.empty(x.shape[:-2] + (n, x.shape[-1]), np.float32)
