@@ -39,7 +39,7 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.physics.shooting import FlightModel
 from ttrobot.planning.kinematics import ArmKinematics
-from ttrobot.strike._prior_kernel import _SCAN, ik_pose, prior_batch
+from ttrobot.strike._prior_kernel import _SCAN, held_pose, prior_batch
 
 PRIOR_OUTPUTS: tuple[str, ...] = ("prior_pL_x_m", "prior_pL_y_m", "prior_z_net_m")
 """What the prior gives per action: the landing (x, y) and the height at the net's front plane."""
@@ -125,6 +125,14 @@ class StrikePrior:
         Rx[:, 0, 0], Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = 1.0, ct, -st, st, ct
         return Rz @ self.R_base @ Rx
 
+    def _rotation(self, offset: np.ndarray) -> np.ndarray:
+        """:meth:`rotations` of one offset (yaw, tilt) (3, 3), its floats in 6 numpy calls instead of ~20 (numpy's
+        cos and sin of the pair, the same two 3x3 products; a test holds it to :meth:`rotations`)."""
+        c, s = np.cos(offset), np.sin(offset)
+        Rz = np.array([[c[0], -s[0], 0.0], [s[0], c[0], 0.0], [0.0, 0.0, 1.0]])
+        Rx = np.array([[1.0, 0.0, 0.0], [0.0, c[1], -s[1]], [0.0, s[1], c[1]]])
+        return Rz @ self.R_base @ Rx
+
     def ik(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """The IK branch nearest ``q_ref`` within the joint limits for the blade at ``p`` ((3,) or (n, 3)) with rotations R (n, 3, 3):
         (n, 6); NaN rows where there is none (the same closed form as :meth:`ArmKinematics.ik_all`, batched)."""
@@ -190,23 +198,34 @@ class StrikePrior:
         ``advance_s`` (n,) or (1,): each row's blade rule (:func:`blade_point`; NaN or < 0: at p_s); None: this prior's.
 
         Compiled (:func:`ttrobot.strike._prior_kernel.prior_batch`); :meth:`batch_numpy` is the same in numpy."""
-        a4, a56, e, kt = (float(c) for c in (self.constants if constants is None else constants))
+        a4, a56, e, kt = self._constants if constants is None else (float(c) for c in constants)
         A = _c(A)
         n = len(A)
         v, p = _c(np.atleast_2d(v_in)), _c(np.atleast_2d(p_s))
         adv = self._own_advance if advance_s is None else self._advance(advance_s)
         has_q = q_cr is not None or self._orientation_held(p, A)
         if q_cr is None and has_q:  # stage C: the orientation is held (one IK for all)
-            R0 = self.rotations(A[:1, 0], A[:1, 1])[0]
-            a = self._arm_args
-            q_cr = ik_pose(_c(blade_point(p[0], v[0], R0[:, 2], self.gap_m, float(adv[0]), self.blade_z_min_m,
-                                          self.blade_drop_m)), _c(R0), *a[1:9])[None, :]
+            q_cr = self._held(v[0], p[0], A, float(adv[0]))[None, :]
         Q = _c(np.atleast_2d(q_cr)) if q_cr is not None else _NO_Q
         if any(len(x) not in (1, n) for x in (v, p, Q, adv)) or A.shape[1:] != (5,):
             raise ValueError(f"the prior's rows: v_in {v.shape}, p_s {p.shape}, q_cr {Q.shape} must have 1 or {n} rows, A (n, 5)")
         kernel: Any = prior_batch  # (numba's dispatcher is typed for its own arguments, not a star of them)
         return kernel(v, p, A, Q, has_q, *self._arm_args, a4, a56, e, kt, _NEWTON, adv, self.blade_z_min_m,
                       self.blade_drop_m)[:n]
+
+    def held_pose(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, advance_s: float | None = None) -> np.ndarray:
+        """The contact-ready pose (6,; NaN where there is none) every row of ``A`` (n, 5) shares when they hold row 0's
+        orientation at one ball (``v_in``, ``p_s`` (3,)): what :meth:`batch` finds for such rows itself, for a caller
+        that scores several batches at one held orientation (stage C's search) to make once. ``advance_s``: the blade
+        rule (None: this prior's)."""
+        adv = self._own_advance if advance_s is None else self._advance(np.array([advance_s]))
+        return self._held(np.asarray(v_in, float).reshape(3), np.asarray(p_s, float).reshape(3), _c(A), float(adv[0]))
+
+    def _held(self, v: np.ndarray, p: np.ndarray, A: np.ndarray, adv: float) -> np.ndarray:
+        """:meth:`held_pose` of checked arguments (``A`` C-contiguous, ``adv`` the kernel's)."""
+        R0 = self._rotation(A[0, :2])  # numpy's rotation (its floats: the kernel's own differs in the last bit)
+        a = self._arm_args
+        return held_pose(_c(p), _c(v), R0, self.gap_m, adv, self.blade_z_min_m, self.blade_drop_m, *a[1:9])
 
     @cached_property
     def _arm_args(self) -> tuple[Any, ...]:
@@ -215,6 +234,11 @@ class StrikePrior:
         return (_c(self.R_base), _c(self.q_ref), k._shoulder_arr, k.paddle_offset_m, k.upper_arm_m, k.forearm_m,
                 k.lower_rad, k.upper_rad, k.continuous, self.lead_s, self.gap_m, self.g, self.k_lin, self.r,
                 self.x_net_front, self.kappa)
+
+    @cached_property
+    def _constants(self) -> tuple[float, ...]:
+        """This prior's constants as floats (made once)."""
+        return tuple(float(c) for c in self.constants)
 
     @cached_property
     def _own_advance(self) -> np.ndarray:
@@ -229,7 +253,9 @@ class StrikePrior:
     @staticmethod
     def _orientation_held(p_s: np.ndarray, A: np.ndarray) -> bool:
         """Every row the same orientation offset at the same p_s (stage C's omega search): one IK serves them all."""
-        return len(A) > 1 and bool(np.all(A[:, :2] == A[0, :2])) and bool(np.all(p_s == p_s[0]))
+        # (rows 0 and 1 first: the stage A searches' rows differ there, and the whole check costs ~5 us of numpy)
+        return len(A) > 1 and bool(A[1, 0] == A[0, 0] and A[1, 1] == A[0, 1]) and bool((A[:, :2] == A[0, :2]).all()) \
+            and bool((p_s == p_s[0]).all())
 
     def batch_numpy(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None,
                     constants: tuple[float, ...] | np.ndarray | None = None,
