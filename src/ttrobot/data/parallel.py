@@ -185,6 +185,8 @@ class LocalPool:
 def _terminate(pool: ProcessPoolExecutor) -> None:
     """Cancel queued batches and end the workers now (Python 3.14 has ``terminate_workers``; 3.11 does not)."""
     procs = list(getattr(pool, "_processes", {}).values())
+    # taken before the shutdown, which drops the pool's reference to its manager thread (``shutdown(wait=False)``)
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         with contextlib.suppress(Exception):
@@ -197,8 +199,8 @@ def _terminate(pool: ProcessPoolExecutor) -> None:
                 p.join(timeout=1.0)
     # and its manager thread ended too: Python 3.11's exit hook (concurrent.futures.process._python_exit) wakes every
     # pool's manager thread without its lock, and a thread still closing its wake-up pipe then made the exit print
-    # "OSError: Bad file descriptor" with a traceback after an interrupted run (seen under load)
-    manager = getattr(pool, "_executor_manager_thread", None)
+    # "OSError: Bad file descriptor" with a traceback after an interrupted run (seen under load; read after the shutdown,
+    # the thread was always None: the join never ran, and the test still failed 1 run in 8 under load)
     if manager is not None:
         with contextlib.suppress(Exception):
             manager.join(timeout=5.0)
