@@ -90,3 +90,77 @@ def test_the_compiled_peak_share_equals_numpy_bit_for_bit() -> None:
         # only IEEE arithmetic and square roots, in the same order: the same floats, not merely close
         np.testing.assert_array_equal(_peak_share(s_grid, m, c, g, f, lim, V, cand),
                                       _peak_share_numpy(s_grid, m, c, g, f, lim, V, cand))
+
+
+def test_linspace_gives_numpys_floats() -> None:
+    """The timing's and the motion checks' own linspace: numpy's floats bit for bit (the unit interval's kept grids
+    included, each a fresh array), for ends of either order and sign and counts from 2 to thousands."""
+    from ttrobot.planning.timing import linspace
+
+    rng = np.random.default_rng(8)
+    for _ in range(400):
+        n = int(rng.choice([2, 3, 11, 40, 16, int(rng.integers(2, 5000))]))
+        a, b = (0.0, 1.0) if rng.random() < 0.3 else tuple(float(x) for x in rng.normal(0.0, rng.choice([1e-3, 1.0, 50.0]), 2))
+        got = linspace(a, b, n)
+        assert got.tobytes() == np.linspace(a, b, n).tobytes(), (a, b, n)
+        got[0] = 7.0  # a caller's own array: the kept grid is not changed
+        assert linspace(a, b, n).tobytes() == np.linspace(a, b, n).tobytes()
+    assert linspace(0.5, 0.5, 4).tobytes() == np.linspace(0.5, 0.5, 4).tobytes()
+
+
+def _along_numpy(limit: np.ndarray, dq: np.ndarray) -> float:
+    """The path parameter's limit as the timing computed it in numpy before (the reference)."""
+    mag = np.abs(dq)
+    moving = mag > 0.0
+    return float(np.min(limit[moving] / mag[moving]))
+
+
+def test_the_segments_limits_are_numpys_floats() -> None:
+    """Each segment's top speed and acceleration (floats in a list now, not numpy's masked arrays) are the very floats
+    of the masked numpy form, for paths with joints at rest, a segment with none moving, tiny and long moves."""
+    rng = np.random.default_rng(12)
+    for P in _paths(rng):
+        P[:, rng.integers(0, 6)] = 0.3  # a joint at rest all along
+        P = np.vstack([P[:1], P])  # a first segment along which nothing moves
+        tr = time_parameterize(P, V, A)
+        segs = [(a, b - a) for a, b in zip(P[:-1], P[1:]) if np.any(b != a)]
+        assert len(tr._segs) == len(segs)
+        for g, (_, dq) in zip(tr._segs, segs):
+            Vs, As = _along_numpy(V, dq), _along_numpy(A, dq)
+            tri = Vs * Vs / As >= 1.0
+            assert g.s_ddot_max == As
+            assert g.s_dot_max == (As * np.sqrt(1.0 / As) if tri else Vs)
+
+
+def test_the_torque_timing_takes_the_arms_rows_as_its_calls() -> None:
+    """The torque timing calls the arm's model through ``inverse_dynamics_rows`` (one Bullet call a row without the
+    per-call glue): the same floats as each row through ``inverse_dynamics``, so the same trajectory bit for bit as
+    the timing with the model as a plain callable (the one-call-a-row path)."""
+    from ttrobot.config import load_config, with_launcher
+    from ttrobot.planning.timing import model_rows, time_parameterize_torque
+    from ttrobot.sim.world import World
+
+    cfg = with_launcher(load_config(), "whole_table")
+    rng = np.random.default_rng(4)
+    with World(cfg, with_arm=True) as w:
+        arm = w.arm
+        assert arm is not None
+        assert model_rows(arm.inverse_dynamics) == arm.inverse_dynamics_rows
+        Q, QD, QDD = (rng.normal(0.0, 1.0, (9, 6)) for _ in range(3))
+        rows = arm.inverse_dynamics_rows(Q, QD, QDD)
+        each = np.array([arm.inverse_dynamics(q, qd, qdd) for q, qd, qdd in zip(Q, QD, QDD)])
+        assert rows.shape == (9, 6) and rows.tobytes() == each.tobytes()
+        lim = 0.8 * np.asarray(cfg.arm.max_torque_n_m, float)
+        cap = np.asarray(cfg.planning.whole_table_acceleration_cap_rad_s2, float)
+        a_max = np.asarray(cfg.planning.acceleration_limit_rad_s2, float)
+        v_max = cfg.arm.max_velocity_rad_s * cfg.planning.velocity_scale
+        faster = 0
+        for _ in range(6):
+            P = np.array([0.0, 0.6, 1.6, 0.0, -0.5, 0.0]) + np.cumsum(rng.uniform(-0.6, 0.6, (int(rng.integers(2, 4)), 6)), axis=0)
+            fast = time_parameterize_torque(P, v_max, a_max, arm.inverse_dynamics, lim, cap, cfg.arm.damping_n_m_s)
+            plain = time_parameterize_torque(P, v_max, a_max, lambda q, qd, qdd: arm.inverse_dynamics(q, qd, qdd), lim, cap,
+                                             cfg.arm.damping_n_m_s)
+            assert [g.s_ddot_max for g in fast._segs] == [g.s_ddot_max for g in plain._segs]
+            assert fast.duration_s == plain.duration_s
+            faster += fast.duration_s < time_parameterize(P, v_max, a_max).duration_s
+        assert faster > 0  # the torques chose the accelerations (not merely the fixed limits kept)

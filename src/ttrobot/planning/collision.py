@@ -35,6 +35,7 @@ import numpy as np
 from ttrobot.config import ArmConfig, Config
 from ttrobot.planning._collision_kernel import KernelData, first_invalid, valid_rows
 from ttrobot.planning.kinematics import ArmKinematics
+from ttrobot.planning.timing import linspace
 
 # Spacing of the spheres along a capsule, as a fraction of its radius: the union of spheres of
 # radius sqrt(r^2 + (s/2)^2) spaced s apart along the axis contains the capsule.
@@ -344,7 +345,7 @@ class ArmCollisionModel:
         dq = np.asarray(q1, float) - np.asarray(q0, float)
         travel = float(np.sum(self.lever_m * np.abs(dq)))
         n = max(1, int(np.ceil(travel / self.step_m)))
-        s = np.linspace(0.0, 1.0, n + 1)
+        s = linspace(0.0, 1.0, n + 1)
         return np.asarray(q0, float)[None, :] + s[:, None] * dq[None, :]
 
     def motion_valid(self, q0: np.ndarray, q1: np.ndarray) -> bool:

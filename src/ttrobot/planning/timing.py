@@ -122,13 +122,13 @@ def time_parameterize(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) ->
         a_max: per-joint acceleration limit (rad/s^2), shape (6,), > 0.
     """
     P = np.atleast_2d(np.asarray(path, float))
-    v = np.asarray(v_max, float)
-    acc = np.asarray(a_max, float)
+    v = np.asarray(v_max, float).tolist()
+    acc = np.asarray(a_max, float).tolist()
     segs: list[_Segment] = []
     t = 0.0
-    for qa, dq, mag, moving in _moving_segments(P):
-        V = _along(v, mag, moving)  # top speed of s, 1/s
-        A = _along(acc, mag, moving)  # top acceleration of s, 1/s^2
+    for qa, dq, mag in _moving_segments(P):
+        V = _along(v, mag)  # top speed of s, 1/s
+        A = _along(acc, mag)  # top acceleration of s, 1/s^2
         segs.append(_trapezoid(t, qa, dq, V, A))  # (a triangle when V cannot be reached within half the segment)
         t += segs[-1].duration_s
     return Trajectory(P, segs)
@@ -166,21 +166,71 @@ def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndar
     cap = np.maximum(np.asarray(a_cap, float), acc)
     lim = np.asarray(tau_limit, float)
     b = np.zeros(6) if friction is None else np.asarray(friction, float)
-    s_grid = np.linspace(0.0, 1.0, n_grid)
-    z6 = np.zeros(6)
+    s_grid = linspace(0.0, 1.0, n_grid)
+    rows = model_rows(dynamics)
     segs: list[_Segment] = []
     t = 0.0
-    for qa, dq, mag, moving in _moving_segments(P):
-        V, A0, A_hi = _along(v, mag, moving), _along(acc, mag, moving), _along(cap, mag, moving)
+    vl, accl, capl = v.tolist(), acc.tolist(), cap.tolist()
+    for qa, dq, mag in _moving_segments(P):
+        V, A0, A_hi = _along(vl, mag), _along(accl, mag), _along(capl, mag)
         Q = qa[None, :] + s_grid[:, None] * dq[None, :]
-        g = np.array([dynamics(q, z6, z6) for q in Q])
-        m = np.array([dynamics(q, z6, dq) for q in Q]) - g
-        c = np.array([dynamics(q, dq, z6) for q in Q]) - g
+        g, m, c = _model_terms(rows, Q, dq)
         f = b * dq
         A = _largest_acceleration(s_grid, m, c, g, f, lim, V, A0, A_hi)
         segs.append(_trapezoid(t, qa, dq, V, A))
         t += segs[-1].duration_s
     return Trajectory(P, segs)
+
+
+InverseDynamicsRows = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""``(Q, QD, QDD) -> T``, shapes (K, 6): the model of each row (``ArmHandle.inverse_dynamics_rows``)."""
+
+
+def model_rows(dynamics: InverseDynamicsModel) -> InverseDynamicsRows:
+    """The model row by row: the arm's own ``inverse_dynamics_rows`` when ``dynamics`` is its bound
+    ``inverse_dynamics`` (the same floats, without the per-call glue: ~1.1 us of its ~2.7 us a call), else ``dynamics``
+    called on each row."""
+    rows = getattr(getattr(dynamics, "__self__", None), "inverse_dynamics_rows", None)
+    if rows is not None:
+        return rows  # type: ignore[no-any-return]
+
+    def each(Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> np.ndarray:
+        return np.array([dynamics(q, qd, qdd) for q, qd, qdd in zip(Q, QD, QDD)])
+    return each
+
+
+def _model_terms(rows: InverseDynamicsRows, Q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The model's gravity ``g(q)``, inertial ``M(q) dq`` and velocity ``C(q, dq) dq`` terms at each row of ``Q`` (G, 6)
+    along the direction ``dq``: one model call per row and term, as ``tau(q, 0, 0)``, ``tau(q, 0, dq) - g`` and
+    ``tau(q, dq, 0) - g``."""
+    G = len(Q)
+    Z = np.zeros_like(Q)
+    D = np.broadcast_to(dq, Q.shape)
+    T = rows(np.concatenate((Q, Q, Q)), np.concatenate((Z, Z, D)), np.concatenate((Z, D, Z)))
+    g = T[:G]
+    return g, T[G:2 * G] - g, T[2 * G:] - g
+
+
+_LINSPACE: dict[int, np.ndarray] = {}
+
+
+def linspace(start: float, stop: float, num: int) -> np.ndarray:
+    """``np.linspace(start, stop, num)`` for float ends and ``num`` >= 2, the same floats (its own arithmetic: the
+    arange times the step, plus the start, the last set to ``stop``) without its ~5 us of argument handling; a fresh
+    array. The unit interval's grids (up to 4096 points) are kept, copied out."""
+    if start == 0.0 and stop == 1.0 and num <= 4096:
+        base = _LINSPACE.get(num)
+        if base is None:
+            base = _LINSPACE[num] = np.linspace(0.0, 1.0, num)
+        return base.copy()
+    step = (stop - start) / (num - 1)
+    if step == 0.0 or not math.isfinite(step):
+        return np.linspace(start, stop, num)
+    y = np.arange(num, dtype=np.float64)
+    y *= step
+    y += start
+    y[-1] = stop
+    return y
 
 
 def duration_bounds(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, a_cap: np.ndarray) -> tuple[float, float]:
@@ -191,29 +241,29 @@ def duration_bounds(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, a_ca
     v = np.asarray(v_max, float)
     acc = np.asarray(a_max, float)
     cap = np.maximum(np.asarray(a_cap, float), acc)
+    vl, accl, capl = v.tolist(), acc.tolist(), cap.tolist()
     lo = hi = 0.0
-    for _, _, mag, moving in _moving_segments(P):
-        V, A0 = _along(v, mag, moving), _along(acc, mag, moving)
-        A_hi = max(_along(cap, mag, moving), A0)
+    for _, _, mag in _moving_segments(P):
+        V, A0 = _along(vl, mag), _along(accl, mag)
+        A_hi = max(_along(capl, mag), A0)
         lo += _trapezoid_duration(V, A_hi)
         hi += _trapezoid_duration(V, A0)
     return lo, hi
 
 
-def _moving_segments(P: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    """The segments of the path ``P`` (M, 6) along which some joint moves: (q_a, dq, |dq|, which joints move)."""
+def _moving_segments(P: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray, list[float]]]:
+    """The segments of the path ``P`` (M, 6) along which some joint moves: (q_a, dq, |dq| as floats)."""
     for qa, qb in zip(P[:-1], P[1:]):
         dq = qb - qa
-        mag = np.abs(dq)
-        moving = mag > 0.0
-        if np.any(moving):
-            yield qa, dq, mag, moving
+        mag = [abs(x) for x in dq.tolist()]
+        if any(m > 0.0 for m in mag):
+            yield qa, dq, mag
 
 
-def _along(limit: np.ndarray, mag: np.ndarray, moving: np.ndarray) -> float:
+def _along(limit: list[float], mag: list[float]) -> float:
     """The path parameter's limit (1/s, 1/s^2) from a per-joint one (rad/s, rad/s^2) along a segment: the tightest
-    moving joint's."""
-    return float(np.min(limit[moving] / mag[moving]))
+    moving joint's (in floats: six divisions and their least, numpy's floats without its dispatch)."""
+    return min([lim / m for lim, m in zip(limit, mag) if m > 0.0])
 
 
 def _trapezoid_duration(V: float, A: float) -> float:
@@ -278,7 +328,7 @@ def _largest_acceleration(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: n
         return A0
     lo, hi = math.log(A0), math.log(A_hi)
     for n in (40, 16):
-        cand = np.exp(np.linspace(lo, hi, n))
+        cand = np.exp(linspace(lo, hi, n))
         ok = _peak_share(s_grid, m, c, g, f, lim, V, cand) <= 1.0
         if not ok[0]:
             return A0 if n == 40 else math.exp(lo)

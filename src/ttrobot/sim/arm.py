@@ -212,6 +212,14 @@ class ArmHandle:
                                           np.asarray(qdd, float).tolist(), physicsClientId=self._c)
         return np.array(tau)
 
+    def inverse_dynamics_rows(self, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> np.ndarray:
+        """:meth:`inverse_dynamics` of each row of ``Q``, ``QD``, ``QDD`` (K, 6): (K, 6), the same floats (one Bullet call
+        a row; no row is an encoders' reading), without the per-call argument glue (the torque timing's many calls)."""
+        ID, body, c = pb.calculateInverseDynamics, self.body, self._c
+        return np.array([ID(body, q, qd, qdd, physicsClientId=c)
+                         for q, qd, qdd in zip(np.asarray(Q, float).tolist(), np.asarray(QD, float).tolist(),
+                                               np.asarray(QDD, float).tolist())])
+
     def reading_dynamics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """``(M(q), bias(q, qd))`` when ``(q, qd)`` are an encoders' reading (:meth:`state`'s arrays), else None: there
         :meth:`inverse_dynamics` is ``M @ qdd + bias`` (a controller that needs several accelerations at one reading
