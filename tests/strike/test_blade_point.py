@@ -74,3 +74,24 @@ def test_the_compiled_prior_places_the_blade_as_the_numpy_one(cfg: Config) -> No
     assert np.median(np.abs(got[ok, 0] - off[ok, 0])[np.arange(ok.sum()) % 3 != 0]) > 0.01
     # the prior's own rule (None) is the config's
     np.testing.assert_array_equal(pr.batch(v_in, p_s, A), pr.batch(v_in, p_s, A, advance_s=np.full(n, pr.advance_s)))
+
+
+def test_one_blade_point_is_its_row_of_blade_points_bit_for_bit() -> None:
+    """The agent's one blade point (floats, not numpy's (1, 3) arrays) is the aim prior's row for it, the very floats:
+    the strike data, the prior and the agent place the blade alike. Advances at p_s (< 0, NaN), the floor binding."""
+    from ttrobot.strike.aim_prior import blade_points
+
+    rng = np.random.default_rng(17)
+    for k in range(800):
+        # the window's points, and points near 0 where every rounding of the sum shows (the floats, at any scale)
+        p_s = np.array([0.4, rng.uniform(0.3, 1.2), rng.uniform(0.05, 0.5)]) * rng.choice([1.0, 1e-6, 0.0])
+        v = rng.normal(0.0, rng.choice([0.1, 3.0]), 3)
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        gap = float(rng.uniform(0.0, 0.05)) * (k % 2)
+        adv = [float(rng.uniform(0.0, 0.03)), float(rng.uniform(0.0, 2.0)), 0.0, -1.0, float("nan")][k % 5]
+        z_min = [-np.inf, 0.12, float(rng.uniform(0.0, 0.5))][k % 3]
+        drop = float(rng.uniform(0.0, 0.02)) * (k % 3 == 0)
+        one = blade_point(p_s, v, n, gap, adv, z_min, drop)
+        row = blade_points(p_s, v, n, gap, np.array([adv]), z_min, drop)[0]
+        assert one.shape == (3,) and one.tobytes() == row.tobytes(), (k, one, row)

@@ -384,7 +384,18 @@ def blade_point(p_s: np.ndarray, v_in: np.ndarray, normal: np.ndarray, gap_m: fl
     before t_s plus ~11 ms of swing, so a ball rising at 3 m/s met the blade 6-8 cm below its centre (radius 7.5 cm:
     the rim), and a slow lob (|v_n| < 1 m/s, gap / |v_n| > 26 ms) met the resting face before the swing began
     (75% of them touched the paddle two to nine times)."""
-    return blade_points(p_s, v_in, normal, gap_m, np.array([advance_s]), z_min_m, drop_m)[0]
+    # :func:`blade_points`' row in floats (the same operations in the same order, its floats bit for bit:
+    # tests/strike/test_aim_prior.py; numpy's dozen calls on (1, 3) arrays cost ~15 us of a plan's blade point)
+    p0, p1, p2 = np.asarray(p_s, float).reshape(3).tolist()
+    v0, v1, v2 = np.asarray(v_in, float).reshape(3).tolist()
+    n0, n1, n2 = np.asarray(normal, float).reshape(3).tolist()
+    a = float(advance_s)
+    if not a >= 0.0:  # (NaN too) at p_s
+        return np.array([p0 + 0.0 * n0, p1 + 0.0 * n1, p2 + 0.0 * n2])
+    vn = v0 * n0 + v1 * n1 + v2 * n2
+    z = p2 - gap_m * n2 - a * (v2 - vn * n2) - drop_m
+    return np.array([p0 - gap_m * n0 - a * (v0 - vn * n0), p1 - gap_m * n1 - a * (v1 - vn * n1),
+                     z if z >= z_min_m or z != z else z_min_m])
 
 
 def blade_target(cfg: Config, flight: FlightModel, v0: np.ndarray, p_s: np.ndarray, p0: np.ndarray | None,
