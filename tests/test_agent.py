@@ -352,3 +352,34 @@ def test_stage_a_decides_alike_however_slow_the_machine(cfg: Config, monkeypatch
     assert slow == quick
     if kind == "plan_failed":  # the failed attempt was charged its counted work, never less than the budget
         assert quick[2] >= 0.05 + c.agent.decision_budget_s
+
+
+def test_the_decisions_record_times_every_plan_and_every_face_drawn(cfg: Config, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The record's stage A times cover all its work: ``ik`` / ``ompl`` / ``timing`` sum every plan's steps (a late
+    fallback's decision makes several), and ``aim_search`` counts the faces drawn as well as the search (each face's
+    refinement runs as it is drawn, inside the plan loop). On a clock that reads a second later at every reading, each
+    search and each draw (the last, finding no more faces, too) is one second."""
+    import time
+
+    ag = dataclasses.replace(cfg.agent, decision_aim_tries=2, decision_max_plans=32, decision_deadline_share=1.0,
+                             decision_budget_s=1.0)
+    c = dataclasses.replace(cfg, agent=ag)
+
+    class Timed(_NeverInTime):
+        def plan(self, q, p, t_budget_s, hand=None, rotation=None):  # noqa: ANN001, ANN201
+            self.calls += 1
+            return Unreachable("out_of_reach", "test", StepTimes(ik_s=0.001, plan_s=0.002, timing_s=0.004))
+
+    cr = Timed(c)
+    agent = Agent(c, OracleEstimator(_EST.p_s_m, 1.0, _EST.v0_m_s), cr, _ManyAims(), lambda *a: np.zeros(6))
+    q = np.asarray(c.agent.ready_q_rad)
+    agent.begin(q, np.array([2.0, 0.7]))
+    clock = iter(range(10**6, 10**9))
+    monkeypatch.setattr(time, "perf_counter", lambda: float(next(clock)))
+    agent._decide(0.05, [], q, est=_EST)
+    monkeypatch.undo()
+    tm = agent.record()["timings_ms"]
+    n = agent.record()["stage_a_plans"]
+    assert n == cr.calls == 3  # the first hand's two faces and its base pose (all unreachable: no other hand)
+    assert (tm["ik"], tm["ompl"], tm["timing"]) == pytest.approx((1.0 * n, 2.0 * n, 4.0 * n))
+    assert tm["aim_search"] == pytest.approx(1e3 * (1 + 3))  # the search, two faces and the draw that found none

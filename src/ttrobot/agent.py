@@ -28,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
@@ -73,6 +73,21 @@ class _LatePlan:
     duration_s: float
     hand: Hand = Hand.FOREHAND
     kind: Literal["ok"] = "ok"
+
+
+def _timed(items: Iterable[Any], tm: dict[str, float], key: str) -> Iterator[Any]:
+    """``items`` as drawn, each draw's wall time (ms) added to ``tm[key]`` (a lazy search's work, where it is done)."""
+    it = iter(items)
+    while True:
+        w0 = time.perf_counter()
+        x = next(it, _END)
+        tm[key] += 1e3 * (time.perf_counter() - w0)
+        if x is _END:
+            return
+        yield x
+
+
+_END = object()
 
 
 def _no_face(detail: str) -> ContactReadyOutcome:
@@ -314,6 +329,8 @@ class Agent:
         """Stage A: the contact-ready plans tried (each aimed face, each fallback)."""
         self._a_bases: set[tuple[Hand, bool]] = set()
         """Stage A: the hands whose base pose was planned (blade at p_s or not): the same plan is not made twice."""
+        self._a_times = [0.0, 0.0, 0.0]
+        """Stage A: its plans' IK, motion and timing wall times (s), summed (the record's ``ik``, ``ompl``, ``timing``)."""
         self._a_fastest: tuple[float, Any, str | None, bool] | None = None
         """Stage A's late fallbacks: the fastest too-late move tried (duration, snapshot, label, blade at p_s)."""
         self._a_hand_work_s = 0.0
@@ -633,15 +650,17 @@ class Agent:
         t_go = t_s + budget
         self._a_work_s, self._a_plans, self._a_cut = self.cfg.agent.decision_base_cost_s, 0, None
         self._a_bases.clear()
+        self._a_times = [0.0, 0.0, 0.0]
+        tm.pop("aim_search", None)  # this decision's aim planner (a replan's decision afresh)
         out = self._plan_with_aim(q, est, float(est.t_s) - t_go)
         self._rec["stage_a_plans"] = self._a_plans
         self._rec["stage_a_work_ms"] = 1e3 * self._a_work_s  # the guard's count (deterministic), beside the CPU measured
         if self._a_cut is not None:
             self._rec["stage_a_cut"] = self._a_cut
         w2 = time.perf_counter()
-        times = out.times
         plan: ContactReadyOutcome | _LatePlan = out
-        tm["ik"], tm["ompl"], tm["timing"] = 1e3 * times.ik_s, 1e3 * times.plan_s, 1e3 * times.timing_s
+        # every plan's steps, summed (a late fallback's decision makes up to decision_max_plans)
+        tm["ik"], tm["ompl"], tm["timing"] = (1e3 * x for x in self._a_times)
         tm["plan"] = 1e3 * (w2 - w1)
         tm["decision_total"] = 1e3 * (w2 - w0)
         # the thread's CPU time beside the wall time: on a shared machine the wall time also counts waiting for a core
@@ -842,6 +861,10 @@ class Agent:
         the most it may take)."""
         self._a_plans += 1
         out = self.contact_ready.plan(q, p, t_budget_s, **kw)
+        st, at = out.times, self._a_times
+        at[0] += st.ik_s
+        at[1] += st.plan_s
+        at[2] += st.timing_s
         ran_out = out.kind == "plan_failed" and getattr(out, "reason", "") == "timeout"
         self._a_work_s += self.cfg.planning.planning_time_s if ran_out else self.cfg.agent.decision_plan_cost_s
         return out
@@ -869,10 +892,13 @@ class Agent:
             return self._at_base(plan) if aims_orientation else plan
         if aimer is None:
             return self._cr_plan(q, p_base(), t_budget_s, **base_kw)
+        tm = self._rec["timings_ms"]
         w0 = time.perf_counter()
         aims = aimer.aims(est.v0_m_s, est.p_s_m, self.target, k=self.cfg.agent.decision_aim_tries, hand=hand,
                           **self._strike_kw(est))
-        self._rec["timings_ms"]["aim_search"] = 1e3 * (time.perf_counter() - w0)  # measured: recorded only
+        # measured, recorded only: every search of the decision and every face drawn from it (each face's refinement
+        # runs as it is drawn, below)
+        tm["aim_search"] = tm.get("aim_search", 0.0) + 1e3 * (time.perf_counter() - w0)
         self._a_work_s += self.cfg.agent.decision_aim_cost_s  # counted: the search (its coarse pass, the first face)
         if isinstance(aims, Refusal):
             if not base_fallback:
@@ -880,7 +906,7 @@ class Agent:
             return self._cr_plan(q, p_base(), t_budget_s, **base_kw)
         R_base = self.contact_ready.rotations[hand]
         last: ContactReadyOutcome | None = None
-        for i, a in enumerate(aims):
+        for i, a in enumerate(_timed(aims, tm, "aim_search")):
             if i > 0:  # a further face (decision_aim_tries > 1): its own refinement, charged as a search (errs early)
                 self._a_work_s += self.cfg.agent.decision_aim_cost_s
             if last is not None and self._spent():
