@@ -861,10 +861,11 @@ class Agent:
         the most it may take)."""
         self._a_plans += 1
         out = self.contact_ready.plan(q, p, t_budget_s, **kw)
-        st, at = out.times, self._a_times
-        at[0] += st.ik_s
-        at[1] += st.plan_s
-        at[2] += st.timing_s
+        st, at = getattr(out, "times", None), self._a_times  # (a test's stand-in may give none)
+        if st is not None:
+            at[0] += st.ik_s
+            at[1] += st.plan_s
+            at[2] += st.timing_s
         ran_out = out.kind == "plan_failed" and getattr(out, "reason", "") == "timeout"
         self._a_work_s += self.cfg.planning.planning_time_s if ran_out else self.cfg.agent.decision_plan_cost_s
         return out

@@ -143,3 +143,19 @@ def test_the_compiled_check_equals_the_numpy_reference(model: ArmCollisionModel)
         first_bad = int(np.argmin(ref)) if not ref.all() else -1
         f = model.valid_fraction(S)
         assert f == 1.0 if first_bad < 0 else f == max(first_bad - 1, 0) / (len(S) - 1)
+
+
+def test_the_motions_states_are_numpys_floats(model: ArmCollisionModel) -> None:
+    """The straight motion's checked configurations (the travel summed in floats, the grid by the planning's own
+    linspace) are the very ones of the numpy form: the same count and the same floats, for moves from a hair to turns."""
+    rng = np.random.default_rng(9)
+    for _ in range(300):
+        q0 = _random_q(rng, 1)[0]
+        q1 = q0 + rng.normal(0.0, rng.choice([1e-4, 0.05, 0.5, 3.0]), 6) * rng.integers(0, 2, 6)
+        dq = q1 - q0
+        n = max(1, int(np.ceil(float(np.sum(model.lever_m * np.abs(dq))) / model.step_m)))
+        want = q0[None, :] + np.linspace(0.0, 1.0, n + 1)[:, None] * dq[None, :]
+        got = model.motion_states(q0, q1)
+        assert got.shape == want.shape and got.tobytes() == want.tobytes()
+        # the checks take a C-contiguous float array as it is, and any other form as before
+        assert model.valid(got).tolist() == model.valid(got.tolist()).tolist() == model.valid(np.asfortranarray(got)).tolist()

@@ -161,3 +161,14 @@ def test_a_planners_own_settings_reach_it(model: ArmCollisionModel) -> None:
     assert out.states_checked < 10_000, out.states_checked
     with pytest.raises(ConfigError, match="no setting"):
         JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, "RRTConnect", params={"NumSamples": 50})
+
+
+def test_a_straight_paths_length_is_numpys_float() -> None:
+    """One segment's length (its squares summed in floats) is numpy's norm's float, bit for bit; longer paths too."""
+    from ttrobot.planning.planner import path_length
+
+    rng = np.random.default_rng(6)
+    for _ in range(500):
+        P = rng.normal(0.0, rng.choice([1e-3, 1.0, 30.0]), (int(rng.integers(1, 5)), 6))
+        want = float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1))) if len(P) > 1 else 0.0
+        assert path_length(P) == want

@@ -28,6 +28,7 @@ passes, every point of the arm therefore keeps at least ``margin``, not only at 
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -219,6 +220,7 @@ class ArmCollisionModel:
             reach_wrist_pad,
             reach_wrist_pad,
         ])
+        self._lever = self.lever_m.tolist()
         # load (or compile) the compiled checks now, not inside the first plan's time
         self.valid(np.zeros((1, 6)))
         self.states_valid(np.zeros((2, 6)))
@@ -333,8 +335,7 @@ class ArmCollisionModel:
 
     def valid(self, Q: np.ndarray) -> np.ndarray:
         """Boolean mask (N,): each configuration keeps :attr:`threshold_m` of clearance everywhere (compiled)."""
-        Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, float)))
-        return valid_rows(Q, self.threshold_m, *self._kernel)
+        return valid_rows(_rows(Q), self.threshold_m, *self._kernel)
 
     def valid_reference(self, Q: np.ndarray) -> np.ndarray:
         """:meth:`valid` through the numpy :meth:`clearance` (the readable reference the compiled test must equal)."""
@@ -342,11 +343,14 @@ class ArmCollisionModel:
 
     def motion_states(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """The configurations checked along the straight joint-space motion q0 -> q1 (both ends included)."""
-        dq = np.asarray(q1, float) - np.asarray(q0, float)
-        travel = float(np.sum(self.lever_m * np.abs(dq)))
-        n = max(1, int(np.ceil(travel / self.step_m)))
+        a = np.asarray(q0, float)
+        dq = np.asarray(q1, float) - a
+        travel = 0.0  # sum(lever_m * |dq|) in floats: numpy's six-term sum is this left-to-right one, bit for bit
+        for lever, d in zip(self._lever, dq.tolist()):
+            travel += lever * abs(d)
+        n = max(1, math.ceil(travel / self.step_m))
         s = linspace(0.0, 1.0, n + 1)
-        return np.asarray(q0, float)[None, :] + s[:, None] * dq[None, :]
+        return a[None, :] + s[:, None] * dq[None, :]
 
     def motion_valid(self, q0: np.ndarray, q1: np.ndarray) -> bool:
         """The straight joint-space motion q0 -> q1 is collision-free all along (see the module docstring)."""
@@ -354,7 +358,7 @@ class ArmCollisionModel:
 
     def states_valid(self, Q: np.ndarray) -> bool:
         """All configurations Q (N, 6) are valid; a coarse pass over every few first finds most collisions cheaply."""
-        Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, float)))
+        Q = _rows(Q)
         stride = _COARSE_STRIDE if len(Q) > _COARSE_MIN_STATES else 1
         return bool(first_invalid(Q, stride, self.threshold_m, *self._kernel) < 0)
 
@@ -372,6 +376,13 @@ class ArmCollisionModel:
         P = np.asarray(path, float)
         states = [self.motion_states(P[i], P[i + 1]) for i in range(len(P) - 1)] or [P]
         return self.states_valid(np.vstack(states))
+
+
+def _rows(Q: np.ndarray) -> np.ndarray:
+    """``Q`` as the kernels take it: a C-contiguous float (N, 6) array (itself when it is one: the checks' usual case)."""
+    if type(Q) is np.ndarray and Q.ndim == 2 and Q.dtype == np.float64 and Q.flags.c_contiguous:
+        return Q
+    return np.ascontiguousarray(np.atleast_2d(np.asarray(Q, float)))
 
 
 def _parts_table(parts: list[tuple[int, int, bool]]) -> np.ndarray:

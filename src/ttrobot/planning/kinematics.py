@@ -352,7 +352,7 @@ class ArmKinematics:
         R = np.array(R_target, dtype=float)
         qr = np.array(q_ref, dtype=float)
         if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not (
-            np.all(np.isfinite(p)) and np.all(np.isfinite(R)) and np.all(np.isfinite(qr))
+            np.isfinite(p).all() and np.isfinite(R).all() and np.isfinite(qr).all()
         ):
             return IKUnreachable("bad_input", f"target {p!r} / rotation / q_ref must be finite of shapes (3,), (3,3), (6,)")
         # ik_all then nearest_copy, compiled (the same numbers: tests/planning/test_kinematics.py)
@@ -365,12 +365,16 @@ class ArmKinematics:
         n_cand = len(Q)
         if accept is not None:
             mask = np.asarray(accept(Q), dtype=bool)
-            if not np.any(mask):
+            if not mask.any():
                 return IKUnreachable("collision", f"all {n_cand} IK branches for {np.round(p, 3).tolist()} collide")
-            Q = Q[mask]
-        wts = np.ones(6) if weights is None else np.asarray(weights, float)
-        cost = np.sum(wts * (Q - qr) ** 2, axis=1)
-        q = Q[int(np.argmin(cost))]
+            if not mask.all():
+                Q = Q[mask]
+        if len(Q) == 1:
+            q = Q[0]
+        else:  # the weighted squared distance (weights 1: the squares themselves, the same floats)
+            d = Q - qr
+            cost = (d * d if weights is None else np.asarray(weights, float) * d ** 2).sum(axis=1)
+            q = Q[int(cost.argmin())]
         e_p, e_r = fk_errors(q, p, R, self._shoulder_arr, self.upper_arm_m, self.forearm_m, self.paddle_offset_m)
         return IKSolution(q, float(e_p), float(e_r), n_cand)
 

@@ -17,6 +17,7 @@ planner, so a plan depends only on its inputs and its seed -- as long as it does
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -123,6 +124,11 @@ class PlannerOutput:
 def path_length(path: np.ndarray) -> float:
     """Euclidean joint-space length (rad) of a piecewise-linear path (M, 6)."""
     P = np.asarray(path, float)
+    if len(P) == 2:  # one segment (the straight motion): numpy's norm in floats, its left-to-right sum bit for bit
+        s = 0.0
+        for d in (P[1] - P[0]).tolist():
+            s += d * d
+        return math.sqrt(s)
     return float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1))) if len(P) > 1 else 0.0
 
 
@@ -242,18 +248,18 @@ class JointPlanner:
         q0 = np.asarray(q_start, float)
         q1 = np.asarray(q_goal, float)
         self.states_checked = 0
-        empty = np.zeros((0, 6))
         if not self.collision.valid(q0)[0]:
-            return PlannerOutput("invalid_start", empty, 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 1)
+            return PlannerOutput("invalid_start", np.zeros((0, 6)), 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 1)
         if not goal_checked and not self.collision.valid(q1)[0]:
-            return PlannerOutput("invalid_goal", empty, 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 2)
+            return PlannerOutput("invalid_goal", np.zeros((0, 6)), 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 2)
         if self.try_direct:
             Q = self.collision.motion_states(q0, q1)
             self.states_checked += len(Q)
             if self.collision.states_valid(Q):
-                P = np.vstack([q0, q1])
+                P = np.array([q0, q1])
                 return PlannerOutput("exact", P, 2, path_length(P), time.perf_counter() - t_enter, 0.0, 0.0, 0.0,
                                      self.states_checked, "direct motion valid")
+        empty = np.zeros((0, 6))
         lo, hi = self._bounds(q0)
         # the goal on the boundary of the turn is inside by the closed interval; guard rounding
         lo = np.minimum(lo, q1)
