@@ -164,7 +164,8 @@ def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndar
     v = np.asarray(v_max, float)
     acc = np.asarray(a_max, float)
     cap = np.maximum(np.asarray(a_cap, float), acc)
-    lim = np.asarray(tau_limit, float)
+    # C-contiguous float arrays, as the compiled search takes them (m, c, g, f and the candidates are made so)
+    lim = np.ascontiguousarray(tau_limit, dtype=np.float64)
     b = np.zeros(6) if friction is None else np.asarray(friction, float)
     s_grid = linspace(0.0, 1.0, n_grid)
     rows = model_rows(dynamics)
@@ -326,10 +327,11 @@ def _largest_acceleration(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: n
     to 0.6% of A over the ranges here, ln(A_hi / A0) <= ln 40), rather than a bisection's dozen sequential passes."""
     if A_hi <= A0:
         return A0
+    V = float(V)
     lo, hi = math.log(A0), math.log(A_hi)
     for n in (40, 16):
         cand = np.exp(linspace(lo, hi, n))
-        ok = _peak_share(s_grid, m, c, g, f, lim, V, cand) <= 1.0
+        ok = peak_share(s_grid, m, c, g, f, lim, V, cand) <= 1.0  # (its arrays C-contiguous floats: the caller's)
         if not ok[0]:
             return A0 if n == 40 else math.exp(lo)
         j = int(np.argmin(ok)) - 1 if not ok.all() else n - 1  # the last of the leading run of good ones
