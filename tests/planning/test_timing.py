@@ -137,7 +137,7 @@ def test_the_torque_timing_takes_the_arms_rows_as_its_calls() -> None:
     per-call glue): the same floats as each row through ``inverse_dynamics``, so the same trajectory bit for bit as
     the timing with the model as a plain callable (the one-call-a-row path)."""
     from ttrobot.config import load_config, with_launcher
-    from ttrobot.planning.timing import model_rows, time_parameterize_torque
+    from ttrobot.planning.timing import model_terms, time_parameterize_torque
     from ttrobot.sim.world import World
 
     cfg = with_launcher(load_config(), "whole_table")
@@ -145,11 +145,14 @@ def test_the_torque_timing_takes_the_arms_rows_as_its_calls() -> None:
     with World(cfg, with_arm=True) as w:
         arm = w.arm
         assert arm is not None
-        assert model_rows(arm.inverse_dynamics) == arm.inverse_dynamics_rows
         Q, QD, QDD = (rng.normal(0.0, 1.0, (9, 6)) for _ in range(3))
         rows = arm.inverse_dynamics_rows(Q, QD, QDD)
         each = np.array([arm.inverse_dynamics(q, qd, qdd) for q, qd, qdd in zip(Q, QD, QDD)])
         assert rows.shape == (9, 6) and rows.tobytes() == each.tobytes()
+        z6, dq = np.zeros(6), rng.normal(0.0, 1.0, 6)
+        grid = [arm.inverse_dynamics(q, z6, z6) for q in Q] + [arm.inverse_dynamics(q, z6, dq) for q in Q] + \
+            [arm.inverse_dynamics(q, dq, z6) for q in Q]
+        assert model_terms(arm.inverse_dynamics)(Q, dq).tobytes() == np.array(grid).tobytes()
         lim = 0.8 * np.asarray(cfg.arm.max_torque_n_m, float)
         cap = np.asarray(cfg.planning.whole_table_acceleration_cap_rad_s2, float)
         a_max = np.asarray(cfg.planning.acceleration_limit_rad_s2, float)

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -128,6 +128,18 @@ class TooLate:
 ContactReadyOutcome = PlanResult | Unreachable | PlanFailed | TooLate
 
 
+def _compiled(dynamics: InverseDynamicsModel | None, cfg: Config) -> InverseDynamicsModel | None:
+    """``dynamics`` as the compiled model of the same arm when it is an arm's bound ``inverse_dynamics`` (Bullet's
+    body read once: :meth:`ttrobot.planning.dynamics.ChainModel.from_bullet`), else itself."""
+    arm: Any = getattr(dynamics, "__self__", None)
+    if dynamics is None or not all(hasattr(arm, k) for k in ("body", "client", "joint_ids")):
+        return dynamics
+    from ttrobot.planning.dynamics import ChainModel  # noqa: PLC0415
+
+    model = ChainModel.from_bullet(arm.body, arm.client, tuple(arm.joint_ids), cfg.sim.gravity_m_s2)
+    return dynamics if model is None else model
+
+
 class ContactReadyPlanner:
     """IK + OMPL planning + time parameterisation, from the current joints to the pre-strike pose at p_s.
 
@@ -156,8 +168,9 @@ class ContactReadyPlanner:
         self.v_max = cfg.arm.max_velocity_rad_s * pc.velocity_scale
         self.a_max = np.asarray(pc.acceleration_limit_rad_s2, float)
         whole = cfg.launcher.mode == "whole_table"
-        self.dynamics = dynamics if whole and pc.whole_table_torque_share > 0.0 else None
-        """The model the moves are timed with (None: the fixed limits ``a_max``)."""
+        self.dynamics = _compiled(dynamics, cfg) if whole and pc.whole_table_torque_share > 0.0 else None
+        """The model the moves are timed with (None: the fixed limits ``a_max``): the arm's own, compiled when it is
+        Bullet's (:class:`ttrobot.planning.dynamics.ChainModel`, its torques to rounding in one call a segment)."""
         self.tau_limit = cfg.arm.max_torque_n_m * pc.whole_table_torque_share
         self.a_cap = np.asarray(pc.whole_table_acceleration_cap_rad_s2, float)
         self.friction = cfg.arm.damping_n_m_s

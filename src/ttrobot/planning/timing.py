@@ -168,14 +168,16 @@ def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndar
     lim = np.ascontiguousarray(tau_limit, dtype=np.float64)
     b = np.zeros(6) if friction is None else np.asarray(friction, float)
     s_grid = linspace(0.0, 1.0, n_grid)
-    rows = model_rows(dynamics)
+    terms = model_terms(dynamics)
     segs: list[_Segment] = []
     t = 0.0
     vl, accl, capl = v.tolist(), acc.tolist(), cap.tolist()
     for qa, dq, mag in _moving_segments(P):
         V, A0, A_hi = _along(vl, mag), _along(accl, mag), _along(capl, mag)
         Q = qa[None, :] + s_grid[:, None] * dq[None, :]
-        g, m, c = _model_terms(rows, Q, dq)
+        T = terms(Q, dq)
+        g = T[:n_grid]
+        m, c = T[n_grid:2 * n_grid] - g, T[2 * n_grid:] - g
         f = b * dq
         A = _largest_acceleration(s_grid, m, c, g, f, lim, V, A0, A_hi)
         segs.append(_trapezoid(t, qa, dq, V, A))
@@ -183,33 +185,29 @@ def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndar
     return Trajectory(P, segs)
 
 
-InverseDynamicsRows = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-"""``(Q, QD, QDD) -> T``, shapes (K, 6): the model of each row (``ArmHandle.inverse_dynamics_rows``)."""
+GridTerms = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""``(Q, dq) -> T`` (3G, 6): the model's ``tau(q, 0, 0)`` at each row of Q (G, 6), then ``tau(q, 0, dq)``, then
+``tau(q, dq, 0)`` (the torque timing's three terms along a segment of direction dq)."""
 
 
-def model_rows(dynamics: InverseDynamicsModel) -> InverseDynamicsRows:
-    """The model row by row: the arm's own ``inverse_dynamics_rows`` when ``dynamics`` is its bound
-    ``inverse_dynamics`` (the same floats, without the per-call glue: ~1.1 us of its ~2.7 us a call), else ``dynamics``
-    called on each row."""
+def model_terms(dynamics: InverseDynamicsModel) -> GridTerms:
+    """The model's terms along a segment (:data:`GridTerms`): a compiled model's own ``grid_terms`` (one call,
+    :class:`ttrobot.planning.dynamics.ChainModel`); Bullet's through the arm's ``inverse_dynamics_rows`` when
+    ``dynamics`` is its bound ``inverse_dynamics`` (the same floats as its calls, without their per-call glue); else
+    ``dynamics`` called at each row and term."""
+    grid = getattr(dynamics, "grid_terms", None)
+    if grid is not None:
+        return grid  # type: ignore[no-any-return]
     rows = getattr(getattr(dynamics, "__self__", None), "inverse_dynamics_rows", None)
-    if rows is not None:
-        return rows  # type: ignore[no-any-return]
+    if rows is None:
+        def rows(Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> np.ndarray:
+            return np.array([dynamics(q, qd, qdd) for q, qd, qdd in zip(Q, QD, QDD)])
 
-    def each(Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> np.ndarray:
-        return np.array([dynamics(q, qd, qdd) for q, qd, qdd in zip(Q, QD, QDD)])
-    return each
-
-
-def _model_terms(rows: InverseDynamicsRows, Q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The model's gravity ``g(q)``, inertial ``M(q) dq`` and velocity ``C(q, dq) dq`` terms at each row of ``Q`` (G, 6)
-    along the direction ``dq``: one model call per row and term, as ``tau(q, 0, 0)``, ``tau(q, 0, dq) - g`` and
-    ``tau(q, dq, 0) - g``."""
-    G = len(Q)
-    Z = np.zeros_like(Q)
-    D = np.broadcast_to(dq, Q.shape)
-    T = rows(np.concatenate((Q, Q, Q)), np.concatenate((Z, Z, D)), np.concatenate((Z, D, Z)))
-    g = T[:G]
-    return g, T[G:2 * G] - g, T[2 * G:] - g
+    def terms(Q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        Z = np.zeros_like(Q)
+        D = np.broadcast_to(dq, Q.shape)
+        return rows(np.concatenate((Q, Q, Q)), np.concatenate((Z, Z, D)), np.concatenate((Z, D, Z)))  # type: ignore[no-any-return]
+    return terms
 
 
 _LINSPACE: dict[int, np.ndarray] = {}

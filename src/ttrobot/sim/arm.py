@@ -212,6 +212,11 @@ class ArmHandle:
                                           np.asarray(qdd, float).tolist(), physicsClientId=self._c)
         return np.array(tau)
 
+    @property
+    def client(self) -> int:
+        """The PyBullet client the arm lives in (for a model of it read from Bullet: ``planning.dynamics``)."""
+        return self._c
+
     def inverse_dynamics_rows(self, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> np.ndarray:
         """:meth:`inverse_dynamics` of each row of ``Q``, ``QD``, ``QDD`` (K, 6): (K, 6), the same floats (one Bullet call
         a row; no row is an encoders' reading), without the per-call argument glue (the torque timing's many calls)."""
