@@ -172,3 +172,16 @@ def test_a_straight_paths_length_is_numpys_float() -> None:
         P = rng.normal(0.0, rng.choice([1e-3, 1.0, 30.0]), (int(rng.integers(1, 5)), 6))
         want = float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1))) if len(P) > 1 else 0.0
         assert path_length(P) == want
+
+
+def test_the_start_check_kept_between_plans_answers_for_each_start(model: ArmCollisionModel) -> None:
+    """A decision's plans share one start (the encoders' reading), checked once: a new start is checked afresh, so a
+    colliding start after a free one (and the free one again, and back) is answered as the check answers it."""
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(-2.0, 2.0, (400, 6))
+    bad = Q[~model.valid(Q)][0]
+    jp = JointPlanner(model, model.kin.lower_rad, model.kin.upper_rad, try_direct=True)
+    near = _Q_START + 0.05
+    for q0, want in ((_Q_START, "exact"), (_Q_START.copy(), "exact"), (bad, "invalid_start"), (bad, "invalid_start"),
+                     (_Q_START, "exact")):
+        assert jp.plan(q0, near, 1.0, seed=1).status == want

@@ -196,6 +196,9 @@ class JointPlanner:
         self._ob, self._og, self._ou = ob, og, ou
         ou.setLogLevel(ou.LOG_WARN)
         self.states_checked = 0
+        self._start: tuple[bytes, bool] = (b"", False)
+        """The last start checked and its answer: a decision's plans all start at the encoders' one reading (the
+        planning scene is static, so the answer is the check's)."""
 
     # ------------------------------------------------------------------ OMPL glue
     def _bounds(self, q_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -248,7 +251,10 @@ class JointPlanner:
         q0 = np.asarray(q_start, float)
         q1 = np.asarray(q_goal, float)
         self.states_checked = 0
-        if not self.collision.valid(q0)[0]:
+        key = q0.tobytes()
+        if key != self._start[0]:
+            self._start = (key, bool(self.collision.valid(q0)[0]))
+        if not self._start[1]:
             return PlannerOutput("invalid_start", np.zeros((0, 6)), 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 1)
         if not goal_checked and not self.collision.valid(q1)[0]:
             return PlannerOutput("invalid_goal", np.zeros((0, 6)), 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 2)

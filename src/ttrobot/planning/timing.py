@@ -18,15 +18,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from ttrobot.planning._timing_kernel import peak_share
 
 
-@dataclass(frozen=True)
-class _Segment:
+class _Segment(NamedTuple):
+    """One rest-to-rest trapezoid of s over [0, 1] (immutable; a named tuple: a plan makes a few, each ~0.3 us)."""
+
     t0_s: float
     q_a: np.ndarray
     dq: np.ndarray
