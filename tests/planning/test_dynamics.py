@@ -66,8 +66,8 @@ def test_a_body_that_is_not_the_chain_keeps_bullets_calls(whole: tuple[Config, W
 
 def test_the_torque_timing_with_the_compiled_model_times_as_bullets(whole: tuple[Config, World]) -> None:
     """The timing chooses each segment's acceleration among discrete candidates by the torques: with the compiled
-    model the same ones as with Bullet's calls (the same trajectory bit for bit), on moves across the window where the
-    torques, not the fixed limits, set them."""
+    model the same ones as with Bullet's calls, through the arm's rows or one call at a time (the same trajectory bit
+    for bit), on moves across the window where the torques, not the fixed limits, set them."""
     c, w = whole
     arm = w.arm
     assert arm is not None
@@ -81,8 +81,9 @@ def test_the_torque_timing_with_the_compiled_model_times_as_bullets(whole: tuple
     for _ in range(12):
         P = np.array([0.0, 0.6, 1.6, 0.0, -0.5, 0.0]) + np.cumsum(rng.uniform(-0.6, 0.6, (int(rng.integers(2, 4)), 6)), axis=0)
         fast = time_parameterize_torque(P, v_max, a_max, m, lim, cap, c.arm.damping_n_m_s)
-        ref = time_parameterize_torque(P, v_max, a_max, arm.inverse_dynamics, lim, cap, c.arm.damping_n_m_s)
-        assert [g.s_ddot_max for g in fast._segs] == [g.s_ddot_max for g in ref._segs]
-        assert fast.duration_s == ref.duration_s
+        for model in (arm.inverse_dynamics, lambda q, qd, qdd: arm.inverse_dynamics(q, qd, qdd)):
+            ref = time_parameterize_torque(P, v_max, a_max, model, lim, cap, c.arm.damping_n_m_s)
+            assert [g.s_ddot_max for g in fast._segs] == [g.s_ddot_max for g in ref._segs]
+            assert fast.duration_s == ref.duration_s
         faster += fast.duration_s < time_parameterize(P, v_max, a_max).duration_s
     assert faster > 0

@@ -133,11 +133,11 @@ def test_the_segments_limits_are_numpys_floats() -> None:
 
 
 def test_the_torque_timing_takes_the_arms_rows_as_its_calls() -> None:
-    """The torque timing calls the arm's model through ``inverse_dynamics_rows`` (one Bullet call a row without the
-    per-call glue): the same floats as each row through ``inverse_dynamics``, so the same trajectory bit for bit as
-    the timing with the model as a plain callable (the one-call-a-row path)."""
+    """Bullet's model through the arm's ``inverse_dynamics_rows`` (one Bullet call a row without the per-call glue):
+    the same floats as each row through ``inverse_dynamics``, and the timing's grid of three terms is those calls
+    (the trajectories alike: ``tests/planning/test_dynamics.py``)."""
     from ttrobot.config import load_config, with_launcher
-    from ttrobot.planning.timing import model_terms, time_parameterize_torque
+    from ttrobot.planning.timing import model_terms
     from ttrobot.sim.world import World
 
     cfg = with_launcher(load_config(), "whole_table")
@@ -153,17 +153,5 @@ def test_the_torque_timing_takes_the_arms_rows_as_its_calls() -> None:
         grid = [arm.inverse_dynamics(q, z6, z6) for q in Q] + [arm.inverse_dynamics(q, z6, dq) for q in Q] + \
             [arm.inverse_dynamics(q, dq, z6) for q in Q]
         assert model_terms(arm.inverse_dynamics)(Q, dq).tobytes() == np.array(grid).tobytes()
-        lim = 0.8 * np.asarray(cfg.arm.max_torque_n_m, float)
-        cap = np.asarray(cfg.planning.whole_table_acceleration_cap_rad_s2, float)
-        a_max = np.asarray(cfg.planning.acceleration_limit_rad_s2, float)
-        v_max = cfg.arm.max_velocity_rad_s * cfg.planning.velocity_scale
-        faster = 0
-        for _ in range(6):
-            P = np.array([0.0, 0.6, 1.6, 0.0, -0.5, 0.0]) + np.cumsum(rng.uniform(-0.6, 0.6, (int(rng.integers(2, 4)), 6)), axis=0)
-            fast = time_parameterize_torque(P, v_max, a_max, arm.inverse_dynamics, lim, cap, cfg.arm.damping_n_m_s)
-            plain = time_parameterize_torque(P, v_max, a_max, lambda q, qd, qdd: arm.inverse_dynamics(q, qd, qdd), lim, cap,
-                                             cfg.arm.damping_n_m_s)
-            assert [g.s_ddot_max for g in fast._segs] == [g.s_ddot_max for g in plain._segs]
-            assert fast.duration_s == plain.duration_s
-            faster += fast.duration_s < time_parameterize(P, v_max, a_max).duration_s
-        assert faster > 0  # the torques chose the accelerations (not merely the fixed limits kept)
+        plain = model_terms(lambda q, qd, qdd: arm.inverse_dynamics(q, qd, qdd))  # the one-call-a-row path
+        assert plain(Q, dq).tobytes() == np.array(grid).tobytes()
