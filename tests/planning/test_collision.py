@@ -159,3 +159,29 @@ def test_the_motions_states_are_numpys_floats(model: ArmCollisionModel) -> None:
         assert got.shape == want.shape and got.tobytes() == want.tobytes()
         # the checks take a C-contiguous float array as it is, and any other form as before
         assert model.valid(got).tolist() == model.valid(got.tolist()).tolist() == model.valid(np.asfortranarray(got)).tolist()
+
+
+def test_the_motion_check_makes_the_motions_states_inside(model: ArmCollisionModel) -> None:
+    """The straight motion checked with its states made inside the compiled check gives the index the check of the
+    made states gives (the same states in the same order: the first invalid found, or none), over free and colliding
+    motions, short (one pass) and long (the coarse pass first); and the count and the answer of motion_states."""
+    from ttrobot.planning._collision_kernel import first_invalid, motion_first_invalid, motion_state
+
+    rng = np.random.default_rng(10)
+    hits = 0
+    for _ in range(300):
+        q0 = _random_q(rng, 1)[0]
+        q1 = q0 + rng.normal(0.0, rng.choice([0.02, 0.4, 2.0]), 6)
+        Q = model.motion_states(q0, q1)
+        n, ok = model.motion_check(q0, q1)
+        assert n == len(Q) and ok == model.states_valid(Q)
+        for stride in (1, 6):
+            want = int(first_invalid(Q, stride, model.threshold_m, *model._kernel))
+            got = int(motion_first_invalid(q0, q1 - q0, len(Q) - 1, stride, model.threshold_m, *model._kernel))
+            assert got == want
+        made = np.empty_like(Q)
+        for k in range(len(Q)):
+            motion_state(q0, q1 - q0, len(Q) - 1, k, made[k])
+        assert made.tobytes() == Q.tobytes()  # the very states, bit for bit
+        hits += not ok
+    assert 20 < hits < 280  # both kinds of motion were checked

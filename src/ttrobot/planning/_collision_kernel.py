@@ -170,3 +170,35 @@ def first_invalid(Q: np.ndarray, stride: int, threshold: float, shoulder: np.nda
                              upper_seg, fold_phi, fold_d, wrist_phi, wrist_d, shifts, parts, part_c, part_r):
             return k
     return -1
+
+
+@numba.njit(cache=True)
+def motion_state(q0: np.ndarray, dq: np.ndarray, n: int, k: int, out: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """The straight motion's ``k``-th of ``n + 1`` states into ``out``: ``q0 + s_k dq`` with ``s_k = k (1 / n)``, the last 1
+    (numpy's ``linspace(0, 1, n + 1)``: its arange times its step, bit for bit)."""
+    s = 1.0 if k == n else k * (1.0 / n)
+    for j in range(len(q0)):
+        out[j] = q0[j] + s * dq[j]
+
+
+@numba.njit(cache=True)
+def motion_first_invalid(q0: np.ndarray, dq: np.ndarray, n: int, stride: int, threshold: float, shoulder: np.ndarray,
+                         lengths: np.ndarray, centres: np.ndarray, radii: np.ndarray, link: np.ndarray,
+                         self_mask: np.ndarray, box_c: np.ndarray, box_h: np.ndarray, upper_seg: np.ndarray,
+                         fold_phi: np.ndarray, fold_d: np.ndarray, wrist_phi: np.ndarray, wrist_d: np.ndarray,
+                         shifts: np.ndarray, parts: np.ndarray, part_c: np.ndarray,
+                         part_r: np.ndarray) -> int:  # pragma: no cover (compiled)
+    """:func:`first_invalid` over the straight motion's ``n + 1`` states ``q0 + s_k dq``, each made as it is checked
+    (no (n + 1, 6) array): ``s_k = k (1 / n)``, the last 1, as ``np.linspace(0, 1, n + 1)`` makes them (the same
+    floats: ``ArmCollisionModel.motion_states``' rows), in the same order, so the same index."""
+    q = np.empty(6)
+    for sweep in range(2 if stride > 1 else 1):
+        for k in range(n + 1):
+            coarse = k % stride == 0
+            if (sweep == 0) != coarse:
+                continue
+            motion_state(q0, dq, n, k, q)
+            if not _config_valid(q, threshold, shoulder, lengths, centres, radii, link, self_mask, box_c, box_h,
+                                 upper_seg, fold_phi, fold_d, wrist_phi, wrist_d, shifts, parts, part_c, part_r):
+                return k
+    return -1

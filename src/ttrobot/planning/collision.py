@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ttrobot.config import ArmConfig, Config
-from ttrobot.planning._collision_kernel import KernelData, first_invalid, valid_rows
+from ttrobot.planning._collision_kernel import KernelData, first_invalid, motion_first_invalid, valid_rows
 from ttrobot.planning.kinematics import ArmKinematics
 from ttrobot.planning.timing import linspace
 
@@ -224,6 +224,7 @@ class ArmCollisionModel:
         # load (or compile) the compiled checks now, not inside the first plan's time
         self.valid(np.zeros((1, 6)))
         self.states_valid(np.zeros((2, 6)))
+        self.motion_check(np.zeros(6), np.full(6, 0.1))
 
     def spheres(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World centres (N, k, 3) and radii (k,) of every sphere for configurations Q (N, 6)."""
@@ -345,12 +346,25 @@ class ArmCollisionModel:
         """The configurations checked along the straight joint-space motion q0 -> q1 (both ends included)."""
         a = np.asarray(q0, float)
         dq = np.asarray(q1, float) - a
+        s = linspace(0.0, 1.0, self._motion_steps(dq) + 1)
+        return a[None, :] + s[:, None] * dq[None, :]
+
+    def _motion_steps(self, dq: np.ndarray) -> int:
+        """How many steps the motion ``dq`` is checked in (its states: one more)."""
         travel = 0.0  # sum(lever_m * |dq|) in floats: numpy's six-term sum is this left-to-right one, bit for bit
         for lever, d in zip(self._lever, dq.tolist()):
             travel += lever * abs(d)
-        n = max(1, math.ceil(travel / self.step_m))
-        s = linspace(0.0, 1.0, n + 1)
-        return a[None, :] + s[:, None] * dq[None, :]
+        return max(1, math.ceil(travel / self.step_m))
+
+    def motion_check(self, q0: np.ndarray, q1: np.ndarray) -> tuple[int, bool]:
+        """:meth:`motion_valid` with the count of :meth:`motion_states` (what it checks), each state made inside the
+        compiled check (:func:`ttrobot.planning._collision_kernel.motion_first_invalid`: the same states, the same
+        answer): ``(states, valid)``."""
+        a = np.array(q0, dtype=np.float64)  # a fresh writeable copy (a read-only one would compile another kernel)
+        dq = np.array(q1, dtype=np.float64) - a
+        n = self._motion_steps(dq)
+        stride = _COARSE_STRIDE if n + 1 > _COARSE_MIN_STATES else 1
+        return n + 1, bool(motion_first_invalid(a, dq, n, stride, self.threshold_m, *self._kernel) < 0)
 
     def motion_valid(self, q0: np.ndarray, q1: np.ndarray) -> bool:
         """The straight joint-space motion q0 -> q1 is collision-free all along (see the module docstring)."""

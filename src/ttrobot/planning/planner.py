@@ -259,9 +259,9 @@ class JointPlanner:
         if not goal_checked and not self.collision.valid(q1)[0]:
             return PlannerOutput("invalid_goal", np.zeros((0, 6)), 0, 0.0, time.perf_counter() - t_enter, 0.0, 0.0, None, 2)
         if self.try_direct:
-            Q = self.collision.motion_states(q0, q1)
-            self.states_checked += len(Q)
-            if self.collision.states_valid(Q):
+            n_states, free = self.collision.motion_check(q0, q1)  # motion_states + states_valid, in one compiled call
+            self.states_checked += n_states
+            if free:
                 P = np.array([q0, q1])
                 return PlannerOutput("exact", P, 2, path_length(P), time.perf_counter() - t_enter, 0.0, 0.0, 0.0,
                                      self.states_checked, "direct motion valid")
