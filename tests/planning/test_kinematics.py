@@ -184,3 +184,36 @@ def test_the_compiled_ik_equals_the_reference_bit_for_bit(cfg: Config, kin: ArmK
         assert abs(sol.position_error_m - float(np.linalg.norm(p_fk - p))) < 1e-12
         assert abs(sol.orientation_error_rad - rotation_angle(R_fk, R)) < 1e-7  # arccos near 1: sqrt of rounding
     assert reached > 300  # the draw must reach often enough to mean something
+
+
+def test_the_ik_in_the_scene_is_the_ik_with_the_collision_check(cfg: Config) -> None:
+    """The contact-ready planner's one compiled IK in the planning scene answers as ``ik`` with the collision model's
+    check as ``accept``: the same branch (the nearest free one, the first of equals), the same floats and errors, the
+    same refusal and text, over targets near the window (often some branches collide), beyond reach and bad input."""
+    from ttrobot.planning.collision import ArmCollisionModel
+    from ttrobot.planning.kinematics import offset_rotation
+
+    model = ArmCollisionModel(cfg, cfg.planning.collision_margin_m, cfg.planning.collision_step_m)
+    kin = model.kin
+    rng = np.random.default_rng(13)
+    same_turn = cfg.planning.same_turn_joints
+    R0 = pre_strike_rotation(cfg.planning.pre_strike_normal, cfg.planning.pre_strike_handle)
+    kinds: dict[str, int] = {}
+    for k in range(1500):
+        p = np.array([rng.uniform(-0.1, 0.8), rng.uniform(-0.3, 1.8), rng.uniform(-0.35, 1.0)])
+        R = offset_rotation(R0, rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5))
+        q_ref = rng.uniform(-4.0, 4.0, 6)
+        if k % 300 == 0:
+            p[1] = np.nan
+        want = kin.ik(p, R, q_ref, accept=model.valid, same_turn=same_turn)
+        got = kin.ik_in_scene(p, R, q_ref, model.scene_args, same_turn=same_turn)
+        assert type(got) is type(want)
+        if isinstance(want, IKSolution):
+            assert isinstance(got, IKSolution)
+            assert got.q_rad.tobytes() == want.q_rad.tobytes() and got.n_candidates == want.n_candidates
+            assert (got.position_error_m, got.orientation_error_rad) == (want.position_error_m, want.orientation_error_rad)
+            kinds["ok"] = kinds.get("ok", 0) + 1
+        else:
+            assert isinstance(got, IKUnreachable) and (got.reason, got.detail) == (want.reason, want.detail)
+            kinds[want.reason] = kinds.get(want.reason, 0) + 1
+    assert kinds.get("ok", 0) > 200 and kinds.get("collision", 0) > 5 and kinds.get("bad_input", 0) == 5, kinds

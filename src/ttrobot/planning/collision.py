@@ -30,6 +30,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -337,6 +338,12 @@ class ArmCollisionModel:
     def valid(self, Q: np.ndarray) -> np.ndarray:
         """Boolean mask (N,): each configuration keeps :attr:`threshold_m` of clearance everywhere (compiled)."""
         return valid_rows(_rows(Q), self.threshold_m, *self._kernel)
+
+    @property
+    def scene_args(self) -> tuple[Any, ...]:
+        """The compiled check's arguments (:attr:`threshold_m`, then the kernel's arrays), for a kernel that checks
+        inside (:meth:`ttrobot.planning.kinematics.ArmKinematics.ik_in_scene`)."""
+        return (self.threshold_m, *self._kernel)
 
     def valid_reference(self, Q: np.ndarray) -> np.ndarray:
         """:meth:`valid` through the numpy :meth:`clearance` (the readable reference the compiled test must equal)."""

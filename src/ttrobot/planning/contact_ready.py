@@ -158,6 +158,7 @@ class ContactReadyPlanner:
         self.cfg = cfg
         self.collision = collision or ArmCollisionModel(cfg, pc.collision_margin_m, pc.collision_step_m)
         self.kin: ArmKinematics = self.collision.kin
+        self._scene = self.collision.scene_args
         self.rotations = {h: hand_rotation(cfg, h) for h in Hand}
         """Each hand's pre-strike rotation (world<-paddle)."""
         self.R_pre = self.rotations[Hand.FOREHAND]
@@ -205,8 +206,8 @@ class ContactReadyPlanner:
         """The collision-free IK branch nearest ``q_ref`` for the paddle at ``p_s`` with ``hand``'s pre-strike
         orientation (or the given ``rotation``, world<-paddle, e.g. a face turned for a target)."""
         R = self.rotations[hand] if rotation is None else np.asarray(rotation, float)
-        sol = self.kin.ik(p_s, R, q_ref, accept=self.collision.valid,
-                          same_turn=self.cfg.planning.same_turn_joints)
+        # kin.ik with accept=self.collision.valid, in one compiled call (the same answer)
+        sol = self.kin.ik_in_scene(p_s, R, q_ref, self._scene, same_turn=self.cfg.planning.same_turn_joints)
         if isinstance(sol, IKSolution):
             pc = self.cfg.planning
             if sol.position_error_m > pc.ik_tolerance_m or sol.orientation_error_rad > pc.ik_tolerance_rad:

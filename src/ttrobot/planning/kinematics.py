@@ -23,10 +23,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ttrobot.config import ArmConfig
+from ttrobot.planning._ik_free_kernel import ALL_COLLIDE, ik_free
 from ttrobot.planning._ik_kernel import REASONS, fk_errors, ik_candidates
 
 N_JOINTS = 6
@@ -377,6 +379,27 @@ class ArmKinematics:
             q = Q[int(cost.argmin())]
         e_p, e_r = fk_errors(q, p, R, self._shoulder_arr, self.upper_arm_m, self.forearm_m, self.paddle_offset_m)
         return IKSolution(q, float(e_p), float(e_r), n_cand)
+
+    def ik_in_scene(self, p_target: np.ndarray, R_target: np.ndarray, q_ref: np.ndarray, scene: tuple[Any, ...], *,
+                    same_turn: tuple[int, ...] = ()) -> IKSolution | IKUnreachable:
+        """:meth:`ik` with a collision model's check as ``accept`` (``scene``: its ``scene_args``, the threshold and its
+        kernel's arrays), in one compiled call (:func:`ttrobot.planning._ik_free_kernel.ik_free`): the same answer."""
+        p = np.array(p_target, dtype=float)
+        R = np.array(R_target, dtype=float)
+        qr = np.array(q_ref, dtype=float)
+        if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not (
+            np.isfinite(p).all() and np.isfinite(R).all() and np.isfinite(qr).all()
+        ):
+            return IKUnreachable("bad_input", f"target {p!r} / rotation / q_ref must be finite of shapes (3,), (3,3), (6,)")
+        q, n_cand, code, e_p, e_r = ik_free(p, R, qr, self._shoulder_arr, self.paddle_offset_m, self.upper_arm_m,
+                                            self.forearm_m, _WRIST_SINGULAR_COS, self.lower_rad, self.upper_rad,
+                                            self.continuous, self._same_turn_mask(same_turn), *scene)
+        if code == ALL_COLLIDE:
+            return IKUnreachable("collision", f"all {n_cand} IK branches for {np.round(p, 3).tolist()} collide")
+        if code != 0:
+            reason = REASONS[code]
+            return IKUnreachable(reason, _reason_text(reason, p))
+        return IKSolution(q, e_p, e_r, n_cand)
 
     def _same_turn_mask(self, same_turn: tuple[int, ...]) -> np.ndarray:
         mask = self._turn_masks.get(same_turn)
