@@ -48,6 +48,12 @@ def test_the_compiled_model_gives_bullets_torques(whole: tuple[Config, World]) -
     T = m.grid_terms(Q, dq)
     rows = [m(q, z, z) for q in Q] + [m(q, z, dq) for q in Q] + [m(q, dq, z) for q in Q]
     assert T.shape == (33, 6) and T.tobytes() == np.array(rows).tobytes()
+    # a segment's three terms at once: the grid's at numpy's points, less the gravity, the very floats
+    qa, s_grid = rng.normal(0.0, 1.0, 6), np.linspace(0.0, 1.0, 11)
+    Tq = m.grid_terms(qa[None, :] + s_grid[:, None] * dq[None, :], dq)
+    g, mm, cc = m.segment_terms(qa, dq, s_grid)
+    assert g.tobytes() == Tq[:11].tobytes()
+    assert mm.tobytes() == (Tq[11:22] - Tq[:11]).tobytes() and cc.tobytes() == (Tq[22:] - Tq[:11]).tobytes()
 
 
 def test_a_body_that_is_not_the_chain_keeps_bullets_calls(whole: tuple[Config, World]) -> None:

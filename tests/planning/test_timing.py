@@ -155,3 +155,28 @@ def test_the_torque_timing_takes_the_arms_rows_as_its_calls() -> None:
         assert model_terms(arm.inverse_dynamics)(Q, dq).tobytes() == np.array(grid).tobytes()
         plain = model_terms(lambda q, qd, qdd: arm.inverse_dynamics(q, qd, qdd))  # the one-call-a-row path
         assert plain(Q, dq).tobytes() == np.array(grid).tobytes()
+
+
+def test_the_searchs_leading_run_is_the_peak_shares() -> None:
+    """The search's compiled answer (the last of the leading run of candidates whose peak share is at most 1, -1 when
+    the first is over) is the one the shares give, over candidates from all good to all over (NaN counts as over)."""
+    from ttrobot.planning._timing_kernel import leading_good
+    from ttrobot.planning.timing import _peak_share
+
+    rng = np.random.default_rng(15)
+    s_grid = np.linspace(0.0, 1.0, 11)
+    seen = set()
+    for k in range(300):
+        m, c, g = (rng.normal(0.0, rng.choice([0.1, 3.0]), (11, 6)) for _ in range(3))
+        if k % 50 == 0:
+            g[3, 2] = np.nan
+        f = rng.normal(0.0, 1.0, 6)
+        lim = rng.uniform(0.5, 12.0, 6) * (1e3 if k % 7 == 0 else 1.0)  # some limits no candidate reaches
+        V = float(rng.uniform(0.5, 30.0))
+        cand = np.exp(np.linspace(np.log(rng.uniform(0.1, 10.0)), np.log(rng.uniform(10.0, 4000.0)), 40))
+        ok = _peak_share(s_grid, m, c, g, f, lim, V, cand) <= 1.0
+        want = int(np.argmin(ok)) - 1 if not ok.all() else len(cand) - 1
+        got = leading_good(s_grid, m, c, g, f, lim, V, cand)
+        assert got == want
+        seen.add("none" if want < 0 else "all" if want == len(cand) - 1 else "some")
+    assert seen == {"none", "all", "some"}

@@ -133,6 +133,29 @@ def inverse_dynamics(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, parent: np.
 
 
 @numba.njit(cache=True)
+def segment_terms(qa: np.ndarray, dq: np.ndarray, s_grid: np.ndarray, parent: np.ndarray, dof: np.ndarray,
+                  axis: np.ndarray, rot: np.ndarray, offset: np.ndarray, mass: np.ndarray, com: np.ndarray,
+                  inertia: np.ndarray, base_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """The torque timing's ``(g, m, c)`` (G, 6) along the segment ``qa + s dq`` at ``s_grid`` (G,): at each point
+    ``q = qa + s dq`` (numpy's floats: its broadcast sum), ``g = tau(q, 0, 0)``, ``m = tau(q, 0, dq) - g``,
+    ``c = tau(q, dq, 0) - g``."""
+    G, nj = len(s_grid), len(qa)
+    Q = np.empty((G, nj))
+    for i in range(G):
+        for j in range(nj):
+            Q[i, j] = qa[j] + s_grid[i] * dq[j]
+    T = grid_terms(Q, dq, parent, dof, axis, rot, offset, mass, com, inertia, base_acc)
+    g = T[:G].copy()
+    m = np.empty((G, nj))
+    c = np.empty((G, nj))
+    for i in range(G):
+        for j in range(nj):
+            m[i, j] = T[G + i, j] - g[i, j]
+            c[i, j] = T[2 * G + i, j] - g[i, j]
+    return g, m, c
+
+
+@numba.njit(cache=True)
 def grid_terms(Q: np.ndarray, dq: np.ndarray, parent: np.ndarray, dof: np.ndarray, axis: np.ndarray, rot: np.ndarray,
                offset: np.ndarray, mass: np.ndarray, com: np.ndarray, inertia: np.ndarray,
                base_acc: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)

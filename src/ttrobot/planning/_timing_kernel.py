@@ -38,28 +38,44 @@ def _switch_share(a_s: float, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np
 def peak_share(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray, lim: np.ndarray,
                V: float, A: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
     """``_peak_share_numpy``: for each acceleration of ``A`` (K,) the largest |tau_i| / lim_i along the trapezoid."""
-    K, G = len(A), len(s_grid)
-    out = np.empty(K)
-    for i in range(K):
-        a = A[i]
-        s1 = min(V * V / (2.0 * a), 0.5)
-        worst = -math.inf
-        for p in range(G):
-            s = s_grid[p]
-            x = min(min(2.0 * a * s, V * V), 2.0 * a * (1.0 - s))
-            sdd = a if s < s1 else (-a if s > 1.0 - s1 else 0.0)
-            r = math.sqrt(x)
-            for j in range(m.shape[1]):
-                v = abs(sdd * m[p, j] + x * c[p, j] + g[p, j] + r * f[j]) / lim[j]
-                if v > worst or v != v:
-                    worst = v
-        x_sw = 2.0 * a * s1
-        tri = s1 >= 0.5
-        a_in = -a if tri else 0.0
-        for a_s in (a, a_in):  # the first switch: +A before it, 0 (or -A) after
-            worst = max(worst, _switch_share(a_s, m, c, g, f, lim, s_grid, s1, x_sw))
-        a_out = a if tri else 0.0
-        for a_s in (-a, a_out):  # the second: 0 (or +A) before it, -A after
-            worst = max(worst, _switch_share(a_s, m, c, g, f, lim, s_grid, 1.0 - s1, x_sw))
-        out[i] = worst
+    out = np.empty(len(A))
+    for i in range(len(A)):
+        out[i] = _share(A[i], s_grid, m, c, g, f, lim, V)
     return out
+
+
+@numba.njit(cache=True)
+def leading_good(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray, lim: np.ndarray,
+                 V: float, A: np.ndarray) -> int:  # pragma: no cover (compiled)
+    """The last index of the leading run of ``A`` whose :func:`peak_share` is at most 1 (-1: the first is over; NaN is
+    over), the shares of the run and the first over only: the search's answer without the rest."""
+    for i in range(len(A)):
+        if not _share(A[i], s_grid, m, c, g, f, lim, V) <= 1.0:
+            return i - 1
+    return len(A) - 1
+
+
+@numba.njit(cache=True)
+def _share(a: float, s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.ndarray, f: np.ndarray, lim: np.ndarray,
+           V: float) -> float:  # pragma: no cover (compiled)
+    """:func:`peak_share` of one acceleration ``a``."""
+    s1 = min(V * V / (2.0 * a), 0.5)
+    worst = -math.inf
+    for p in range(len(s_grid)):
+        s = s_grid[p]
+        x = min(min(2.0 * a * s, V * V), 2.0 * a * (1.0 - s))
+        sdd = a if s < s1 else (-a if s > 1.0 - s1 else 0.0)
+        r = math.sqrt(x)
+        for j in range(m.shape[1]):
+            v = abs(sdd * m[p, j] + x * c[p, j] + g[p, j] + r * f[j]) / lim[j]
+            if v > worst or v != v:
+                worst = v
+    x_sw = 2.0 * a * s1
+    tri = s1 >= 0.5
+    a_in = -a if tri else 0.0
+    for a_s in (a, a_in):  # the first switch: +A before it, 0 (or -A) after
+        worst = max(worst, _switch_share(a_s, m, c, g, f, lim, s_grid, s1, x_sw))
+    a_out = a if tri else 0.0
+    for a_s in (-a, a_out):  # the second: 0 (or +A) before it, -A after
+        worst = max(worst, _switch_share(a_s, m, c, g, f, lim, s_grid, 1.0 - s1, x_sw))
+    return worst

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
-from ttrobot.planning._dynamics_kernel import grid_terms, inverse_dynamics
+from ttrobot.planning._dynamics_kernel import grid_terms, inverse_dynamics, segment_terms
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,13 @@ class ChainModel:
         """Joint torques (N m) for ``qdd`` at ``(q, qd)``, shapes (6,)."""
         f = np.ascontiguousarray
         return inverse_dynamics(f(q, dtype=np.float64), f(qd, dtype=np.float64), f(qdd, dtype=np.float64), *self._args)
+
+    def segment_terms(self, qa: np.ndarray, dq: np.ndarray, s_grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The torque timing's ``(g, m, c)`` (G, 6) along the segment ``qa + s dq`` at ``s_grid`` (G,): gravity
+        ``tau(q, 0, 0)``, ``tau(q, 0, dq) - g`` and ``tau(q, dq, 0) - g`` (:meth:`grid_terms` at numpy's
+        ``qa + s_grid[:, None] * dq``, in one call)."""
+        f = np.ascontiguousarray
+        return segment_terms(f(qa, dtype=np.float64), f(dq, dtype=np.float64), f(s_grid, dtype=np.float64), *self._args)
 
     def grid_terms(self, Q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """(3G, 6): ``tau(q, 0, 0)`` at each row of ``Q`` (G, 6), then ``tau(q, 0, dq)``, then ``tau(q, dq, 0)``."""

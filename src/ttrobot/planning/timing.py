@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ttrobot.planning._timing_kernel import peak_share
+from ttrobot.planning._timing_kernel import leading_good, peak_share
 
 
 class _Segment(NamedTuple):
@@ -170,15 +170,19 @@ def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndar
     b = np.zeros(6) if friction is None else np.asarray(friction, float)
     s_grid = linspace(0.0, 1.0, n_grid)
     terms = model_terms(dynamics)
+    seg_terms = getattr(dynamics, "segment_terms", None)  # a compiled model's: the points and the three terms at once
     segs: list[_Segment] = []
     t = 0.0
     vl, accl, capl = v.tolist(), acc.tolist(), cap.tolist()
     for qa, dq, mag in _moving_segments(P):
         V, A0, A_hi = _along(vl, mag), _along(accl, mag), _along(capl, mag)
-        Q = qa[None, :] + s_grid[:, None] * dq[None, :]
-        T = terms(Q, dq)
-        g = T[:n_grid]
-        m, c = T[n_grid:2 * n_grid] - g, T[2 * n_grid:] - g
+        if seg_terms is not None:
+            g, m, c = seg_terms(qa, dq, s_grid)
+        else:
+            Q = qa[None, :] + s_grid[:, None] * dq[None, :]
+            T = terms(Q, dq)
+            g = T[:n_grid]
+            m, c = T[n_grid:2 * n_grid] - g, T[2 * n_grid:] - g
         f = b * dq
         A = _largest_acceleration(s_grid, m, c, g, f, lim, V, A0, A_hi)
         segs.append(_trapezoid(t, qa, dq, V, A))
@@ -330,10 +334,11 @@ def _largest_acceleration(s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: n
     lo, hi = math.log(A0), math.log(A_hi)
     for n in (40, 16):
         cand = np.exp(linspace(lo, hi, n))
-        ok = peak_share(s_grid, m, c, g, f, lim, V, cand) <= 1.0  # (its arrays C-contiguous floats: the caller's)
-        if not ok[0]:
+        # the last of the leading run of good ones (peak share <= 1), compiled (its arrays C-contiguous floats: the
+        # caller's); -1: the first is over
+        j = leading_good(s_grid, m, c, g, f, lim, V, cand)
+        if j < 0:
             return A0 if n == 40 else math.exp(lo)
-        j = int(np.argmin(ok)) - 1 if not ok.all() else n - 1  # the last of the leading run of good ones
         if j == n - 1:
             return float(cand[-1])
         lo, hi = math.log(cand[j]), math.log(cand[j + 1])
