@@ -348,15 +348,10 @@ class ArmKinematics:
             same_turn: continuous joints (0-based) kept in ``q_ref``'s turn, see :meth:`nearest_copy`.
         Never raises on bad input: a non-finite target gives ``IKUnreachable("bad_input")``.
         """
-        # fresh C-contiguous, writeable copies: the kernel is compiled for one array type (a read-only or strided
-        # input would make numba compile another, seconds inside the control loop)
-        p = np.array(p_target, dtype=float)
-        R = np.array(R_target, dtype=float)
-        qr = np.array(q_ref, dtype=float)
-        if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not (
-            np.isfinite(p).all() and np.isfinite(R).all() and np.isfinite(qr).all()
-        ):
-            return IKUnreachable("bad_input", f"target {p!r} / rotation / q_ref must be finite of shapes (3,), (3,3), (6,)")
+        got = _ik_inputs(p_target, R_target, q_ref)
+        if isinstance(got, IKUnreachable):
+            return got
+        p, R, qr = got
         # ik_all then nearest_copy, compiled (the same numbers: tests/planning/test_kinematics.py)
         Q, code = ik_candidates(p, R, qr, self._shoulder_arr, self.paddle_offset_m, self.upper_arm_m, self.forearm_m,
                                 _WRIST_SINGULAR_COS, self.lower_rad, self.upper_rad, self.continuous,
@@ -384,13 +379,10 @@ class ArmKinematics:
                     same_turn: tuple[int, ...] = ()) -> IKSolution | IKUnreachable:
         """:meth:`ik` with a collision model's check as ``accept`` (``scene``: its ``scene_args``, the threshold and its
         kernel's arrays), in one compiled call (:func:`ttrobot.planning._ik_free_kernel.ik_free`): the same answer."""
-        p = np.array(p_target, dtype=float)
-        R = np.array(R_target, dtype=float)
-        qr = np.array(q_ref, dtype=float)
-        if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not (
-            np.isfinite(p).all() and np.isfinite(R).all() and np.isfinite(qr).all()
-        ):
-            return IKUnreachable("bad_input", f"target {p!r} / rotation / q_ref must be finite of shapes (3,), (3,3), (6,)")
+        got = _ik_inputs(p_target, R_target, q_ref)
+        if isinstance(got, IKUnreachable):
+            return got
+        p, R, qr = got
         q, n_cand, code, e_p, e_r = ik_free(p, R, qr, self._shoulder_arr, self.paddle_offset_m, self.upper_arm_m,
                                             self.forearm_m, _WRIST_SINGULAR_COS, self.lower_rad, self.upper_rad,
                                             self.continuous, self._same_turn_mask(same_turn), *scene)
@@ -408,6 +400,20 @@ class ArmKinematics:
             mask[list(same_turn)] = True
             self._turn_masks[same_turn] = mask
         return mask
+
+
+def _ik_inputs(p_target: np.ndarray, R_target: np.ndarray,
+               q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | IKUnreachable:
+    """The IK's inputs as fresh C-contiguous, writeable float copies (the kernels are compiled for one array type: a
+    read-only or strided input would make numba compile another, seconds inside the control loop), or why not."""
+    p = np.array(p_target, dtype=float)
+    R = np.array(R_target, dtype=float)
+    qr = np.array(q_ref, dtype=float)
+    if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not (
+        np.isfinite(p).all() and np.isfinite(R).all() and np.isfinite(qr).all()
+    ):
+        return IKUnreachable("bad_input", f"target {p!r} / rotation / q_ref must be finite of shapes (3,), (3,3), (6,)")
+    return p, R, qr
 
 
 def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
