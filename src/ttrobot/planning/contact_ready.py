@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -128,6 +128,18 @@ class TooLate:
 ContactReadyOutcome = PlanResult | Unreachable | PlanFailed | TooLate
 
 
+def _compiled(dynamics: InverseDynamicsModel | None, cfg: Config) -> InverseDynamicsModel | None:
+    """``dynamics`` as the compiled model of the same arm when it is an arm's bound ``inverse_dynamics`` (Bullet's
+    body read once: :meth:`ttrobot.planning.dynamics.ChainModel.from_bullet`), else itself."""
+    arm: Any = getattr(dynamics, "__self__", None)
+    if dynamics is None or not all(hasattr(arm, k) for k in ("body", "client", "joint_ids")):
+        return dynamics
+    from ttrobot.planning.dynamics import ChainModel  # noqa: PLC0415
+
+    model = ChainModel.from_bullet(arm.body, arm.client, tuple(arm.joint_ids), cfg.sim.gravity_m_s2)
+    return dynamics if model is None else model
+
+
 class ContactReadyPlanner:
     """IK + OMPL planning + time parameterisation, from the current joints to the pre-strike pose at p_s.
 
@@ -146,6 +158,7 @@ class ContactReadyPlanner:
         self.cfg = cfg
         self.collision = collision or ArmCollisionModel(cfg, pc.collision_margin_m, pc.collision_step_m)
         self.kin: ArmKinematics = self.collision.kin
+        self._scene = self.collision.scene_args
         self.rotations = {h: hand_rotation(cfg, h) for h in Hand}
         """Each hand's pre-strike rotation (world<-paddle)."""
         self.R_pre = self.rotations[Hand.FOREHAND]
@@ -156,8 +169,9 @@ class ContactReadyPlanner:
         self.v_max = cfg.arm.max_velocity_rad_s * pc.velocity_scale
         self.a_max = np.asarray(pc.acceleration_limit_rad_s2, float)
         whole = cfg.launcher.mode == "whole_table"
-        self.dynamics = dynamics if whole and pc.whole_table_torque_share > 0.0 else None
-        """The model the moves are timed with (None: the fixed limits ``a_max``)."""
+        self.dynamics = _compiled(dynamics, cfg) if whole and pc.whole_table_torque_share > 0.0 else None
+        """The model the moves are timed with (None: the fixed limits ``a_max``): the arm's own, compiled when it is
+        Bullet's (:class:`ttrobot.planning.dynamics.ChainModel`, its torques to rounding in one call a segment)."""
         self.tau_limit = cfg.arm.max_torque_n_m * pc.whole_table_torque_share
         self.a_cap = np.asarray(pc.whole_table_acceleration_cap_rad_s2, float)
         self.friction = cfg.arm.damping_n_m_s
@@ -192,8 +206,8 @@ class ContactReadyPlanner:
         """The collision-free IK branch nearest ``q_ref`` for the paddle at ``p_s`` with ``hand``'s pre-strike
         orientation (or the given ``rotation``, world<-paddle, e.g. a face turned for a target)."""
         R = self.rotations[hand] if rotation is None else np.asarray(rotation, float)
-        sol = self.kin.ik(p_s, R, q_ref, accept=self.collision.valid,
-                          same_turn=self.cfg.planning.same_turn_joints)
+        # kin.ik with accept=self.collision.valid, in one compiled call (the same answer)
+        sol = self.kin.ik_in_scene(p_s, R, q_ref, self._scene, same_turn=self.cfg.planning.same_turn_joints)
         if isinstance(sol, IKSolution):
             pc = self.cfg.planning
             if sol.position_error_m > pc.ik_tolerance_m or sol.orientation_error_rad > pc.ik_tolerance_rad:

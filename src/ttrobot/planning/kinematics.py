@@ -23,10 +23,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ttrobot.config import ArmConfig
+from ttrobot.planning._ik_free_kernel import ALL_COLLIDE, ik_free
 from ttrobot.planning._ik_kernel import REASONS, fk_errors, ik_candidates
 
 N_JOINTS = 6
@@ -346,15 +348,10 @@ class ArmKinematics:
             same_turn: continuous joints (0-based) kept in ``q_ref``'s turn, see :meth:`nearest_copy`.
         Never raises on bad input: a non-finite target gives ``IKUnreachable("bad_input")``.
         """
-        # fresh C-contiguous, writeable copies: the kernel is compiled for one array type (a read-only or strided
-        # input would make numba compile another, seconds inside the control loop)
-        p = np.array(p_target, dtype=float)
-        R = np.array(R_target, dtype=float)
-        qr = np.array(q_ref, dtype=float)
-        if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not (
-            np.all(np.isfinite(p)) and np.all(np.isfinite(R)) and np.all(np.isfinite(qr))
-        ):
-            return IKUnreachable("bad_input", f"target {p!r} / rotation / q_ref must be finite of shapes (3,), (3,3), (6,)")
+        got = _ik_inputs(p_target, R_target, q_ref)
+        if isinstance(got, IKUnreachable):
+            return got
+        p, R, qr = got
         # ik_all then nearest_copy, compiled (the same numbers: tests/planning/test_kinematics.py)
         Q, code = ik_candidates(p, R, qr, self._shoulder_arr, self.paddle_offset_m, self.upper_arm_m, self.forearm_m,
                                 _WRIST_SINGULAR_COS, self.lower_rad, self.upper_rad, self.continuous,
@@ -365,14 +362,36 @@ class ArmKinematics:
         n_cand = len(Q)
         if accept is not None:
             mask = np.asarray(accept(Q), dtype=bool)
-            if not np.any(mask):
+            if not mask.any():
                 return IKUnreachable("collision", f"all {n_cand} IK branches for {np.round(p, 3).tolist()} collide")
-            Q = Q[mask]
-        wts = np.ones(6) if weights is None else np.asarray(weights, float)
-        cost = np.sum(wts * (Q - qr) ** 2, axis=1)
-        q = Q[int(np.argmin(cost))]
+            if not mask.all():
+                Q = Q[mask]
+        if len(Q) == 1:
+            q = Q[0]
+        else:  # the weighted squared distance (weights 1: the squares themselves, the same floats)
+            d = Q - qr
+            cost = (d * d if weights is None else np.asarray(weights, float) * d ** 2).sum(axis=1)
+            q = Q[int(cost.argmin())]
         e_p, e_r = fk_errors(q, p, R, self._shoulder_arr, self.upper_arm_m, self.forearm_m, self.paddle_offset_m)
         return IKSolution(q, float(e_p), float(e_r), n_cand)
+
+    def ik_in_scene(self, p_target: np.ndarray, R_target: np.ndarray, q_ref: np.ndarray, scene: tuple[Any, ...], *,
+                    same_turn: tuple[int, ...] = ()) -> IKSolution | IKUnreachable:
+        """:meth:`ik` with a collision model's check as ``accept`` (``scene``: its ``scene_args``, the threshold and its
+        kernel's arrays), in one compiled call (:func:`ttrobot.planning._ik_free_kernel.ik_free`): the same answer."""
+        got = _ik_inputs(p_target, R_target, q_ref)
+        if isinstance(got, IKUnreachable):
+            return got
+        p, R, qr = got
+        q, n_cand, code, e_p, e_r = ik_free(p, R, qr, self._shoulder_arr, self.paddle_offset_m, self.upper_arm_m,
+                                            self.forearm_m, _WRIST_SINGULAR_COS, self.lower_rad, self.upper_rad,
+                                            self.continuous, self._same_turn_mask(same_turn), *scene)
+        if code == ALL_COLLIDE:
+            return IKUnreachable("collision", f"all {n_cand} IK branches for {np.round(p, 3).tolist()} collide")
+        if code != 0:
+            reason = REASONS[code]
+            return IKUnreachable(reason, _reason_text(reason, p))
+        return IKSolution(q, e_p, e_r, n_cand)
 
     def _same_turn_mask(self, same_turn: tuple[int, ...]) -> np.ndarray:
         mask = self._turn_masks.get(same_turn)
@@ -381,6 +400,20 @@ class ArmKinematics:
             mask[list(same_turn)] = True
             self._turn_masks[same_turn] = mask
         return mask
+
+
+def _ik_inputs(p_target: np.ndarray, R_target: np.ndarray,
+               q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | IKUnreachable:
+    """The IK's inputs as fresh C-contiguous, writeable float copies (the kernels are compiled for one array type: a
+    read-only or strided input would make numba compile another, seconds inside the control loop), or why not."""
+    p = np.array(p_target, dtype=float)
+    R = np.array(R_target, dtype=float)
+    qr = np.array(q_ref, dtype=float)
+    if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not (
+        np.isfinite(p).all() and np.isfinite(R).all() and np.isfinite(qr).all()
+    ):
+        return IKUnreachable("bad_input", f"target {p!r} / rotation / q_ref must be finite of shapes (3,), (3,3), (6,)")
+    return p, R, qr
 
 
 def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
