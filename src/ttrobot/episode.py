@@ -513,7 +513,7 @@ def _ball_world(cfg: Config) -> tuple[World, tuple[float, ...]]:
             runner = EpisodeRunner(cfg, arm_world, 0, q_start_rad=park, target_pL_m=None, ball=False)
 
             def bounds(r: EpisodeRunner) -> bool:
-                for a, b in _link_boxes(arm_world):
+                for a, b in arm_world.arm_link_boxes():
                     for i in range(3):
                         lo[i], hi[i] = min(lo[i], a[i]), max(hi[i], b[i])
                 return r.world.t >= _PARKED_HOLD_S
@@ -523,14 +523,6 @@ def _ball_world(cfg: Config) -> tuple[World, tuple[float, ...]]:
         m = cfg.ball.radius_m + PARKED_CLEARANCE_M
         _BALL_WORLDS[key] = (World(cfg, with_arm=False), tuple([x - m for x in lo] + [x + m for x in hi]))
     return _BALL_WORLDS[key]
-
-
-def _link_boxes(world: World) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
-    """The arm's links' bounds (lower, upper corner; m) in ``world`` now, as Bullet's broadphase has them."""
-    import pybullet as pb
-
-    body, c = world.body_ids.arm, world.client
-    return [pb.getAABB(body, link, physicsClientId=c) for link in range(-1, pb.getNumJoints(body, physicsClientId=c))]
 
 
 def _look_ahead_ball_only(cfg: Config, arm_world: World, seed: int, need_truth: bool,
@@ -731,7 +723,7 @@ def _late_start(cfg: Config, world: World, flight: _BallFlight | None, q_ready: 
     assert world.arm is not None
     world.arm.reset(q_ready)
     m = cfg.ball.radius_m + ARM_CLEARANCE_M
-    boxes = np.array([(*a, *b) for a, b in _link_boxes(world)])
+    boxes = np.array([(*a, *b) for a, b in world.arm_link_boxes()])
     lo, hi = boxes[:, :3] - m, boxes[:, 3:] + m
     p = np.array([st.p_m for st in flight.states[:k + 1]])
     near = np.all((p[:, None, :] >= lo[None]) & (p[:, None, :] <= hi[None]), axis=2)

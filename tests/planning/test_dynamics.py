@@ -24,7 +24,7 @@ def whole() -> Iterator[tuple[Config, World]]:
 def _model(c: Config, w: World) -> ChainModel:
     arm = w.arm
     assert arm is not None
-    m = ChainModel.from_bullet(arm.body, arm.client, tuple(arm.joint_ids), c.sim.gravity_m_s2)
+    m = ChainModel.from_arm(arm, c.sim.gravity_m_s2)
     assert m is not None
     return m
 
@@ -63,8 +63,9 @@ def test_a_body_that_is_not_the_chain_keeps_bullets_calls(whole: tuple[Config, W
     arm = w.arm
     assert arm is not None
     ids = tuple(arm.joint_ids)
-    assert ChainModel.from_bullet(arm.body, arm.client, ids[:5], c.sim.gravity_m_s2) is None
-    assert ChainModel.from_bullet(arm.body, arm.client, ids[:5] + (ids[5] + 1,), c.sim.gravity_m_s2) is None
+    assert arm.chain_parameters(ids[:5]) is None
+    assert arm.chain_parameters(ids[:5] + (ids[5] + 1,)) is None
+    assert arm.chain_parameters() is not None
     assert isinstance(ContactReadyPlanner(c, dynamics=arm.inverse_dynamics).dynamics, ChainModel)
     plain = ContactReadyPlanner(c, dynamics=lambda q, qd, qdd: arm.inverse_dynamics(q, qd, qdd)).dynamics
     assert plain is not None and not isinstance(plain, ChainModel)

@@ -130,13 +130,13 @@ ContactReadyOutcome = PlanResult | Unreachable | PlanFailed | TooLate
 
 def _compiled(dynamics: InverseDynamicsModel | None, cfg: Config) -> InverseDynamicsModel | None:
     """``dynamics`` as the compiled model of the same arm when it is an arm's bound ``inverse_dynamics`` (Bullet's
-    body read once: :meth:`ttrobot.planning.dynamics.ChainModel.from_bullet`), else itself."""
+    body read once: :meth:`ttrobot.planning.dynamics.ChainModel.from_arm`), else itself."""
     arm: Any = getattr(dynamics, "__self__", None)
-    if dynamics is None or not all(hasattr(arm, k) for k in ("body", "client", "joint_ids")):
+    if dynamics is None or not hasattr(arm, "chain_parameters"):
         return dynamics
     from ttrobot.planning.dynamics import ChainModel  # noqa: PLC0415
 
-    model = ChainModel.from_bullet(arm.body, arm.client, tuple(arm.joint_ids), cfg.sim.gravity_m_s2)
+    model = ChainModel.from_arm(arm, cfg.sim.gravity_m_s2)
     return dynamics if model is None else model
 
 

@@ -1,9 +1,9 @@
-"""Wraps PyBullet's loaded arm into our own compiled model of it: the arm's rigid-body parameters, read from Bullet.
+"""Our own compiled model of the arm (speed: the torque timing's many calls), of the rigid-body parameters Bullet loaded.
 
 The torque timing (:func:`ttrobot.planning.timing.time_parameterize_torque`) asks the arm's model of itself for three
 terms at each of 11 points of every segment it times: 33 calls of ``pybullet.calculateInverseDynamics`` (~0.13 ms of a
 late plan in play). :class:`ChainModel` holds the parameters Bullet loaded for the arm (masses, centres of mass, the
-principal inertias Bullet computed, the joints' frames and axes: ``getDynamicsInfo`` / ``getJointInfo``) and answers
+principal inertias Bullet computed, the joints' frames and axes: read by ``ArmHandle.chain_parameters``) and answers
 the same ``(q, qd, qdd) -> tau`` with the compiled recursive Newton-Euler pass of
 :mod:`ttrobot.planning._dynamics_kernel`, the grid's 33 in one call. Bullet's torques to rounding (~1e-15 relative,
 ``tests/planning/test_dynamics.py``): the robot's same model of itself, not another one.
@@ -12,9 +12,9 @@ the same ``(q, qd, qdd) -> tau`` with the compiled recursive Newton-Euler pass o
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import pybullet as pb
 
 from ttrobot.planning._dynamics_kernel import grid_terms, inverse_dynamics, segment_terms
 
@@ -35,46 +35,14 @@ class ChainModel:
     base_acc: np.ndarray
 
     @classmethod
-    def from_bullet(cls, body: int, client: int, joint_ids: tuple[int, ...], gravity_m_s2: float) -> ChainModel | None:
-        """The model of Bullet's fixed-base ``body`` whose ``joint_ids`` (revolute, in the torques' order) are the
-        moving joints; every other joint must be fixed. None when the body is not such a chain (a joint of another type,
-        an inertial frame turned from its link's): then Bullet's own calls stay the model."""
-        nb = pb.getNumJoints(body, physicsClientId=client)
-        parent = np.full(nb, -1, dtype=np.int64)
-        dof = np.full(nb, -1, dtype=np.int64)
-        axis, offset, com, inertia = (np.zeros((nb, 3)) for _ in range(4))
-        rot = np.zeros((nb, 3, 3))
-        mass = np.zeros(nb)
-        ipos: list[np.ndarray] = []
-        for k in range(nb):
-            ji = pb.getJointInfo(body, k, physicsClientId=client)
-            di = pb.getDynamicsInfo(body, k, physicsClientId=client)
-            kind, p = int(ji[2]), int(ji[16])
-            if kind not in (pb.JOINT_REVOLUTE, pb.JOINT_FIXED) or p >= k:
-                return None
-            if kind == pb.JOINT_REVOLUTE:
-                if k not in joint_ids:
-                    return None
-                dof[k] = joint_ids.index(k)
-                a = np.asarray(ji[13], float)
-                axis[k] = a / np.linalg.norm(a)
-            elif k in joint_ids:
-                return None
-            if np.max(np.abs(np.asarray(di[4], float) - (0.0, 0.0, 0.0, 1.0))) > 0.0:
-                return None  # an inertial frame turned from its link's (not the arm's URDF)
-            parent[k] = p
-            rot[k] = np.asarray(pb.getMatrixFromQuaternion(ji[15]), float).reshape(3, 3)
-            mass[k] = float(di[0])
-            inertia[k] = np.asarray(di[2], float)
-            ipos.append(np.asarray(di[3], float))
-            com[k] = ipos[-1]
-            # Bullet gives the joint's frame from the parent's centre of mass: from its link frame, + the parent's
-            # centre of mass (the base's for the first; a fixed base's offset never matters)
-            base_com = np.asarray(pb.getDynamicsInfo(body, -1, physicsClientId=client)[3], float)
-            offset[k] = np.asarray(ji[14], float) + (ipos[p] if p >= 0 else base_com)
-        if sorted(int(d) for d in dof if d >= 0) != list(range(len(joint_ids))):
+    def from_arm(cls, arm: Any, gravity_m_s2: float) -> ChainModel | None:
+        """The model of an arm handle's body (``ArmHandle.chain_parameters``: what Bullet loaded for it, read in
+        :mod:`ttrobot.sim`, the one room that talks to PyBullet); None when the body is not a fixed-base chain of revolute
+        and fixed joints (then Bullet's own calls stay the model)."""
+        prm = arm.chain_parameters()
+        if prm is None:
             return None
-        return cls(parent, dof, axis, rot, offset, mass, com, inertia, np.array([0.0, 0.0, float(gravity_m_s2)]))
+        return cls(**prm, base_acc=np.array([0.0, 0.0, float(gravity_m_s2)]))
 
     @property
     def _args(self) -> tuple[np.ndarray, ...]:

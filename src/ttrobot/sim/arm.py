@@ -212,10 +212,52 @@ class ArmHandle:
                                           np.asarray(qdd, float).tolist(), physicsClientId=self._c)
         return np.array(tau)
 
-    @property
-    def client(self) -> int:
-        """The PyBullet client the arm lives in (for a model of it read from Bullet: ``planning.dynamics``)."""
-        return self._c
+    def chain_parameters(self, joint_ids: tuple[int, ...] | None = None) -> dict[str, np.ndarray] | None:
+        """The rigid-body parameters Bullet loaded for the arm, for a model of it (``planning.dynamics.ChainModel``):
+        each link's parent, moving joint's index in the torques' order (-1: fixed), unit axis, joint frame's rotation and
+        offset (from the parent's centre of mass, as Bullet gives it), mass, centre of mass and principal inertia. None
+        when the body is not a fixed-base chain of revolute and fixed joints whose moving ones are the arm's six, each
+        inertial frame along its link's (then Bullet's own calls stay the model). ``joint_ids``: other moving joints
+        than the arm's (a test's)."""
+        body, c = self.body, self._c
+        ids = tuple(self.joint_ids) if joint_ids is None else tuple(joint_ids)
+        nb = pb.getNumJoints(body, physicsClientId=c)
+        parent = np.full(nb, -1, dtype=np.int64)
+        dof = np.full(nb, -1, dtype=np.int64)
+        axis, offset, com, inertia = (np.zeros((nb, 3)) for _ in range(4))
+        rot = np.zeros((nb, 3, 3))
+        mass = np.zeros(nb)
+        ipos: list[np.ndarray] = []
+        base_com = np.asarray(pb.getDynamicsInfo(body, -1, physicsClientId=c)[3], float)
+        for k in range(nb):
+            ji = pb.getJointInfo(body, k, physicsClientId=c)
+            di = pb.getDynamicsInfo(body, k, physicsClientId=c)
+            kind, p = int(ji[2]), int(ji[16])
+            if kind not in (pb.JOINT_REVOLUTE, pb.JOINT_FIXED) or p >= k:
+                return None
+            if kind == pb.JOINT_REVOLUTE:
+                if k not in ids:
+                    return None
+                dof[k] = ids.index(k)
+                a = np.asarray(ji[13], float)
+                axis[k] = a / np.linalg.norm(a)
+            elif k in ids:
+                return None
+            if np.max(np.abs(np.asarray(di[4], float) - (0.0, 0.0, 0.0, 1.0))) > 0.0:
+                return None  # an inertial frame turned from its link's (not the arm's URDF)
+            parent[k] = p
+            rot[k] = np.asarray(pb.getMatrixFromQuaternion(ji[15]), float).reshape(3, 3)
+            mass[k] = float(di[0])
+            inertia[k] = np.asarray(di[2], float)
+            ipos.append(np.asarray(di[3], float))
+            com[k] = ipos[-1]
+            # Bullet gives the joint's frame from the parent's centre of mass: from its link frame, + the parent's
+            # centre of mass (the base's for the first; a fixed base's offset never matters)
+            offset[k] = np.asarray(ji[14], float) + (ipos[p] if p >= 0 else base_com)
+        if sorted(int(d) for d in dof if d >= 0) != list(range(len(ids))):
+            return None
+        return {"parent": parent, "dof": dof, "axis": axis, "rot": rot, "offset": offset, "mass": mass, "com": com,
+                "inertia": inertia}
 
     def inverse_dynamics_rows(self, Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray) -> np.ndarray:
         """:meth:`inverse_dynamics` of each row of ``Q``, ``QD``, ``QDD`` (K, 6): (K, 6), the same floats (one Bullet call

@@ -256,6 +256,11 @@ class World:
         self._prev = None
         self._read_ball()
 
+    def arm_link_boxes(self) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+        """The arm's links' bounds (lower, upper corner; m) now, as Bullet's broadphase has them (base first)."""
+        body, c = self.body_ids.arm, self.client
+        return [pb.getAABB(body, link, physicsClientId=c) for link in range(-1, pb.getNumJoints(body, physicsClientId=c))]
+
     def ball_state(self) -> BallState:
         """The ball's state now as Bullet keeps it, with the clock (for :meth:`place_ball`; the data harness's late start)."""
         pos, orn, vel, ang = self._raw
