@@ -383,3 +383,44 @@ def test_the_decisions_record_times_every_plan_and_every_face_drawn(cfg: Config,
     assert n == cr.calls == 3  # the first hand's two faces and its base pose (all unreachable: no other hand)
     assert (tm["ik"], tm["ompl"], tm["timing"]) == pytest.approx((1.0 * n, 2.0 * n, 4.0 * n))
     assert tm["aim_search"] == pytest.approx(1e3 * (1 + 3))  # the search, two faces and the draw that found none
+
+
+class _FlagsAim:
+    """An aim planner that records, per call, whether each array it was handed is writeable (numba compiles a kernel
+    once per array type, and read-only is another type)."""
+
+    aims_orientation = True
+    uses_ball_at_plane = False
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, tuple[bool | None, ...]]] = []
+
+    def _note(self, name: str, *arrays: object) -> None:
+        self.calls.append((name, tuple(getattr(getattr(a, "flags", None), "writeable", None) for a in arrays)))
+
+    def aims(self, v0, p_s, p_L, k=4, hand=None, **kw):  # noqa: ANN001, ANN003, ANN201
+        from ttrobot.strike.aim import Aim
+
+        self._note("aims", v0, p_s, kw.get("p0_m"))
+        yield Aim(0.0, 0.0, np.zeros(3), np.asarray(p_L, float))
+
+    def try_plan(self, v0, p_s, p_L, offset=None, hand=None, **kw):  # noqa: ANN001, ANN003, ANN201
+        self._note("try_plan", v0, p_s, kw.get("p0_m"))
+        return np.zeros(3)
+
+
+@pytest.mark.parametrize("launcher", ["ranges", "whole_table"])
+def test_warm_up_hands_the_aim_planner_the_estimators_own_arrays(cfg: Config, launcher: str) -> None:
+    """The warm-up runs the aim planner on the tracking estimator's own estimate (its vectors read-only views, as in
+    play), so that the first decision of a process compiles no kernel for that array type (measured: its aim search
+    ~10 ms where the next ones take ~1), as well as on fresh writeable arrays."""
+    from ttrobot.config import with_launcher
+    from ttrobot.estimation.ekf import SpinEKF
+
+    c = with_launcher(cfg, launcher)
+    sp = _FlagsAim()
+    agent = Agent(c, SpinEKF(c), ContactReadyPlanner(c), sp, lambda *a: np.zeros(6))
+    agent.warm_up()
+    assert ("aims", (False, False, False)) in sp.calls  # the estimate's read-only v0, p_s and first sample
+    assert ("try_plan", (False, False, False)) in sp.calls  # stage C's held-orientation search on them too
+    assert ("aims", (True, True, None)) in sp.calls  # and the nominal writeable ball (no first sample)

@@ -289,17 +289,27 @@ class Agent:
                 if time_path is not None:  # the fastest timing: the torque timing's kernel too (the whole table's)
                     time_path(plan.path_rad)
         # the estimator on a nominal flight's first samples (its filter's kernels): a new throw's samples start it
-        # afresh, so nothing of this is left for the first episode
+        # afresh, so nothing of this is left for the first episode. The flight (6 m/s toward the robot, v_z for a
+        # parabola through p) gives an estimate in the window, whose vectors are the types play hands the aim planner
+        # and the blade's point (read-only views of one buffer: numba specialises its kernels by that flag, ~6-14 ms of
+        # CPU in the first decision of a process whose warm-up flew writeable arrays only)
         dt, g = 1.0 / self.cfg.camera.rate_hz, np.array([0.0, 0.0, -self.cfg.sim.gravity_m_s2])
-        p0, v_in = np.array([self.cfg.table.length_m, p[1], 0.4]), np.array([-6.0, 0.0, 1.0])
-        self.estimator.estimate([Sample(k * dt, p0 + v_in * k * dt + 0.5 * g * (k * dt) ** 2) for k in range(12)])
+        t_plane = (self.cfg.table.length_m - p[0]) / 6.0
+        p0 = np.array([self.cfg.table.length_m, p[1], 0.4])
+        v_in = np.array([-6.0, 0.0, (p[2] - p0[2] - 0.5 * g[2] * t_plane ** 2) / t_plane])
+        est = self.estimator.estimate([Sample(k * dt, p0 + v_in * k * dt + 0.5 * g * (k * dt) ** 2) for k in range(12)])
         # the flight model's compiled flight (a non-linear force law's: the re-aim checks and the blade's point fly it)
         self._flight_model().fly(p0, v_in)
         if self.aimer is not None:
-            aims = self.aimer.aims(v0, p, target)
-            if not isinstance(aims, Refusal):
-                next(iter(aims), None)
-            self.aimer.try_plan(v0, p, target, offset=(0.0, 0.0))
+            for e in ((None, est) if getattr(est, "ok", False) else (None,)):  # writeable arrays, then the estimate's
+                kw = {} if e is None else self._strike_kw(cast(Any, e))
+                v0_, p_ = (v0, p) if e is None else (e.v0_m_s, e.p_s_m)
+                if e is not None:
+                    self._blade(e, None, Hand.FOREHAND)
+                aims = self.aimer.aims(v0_, p_, target, **kw)
+                if not isinstance(aims, Refusal):
+                    next(iter(aims), None)
+                self.aimer.try_plan(v0_, p_, target, offset=(0.0, 0.0), **kw)
         self.strike_planner.try_plan(v0, p, target)
 
     # ------------------------------------------------------------------ episode interface
