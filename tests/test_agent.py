@@ -81,6 +81,9 @@ def test_stages_run_in_the_papers_order_and_the_ball_is_met(cfg: Config, world: 
     assert starts["B"] == pytest.approx(starts["A"] + cfg.agent.decision_budget_s, abs=1.5 / cfg.sim.physics_hz)
     assert res.intercepted
     assert res.limit_violations == 0 and res.collisions == []
+    # stage C's CPU time beside its wall time, and counted in the decision's CPU total
+    tm = res.agent["timings_ms"]
+    assert 0.0 <= tm["strike_velocity_cpu"] <= tm["decision_total_cpu"]
     # after the return the arm is back at the ready pose (within 2 cm of joint angle: it is still settling)
     assert np.abs(world.arm.state().q_rad - np.asarray(cfg.agent.ready_q_rad)).max() < 0.02
 

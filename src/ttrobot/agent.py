@@ -1017,8 +1017,11 @@ class Agent:
             omega = self.strike_planner.try_plan(est.v0_m_s, est.p_s_m, self.target, hand=self._hand, **self._strike_kw(est))
         w1 = time.perf_counter()
         tm["strike_velocity"] = 1e3 * (w1 - w0)
+        # its thread's CPU time too: the wall time above also counts waiting for a core on a shared machine (measured
+        # under a load of ~3 on 2 cores: a p99 of 5.6 ms wall where the CPU's was under 1)
+        tm["strike_velocity_cpu"] = 1e3 * (time.thread_time() - c0)
         tm["decision_total"] = tm.get("decision_total", 0.0) + tm["strike_velocity"]
-        tm["decision_total_cpu"] = tm.get("decision_total_cpu", 0.0) + 1e3 * (time.thread_time() - c0)
+        tm["decision_total_cpu"] = tm.get("decision_total_cpu", 0.0) + tm["strike_velocity_cpu"]
         self._rec["charged_ms"]["C"] = 1e3 * budget
         if (w1 - w0) > budget:
             self._rec["over_budget"] = True
