@@ -301,11 +301,12 @@ class Agent:
         # the flight model's compiled flight (a non-linear force law's: the re-aim checks and the blade's point fly it)
         self._flight_model().fly(p0, v_in)
         if self.aimer is not None:
-            for e in ((None, est) if getattr(est, "ok", False) else (None,)):  # writeable arrays, then the estimate's
-                kw = {} if e is None else self._strike_kw(cast(Any, e))
-                v0_, p_ = (v0, p) if e is None else (e.v0_m_s, e.p_s_m)
-                if e is not None:
-                    self._blade(e, None, Hand.FOREHAND)
+            balls: list[tuple[Any, Any, dict[str, Any]]] = [(v0, p, {})]  # writeable arrays, then the estimate's
+            if est.ok:
+                e = cast("Estimate", est)
+                self._blade(e, None, Hand.FOREHAND)
+                balls.append((e.v0_m_s, e.p_s_m, self._strike_kw(e)))
+            for v0_, p_, kw in balls:
                 aims = self.aimer.aims(v0_, p_, target, **kw)
                 if not isinstance(aims, Refusal):
                     next(iter(aims), None)
