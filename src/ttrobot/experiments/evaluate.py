@@ -259,8 +259,8 @@ def summarise(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
         corr_cpu.extend(a.get("correction_cpu_ms", []))
         n_corr.append(int(a.get("corrections", 0)))
     timing_extra = {"correction": _pct(corr_ms), "correction_cpu": _pct(corr_cpu),
-                    "aim_search": _pct([e["agent"]["timings_ms"]["aim_search"] for e in episodes
-                                        if e["agent"]["timings_ms"].get("aim_search") is not None])}
+                    **{k: _pct([e["agent"]["timings_ms"][k] for e in episodes if e["agent"]["timings_ms"].get(k) is not None])
+                       for k in ("aim_search", "strike_velocity_cpu")}}
     return {
         "throws": n,
         "hitting_point_error_m": {
