@@ -389,6 +389,8 @@ class PlanningConfig:
     ik_tolerance_m: float = num(0.0, 0.1, lo_open=True, doc="an IK answer further than this from p_s is refused")
     ik_tolerance_rad: float = num(0.0, 1.0, lo_open=True, doc="an IK answer turned further than this from theta_d is refused")
     backhand_below_y_m: float = num(-10.0, 10.0, doc="a striking point left of this y gets the backhand first (planning/hands.py)")
+    whole_table_backhand_below_y_m: float = num(-10.0, 10.0, doc="whole-table launcher: backhand_below_y_m's place (planning/"
+                                                "hands.py); backhand_below_y_m's value: the same choice")
     whole_table_torque_share: float = num(0.0, 1.0, doc="whole-table launcher: moves are timed to ask at most this share of each "
                                           "motor's peak torque of the arm's model (0: the fixed acceleration limits)")
 

@@ -52,3 +52,30 @@ def test_plan_says_which_hand(cfg: Config) -> None:
     right = crp.plan(q, np.array([0.4, 1.0, 0.3]), 1.0)
     assert isinstance(left, PlanResult) and left.hand is Hand.BACKHAND
     assert isinstance(right, PlanResult) and right.hand is Hand.FOREHAND
+
+
+def test_whole_table_takes_the_backhand_where_the_forehand_is_near_its_reach(cfg: Config) -> None:
+    """Under the whole-table launcher a striking point between ``backhand_below_y_m`` and
+    ``whole_table_backhand_below_y_m`` gets the backhand first (a forehand's aimed face there is often out of reach);
+    the narrow launcher keeps the paper's choice; the backhand's pre-strike pose reaches across that band."""
+    import dataclasses  # noqa: PLC0415
+
+    from ttrobot.config import with_launcher  # noqa: PLC0415
+
+    whole, narrow = with_launcher(cfg, "whole_table"), with_launcher(cfg, "ranges")
+    lo, hi = cfg.planning.backhand_below_y_m, cfg.planning.whole_table_backhand_below_y_m
+    assert lo < hi
+    y_mid = 0.5 * (lo + hi)
+    assert hand_order(whole, np.array([0.4, y_mid, 0.3])) == (Hand.BACKHAND, Hand.FOREHAND)
+    assert hand_order(narrow, np.array([0.4, y_mid, 0.3])) == (Hand.FOREHAND, Hand.BACKHAND)
+    for c in (whole, narrow):
+        assert hand_order(c, np.array([0.4, hi + 0.01, 0.3]))[0] is Hand.FOREHAND
+        assert hand_order(c, np.array([0.4, lo - 0.01, 0.3]))[0] is Hand.BACKHAND
+    # the key set to backhand_below_y_m: the narrow launcher's choice under the whole table too
+    same = dataclasses.replace(whole, planning=dataclasses.replace(whole.planning, whole_table_backhand_below_y_m=lo))
+    assert hand_order(same, np.array([0.4, y_mid, 0.3]))[0] is Hand.FOREHAND
+    crp = ContactReadyPlanner(whole)
+    sw, q_ref = whole.strike_window, np.asarray(whole.agent.ready_q_rad)
+    for y in np.linspace(lo, hi, 4):
+        for z in (sw.z_min_m, 0.5 * (sw.z_min_m + sw.z_max_m), sw.z_max_m):
+            assert isinstance(crp.ik(np.array([sw.plane_x_m, y, z]), q_ref, hand=Hand.BACKHAND), IKSolution), (y, z)

@@ -11,8 +11,9 @@ Where the world is mirror-symmetric too (the paper's: the base stands at the tab
 the ball spins not), a backhand strike sends the ball to the mirror of where that forehand strike
 sends it; :func:`mirror_strike` maps one to the other, so one strike model serves both hands.
 
-The choice (stage A): the forehand for a striking point at y >= ``[planning] backhand_below_y_m``,
-the backhand below it; when the chosen hand has no collision-free IK branch, the other is tried.
+The choice (stage A): the forehand for a striking point at y >= ``[planning] backhand_below_y_m``
+(``whole_table_backhand_below_y_m`` under the whole-table launcher), the backhand below it; when the chosen
+hand has no collision-free IK branch, the other is tried.
 """
 
 from __future__ import annotations
@@ -55,9 +56,17 @@ def hand_rotation(cfg: Config, hand: Hand) -> np.ndarray:
     return pre_strike_rotation(_MIRROR @ n, _MIRROR @ h)
 
 
+def backhand_below_y_m(cfg: Config) -> float:
+    """The y (m) below which a striking point gets the backhand first: ``[planning] backhand_below_y_m``, under the
+    whole-table launcher ``whole_table_backhand_below_y_m`` (there a forehand's aimed face near its reach is often
+    unreachable, the backhand's not)."""
+    pc = cfg.planning
+    return pc.whole_table_backhand_below_y_m if cfg.launcher.mode == "whole_table" else pc.backhand_below_y_m
+
+
 def hand_order(cfg: Config, p_s_m: np.ndarray) -> tuple[Hand, Hand]:
     """The hand to try first for a striking point at ``p_s_m``, then the other."""
-    if float(p_s_m[1]) >= cfg.planning.backhand_below_y_m:
+    if float(p_s_m[1]) >= backhand_below_y_m(cfg):
         return Hand.FOREHAND, Hand.BACKHAND
     return Hand.BACKHAND, Hand.FOREHAND
 
