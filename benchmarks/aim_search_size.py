@@ -8,9 +8,10 @@ other line as it is) and runs ``ttrobot evaluate --config OUT/aim_N.toml --model
 --seed S --json OUT/aim_N_seedS[_LAUNCHER].json``, one run after another (never two at once: the CPU figures are
 the machine's), then prints one table row per run: intercepted, returned (with its binomial standard error),
 landing error median / p90, within 20 cm, ``decision_total_cpu`` p50 / p99, the aim search's p50, collisions and
-limit violations. A run whose JSON is already there is not run again (``--table-only`` runs nothing); each JSON
-gets the load average before and after its run (``sweep_load``). The search scores N Latin-hypercube actions, then
-refines twice with max(16, N // 4) perturbations each (``AimPlanner.__init__``); each N's point set is its own draw.
+limit violations, what the balls not returned did, and the load average before and after the run (``sweep_load``
+in its JSON). A run whose JSON is already there is not run again (``--table-only`` runs nothing). The search scores
+N Latin-hypercube actions, then refines twice with max(16, N // 4) perturbations each (``AimPlanner.__init__``);
+each N's point set is its own draw.
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ def row(n: int, seed: int, d: dict[str, Any]) -> str:
     return (f"| {n} | {seed} | {d['intercepted']} / {p} | {k} ({100 * d['return_rate']:.1f} ± {100 * se:.1f}%) | "
             f"{100 * le['median']:.1f} / {100 * le['p90']:.1f} cm | {100 * le['within_20cm']:.1f}% | "
             f"{cpu['p50']:.2f} / {cpu['p99']:.2f} | {aim['p50']:.2f} | {d['collisions']} / {d['limit_violations']} | "
+            f"{', '.join(f'{k} {v}' for k, v in d.get('failures', {}).items())} | "
             f"{load.get('before', float('nan')):.1f}-{load.get('after', float('nan')):.1f} |")
 
 
@@ -99,8 +101,8 @@ def main() -> int:
             if js.is_file():
                 rows.append(row(n, seed, json.loads(js.read_text())))
     print("| aim_candidates | seed | intercepted | returned (± s.e.) | landing error median / p90 | within 20 cm | "
-          "decision_total_cpu p50 / p99 ms | aim_search p50 ms | collisions / limit violations | load |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "decision_total_cpu p50 / p99 ms | aim_search p50 ms | collisions / limit violations | not returned | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
     return 0
 
