@@ -11,7 +11,8 @@ landing error median / p90, within 20 cm, ``decision_total_cpu`` p50 / p99, the 
 limit violations, what the balls not returned did, and the load average before and after the run (``sweep_load``
 in its JSON). A run whose JSON is already there is not run again (``--table-only`` runs nothing). The search scores
 N Latin-hypercube actions, then refines twice with max(16, N // 4) perturbations each (``AimPlanner.__init__``);
-each N's point set is its own draw.
+each N's point set is its own draw. Each run keeps its episodes (``--episodes-out``, the JSONL beside the JSON): a
+second table compares every value with the largest ball by ball (the same seed throws the same balls).
 """
 
 from __future__ import annotations
@@ -56,7 +57,8 @@ def run_name(n: int, seed: int, launcher: str | None) -> str:
 def run(cfg: Path, js: Path, args: argparse.Namespace, seed: int) -> None:
     """One ``ttrobot evaluate`` in a fresh process (this tree's source first), its JSON stamped with the load."""
     argv = [sys.executable, "-m", "ttrobot.cli", "evaluate", "--config", str(cfg), "--models", str(args.models),
-            "--throws", str(args.throws), "--workers", "1", "--seed", str(seed), "--json", str(js)]
+            "--throws", str(args.throws), "--workers", "1", "--seed", str(seed), "--json", str(js),
+            "--episodes-out", str(js.with_suffix(".jsonl"))]
     if args.launcher:
         argv += ["--launcher", args.launcher]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
@@ -78,6 +80,30 @@ def row(n: int, seed: int, d: dict[str, Any]) -> str:
             f"{cpu['p50']:.2f} / {cpu['p99']:.2f} | {aim['p50']:.2f} | {d['collisions']} / {d['limit_violations']} | "
             f"{', '.join(f'{k} {v}' for k, v in d.get('failures', {}).items())} | "
             f"{load.get('before', float('nan')):.1f}-{load.get('after', float('nan')):.1f} |")
+
+
+def episodes(js: Path) -> list[dict[str, Any]] | None:
+    """The run's episode records (its ``--episodes-out`` file beside the JSON), or None when there is none."""
+    p = js.with_suffix(".jsonl")
+    if not p.is_file():
+        return None
+    with p.open() as f:
+        return [json.loads(line) for line in f][1:]
+
+
+def paired(n: int, ref: int, seed: int, a: list[dict[str, Any]], b: list[dict[str, Any]]) -> str:
+    """Value ``n``'s episodes against the reference's on the same balls (throw i of one seed is the same ball): the
+    returns one made and the other did not, and the per-ball landing error's difference (both returned), mean ± s.e."""
+    if [e.get("playable", True) for e in a] != [e.get("playable", True) for e in b]:
+        raise SystemExit(f"aim_{n} and aim_{ref} (seed {seed}) did not play the same balls")
+    only_a = sum(1 for x, y in zip(a, b) if x["returned"] and not y["returned"])
+    only_b = sum(1 for x, y in zip(a, b) if y["returned"] and not x["returned"])
+    d = [x["landing_error_m"] - y["landing_error_m"] for x, y in zip(a, b)
+         if x["landing_error_m"] is not None and y["landing_error_m"] is not None]
+    mean, se = sum(d) / len(d), math.sqrt(sum((v - sum(d) / len(d)) ** 2 for v in d) / (len(d) - 1) / len(d))
+    worse = sum(1 for v in d if v > 0.05)
+    better = sum(1 for v in d if v < -0.05)
+    return (f"| {n} | {seed} | {only_a} / {only_b} | {100 * mean:+.2f} ± {100 * se:.2f} cm | {worse} / {better} of {len(d)} |")
 
 
 def main() -> int:
@@ -104,6 +130,20 @@ def main() -> int:
           "decision_total_cpu p50 / p99 ms | aim_search p50 ms | collisions / limit violations | not returned | load |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
+    ref = max(args.values)
+    pairs = []
+    for seed in args.seeds:
+        b = episodes(args.out / f"{run_name(ref, seed, args.launcher)}.json")
+        for n in args.values:
+            a = episodes(args.out / f"{run_name(n, seed, args.launcher)}.json")
+            if n != ref and a is not None and b is not None:
+                pairs.append(paired(n, ref, seed, a, b))
+    if pairs:
+        print(f"\npaired against aim_candidates = {ref}, ball by ball:")
+        print(f"| aim_candidates | seed | returned only by it / only by {ref} | landing error minus {ref}'s (both returned) | "
+              "> 5 cm worse / better |")
+        print("|---|---|---|---|---|")
+        print("\n".join(pairs))
     return 0
 
 
