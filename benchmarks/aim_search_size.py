@@ -1,7 +1,7 @@
 """Our own sweep of the aim search's size (``[strike] aim_candidates``): the decision's CPU against how well the robot plays.
 
     python benchmarks/aim_search_size.py --out results/aimrows [--values 64 96 128 192 256] [--seeds 8088 6161]
-                                         [--throws 1000] [--models models] [--launcher ranges] [--table-only]
+                                         [--throws 1000] [--models models] [--launcher ranges] [--reference N] [--table-only]
 
 For each value it writes ``OUT/aim_N.toml`` (the packaged ``configs/paper.toml`` with that one key changed, every
 other line as it is) and runs ``ttrobot evaluate --config OUT/aim_N.toml --models MODELS --throws T --workers 1
@@ -12,7 +12,7 @@ limit violations, what the balls not returned did, and the load average before a
 in its JSON). A run whose JSON is already there is not run again (``--table-only`` runs nothing). The search scores
 N Latin-hypercube actions, then refines twice with max(16, N // 4) perturbations each (``AimPlanner.__init__``);
 each N's point set is its own draw. Each run keeps its episodes (``--episodes-out``, the JSONL beside the JSON): a
-second table compares every value with the largest ball by ball (the same seed throws the same balls).
+second table compares every value with the largest (``--reference``) ball by ball (the same seed throws the same balls).
 """
 
 from __future__ import annotations
@@ -114,6 +114,7 @@ def main() -> int:
     ap.add_argument("--throws", type=int, default=1000)
     ap.add_argument("--models", type=Path, default=Path("models"))
     ap.add_argument("--launcher", default=None, help="evaluate's --launcher (default: the config's, the whole table)")
+    ap.add_argument("--reference", type=int, default=None, help="the value the others are paired against (default: the largest)")
     ap.add_argument("--table-only", action="store_true", help="print the table of the JSONs already there; run nothing")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -130,7 +131,7 @@ def main() -> int:
           "decision_total_cpu p50 / p99 ms | aim_search p50 ms | collisions / limit violations | not returned | load |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
-    ref = max(args.values)
+    ref = max(args.values) if args.reference is None else args.reference
     pairs = []
     for seed in args.seeds:
         b = episodes(args.out / f"{run_name(ref, seed, args.launcher)}.json")
