@@ -58,8 +58,10 @@ class ContactReady(Protocol):
     rotations: dict[Hand, np.ndarray]
     """Each hand's pre-strike rotation (world<-paddle), which an aimed orientation turns."""
 
-    def ik_hand(self, p_s: np.ndarray, q_ref: np.ndarray) -> tuple[IKSolution | IKUnreachable, Hand]:
-        """Stage A's hand for p_s (the first with a collision-free IK branch) and that branch, or the first's refusal."""
+    def ik_hand(self, p_s: np.ndarray, q_ref: np.ndarray, *,
+                below_y_m: float | None = None) -> tuple[IKSolution | IKUnreachable, Hand]:
+        """Stage A's hand for p_s (the first with a collision-free IK branch) and that branch, or the first's refusal
+        (``below_y_m``: another split of the hands than stage A's)."""
         ...
 
     def ik(self, p_s: np.ndarray, q_ref: np.ndarray, *, hand: Hand = Hand.FOREHAND,

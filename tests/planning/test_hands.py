@@ -79,3 +79,21 @@ def test_whole_table_takes_the_backhand_where_the_forehand_is_near_its_reach(cfg
     for y in np.linspace(lo, hi, 4):
         for z in (sw.z_min_m, 0.5 * (sw.z_min_m + sw.z_max_m), sw.z_max_m):
             assert isinstance(crp.ik(np.array([sw.plane_x_m, y, z]), q_ref, hand=Hand.BACKHAND), IKSolution), (y, z)
+
+
+def test_the_strike_data_keep_the_narrow_split_of_the_hands(cfg: Config) -> None:
+    """The strike data's random striker takes its hand by ``backhand_below_y_m`` under both launchers (the forehand's
+    strikes near its reach keep the one landing model's aim there), while stage A's play under the whole table takes
+    the backhand in the band up to ``whole_table_backhand_below_y_m``."""
+    from ttrobot.config import with_launcher  # noqa: PLC0415
+    from ttrobot.strike.striker import contact_ready_q  # noqa: PLC0415
+
+    whole = with_launcher(cfg, "whole_table")
+    lo, hi = cfg.planning.backhand_below_y_m, cfg.planning.whole_table_backhand_below_y_m
+    crp = ContactReadyPlanner(whole)
+    sw, q_ref = whole.strike_window, np.asarray(whole.agent.ready_q_rad)
+    p = np.array([sw.plane_x_m, 0.5 * (lo + hi), 0.5 * (sw.z_min_m + sw.z_max_m)])
+    assert crp.ik_hand(p, q_ref)[1] is Hand.BACKHAND  # the play's
+    q, hand = contact_ready_q(whole, crp, p)
+    assert hand is Hand.FOREHAND and q is not None  # the data's
+    assert contact_ready_q(whole, crp, np.array([p[0], lo - 0.02, p[2]]))[1] is Hand.BACKHAND

@@ -214,10 +214,12 @@ class ContactReadyPlanner:
                 return IKUnreachable("ik_residual", f"IK residual {sol.position_error_m:.2e} m / {sol.orientation_error_rad:.2e} rad")
         return sol
 
-    def ik_hand(self, p_s: np.ndarray, q_ref: np.ndarray) -> tuple[IKSolution | IKUnreachable, Hand]:
+    def ik_hand(self, p_s: np.ndarray, q_ref: np.ndarray, *,
+                below_y_m: float | None = None) -> tuple[IKSolution | IKUnreachable, Hand]:
         """Stage A's choice of hand (:func:`ttrobot.planning.hands.hand_order`): the first hand with a
-        collision-free IK branch, and that branch; the first hand's refusal when neither has one."""
-        first, second = hand_order(self.cfg, np.asarray(p_s, float))
+        collision-free IK branch, and that branch; the first hand's refusal when neither has one. ``below_y_m``: another
+        split of the hands than stage A's (the strike data's)."""
+        first, second = hand_order(self.cfg, np.asarray(p_s, float), below_y_m)
         sol = self.ik(p_s, q_ref, hand=first)
         if isinstance(sol, IKSolution):
             return sol, first

@@ -64,9 +64,20 @@ def backhand_below_y_m(cfg: Config) -> float:
     return pc.whole_table_backhand_below_y_m if cfg.launcher.mode == "whole_table" else pc.backhand_below_y_m
 
 
-def hand_order(cfg: Config, p_s_m: np.ndarray) -> tuple[Hand, Hand]:
-    """The hand to try first for a striking point at ``p_s_m``, then the other."""
-    if float(p_s_m[1]) >= backhand_below_y_m(cfg):
+def data_backhand_below_y_m(cfg: Config) -> float:
+    """The strike data's split of the hands: ``[planning] backhand_below_y_m`` under both launchers, not the whole-table
+    play's wider backhand (``whole_table_backhand_below_y_m``). Both hands' strikes train one model in the forehand's
+    frame, and the forehand's strikes near its reach (y 0.42-0.60 m) keep that model's aim there and around: measured,
+    models trained on whole-table data split at the play's 0.60 returned 96.9% / 96.9% (seeds 8088 / 6161, 1000 throws)
+    against 98.8% / 98.3% for data split at 0.42, the play the same (README "The first hand where its aimed faces
+    reach")."""
+    return cfg.planning.backhand_below_y_m
+
+
+def hand_order(cfg: Config, p_s_m: np.ndarray, below_y_m: float | None = None) -> tuple[Hand, Hand]:
+    """The hand to try first for a striking point at ``p_s_m``, then the other (``below_y_m``: another split than
+    :func:`backhand_below_y_m`'s, e.g. the strike data's, :func:`data_backhand_below_y_m`)."""
+    if float(p_s_m[1]) >= (backhand_below_y_m(cfg) if below_y_m is None else below_y_m):
         return Hand.FOREHAND, Hand.BACKHAND
     return Hand.BACKHAND, Hand.FOREHAND
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError
-from ttrobot.planning.hands import Hand
+from ttrobot.planning.hands import Hand, data_backhand_below_y_m
 from ttrobot.rng import episode_streams
 
 if TYPE_CHECKING:
@@ -207,12 +207,13 @@ def contact_ready_q(cfg: Config, planner: Any, p_s: np.ndarray, rotation: np.nda
 
     ``planner`` is the issue-4 ``planning.contact_ready.ContactReadyPlanner``: its collision-free
     IK branch nearest ``[agent] ready_q_rad`` (the pose the agent plans from). Without ``hand`` and
-    ``rotation`` the hand is stage A's choice (``ik_hand``); otherwise the paddle is at ``rotation``
+    ``rotation`` the hand is stage A's choice (``ik_hand``) by the strike data's split of the hands
+    (:func:`ttrobot.planning.hands.data_backhand_below_y_m`); otherwise the paddle is at ``rotation``
     (default ``hand``'s base pre-strike rotation), which belongs to ``hand``. None when there is none.
     """
     p, q_ref = np.asarray(p_s, float), np.asarray(cfg.agent.ready_q_rad, float)
     if hand is None and rotation is None:
-        sol, hand = planner.ik_hand(p, q_ref)
+        sol, hand = planner.ik_hand(p, q_ref, below_y_m=data_backhand_below_y_m(cfg))
     else:
         hand = Hand.FOREHAND if hand is None else hand
         sol = planner.ik(p, q_ref, hand=hand, rotation=rotation)
