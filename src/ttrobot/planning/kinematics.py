@@ -363,7 +363,7 @@ class ArmKinematics:
         if accept is not None:
             mask = np.asarray(accept(Q), dtype=bool)
             if not mask.any():
-                return IKUnreachable("collision", f"all {n_cand} IK branches for {np.round(p, 3).tolist()} collide")
+                return _all_collide(n_cand, p)
             if not mask.all():
                 Q = Q[mask]
         if len(Q) == 1:
@@ -387,7 +387,7 @@ class ArmKinematics:
                                             self.forearm_m, _WRIST_SINGULAR_COS, self.lower_rad, self.upper_rad,
                                             self.continuous, self._same_turn_mask(same_turn), *scene)
         if code == ALL_COLLIDE:
-            return IKUnreachable("collision", f"all {n_cand} IK branches for {np.round(p, 3).tolist()} collide")
+            return _all_collide(n_cand, p)
         if code != 0:
             reason = REASONS[code]
             return IKUnreachable(reason, _reason_text(reason, p))
@@ -420,6 +420,11 @@ def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
     """Angle (rad) of the rotation taking ``Rb`` to ``Ra``."""
     c = (np.trace(np.asarray(Ra).T @ np.asarray(Rb)) - 1.0) / 2.0
     return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def _all_collide(n_cand: int, p: np.ndarray) -> IKUnreachable:
+    """The refusal when every IK branch collides (:meth:`ArmKinematics.ik`'s ``accept``, or the planning scene's)."""
+    return IKUnreachable("collision", f"all {n_cand} IK branches for {np.round(p, 3).tolist()} collide")
 
 
 def _reason_text(reason: str, p: np.ndarray) -> str:
