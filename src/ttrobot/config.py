@@ -451,6 +451,12 @@ class StrikeConfig:
     aim_ensemble: int = num(1, 16, doc="landing MLPs averaged (seeds of the same fit)")
     aim_net_clearance_m: float = num(0.0, 0.5, doc="the aim keeps the ball's centre this far above the net's top + r")
     aim_candidates: int = num(16, 100000, doc="actions the aim search scores per decision")
+    aim_guide_rows: int = num(0, 100000, doc="the guided search scores the guide's this many best candidates (and its "
+                              "inverse's action) instead of all aim_candidates; 0: the full search (strike.aim_guide)")
+    aim_guide_contexts: int = num(0, 1000000, doc="balls x targets the guide learns the full search's answers on "
+                                  "(`train aim`); 0: no guide")
+    aim_guide_hidden: int = num(4, 1024, doc="the guide's MLPs' hidden width (two tanh layers)")
+    aim_guide_epochs: int = num(1, 10000, doc="the guide's passes over its contexts (Adam, minibatches of 512)")
     whole_table_omega_low_rad_s: tuple[float, float, float]
     """``family`` sampling under the whole-table launcher (``[launcher] mode``): lower ends (rad/s, a forehand's)."""
     whole_table_omega_high_rad_s: tuple[float, float, float]

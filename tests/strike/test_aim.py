@@ -50,7 +50,8 @@ def aim_rows(cfg: Config, n: int, seed: int) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def aim_cfg(cfg: Config) -> Config:
-    small = dataclasses.replace(cfg.strike, aim_hidden=24, aim_epochs=300, aim_candidates=512, aim_ensemble=1)
+    small = dataclasses.replace(cfg.strike, aim_hidden=24, aim_epochs=300, aim_candidates=512, aim_ensemble=1,
+                                aim_guide_contexts=300, aim_guide_hidden=32, aim_guide_epochs=60)
     return dataclasses.replace(cfg, strike=small)
 
 
@@ -70,7 +71,9 @@ def test_the_model_learns_the_map_and_the_search_inverts_it(aim_cfg: Config, aim
     # a smooth, noise-free map of 320 training strikes and 300 Adam steps: ~3 cm held out; a model that learnt
     # nothing would be off by the targets' spread (~40 cm)
     assert card["metrics"]["test"]["median_m"] < 0.06
-    planner = AimPlanner.load(aim_dir, aim_cfg)
+    # the full search (the guide, learnt from the launcher's balls, is tested on those below: this made-up ball is not one)
+    planner = AimPlanner.load(aim_dir, _full_search(aim_cfg))
+    assert planner.guide is None
     v0, ps = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22])
     errs = []
     for target in ([1.7, 0.2], [2.5, 1.35], [2.0, 0.8], [1.6, 1.2]):
@@ -88,6 +91,56 @@ def test_the_model_learns_the_map_and_the_search_inverts_it(aim_cfg: Config, aim
     assert isinstance(w, np.ndarray)
     far = true_landing(v0, ps, np.array([-0.5, 0.0, w[0], w[1]]))
     assert far[1] < 1.0
+
+
+def _full_search(cfg: Config) -> Config:
+    return dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, aim_guide_rows=0))
+
+
+def test_the_guided_search_aims_about_as_well_as_the_full_one(aim_cfg: Config, aim_dir: Path) -> None:
+    from ttrobot.strike.aim_train import guide_contexts
+
+    card = json.loads((aim_dir / CARD_FILE).read_text())
+    g = card["guide"]
+    assert g["contexts"] == 300 and g["train"] + g["test"] == 300 and aim_cfg.launcher.mode in g["launchers"]
+    guided, full = AimPlanner.load(aim_dir, aim_cfg), AimPlanner.load(aim_dir, _full_search(aim_cfg))
+    assert guided.guide is not None and full.guide is None
+    # balls of the launcher the guide never saw (another seed), targets over the opponent's half, both hands
+    d = guide_contexts(full, aim_cfg, 40, seed=99)
+    e_g, e_f = [], []
+    for ctx, t, c_full in zip(d["ctx"], d["target"], d["best_cost"][:, 0]):
+        got = guided.guided(ctx, t)
+        assert got is not None
+        e_g.append(float(np.sqrt(guided._cost(ctx, got[0][None, :], t)[0][0])))
+        e_f.append(float(np.sqrt(c_full)))
+    # a guide of 270 balls (the shipped one learns from 9000) scores 17 + 128 actions, not 512 + 256: its aims are about
+    # the full search's (measured here: median 1.0 cm against 1.2; the ranker's own test is below)
+    assert np.median(e_g) < np.median(e_f) + 0.01, (np.median(e_g), np.median(e_f))
+    # an aim the guided search yields is the planner's (stage C starts from it) and lies in the action box
+    first = next(iter(guided.aims(d["ctx"][0][:3], [0.4, 0.75, 0.22], [2.0, 0.8])))  # type: ignore[call-overload]
+    assert guided.lo[0] <= first.yaw_rad <= guided.hi[0] and len(guided._chosen) == 1
+
+
+def test_the_guides_ranker_picks_good_candidates_and_one_of_another_search_is_refused(aim_cfg: Config, aim_dir: Path) -> None:
+    from ttrobot.strike.aim_train import guide_contexts
+
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    assert planner.guide is not None
+    d = guide_contexts(planner, aim_cfg, 40, seed=98)
+    share = []
+    for x, cost in zip(d["x"], d["cost"]):
+        planner.guide.x[0] = x
+        score, _ = planner.guide()
+        top = np.argsort(score, kind="stable")[:16]
+        # where the best of the ranker's 16 stands among all 512 candidates by their true cost (0: the best of all)
+        share.append(float(np.mean(cost < np.min(cost[top]))))
+    # 16 candidates drawn at random: their best is beaten by ~4% of all at the median; the ranker's, by ~0.6%
+    assert np.median(share) < 0.015, np.median(share)
+    # a guide made for another number of candidates is refused with what to do
+    other = dataclasses.replace(aim_cfg, strike=dataclasses.replace(aim_cfg.strike, aim_candidates=256))
+    with pytest.raises(ModelError, match="aim_guide_rows = 0"):
+        AimPlanner.load(aim_dir, other)
+    assert AimPlanner.load(aim_dir, _full_search(other)).guide is None
 
 
 def test_the_search_runs_the_networks_in_float32_within_micrometres(aim_cfg: Config, aim_dir: Path) -> None:

@@ -25,7 +25,10 @@ action lands in one place), and inverts it by search when it decides:
   data's action box for the target (squared landing error plus a cost on passing lower than the net's top + r + a margin), keeps
   the best, and refines it twice around itself (fixed perturbation sets: a decision is a pure
   function of its inputs). A small cost on the distance
-  from the box's centre breaks ties toward actions the data cover densely.
+  from the box's centre breaks ties toward actions the data cover densely;
+* the search's **guide** (:mod:`ttrobot.strike.aim_guide`, learnt from that search's own answers) picks which
+  candidates to score and proposes one action of its own (:meth:`AimPlanner.guided`, ``[strike] aim_guide_rows``):
+  145 actions scored, not 384, at a cost measured at or below the full search's on most balls.
 
 **Feature sets** (:data:`FEATURE_SETS`, the world's by :func:`feature_set_for`): ``base`` is what the paper's
 planner sees (v0, p_s); ``spin`` adds what the tracking estimator knows of the ball at the plane, its incoming
@@ -53,6 +56,7 @@ from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files, read_model_card
 from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset, mirror_y_m
 from ttrobot.strike._aim_kernel import search_cost
+from ttrobot.strike.aim_guide import SearchGuide
 from ttrobot.strike.aim_prior import CONSTANTS, PRIOR_OUTPUTS, StrikePrior, incoming_velocity
 from ttrobot.strike.features import strike_hash
 from ttrobot.strike.targets import check_target, opponent_half
@@ -343,6 +347,13 @@ class AimPlanner:
         self.local_steps = np.concatenate([np.zeros((1, len(ACTIONS)))] + [
             (2.0 * _unit_sobol(32, len(ACTIONS), seed=s) - 1.0) * self.half * f for s, f in ((3, 0.08), (4, 0.03))])
         self._local_omega = self.local_steps * np.array([0.0, 0.0, 1.0, 1.0, 1.0])
+        # stage C at an orientation stage A's search did not choose (a base pose: the late fallbacks, ~4% of the whole
+        # table's decisions): omega over half the candidates, refined with half the rows (the orientation held, three
+        # free dimensions, not five). Measured over 600 balls at the base pose: the same cost on average as the full
+        # 256 + 2 x 64 (19% of them better by 1 cm or more, 20% worse).
+        self.held_coarse = self.lo + _unit_sobol(max(16, n // 2), len(ACTIONS), seed=0) * (self.hi - self.lo)
+        self.held_steps = [(2.0 * _unit_sobol(max(8, n // 8), len(ACTIONS), seed=s) - 1.0) * self.half * f
+                           for s, f in ((1, 0.25), (2, 0.08))]
         """:attr:`local_steps` with the orientation held (stage C's), made once."""
         self._chosen: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         """The actions stage A's search yielded (forehand frame), by target and offset: where stage C starts."""
@@ -357,6 +368,13 @@ class AimPlanner:
         """The launcher's x, where a flight without a first camera sample starts (made once: ~13 us of numpy a call)."""
         self._v_in_key: tuple[float, ...] | None = None
         self._v_in = np.zeros(3)
+        self._free = np.ones(len(ACTIONS))
+        self.guide: SearchGuide | None = None
+        """The search's learnt guide (None: the full search; a planner trained before the guide, or ``[strike]
+        aim_guide_rows = 0``)."""
+        self._guide_rows = min(cfg.strike.aim_guide_rows, len(self.coarse))
+        if self._guide_rows > 0 and SearchGuide.present(tensors):
+            self.guide = SearchGuide(tensors, len(self.features) + 2, len(self.coarse), len(ACTIONS))
 
     @classmethod
     def load(cls, model_dir: Path | str, cfg: Config) -> AimPlanner:
@@ -538,14 +556,22 @@ class AimPlanner:
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
-        cost, pred = self._cost(ctx, self.coarse, target)
-        order = np.argsort(cost, kind="stable")
-        free = np.ones(len(ACTIONS))
+        free = self._free
         self._chosen.clear()
+        first = None if self.guide is None else self.guided(ctx, target)
+        ranked = None if first is not None else self._cost(ctx, self.coarse, target)
 
         def gen() -> Iterator[Aim]:
             tried: list[np.ndarray] = []
-            for i in order:
+            if first is not None:  # the guide's: later aims (another orientation) come from the full ranking
+                best, p = first
+                tried.append(best[:2])
+                self._chosen[self._key(target, (float(best[0]), float(best[1])))] = (ctx.copy(), best.copy(), p.copy())
+                yield self._as_hand(self._aim(best, p), hand)
+                if len(tried) >= k:
+                    return
+            cost, pred = self._cost(ctx, self.coarse, target) if ranked is None else ranked
+            for i in np.argsort(cost, kind="stable"):
                 a = self.coarse[i]
                 if any(float(np.max(np.abs(a[:2] - o))) < 0.1 for o in tried):
                     continue
@@ -558,6 +584,27 @@ class AimPlanner:
                     return
 
         return gen()
+
+    def guided(self, ctx: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The guided search's action and its predicted landing for a ball ``ctx`` (:meth:`_check`'s) and ``target``
+        (the forehand's frame): the guide's ``[strike] aim_guide_rows`` best candidates and its inverse's action
+        scored, the best refined as the full search refines its own. None where none of them lands (the full search
+        then). Needs :attr:`guide`."""
+        g = self.guide
+        assert g is not None
+        nf = len(self.features)
+        g.x[0, :nf] = ctx[:nf]
+        g.x[0, nf:nf + 2] = target
+        score, a_inv = g()
+        A = np.empty((self._guide_rows + 1, len(ACTIONS)))
+        A[0] = a_inv
+        A[1:] = self.coarse[np.argsort(score, kind="stable")[:self._guide_rows]]
+        self._clip(A[:1])
+        c, pred = self._cost(ctx, A, target)
+        i = int(np.argmin(c))
+        if not math.isfinite(float(c[i])):
+            return None
+        return self._refine(ctx, A[i], target, self._free, float(c[i]), pred[i])
 
     def try_plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, offset: tuple[float, float] | None = None,
                  hand: Hand = Hand.FOREHAND, *, v_s_m_s: Any = None, w_s_rad_s: Any = None,
@@ -593,12 +640,13 @@ class AimPlanner:
                 c, pred = self._cost(ctx, A, target, {})
                 i = int(np.argmin(c))
                 return self._as_hand(self._aim(A[i], pred[i]), hand)
-            A = A.copy()  # no search before: omega alone over the candidates
+            A = self.held_coarse.copy()  # no search before: omega alone over the held search's candidates
             A[:, 0], A[:, 1] = off
             held = {}  # every batch below holds this orientation: its pose made once (per bit pattern), not thrice
         c, pred = self._cost(ctx, A, target, held)
         i = int(np.argmin(c))
-        best, p = self._refine(ctx, A[i], target, free, float(c[i]), pred[i], held=held)
+        best, p = self._refine(ctx, A[i], target, free, float(c[i]), pred[i], None if held is None else self.held_steps,
+                               held=held)
         return self._as_hand(self._aim(best, p), hand)
 
     @staticmethod

@@ -32,10 +32,10 @@ import numpy as np
 
 from ttrobot import __version__
 from ttrobot.config import Config
-from ttrobot.errors import DataError
+from ttrobot.errors import DataError, Refusal
 from ttrobot.files import atomic_path, card_files, sha256_file, write_json
 from ttrobot.models import AIM_DIR, created_utc, model_dir
-from ttrobot.planning.hands import OMEGA_MIRROR, mirror_y_m
+from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_y_m
 from ttrobot.strike.aim import (
     ACTIONS,
     AIM_OUTPUTS,
@@ -43,12 +43,14 @@ from ttrobot.strike.aim import (
     FEATURE_SETS,
     FORMAT,
     WEIGHTS_FILE,
+    AimPlanner,
     LandingMLP,
     feature_set_for,
     members,
     mirror_features,
     model_inputs,
 )
+from ttrobot.strike.aim_guide import INVERSE, RANK, SearchGuide
 from ttrobot.strike.aim_prior import CONSTANTS, StrikePrior, fit_constants
 from ttrobot.strike.baselines import split_indices
 from ttrobot.strike.features import strike_hash, training_mask
@@ -148,8 +150,15 @@ def with_prior(prior: StrikePrior, X: np.ndarray, VIN: np.ndarray, PS: np.ndarra
     return np.column_stack([X, pri]), pri
 
 
-def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int) -> dict[str, np.ndarray]:
-    """An MLP's tensors (numpy, float32) fitted to ``X`` -> ``Y`` on MSE."""
+def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int, *, batch: int | None = None,
+        shared_y_scale: bool = False) -> dict[str, np.ndarray]:
+    """An MLP's tensors (numpy, float32) fitted to ``X`` -> ``Y`` on MSE.
+
+    ``batch`` None: ``epochs`` full-batch Adam steps, lr 1e-2 cosine to 1e-4 (the landing models'). Else ``epochs``
+    passes over shuffled minibatches of ``batch`` rows (a seeded permutation each), lr 2e-3 cosine to 0 over all steps
+    (the guide's, of 10^4 rows and 256 outputs). ``shared_y_scale``: one mean and scale for every output (outputs of
+    one kind, e.g. the costs of all the search's candidates: a column that hardly varies is not magnified).
+    """
     import torch
 
     threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
@@ -160,18 +169,36 @@ def fit(X: np.ndarray, Y: np.ndarray, hidden: int, epochs: int, seed: int) -> di
         x_mean, x_scale = X.mean(axis=0), X.std(axis=0)
         x_scale = np.where(x_scale > 1e-9, x_scale, 1.0)
         y_mean, y_scale = Y.mean(axis=0), np.maximum(Y.std(axis=0), 1e-3)
+        if shared_y_scale:
+            y_mean, y_scale = np.full(Y.shape[1], Y.mean()), np.full(Y.shape[1], max(float(Y.std()), 1e-3))
         xt = torch.tensor((X - x_mean) / x_scale, dtype=torch.float32)
         yt = torch.tensor((Y - y_mean) / y_scale, dtype=torch.float32)
         net = torch.nn.Sequential(torch.nn.Linear(X.shape[1], hidden), torch.nn.Tanh(), torch.nn.Linear(hidden, hidden),
                                   torch.nn.Tanh(), torch.nn.Linear(hidden, Y.shape[1]))
-        opt = torch.optim.Adam(net.parameters(), lr=1e-2)
-        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=1e-4)
-        for _ in range(epochs):
-            opt.zero_grad()
-            loss = torch.mean((net(xt) - yt) ** 2)
-            loss.backward()
-            opt.step()
-            sched.step()
+        if batch is None:
+            opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+            sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=1e-4)
+            for _ in range(epochs):
+                opt.zero_grad()
+                loss = torch.mean((net(xt) - yt) ** 2)
+                loss.backward()
+                opt.step()
+                sched.step()
+        else:
+            b = max(1, min(batch, len(xt)))
+            starts = range(0, len(xt) - b + 1, b)
+            opt = torch.optim.Adam(net.parameters(), lr=2e-3)
+            sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs * len(starts))
+            gen = torch.Generator().manual_seed(seed)
+            for _ in range(epochs):
+                perm = torch.randperm(len(xt), generator=gen)
+                for i in starts:
+                    idx = perm[i:i + b]
+                    opt.zero_grad()
+                    loss = torch.mean((net(xt[idx]) - yt[idx]) ** 2)
+                    loss.backward()
+                    opt.step()
+                    sched.step()
         lin = [m for m in net if isinstance(m, torch.nn.Linear)]
         t = {f"W{i + 1}": m.weight.detach().numpy().T.copy() for i, m in enumerate(lin)}
         t.update({f"b{i + 1}": m.bias.detach().numpy().copy() for i, m in enumerate(lin)})
@@ -200,6 +227,114 @@ def landing_errors(t: dict[str, np.ndarray], X: np.ndarray, Y: np.ndarray, base:
 def _errors(e: np.ndarray) -> dict[str, float]:
     e = e[np.isfinite(e)]
     return {"median_m": float(np.median(e)), "p90_m": float(np.percentile(e, 90))} if len(e) else {}
+
+
+GUIDE_HOLDOUT = 0.1
+"""The share of the guide's contexts held out for its card's figures (the shipped guide learns from the rest)."""
+
+
+def guide_contexts(planner: AimPlanner, cfg: Config, n: int, seed: int) -> dict[str, np.ndarray]:
+    """``n`` balls and targets as the search meets them, each with the full search's answer (the guide's data).
+
+    The balls are the config's launcher's (a quarter the narrow launcher's under the whole table: the planner serves
+    ``--launcher ranges`` too), flown by the world's flight model to the plane (p_s; the features at the plane the
+    crossing's velocity and the launch spin); the targets uniform over :func:`ttrobot.strike.targets.target_region`;
+    the hand a fair coin (a backhand is searched as the forehand it mirrors). Returns ``ctx`` (the search's ball rows),
+    ``target`` (forehand frame), ``x`` (the guide's inputs), ``cost`` (the candidates' costs, inf where none lands),
+    ``action`` (the full search's refined answer) and ``best_cost`` (its cost)."""
+    from ttrobot.config import with_launcher  # noqa: PLC0415
+    from ttrobot.physics.shooting import FlightModel  # noqa: PLC0415
+    from ttrobot.sim.launcher import Launcher  # noqa: PLC0415
+    from ttrobot.strike.targets import target_region  # noqa: PLC0415
+
+    rng = np.random.default_rng([seed, 0x6A1DE])
+    modes = [(cfg.launcher.mode, n)]
+    if cfg.launcher.mode == "whole_table":
+        modes = [("whole_table", n - n // 4), ("ranges", n // 4)]
+    nf = len(planner.features)
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in ("ctx", "target", "x", "cost", "action", "best_cost")}
+    for mode, m in modes:
+        c = with_launcher(cfg, mode)
+        launcher, flight, region = Launcher(c), FlightModel.from_config(c), target_region(c)
+        got = tries = 0
+        while got < m:
+            tries += 1
+            if tries > 20 * m + 100:
+                raise DataError(f"the {mode} launcher gave only {got} of {m} balls that cross the striking plane; check "
+                                "[launcher] and [strike_window]")
+            p0, v0, w0 = launcher.sample(rng)
+            f = flight.fly(p0, v0, w0)
+            target = region.sample(rng, 1)[0]
+            hand = Hand.BACKHAND if rng.random() < 0.5 else Hand.FOREHAND
+            if not np.all(np.isfinite(f.crossing_m)):
+                continue
+            spin = planner.uses_ball_at_plane
+            chk = planner._check(v0, f.crossing_m, target, hand, f.crossing_v_m_s if spin else None, w0 if spin else None, p0)
+            if isinstance(chk, Refusal):
+                continue
+            ctx, t = chk
+            cost, pred = planner._cost(ctx, planner.coarse, t)
+            i = int(np.argmin(cost))
+            if not np.isfinite(cost[i]):
+                continue
+            best, _ = planner._refine(ctx, planner.coarse[i], t, np.ones(len(ACTIONS)), float(cost[i]), pred[i])
+            bc, _ = planner._cost(ctx, best[None, :], t)
+            for k, v in (("ctx", ctx), ("target", t), ("x", np.concatenate((ctx[:nf], t))), ("cost", cost),
+                         ("action", best), ("best_cost", bc[:1])):
+                rows[k].append(np.asarray(v, float))
+            got += 1
+    return {k: np.array(v) for k, v in rows.items()}
+
+
+def fit_guide(cfg: Config, tensors: dict[str, np.ndarray], card: dict[str, Any], seed: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The search's guide (:mod:`ttrobot.strike.aim_guide`) for the planner of ``tensors`` and ``card``: its tensors
+    and its card entry (what it learnt from, and the guided search's cost against the full one's on held-out balls)."""
+    import dataclasses  # noqa: PLC0415
+
+    sc = cfg.strike
+    t0 = time.perf_counter()
+    full_cfg = dataclasses.replace(cfg, strike=dataclasses.replace(sc, aim_guide_rows=0))
+    planner = AimPlanner(full_cfg, tensors, card)  # the full search, whose answers the guide learns
+    d = guide_contexts(planner, cfg, sc.aim_guide_contexts, seed)
+    label_s = time.perf_counter() - t0
+    n = len(d["x"])
+    n_te = min(n - 1, max(1, int(round(GUIDE_HOLDOUT * n))))
+    tr, te = np.arange(n - n_te), np.arange(n - n_te, n)
+    # the ranker learns each candidate's cost as a distance (its square root), clipped at 1 m: a candidate that does
+    # not land or lands far is "bad", how bad does not matter
+    Z = np.sqrt(np.minimum(np.nan_to_num(d["cost"], nan=1.0, posinf=1.0), 1.0))
+    out = {f"{RANK}{k}": v for k, v in fit(d["x"][tr], Z[tr], sc.aim_guide_hidden, sc.aim_guide_epochs, seed,
+                                             batch=512, shared_y_scale=True).items()}
+    out.update({f"{INVERSE}{k}": v for k, v in fit(d["x"][tr], d["action"][tr], sc.aim_guide_hidden, sc.aim_guide_epochs,
+                                                     seed + 1, batch=512).items()})
+    planner.guide = SearchGuide(out, len(planner.features) + 2, len(planner.coarse), len(ACTIONS))
+    planner._guide_rows = max(1, min(sc.aim_guide_rows or 16, len(planner.coarse)))
+    guided = np.full(n_te, np.inf)
+    for j, i in enumerate(te):
+        g = planner.guided(d["ctx"][i], d["target"][i])
+        if g is not None:
+            guided[j] = planner._cost(d["ctx"][i], g[0][None, :], d["target"][i])[0][0]
+    e_g = np.sqrt(np.minimum(guided, 1.0))
+    e_f = np.sqrt(np.minimum(d["best_cost"][te, 0], 1.0))
+    entry = {
+        "model": f"ranker MLP {d['x'].shape[1]} -> {sc.aim_guide_hidden} tanh -> {sc.aim_guide_hidden} tanh -> "
+                 f"{len(planner.coarse)} (each candidate's search cost, its square root clipped at 1 m) and inverse MLP of "
+                 f"the same hidden shape -> {len(ACTIONS)} (the full search's refined action)",
+        "inputs": list(planner.features) + ["target_x_m", "target_y_m"],
+        "contexts": int(n), "train": int(len(tr)), "test": int(n_te), "seed": seed,
+        "launchers": ["whole_table", "ranges"] if cfg.launcher.mode == "whole_table" else [cfg.launcher.mode],
+        "training": {"hidden": sc.aim_guide_hidden, "epochs": sc.aim_guide_epochs,
+                     "optimizer": "Adam, lr 2e-3 cosine to 0, minibatches of 512"},
+        "metrics_rows": int(planner._guide_rows),
+        # the search's own cost (squared landing error + the net's and the spread's terms) as a distance, m
+        "metrics": {"guided_sqrt_cost_median_m": float(np.median(e_g)), "full_sqrt_cost_median_m": float(np.median(e_f)),
+                    "guided_sqrt_cost_mean_m": float(np.mean(e_g)), "full_sqrt_cost_mean_m": float(np.mean(e_f)),
+                    "share_worse_by_1cm": float(np.mean(e_g > e_f + 0.01)),
+                    "share_better_by_1cm": float(np.mean(e_g < e_f - 0.01)),
+                    "share_unguided": float(np.mean(~np.isfinite(guided)))},
+        "label_s": label_s, "fit_s": time.perf_counter() - t0 - label_s,
+    }
+    return out, entry
 
 
 def choose_features(cols: dict[str, Any], cfg: Config, choice: str = "auto") -> tuple[str, str]:
@@ -274,9 +409,6 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0, fe
     tensors.update({f"net_{k}": v for k, v in clear.items()})
     fit_s = time.perf_counter() - t0
     A = X[:, len(feats):]
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out / WEIGHTS_FILE) as tmp:
-        save_file(tensors, str(tmp))
     datasets = [{"path": str(p), "sha256": sha256_file(p), "seed": meta.get("ttrobot.seed"), "throws": meta.get("ttrobot.throws"),
                  "strike_point_source": meta.get("ttrobot.strike_point_source")}
                 for p, (_, meta) in zip(paths, read)]
@@ -306,10 +438,16 @@ def train(cfg: Config, data: Path | Sequence[Path], out: Path, seed: int = 0, fe
         "training": {"hidden": sc.aim_hidden, "epochs": sc.aim_epochs, "optimizer": "Adam, lr 1e-2 cosine to 1e-4, full batch"},
         "metrics": metrics,
         "fit_s": fit_s,
-        "files": card_files(out, [WEIGHTS_FILE]),
         "version": __version__,
         "created_utc": created_utc(),
     }
+    if sc.aim_guide_contexts > 0:  # the search's guide, learnt from this planner's own full search
+        guide, card["guide"] = fit_guide(cfg, tensors, card, seed)
+        tensors.update(guide)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / WEIGHTS_FILE) as tmp:
+        save_file(tensors, str(tmp))
+    card["files"] = card_files(out, [WEIGHTS_FILE])
     write_json(out / CARD_FILE, card)  # last: a card names only files already in place
     return card
 
