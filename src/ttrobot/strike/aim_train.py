@@ -467,4 +467,11 @@ def cli_train(args: argparse.Namespace, cfg: Config) -> int:
     for d in card["metrics"].get("test_by_data", []):
         print(f"    {d['path']}: median {100 * d.get('median_m', float('nan')):.1f} cm, p90 "
               f"{100 * d.get('p90_m', float('nan')):.1f} cm ({d['rows']} strikes)")
+    g = card.get("guide")
+    if g:
+        gm = g["metrics"]
+        print(f"  the search's guide, on {g['test']} held-out balls ({g['contexts']} labelled in {g['label_s']:.1f} s, fitted in "
+              f"{g['fit_s']:.1f} s): the guided search's cost {100 * gm['guided_sqrt_cost_median_m']:.1f} cm at the median "
+              f"(the full search's {100 * gm['full_sqrt_cost_median_m']:.1f}); {100 * gm['share_worse_by_1cm']:.1f}% of balls "
+              f"worse by 1 cm or more, {100 * gm['share_better_by_1cm']:.1f}% better")
     return 0
