@@ -54,8 +54,8 @@ InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 N_JOINTS = 6
 WRIST = slice(3, 6)
-_WRIST_JOINTS = (3, 4, 5)
 """J4-J6, the joints the strike drives."""
+_WRIST_JOINTS = tuple(range(N_JOINTS))[WRIST]
 
 WAIT, SWING, BRAKE, REST = "wait", "swing", "brake", "rest"
 _NO_ERROR: tuple[float, ...] = (0.0, 0.0, 0.0)

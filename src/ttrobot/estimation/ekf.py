@@ -243,7 +243,6 @@ class SpinEKF:
             est.v0_m_s  # noqa: B018 -- flown when first read (_FlownLater): its kernel too
         self._key = None
 
-    # ------------------------------------------------------------------ start
     # ------------------------------------------------------------------ the estimate
     def estimate(self, samples: Sequence[Any] | np.ndarray, *, spread: bool = True) -> Estimate | NoStrike:
         """Filter the samples not yet filtered and predict the crossing; never raises on bad samples.

@@ -169,8 +169,8 @@ def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndar
     lim = np.ascontiguousarray(tau_limit, dtype=np.float64)
     b = np.zeros(6) if friction is None else np.asarray(friction, float)
     s_grid = linspace(0.0, 1.0, n_grid)
-    terms = model_terms(dynamics)
     seg_terms = getattr(dynamics, "segment_terms", None)  # a compiled model's: the points and the three terms at once
+    terms = model_terms(dynamics) if seg_terms is None else None
     segs: list[_Segment] = []
     t = 0.0
     vl, accl, capl = v.tolist(), acc.tolist(), cap.tolist()
@@ -179,6 +179,7 @@ def time_parameterize_torque(path: np.ndarray, v_max: np.ndarray, a_max: np.ndar
         if seg_terms is not None:
             g, m, c = seg_terms(qa, dq, s_grid)
         else:
+            assert terms is not None
             Q = qa[None, :] + s_grid[:, None] * dq[None, :]
             T = terms(Q, dq)
             g = T[:n_grid]

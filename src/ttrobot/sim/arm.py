@@ -227,7 +227,6 @@ class ArmHandle:
         axis, offset, com, inertia = (np.zeros((nb, 3)) for _ in range(4))
         rot = np.zeros((nb, 3, 3))
         mass = np.zeros(nb)
-        ipos: list[np.ndarray] = []
         base_com = np.asarray(pb.getDynamicsInfo(body, -1, physicsClientId=c)[3], float)
         for k in range(nb):
             ji = pb.getJointInfo(body, k, physicsClientId=c)
@@ -249,11 +248,10 @@ class ArmHandle:
             rot[k] = np.asarray(pb.getMatrixFromQuaternion(ji[15]), float).reshape(3, 3)
             mass[k] = float(di[0])
             inertia[k] = np.asarray(di[2], float)
-            ipos.append(np.asarray(di[3], float))
-            com[k] = ipos[-1]
+            com[k] = np.asarray(di[3], float)
             # Bullet gives the joint's frame from the parent's centre of mass: from its link frame, + the parent's
             # centre of mass (the base's for the first; a fixed base's offset never matters)
-            offset[k] = np.asarray(ji[14], float) + (ipos[p] if p >= 0 else base_com)
+            offset[k] = np.asarray(ji[14], float) + (com[p] if p >= 0 else base_com)
         if sorted(int(d) for d in dof if d >= 0) != list(range(len(ids))):
             return None
         return {"parent": parent, "dof": dof, "axis": axis, "rot": rot, "offset": offset, "mass": mass, "com": com,

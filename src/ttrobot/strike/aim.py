@@ -347,6 +347,7 @@ class AimPlanner:
         self.local_steps = np.concatenate([np.zeros((1, len(ACTIONS)))] + [
             (2.0 * _unit_sobol(32, len(ACTIONS), seed=s) - 1.0) * self.half * f for s, f in ((3, 0.08), (4, 0.03))])
         self._local_omega = self.local_steps * np.array([0.0, 0.0, 1.0, 1.0, 1.0])
+        """:attr:`local_steps` with the orientation held (stage C's), made once."""
         # stage C at an orientation stage A's search did not choose (a base pose: the late fallbacks, ~4% of the whole
         # table's decisions): omega over half the candidates, refined with half the rows (the orientation held, three
         # free dimensions, not five). Measured over 600 balls at the base pose: the same cost on average as the full
@@ -354,7 +355,6 @@ class AimPlanner:
         self.held_coarse = self.lo + _unit_sobol(max(16, n // 2), len(ACTIONS), seed=0) * (self.hi - self.lo)
         self.held_steps = [(2.0 * _unit_sobol(max(8, n // 8), len(ACTIONS), seed=s) - 1.0) * self.half * f
                            for s, f in ((1, 0.25), (2, 0.08))]
-        """:attr:`local_steps` with the orientation held (stage C's), made once."""
         self._chosen: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         """The actions stage A's search yielded (forehand frame), by target and offset: where stage C starts."""
         self._half_x = opponent_half(cfg).x_min_m
@@ -561,13 +561,16 @@ class AimPlanner:
         first = None if self.guide is None else self.guided(ctx, target)
         ranked = None if first is not None else self._cost(ctx, self.coarse, target)
 
+        def chosen(best: np.ndarray, p: np.ndarray) -> Aim:
+            # stage C starts from here (try_plan with this offset)
+            self._chosen[self._key(target, (float(best[0]), float(best[1])))] = (ctx.copy(), best.copy(), p.copy())
+            return self._as_hand(self._aim(best, p), hand)
+
         def gen() -> Iterator[Aim]:
             tried: list[np.ndarray] = []
             if first is not None:  # the guide's: later aims (another orientation) come from the full ranking
-                best, p = first
-                tried.append(best[:2])
-                self._chosen[self._key(target, (float(best[0]), float(best[1])))] = (ctx.copy(), best.copy(), p.copy())
-                yield self._as_hand(self._aim(best, p), hand)
+                tried.append(first[0][:2])
+                yield chosen(*first)
                 if len(tried) >= k:
                     return
             cost, pred = self._cost(ctx, self.coarse, target) if ranked is None else ranked
@@ -576,10 +579,7 @@ class AimPlanner:
                 if any(float(np.max(np.abs(a[:2] - o))) < 0.1 for o in tried):
                     continue
                 tried.append(a[:2])
-                best, p = self._refine(ctx, a, target, free, float(cost[i]), pred[i])
-                # stage C starts from here (try_plan with this offset)
-                self._chosen[self._key(target, (float(best[0]), float(best[1])))] = (ctx.copy(), best.copy(), p.copy())
-                yield self._as_hand(self._aim(best, p), hand)
+                yield chosen(*self._refine(ctx, a, target, free, float(cost[i]), pred[i]))
                 if len(tried) >= k:
                     return
 

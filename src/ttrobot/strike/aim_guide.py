@@ -1,4 +1,4 @@
-"""The aim search's learnt guide (our own: the search amortised by two small MLPs, run in numpy like the landing model).
+"""The aim search's learnt guide (our own: the search amortised by two small MLPs, run as the landing model is: ``LandingMLP.fast``).
 
 The full search (:meth:`ttrobot.strike.aim.AimPlanner.aims`) scores every one of its ``[strike] aim_candidates`` (256)
 Latin-hypercube actions through the physics prior and the landing model, then refines the best twice (2 x 64): 384
@@ -24,22 +24,6 @@ from ttrobot.errors import ModelError
 
 RANK, INVERSE = "guide_rank_", "guide_inv_"
 """The two networks' tensor prefixes in ``aim.safetensors``."""
-_MLP = ("W1", "b1", "W2", "b2", "W3", "b3", "x_mean", "x_scale", "y_mean", "y_scale")
-
-
-class _Folded:
-    """One MLP (normalised inputs -> tanh -> tanh -> linear, output scaled) in float32, the normalisation folded in."""
-
-    def __init__(self, t: dict[str, np.ndarray]) -> None:
-        f = {k: np.asarray(v, dtype=np.float64) for k, v in t.items()}
-        self.W1 = np.ascontiguousarray(f["W1"] / f["x_scale"][:, None], dtype=np.float32)
-        self.b1 = np.ascontiguousarray(f["b1"] - (f["x_mean"] / f["x_scale"]) @ f["W1"], dtype=np.float32)
-        self.W2, self.b2 = (np.ascontiguousarray(f[k], dtype=np.float32) for k in ("W2", "b2"))
-        self.W3 = np.ascontiguousarray(f["W3"] * f["y_scale"], dtype=np.float32)
-        self.b3 = np.ascontiguousarray(f["b3"] * f["y_scale"] + f["y_mean"], dtype=np.float32)
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        return np.tanh(np.tanh(x @ self.W1 + self.b1) @ self.W2 + self.b2) @ self.W3 + self.b3
 
 
 class SearchGuide:
@@ -53,11 +37,14 @@ class SearchGuide:
     """
 
     def __init__(self, tensors: dict[str, np.ndarray], n_inputs: int, n_candidates: int, n_actions: int) -> None:
+        # the aim planner's MLP and its tensors' names (here, not at the top: aim.py imports this module)
+        from ttrobot.strike.aim import _MLP_TENSORS, LandingMLP  # noqa: PLC0415
+
         nets = []
         for pre, n_out in ((RANK, n_candidates), (INVERSE, n_actions)):
-            t = {k: tensors[pre + k] for k in _MLP if pre + k in tensors}
-            if len(t) != len(_MLP):
-                raise ModelError(f"the aim planner's guide lacks tensors {[pre + k for k in _MLP if k not in t]}; train the "
+            t = {k: tensors[pre + k] for k in _MLP_TENSORS if pre + k in tensors}
+            if len(t) != len(_MLP_TENSORS):
+                raise ModelError(f"the aim planner's guide lacks tensors {[pre + k for k in _MLP_TENSORS if k not in t]}; train the "
                                  "aim planner again (`ttrobot train aim`), or set [strike] aim_guide_rows = 0")
             if t["W1"].shape[0] != n_inputs or t["W3"].shape[1] != n_out or t["y_mean"].shape != (n_out,):
                 raise ModelError(f"the aim planner's guide ({pre}*) maps {t['W1'].shape[0]} inputs to {t['W3'].shape[1]} "
@@ -65,7 +52,7 @@ class SearchGuide:
                                  "feature set): train the aim planner again, or set [strike] aim_guide_rows = 0")
             if not all(np.all(np.isfinite(v)) for v in t.values()):
                 raise ModelError("the aim planner's guide holds non-finite weights; train the aim planner again")
-            nets.append(_Folded(t))
+            nets.append(LandingMLP(t))
         self.rank, self.inverse = nets
         self.x = np.zeros((1, n_inputs), dtype=np.float32)
         """The input row (the ball's features, then the target), filled by the caller."""
@@ -78,4 +65,4 @@ class SearchGuide:
     def __call__(self) -> tuple[np.ndarray, np.ndarray]:
         """The ranker's predicted cost of every candidate (n_candidates,) and the inverse's action (n_actions,),
         for the row :attr:`x`."""
-        return self.rank(self.x)[0], self.inverse(self.x)[0]
+        return self.rank.fast(self.x)[0], self.inverse.fast(self.x)[0]

@@ -251,7 +251,7 @@ def guide_contexts(planner: AimPlanner, cfg: Config, n: int, seed: int) -> dict[
     modes = [(cfg.launcher.mode, n)]
     if cfg.launcher.mode == "whole_table":
         modes = [("whole_table", n - n // 4), ("ranges", n // 4)]
-    nf = len(planner.features)
+    nf, spin = len(planner.features), planner.uses_ball_at_plane
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ("ctx", "target", "x", "cost", "action", "best_cost")}
     for mode, m in modes:
         c = with_launcher(cfg, mode)
@@ -268,7 +268,6 @@ def guide_contexts(planner: AimPlanner, cfg: Config, n: int, seed: int) -> dict[
             hand = Hand.BACKHAND if rng.random() < 0.5 else Hand.FOREHAND
             if not np.all(np.isfinite(f.crossing_m)):
                 continue
-            spin = planner.uses_ball_at_plane
             chk = planner._check(v0, f.crossing_m, target, hand, f.crossing_v_m_s if spin else None, w0 if spin else None, p0)
             if isinstance(chk, Refusal):
                 continue
