@@ -27,7 +27,7 @@ def test_default_config_loads_and_hash_is_stable() -> None:
     # Pinned, so that a hash that changed between processes or versions (set ordering, float
     # formatting) is caught, not only one that changed within a process. Update these two literals
     # when configs/paper.toml (or a Config field) is changed on purpose.
-    assert a.hash() == "6f614807a1f6bfca"
+    assert a.hash() == "5717242a3353573f"
     assert a.world_hash() == "62154dc8a1a1b03d"
     assert a.strike_window.plane_x_m == 0.40
     assert a.ball.mass_kg == 0.0027
@@ -56,6 +56,11 @@ BAD_CASES = [
     ("negative plan charge", lambda d: d["agent"].update(decision_plan_cost_s=-0.001),
      r"agent\.decision_plan_cost_s = -0\.001 is out of range"),
     ("negative state cap", lambda d: d["planning"].update(max_states_checked=-1), r"planning\.max_states_checked = -1 is out of range"),
+    ("unknown aim refinement", lambda d: d["strike"].update(aim_refine="newton"),
+     r"strike\.aim_refine = 'newton' must be 'gauss_newton' or 'sampled'"),
+    ("no Gauss-Newton step", lambda d: d["strike"].update(aim_refine_steps_held=0), r"strike\.aim_refine_steps_held = 0 is out of range"),
+    ("unknown stage C refinement", lambda d: d["strike"].update(aim_refine_held="grid"),
+     r"strike\.aim_refine_held = 'grid' must be 'gauss_newton' or 'sampled'"),
 ]
 
 

@@ -457,6 +457,16 @@ class StrikeConfig:
                                   "(`train aim`); 0: no guide")
     aim_guide_hidden: int = num(4, 1024, doc="the guide's MLPs' hidden width (two tanh layers)")
     aim_guide_epochs: int = num(1, 10000, doc="the guide's passes over its contexts (Adam, minibatches of 512)")
+    aim_refine: str
+    """How stage A's aim search (and stage C's at a base pose) refines its best candidate: ``sampled`` (two fixed
+    perturbation sets around it, 2 x 64 actions) or ``gauss_newton`` (the cost's terms by forward differences,
+    Levenberg-Marquardt steps: :meth:`ttrobot.strike.aim.AimPlanner._newton`). The guide's training labels are always
+    the sampled full search's."""
+    aim_refine_steps: int = num(1, 100, doc="Gauss-Newton iterations at stage A (and at stage C from a base pose)")
+    aim_refine_held: str
+    """How stage C refines stage A's action for the latest estimate (the orientation held): ``gauss_newton`` or
+    ``sampled`` (the 65-action local set of before)."""
+    aim_refine_steps_held: int = num(1, 100, doc="Gauss-Newton iterations at stage C from stage A's action (omega only)")
     whole_table_omega_low_rad_s: tuple[float, float, float]
     """``family`` sampling under the whole-table launcher (``[launcher] mode``): lower ends (rad/s, a forehand's)."""
     whole_table_omega_high_rad_s: tuple[float, float, float]
@@ -471,6 +481,9 @@ class StrikeConfig:
             raise ConfigError(f"strike.omega_sampling = {self.omega_sampling!r} must be 'uniform' or 'family'")
         if self.planner not in ("aim", "forest"):
             raise ConfigError(f"strike.planner = {self.planner!r} must be 'aim' or 'forest'")
+        for key in ("aim_refine", "aim_refine_held"):
+            if getattr(self, key) not in ("gauss_newton", "sampled"):
+                raise ConfigError(f"strike.{key} = {getattr(self, key)!r} must be 'gauss_newton' or 'sampled'")
         for key, (lo, hi) in (("aim_yaw_rad", self.aim_yaw_rad), ("aim_tilt_rad", self.aim_tilt_rad)):
             if not (math.isfinite(lo) and math.isfinite(hi) and -1.0 <= lo <= hi <= 1.0):
                 raise ConfigError(f"strike.{key} = [{lo!r}, {hi!r}] must be finite, low <= high, within [-1, 1] rad")

@@ -189,6 +189,110 @@ def test_the_compiled_search_cost_is_the_numpy_one_bit_for_bit(aim_cfg: Config, 
         np.testing.assert_array_equal(p, p_ref)
 
 
+def test_the_cost_terms_are_the_cost_and_writing_them_changes_no_float(aim_cfg: Config, aim_dir: Path) -> None:
+    """Gauss-Newton works on the cost's terms (``res``): their squares sum to the cost (to rounding), over a
+    three-member ensemble and a target the net cost weighs on, and asking for them leaves the cost and landing bit for bit."""
+    from ttrobot.strike.aim import Ensemble, LandingMLP
+
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    rng = np.random.default_rng(6)
+    t = planner.model.members[0].t
+    planner.model = Ensemble([LandingMLP({k: v + (0.05 * rng.normal(size=v.shape) if k.startswith(("W", "b")) else 0.0)
+                                          for k, v in t.items()}) for _ in range(3)])
+    planner._n_res = 3 + 2 * 3 + 5
+    chk = planner._check(np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22]), np.array([2.0, 0.8]))
+    assert not isinstance(chk, Refusal)
+    ctx, _ = chk
+    for target in (np.array([2.0, 0.8]), np.array([1.45, 0.1])):
+        R = np.full((len(planner.coarse), planner._n_res), np.nan)
+        (c, p), (c0, p0) = planner._cost(ctx, planner.coarse, target, None, R), planner._cost(ctx, planner.coarse, target)
+        np.testing.assert_array_equal(c, c0)
+        np.testing.assert_array_equal(p, p0)
+        ok = np.isfinite(c)
+        assert ok.mean() > 0.5 and np.all(np.isfinite(R[ok]))
+        np.testing.assert_allclose(np.sum(R[ok] ** 2, axis=1), c[ok], rtol=1e-6, atol=1e-12)
+        np.testing.assert_array_equal(R[ok, :2], p[ok] - target)  # the landing's miss, first
+
+
+def test_the_damped_steps_solve_the_damped_normal_equations() -> None:
+    """:func:`damped_steps` on residuals linear in the action (r = M a - b, so its forward differences are the exact
+    Jacobian): with almost no damping the step is the least-squares solution, more damping is a shorter step along
+    the same descent, the box clips it, and a residual that is not finite gives no step."""
+    from ttrobot.strike._aim_kernel import damped_steps
+
+    rng = np.random.default_rng(2)
+    M, b = rng.normal(size=(11, 5)), rng.normal(size=11)
+    a, dims, h = np.zeros(5), np.array([0, 2, 3, 4]), np.full(4, 1e-3)
+    lo, hi = np.full(5, -10.0), np.full(5, 10.0)
+    r0 = M @ a - b
+    R = np.array([M @ (a + h[j] * np.eye(5)[d]) - b for j, d in enumerate(dims)])
+    C = damped_steps(r0, R, a, dims, h, np.array([1e-12, 1.0, 100.0]), lo, hi)
+    ls = np.linalg.lstsq(M[:, dims], b, rcond=None)[0]
+    np.testing.assert_allclose(C[0, dims], ls, rtol=1e-6, atol=1e-8)
+    assert C[0, 1] == 0.0 and C[1, 1] == 0.0  # a dimension not free stays
+    costs = [float(np.sum((M @ x - b) ** 2)) for x in C]
+    assert costs[0] < costs[1] < costs[2] < float(np.sum(r0 ** 2))
+    assert np.linalg.norm(C[2]) < np.linalg.norm(C[1]) < np.linalg.norm(C[0])
+    tight = damped_steps(r0, R, a, dims, h, np.array([1e-12]), np.full(5, -0.01), np.full(5, 0.01))
+    assert np.all(np.abs(tight) <= 0.01) and np.max(np.abs(tight)) == 0.01
+    bad = R.copy()
+    bad[1, 4] = np.nan
+    assert damped_steps(r0, bad, a, dims, h, np.array([1e-2]), lo, hi).shape == (0, 5)
+
+
+def _refine(cfg: Config, **kw: str) -> Config:
+    return dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, **kw))
+
+
+def test_gauss_newton_aims_better_than_the_sampled_refinement_with_fewer_actions(aim_cfg: Config, aim_dir: Path) -> None:
+    """Gauss-Newton against the sampled refinement on launcher balls the guide never saw: at stage A (``aim_refine``, an
+    option) a lower predicted cost at the median from the same best candidate, with a sixth of the actions scored; at
+    stage C (``aim_refine_held``, the default), from stage A's action for a moved estimate, no worse than the local set."""
+    from ttrobot.strike.aim_train import guide_contexts
+
+    assert aim_cfg.strike.aim_refine == "sampled" and aim_cfg.strike.aim_refine_held == "gauss_newton"
+    gn = AimPlanner.load(aim_dir, _refine(aim_cfg, aim_refine="gauss_newton"))
+    sampled = AimPlanner.load(aim_dir, _refine(aim_cfg, aim_refine_held="sampled"))
+    assert gn._by_newton and gn._held_by_newton and not sampled._by_newton and not sampled._held_by_newton
+    d = guide_contexts(sampled, aim_cfg, 30, seed=97)
+    rows = {"gn": 0, "sampled": 0}
+    for name, pl in (("gn", gn), ("sampled", sampled)):
+        real = pl._cost
+
+        def counted(ctx: np.ndarray, A: np.ndarray, *a: object, _real=real, _name=name) -> tuple[np.ndarray, np.ndarray]:
+            rows[_name] += len(A)
+            return _real(ctx, A, *a)  # type: ignore[arg-type]
+
+        pl._cost = counted  # type: ignore[method-assign]
+    e: dict[str, list[float]] = {"gn": [], "sampled": []}
+    for ctx, t in zip(d["ctx"], d["target"]):
+        for name, pl in (("gn", gn), ("sampled", sampled)):
+            got = pl.guided(ctx, t)
+            assert got is not None
+            e[name].append(float(np.sqrt(AimPlanner._cost(pl, ctx, got[0][None, :], t)[0][0])))
+    # measured: 0.6 against 1.0 cm; 44 against 273 actions a search
+    assert np.median(e["gn"]) < np.median(e["sampled"]), (np.median(e["gn"]), np.median(e["sampled"]))
+    assert rows["gn"] < 0.5 * rows["sampled"], rows
+    # stage C: stage A's action for the first estimate, omega again for a moved one (the default against the local set)
+    default = AimPlanner.load(aim_dir, aim_cfg)
+    v0, ps, p0 = np.array([-5.8, 0.1, 0.1]), np.array([aim_cfg.strike_window.plane_x_m, 0.75, 0.22]), np.array([2.7, 0.75, 0.55])
+    worse = []
+    for k, target in enumerate(([2.0, 0.8], [1.6, 0.3], [2.3, 1.2], [1.8, 1.0])):
+        c = {}
+        for name, pl in (("gn", default), ("sampled", sampled)):
+            first = next(iter(pl.aims(v0, ps, np.array(target), k=1, p0_m=p0)))  # type: ignore[call-overload]
+            moved = v0 + np.array([0.1, 0.02 * (k - 1.5), -0.05])
+            got = pl.try_aim(moved, ps, np.array(target), first.offset, p0_m=p0)
+            assert not isinstance(got, Refusal)
+            chk = pl._check(moved, ps, np.array(target), p0=p0)
+            assert not isinstance(chk, Refusal)
+            a = np.array([first.yaw_rad, first.tilt_rad, *got.omega_rad_s])
+            c[name] = float(AimPlanner._cost(pl, chk[0], a[None, :], chk[1])[0][0])
+        worse.append(np.sqrt(c["gn"]) - np.sqrt(c["sampled"]))
+    # measured: 0.0 to 6 mm better each
+    assert np.median(worse) <= 0.002, worse
+
+
 def test_the_stacked_networks_give_each_networks_floats(aim_cfg: Config, aim_dir: Path) -> None:
     """The search runs the landing members and the net model as one stack (:class:`StackedNets`: each layer one matmul
     over the stacked weights, one tanh): each network's :meth:`LandingMLP.fast` floats exactly, at every row count the
@@ -441,9 +545,10 @@ def test_stage_c_makes_its_held_pose_once_with_the_priors_own_floats(aim_cfg: Co
     cost = planner._cost
     calls: list[bool] = []
 
-    def own(ctx: np.ndarray, A: np.ndarray, target: np.ndarray, held: object = None) -> tuple[np.ndarray, np.ndarray]:
+    def own(ctx: np.ndarray, A: np.ndarray, target: np.ndarray, held: object = None,
+            res: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         calls.append(held is not None)
-        return cost(ctx, A, target)  # the prior finds each batch's pose itself
+        return cost(ctx, A, target, None, res)  # the prior finds each batch's pose itself
 
     v0, ps, p0 = np.array([-5.8, 0.1, 0.1]), np.array([aim_cfg.strike_window.plane_x_m, 0.75, 0.22]), np.array([2.7, 0.75, 0.55])
     for hand in (Hand.FOREHAND, Hand.BACKHAND):
@@ -464,6 +569,6 @@ def test_stage_c_makes_its_held_pose_once_with_the_priors_own_floats(aim_cfg: Co
     planner._cost = own  # type: ignore[method-assign]
     b = planner.try_aim(moved, ps, np.array([2.0, 0.8]), first.offset, p0_m=p0)
     del planner._cost
-    assert not isinstance(a, Refusal) and not isinstance(b, Refusal) and calls[-1]
+    assert not isinstance(a, Refusal) and not isinstance(b, Refusal) and len(calls) == 14 and calls[-1]  # Gauss-Newton's 2
     np.testing.assert_array_equal(a.omega_rad_s, b.omega_rad_s)
     np.testing.assert_array_equal(a.predicted_pL_m, b.predicted_pL_m)

@@ -1,8 +1,10 @@
-"""The aim search's cost of its actions compiled with numba (our own): one pass instead of ~20 numpy calls per batch.
+"""The aim search's cost of its actions and its Gauss-Newton steps, compiled with numba (our own: one pass instead of ~20
+numpy calls per batch, and a 3x3-5x5 damped solve without numpy's per-call overhead).
 
-The same formulas, in the same order, as :meth:`ttrobot.strike.aim.AimPlanner._cost_numpy` (the readable reference;
-``tests/strike/test_aim.py`` holds the two equal bit for bit): float64 element-wise arithmetic, sums in index order
-(numpy's over these rows' few columns), NaN kept where numpy keeps it.
+The cost: the same formulas, in the same order, as :meth:`ttrobot.strike.aim.AimPlanner._cost_numpy` (the readable
+reference; ``tests/strike/test_aim.py`` holds the two equal bit for bit): float64 element-wise arithmetic, sums in index
+order (numpy's over these rows' few columns), NaN kept where numpy keeps it. The cost is a sum of squares, and
+:func:`search_cost` can write its terms (the residuals) too, for :func:`damped_steps`.
 """
 
 from __future__ import annotations
@@ -16,11 +18,16 @@ import numpy as np
 @numba.njit(cache=True)
 def search_cost(pri: np.ndarray, outs: np.ndarray, net: np.ndarray, A: np.ndarray, t_x: float, t_y: float,
                 center: np.ndarray, half: np.ndarray, z_net_min: float, net_cost: float, spread_cost: float,
-                tie_cost: float) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover (compiled)
+                tie_cost: float, res: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover (compiled)
     """The cost (n,) of actions ``A`` (n, 5) and their landing (n, 2): the prior ``pri`` (n, 3) plus the landing
     ensemble's mean residual (its members' ``outs`` (k, n, 2), float32: :meth:`ttrobot.strike.aim.Ensemble.spread`'s
     mean and variance, in float32 as there) and the net model's ``net`` (n, 1, float32). A cost that is not finite is
-    inf (never the argmin)."""
+    inf (never the argmin).
+
+    ``res`` (n, 3 + 2k + 5) or (0, .): with n rows, each row's cost as a sum of squares is written there (the landing's
+    miss in x and y; the net's shortfall; each member's deviation from the ensemble's mean, x and y; the action's
+    distance from the box's centre), each term scaled by the root of its weight; their squares sum to the cost up to
+    rounding (the cost itself is the formula above, not their sum)."""
     n, k = A.shape[0], outs.shape[0]
     kf = np.float32(k)
     cost = np.empty(n)
@@ -50,4 +57,93 @@ def search_cost(pri: np.ndarray, outs: np.ndarray, net: np.ndarray, A: np.ndarra
         c = (0.0 + dx * dx + dy * dy) + net_cost * low * low + spread_cost * np.float64(var) + tie_cost * reg
         cost[i] = c if math.isfinite(c) else math.inf
         pred[i, 0], pred[i, 1] = px, py
+        if res.shape[0] == n:
+            res[i, 0], res[i, 1], res[i, 2] = dx, dy, math.sqrt(net_cost) * low
+            w = math.sqrt(spread_cost / k)
+            for e in range(k):
+                res[i, 3 + 2 * e] = w * np.float64(outs[e, i, 0] - m0)
+                res[i, 4 + 2 * e] = w * np.float64(outs[e, i, 1] - m1)
+            w = math.sqrt(tie_cost)
+            for j in range(A.shape[1]):
+                res[i, 3 + 2 * k + j] = w * ((A[i, j] - center[j]) / half[j])
     return cost, pred
+
+
+@numba.njit(cache=True)
+def damped_steps(r0: np.ndarray, R: np.ndarray, a: np.ndarray, dims: np.ndarray, h: np.ndarray, lams: np.ndarray,
+                 lo: np.ndarray, hi: np.ndarray) -> np.ndarray:  # pragma: no cover (compiled)
+    """Levenberg-Marquardt's candidates from action ``a`` (na,): one per damping ``lams`` (L,), in the box [lo, hi].
+
+    ``r0`` (m,): the residuals at ``a`` (:func:`search_cost`'s ``res``); ``R`` (d, m): at ``a`` moved by ``h[j]`` along
+    its free dimension ``dims[j]`` (a forward difference each: the Jacobian J, m x d). Each candidate is ``a`` plus the
+    step s that solves (J'J + lam diag(J'J)) s = -J'r0 (Marquardt's scaling: each dimension damped by its own
+    curvature), by Cholesky; clipped to the box. Returns (L, na); no rows when a residual is not finite (the caller
+    keeps ``a``)."""
+    d, m = R.shape[0], R.shape[1]
+    J = np.empty((m, d))
+    for j in range(d):
+        for i in range(m):
+            J[i, j] = (R[j, i] - r0[i]) / h[j]
+    for i in range(m):
+        if not math.isfinite(r0[i]):
+            return np.empty((0, a.shape[0]))
+        for j in range(d):
+            if not math.isfinite(J[i, j]):
+                return np.empty((0, a.shape[0]))
+    H = np.zeros((d, d))  # J'J and J'r0 in loops (a few dozen products: less than a BLAS call's overhead)
+    g = np.zeros(d)
+    for i in range(m):
+        for p in range(d):
+            g[p] += J[i, p] * r0[i]
+            for q in range(p + 1):
+                H[p, q] += J[i, p] * J[i, q]
+    for p in range(d):
+        for q in range(p):
+            H[q, p] = H[p, q]
+    out = np.empty((lams.shape[0], a.shape[0]))
+    L = np.empty((d, d))
+    s = np.empty(d)
+    for c in range(lams.shape[0]):
+        for p in range(d):  # the damped normal matrix's Cholesky factor, L L' = H + lam diag(H) (+ a floor for a flat dim)
+            for q in range(p + 1):
+                v = H[p, q] + (lams[c] * H[p, p] + 1e-12 if p == q else 0.0)
+                for r in range(q):
+                    v -= L[p, r] * L[q, r]
+                L[p, q] = math.sqrt(v) if p == q else v / L[q, q]
+        for p in range(d):  # L y = -g, then L' s = y
+            v = -g[p]
+            for r in range(p):
+                v -= L[p, r] * s[r]
+            s[p] = v / L[p, p]
+        for p in range(d - 1, -1, -1):
+            v = s[p]
+            for r in range(p + 1, d):
+                v -= L[r, p] * s[r]
+            s[p] = v / L[p, p]
+        for j in range(a.shape[0]):
+            out[c, j] = a[j]
+        for j in range(d):
+            k = dims[j]
+            out[c, k] = min(max(a[k] + s[j], lo[k]), hi[k])
+    return out
+
+
+@numba.njit(cache=True)
+def difference_rows(a: np.ndarray, dims: np.ndarray, h_box: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton's batch at action ``a`` (na,): ``a`` itself, then ``a`` moved along each free dimension ``dims[j]``
+    by its step ``h_box[dims[j]]`` (negative where that would pass the box's top ``hi``: the difference inward).
+    Returns the rows (1 + d, na) and the signed steps (d,): one call for what numpy did in ten."""
+    d, na = dims.shape[0], a.shape[0]
+    A = np.empty((d + 1, na))
+    h = np.empty(d)
+    for r in range(d + 1):
+        for j in range(na):
+            A[r, j] = a[j]
+    for j in range(d):
+        k = dims[j]
+        s = h_box[k]
+        if a[k] + s > hi[k]:
+            s = -s
+        h[j] = s
+        A[1 + j, k] = a[k] + s
+    return A, h

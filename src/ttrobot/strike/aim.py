@@ -27,8 +27,13 @@ action lands in one place), and inverts it by search when it decides:
   function of its inputs). A small cost on the distance
   from the box's centre breaks ties toward actions the data cover densely;
 * the search's **guide** (:mod:`ttrobot.strike.aim_guide`, learnt from that search's own answers) picks which
-  candidates to score and proposes one action of its own (:meth:`AimPlanner.guided`, ``[strike] aim_guide_rows``):
-  145 actions scored, not 384, at a cost measured at or below the full search's on most balls.
+  candidates to score and proposes one action of its own (:meth:`AimPlanner.guided`, ``[strike] aim_guide_rows``);
+* the cost is a sum of squares (the landing's miss, the net's shortfall, the ensemble's spread, the tie-break), so
+  **Gauss-Newton** (:meth:`AimPlanner._newton`: a forward-difference Jacobian of its terms, four Levenberg-Marquardt
+  steps an iteration) can refine an action too. Stage C re-aims stage A's action for the latest estimate by one
+  iteration in omega (7 actions, not a local set of 65: ``[strike] aim_refine_held``); stage A keeps the sampled
+  refinement (``aim_refine``), because Gauss-Newton there, though it finds a lower predicted cost, returned fewer
+  balls in play (README "Stage C by Gauss-Newton").
 
 **Feature sets** (:data:`FEATURE_SETS`, the world's by :func:`feature_set_for`): ``base`` is what the paper's
 planner sees (v0, p_s); ``spin`` adds what the tracking estimator knows of the ball at the plane, its incoming
@@ -55,7 +60,7 @@ from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files, read_model_card
 from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset, mirror_y_m
-from ttrobot.strike._aim_kernel import search_cost
+from ttrobot.strike._aim_kernel import damped_steps, difference_rows, search_cost
 from ttrobot.strike.aim_guide import SearchGuide
 from ttrobot.strike.aim_prior import CONSTANTS, PRIOR_OUTPUTS, StrikePrior, incoming_velocity
 from ttrobot.strike.features import strike_hash
@@ -88,6 +93,12 @@ _SPREAD_COST = 1.0
 (measured over 200 whole-table throws: the balls that went into the net or short had a spread of 25-40 cm, those returned 16)."""
 _TIE_COST_M2 = 1e-4
 """Cost (m^2) per unit of squared normalised distance from the action box's centre: 1 cm at the box's edge."""
+_DAMPING = (1e-4, 1e-2, 0.3, 3.0)
+"""Gauss-Newton's candidate steps per iteration: Levenberg-Marquardt with these dampings (of each dimension's own
+curvature), all scored in one batch. Measured offline on 200 decisions of play: the search's cost as a distance is within
+1 mm at the median for dampings from (1e-5, 1e-3, 0.1) to (1e-3, 0.1, 10); four of them lower its mean by ~3 mm."""
+_FD_STEP = 1e-3
+"""The forward differences' step, as a share of each dimension's box width (1e-4 and 1e-2 give the same costs)."""
 
 
 @dataclass(frozen=True)
@@ -369,10 +380,25 @@ class AimPlanner:
         self._v_in_key: tuple[float, ...] | None = None
         self._v_in = np.zeros(3)
         self._free = np.ones(len(ACTIONS))
+        self._free_omega = np.array([0.0, 0.0, 1.0, 1.0, 1.0])
         self.guide: SearchGuide | None = None
         """The search's learnt guide (None: the full search; a planner trained before the guide, or ``[strike]
         aim_guide_rows = 0``)."""
         self._guide_rows = min(cfg.strike.aim_guide_rows, len(self.coarse))
+        st = cfg.strike
+        self._by_newton = st.aim_refine == "gauss_newton"
+        self._held_by_newton = st.aim_refine_held == "gauss_newton"
+        self._newton_steps, self._newton_steps_held = int(st.aim_refine_steps), int(st.aim_refine_steps_held)
+        self._n_res = 3 + 2 * len(self.model.members) + len(ACTIONS)
+        """The cost's terms per action (:func:`ttrobot.strike._aim_kernel.search_cost`'s ``res``)."""
+        self._no_res = np.empty((0, self._n_res))
+        movable = self.hi > self.lo
+        self._fd_h = _FD_STEP * np.where(movable, self.hi - self.lo, 1.0)
+        self._dims = np.flatnonzero(movable)
+        """The dimensions Gauss-Newton moves at stage A (a dimension the data never varied stays)."""
+        self._dims_omega = np.flatnonzero(movable & (np.arange(len(ACTIONS)) >= 2))
+        """And with the orientation held (stage C)."""
+        self._lams = np.array(_DAMPING)
         if self._guide_rows > 0 and SearchGuide.present(tensors):
             self.guide = SearchGuide(tensors, len(self.features) + 2, len(self.coarse), len(ACTIONS))
 
@@ -400,21 +426,24 @@ class AimPlanner:
         return out
 
     def _cost(self, ctx: np.ndarray, A: np.ndarray, target: np.ndarray,
-              held: dict[bytes, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+              held: dict[bytes, np.ndarray] | None = None, res: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The search's cost of actions ``A`` and their predicted landing (n, 2): :meth:`_cost_numpy`'s floats, its
         arithmetic after the networks compiled (:func:`ttrobot.strike._aim_kernel.search_cost`). ``held``: for rows
         that all hold row 0's orientation (stage C's), their contact-ready poses by that orientation's bits
         (:meth:`StrikePrior.held_pose`, the one the prior would find), kept by a caller that scores several batches
-        at it: made once, not once a batch."""
+        at it: made once, not once a batch. ``res`` (n, :attr:`_n_res`): the cost's terms are written there."""
         nf, na = len(self.features), len(ACTIONS)
         A = np.ascontiguousarray(A, dtype=np.float64)
+        if not A.flags.writeable:
+            A = A.copy()
         q_cr = None
         if held is not None and len(A) > 1:  # (the prior's own rule: one row is its own IK)
             key = A[0, :2].tobytes()
             q_cr = held.get(key)
             if q_cr is None:
                 q_cr = held[key] = self.prior.held_pose(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A)[None, :]
-        pri = self.prior(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A, q_cr)
+        ball = np.array(ctx[nf:nf + 6]).reshape(2, 3)  # the incoming velocity and p_s, as the prior's (1, 3) rows
+        pri = self.prior.one_ball(ball[:1], ball[1:], A, q_cr)
         X = np.empty((len(A), nf + na + len(PRIOR_OUTPUTS)), dtype=np.float32)  # the networks' fast form (float32)
         X[:, :nf] = ctx[:nf]
         X[:, nf:nf + na] = A
@@ -422,7 +451,7 @@ class AimPlanner:
         outs, net = self._nets()(X)
         kernel: Any = search_cost
         return kernel(pri, outs, net, A, float(target[0]), float(target[1]), self.center, self.half,
-                      self._z_net_min, _NET_COST, _SPREAD_COST, _TIE_COST_M2)
+                      self._z_net_min, _NET_COST, _SPREAD_COST, _TIE_COST_M2, self._no_res if res is None else res)
 
     def _nets(self) -> StackedNets:
         """The landing members and the net model stacked (:class:`StackedNets`), made again if either was replaced."""
@@ -453,6 +482,46 @@ class AimPlanner:
             if c[i] < best_c:
                 best, best_c, best_p = A[i], float(c[i]), p[i]
         return best, best_p
+
+    def _newton(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, dims: np.ndarray, steps: int,
+                held: dict[bytes, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+        """Action ``a`` refined by ``steps`` Gauss-Newton iterations over its dimensions ``dims``: each scores ``a``
+        and a forward difference along each dimension (one batch: the cost's terms and their Jacobian), then the
+        Levenberg-Marquardt steps of :data:`_DAMPING` (one batch: :func:`~ttrobot.strike._aim_kernel.damped_steps`),
+        and keeps the best if it costs less; it stops when none does. Returns the action, its predicted landing and
+        its cost (inf: ``a`` itself has no landing, and nothing was tried). A pure function of its inputs."""
+        nd = len(dims)
+        best, best_c, best_p = np.ascontiguousarray(a, dtype=np.float64), math.inf, np.full(2, np.nan)
+        for it in range(steps):
+            A, h = difference_rows(best, dims, self._fd_h, self.hi)  # (at the box's top: the difference inward)
+            R = np.empty((nd + 1, self._n_res))
+            c, p = self._cost(ctx, A, target, held, R)
+            if it == 0:
+                best_c, best_p = float(c[0]), p[0]
+                if not math.isfinite(best_c):
+                    break
+            C = damped_steps(R[0], R[1:], best, dims, h, self._lams, self.lo, self.hi)
+            if len(C) == 0:
+                break
+            c, p = self._cost(ctx, C, target, held)
+            i = int(np.argmin(c))
+            if not c[i] < best_c:
+                break
+            best, best_c, best_p = C[i], float(c[i]), p[i]
+        return best, best_p, best_c
+
+    def _polish(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, cost: float, pred: np.ndarray,
+                held: dict[bytes, np.ndarray] | None = None, *, orientation: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """A search's best candidate ``a`` (its ``cost``, ``pred``) refined by ``[strike] aim_refine``: Gauss-Newton
+        (:meth:`_newton`, ``aim_refine_steps``) or the two sampled refinements (:meth:`_refine`; with the orientation
+        held, ``orientation`` False, the held search's smaller sets)."""
+        if self._by_newton:
+            best, p, _ = self._newton(ctx, a, target, self._dims if orientation else self._dims_omega,
+                                      self._newton_steps, held)
+            return best, p
+        if orientation:
+            return self._refine(ctx, a, target, self._free, cost, pred, held=held)
+        return self._refine(ctx, a, target, self._free_omega, cost, pred, self.held_steps, held=held)
 
     def _clip(self, A: np.ndarray) -> np.ndarray:
         """``np.clip(A, lo, hi)`` (in place) as its two ufuncs: the same floats without its Python wrapper."""
@@ -556,7 +625,6 @@ class AimPlanner:
         if isinstance(chk, Refusal):
             return chk
         ctx, target = chk
-        free = self._free
         self._chosen.clear()
         first = None if self.guide is None else self.guided(ctx, target)
         ranked = None if first is not None else self._cost(ctx, self.coarse, target)
@@ -579,7 +647,7 @@ class AimPlanner:
                 if any(float(np.max(np.abs(a[:2] - o))) < 0.1 for o in tried):
                     continue
                 tried.append(a[:2])
-                yield chosen(*self._refine(ctx, a, target, free, float(cost[i]), pred[i]))
+                yield chosen(*self._polish(ctx, a, target, float(cost[i]), pred[i]))
                 if len(tried) >= k:
                     return
 
@@ -604,7 +672,7 @@ class AimPlanner:
         i = int(np.argmin(c))
         if not math.isfinite(float(c[i])):
             return None
-        return self._refine(ctx, A[i], target, self._free, float(c[i]), pred[i])
+        return self._polish(ctx, A[i], target, float(c[i]), pred[i])
 
     def try_plan(self, v0_m_s: Any, p_s_m: Any, p_L_m: Any, offset: tuple[float, float] | None = None,
                  hand: Hand = Hand.FOREHAND, *, v_s_m_s: Any = None, w_s_rad_s: Any = None,
@@ -626,16 +694,20 @@ class AimPlanner:
             return chk
         ctx, target = chk
         A = self.coarse
-        free = np.ones(len(ACTIONS))
         held: dict[bytes, np.ndarray] | None = None
         if offset is not None:
             off = mirror_offset(offset) if hand is Hand.BACKHAND else (float(offset[0]), float(offset[1]))
-            free[:2] = 0.0
             known = self._chosen.get(self._key(target, off))
             if known is not None:  # stage C after stage A's search: omega again for the latest estimate, from stage A's
                 ctx0, a0, p0 = known
                 if np.array_equal(ctx0, ctx):
                     return self._as_hand(self._aim(a0, p0), hand)
+                if self._held_by_newton:  # from stage A's action: Gauss-Newton in omega (its cost the latest estimate's)
+                    held = {}
+                    best, p, c0 = self._newton(ctx, a0, target, self._dims_omega, self._newton_steps_held, held)
+                    if math.isfinite(c0):
+                        return self._as_hand(self._aim(best, p), hand)
+                    # stage A's action lands nowhere for the latest estimate: the local set finds one that does
                 A = self._clip(a0 + self._local_omega)  # row 0: stage A's own
                 c, pred = self._cost(ctx, A, target, {})
                 i = int(np.argmin(c))
@@ -645,8 +717,7 @@ class AimPlanner:
             held = {}  # every batch below holds this orientation: its pose made once (per bit pattern), not thrice
         c, pred = self._cost(ctx, A, target, held)
         i = int(np.argmin(c))
-        best, p = self._refine(ctx, A[i], target, free, float(c[i]), pred[i], None if held is None else self.held_steps,
-                               held=held)
+        best, p = self._polish(ctx, A[i], target, float(c[i]), pred[i], held, orientation=held is None)
         return self._as_hand(self._aim(best, p), hand)
 
     @staticmethod

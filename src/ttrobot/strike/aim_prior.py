@@ -213,6 +213,20 @@ class StrikePrior:
         return kernel(v, p, A, Q, has_q, *self._arm_args, a4, a56, e, kt, _NEWTON, adv, self.blade_z_min_m,
                       self.blade_drop_m)[:n]
 
+    def one_ball(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`__call__` for the search's batches, the same kernel and floats without :meth:`batch`'s checks and
+        conversions (~5 us of Python a batch, ~10 a decision's): ``v_in``, ``p_s`` (1, 3) and ``A`` (n, 5) C-contiguous
+        writeable float64 (one ball, this prior's constants and blade rule), ``q_cr`` None or (1, 6)."""
+        if q_cr is None and self._orientation_held(p_s, A):  # (batch's rule: rows that hold row 0's orientation)
+            q_cr = self._held(v_in[0], p_s[0], A, float(self._own_advance[0]))[None, :]
+        kernel: Any = prior_batch
+        return kernel(v_in, p_s, A, _NO_Q if q_cr is None else q_cr, q_cr is not None, *self._search_args)[:len(A)]
+
+    @cached_property
+    def _search_args(self) -> tuple[Any, ...]:
+        """The compiled batch's arguments after the poses for :meth:`one_ball` (this prior's constants and blade rule)."""
+        return (*self._arm_args, *self._constants, _NEWTON, self._own_advance, self.blade_z_min_m, self.blade_drop_m)
+
     def held_pose(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, advance_s: float | None = None) -> np.ndarray:
         """The contact-ready pose (6,; NaN where there is none) every row of ``A`` (n, 5) shares when they hold row 0's
         orientation at one ball (``v_in``, ``p_s`` (3,)): what :meth:`batch` finds for such rows itself, for a caller
