@@ -308,8 +308,9 @@ class Agent:
                 balls.append((e.v0_m_s, e.p_s_m, self._strike_kw(e)))
             for v0_, p_, kw in balls:
                 aims = self.aimer.aims(v0_, p_, target, **kw)
-                if not isinstance(aims, Refusal):
-                    next(iter(aims), None)
+                first = None if isinstance(aims, Refusal) else next(iter(aims), None)
+                if first is not None:  # stage C from stage A's action for a moved estimate (its compiled Gauss-Newton)
+                    self.aimer.try_plan(np.asarray(v0_, float) * 1.001, p_, target, offset=first.offset, **kw)
                 self.aimer.try_plan(v0_, p_, target, offset=(0.0, 0.0), **kw)
         self.strike_planner.try_plan(v0, p, target)
 

@@ -293,6 +293,45 @@ def test_gauss_newton_aims_better_than_the_sampled_refinement_with_fewer_actions
     assert np.median(worse) <= 0.002, worse
 
 
+def test_stage_cs_compiled_gauss_newton_is_the_python_one(aim_cfg: Config, aim_dir: Path) -> None:
+    """Stage C's Gauss-Newton in one compiled call (:func:`held_newton`, its networks in float32 loops: :func:`mlp_stack`)
+    gives :meth:`AimPlanner._newton`'s answer: the networks within ~1e-6 of :class:`StackedNets` (BLAS sums in another
+    order), the cost and action it finds within float noise, over a three-member ensemble."""
+    from ttrobot.strike._aim_kernel import mlp_stack
+    from ttrobot.strike.aim import Ensemble, LandingMLP
+
+    planner = AimPlanner.load(aim_dir, aim_cfg)
+    rng = np.random.default_rng(9)
+    t = planner.model.members[0].t
+    planner.model = Ensemble([LandingMLP({k: v + (0.05 * rng.normal(size=v.shape) if k.startswith(("W", "b")) else 0.0)
+                                          for k, v in t.items()}) for _ in range(3)])
+    planner._n_res = 3 + 2 * 3 + 5
+    nets = planner._nets()
+    X = (t["x_mean"] + rng.normal(size=(9, len(t["x_mean"]))) * 2.0 * t["x_scale"]).astype(np.float32)
+    outs, net = np.empty((3, 9, 2), np.float32), np.empty((9, 1), np.float32)
+    mlp_stack(X, nets._W1, np.ascontiguousarray(nets._b1[:, 0, :]), nets._W2, np.ascontiguousarray(nets._b2[:, 0, :]),
+              nets._W3, np.ascontiguousarray(nets._b3[:, 0, :]), nets._W3n, nets._b3n, outs, net)
+    ref_outs, ref_net = nets(X)
+    np.testing.assert_allclose(outs, ref_outs, atol=2e-6)
+    np.testing.assert_allclose(net, ref_net, atol=2e-6)
+    v0, ps, p0 = np.array([-5.8, 0.1, 0.1]), np.array([aim_cfg.strike_window.plane_x_m, 0.75, 0.22]), np.array([2.7, 0.75, 0.55])
+    moved = 0
+    for target in ([2.0, 0.8], [1.6, 0.3], [2.3, 1.2]):
+        first = next(iter(planner.aims(v0, ps, np.array(target), k=1, p0_m=p0)))  # type: ignore[call-overload]
+        chk = planner._check(v0 + np.array([0.08, 0.03, -0.04]), ps, np.array(target), p0=p0)
+        assert not isinstance(chk, Refusal)
+        ctx, tgt = chk
+        a0 = np.array([first.yaw_rad, first.tilt_rad, *first.omega_rad_s])
+        a, p, c = planner._held_newton(ctx, a0, tgt)
+        a_ref, p_ref, c_ref = planner._newton(ctx, a0, tgt, planner._dims_omega, 1, {})
+        assert np.isfinite(c) and abs(np.sqrt(c) - np.sqrt(c_ref)) < 1e-4, (c, c_ref)
+        np.testing.assert_allclose(a, a_ref, atol=1e-3)
+        np.testing.assert_allclose(p, p_ref, atol=1e-4)
+        assert a[0] == a0[0] and a[1] == a0[1]  # the orientation held
+        moved += int(np.max(np.abs(a - a0)) > 1e-6)
+    assert moved >= 2  # it refines, not returns stage A's action
+
+
 def test_the_stacked_networks_give_each_networks_floats(aim_cfg: Config, aim_dir: Path) -> None:
     """The search runs the landing members and the net model as one stack (:class:`StackedNets`: each layer one matmul
     over the stacked weights, one tanh): each network's :meth:`LandingMLP.fast` floats exactly, at every row count the
@@ -569,6 +608,7 @@ def test_stage_c_makes_its_held_pose_once_with_the_priors_own_floats(aim_cfg: Co
     planner._cost = own  # type: ignore[method-assign]
     b = planner.try_aim(moved, ps, np.array([2.0, 0.8]), first.offset, p0_m=p0)
     del planner._cost
-    assert not isinstance(a, Refusal) and not isinstance(b, Refusal) and len(calls) == 14 and calls[-1]  # Gauss-Newton's 2
+    # (Gauss-Newton from stage A's entry is one compiled call, held_newton: it makes the pose once and calls no _cost)
+    assert not isinstance(a, Refusal) and not isinstance(b, Refusal) and len(calls) == 12
     np.testing.assert_array_equal(a.omega_rad_s, b.omega_rad_s)
     np.testing.assert_array_equal(a.predicted_pL_m, b.predicted_pL_m)

@@ -5,6 +5,12 @@ The cost: the same formulas, in the same order, as :meth:`ttrobot.strike.aim.Aim
 reference; ``tests/strike/test_aim.py`` holds the two equal bit for bit): float64 element-wise arithmetic, sums in index
 order (numpy's over these rows' few columns), NaN kept where numpy keeps it. The cost is a sum of squares, and
 :func:`search_cost` can write its terms (the residuals) too, for :func:`damped_steps`.
+
+Stage C's Gauss-Newton whole (:func:`held_newton`): the prior's kernel, the networks and the cost in one compiled
+call. In play a decision's part costs several times its hot time, because the simulator's steps between two
+decisions evict its code and data from the core's caches (README "Stage C by Gauss-Newton"); one compiled call
+touches a fraction of the memory that ~40 numpy and Python calls do. Its networks (:func:`mlp_stack`) are float32
+loops, not numpy's BLAS: the same formulas, summed in another order (within ~1e-6 of :class:`StackedNets`, a test).
 """
 
 from __future__ import annotations
@@ -13,6 +19,8 @@ import math
 
 import numba
 import numpy as np
+
+from ttrobot.strike._prior_kernel import prior_batch
 
 
 @numba.njit(cache=True)
@@ -147,3 +155,102 @@ def difference_rows(a: np.ndarray, dims: np.ndarray, h_box: np.ndarray, hi: np.n
         h[j] = s
         A[1 + j, k] = a[k] + s
     return A, h
+
+
+@numba.njit(cache=True)
+def mlp_stack(X: np.ndarray, W1: np.ndarray, b1: np.ndarray, W2: np.ndarray, b2: np.ndarray, W3: np.ndarray,
+              b3: np.ndarray, W3n: np.ndarray, b3n: np.ndarray, outs: np.ndarray, net: np.ndarray) -> None:  # pragma: no cover
+    """:class:`ttrobot.strike.aim.StackedNets` in float32 loops: the K networks' two tanh layers (``W1`` (K, d, H), ``b1``
+    (K, H), ``W2`` (K, H, H), ``b2`` (K, H)), the k = K - 1 landing members' outputs (``W3`` (k, H, 2), ``b3`` (k, 2))
+    into ``outs`` (k, n, 2) and the net model's (``W3n`` (H, 1), ``b3n`` (1,)) into ``net`` (n, 1), for rows ``X`` (n, d)."""
+    n, d = X.shape
+    K, H = W1.shape[0], W1.shape[2]
+    k = W3.shape[0]
+    h1 = np.empty(H, np.float32)
+    h2 = np.empty(H, np.float32)
+    for i in range(n):
+        for m in range(K):
+            for j in range(H):
+                h1[j] = b1[m, j]
+            for a in range(d):
+                x = X[i, a]
+                for j in range(H):
+                    h1[j] += x * W1[m, a, j]
+            for j in range(H):
+                h1[j] = math.tanh(h1[j])
+                h2[j] = b2[m, j]
+            for a in range(H):
+                x = h1[a]
+                for j in range(H):
+                    h2[j] += x * W2[m, a, j]
+            for j in range(H):
+                h2[j] = math.tanh(h2[j])
+            if m < k:
+                for o in range(2):
+                    acc = b3[m, o]
+                    for a in range(H):
+                        acc += h2[a] * W3[m, a, o]
+                    outs[m, i, o] = acc
+            else:
+                acc = b3n[0]
+                for a in range(H):
+                    acc += h2[a] * W3n[a, 0]
+                net[i, 0] = acc
+
+
+@numba.njit(cache=True)
+def _held_cost(A: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, q_cr: np.ndarray, pa: tuple,
+               nets: tuple, cost_args: tuple, res: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """The search's cost and landing of rows ``A`` that all hold the pose ``q_cr`` (1, 6): the prior's kernel (its
+    arguments after the poses ``pa``), the networks (``nets``: :func:`mlp_stack`'s weights) and :func:`search_cost`."""
+    pri = prior_batch(v, p, A, q_cr, True, pa[0], pa[1], pa[2], pa[3], pa[4], pa[5], pa[6], pa[7], pa[8], pa[9],
+                      pa[10], pa[11], pa[12], pa[13], pa[14], pa[15], pa[16], pa[17], pa[18], pa[19], pa[20], pa[21],
+                      pa[22], pa[23])
+    n, nf, na = A.shape[0], feats.shape[0], A.shape[1]
+    X = np.empty((n, nf + na + 3), np.float32)
+    for i in range(n):
+        for j in range(nf):
+            X[i, j] = feats[j]
+        for j in range(na):
+            X[i, nf + j] = np.float32(A[i, j])
+        for j in range(3):
+            X[i, nf + na + j] = np.float32(pri[i, j])
+    W1, b1, W2, b2, W3, b3, W3n, b3n = nets
+    outs = np.empty((W3.shape[0], n, 2), np.float32)
+    net = np.empty((n, 1), np.float32)
+    mlp_stack(X, W1, b1, W2, b2, W3, b3, W3n, b3n, outs, net)
+    tx, ty, center, half, z_net_min, net_cost, spread_cost, tie_cost = cost_args
+    return search_cost(pri, outs, net, A, tx, ty, center, half, z_net_min, net_cost, spread_cost, tie_cost, res)
+
+
+@numba.njit(cache=True)
+def held_newton(a: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, q_cr: np.ndarray, pa: tuple,
+                nets: tuple, cost_args: tuple, dims: np.ndarray, h_box: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                lams: np.ndarray, steps: int, n_res: int) -> tuple[np.ndarray, np.ndarray, float]:  # pragma: no cover
+    """:meth:`ttrobot.strike.aim.AimPlanner._newton` at a held pose ``q_cr`` in one call: ``steps`` iterations from
+    action ``a`` over ``dims`` (each the batch of ``a`` and its forward differences, then :func:`damped_steps`'
+    candidates); the action, its landing and its cost (inf: ``a`` has none, nothing was tried)."""
+    best = a.copy()
+    best_c = math.inf
+    best_p = np.full(2, np.nan)
+    no_res = np.empty((0, n_res))
+    for it in range(steps):
+        A, h = difference_rows(best, dims, h_box, hi)
+        R = np.empty((A.shape[0], n_res))
+        c, pr = _held_cost(A, v, p, feats, q_cr, pa, nets, cost_args, R)
+        if it == 0:
+            best_c = c[0]
+            best_p[0], best_p[1] = pr[0, 0], pr[0, 1]
+            if not math.isfinite(best_c):
+                break
+        C = damped_steps(R[0], R[1:], best, dims, h, lams, lo, hi)
+        if C.shape[0] == 0:
+            break
+        c, pr = _held_cost(C, v, p, feats, q_cr, pa, nets, cost_args, no_res)
+        i = int(np.argmin(c))
+        if not c[i] < best_c:
+            break
+        best = C[i].copy()
+        best_c = c[i]
+        best_p[0], best_p[1] = pr[i, 0], pr[i, 1]
+    return best, best_p, best_c

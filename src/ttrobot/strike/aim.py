@@ -60,7 +60,7 @@ from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files, read_model_card
 from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset, mirror_y_m
-from ttrobot.strike._aim_kernel import damped_steps, difference_rows, search_cost
+from ttrobot.strike._aim_kernel import damped_steps, difference_rows, held_newton, search_cost
 from ttrobot.strike.aim_guide import SearchGuide
 from ttrobot.strike.aim_prior import CONSTANTS, PRIOR_OUTPUTS, StrikePrior, incoming_velocity
 from ttrobot.strike.features import strike_hash
@@ -399,6 +399,8 @@ class AimPlanner:
         self._dims_omega = np.flatnonzero(movable & (np.arange(len(ACTIONS)) >= 2))
         """And with the orientation held (stage C)."""
         self._lams = np.array(_DAMPING)
+        self._held_weights: tuple[StackedNets, tuple[np.ndarray, ...]] | None = None
+        """Stage C's compiled Gauss-Newton's network weights (:meth:`_held_newton`), for the stack they were taken from."""
         if self._guide_rows > 0 and SearchGuide.present(tensors):
             self.guide = SearchGuide(tensors, len(self.features) + 2, len(self.coarse), len(ACTIONS))
 
@@ -509,6 +511,30 @@ class AimPlanner:
                 break
             best, best_c, best_p = C[i], float(c[i]), p[i]
         return best, best_p, best_c
+
+    def _held_newton(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """Stage C's :meth:`_newton` in omega from stage A's action ``a`` (``aim_refine_steps_held`` iterations), as one
+        compiled call (:func:`~ttrobot.strike._aim_kernel.held_newton`: the prior, the networks in float32 loops and the
+        cost); :meth:`_newton` itself where the networks are not of one size (no stack)."""
+        nets = self._nets()
+        if not nets.stacked:
+            return self._newton(ctx, a, target, self._dims_omega, self._newton_steps_held, {})
+        w = self._held_weights
+        if w is None or w[0] is not nets:
+            w = self._held_weights = (nets, (nets._W1, np.ascontiguousarray(nets._b1[:, 0, :]), nets._W2,
+                                             np.ascontiguousarray(nets._b2[:, 0, :]), nets._W3,
+                                             np.ascontiguousarray(nets._b3[:, 0, :]), nets._W3n, nets._b3n))
+        nf = len(self.features)
+        ball = np.array(ctx[nf:nf + 6]).reshape(2, 3)  # the incoming velocity and p_s, as the prior's (1, 3) rows
+        a = np.array(a, dtype=np.float64)
+        q = self.prior.held_pose(ball[0], ball[1], a[None, :])[None, :]
+        cost_args = (float(target[0]), float(target[1]), self.center, self.half, self._z_net_min, _NET_COST, _SPREAD_COST,
+                     _TIE_COST_M2)
+        kernel: Any = held_newton
+        best, p, c = kernel(a, ball[:1], ball[1:], ctx[:nf].astype(np.float32), q, self.prior._search_args, w[1],
+                            cost_args, self._dims_omega, self._fd_h, self.lo, self.hi, self._lams, self._newton_steps_held,
+                            self._n_res)
+        return best, p, float(c)
 
     def _polish(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, cost: float, pred: np.ndarray,
                 held: dict[bytes, np.ndarray] | None = None, *, orientation: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -703,8 +729,7 @@ class AimPlanner:
                 if np.array_equal(ctx0, ctx):
                     return self._as_hand(self._aim(a0, p0), hand)
                 if self._held_by_newton:  # from stage A's action: Gauss-Newton in omega (its cost the latest estimate's)
-                    held = {}
-                    best, p, c0 = self._newton(ctx, a0, target, self._dims_omega, self._newton_steps_held, held)
+                    best, p, c0 = self._held_newton(ctx, a0, target)
                     if math.isfinite(c0):
                         return self._as_hand(self._aim(best, p), hand)
                     # stage A's action lands nowhere for the latest estimate: the local set finds one that does
