@@ -10,7 +10,9 @@ Stage C's Gauss-Newton whole (:func:`held_newton`): the prior's kernel, the netw
 call. In play a decision's part costs several times its hot time, because the simulator's steps between two
 decisions evict its code and data from the core's caches (README "Stage C by Gauss-Newton"); one compiled call
 touches a fraction of the memory that ~40 numpy and Python calls do. Its networks (:func:`mlp_stack`) are float32
-loops, not numpy's BLAS: the same formulas, summed in another order (within ~1e-6 of :class:`StackedNets`, a test).
+loops, not numpy's BLAS, and tanh a rational approximation (Eigen's): within ~1e-6 of :class:`StackedNets` (a test).
+(Stage A's guided search as one such call was measured too: 25% slower hot, 10% faster after 100 physics steps; its
+145 actions' prior, not the glue, is most of it, and it stays in numpy.)
 """
 
 from __future__ import annotations
@@ -157,7 +159,26 @@ def difference_rows(a: np.ndarray, dims: np.ndarray, h_box: np.ndarray, hi: np.n
     return A, h
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=True)
+def _tanh(x: np.float32) -> np.float32:  # pragma: no cover (compiled)
+    """tanh of a float32 by Eigen's rational approximation (within 3e-7 of tanh; ~3 ns against libm's ~18)."""
+    x = min(max(x, np.float32(-7.90531110763549805)), np.float32(7.90531110763549805))
+    x2 = x * x
+    p = np.float32(-2.76076847742355e-16)
+    p = p * x2 + np.float32(2.00018790482477e-13)
+    p = p * x2 + np.float32(-8.60467152213735e-11)
+    p = p * x2 + np.float32(5.12229709037114e-08)
+    p = p * x2 + np.float32(1.48572235717979e-05)
+    p = p * x2 + np.float32(6.37261928875436e-04)
+    p = p * x2 + np.float32(4.89352455891786e-03)
+    q = np.float32(1.19825839466702e-06)
+    q = q * x2 + np.float32(1.18534705686654e-04)
+    q = q * x2 + np.float32(2.26843463243900e-03)
+    q = q * x2 + np.float32(4.89352518554385e-03)
+    return p * x / q
+
+
+@numba.njit(cache=True, fastmath=True)
 def mlp_stack(X: np.ndarray, W1: np.ndarray, b1: np.ndarray, W2: np.ndarray, b2: np.ndarray, W3: np.ndarray,
               b3: np.ndarray, W3n: np.ndarray, b3n: np.ndarray, outs: np.ndarray, net: np.ndarray) -> None:  # pragma: no cover
     """:class:`ttrobot.strike.aim.StackedNets` in float32 loops: the K networks' two tanh layers (``W1`` (K, d, H), ``b1``
@@ -177,14 +198,14 @@ def mlp_stack(X: np.ndarray, W1: np.ndarray, b1: np.ndarray, W2: np.ndarray, b2:
                 for j in range(H):
                     h1[j] += x * W1[m, a, j]
             for j in range(H):
-                h1[j] = math.tanh(h1[j])
+                h1[j] = _tanh(h1[j])
                 h2[j] = b2[m, j]
             for a in range(H):
                 x = h1[a]
                 for j in range(H):
                     h2[j] += x * W2[m, a, j]
             for j in range(H):
-                h2[j] = math.tanh(h2[j])
+                h2[j] = _tanh(h2[j])
             if m < k:
                 for o in range(2):
                     acc = b3[m, o]
@@ -201,8 +222,9 @@ def mlp_stack(X: np.ndarray, W1: np.ndarray, b1: np.ndarray, W2: np.ndarray, b2:
 @numba.njit(cache=True)
 def _held_cost(A: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, q_cr: np.ndarray, pa: tuple,
                nets: tuple, cost_args: tuple, res: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
-    """The search's cost and landing of rows ``A`` that all hold the pose ``q_cr`` (1, 6): the prior's kernel (its
-    arguments after the poses ``pa``), the networks (``nets``: :func:`mlp_stack`'s weights) and :func:`search_cost`."""
+    """The search's cost and landing of rows ``A`` that all hold the pose ``q_cr`` (1, 6) at one ball (``v``, ``p``
+    (1, 3), its model features ``feats``): the prior's kernel (``pa``: its arguments after the poses), the networks
+    (``nets``: :func:`mlp_stack`'s weights) and :func:`search_cost`."""
     pri = prior_batch(v, p, A, q_cr, True, pa[0], pa[1], pa[2], pa[3], pa[4], pa[5], pa[6], pa[7], pa[8], pa[9],
                       pa[10], pa[11], pa[12], pa[13], pa[14], pa[15], pa[16], pa[17], pa[18], pa[19], pa[20], pa[21],
                       pa[22], pa[23])
@@ -254,3 +276,4 @@ def held_newton(a: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, 
         best_c = c[i]
         best_p[0], best_p[1] = pr[i, 0], pr[i, 1]
     return best, best_p, best_c
+
