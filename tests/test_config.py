@@ -27,7 +27,7 @@ def test_default_config_loads_and_hash_is_stable() -> None:
     # Pinned, so that a hash that changed between processes or versions (set ordering, float
     # formatting) is caught, not only one that changed within a process. Update these two literals
     # when configs/paper.toml (or a Config field) is changed on purpose.
-    assert a.hash() == "5717242a3353573f"
+    assert a.hash() == "e44b6aa7a6ab9d6a"
     assert a.world_hash() == "62154dc8a1a1b03d"
     assert a.strike_window.plane_x_m == 0.40
     assert a.ball.mass_kg == 0.0027

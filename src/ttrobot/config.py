@@ -464,9 +464,12 @@ class StrikeConfig:
     the sampled full search's."""
     aim_refine_steps: int = num(1, 100, doc="Gauss-Newton iterations at stage A (and at stage C from a base pose)")
     aim_refine_held: str
-    """How stage C refines stage A's action for the latest estimate (the orientation held): ``gauss_newton`` or
-    ``sampled`` (the 65-action local set of before)."""
+    """How stage C chooses omega, the orientation held: ``gauss_newton`` (from stage A's action, ``aim_refine_steps_held``
+    iterations; at a base pose, from the best of ``aim_held_candidates``) or ``sampled`` (the 65-action local set, and at
+    a base pose 128 candidates and two perturbation sets, of before)."""
     aim_refine_steps_held: int = num(1, 100, doc="Gauss-Newton iterations at stage C from stage A's action (omega only)")
+    aim_held_candidates: int = num(1, 100000, doc="stage C at a base pose by Gauss-Newton: omega candidates scored, the "
+                                   "best refined (aim_refine_steps iterations)")
     whole_table_omega_low_rad_s: tuple[float, float, float]
     """``family`` sampling under the whole-table launcher (``[launcher] mode``): lower ends (rad/s, a forehand's)."""
     whole_table_omega_high_rad_s: tuple[float, float, float]

@@ -93,6 +93,10 @@ def test_the_model_learns_the_map_and_the_search_inverts_it(aim_cfg: Config, aim
     assert far[1] < 1.0
 
 
+def _refine(cfg: Config, **kw: str) -> Config:
+    return dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, **kw))
+
+
 def _full_search(cfg: Config) -> Config:
     return dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, aim_guide_rows=0))
 
@@ -240,10 +244,6 @@ def test_the_damped_steps_solve_the_damped_normal_equations() -> None:
     assert damped_steps(r0, bad, a, dims, h, np.array([1e-2]), lo, hi).shape == (0, 5)
 
 
-def _refine(cfg: Config, **kw: str) -> Config:
-    return dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, **kw))
-
-
 def test_gauss_newton_aims_better_than_the_sampled_refinement_with_fewer_actions(aim_cfg: Config, aim_dir: Path) -> None:
     """Gauss-Newton against the sampled refinement on launcher balls the guide never saw: at stage A (``aim_refine``, an
     option) a lower predicted cost at the median from the same best candidate, with a sixth of the actions scored; at
@@ -329,6 +329,16 @@ def test_stage_cs_compiled_gauss_newton_is_the_python_one(aim_cfg: Config, aim_d
         np.testing.assert_allclose(p, p_ref, atol=1e-4)
         assert a[0] == a0[0] and a[1] == a0[1]  # the orientation held
         moved += int(np.max(np.abs(a - a0)) > 1e-6)
+        # at a base pose (no stage A entry): the best of the held candidates, refined; the same in Python
+        A = planner.held_newton_coarse.copy()
+        A[:, :2] = 0.0
+        a, p, c = planner._held_newton(ctx, A[0], tgt, A)
+        held: dict[bytes, np.ndarray] = {}
+        c_all, _ = planner._cost(ctx, A, tgt, held)
+        i = int(np.argmin(c_all))
+        a_ref, p_ref, c_ref = planner._newton(ctx, A[i], tgt, planner._dims_omega, planner._newton_steps, held)
+        assert np.isfinite(c) and abs(np.sqrt(c) - np.sqrt(c_ref)) < 1e-4, (c, c_ref)
+        assert c <= c_all[i] and a[0] == 0.0 and a[1] == 0.0
     assert moved >= 2  # it refines, not returns stage A's action
 
 
@@ -580,7 +590,7 @@ def test_stage_c_makes_its_held_pose_once_with_the_priors_own_floats(aim_cfg: Co
     a (-0.0, -0.0) offset, whose refinements' rows mix the zeros' signs) and stage A's entry searched again."""
     from ttrobot.planning.hands import Hand
 
-    planner = AimPlanner.load(aim_dir, aim_cfg)
+    planner = AimPlanner.load(aim_dir, _refine(aim_cfg, aim_refine_held="sampled"))  # (Gauss-Newton's is compiled)
     cost = planner._cost
     calls: list[bool] = []
 
@@ -608,7 +618,6 @@ def test_stage_c_makes_its_held_pose_once_with_the_priors_own_floats(aim_cfg: Co
     planner._cost = own  # type: ignore[method-assign]
     b = planner.try_aim(moved, ps, np.array([2.0, 0.8]), first.offset, p0_m=p0)
     del planner._cost
-    # (Gauss-Newton from stage A's entry is one compiled call, held_newton: it makes the pose once and calls no _cost)
-    assert not isinstance(a, Refusal) and not isinstance(b, Refusal) and len(calls) == 12
+    assert not isinstance(a, Refusal) and not isinstance(b, Refusal) and len(calls) == 13 and calls[-1]
     np.testing.assert_array_equal(a.omega_rad_s, b.omega_rad_s)
     np.testing.assert_array_equal(a.predicted_pL_m, b.predicted_pL_m)

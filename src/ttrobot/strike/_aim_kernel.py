@@ -277,3 +277,16 @@ def held_newton(a: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, 
         best_p[0], best_p[1] = pr[i, 0], pr[i, 1]
     return best, best_p, best_c
 
+
+
+@numba.njit(cache=True)
+def held_search(A: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, q_cr: np.ndarray, pa: tuple,
+                nets: tuple, cost_args: tuple, dims: np.ndarray, h_box: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                lams: np.ndarray, steps: int, n_res: int) -> tuple[np.ndarray, np.ndarray, float]:  # pragma: no cover
+    """Stage C at a pose no stage A search chose (a base pose): the candidates ``A``, which all hold its orientation
+    (pose ``q_cr``), scored, and the best refined by :func:`held_newton` (``steps`` iterations); one call."""
+    c, _ = _held_cost(A, v, p, feats, q_cr, pa, nets, cost_args, np.empty((0, n_res)))
+    i = int(np.argmin(c))
+    if not math.isfinite(c[i]):
+        return A[i].copy(), np.full(2, np.nan), math.inf
+    return held_newton(A[i].copy(), v, p, feats, q_cr, pa, nets, cost_args, dims, h_box, lo, hi, lams, steps, n_res)

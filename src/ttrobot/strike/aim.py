@@ -60,7 +60,7 @@ from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files, read_model_card
 from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset, mirror_y_m
-from ttrobot.strike._aim_kernel import damped_steps, difference_rows, held_newton, search_cost
+from ttrobot.strike._aim_kernel import damped_steps, difference_rows, held_newton, held_search, search_cost
 from ttrobot.strike.aim_guide import SearchGuide
 from ttrobot.strike.aim_prior import CONSTANTS, PRIOR_OUTPUTS, StrikePrior, incoming_velocity
 from ttrobot.strike.features import strike_hash
@@ -366,6 +366,9 @@ class AimPlanner:
         self.held_coarse = self.lo + _unit_sobol(max(16, n // 2), len(ACTIONS), seed=0) * (self.hi - self.lo)
         self.held_steps = [(2.0 * _unit_sobol(max(8, n // 8), len(ACTIONS), seed=s) - 1.0) * self.half * f
                            for s, f in ((1, 0.25), (2, 0.08))]
+        self.held_newton_coarse = self.held_coarse[:min(len(self.held_coarse), cfg.strike.aim_held_candidates)]
+        """Stage C at a base pose by Gauss-Newton (``aim_refine_held``): the first ``[strike] aim_held_candidates`` of
+        :attr:`held_coarse` (a Latin hypercube's first rows: not stratified, spread), the best refined."""
         self._chosen: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         """The actions stage A's search yielded (forehand frame), by target and offset: where stage C starts."""
         self._half_x = opponent_half(cfg).x_min_m
@@ -512,13 +515,23 @@ class AimPlanner:
             best, best_c, best_p = C[i], float(c[i]), p[i]
         return best, best_p, best_c
 
-    def _held_newton(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    def _held_newton(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray,
+                     candidates: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float]:
         """Stage C's :meth:`_newton` in omega from stage A's action ``a`` (``aim_refine_steps_held`` iterations), as one
         compiled call (:func:`~ttrobot.strike._aim_kernel.held_newton`: the prior, the networks in float32 loops and the
-        cost); :meth:`_newton` itself where the networks are not of one size (no stack)."""
+        cost); :meth:`_newton` itself where the networks are not of one size (no stack). With ``candidates`` (rows that
+        hold ``a``'s orientation: a base pose's), the best of them refined instead (``aim_refine_steps`` iterations,
+        :func:`~ttrobot.strike._aim_kernel.held_search`)."""
         nets = self._nets()
         if not nets.stacked:
-            return self._newton(ctx, a, target, self._dims_omega, self._newton_steps_held, {})
+            if candidates is None:
+                return self._newton(ctx, a, target, self._dims_omega, self._newton_steps_held, {})
+            held: dict[bytes, np.ndarray] = {}
+            c, _ = self._cost(ctx, candidates, target, held)
+            i = int(np.argmin(c))
+            if not math.isfinite(float(c[i])):
+                return candidates[i], np.full(2, np.nan), math.inf
+            return self._newton(ctx, candidates[i], target, self._dims_omega, self._newton_steps, held)
         w = self._held_weights
         if w is None or w[0] is not nets:
             w = self._held_weights = (nets, (nets._W1, np.ascontiguousarray(nets._b1[:, 0, :]), nets._W2,
@@ -530,10 +543,11 @@ class AimPlanner:
         q = self.prior.held_pose(ball[0], ball[1], a[None, :])[None, :]
         cost_args = (float(target[0]), float(target[1]), self.center, self.half, self._z_net_min, _NET_COST, _SPREAD_COST,
                      _TIE_COST_M2)
-        kernel: Any = held_newton
-        best, p, c = kernel(a, ball[:1], ball[1:], ctx[:nf].astype(np.float32), q, self.prior._search_args, w[1],
-                            cost_args, self._dims_omega, self._fd_h, self.lo, self.hi, self._lams, self._newton_steps_held,
-                            self._n_res)
+        common = (ball[:1], ball[1:], ctx[:nf].astype(np.float32), q, self.prior._search_args, w[1], cost_args,
+                  self._dims_omega, self._fd_h, self.lo, self.hi, self._lams)
+        kernel: Any = held_newton if candidates is None else held_search
+        best, p, c = kernel(a if candidates is None else candidates, *common,
+                            self._newton_steps_held if candidates is None else self._newton_steps, self._n_res)
         return best, p, float(c)
 
     def _polish(self, ctx: np.ndarray, a: np.ndarray, target: np.ndarray, cost: float, pred: np.ndarray,
@@ -737,6 +751,12 @@ class AimPlanner:
                 c, pred = self._cost(ctx, A, target, {})
                 i = int(np.argmin(c))
                 return self._as_hand(self._aim(A[i], pred[i]), hand)
+            if self._held_by_newton:  # no search before: omega over the held candidates, the best by Gauss-Newton
+                A = self.held_newton_coarse.copy()
+                A[:, 0], A[:, 1] = off
+                best, p, c0 = self._held_newton(ctx, A[0], target, A)
+                if math.isfinite(c0):
+                    return self._as_hand(self._aim(best, p), hand)
             A = self.held_coarse.copy()  # no search before: omega alone over the held search's candidates
             A[:, 0], A[:, 1] = off
             held = {}  # every batch below holds this orientation: its pose made once (per bit pattern), not thrice
