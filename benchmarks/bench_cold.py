@@ -86,7 +86,8 @@ def main() -> None:
         row = []
         for n in args.steps:
             x = np.array([timed(call, reset, n) for call, reset in calls])
-            row.append("%6.0f / %4.0f / %4.0f" % tuple(np.percentile(x, [50, 90, 99])))
+            p50, p90, p99 = np.percentile(x, [50, 90, 99])
+            row.append(f"{p50:6.0f} / {p90:4.0f} / {p99:4.0f}")
         print(f"{name:<24}" + "".join(f"{r:>22}" for r in row))
 
 

@@ -161,17 +161,25 @@ def test_the_search_runs_the_networks_in_float32_within_micrometres(aim_cfg: Con
     assert float(np.max(np.abs(m_fast - m_ref))) < 2e-5 and float(np.max(np.abs(v_fast - v_ref))) < 1e-6
 
 
+def _three_members(cfg: Config, model_dir: Path, seed: int) -> tuple[AimPlanner, np.random.Generator]:
+    """The planner of ``model_dir`` with a landing ensemble of three members (its one member's weights perturbed by the
+    seed's draws: unlike networks of one size), and the generator after them."""
+    from ttrobot.strike.aim import Ensemble, LandingMLP
+
+    planner = AimPlanner.load(model_dir, cfg)
+    rng = np.random.default_rng(seed)
+    t = planner.model.members[0].t
+    planner.model = Ensemble([LandingMLP({k: v + (0.05 * rng.normal(size=v.shape) if k.startswith(("W", "b")) else 0.0)
+                                          for k, v in t.items()}) for _ in range(3)])
+    planner._n_res = 3 + 2 * 3 + 5
+    return planner, rng
+
+
 def test_the_compiled_search_cost_is_the_numpy_one_bit_for_bit(aim_cfg: Config, aim_dir: Path) -> None:
     """The search's cost (:meth:`AimPlanner._cost`: the prior's kernel, the networks in numpy, the rest compiled) gives
     :meth:`AimPlanner._cost_numpy`'s floats exactly, over a three-member ensemble (its mean and variance in float32),
     actions of the coarse set, refined ones and stage C's held orientation, and a target the net cost weighs on."""
-    from ttrobot.strike.aim import Ensemble, LandingMLP
-
-    planner = AimPlanner.load(aim_dir, aim_cfg)
-    rng = np.random.default_rng(5)
-    t = planner.model.members[0].t
-    planner.model = Ensemble([LandingMLP({k: v + (0.05 * rng.normal(size=v.shape) if k.startswith(("W", "b")) else 0.0)
-                                          for k, v in t.items()}) for _ in range(3)])
+    planner, _ = _three_members(aim_cfg, aim_dir, 5)
     v0, ps = np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22])
     chk = planner._check(v0, ps, np.array([2.0, 0.8]))
     assert not isinstance(chk, Refusal)
@@ -196,14 +204,7 @@ def test_the_compiled_search_cost_is_the_numpy_one_bit_for_bit(aim_cfg: Config, 
 def test_the_cost_terms_are_the_cost_and_writing_them_changes_no_float(aim_cfg: Config, aim_dir: Path) -> None:
     """Gauss-Newton works on the cost's terms (``res``): their squares sum to the cost (to rounding), over a
     three-member ensemble and a target the net cost weighs on, and asking for them leaves the cost and landing bit for bit."""
-    from ttrobot.strike.aim import Ensemble, LandingMLP
-
-    planner = AimPlanner.load(aim_dir, aim_cfg)
-    rng = np.random.default_rng(6)
-    t = planner.model.members[0].t
-    planner.model = Ensemble([LandingMLP({k: v + (0.05 * rng.normal(size=v.shape) if k.startswith(("W", "b")) else 0.0)
-                                          for k, v in t.items()}) for _ in range(3)])
-    planner._n_res = 3 + 2 * 3 + 5
+    planner, _ = _three_members(aim_cfg, aim_dir, 6)
     chk = planner._check(np.array([-5.8, 0.1, 0.1]), np.array([0.4, 0.75, 0.22]), np.array([2.0, 0.8]))
     assert not isinstance(chk, Refusal)
     ctx, _ = chk
@@ -298,14 +299,8 @@ def test_stage_cs_compiled_gauss_newton_is_the_python_one(aim_cfg: Config, aim_d
     gives :meth:`AimPlanner._newton`'s answer: the networks within ~1e-6 of :class:`StackedNets` (BLAS sums in another
     order), the cost and action it finds within float noise, over a three-member ensemble."""
     from ttrobot.strike._aim_kernel import mlp_stack
-    from ttrobot.strike.aim import Ensemble, LandingMLP
-
-    planner = AimPlanner.load(aim_dir, aim_cfg)
-    rng = np.random.default_rng(9)
+    planner, rng = _three_members(aim_cfg, aim_dir, 9)
     t = planner.model.members[0].t
-    planner.model = Ensemble([LandingMLP({k: v + (0.05 * rng.normal(size=v.shape) if k.startswith(("W", "b")) else 0.0)
-                                          for k, v in t.items()}) for _ in range(3)])
-    planner._n_res = 3 + 2 * 3 + 5
     nets = planner._nets()
     X = (t["x_mean"] + rng.normal(size=(9, len(t["x_mean"]))) * 2.0 * t["x_scale"]).astype(np.float32)
     outs, net = np.empty((3, 9, 2), np.float32), np.empty((9, 1), np.float32)
