@@ -251,11 +251,21 @@ def held_newton(a: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, 
                 lams: np.ndarray, steps: int, n_res: int) -> tuple[np.ndarray, np.ndarray, float]:  # pragma: no cover
     """:meth:`ttrobot.strike.aim.AimPlanner._newton` at a held pose ``q_cr`` in one call: ``steps`` iterations from
     action ``a`` over ``dims`` (each the batch of ``a`` and its forward differences, then :func:`damped_steps`'
-    candidates); the action, its landing and its cost (inf: ``a`` has none, nothing was tried)."""
-    best = a.copy()
+    candidates); the action, its landing and its cost (inf: ``a`` has none, nothing was tried).
+
+    ``a`` (m, na) with m > 1: candidates that all hold the pose (a base pose's, where no stage A search chose it),
+    scored first, the best of them refined: one function for both, for numba's compile time (~3 s each)."""
+    no_res = np.empty((0, n_res))
+    if a.shape[0] > 1:
+        c, _ = _held_cost(a, v, p, feats, q_cr, pa, nets, cost_args, no_res)
+        i = int(np.argmin(c))
+        if not math.isfinite(c[i]):
+            return a[i].copy(), np.full(2, np.nan), math.inf
+        best = a[i].copy()
+    else:
+        best = a[0].copy()
     best_c = math.inf
     best_p = np.full(2, np.nan)
-    no_res = np.empty((0, n_res))
     for it in range(steps):
         A, h = difference_rows(best, dims, h_box, hi)
         R = np.empty((A.shape[0], n_res))
@@ -278,15 +288,3 @@ def held_newton(a: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, 
     return best, best_p, best_c
 
 
-
-@numba.njit(cache=True)
-def held_search(A: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, q_cr: np.ndarray, pa: tuple,
-                nets: tuple, cost_args: tuple, dims: np.ndarray, h_box: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                lams: np.ndarray, steps: int, n_res: int) -> tuple[np.ndarray, np.ndarray, float]:  # pragma: no cover
-    """Stage C at a pose no stage A search chose (a base pose): the candidates ``A``, which all hold its orientation
-    (pose ``q_cr``), scored, and the best refined by :func:`held_newton` (``steps`` iterations); one call."""
-    c, _ = _held_cost(A, v, p, feats, q_cr, pa, nets, cost_args, np.empty((0, n_res)))
-    i = int(np.argmin(c))
-    if not math.isfinite(c[i]):
-        return A[i].copy(), np.full(2, np.nan), math.inf
-    return held_newton(A[i].copy(), v, p, feats, q_cr, pa, nets, cost_args, dims, h_box, lo, hi, lams, steps, n_res)

@@ -60,7 +60,7 @@ from ttrobot.config import Config
 from ttrobot.errors import InputError, ModelError, Refusal
 from ttrobot.files import check_card_files, read_model_card
 from ttrobot.planning.hands import OMEGA_MIRROR, Hand, mirror_offset, mirror_y_m
-from ttrobot.strike._aim_kernel import damped_steps, difference_rows, held_newton, held_search, search_cost
+from ttrobot.strike._aim_kernel import damped_steps, difference_rows, held_newton, search_cost
 from ttrobot.strike.aim_guide import SearchGuide
 from ttrobot.strike.aim_prior import CONSTANTS, PRIOR_OUTPUTS, StrikePrior, incoming_velocity
 from ttrobot.strike.features import strike_hash
@@ -521,7 +521,7 @@ class AimPlanner:
         compiled call (:func:`~ttrobot.strike._aim_kernel.held_newton`: the prior, the networks in float32 loops and the
         cost); :meth:`_newton` itself where the networks are not of one size (no stack). With ``candidates`` (rows that
         hold ``a``'s orientation: a base pose's), the best of them refined instead (``aim_refine_steps`` iterations,
-        :func:`~ttrobot.strike._aim_kernel.held_search`)."""
+        the same kernel)."""
         nets = self._nets()
         if not nets.stacked:
             if candidates is None:
@@ -545,8 +545,8 @@ class AimPlanner:
                      _TIE_COST_M2)
         common = (ball[:1], ball[1:], ctx[:nf].astype(np.float32), q, self.prior._search_args, w[1], cost_args,
                   self._dims_omega, self._fd_h, self.lo, self.hi, self._lams)
-        kernel: Any = held_newton if candidates is None else held_search
-        best, p, c = kernel(a if candidates is None else candidates, *common,
+        kernel: Any = held_newton
+        best, p, c = kernel(a[None, :] if candidates is None else candidates, *common,
                             self._newton_steps_held if candidates is None else self._newton_steps, self._n_res)
         return best, p, float(c)
 
