@@ -249,9 +249,9 @@ def _held_cost(A: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, q
 def held_newton(a: np.ndarray, v: np.ndarray, p: np.ndarray, feats: np.ndarray, q_cr: np.ndarray, pa: tuple,
                 nets: tuple, cost_args: tuple, dims: np.ndarray, h_box: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                 lams: np.ndarray, steps: int, n_res: int) -> tuple[np.ndarray, np.ndarray, float]:  # pragma: no cover
-    """:meth:`ttrobot.strike.aim.AimPlanner._newton` at a held pose ``q_cr`` in one call: ``steps`` iterations from
-    action ``a`` over ``dims`` (each the batch of ``a`` and its forward differences, then :func:`damped_steps`'
-    candidates); the action, its landing and its cost (inf: ``a`` has none, nothing was tried).
+    """:meth:`ttrobot.strike.aim.AimPlanner._newton` at a held pose ``q_cr`` in one call: ``steps`` iterations over
+    ``dims`` from the action ``a`` (1, na) (each the batch of the action and its forward differences, then
+    :func:`damped_steps`' candidates); the action, its landing and its cost (inf: it has none, nothing was tried).
 
     ``a`` (m, na) with m > 1: candidates that all hold the pose (a base pose's, where no stage A search chose it),
     scored first, the best of them refined: one function for both, for numba's compile time (~3 s each)."""
