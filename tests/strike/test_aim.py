@@ -93,12 +93,13 @@ def test_the_model_learns_the_map_and_the_search_inverts_it(aim_cfg: Config, aim
     assert far[1] < 1.0
 
 
-def _refine(cfg: Config, **kw: str) -> Config:
+def _with_strike(cfg: Config, **kw: str | int) -> Config:
+    """``cfg`` with these ``[strike]`` keys replaced."""
     return dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, **kw))
 
 
 def _full_search(cfg: Config) -> Config:
-    return dataclasses.replace(cfg, strike=dataclasses.replace(cfg.strike, aim_guide_rows=0))
+    return _with_strike(cfg, aim_guide_rows=0)
 
 
 def test_the_guided_search_aims_about_as_well_as_the_full_one(aim_cfg: Config, aim_dir: Path) -> None:
@@ -252,8 +253,8 @@ def test_gauss_newton_aims_better_than_the_sampled_refinement_with_fewer_actions
     from ttrobot.strike.aim_train import guide_contexts
 
     assert aim_cfg.strike.aim_refine == "sampled" and aim_cfg.strike.aim_refine_held == "gauss_newton"
-    gn = AimPlanner.load(aim_dir, _refine(aim_cfg, aim_refine="gauss_newton"))
-    sampled = AimPlanner.load(aim_dir, _refine(aim_cfg, aim_refine_held="sampled"))
+    gn = AimPlanner.load(aim_dir, _with_strike(aim_cfg, aim_refine="gauss_newton"))
+    sampled = AimPlanner.load(aim_dir, _with_strike(aim_cfg, aim_refine_held="sampled"))
     assert gn._by_newton and gn._held_by_newton and not sampled._by_newton and not sampled._held_by_newton
     d = guide_contexts(sampled, aim_cfg, 30, seed=97)
     rows = {"gn": 0, "sampled": 0}
@@ -304,8 +305,7 @@ def test_stage_cs_compiled_gauss_newton_is_the_python_one(aim_cfg: Config, aim_d
     nets = planner._nets()
     X = (t["x_mean"] + rng.normal(size=(9, len(t["x_mean"]))) * 2.0 * t["x_scale"]).astype(np.float32)
     outs, net = np.empty((3, 9, 2), np.float32), np.empty((9, 1), np.float32)
-    mlp_stack(X, nets._W1, np.ascontiguousarray(nets._b1[:, 0, :]), nets._W2, np.ascontiguousarray(nets._b2[:, 0, :]),
-              nets._W3, np.ascontiguousarray(nets._b3[:, 0, :]), nets._W3n, nets._b3n, outs, net)
+    mlp_stack(X, *nets.loop_weights, outs, net)
     ref_outs, ref_net = nets(X)
     np.testing.assert_allclose(outs, ref_outs, atol=2e-6)
     np.testing.assert_allclose(net, ref_net, atol=2e-6)
@@ -585,7 +585,7 @@ def test_stage_c_makes_its_held_pose_once_with_the_priors_own_floats(aim_cfg: Co
     a (-0.0, -0.0) offset, whose refinements' rows mix the zeros' signs) and stage A's entry searched again."""
     from ttrobot.planning.hands import Hand
 
-    planner = AimPlanner.load(aim_dir, _refine(aim_cfg, aim_refine_held="sampled"))  # (Gauss-Newton's is compiled)
+    planner = AimPlanner.load(aim_dir, _with_strike(aim_cfg, aim_refine_held="sampled"))  # (Gauss-Newton's is compiled)
     cost = planner._cost
     calls: list[bool] = []
 

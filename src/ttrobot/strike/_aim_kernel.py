@@ -40,6 +40,7 @@ def search_cost(pri: np.ndarray, outs: np.ndarray, net: np.ndarray, A: np.ndarra
     rounding (the cost itself is the formula above, not their sum)."""
     n, k = A.shape[0], outs.shape[0]
     kf = np.float32(k)
+    w_net, w_spread, w_tie = math.sqrt(net_cost), math.sqrt(spread_cost / k), math.sqrt(tie_cost)  # the terms' scales
     cost = np.empty(n)
     pred = np.empty((n, 2))
     for i in range(n):
@@ -68,14 +69,12 @@ def search_cost(pri: np.ndarray, outs: np.ndarray, net: np.ndarray, A: np.ndarra
         cost[i] = c if math.isfinite(c) else math.inf
         pred[i, 0], pred[i, 1] = px, py
         if res.shape[0] == n:
-            res[i, 0], res[i, 1], res[i, 2] = dx, dy, math.sqrt(net_cost) * low
-            w = math.sqrt(spread_cost / k)
+            res[i, 0], res[i, 1], res[i, 2] = dx, dy, w_net * low
             for e in range(k):
-                res[i, 3 + 2 * e] = w * np.float64(outs[e, i, 0] - m0)
-                res[i, 4 + 2 * e] = w * np.float64(outs[e, i, 1] - m1)
-            w = math.sqrt(tie_cost)
+                res[i, 3 + 2 * e] = w_spread * np.float64(outs[e, i, 0] - m0)
+                res[i, 4 + 2 * e] = w_spread * np.float64(outs[e, i, 1] - m1)
             for j in range(A.shape[1]):
-                res[i, 3 + 2 * k + j] = w * ((A[i, j] - center[j]) / half[j])
+                res[i, 3 + 2 * k + j] = w_tie * ((A[i, j] - center[j]) / half[j])
     return cost, pred
 
 

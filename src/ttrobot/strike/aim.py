@@ -51,6 +51,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -193,6 +194,13 @@ class StackedNets:
             self._b3 = np.stack([f[5] for f in folds[:-1]])[:, None, :]
             self._W3n, self._b3n = folds[-1][4], folds[-1][5]
         self._bufs: dict[int, tuple[np.ndarray, ...]] = {}
+
+    @cached_property
+    def loop_weights(self) -> tuple[np.ndarray, ...]:
+        """The stacked weights as :func:`ttrobot.strike._aim_kernel.mlp_stack` takes them (the biases (K, H) and (k, 2),
+        not repeated over rows): W1, b1, W2, b2, W3, b3 of the members, W3 and b3 of the net model. Needs :attr:`stacked`."""
+        return (self._W1, np.ascontiguousarray(self._b1[:, 0, :]), self._W2, np.ascontiguousarray(self._b2[:, 0, :]),
+                self._W3, np.ascontiguousarray(self._b3[:, 0, :]), self._W3n, self._b3n)
 
     def __call__(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The members' outputs (k, n, 2) and the net model's (n, 1) of float32 rows ``X`` (n, d): each
@@ -402,8 +410,6 @@ class AimPlanner:
         self._dims_omega = np.flatnonzero(movable & (np.arange(len(ACTIONS)) >= 2))
         """And with the orientation held (stage C)."""
         self._lams = np.array(_DAMPING)
-        self._held_weights: tuple[StackedNets, tuple[np.ndarray, ...]] | None = None
-        """Stage C's compiled Gauss-Newton's network weights (:meth:`_held_newton`), for the stack they were taken from."""
         if self._guide_rows > 0 and SearchGuide.present(tensors):
             self.guide = SearchGuide(tensors, len(self.features) + 2, len(self.coarse), len(ACTIONS))
 
@@ -447,7 +453,7 @@ class AimPlanner:
             q_cr = held.get(key)
             if q_cr is None:
                 q_cr = held[key] = self.prior.held_pose(ctx[nf:nf + 3], ctx[nf + 3:nf + 6], A)[None, :]
-        ball = np.array(ctx[nf:nf + 6]).reshape(2, 3)  # the incoming velocity and p_s, as the prior's (1, 3) rows
+        ball = self._prior_ball(ctx)
         pri = self.prior.one_ball(ball[:1], ball[1:], A, q_cr)
         X = np.empty((len(A), nf + na + len(PRIOR_OUTPUTS)), dtype=np.float32)  # the networks' fast form (float32)
         X[:, :nf] = ctx[:nf]
@@ -457,6 +463,12 @@ class AimPlanner:
         kernel: Any = search_cost
         return kernel(pri, outs, net, A, float(target[0]), float(target[1]), self.center, self.half,
                       self._z_net_min, _NET_COST, _SPREAD_COST, _TIE_COST_M2, self._no_res if res is None else res)
+
+    def _prior_ball(self, ctx: np.ndarray) -> np.ndarray:
+        """The prior's ball of ``ctx`` (:meth:`_check`'s): its incoming velocity and p_s as two (1, 3) rows of a fresh
+        C-contiguous array (the prior kernel's arguments)."""
+        nf = len(self.features)
+        return np.array(ctx[nf:nf + 6]).reshape(2, 3)
 
     def _nets(self) -> StackedNets:
         """The landing members and the net model stacked (:class:`StackedNets`), made again if either was replaced."""
@@ -532,18 +544,13 @@ class AimPlanner:
             if not math.isfinite(float(c[i])):
                 return candidates[i], np.full(2, np.nan), math.inf
             return self._newton(ctx, candidates[i], target, self._dims_omega, self._newton_steps, held)
-        w = self._held_weights
-        if w is None or w[0] is not nets:
-            w = self._held_weights = (nets, (nets._W1, np.ascontiguousarray(nets._b1[:, 0, :]), nets._W2,
-                                             np.ascontiguousarray(nets._b2[:, 0, :]), nets._W3,
-                                             np.ascontiguousarray(nets._b3[:, 0, :]), nets._W3n, nets._b3n))
         nf = len(self.features)
-        ball = np.array(ctx[nf:nf + 6]).reshape(2, 3)  # the incoming velocity and p_s, as the prior's (1, 3) rows
+        ball = self._prior_ball(ctx)
         a = np.array(a, dtype=np.float64)
         q = self.prior.held_pose(ball[0], ball[1], a[None, :])[None, :]
         cost_args = (float(target[0]), float(target[1]), self.center, self.half, self._z_net_min, _NET_COST, _SPREAD_COST,
                      _TIE_COST_M2)
-        common = (ball[:1], ball[1:], ctx[:nf].astype(np.float32), q, self.prior._search_args, w[1], cost_args,
+        common = (ball[:1], ball[1:], ctx[:nf].astype(np.float32), q, self.prior._search_args, nets.loop_weights, cost_args,
                   self._dims_omega, self._fd_h, self.lo, self.hi, self._lams)
         kernel: Any = held_newton
         best, p, c = kernel(a[None, :] if candidates is None else candidates, *common,

@@ -210,8 +210,7 @@ class StrikePrior:
         if any(len(x) not in (1, n) for x in (v, p, Q, adv)) or A.shape[1:] != (5,):
             raise ValueError(f"the prior's rows: v_in {v.shape}, p_s {p.shape}, q_cr {Q.shape} must have 1 or {n} rows, A (n, 5)")
         kernel: Any = prior_batch  # (numba's dispatcher is typed for its own arguments, not a star of them)
-        return kernel(v, p, A, Q, has_q, *self._arm_args, a4, a56, e, kt, _NEWTON, adv, self.blade_z_min_m,
-                      self.blade_drop_m)[:n]
+        return kernel(v, p, A, Q, has_q, *self._kernel_tail((a4, a56, e, kt), adv))[:n]
 
     def one_ball(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, q_cr: np.ndarray | None = None) -> np.ndarray:
         """:meth:`__call__` for the search's batches, the same kernel and floats without :meth:`batch`'s checks and
@@ -225,7 +224,12 @@ class StrikePrior:
     @cached_property
     def _search_args(self) -> tuple[Any, ...]:
         """The compiled batch's arguments after the poses for :meth:`one_ball` (this prior's constants and blade rule)."""
-        return (*self._arm_args, *self._constants, _NEWTON, self._own_advance, self.blade_z_min_m, self.blade_drop_m)
+        return self._kernel_tail(self._constants, self._own_advance)
+
+    def _kernel_tail(self, constants: tuple[float, ...], advance: np.ndarray) -> tuple[Any, ...]:
+        """:func:`prior_batch`'s arguments after the poses (``has_q``): the arm's, the four ``constants``, Newton's
+        steps, each row's blade rule ``advance`` (:meth:`_advance`'s) and the blade's floor and drop."""
+        return (*self._arm_args, *constants, _NEWTON, advance, self.blade_z_min_m, self.blade_drop_m)
 
     def held_pose(self, v_in: np.ndarray, p_s: np.ndarray, A: np.ndarray, advance_s: float | None = None) -> np.ndarray:
         """The contact-ready pose (6,; NaN where there is none) every row of ``A`` (n, 5) shares when they hold row 0's
