@@ -29,6 +29,7 @@ import numpy as np
 import pybullet as pb
 
 from ttrobot.config import ArmConfig
+from ttrobot.sim._bullet_kernel import dynamics
 from ttrobot.sim.urdf import JOINT_NAMES, PADDLE_CENTER_LINK, PADDLE_LINK
 
 # A joint is counted over its velocity limit only past this share above it: one step of a
@@ -42,6 +43,8 @@ POSITION_TOLERANCE_RAD = 0.01
 SAFETY_NET_FACTOR = 1.25
 _ZEROS6 = [0.0] * 6
 _ONES6 = [1.0] * 6
+_ZEROS6_ARRAY = np.zeros(6)
+_ZEROS6_ARRAY.setflags(write=False)
 _KP_DEFAULT = [0.1] * 6
 _VELOCITY_CONTROL = pb.VELOCITY_CONTROL
 
@@ -102,6 +105,8 @@ class ArmHandle:
         """``_bad`` with, for the speed, the lower of the clamp's and the violation's thresholds: a step of no joint
         past any of these needs neither the clamp nor a record."""
         self._bars: list[tuple[float, float, float, float, float, float]] = []
+        self.bars_array = np.zeros((6, 6))
+        """``_bars`` as an array (the compiled step's test: ``World.step``)."""
         """Per joint, ``(v, -v, q_lo, q_hi, tau, -tau)``: ``_watch``'s speed and torque each lowered to the peak so far
         (:meth:`_set_bars`). A step of every joint within them sets no new peak and needs neither the clamp nor a
         record: :meth:`after_step` looks no further."""
@@ -111,6 +116,10 @@ class ArmHandle:
         self._state: JointState | None = None
         self._js: tuple[tuple[float, float, tuple[float, ...], float], ...] | None = None
         """The encoders' last raw reading (Bullet's joint states), made into :class:`JointState` when asked."""
+        self._jo: list[float] | None = None
+        self._bullet: tuple[np.ndarray, int, np.ndarray] | None = None
+        """PyBullet's C functions, this client's handle and scratch (:meth:`use_bullet_c`), or None."""
+        """Or the compiled step's reading (``World.step``), when ``_js`` is None: angle, speed, torque from index 16."""
         self._dyn_key: tuple[np.ndarray, np.ndarray] | None = None
         self._dyn: tuple[np.ndarray, np.ndarray] = (np.eye(6), np.zeros(6))
         self._mode = "torque"
@@ -141,8 +150,34 @@ class ArmHandle:
         self._peak_v = [0.0] * 6
         self._set_bars()
 
+    def use_bullet_c(self, functions: np.ndarray, handle: int) -> None:
+        """Make the per-tick dynamics' PyBullet calls from compiled code (:mod:`ttrobot.sim._bullet_kernel`; ``World``
+        gives the functions and the client's handle when they are reachable): the same commands, the same floats."""
+        self._bullet = (functions, handle, np.zeros(16))
+
     def _set_bars(self) -> None:
         self._bars = [self._bar(i) for i in range(6)]
+        self.bars_array[:] = self._bars
+
+    def after_kernel_step(self, o: list[float]) -> None:
+        """:meth:`after_step` on the compiled step's reading ``o`` (``World.step``: each joint's angle, speed and motor
+        torque from ``o[16]`` on, and ``o[34]`` 1.0 when a joint passed one of its bars): the same records."""
+        self._jo = o
+        self._js = None
+        self._state = None
+        on = self._on_step = self._on
+        if o[34]:
+            self._past_bar(self._joint_states(), on)
+
+    def _joint_states(self) -> tuple[tuple[float, float, tuple[float, ...], float], ...]:
+        """The last step's joint states as ``pybullet.getJointStates`` gives them (angle, speed, -, motor torque)."""
+        if self._js is None:
+            o = self._jo
+            if o is None:
+                self._js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
+            else:
+                self._js = tuple((o[i], o[i + 1], (), o[i + 2]) for i in range(16, 34, 3))
+        return self._js
 
     def _bar(self, i: int) -> tuple[float, float, float, float, float, float]:
         """Joint ``i``'s :attr:`_bars` at its peaks now."""
@@ -153,9 +188,9 @@ class ArmHandle:
     @property
     def applied_torque(self) -> np.ndarray:
         """The torques (N m, (6,)) the drives gave in the last physics step."""
-        if self._js is None:
+        if self._js is None and self._jo is None:
             return np.zeros(6)
-        return np.array([s[3] if on else 0.0 for s, on in zip(self._js, self._on_step)])
+        return np.array([s[3] if on else 0.0 for s, on in zip(self._joint_states(), self._on_step)])
 
     @property
     def peak_abs_torque(self) -> np.ndarray:
@@ -176,11 +211,14 @@ class ArmHandle:
     def state(self) -> JointState:
         """The joint encoders: angles and velocities (read once per physics step; read-only arrays)."""
         if self._state is None:
-            if self._js is None:
-                self._js = pb.getJointStates(self.body, self.joint_ids, physicsClientId=self._c)
-            s0, s1, s2, s3, s4, s5 = self._js
-            q_a = np.array((s0[0], s1[0], s2[0], s3[0], s4[0], s5[0]))
-            qd_a = np.array((s0[1], s1[1], s2[1], s3[1], s4[1], s5[1]))
+            o = self._jo
+            if self._js is None and o is not None:  # the compiled step's reading
+                q_a = np.array((o[16], o[19], o[22], o[25], o[28], o[31]))
+                qd_a = np.array((o[17], o[20], o[23], o[26], o[29], o[32]))
+            else:
+                s0, s1, s2, s3, s4, s5 = self._joint_states()
+                q_a = np.array((s0[0], s1[0], s2[0], s3[0], s4[0], s5[0]))
+                qd_a = np.array((s0[1], s1[1], s2[1], s3[1], s4[1], s5[1]))
             q_a.setflags(write=False)  # (half the time of flags.writeable = False)
             qd_a.setflags(write=False)
             self._state = JointState(q_a, qd_a)
@@ -340,13 +378,20 @@ class ArmHandle:
         qd = np.zeros(6) if qd is None else qd
         for j, qi, qdi in zip(self.joint_ids, q, qd):
             pb.resetJointState(self.body, j, float(qi), float(qdi), physicsClientId=self._c)
-        self._state = self._js = None
+        self._state = self._js = self._jo = None
         if self._mode == "torque":
             self._release_motors()
 
     def _dynamics(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mass matrix M(q) (6, 6) and bias torques (gravity, Coriolis) at the encoders' reading ``(q, qd)`` (the
         read-only arrays of :meth:`state`), computed once per reading (:meth:`reading_dynamics` asks)."""
+        k = self._bullet
+        if k is not None:  # the same two commands from compiled code (World: PyBullet's C side reachable)
+            M, bias = np.empty((6, 6)), np.empty(6)
+            if dynamics(k[0], k[1], self.body, q, qd, _ZEROS6_ARRAY, M, bias, k[2]) != 0:
+                raise RuntimeError("Bullet gave no mass matrix or bias torques for the arm: the simulator's state is lost")
+            self._dyn_key, self._dyn = (q, qd), (M, bias)
+            return M, bias
         c = self._c
         ql = q.tolist()
         # the rows joined into one tuple: the same 36 floats as np.array(rows), in 60% of its time
@@ -367,6 +412,7 @@ class ArmHandle:
         The arrays of :meth:`state` are made only when asked.
         """
         js = self._js = pb.getJointStates(self.body, self.joint_ids, self._c)  # (the client positionally: see World.step)
+        self._jo = None
         self._state = None
         on = self._on_step = self._on
         # Bullet skips a motor of force limit 0 and reports its last torque: an idle drive gave none
@@ -391,7 +437,7 @@ class ArmHandle:
                 peak_v[i] = a_v
                 new = True
             if new:
-                bars[i] = self._bar(i)
+                bars[i] = self.bars_array[i] = self._bar(i)
             if a_v > v_watch or q < q_lo or q > q_hi or a_tau > tau_bad:
                 past = True
             i += 1

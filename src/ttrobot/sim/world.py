@@ -33,6 +33,7 @@ import pybullet as pb
 
 from ttrobot.config import Config
 from ttrobot.physics.forces import BallAero
+from ttrobot.sim._bullet_kernel import bullet_c, paper_step
 from ttrobot.sim.arm import ArmHandle
 from ttrobot.sim.urdf import disconnect, load_arm
 
@@ -103,6 +104,39 @@ def _as_arrays(b: _BallFloats) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarra
     return (p, v), w
 
 
+@dataclass
+class _FastStep:
+    """What :func:`ttrobot.sim._bullet_kernel.paper_step` needs of one world: Bullet's C functions and the client's
+    handle, the arm's body and joints, the air's constants, and its arrays (the ball now, the reading, scratch)."""
+
+    functions: np.ndarray
+    handle: int
+    arm_body: int
+    joints: np.ndarray
+    prm: np.ndarray
+    now: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    out: np.ndarray = field(default_factory=lambda: np.zeros(35))
+    scratch: np.ndarray = field(default_factory=lambda: np.zeros(16))
+    bars: np.ndarray = field(default_factory=lambda: np.full((6, 6), np.inf))
+
+    @classmethod
+    def make(cls, world: World) -> _FastStep | None:
+        """The compiled step of ``world``: only in the paper's air and when PyBullet's C side is reachable."""
+        bc = bullet_c()
+        h = None if bc is None else bc.handle(world.client)
+        if bc is None or h is None:
+            return None
+        arm = world.arm
+        if arm is not None:
+            arm.use_bullet_c(bc.functions, h)
+        if not world._paper_air:
+            return None
+        joints = np.array(arm.joint_ids if arm is not None else [0] * 6, dtype=np.int32)
+        h_kick, k, g = world._kick
+        return cls(bc.functions, h, arm.body if arm is not None else -1, joints,
+                   np.array([world._kf, h_kick, k, g]))
+
+
 class World:
     """One simulated table-tennis world on its own PyBullet client.
 
@@ -137,14 +171,19 @@ class World:
         self._ball_id = self._b.ball
         self._now: _BallFloats = ((0.0,) * 3, (0.0,) * 3, (0.0,) * 3)
         """The ball's position, velocity and spin now, as floats (what every step needs; arrays only when asked)."""
-        self._raw: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]] = ((), (), (), ())
-        """Bullet's own ball state now: position, orientation, stored velocity and spin (:meth:`ball_state`)."""
+        self._raw: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = ((), (), (), ())
+        """Bullet's own ball state now: position, orientation, stored velocity and spin (:meth:`ball_state`); None: in
+        ``_raw_list``, the compiled step's reading."""
+        self._raw_list: list[float] = []
         self._now_arrays: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None
         self._prev: _BallFloats | None = None
         """The same at the step before (None right after a launch)."""
+        self._fast: _FastStep | None = None
         self._read_ball()
         self.arm: ArmHandle | None = (ArmHandle(self.client, self._b.arm, cfg.arm, lambda: self.t)
                                       if with_arm else None)
+        self._fast = _FastStep.make(self)
+        self._read_ball()
 
     # ------------------------------------------------------------------ building
     def _build(self, with_arm: bool) -> None:
@@ -263,7 +302,11 @@ class World:
 
     def ball_state(self) -> BallState:
         """The ball's state now as Bullet keeps it, with the clock (for :meth:`place_ball`; the data harness's late start)."""
-        pos, orn, vel, ang = self._raw
+        raw = self._raw
+        if raw is None:  # (the compiled step's reading)
+            o = self._raw_list
+            raw = self._raw = ((o[0], o[1], o[2]), (o[3], o[4], o[5], o[6]), (o[7], o[8], o[9]), (o[10], o[11], o[12]))
+        pos, orn, vel, ang = raw
         return BallState(self.step_count, pos, orn, vel, ang, self._prev, not self._open_ball)  # type: ignore[arg-type]
 
     def place_ball(self, state: BallState) -> None:
@@ -349,6 +392,8 @@ class World:
             vx, vy, vz = vel
             self._now = (pos, (vx + h * (k * vx), vy + h * (k * vy), vz + h * (k * vz - g)), ang)
             self._now_arrays = None
+            if self._fast is not None:  # the compiled step goes on from here
+                self._fast.now[:] = (*pos, *self._now[1])
             return
         v, w = np.array(vel), np.array(ang)
         if self._aero.k_spin_1_s:
@@ -370,7 +415,30 @@ class World:
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
-        """Advance one physics step: drag on the ball, the drives on their standing commands, then contacts."""
+        """Advance one physics step: drag on the ball, the drives on their standing commands, then contacts.
+
+        In the paper's air the step's PyBullet calls are made from compiled code (:mod:`ttrobot.sim._bullet_kernel`:
+        the same commands, the same floats) when the PyBullet module's C side is reachable; else from here."""
+        fast = self._fast
+        if fast is not None:
+            self._prev = self._now
+            arm = self.arm
+            n = paper_step(fast.functions, fast.handle, self._ball_id, fast.arm_body, fast.joints, fast.prm, fast.now,
+                           fast.out, fast.bars if arm is None else arm.bars_array, fast.scratch)
+            if n < 0:
+                raise RuntimeError(f"Bullet refused a command of the physics step (code {n}): the simulator's state is lost")
+            self.step_count += 1
+            o = fast.out.tolist()
+            pos = (o[0], o[1], o[2])
+            self._now = (pos, (o[13], o[14], o[15]), (o[10], o[11], o[12]))
+            self._now_arrays = None
+            self._raw = None
+            self._raw_list = o
+            if self._touching or self._open_ball or n:
+                self._record_contacts()
+            if arm is not None:
+                arm.after_kernel_step(o)
+            return
         c, ball = self.client, self._ball_id
         now = self._prev = self._now
         # leapfrog: the kick from v(t - dt/2) to v(t + dt/2) uses the air's force at the step time t
