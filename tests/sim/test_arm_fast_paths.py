@@ -51,6 +51,36 @@ def _long_form(arm: Any, tau: np.ndarray) -> tuple[list[float], list[float], lis
     return on, target, force
 
 
+def _cases(arm: Any, rng: np.random.Generator) -> list[np.ndarray]:
+    """Torque commands within and past the peaks, idle drives (a zero, a negative zero), NaN, inf, absurd, short."""
+    peak = arm.max_torque
+    return [rng.uniform(-0.9, 0.9, 6) * peak, rng.uniform(-2.0, 2.0, 6) * peak, np.zeros(6),
+            np.array([1.0, -0.0, 0.0, -1.0, 2.0, -3.0]), np.array([np.nan, 1, 1, 1, 1, 1]),
+            np.array([np.inf, 1, 1, 1, 1, 1]), np.full(6, 1e160), np.ones(5)]
+
+
+def test_the_compiled_drives_move_the_arm_alike(cfg: Config) -> None:
+    """The drives' command from compiled code (``sim/_bullet_kernel.drive_command``) sets the same drives as
+    PyBullet's Python call: the same on/off and, a step later, the same joint states, case by case."""
+    rng = np.random.default_rng(4)
+    with World(cfg, with_arm=True) as fast, World(cfg, with_arm=True) as slow:
+        assert fast.arm is not None and slow.arm is not None and fast.arm._bullet is not None
+        slow.arm._bullet = None
+        for w in (fast, slow):
+            w.park_ball()
+            w.arm.reset(np.array([0.0, 0.5, 1.5, 0.0, -0.6, 0.0]))  # type: ignore[union-attr]
+        for tau in _cases(fast.arm, rng):
+            got = []
+            for w in (fast, slow):
+                with np.errstate(over="ignore"):
+                    w.arm.command_torques(tau)  # type: ignore[union-attr]
+                w.step()
+                got.append((list(w.arm._on), w.arm.state().q_rad.tobytes(), w.arm.state().qd_rad_s.tobytes()))  # type: ignore[union-attr]
+            assert got[0] == got[1], tau
+            with np.errstate(over="ignore"):
+                assert got[0][0] == _long_form(fast.arm, tau)[0]
+
+
 def test_the_drives_commands_equal_their_long_form(cfg: Config, monkeypatch: pytest.MonkeyPatch) -> None:
     sent: list[tuple[Any, ...]] = []
     monkeypatch.setattr(pb, "setJointMotorControlArray", lambda *a, **k: sent.append(a))
@@ -58,11 +88,8 @@ def test_the_drives_commands_equal_their_long_form(cfg: Config, monkeypatch: pyt
     with World(cfg, with_arm=True) as w:
         arm = w.arm
         assert arm is not None
-        peak = arm.max_torque
-        cases = [rng.uniform(-0.9, 0.9, 6) * peak, rng.uniform(-2.0, 2.0, 6) * peak, np.zeros(6),
-                 np.array([1.0, -0.0, 0.0, -1.0, 2.0, -3.0]), np.array([np.nan, 1, 1, 1, 1, 1]),
-                 np.array([np.inf, 1, 1, 1, 1, 1]), np.full(6, 1e160), np.ones(5)]
-        for tau in cases:
+        arm._bullet = None  # PyBullet's Python call (the compiled one: test_the_compiled_drives_move_the_arm_alike)
+        for tau in _cases(arm, rng):
             with np.errstate(over="ignore"):  # (1e160 squared)
                 arm.command_torques(tau)
                 on, target, force = _long_form(arm, tau)

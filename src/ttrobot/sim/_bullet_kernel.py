@@ -73,15 +73,19 @@ _v_pi = _cfunc(_V, _P, _I)
 _mm = _cfunc(_I, _P, _P, _P, _P)
 _id_init = _cfunc(_P, _P, _I, _P, _I, _P, _P, _I)
 _id = _cfunc(_I, _P, _P, _P, _P)
+_i_pid = _cfunc(_I, _P, _I, types.float64)
+_p_pii = _cfunc(_P, _P, _I, _I)
 
 _FUNCS = ("b3CanSubmitCommand", "b3SubmitClientCommandAndWaitStatus", "b3GetStatusType",
           "b3ApplyExternalForceCommandInit", "b3ApplyExternalForce", "b3InitStepSimulationCommand",
           "b3RequestActualStateCommandInit", "b3GetStatusActualState", "b3InitRequestContactPointInformation",
           "b3GetContactPointInformation", "b3GetJointState", "b3GetNumBodies", "b3CalculateMassMatrixCommandInit",
           "b3CalculateMassMatrixSetFlags", "b3GetStatusMassMatrix", "b3CalculateInverseDynamicsCommandInit2",
-          "b3CalculateInverseDynamicsSetFlags", "b3GetStatusInverseDynamicsJointForces")
+          "b3CalculateInverseDynamicsSetFlags", "b3GetStatusInverseDynamicsJointForces", "b3JointControlCommandInit2",
+          "b3JointControlSetDesiredVelocity", "b3JointControlSetKd", "b3JointControlSetMaximumForce")
 (_CAN, _SUBMIT, _TYPE, _FORCE_INIT, _FORCE, _STEP, _STATE_INIT, _STATE, _CONTACTS_INIT, _CONTACTS, _JOINT,
- _NUM_BODIES, _MM_INIT, _MM_FLAGS, _MM, _ID_INIT, _ID_FLAGS, _ID) = range(len(_FUNCS))
+ _NUM_BODIES, _MM_INIT, _MM_FLAGS, _MM, _ID_INIT, _ID_FLAGS, _ID, _CONTROL_INIT, _SET_VELOCITY, _SET_KD,
+ _SET_FORCE) = range(len(_FUNCS))
 
 
 @njit(cache=True)
@@ -180,6 +184,42 @@ def dynamics(fp: np.ndarray, h: int, arm: int, q: np.ndarray, qd: np.ndarray, ze
         return -2
     _id(fp[_ID], st, 0, 0, bias.ctypes.data)
     return 0
+
+
+@njit(cache=True)
+def drive_command(fp: np.ndarray, h: int, arm: int, dofs: np.ndarray, tau: np.ndarray, peak: np.ndarray,
+                  top_speed: np.ndarray, on: np.ndarray) -> int:
+    """``ArmHandle.command_torques``' drives, in one call: each joint's velocity motor with the target
+    ``sign(tau) v_max`` and the force limit ``|tau|`` clipped to the peak (an idle drive for a zero torque, no torque
+    at all for a command with a NaN or an infinity), sent as ``pybullet.setJointMotorControlArray`` sends it in
+    velocity mode (``dofs``: the joints' velocity indices; the gain kd at its default 1.0). ``on``: 1.0 per drive
+    given a torque, else 0.0. Returns 1 when every drive is on, 0 when one is idle, -1 when Bullet refused."""
+    ok = True
+    s = 0.0
+    for i in range(6):
+        s += tau[i] * tau[i]
+    if not np.isfinite(s):
+        ok = False
+    cmd = _p_pii(fp[_CONTROL_INIT], h, arm, 0)  # CONTROL_MODE_VELOCITY
+    every = 1
+    for i in range(6):
+        x = tau[i] if ok else 0.0
+        hi = peak[i]
+        if x > 0.0:
+            force, target, on[i] = (hi if x > hi else x), top_speed[i], 1.0
+        elif x < 0.0:
+            force, target, on[i] = (hi if -x > hi else -x), -top_speed[i], 1.0
+        else:
+            force, target, on[i] = 0.0, 0.0, 0.0
+            every = 0
+        u = dofs[i]
+        _i_pid(fp[_SET_VELOCITY], cmd, u, target)
+        _i_pid(fp[_SET_KD], cmd, u, 1.0)
+        _i_pid(fp[_SET_FORCE], cmd, u, force)
+    st = _p_pp(fp[_SUBMIT], h, cmd)
+    if st == 0:
+        return -1
+    return every
 
 
 def _load(ll: ir.Type, nb_type: types.Type):  # type: ignore[no-untyped-def]

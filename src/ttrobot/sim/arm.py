@@ -29,7 +29,7 @@ import numpy as np
 import pybullet as pb
 
 from ttrobot.config import ArmConfig
-from ttrobot.sim._bullet_kernel import dynamics
+from ttrobot.sim._bullet_kernel import drive_command, dynamics
 from ttrobot.sim.urdf import JOINT_NAMES, PADDLE_CENTER_LINK, PADDLE_LINK
 
 # A joint is counted over its velocity limit only past this share above it: one step of a
@@ -117,8 +117,9 @@ class ArmHandle:
         self._js: tuple[tuple[float, float, tuple[float, ...], float], ...] | None = None
         """The encoders' last raw reading (Bullet's joint states), made into :class:`JointState` when asked."""
         self._jo: list[float] | None = None
-        self._bullet: tuple[np.ndarray, int, np.ndarray] | None = None
-        """PyBullet's C functions, this client's handle and scratch (:meth:`use_bullet_c`), or None."""
+        self._bullet: tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray] | None = None
+        """PyBullet's C functions, this client's handle, scratch, the drives' on/off and the joints' velocity indices
+        (:meth:`use_bullet_c`), or None."""
         """Or the compiled step's reading (``World.step``), when ``_js`` is None: angle, speed, torque from index 16."""
         self._dyn_key: tuple[np.ndarray, np.ndarray] | None = None
         self._dyn: tuple[np.ndarray, np.ndarray] = (np.eye(6), np.zeros(6))
@@ -151,9 +152,10 @@ class ArmHandle:
         self._set_bars()
 
     def use_bullet_c(self, functions: np.ndarray, handle: int) -> None:
-        """Make the per-tick dynamics' PyBullet calls from compiled code (:mod:`ttrobot.sim._bullet_kernel`; ``World``
+        """Make the per-tick dynamics' and the drives' PyBullet calls from compiled code (:mod:`ttrobot.sim._bullet_kernel`; ``World``
         gives the functions and the client's handle when they are reachable): the same commands, the same floats."""
-        self._bullet = (functions, handle, np.zeros(16))
+        dofs = np.array([pb.getJointInfo(self.body, j, physicsClientId=self._c)[4] for j in self.joint_ids], np.int32)
+        self._bullet = (functions, handle, np.zeros(16), np.zeros(6), dofs)
 
     def _set_bars(self) -> None:
         self._bars = [self._bar(i) for i in range(6)]
@@ -323,6 +325,14 @@ class ArmHandle:
         """
         tau = np.asarray(tau, dtype=float)
         self._mode = "torque"
+        k = self._bullet
+        if k is not None and tau.shape == (6,):  # the same drives and command from compiled code (use_bullet_c)
+            on_now = k[3]
+            every = drive_command(k[0], k[1], self.body, k[4], tau, self.max_torque, self.max_velocity, on_now)
+            if every < 0:
+                raise RuntimeError("Bullet refused the drives' command: the simulator's state is lost")
+            self._on = _ONES6 if every else on_now.tolist()
+            return
         tl = tau.tolist() if tau.shape == (6,) else None
         force: list[float] | None = None
         if tl is not None and 0.0 not in tl:  # (the usual command, C loops: every drive on and within its peak)
