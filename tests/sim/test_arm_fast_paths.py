@@ -65,7 +65,7 @@ def test_the_compiled_drives_move_the_arm_alike(cfg: Config) -> None:
     rng = np.random.default_rng(4)
     with World(cfg, with_arm=True) as fast, World(cfg, with_arm=True) as slow:
         assert fast.arm is not None and slow.arm is not None and fast.arm._bullet is not None
-        slow.arm._bullet = None
+        slow.arm._bullet = slow.arm.kernel_watch = slow._fast = None
         for w in (fast, slow):
             w.park_ball()
             w.arm.reset(np.array([0.0, 0.5, 1.5, 0.0, -0.6, 0.0]))  # type: ignore[union-attr]

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
-from ttrobot.config import Config
+from ttrobot.config import Config, load_config
 from ttrobot.sim._bullet_kernel import _elf_symbols, bullet_c
 from ttrobot.sim.world import World
 
@@ -18,6 +18,7 @@ def _python_path(w: World) -> World:
     w._fast = None
     assert w.arm is not None
     w.arm._bullet = None
+    w.arm.kernel_watch = None
     return w
 
 
@@ -49,6 +50,15 @@ def test_the_compiled_step_gives_pybullets_floats(cfg: Config) -> None:
         a, b = _play(fast, 5), _play(_python_path(slow), 5)
     assert a == b
     assert any(e.kind.startswith("ball") for e in a[-1][0])  # type: ignore[union-attr]  (the ball met something)
+
+
+def test_in_the_labs_air_the_arms_compiled_calls_give_pybullets_floats() -> None:
+    """lab.toml's air (quadratic drag, Magnus, spin decay) keeps the Python step; the arm's dynamics and drives are
+    still compiled calls: the same floats as PyBullet's."""
+    lab = load_config("configs/lab.toml")
+    with World(lab, with_arm=True) as fast, World(lab, with_arm=True) as slow:
+        assert fast._fast is None and fast.arm is not None and fast.arm._bullet is not None
+        assert _play(fast, 6) == _play(_python_path(slow), 6)
 
 
 def test_a_ball_only_world_steps_the_same(cfg: Config) -> None:

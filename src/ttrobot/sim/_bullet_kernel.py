@@ -90,16 +90,19 @@ _FUNCS = ("b3CanSubmitCommand", "b3SubmitClientCommandAndWaitStatus", "b3GetStat
 
 @njit(cache=True)
 def paper_step(fp: np.ndarray, h: int, ball: int, arm: int, joints: np.ndarray, prm: np.ndarray, now: np.ndarray,
-               out: np.ndarray, bars: np.ndarray, scratch: np.ndarray) -> int:
+               out: np.ndarray, on: np.ndarray, peaks: np.ndarray, watch: np.ndarray, bars: np.ndarray,
+               scratch: np.ndarray) -> int:
     """One physics step in the paper's air, as ``World.step`` makes it from Python (the same commands and floats).
 
     ``now``: the ball's centre and velocity now (6; the velocity at the step time), updated to the next step's.
     ``prm``: the drag's force per unit velocity (-c_air), dt / 2, the drag per unit mass (-k) and g. ``out``: after
     the step, Bullet's ball state (position 3, quaternion 4, stored velocity 3, spin 3), the velocity at the step
-    time (3), each joint's angle, speed and motor torque (6 x 3), then 1.0 when a joint passed one of its ``bars``
-    (6 x 6: ``ArmHandle._bars``; an idle drive's torque tested as well: its check then finds nothing). ``scratch``:
-    16 float64 for the C calls' results. Returns the number of contact points (>= 0), or a negative code when Bullet
-    refused a command (-1 step, -2 ball state, -3 contacts, -4 joints)."""
+    time (3), each joint's angle, speed and motor torque (6 x 3), then 1.0 when a joint passed one of its thresholds
+    (``watch``, 6 x 4: ``ArmHandle._watch``), else 0.0. The watch's records as ``ArmHandle.after_step`` keeps them:
+    ``peaks`` (2 x 6: each drive's largest |torque| given, ``on``: 1.0 for a drive given one, and each joint's largest
+    |speed|) and ``bars`` (6 x 6, ``ArmHandle._bars``: the thresholds lowered to the peaks; a step of every joint within
+    them changes nothing). ``scratch``: 16 float64 for the C calls' results. Returns the number of contact points
+    (>= 0), or a negative code when Bullet refused a command (-1 step, -2 ball state, -3 contacts, -4 joints)."""
     sp = scratch.ctypes.data
     cmd = _p_p(fp[_FORCE_INIT], h)
     kf = prm[0]
@@ -150,9 +153,23 @@ def paper_step(fp: np.ndarray, h: int, ball: int, arm: int, joints: np.ndarray, 
             out[16 + 3 * j] = qj
             out[17 + 3 * j] = vj
             out[18 + 3 * j] = tau
-            b = bars[j]
-            if vj > b[0] or vj < b[1] or qj < b[2] or qj > b[3] or tau > b[4] or tau < b[5]:
-                past = True
+            b, o = bars[j], on[j] != 0.0
+            if vj > b[0] or vj < b[1] or qj < b[2] or qj > b[3] or (o and (tau > b[4] or tau < b[5])):
+                # past a bar (ArmHandle._past_bar): a new peak lowers the bars to it; past a threshold, the check
+                a_v, a_tau = abs(vj), abs(tau) if o else 0.0
+                new = False
+                if a_tau > peaks[0, j]:
+                    peaks[0, j] = a_tau
+                    new = True
+                if a_v > peaks[1, j]:
+                    peaks[1, j] = a_v
+                    new = True
+                wj = watch[j]
+                if new:
+                    v, t = min(peaks[1, j], wj[0]), min(peaks[0, j], wj[3])
+                    b[0], b[1], b[2], b[3], b[4], b[5] = v, -v, wj[1], wj[2], t, -t
+                if a_v > wj[0] or qj < wj[1] or qj > wj[2] or a_tau > wj[3]:
+                    past = True
         if past:
             out[34] = 1.0
     return n

@@ -107,6 +107,9 @@ class ArmHandle:
         self._bars: list[tuple[float, float, float, float, float, float]] = []
         self.bars_array = np.zeros((6, 6))
         """``_bars`` as an array (the compiled step's test: ``World.step``)."""
+        self.kernel_watch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        """When the compiled step keeps the watch (:meth:`watch_in_kernel`): the drives' on/off, the peaks (|torque|,
+        |speed|), ``_watch`` and :attr:`bars_array`, as arrays; the lists then stand unused."""
         """Per joint, ``(v, -v, q_lo, q_hi, tau, -tau)``: ``_watch``'s speed and torque each lowered to the peak so far
         (:meth:`_set_bars`). A step of every joint within them sets no new peak and needs neither the clamp nor a
         record: :meth:`after_step` looks no further."""
@@ -149,13 +152,29 @@ class ArmHandle:
         self.clamps = 0
         self._peak_tau = [0.0] * 6
         self._peak_v = [0.0] * 6
+        if self.kernel_watch is not None:
+            self.kernel_watch[1][:] = 0.0
         self._set_bars()
 
     def use_bullet_c(self, functions: np.ndarray, handle: int) -> None:
         """Make the per-tick dynamics' and the drives' PyBullet calls from compiled code (:mod:`ttrobot.sim._bullet_kernel`; ``World``
         gives the functions and the client's handle when they are reachable): the same commands, the same floats."""
         dofs = np.array([pb.getJointInfo(self.body, j, physicsClientId=self._c)[4] for j in self.joint_ids], np.int32)
-        self._bullet = (functions, handle, np.zeros(16), np.zeros(6), dofs)
+        self._bullet = (functions, handle, np.zeros(16), np.array(self._on, float), dofs)
+
+    def watch_in_kernel(self) -> None:
+        """The compiled step (``World.step``, after :meth:`use_bullet_c`) keeps the peaks and bars from now on; a step
+        of a joint past a threshold comes back to :meth:`_check` (:meth:`after_kernel_step`)."""
+        assert self._bullet is not None
+        self.kernel_watch = (self._bullet[3], np.array([self._peak_tau, self._peak_v]), np.array(self._watch, float),
+                             self.bars_array)
+
+    def _set_on(self, on: list[float]) -> None:
+        """The drives' on/off (:attr:`_on`), and the compiled code's copy of it."""
+        self._on = on
+        k = self._bullet
+        if k is not None:
+            k[3][:] = on
 
     def _set_bars(self) -> None:
         self._bars = [self._bar(i) for i in range(6)]
@@ -163,13 +182,14 @@ class ArmHandle:
 
     def after_kernel_step(self, o: list[float]) -> None:
         """:meth:`after_step` on the compiled step's reading ``o`` (``World.step``: each joint's angle, speed and motor
-        torque from ``o[16]`` on, and ``o[34]`` 1.0 when a joint passed one of its bars): the same records."""
+        torque from ``o[16]`` on, and ``o[34]`` 1.0 when a joint passed one of its thresholds; the peaks and bars kept
+        there, :attr:`kernel_watch`): the same records."""
         self._jo = o
         self._js = None
         self._state = None
         on = self._on_step = self._on
-        if o[34]:
-            self._past_bar(self._joint_states(), on)
+        if o[34]:  # a joint past a threshold (the peaks and bars are the compiled step's)
+            self._check(self._joint_states(), on)
 
     def _joint_states(self) -> tuple[tuple[float, float, tuple[float, ...], float], ...]:
         """The last step's joint states as ``pybullet.getJointStates`` gives them (angle, speed, -, motor torque)."""
@@ -197,15 +217,17 @@ class ArmHandle:
     @property
     def peak_abs_torque(self) -> np.ndarray:
         """The largest |torque| each drive gave since the episode began (N m, (6,))."""
-        return np.array(self._peak_tau)
+        kw = self.kernel_watch
+        return np.array(self._peak_tau) if kw is None else kw[1][0].copy()
 
     @property
     def peak_abs_velocity(self) -> np.ndarray:
         """The largest |speed| of each joint since the episode began (rad/s, (6,))."""
-        return np.array(self._peak_v)
+        kw = self.kernel_watch
+        return np.array(self._peak_v) if kw is None else kw[1][1].copy()
 
     def _release_motors(self) -> None:
-        self._on = _ZEROS6
+        self._set_on(_ZEROS6)
         pb.setJointMotorControlArray(self.body, self.joint_ids, pb.VELOCITY_CONTROL, targetVelocities=_ZEROS6,
                                      forces=_ZEROS6, physicsClientId=self._c)
 
@@ -345,7 +367,7 @@ class ArmHandle:
             if tl is None or not math.isfinite(float(tau @ tau)):
                 tl = _ZEROS6  # an unsafe command (or an absurd one: |tau| ~1e154) becomes no torque, never a crash
             on, target, force = self._drives(tl)
-        self._on = on
+        self._set_on(on)
         # (all arguments positionally, the client too: the position targets (Bullet reads but does not use them in
         # velocity mode) and the gains at Bullet's own defaults, 0.1 and 1.0 (its velocity motor uses the 1.0))
         pb.setJointMotorControlArray(self.body, self.joint_ids, _VELOCITY_CONTROL, target, target, force, _KP_DEFAULT,
@@ -374,7 +396,7 @@ class ArmHandle:
     def hold(self, q: np.ndarray) -> None:
         """Hold ``q`` with the drives' own position loop, within their peak torque."""
         self._mode = "hold"
-        self._on = _ONES6
+        self._set_on(_ONES6)
         self._hold_q = np.asarray(q, dtype=float)
         pb.setJointMotorControlArray(
             self.body, self.joint_ids, pb.POSITION_CONTROL, targetPositions=self._hold_q.tolist(),
@@ -474,8 +496,9 @@ class ArmHandle:
     def _clamp(self, i: int, qd: float) -> None:
         """Joint ``i`` is past its top speed with its drive overpowered: hold ``v_max`` with the full peak torque."""
         self.clamps += 1
-        self._on = list(self._on)
-        self._on[i] = 1.0
+        on = list(self._on)
+        on[i] = 1.0
+        self._set_on(on)
         pb.setJointMotorControl2(self.body, self.joint_ids[i], pb.VELOCITY_CONTROL,
                                  targetVelocity=math.copysign(self._max_velocity_l[i], qd),
                                  force=self._max_torque_l[i], physicsClientId=self._c)

@@ -117,7 +117,11 @@ class _FastStep:
     now: np.ndarray = field(default_factory=lambda: np.zeros(6))
     out: np.ndarray = field(default_factory=lambda: np.zeros(35))
     scratch: np.ndarray = field(default_factory=lambda: np.zeros(16))
-    bars: np.ndarray = field(default_factory=lambda: np.full((6, 6), np.inf))
+    on: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    peaks: np.ndarray = field(default_factory=lambda: np.zeros((2, 6)))
+    watch: np.ndarray = field(default_factory=lambda: np.zeros((6, 4)))
+    bars: np.ndarray = field(default_factory=lambda: np.zeros((6, 6)))
+    """(the ball-only world's: no arm, never read)"""
 
     @classmethod
     def make(cls, world: World) -> _FastStep | None:
@@ -131,6 +135,8 @@ class _FastStep:
             arm.use_bullet_c(bc.functions, h)
         if not world._paper_air:
             return None
+        if arm is not None:
+            arm.watch_in_kernel()
         joints = np.array(arm.joint_ids if arm is not None else [0] * 6, dtype=np.int32)
         h_kick, k, g = world._kick
         return cls(bc.functions, h, arm.body if arm is not None else -1, joints,
@@ -423,8 +429,14 @@ class World:
         if fast is not None:
             self._prev = self._now
             arm = self.arm
-            n = paper_step(fast.functions, fast.handle, self._ball_id, fast.arm_body, fast.joints, fast.prm, fast.now,
-                           fast.out, fast.bars if arm is None else arm.bars_array, fast.scratch)
+            if arm is None:
+                n = paper_step(fast.functions, fast.handle, self._ball_id, -1, fast.joints, fast.prm, fast.now, fast.out,
+                               fast.on, fast.peaks, fast.watch, fast.bars, fast.scratch)
+            else:
+                kw = arm.kernel_watch
+                assert kw is not None  # (_FastStep.make gave the arm's watch to the kernel)
+                n = paper_step(fast.functions, fast.handle, self._ball_id, fast.arm_body, fast.joints, fast.prm, fast.now,
+                               fast.out, kw[0], kw[1], kw[2], kw[3], fast.scratch)
             if n < 0:
                 raise RuntimeError(f"Bullet refused a command of the physics step (code {n}): the simulator's state is lost")
             self.step_count += 1
