@@ -10,7 +10,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from ttrobot.config import Config
 from ttrobot.physics.forces import BallAero
@@ -37,6 +36,8 @@ def check_flight(cfg: Config, seed: int, throws: int) -> FlightCheck:
     Every throw's flight is compared up to its first contact (table or net); the bounce time on
     the throws that meet the table first.
     """
+    from scipy.integrate import solve_ivp  # noqa: PLC0415 (~0.5 s of import: only this measurement needs it)
+
     aero = BallAero.from_config(cfg)
     r = cfg.ball.radius_m
     launcher = Launcher(cfg)
