@@ -65,7 +65,8 @@ def test_the_compiled_drives_move_the_arm_alike(cfg: Config) -> None:
     rng = np.random.default_rng(4)
     with World(cfg, with_arm=True) as fast, World(cfg, with_arm=True) as slow:
         assert fast.arm is not None and slow.arm is not None and fast.arm._bullet is not None
-        slow.arm._bullet = slow.arm.kernel_watch = slow._fast = None
+        slow._fast = None
+        slow.arm.drop_bullet_c()
         for w in (fast, slow):
             w.park_ball()
             w.arm.reset(np.array([0.0, 0.5, 1.5, 0.0, -0.6, 0.0]))  # type: ignore[union-attr]
@@ -88,7 +89,8 @@ def test_the_drives_commands_equal_their_long_form(cfg: Config, monkeypatch: pyt
     with World(cfg, with_arm=True) as w:
         arm = w.arm
         assert arm is not None
-        arm._bullet = None  # PyBullet's Python call (the compiled one: test_the_compiled_drives_move_the_arm_alike)
+        w._fast = None
+        arm.drop_bullet_c()  # PyBullet's Python call (the compiled one: test_the_compiled_drives_move_the_arm_alike)
         for tau in _cases(arm, rng):
             with np.errstate(over="ignore"):  # (1e160 squared)
                 arm.command_torques(tau)

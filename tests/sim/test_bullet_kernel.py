@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as pb
+import pytest
 
 from ttrobot.config import Config, load_config
 from ttrobot.sim._bullet_kernel import _elf_symbols, bullet_c
@@ -17,8 +18,7 @@ def _python_path(w: World) -> World:
     """The world stepped by PyBullet's Python calls (what ``TTROBOT_BULLET_C=0`` chooses)."""
     w._fast = None
     assert w.arm is not None
-    w.arm._bullet = None
-    w.arm.kernel_watch = None
+    w.arm.drop_bullet_c()
     return w
 
 
@@ -78,6 +78,14 @@ def test_the_handle_is_refused_when_it_is_not_the_clients(cfg: Config) -> None:
     c = pb.connect(pb.DIRECT)
     pb.disconnect(physicsClientId=c)
     assert bc.handle(c) is None  # a closed client's slot is empty
+
+
+def test_a_closed_worlds_step_is_pybullets_error_not_a_crash(cfg: Config) -> None:
+    w = World(cfg, with_arm=True)
+    w.close()
+    assert w._fast is None and w.arm is not None and w.arm._bullet is None
+    with pytest.raises(pb.error):
+        w.step()
 
 
 def test_elf_symbols_of_a_file_that_is_not_elf(tmp_path: Path) -> None:

@@ -162,6 +162,11 @@ class ArmHandle:
         dofs = np.array([pb.getJointInfo(self.body, j, physicsClientId=self._c)[4] for j in self.joint_ids], np.int32)
         self._bullet = (functions, handle, np.zeros(16), np.array(self._on, float), dofs)
 
+    def drop_bullet_c(self) -> None:
+        """Back to PyBullet's Python calls (the world closes: the client's handle is gone)."""
+        self._bullet = None
+        self.kernel_watch = None
+
     def watch_in_kernel(self) -> None:
         """The compiled step (``World.step``, after :meth:`use_bullet_c`) keeps the peaks and bars from now on; a step
         of a joint past a threshold comes back to :meth:`_check` (:meth:`after_kernel_step`)."""

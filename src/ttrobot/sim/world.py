@@ -540,6 +540,9 @@ class World:
         return [e for e in self.contacts if e.kind == kind]
 
     def close(self) -> None:
+        self._fast = None  # (the compiled calls hold the client's handle: a closed world's step is PyBullet's error)
+        if self.arm is not None:
+            self.arm.drop_bullet_c()
         disconnect(self.client)
         self.client = -1
 
