@@ -1,10 +1,12 @@
 """Our own compiled physics step over Bullet's C API (speed: PyBullet's per-step Python calls cost about what the physics does).
 
 Every physics step of a throw makes the same PyBullet calls: the air's force on the ball, ``stepSimulation``, the
-ball's state (two calls), "any contact?" and the arm's six joint states. From Python they cost ~11 µs a step beside
-the step's ~16 µs of physics, most of it argument parsing and result tuples. :func:`paper_step` makes the same
-commands from compiled code through the C functions the PyBullet module itself exports (``b3...``, Bullet's
-``PhysicsClientC_API``): the same commands, in the same order, to the same physics client, so the same floats.
+ball's state (two calls), "any contact?" and the arm's six joint states; every control tick three more, the arm's
+mass matrix and bias torques and the drives' command. From Python they cost ~11 µs a step beside the step's ~16 µs
+of physics, most of it argument parsing and result tuples. :func:`paper_step`, :func:`dynamics` and
+:func:`drive_command` make the same commands from compiled code through the C functions the PyBullet module itself
+exports (``b3...``, Bullet's ``PhysicsClientC_API``): the same commands, in the same order, to the same physics
+client, so the same floats.
 
 Reaching the client: a PyBullet client id is an index into the module's table of client handles
 (``sPhysicsClients1`` in ``pybullet.c``), a static symbol. Its address is read from the module file's own ELF symbol
@@ -38,6 +40,7 @@ _CONTACTS_DONE = 39
 _INVERSE_DYNAMICS_DONE = 33
 _MASS_MATRIX_DONE = 37
 _WORLD_FRAME = 2  # EF_WORLD_FRAME
+_MAX_CLIENTS = 1024  # MAX_PHYSICS_CLIENTS in pybullet.c
 
 _LL = {types.int64: ir.IntType(64), types.int32: ir.IntType(32), types.float64: ir.DoubleType()}
 _P, _I, _V = types.int64, types.int32, types.void
@@ -257,9 +260,9 @@ _load_i64 = _load(ir.IntType(64), types.int64)
 _load_i32 = _load(ir.IntType(32), types.int32)
 
 
-def _elf_symbols(path: str, names: set[str]) -> dict[str, int]:
-    """The values of the named symbols in an ELF64 file's symbol tables (.symtab and .dynsym), by name."""
-    out: dict[str, int] = {}
+def _elf_symbols(path: str, names: set[str]) -> dict[str, tuple[int, int]]:
+    """The values and sizes of the named symbols in an ELF64 file's symbol tables (.symtab and .dynsym), by name."""
+    out: dict[str, tuple[int, int]] = {}
     with open(path, "rb") as f:
         head = f.read(64)
         if head[:4] != b"\x7fELF" or head[4] != 2 or head[5] != 1:
@@ -278,10 +281,10 @@ def _elf_symbols(path: str, names: set[str]) -> dict[str, int]:
             f.seek(s[4])
             syms = f.read(s[5])
             for i in range(0, len(syms) - 23, 24):
-                name_at, _, _, _, value, _ = struct.unpack_from("<IBBHQQ", syms, i)
+                name_at, _, _, _, value, size = struct.unpack_from("<IBBHQQ", syms, i)
                 name = strings[name_at:strings.find(b"\0", name_at)].decode(errors="replace")
                 if name in names and value:
-                    out[name] = value
+                    out[name] = (value, size)
     return out
 
 
@@ -294,7 +297,7 @@ class BulletC:
 
     def handle(self, client: int) -> int | None:
         """The client's handle, checked against PyBullet's own count of its bodies; None when it does not answer so."""
-        if not 0 <= client < 1024:
+        if not 0 <= client < _MAX_CLIENTS:
             return None
         h = ctypes.c_void_p.from_address(self.clients_at + 8 * client).value
         if not h:
@@ -318,12 +321,13 @@ def bullet_c() -> BulletC | None:
     try:
         syms = _elf_symbols(path, {"sPhysicsClients1", *_FUNCS})
         lib = ctypes.CDLL(path)
-        if "sPhysicsClients1" not in syms or any(n not in syms for n in _FUNCS):
-            return None
+        table = syms.get("sPhysicsClients1")
+        if table is None or table[1] != 8 * _MAX_CLIENTS or any(n not in syms for n in _FUNCS):
+            return None  # not pybullet.c's table of 1024 handles, or a function missing
         addrs = [ctypes.cast(getattr(lib, n), ctypes.c_void_p).value for n in _FUNCS]
     except (OSError, AttributeError, struct.error, ValueError):
         return None
-    base = {a - syms[n] for a, n in zip(addrs, _FUNCS) if a}
-    if len(base) != 1:  # every function where the symbol table says, relative to one load address
+    base = {a - syms[n][0] for a, n in zip(addrs, _FUNCS) if a}
+    if len(base) != 1 or None in addrs:  # every function where the symbol table says, relative to one load address
         return None
-    return BulletC(np.array(addrs, dtype=np.int64), base.pop() + syms["sPhysicsClients1"])
+    return BulletC(np.array(addrs, dtype=np.int64), base.pop() + table[0])
