@@ -88,6 +88,29 @@ def test_a_closed_worlds_step_is_pybullets_error_not_a_crash(cfg: Config) -> Non
         w.step()
 
 
+def test_without_the_c_side_the_world_steps_through_pybullet(cfg: Config, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Another PyBullet build (no symbol table) or ``TTROBOT_BULLET_C=0``: no compiled calls, the same throw."""
+    import ttrobot.sim._bullet_kernel as K
+
+    with World(cfg, with_arm=True) as ref:
+        want = _play(ref, 7)
+    for how in ("stripped", "env"):
+        K.bullet_c.cache_clear()
+        if how == "stripped":
+            monkeypatch.setattr(K, "_elf_symbols", lambda path, names: {})
+        else:
+            monkeypatch.setenv("TTROBOT_BULLET_C", "0")
+        try:
+            assert K.bullet_c() is None
+            with World(cfg, with_arm=True) as w:
+                assert w._fast is None and w.arm is not None and w.arm._bullet is None
+                assert _play(w, 7) == want
+        finally:
+            monkeypatch.undo()
+            K.bullet_c.cache_clear()
+    assert K.bullet_c() is not None
+
+
 def test_elf_symbols_of_a_file_that_is_not_elf(tmp_path: Path) -> None:
     p = tmp_path / "x.so"
     p.write_bytes(b"not an ELF file at all" * 4)
