@@ -105,14 +105,14 @@ class ArmHandle:
         """``_bad`` with, for the speed, the lower of the clamp's and the violation's thresholds: a step of no joint
         past any of these needs neither the clamp nor a record."""
         self._bars: list[tuple[float, float, float, float, float, float]] = []
+        """Per joint, ``(v, -v, q_lo, q_hi, tau, -tau)``: ``_watch``'s speed and torque each lowered to the peak so far
+        (:meth:`_set_bars`). A step of every joint within them sets no new peak and needs neither the clamp nor a
+        record: :meth:`after_step` looks no further."""
         self.bars_array = np.zeros((6, 6))
         """``_bars`` as an array (the compiled step's test: ``World.step``)."""
         self.kernel_watch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         """When the compiled step keeps the watch (:meth:`watch_in_kernel`): the drives' on/off, the peaks (|torque|,
         |speed|), ``_watch`` and :attr:`bars_array`, as arrays; the lists then stand unused."""
-        """Per joint, ``(v, -v, q_lo, q_hi, tau, -tau)``: ``_watch``'s speed and torque each lowered to the peak so far
-        (:meth:`_set_bars`). A step of every joint within them sets no new peak and needs neither the clamp nor a
-        record: :meth:`after_step` looks no further."""
         self.clamps = 0
         """How many times a drive's speed clamp took over since the records were cleared."""
         self.violations: list[LimitViolation] = []
@@ -120,10 +120,10 @@ class ArmHandle:
         self._js: tuple[tuple[float, float, tuple[float, ...], float], ...] | None = None
         """The encoders' last raw reading (Bullet's joint states), made into :class:`JointState` when asked."""
         self._jo: list[float] | None = None
+        """Or the compiled step's reading (``World.step``), when ``_js`` is None: angle, speed, torque from index 16."""
         self._bullet: tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray] | None = None
         """PyBullet's C functions, this client's handle, scratch, the drives' on/off and the joints' velocity indices
         (:meth:`use_bullet_c`), or None."""
-        """Or the compiled step's reading (``World.step``), when ``_js`` is None: angle, speed, torque from index 16."""
         self._dyn_key: tuple[np.ndarray, np.ndarray] | None = None
         self._dyn: tuple[np.ndarray, np.ndarray] = (np.eye(6), np.zeros(6))
         self._mode = "torque"
@@ -157,8 +157,8 @@ class ArmHandle:
         self._set_bars()
 
     def use_bullet_c(self, functions: np.ndarray, handle: int) -> None:
-        """Make the per-tick dynamics' and the drives' PyBullet calls from compiled code (:mod:`ttrobot.sim._bullet_kernel`; ``World``
-        gives the functions and the client's handle when they are reachable): the same commands, the same floats."""
+        """Make the per-tick dynamics' and the drives' PyBullet calls from compiled code (:mod:`ttrobot.sim._bullet_kernel`;
+        ``World`` gives the functions and the client's handle when they are reachable): the same commands and floats."""
         dofs = np.array([pb.getJointInfo(self.body, j, physicsClientId=self._c)[4] for j in self.joint_ids], np.int32)
         self._bullet = (functions, handle, np.zeros(16), np.array(self._on, float), dofs)
 

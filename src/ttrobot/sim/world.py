@@ -125,7 +125,8 @@ class _FastStep:
 
     @classmethod
     def make(cls, world: World) -> _FastStep | None:
-        """The compiled step of ``world``: only in the paper's air and when PyBullet's C side is reachable."""
+        """The compiled step of ``world`` (in the paper's air; None in another), when PyBullet's C side is reachable;
+        the arm's dynamics and drives then compiled in any air (:meth:`ArmHandle.use_bullet_c`)."""
         bc = bullet_c()
         h = None if bc is None else bc.handle(world.client)
         if bc is None or h is None:
