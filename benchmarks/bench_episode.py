@@ -1,7 +1,7 @@
 """Episode cost: a full agent episode against PyBullet alone stepping the same scene for the same simulated time.
 
 Run: .venv/bin/python benchmarks/bench_episode.py [--episodes 60] [--models models] [--profile (CPU time)]
-                                                  [--before /path/to/old/src] [--rounds 3] [--hold]
+                                                  [--before /path/to/old/src] [--rounds 3] [--hold] [--stages]
 
 Needs trained models (``make run`` or ``ttrobot reproduce``). One process, one core. For each seed,
 side by side: (1) ``Player.play(seed)``, the whole episode (camera, agent, motor commands, drag,
@@ -12,6 +12,10 @@ two is the per-step overhead of our Python on top of the physics (aim: <= 2).
 With ``--hold`` (1) is the same throw with the arm holding its ready pose through the trajectory tracker (the agent's
 ``wait`` controller at ``[control] control_hz``) and no robot perception or decision: the world, the drives, the
 encoders' check, the scoring and the controller alone.
+
+With ``--stages`` the agent's own CPU time is also shown by stage (wait, A, B, C, D, return: its control ticks and their
+CPU per episode, the decisions and corrections within them), beside the rest of the episode (the world, the drives,
+the scoring): where the time above the bare step goes.
 
 With ``--before SRC`` (a ``src`` folder of another version, e.g. ``git archive <commit> src | tar -x -C /tmp/old``),
 the episodes are played in rounds alternating between that tree and this one, each round in a fresh process for each
@@ -80,6 +84,19 @@ def play(a: argparse.Namespace, seeds: list[int]) -> tuple[str, dict[str, list[f
         player.agent = _held(player)  # type: ignore[assignment]
     player.play(seeds[0])  # warm-up (first-use allocations, OMPL's first load)
     out: dict[str, list[float]] = {k: [] for k in ("ep", "ep_cpu", "bare", "bare_cpu", "steps")}
+    by_stage: dict[str, list[float]] = {}  # stage -> [ticks, CPU s]
+    if a.stages and not a.hold:
+        control = player.agent.control
+
+        def timed(t_s: float, samples: object, joints: object) -> object:
+            st, c0 = str(player.agent.stage_name), time.thread_time()
+            r = control(t_s, samples, joints)  # type: ignore[arg-type]
+            acc = by_stage.setdefault(st, [0.0, 0.0])
+            acc[0] += 1
+            acc[1] += time.thread_time() - c0
+            return r
+
+        player.agent.control = timed  # type: ignore[method-assign]
     prof = cProfile.Profile(time.thread_time) if a.profile else None  # CPU time, as the table beside it
     for s in seeds:
         if prof is not None:
@@ -97,6 +114,15 @@ def play(a: argparse.Namespace, seeds: list[int]) -> tuple[str, dict[str, list[f
     player.close()
     if prof is not None:
         pstats.Stats(prof).sort_stats("tottime").print_stats(25)
+    if by_stage:
+        n, ep_cpu = len(seeds), sum(out["ep_cpu"])
+        print(f"the agent's CPU by stage, per episode (mean of {n}):")
+        print(f"{'stage':10s}{'ticks':>8s}{'CPU ms':>9s}{'us a tick':>11s}")
+        for st, (ticks, cpu) in by_stage.items():
+            print(f"{st:10s}{ticks / n:8.1f}{1e3 * cpu / n:9.2f}{1e6 * cpu / ticks:11.1f}")
+        agent_ms = 1e3 * sum(c for _, c in by_stage.values()) / n
+        print(f"{'agent':10s}{'':8s}{agent_ms:9.2f}   of an episode's {ep_cpu / n:.2f} ms of CPU; the rest (the world, the "
+              f"drives, the scoring): {ep_cpu / n - agent_ms:.2f} ms, the bare step {sum(out['bare_cpu']) / n:.2f} ms")
     return player.estimator_name, out
 
 
@@ -124,6 +150,7 @@ def main() -> None:
     ap.add_argument("--before", type=Path, default=None, help="a src folder of the version to compare with")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--hold", action="store_true", help="the arm only holds its ready pose (no perception, no decision)")
+    ap.add_argument("--stages", action="store_true", help="also the agent's CPU by stage (this tree only)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child is not None:  # one round of one variant: its seeds' figures as one JSON line
