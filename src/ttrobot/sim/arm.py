@@ -68,6 +68,18 @@ class LimitViolation:
     limit: float
 
 
+class _BulletArm(NamedTuple):
+    """What the arm's compiled calls (:mod:`ttrobot.sim._bullet_kernel`) need: PyBullet's C functions, the client's
+    handle, scratch for the C calls' results, the drives' on/off (1.0 / 0.0, as :attr:`ArmHandle._on`) and the joints'
+    velocity indices."""
+
+    functions: np.ndarray
+    handle: int
+    scratch: np.ndarray
+    on: np.ndarray
+    dofs: np.ndarray
+
+
 class ArmHandle:
     """Joint states, limits, forward kinematics and motor commands of the simulated arm."""
 
@@ -121,9 +133,8 @@ class ArmHandle:
         """The encoders' last raw reading (Bullet's joint states), made into :class:`JointState` when asked."""
         self._jo: list[float] | None = None
         """Or the compiled step's reading (``World.step``), when ``_js`` is None: angle, speed, torque from index 16."""
-        self._bullet: tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray] | None = None
-        """PyBullet's C functions, this client's handle, scratch, the drives' on/off and the joints' velocity indices
-        (:meth:`use_bullet_c`), or None."""
+        self._bullet: _BulletArm | None = None
+        """The compiled calls' needs (:meth:`use_bullet_c`), or None: PyBullet's Python calls."""
         self._dyn_key: tuple[np.ndarray, np.ndarray] | None = None
         self._dyn: tuple[np.ndarray, np.ndarray] = (np.eye(6), np.zeros(6))
         self._mode = "torque"
@@ -160,26 +171,28 @@ class ArmHandle:
         """Make the per-tick dynamics' and the drives' PyBullet calls from compiled code (:mod:`ttrobot.sim._bullet_kernel`;
         ``World`` gives the functions and the client's handle when they are reachable): the same commands and floats."""
         dofs = np.array([pb.getJointInfo(self.body, j, physicsClientId=self._c)[4] for j in self.joint_ids], np.int32)
-        self._bullet = (functions, handle, np.zeros(16), np.array(self._on, float), dofs)
+        self._bullet = _BulletArm(functions, handle, np.zeros(16), np.array(self._on, float), dofs)
 
     def drop_bullet_c(self) -> None:
         """Back to PyBullet's Python calls (the world closes: the client's handle is gone)."""
         self._bullet = None
         self.kernel_watch = None
 
-    def watch_in_kernel(self) -> None:
+    def watch_in_kernel(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The compiled step (``World.step``, after :meth:`use_bullet_c`) keeps the peaks and bars from now on; a step
-        of a joint past a threshold comes back to :meth:`_check` (:meth:`after_kernel_step`)."""
+        of a joint past a threshold comes back to :meth:`_check` (:meth:`after_kernel_step`). Returns
+        :attr:`kernel_watch`, the arrays it keeps them in."""
         assert self._bullet is not None
-        self.kernel_watch = (self._bullet[3], np.array([self._peak_tau, self._peak_v]), np.array(self._watch, float),
+        self.kernel_watch = (self._bullet.on, np.array([self._peak_tau, self._peak_v]), np.array(self._watch, float),
                              self.bars_array)
+        return self.kernel_watch
 
     def _set_on(self, on: list[float]) -> None:
         """The drives' on/off (:attr:`_on`), and the compiled code's copy of it."""
         self._on = on
         k = self._bullet
         if k is not None:
-            k[3][:] = on
+            k.on[:] = on
 
     def _set_bars(self) -> None:
         self._bars = [self._bar(i) for i in range(6)]
@@ -354,8 +367,9 @@ class ArmHandle:
         self._mode = "torque"
         k = self._bullet
         if k is not None and tau.shape == (6,):  # the same drives and command from compiled code (use_bullet_c)
-            on_now = k[3]
-            every = drive_command(k[0], k[1], self.body, k[4], tau, self.max_torque, self.max_velocity, on_now)
+            on_now = k.on
+            every = drive_command(k.functions, k.handle, self.body, k.dofs, tau, self.max_torque, self.max_velocity,
+                                  on_now)
             if every < 0:
                 raise RuntimeError("Bullet refused the drives' command: the simulator's state is lost")
             self._on = _ONES6 if every else on_now.tolist()
@@ -425,7 +439,7 @@ class ArmHandle:
         k = self._bullet
         if k is not None:  # the same two commands from compiled code (World: PyBullet's C side reachable)
             M, bias = np.empty((6, 6)), np.empty(6)
-            if dynamics(k[0], k[1], self.body, q, qd, _ZEROS6_ARRAY, M, bias, k[2]) != 0:
+            if dynamics(k.functions, k.handle, self.body, q, qd, _ZEROS6_ARRAY, M, bias, k.scratch) != 0:
                 raise RuntimeError("Bullet gave no mass matrix or bias torques for the arm: the simulator's state is lost")
             self._dyn_key, self._dyn = (q, qd), (M, bias)
             return M, bias
@@ -474,7 +488,7 @@ class ArmHandle:
                 peak_v[i] = a_v
                 new = True
             if new:
-                bars[i] = self.bars_array[i] = self._bar(i)
+                bars[i] = self._bar(i)
             if a_v > v_watch or q < q_lo or q > q_hi or a_tau > tau_bad:
                 past = True
             i += 1

@@ -114,14 +114,12 @@ class _FastStep:
     arm_body: int
     joints: np.ndarray
     prm: np.ndarray
+    watch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    """The arm's limit watch as the kernel keeps it (``ArmHandle.kernel_watch``: the same arrays); a ball-only world's
+    stand-ins, never read."""
     now: np.ndarray = field(default_factory=lambda: np.zeros(6))
     out: np.ndarray = field(default_factory=lambda: np.zeros(35))
     scratch: np.ndarray = field(default_factory=lambda: np.zeros(16))
-    on: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    peaks: np.ndarray = field(default_factory=lambda: np.zeros((2, 6)))
-    watch: np.ndarray = field(default_factory=lambda: np.zeros((6, 4)))
-    bars: np.ndarray = field(default_factory=lambda: np.zeros((6, 6)))
-    """(the ball-only world's: no arm, never read)"""
 
     @classmethod
     def make(cls, world: World) -> _FastStep | None:
@@ -136,12 +134,13 @@ class _FastStep:
             arm.use_bullet_c(bc.functions, h)
         if not world._paper_air:
             return None
-        if arm is not None:
-            arm.watch_in_kernel()
-        joints = np.array(arm.joint_ids if arm is not None else [0] * 6, dtype=np.int32)
         h_kick, k, g = world._kick
-        return cls(bc.functions, h, arm.body if arm is not None else -1, joints,
-                   np.array([world._kf, h_kick, k, g]))
+        prm = np.array([world._kf, h_kick, k, g])
+        if arm is None:
+            no_arm = (np.zeros(6), np.zeros((2, 6)), np.zeros((6, 4)), np.zeros((6, 6)))
+            return cls(bc.functions, h, -1, np.zeros(6, dtype=np.int32), prm, no_arm)
+        watch = arm.watch_in_kernel()
+        return cls(bc.functions, h, arm.body, np.array(arm.joint_ids, dtype=np.int32), prm, watch)
 
 
 class World:
@@ -185,10 +184,9 @@ class World:
         self._now_arrays: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None
         self._prev: _BallFloats | None = None
         """The same at the step before (None right after a launch)."""
-        self._fast: _FastStep | None = None
-        self._read_ball()
         self.arm: ArmHandle | None = (ArmHandle(self.client, self._b.arm, cfg.arm, lambda: self.t)
                                       if with_arm else None)
+        self._fast: _FastStep | None = None
         self._fast = _FastStep.make(self)
         self._read_ball()
 
@@ -429,15 +427,9 @@ class World:
         fast = self._fast
         if fast is not None:
             self._prev = self._now
-            arm = self.arm
-            if arm is None:
-                n = paper_step(fast.functions, fast.handle, self._ball_id, -1, fast.joints, fast.prm, fast.now, fast.out,
-                               fast.on, fast.peaks, fast.watch, fast.bars, fast.scratch)
-            else:
-                kw = arm.kernel_watch
-                assert kw is not None  # (_FastStep.make gave the arm's watch to the kernel)
-                n = paper_step(fast.functions, fast.handle, self._ball_id, fast.arm_body, fast.joints, fast.prm, fast.now,
-                               fast.out, kw[0], kw[1], kw[2], kw[3], fast.scratch)
+            on, peaks, watch, bars = fast.watch
+            n = paper_step(fast.functions, fast.handle, self._ball_id, fast.arm_body, fast.joints, fast.prm, fast.now,
+                           fast.out, on, peaks, watch, bars, fast.scratch)
             if n < 0:
                 raise RuntimeError(f"Bullet refused a command of the physics step (code {n}): the simulator's state is lost")
             self.step_count += 1
@@ -449,6 +441,7 @@ class World:
             self._raw_list = o
             if self._touching or self._open_ball or n:
                 self._record_contacts()
+            arm = self.arm
             if arm is not None:
                 arm.after_kernel_step(o)
             return
