@@ -31,6 +31,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, cast
 
@@ -62,6 +63,13 @@ class _Hold:
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.q, _ZERO6, _ZERO6
+
+    @cached_property
+    def packed(self) -> np.ndarray:
+        """The hold for compiled controllers (:func:`ttrobot.planning.timing.packed_trajectory`)."""
+        from ttrobot.planning.timing import packed_trajectory  # noqa: PLC0415
+
+        return packed_trajectory(self.q, self.q, 0.0)
 
 
 @dataclass(frozen=True)

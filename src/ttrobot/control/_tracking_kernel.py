@@ -1,9 +1,11 @@
-"""Our own: the computed-torque tracker's per-step arithmetic compiled with numba (the tracker runs every physics step).
+"""Our own: the computed-torque tracker's per-step arithmetic compiled with numba (the tracker runs every control tick).
 
-The same operations, in the same order, as :meth:`ttrobot.control.tracking.TrajectoryTracker.torque_numpy` (the
-readable reference; ``tests/control/test_tracking.py`` holds the two equal bit for bit): elementwise IEEE
-arithmetic only. The model's product ``M(q) a + bias`` stays outside, in numpy (``ArmHandle.inverse_dynamics``),
-where its sums are made in BLAS's order. In numpy the law is ~15 calls on 6-vectors, most of its cost their overhead.
+:func:`pd_acceleration` and :func:`finish_torque` are the same operations, in the same order, as
+:meth:`ttrobot.control.tracking.TrajectoryTracker.torque_numpy` (the readable reference; ``tests/control/test_tracking.py``
+holds them equal bit for bit): elementwise IEEE arithmetic only. :func:`track` is the whole law in one call: the packed
+trajectory's sample (:func:`ttrobot.planning._timing_kernel.sample_packed`), the acceleration, the arm's compiled model
+(recursive Newton-Euler, :func:`ttrobot.planning._dynamics_kernel.packed_rnea`: Bullet's torques to rounding) and the
+clip. In numpy the law is ~15 calls on 6-vectors plus the model's, most of its cost their overhead.
 """
 
 from __future__ import annotations
@@ -12,6 +14,9 @@ import math
 
 import numba
 import numpy as np
+
+from ttrobot.planning._dynamics_kernel import packed_rnea
+from ttrobot.planning._timing_kernel import sample_packed
 
 
 @numba.njit(cache=True)
@@ -70,6 +75,30 @@ def clip_into(tau: np.ndarray, tau_max: np.ndarray) -> None:  # pragma: no cover
         tau[i] = x
 
 
+@numba.njit(cache=True)
+def track(tau: np.ndarray, t: float, plan: np.ndarray, q: np.ndarray, qd: np.ndarray, consts: np.ndarray,
+          ints: np.ndarray, model: np.ndarray, scratch: np.ndarray) -> bool:  # pragma: no cover (compiled)
+    """The whole law in one call: the packed trajectory's sample at ``t`` (its own clock;
+    :func:`ttrobot.planning._timing_kernel.sample_packed`), :func:`pd_acceleration`, the packed model's torques for that
+    acceleration (:func:`ttrobot.planning._dynamics_kernel.packed_rnea`) and :func:`finish_torque`, into ``tau`` (6,).
+    ``consts`` = ``[kp, kd, friction, tau_max]`` (4, 6); ``scratch`` >= 24 + 24 nb floats. False when the reading or the
+    torque is not finite."""
+    sample_packed(plan, t, scratch[0:6], scratch[6:12], scratch[12:18])
+    return track_at(tau, scratch[0:6], scratch[6:12], scratch[12:18], q, qd, consts, ints, model, scratch)
+
+
+@numba.njit(cache=True)
+def track_at(tau: np.ndarray, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray, q: np.ndarray, qd: np.ndarray,
+             consts: np.ndarray, ints: np.ndarray, model: np.ndarray,
+             scratch: np.ndarray) -> bool:  # pragma: no cover (compiled)
+    """:func:`track` for a sample made by the caller (a trajectory with no packed form)."""
+    a = scratch[18:24]
+    if not pd_acceleration(a, q_d, qd_d, qdd_d, q, qd, consts[0:2]):
+        return False
+    packed_rnea(q, qd, a, tau, ints, model, scratch[24:])
+    return finish_torque(tau, qd, consts[2:4])
+
+
 _WARM = [False]
 
 
@@ -88,3 +117,12 @@ def warm_up() -> None:
             for rates in (rw, ro):
                 pd_acceleration(np.zeros(6), des, rates, rates, qd_, qd_, two)
         finish_torque(np.zeros(6), qd_, two)
+    # the fused law, as a step hands it: the packed trajectory and model read-only, the readings either
+    plan = np.zeros(15)
+    ints = np.array([[-1], [0]], dtype=np.int64)
+    model = np.zeros(25)
+    for arr in (plan, ints, model):
+        arr.flags.writeable = False
+    for qd_ in (rw, ro):
+        track(np.zeros(6), 0.0, plan, qd_, qd_, np.ones((4, 6)), ints, model, np.zeros(48))
+        track_at(np.zeros(6), rw, rw, rw, qd_, qd_, np.ones((4, 6)), ints, model, np.zeros(48))

@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.control._tracking_kernel import finish_torque, pd_acceleration, warm_up
+from ttrobot.control._tracking_kernel import finish_torque, pd_acceleration, track, track_at, warm_up
 
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """``(q, qd, qdd) -> tau``: joint torques (N m) the arm's model needs, all shapes (6,)."""
@@ -49,6 +49,8 @@ class TrajectoryTracker:
         integral_limit: clamp of each joint's error integral (rad s).
         friction: per-joint viscous friction (N m s/rad) added as feed-forward, shape (6,).
         t0_s: when the trajectory starts, on the clock ``torque`` is called with.
+        model: the same arm's compiled model (:class:`ttrobot.planning.dynamics.ChainModel`, with its ``packed``
+            form), which then stands for ``inverse_dynamics``: the whole law is one compiled call a tick.
     """
 
     def __init__(
@@ -62,6 +64,7 @@ class TrajectoryTracker:
         integral_limit: float,
         friction: np.ndarray | None = None,
         t0_s: float = 0.0,
+        model: Any = None,
     ) -> None:
         self.trajectory = trajectory
         self.inverse_dynamics = inverse_dynamics
@@ -85,6 +88,13 @@ class TrajectoryTracker:
         self._reading = getattr(getattr(inverse_dynamics, "__self__", None), "reading_dynamics", None)
         """The arm's ``(q, qd) -> (M, bias) | None`` beside its ``inverse_dynamics`` (``ArmHandle``'s), else None: at an
         encoders' reading the model is ``M @ qdd + bias`` (what ``ArmHandle.inverse_dynamics`` computes there)."""
+        self._model = model if getattr(model, "packed", None) is not None else None
+        """The compiled model standing for ``inverse_dynamics`` (None: ``inverse_dynamics`` itself)."""
+        if self._model is not None:
+            self._chain = self._model.packed
+            self._consts = np.array([self.kp, self.kd, self.friction, self.max_torque])
+            self._scratch = np.empty(24 + 24 * self._chain[0].shape[1])
+            """The fused law's work space (written before it is read at every call, so retracked trackers share it)."""
         warm_up()
 
     @classmethod
@@ -94,8 +104,11 @@ class TrajectoryTracker:
         c = cfg.control
         tau_max = cfg.arm.max_torque_n_m
         friction = cfg.arm.damping_n_m_s
+        from ttrobot.planning.dynamics import ChainModel  # noqa: PLC0415 (planning's model of the arm; only here)
+
+        model = ChainModel.of(inverse_dynamics, cfg.sim.gravity_m_s2)
         return cls(trajectory, inverse_dynamics, np.array(c.kp), np.array(c.kd), np.array(c.ki), tau_max,
-                   c.track_integral_limit_rad_s, friction, t0_s)
+                   c.track_integral_limit_rad_s, friction, t0_s, model if model is not inverse_dynamics else None)
 
     def retrack(self, trajectory: TimedTrajectory, t0_s: float) -> TrajectoryTracker:
         """A tracker of ``trajectory`` from ``t0_s`` with this one's gains, limits and model (their arrays shared: only
@@ -120,8 +133,11 @@ class TrajectoryTracker:
         """Motor torques (N m, shape (6,)) at time ``t_s`` for the encoder reading ``(q, qd)``.
 
         A non-finite reading gives zero torque rather than an unsafe command. Without the integral term (``ki`` 0,
-        the configs' choice) the law's arithmetic is compiled (:mod:`ttrobot.control._tracking_kernel`: the same
-        floats as :meth:`torque_numpy`, bit for bit); with it, :meth:`torque_numpy`.
+        the configs' choice) the law is compiled (:mod:`ttrobot.control._tracking_kernel`): with the arm's compiled
+        ``model`` (``from_config``'s, for an arm handle's ``inverse_dynamics``) one call a tick, the trajectory's packed
+        form sampled there (else its ``sample``); without it, the arithmetic around the model's call. Both give
+        :meth:`torque_numpy`'s floats (a trajectory of two shifts or more: to rounding, numpy's sum of the shifts
+        being BLAS's); with the integral term, :meth:`torque_numpy`.
         """
         if self._uses_integral:
             return self.torque_numpy(t_s, q, qd)
@@ -129,6 +145,20 @@ class TrajectoryTracker:
         qd = np.asarray(qd, float)
         if q.shape != (6,) or qd.shape != (6,):
             return np.zeros(6)
+        if self._model is not None:  # the whole law compiled, with the arm's compiled model
+            tau = np.empty(6)
+            plan = getattr(self.trajectory, "packed", None)
+            if plan is not None:
+                ok = track(tau, t_s - self.t0_s, plan, q, qd, self._consts, self._chain[0], self._chain[1],
+                           self._scratch)
+            else:
+                q_d, qd_d, qdd_d = self.trajectory.sample(t_s - self.t0_s)
+                ok = track_at(tau, np.asarray(q_d, float), np.asarray(qd_d, float), np.asarray(qdd_d, float), q, qd,
+                              self._consts, self._chain[0], self._chain[1], self._scratch)
+            if not ok:
+                return np.zeros(6)
+            self._t_last = t_s
+            return tau
         q_d, qd_d, qdd_d = self.trajectory.sample(t_s - self.t0_s)
         a = self._a
         if not pd_acceleration(a, q_d, qd_d, qdd_d, q, qd, self._gains):
@@ -161,7 +191,8 @@ class TrajectoryTracker:
                 self._integral = np.clip(self._integral, -self.integral_limit, self.integral_limit)
             a = a + self.ki * self._integral
         self._t_last = t_s
-        tau = np.asarray(self.inverse_dynamics(q, qd, a), float) + self.friction * qd
+        model = self.inverse_dynamics if self._model is None else self._model
+        tau = np.asarray(model(q, qd, a), float) + self.friction * qd
         if tau.shape != (6,) or not math.isfinite(float(tau @ tau)):
             return np.zeros(6)
         clipped = np.minimum(np.maximum(tau, self._neg_max_torque), self.max_torque)

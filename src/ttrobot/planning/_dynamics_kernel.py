@@ -171,3 +171,27 @@ def grid_terms(Q: np.ndarray, dq: np.ndarray, parent: np.ndarray, dof: np.ndarra
         _rnea(q, z, dq, out[G + i], parent, dof, axis, rot, offset, mass, com, inertia, base_acc, E, w, wd, a, f, n)
         _rnea(q, dq, z, out[2 * G + i], parent, dof, axis, rot, offset, mass, com, inertia, base_acc, E, w, wd, a, f, n)
     return out
+
+
+@numba.njit(cache=True)
+def packed_rnea(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, out: np.ndarray, ints: np.ndarray,
+                floats: np.ndarray, scratch: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """:func:`_rnea` of the packed model (``ChainModel.packed``: ``ints`` (2, nb), ``floats`` flat) into ``out`` (6,);
+    ``scratch`` holds at least 24 nb floats. The same floats as :func:`inverse_dynamics` on the model's arrays."""
+    nb = ints.shape[1]
+    axis = floats[0:3 * nb].reshape((nb, 3))
+    rot = floats[3 * nb:12 * nb].reshape((nb, 3, 3))
+    offset = floats[12 * nb:15 * nb].reshape((nb, 3))
+    mass = floats[15 * nb:16 * nb]
+    com = floats[16 * nb:19 * nb].reshape((nb, 3))
+    inertia = floats[19 * nb:22 * nb].reshape((nb, 3))
+    base_acc = floats[22 * nb:22 * nb + 3]
+    E = scratch[0:9 * nb].reshape((nb, 3, 3))
+    w = scratch[9 * nb:12 * nb].reshape((nb, 3))
+    wd = scratch[12 * nb:15 * nb].reshape((nb, 3))
+    a = scratch[15 * nb:18 * nb].reshape((nb, 3))
+    f = scratch[18 * nb:21 * nb].reshape((nb, 3))
+    n = scratch[21 * nb:24 * nb].reshape((nb, 3))
+    for i in range(len(out)):
+        out[i] = 0.0
+    _rnea(q, qd, qdd, out, ints[0], ints[1], axis, rot, offset, mass, com, inertia, base_acc, E, w, wd, a, f, n)

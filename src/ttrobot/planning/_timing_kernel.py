@@ -79,3 +79,66 @@ def _share(a: float, s_grid: np.ndarray, m: np.ndarray, c: np.ndarray, g: np.nda
     for a_s in (-a, a_out):  # the second: 0 (or +A) before it, -A after
         worst = max(worst, _switch_share(a_s, m, c, g, f, lim, s_grid, 1.0 - s1, x_sw))
     return worst
+
+
+# A timed trajectory packed into one float64 array (``Trajectory.packed``, ``Retargeted.packed``), for compiled
+# controllers: ``[n_seg, n_shift, duration_s, start (6), end (6)]``, then per segment ``[t0, a, v, t_acc, t_coast,
+# duration, q_a (6), dq (6)]`` (PACKED_SEGMENT floats), then per quintic shift ``[t0, T, dq (6)]`` (PACKED_SHIFT).
+PACKED_HEAD = 15
+PACKED_SEGMENT = 18
+PACKED_SHIFT = 8
+
+
+@numba.njit(cache=True)
+def sample_packed(plan: np.ndarray, t: float, q: np.ndarray, qd: np.ndarray,
+                  qdd: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """``(q, qd, qdd)`` (6,) each, in place, of the packed trajectory at ``t`` (s, on its own clock): the same operations
+    as ``Trajectory.sample`` (the trapezoid of the segment ``t`` falls in; the start before 0, the end after the
+    duration) plus, as ``Retargeted.sample``, each quintic shift's ``s dq`` (summed in the shifts' order)."""
+    n_seg = int(plan[0])
+    n_shift = int(plan[1])
+    if n_seg == 0 or t <= 0.0 or t >= plan[2]:
+        o = 3 if (n_seg == 0 or t <= 0.0) else 9
+        for i in range(6):
+            q[i] = plan[o + i]
+            qd[i] = 0.0
+            qdd[i] = 0.0
+    else:
+        k = 0
+        for j in range(1, n_seg):  # searchsorted(starts, t, "right") - 1, at least 0
+            if plan[PACKED_HEAD + j * PACKED_SEGMENT] <= t:
+                k = j
+        g = PACKED_HEAD + k * PACKED_SEGMENT
+        a, v, ta, tc = plan[g + 1], plan[g + 2], plan[g + 3], plan[g + 4]
+        tau = t - plan[g]
+        if tau < ta:
+            s, sd, sdd = 0.5 * a * tau * tau, a * tau, a
+        elif tau < ta + tc:
+            s, sd, sdd = 0.5 * a * ta * ta + v * (tau - ta), v, 0.0
+        else:
+            rem = max(plan[g + 5] - tau, 0.0)
+            s, sd, sdd = 1.0 - 0.5 * a * rem * rem, a * rem, -a
+        for i in range(6):
+            dq = plan[g + 12 + i]
+            q[i] = plan[g + 6 + i] + s * dq
+            qd[i] = sd * dq
+            qdd[i] = sdd * dq
+    if n_shift == 0:
+        return
+    h = PACKED_HEAD + n_seg * PACKED_SEGMENT
+    for i in range(6):
+        sq = 0.0
+        sv = 0.0
+        sa = 0.0
+        for j in range(n_shift):
+            b = h + j * PACKED_SHIFT
+            T = plan[b + 1]
+            u = min(max((t - plan[b]) / T, 0.0), 1.0)
+            w = 1.0 - u
+            dq = plan[b + 2 + i]
+            sq += (u * u * u * (10.0 + u * (-15.0 + 6.0 * u))) * dq
+            sv += (30.0 * u * u * (w * w) / T) * dq
+            sa += (60.0 * u * w * (1.0 - 2.0 * u) / (T * T)) * dq
+        q[i] += sq
+        qd[i] += sv
+        qdd[i] += sa

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
@@ -129,15 +129,11 @@ ContactReadyOutcome = PlanResult | Unreachable | PlanFailed | TooLate
 
 
 def _compiled(dynamics: InverseDynamicsModel | None, cfg: Config) -> InverseDynamicsModel | None:
-    """``dynamics`` as the compiled model of the same arm when it is an arm's bound ``inverse_dynamics`` (Bullet's
-    body read once: :meth:`ttrobot.planning.dynamics.ChainModel.from_arm`), else itself."""
-    arm: Any = getattr(dynamics, "__self__", None)
-    if dynamics is None or not hasattr(arm, "chain_parameters"):
-        return dynamics
+    """``dynamics`` as the compiled model of the same arm when it is an arm's bound ``inverse_dynamics``
+    (:meth:`ttrobot.planning.dynamics.ChainModel.of`), else itself."""
     from ttrobot.planning.dynamics import ChainModel  # noqa: PLC0415
 
-    model = ChainModel.from_arm(arm, cfg.sim.gravity_m_s2)
-    return dynamics if model is None else model
+    return ChainModel.of(dynamics, cfg.sim.gravity_m_s2)  # type: ignore[no-any-return]
 
 
 class ContactReadyPlanner:

@@ -44,6 +44,32 @@ class ChainModel:
             return None
         return cls(**prm, base_acc=np.array([0.0, 0.0, float(gravity_m_s2)]))
 
+    @classmethod
+    def of(cls, dynamics: Any, gravity_m_s2: float) -> Any:
+        """``dynamics`` as the compiled model of the same arm when it is an arm handle's bound ``inverse_dynamics`` (its
+        body read once: :meth:`from_arm`), else ``dynamics`` itself."""
+        arm: Any = getattr(dynamics, "__self__", None)
+        if dynamics is None or not hasattr(arm, "chain_parameters"):
+            return dynamics
+        model = cls.from_arm(arm, gravity_m_s2)
+        return dynamics if model is None else model
+
+    @property
+    def packed(self) -> tuple[np.ndarray, np.ndarray]:
+        """The model for compiled controllers (:func:`ttrobot.planning._dynamics_kernel.packed_rnea`): the bodies'
+        ``[parent, dof]`` (2, nb) int64 and their floats ``[axis, rot, offset, mass, com, inertia]`` flat, then
+        ``base_acc`` (3), read-only (made at the first ask)."""
+        p = self.__dict__.get("_packed")
+        if p is None:
+            ints = np.ascontiguousarray(np.stack([self.parent, self.dof]), dtype=np.int64)
+            floats = np.concatenate([np.ravel(x) for x in (self.axis, self.rot, self.offset, self.mass, self.com,
+                                                           self.inertia, self.base_acc)]).astype(np.float64)
+            ints.setflags(write=False)
+            floats.setflags(write=False)
+            p = (ints, floats)
+            object.__setattr__(self, "_packed", p)  # (a frozen dataclass: its own cache, set once)
+        return p
+
     @property
     def _args(self) -> tuple[np.ndarray, ...]:
         return (self.parent, self.dof, self.axis, self.rot, self.offset, self.mass, self.com, self.inertia, self.base_acc)

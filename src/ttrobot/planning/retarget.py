@@ -17,9 +17,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
+
+from ttrobot.planning._timing_kernel import PACKED_SHIFT
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,20 @@ class Retargeted:
             return Retargeted(traj.base, np.append(traj.t0_s, t0_s), np.append(traj.T_s, T_s),
                               np.vstack([traj.dq, np.asarray(dq, float)[None, :]]))
         return Retargeted(traj, np.array([t0_s]), np.array([T_s]), np.asarray(dq, float)[None, :])
+
+    @cached_property
+    def packed(self) -> np.ndarray | None:
+        """The base's packed array (:attr:`ttrobot.planning.timing.Trajectory.packed`) with the shifts appended, for
+        compiled controllers (:func:`ttrobot.planning._timing_kernel.sample_packed`); None when the base has none."""
+        base = getattr(self.base, "packed", None)
+        if base is None:
+            return None
+        k = len(self.t0_s)
+        shifts = np.concatenate([self.t0_s[:, None], self.T_s[:, None], self.dq], axis=1).reshape(k * PACKED_SHIFT)
+        p = np.concatenate([base, shifts])
+        p[1] = k
+        p.setflags(write=False)
+        return p
 
     @property
     def duration_s(self) -> float:

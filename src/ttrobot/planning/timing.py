@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ttrobot.planning._timing_kernel import leading_good, peak_share
+from ttrobot.planning._timing_kernel import PACKED_HEAD, PACKED_SEGMENT, leading_good, peak_share
 
 
 class _Segment(NamedTuple):
@@ -50,6 +50,15 @@ class Trajectory:
         self._segs = segments
         self._starts = np.array([s.t0_s for s in segments]) if segments else np.zeros(0)
         self.duration_s = float(segments[-1].t0_s + segments[-1].duration_s) if segments else 0.0
+
+    @property
+    def packed(self) -> np.ndarray:
+        """The trajectory as one read-only float64 array, for compiled controllers
+        (:func:`ttrobot.planning._timing_kernel.sample_packed` samples it as :meth:`sample` does; made at the first ask)."""
+        p = self.__dict__.get("_packed")
+        if p is None:
+            p = self._packed = packed_trajectory(self.waypoints[0], self.waypoints[-1], self.duration_s, self._segs)
+        return p
 
     @property
     def q_start(self) -> np.ndarray:
@@ -101,6 +110,20 @@ class Trajectory:
         qd[before | after] = 0.0
         qdd[before | after] = 0.0
         return q, qd, qdd
+
+
+def packed_trajectory(q_start: np.ndarray, q_end: np.ndarray, duration_s: float,
+                      segments: list[_Segment] | tuple[()] = ()) -> np.ndarray:
+    """The packed layout of :mod:`ttrobot.planning._timing_kernel` (read-only): no segments is a hold of ``q_start``."""
+    p = np.empty(PACKED_HEAD + PACKED_SEGMENT * len(segments))
+    p[0], p[1], p[2] = len(segments), 0.0, duration_s
+    p[3:9], p[9:15] = q_start, q_end
+    for k, g in enumerate(segments):
+        b = PACKED_HEAD + k * PACKED_SEGMENT
+        p[b:b + 6] = (g.t0_s, g.s_ddot_max, g.s_dot_max, g.t_acc_s, g.t_coast_s, g.duration_s)
+        p[b + 6:b + 12], p[b + 12:b + 18] = g.q_a, g.dq
+    p.setflags(write=False)
+    return p
 
 
 def _profile(tau: float, g: _Segment) -> tuple[float, float, float]:
