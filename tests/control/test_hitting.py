@@ -171,3 +171,37 @@ def test_schedule_times_follow_the_config(cfg: Config) -> None:
     s = ctrl.schedule(Q_READY, np.zeros(3), 1.0)
     assert isinstance(s, StrikeSchedule)
     assert s.t_trigger_s == pytest.approx(0.95) and s.t_brake_s == pytest.approx(0.99)
+
+
+def test_the_compiled_law_gives_the_model_calls_torques(cfg: Config) -> None:
+    """With a compiled model (``ChainModel``, here a made-up chain) the one-call law (:func:`strike_law`) gives the
+    model-call path's torques (:meth:`HittingController._drive` with the same model) to rounding, through the hold,
+    the swing's saturated shares and the brake; the phases and integrals alike."""
+    from ttrobot.planning.dynamics import ChainModel
+
+    rng = np.random.default_rng(8)
+    nb = 6
+    rot = np.stack([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(nb)])
+    rot *= np.sign(np.linalg.det(rot))[:, None, None]
+    axis = rng.normal(size=(nb, 3))
+    axis /= np.linalg.norm(axis, axis=1)[:, None]
+    model = ChainModel(np.arange(-1, nb - 1), np.arange(nb), axis, rot, rng.normal(0.0, 0.15, (nb, 3)),
+                       np.array([3.0, 2.5, 1.5, 0.6, 0.3, 0.15]), rng.normal(0.0, 0.05, (nb, 3)),
+                       rng.uniform(1e-4, 2e-2, (nb, 3)), np.array([0.0, 0.0, 9.81]))
+    fused = HittingController(cfg, model)  # a compiled model: its packed form, one call a tick
+    ref = HittingController(cfg, lambda q, qd, qdd: model(q, qd, qdd))  # any other callable: its calls
+    assert fused._chain is not None and ref._chain is None
+    q0 = rng.normal(0.0, 0.5, 6)
+    for ctrl in (fused, ref):
+        ctrl.schedule(q0, np.array([9.0, -8.0, 7.0]), 0.1)
+    dt, scales = 1.0 / cfg.control.control_hz, []
+    for k in range(int(0.25 / dt)):
+        t = k * dt
+        q = q0 + rng.normal(0.0, 0.05, 6)
+        qd = rng.normal(0.0, 2.0, 6) * (1 + 10 * (k % 7 == 0))
+        a, b = fused.torques(t, q, qd), ref.torques(t, q, qd)
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-9)
+        assert fused.phase == ref.phase
+        scales.append(min(abs(a[i]) < cfg.arm.max_torque_n_m[i] * (1 - 1e-12) for i in range(6)))
+    np.testing.assert_allclose(fused._integral, ref._integral, rtol=0.0, atol=1e-12)
+    assert not all(scales)  # some ticks saturated a motor (the shares' path)

@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -48,6 +49,7 @@ import numpy as np
 from ttrobot.config import Config
 from ttrobot.control._tracking_kernel import clip_into
 from ttrobot.errors import Refusal
+from ttrobot.planning._dynamics_kernel import packed_rnea
 
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """``(q, qd, qdd) -> tau``: joint torques (N m) the arm's model needs, all shapes (6,)."""
@@ -61,6 +63,8 @@ WAIT, SWING, BRAKE, REST = "wait", "swing", "brake", "rest"
 _NO_ERROR: tuple[float, ...] = (0.0, 0.0, 0.0)
 _ONES3 = np.ones(3)
 _ONES3.flags.writeable = False  # the shares when the whole demand is met (only read: by ``D @ shares``)
+_IDLE_WRIST = np.zeros((4, 3))
+_IDLE_WRIST.flags.writeable = False  # no wrist joint active (strike_law's hold)
 
 
 @numba.njit(cache=True)
@@ -98,6 +102,109 @@ def _sum_clip(tau: np.ndarray, tau0: np.ndarray, tmax: np.ndarray) -> None:  # p
     clip_into(tau, tmax)
 
 
+@numba.njit(cache=True)
+def _finite_finish(tau: np.ndarray, qd: np.ndarray, damping: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """In place, ``tau`` holding the rigid-body torques: plus the motors' friction ``b qd``; zeros where ``tau`` is not
+    finite (as :func:`_model_finish` after its bias)."""
+    ss = 0.0
+    for i in range(6):
+        ss += tau[i] * tau[i]
+    if not math.isfinite(ss):
+        for i in range(6):
+            tau[i] = 0.0
+        return
+    for i in range(6):
+        tau[i] = tau[i] + damping[i] * qd[i]
+
+
+@numba.njit(cache=True)
+def _share_bound(tau0: np.ndarray, dtau: np.ndarray, tmax: np.ndarray) -> float:  # pragma: no cover (compiled)
+    """:func:`_largest_feasible_share` on arrays (6,)."""
+    s = 1.0
+    for j in range(6):
+        t0, d, m = tau0[j], dtau[j], tmax[j]
+        if d == 0.0:
+            continue
+        if abs(t0) > m:
+            if (d > 0.0) == (t0 > 0.0):
+                return 0.0
+            continue
+        bound = (m - t0) / d if d > 0.0 else (-m - t0) / d
+        s = min(s, bound)
+    return max(s, 0.0)
+
+
+@numba.njit(cache=True)
+def strike_law(tau: np.ndarray, q: np.ndarray, qd: np.ndarray, q_hold: np.ndarray, wrist: np.ndarray,
+               consts: np.ndarray, ints: np.ndarray, model: np.ndarray,
+               scratch: np.ndarray) -> float:  # pragma: no cover (compiled)
+    """The controller's torques at one tick into ``tau`` (6,) with the arm's compiled model (``ChainModel.packed``:
+    :func:`ttrobot.planning._dynamics_kernel.packed_rnea`): the hold's PD on every joint, the PID's demand on each active
+    wrist joint, the largest shares of the demands the motors deliver (:func:`_feasible_shares`), the clip. ``wrist``
+    (4, 3): J4-J6's active flags, velocity errors, their rates and integrals; ``consts``: ``[hold kp, hold kd, kp, ki,
+    kd, damping (6), tau_max (6)]``; ``scratch`` >= 60 + 24 nb floats. Returns the share met (1.0: all of it)."""
+    damping, tmax = consts[5:11], consts[11:17]
+    a, tau0, dsum, base = scratch[0:6], scratch[6:12], scratch[12:18], scratch[18:24]
+    D = scratch[24:42].reshape((6, 3))
+    a1, col, sh = scratch[42:48], scratch[48:54], scratch[54:57]
+    work = scratch[60:]
+    for i in range(6):
+        a[i] = consts[0] * (q_hold[i] - q[i]) - consts[1] * qd[i]
+    any_active = False
+    for i in range(3):
+        if wrist[0, i] != 0.0:
+            a[3 + i] = 0.0
+            any_active = True
+    packed_rnea(q, qd, a, tau0, ints, model, work)
+    _finite_finish(tau0, qd, damping)
+    if not any_active:
+        for i in range(6):
+            tau[i] = tau0[i]
+        clip_into(tau, tmax)
+        return 1.0
+    for i in range(3):
+        for j in range(6):
+            D[j, i] = 0.0
+        if wrist[0, i] != 0.0:
+            for j in range(6):
+                a1[j] = a[j]
+            a1[3 + i] = consts[2] * wrist[1, i] + consts[3] * wrist[3, i] + consts[4] * wrist[2, i]
+            packed_rnea(q, qd, a1, col, ints, model, work)
+            _finite_finish(col, qd, damping)
+            for j in range(6):
+                D[j, i] = col[j] - tau0[j]
+    # the shares (as _feasible_shares): the largest common one, then J6, J5, J4 each raised as far as the others allow
+    for j in range(6):
+        dsum[j] = D[j, 0] + D[j, 1] + D[j, 2]
+    s0 = _share_bound(tau0, dsum, tmax)
+    if s0 >= 1.0:
+        sh[0] = sh[1] = sh[2] = 1.0
+        scale = 1.0
+    else:
+        sh[0] = sh[1] = sh[2] = s0
+        for i in range(2, -1, -1):
+            nonzero = False
+            for j in range(6):
+                if D[j, i] != 0.0:
+                    nonzero = True
+            if not nonzero:
+                sh[i] = 1.0
+                continue
+            si = sh[i]
+            for j in range(6):
+                base[j] = (tau0[j] + (D[j, 0] * sh[0] + D[j, 1] * sh[1] + D[j, 2] * sh[2])) - D[j, i] * si
+                col[j] = D[j, i]
+            sh[i] = max(si, _share_bound(base, col, tmax))
+        scale = math.inf
+        for i in range(3):
+            if wrist[0, i] != 0.0:
+                scale = min(scale, sh[i])
+    for j in range(6):
+        tau[j] = tau0[j] + (D[j, 0] * sh[0] + D[j, 1] * sh[1] + D[j, 2] * sh[2])
+    clip_into(tau, tmax)
+    return scale
+
+
 _WARM = [False]
 
 
@@ -114,6 +221,12 @@ def _warm_up() -> None:
             _hold_acceleration(np.zeros(6), rw, x, y, np.ones(2))
         _model_finish(np.zeros(6), rw, x, rw)
     _sum_clip(np.zeros(6), rw, np.ones(6))
+    ints = np.array([[-1], [0]], dtype=np.int64)
+    model = np.zeros(25)
+    ints.flags.writeable = model.flags.writeable = False
+    for x in (rw, ro):
+        for wrist in (np.zeros((4, 3)), _IDLE_WRIST):
+            strike_law(np.zeros(6), x, x, rw, wrist, np.ones(17), ints, model, np.zeros(96))
 
 
 @dataclass(frozen=True)
@@ -244,12 +357,14 @@ class HittingController:
     Args:
         cfg: the config (``[control] strike_*`` gains and times, ``[arm]`` motor limits).
         inverse_dynamics: the arm's model, ``(q, qd, qdd) -> tau``.
+        model: the same model compiled (:class:`ttrobot.planning.dynamics.ChainModel`); by default an arm handle's
+            ``inverse_dynamics`` gets its arm's (``ChainModel.of``), which then stands for it at every tick.
 
     Usage: :meth:`schedule` once per throw (stage C), then :meth:`torques` every control step.
     Before a schedule, and after a refusal, it holds the pose it was last given.
     """
 
-    def __init__(self, cfg: Config, inverse_dynamics: InverseDynamics) -> None:
+    def __init__(self, cfg: Config, inverse_dynamics: InverseDynamics, model: Any = None) -> None:
         self.c = cfg.control
         self.limits = JointLimits.for_strike(cfg)
         m = self.c.strike_brake_margin_rad
@@ -258,6 +373,17 @@ class HittingController:
         self._id = inverse_dynamics
         self._reading = getattr(getattr(inverse_dynamics, "__self__", None), "reading_dynamics", None)
         """The arm's ``(q, qd) -> (M, bias) | None`` beside its ``inverse_dynamics`` (``ArmHandle``'s), else None."""
+        from ttrobot.planning.dynamics import ChainModel  # noqa: PLC0415 (planning's model of the arm; only here)
+
+        if model is None:
+            model = ChainModel.of(inverse_dynamics, cfg.sim.gravity_m_s2)
+        self._chain = model.packed if isinstance(model, ChainModel) else None
+        """An arm handle's compiled model (``ChainModel.packed``), which then stands for ``inverse_dynamics`` at every
+        tick: the law is one compiled call (:func:`strike_law`); None: the model's calls (or ``M`` and bias)."""
+        c = self.c
+        self._law_consts = np.concatenate([[c.strike_hold_kp, c.strike_hold_kd, c.strike_kp, c.strike_ki, c.strike_kd],
+                                           cfg.arm.damping_n_m_s, self.limits.max_torque_n_m]).astype(float)
+        self._law_scratch = np.empty(60 + 24 * (0 if self._chain is None else self._chain[0].shape[1]))
         self._tmax = self.limits.max_torque_n_m
         self._neg_tmax = -self._tmax
         self._tmax_l = self._tmax.tolist()
@@ -347,6 +473,8 @@ class HittingController:
         c, s = self.c, self.schedule_
         if s is not None:
             self._advance(t_s, q, qd, s)
+        if self._chain is not None and q.shape == (6,) and qd.shape == (6,):
+            return self._torques_compiled(t_s, q, qd, s)
         md = None if self._reading is None else self._reading(q, qd)
         if md is not None:
             return self._torques_at(t_s, q, qd, s, md[0], md[1])
@@ -365,6 +493,29 @@ class HittingController:
             # conditional integration (anti-windup): only near the target speed and while the motors
             # deliver the whole demand; integrating the run-up would overshoot by ki/kp^2 * its error
             band, integral = c.strike_integral_band_rad_s, self._integral
+            for i, (ph, ei) in enumerate(zip(self._phase, e)):
+                if ph == SWING and scale >= 1.0 and abs(ei) <= band:
+                    integral[i] = integral[i] + ei * dt
+        self._prev = (t_s, e)
+        return tau
+
+    def _torques_compiled(self, t_s: float, q: np.ndarray, qd: np.ndarray, s: StrikeSchedule | None) -> np.ndarray:
+        """:meth:`torques` with the arm's compiled model: the law in one call (:func:`strike_law`), the phases and the
+        integrals here. The model's torques are Bullet's to rounding, so the torques :meth:`_drive`'s to rounding."""
+        tau = np.empty(6)
+        ints, model = self._chain  # type: ignore[misc]
+        name = self._phase_name
+        if s is None or name == WAIT or name == REST:  # no wrist joint is swinging or braking: the hold alone
+            strike_law(tau, q, qd, self._q_hold, _IDLE_WRIST, self._law_consts, ints, model, self._law_scratch)
+            self._prev = (t_s, _NO_ERROR)
+            return tau
+        active, e, de = self._errors(t_s, qd, self._floats(s)[0])
+        integral = self._integral
+        wrist = np.array([active, e, de, integral], dtype=float)
+        scale = strike_law(tau, q, qd, self._q_hold, wrist, self._law_consts, ints, model, self._law_scratch)
+        if name == SWING and self._prev is not None:  # conditional integration, as in :meth:`torques`
+            dt = max(t_s - self._prev[0], 0.0)
+            band = self.c.strike_integral_band_rad_s
             for i, (ph, ei) in enumerate(zip(self._phase, e)):
                 if ph == SWING and scale >= 1.0 and abs(ei) <= band:
                     integral[i] = integral[i] + ei * dt
