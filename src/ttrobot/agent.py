@@ -54,6 +54,16 @@ STRIKE_DIR = "strike"
 AIM_DIR = "aim"
 
 
+def _largest_of_yz(std: np.ndarray) -> float:
+    """``float(np.max(std[1:]))`` (the larger of y and z) in Python floats for a (3,) vector (NaN when either is NaN,
+    as numpy's; ~1 us, numpy's ~4 at every sample the agent waits on)."""
+    v = std.tolist() if isinstance(std, np.ndarray) and std.shape == (3,) else None
+    if v is None:
+        return float(np.max(np.asarray(std, float)[1:]))
+    y, z = v[1], v[2]
+    return y if y >= z or y != y else z
+
+
 @dataclass(frozen=True)
 class _Hold:
     """A trajectory that stays at ``q`` (for the tracker's hold)."""
@@ -486,7 +496,7 @@ class Agent:
         w1, c1 = time.perf_counter(), time.thread_time()
         if est.ok:
             self._t_s_seen = float(est.t_s)
-            std = float(np.max(est.p_s_std_m[1:])) if est.p_s_std_m is not None else 0.0
+            std = _largest_of_yz(est.p_s_std_m) if est.p_s_std_m is not None else 0.0
             if std > ag.decide_std_m and float(est.t_s) - t_s > ag.decide_latest_s and self._can_wait(t_s, est, q):
                 return
         elif est.reason == "too_few_samples" or len(samples) < 3 * self._min_samples:

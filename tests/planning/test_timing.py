@@ -180,3 +180,19 @@ def test_the_searchs_leading_run_is_the_peak_shares() -> None:
         assert got == want
         seen.add("none" if want < 0 else "all" if want == len(cand) - 1 else "some")
     assert seen == {"none", "all", "some"}
+
+
+def test_compiled_duration_bounds_are_the_references_floats() -> None:
+    """``duration_bounds`` (one compiled pass) gives ``duration_bounds_reference``'s floats on random paths of 1-4
+    waypoints, some with a still joint or a repeated waypoint (no moving segment: 0 s), under random limits."""
+    from ttrobot.planning.timing import duration_bounds, duration_bounds_reference
+
+    rng = np.random.default_rng(4)
+    for _ in range(400):
+        v, a, cap = rng.uniform(1, 30, 6), rng.uniform(5, 60, 6), rng.uniform(1, 120, 6)
+        P = rng.normal(0.0, 1.0, (int(rng.integers(1, 5)), 6))
+        if len(P) > 1 and rng.random() < 0.3:
+            P[1] = P[0]
+        if rng.random() < 0.3:
+            P[:, int(rng.integers(0, 6))] = 0.25
+        assert duration_bounds(P, v, a, cap) == duration_bounds_reference(P, v, a, cap)

@@ -142,3 +142,36 @@ def sample_packed(plan: np.ndarray, t: float, q: np.ndarray, qd: np.ndarray,
         q[i] += sq
         qd[i] += sv
         qdd[i] += sa
+
+
+@numba.njit(cache=True)
+def _trapezoid_time(V: float, A: float) -> float:  # pragma: no cover (compiled)
+    """``timing._trapezoid_duration``: a rest-to-rest trapezoid's duration over s in [0, 1]."""
+    if V * V / A >= 1.0:
+        return 2.0 * math.sqrt(1.0 / A)
+    ta = V / A
+    return 2 * ta + (1.0 / V - ta)
+
+
+@numba.njit(cache=True)
+def path_bounds(P: np.ndarray, v: np.ndarray, acc: np.ndarray, a_cap: np.ndarray) -> tuple[float, float]:  # pragma: no cover
+    """``timing.duration_bounds`` of the path ``P`` (M, 6) in one pass: the same floats (each segment's limits the
+    tightest moving joint's quotients, the trapezoids' durations summed in the segments' order)."""
+    lo = 0.0
+    hi = 0.0
+    for k in range(P.shape[0] - 1):
+        moving = False
+        V = math.inf
+        A0 = math.inf
+        A_cap = math.inf
+        for j in range(P.shape[1]):
+            m = abs(P[k + 1, j] - P[k, j])
+            if m > 0.0:
+                moving = True
+                V = min(V, v[j] / m)
+                A0 = min(A0, acc[j] / m)
+                A_cap = min(A_cap, max(a_cap[j], acc[j]) / m)
+        if moving:
+            lo += _trapezoid_time(V, max(A_cap, A0))
+            hi += _trapezoid_time(V, A0)
+    return lo, hi

@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ttrobot.planning._timing_kernel import PACKED_HEAD, PACKED_SEGMENT, leading_good, peak_share
+from ttrobot.planning._timing_kernel import PACKED_HEAD, PACKED_SEGMENT, leading_good, path_bounds, peak_share
 
 
 class _Segment(NamedTuple):
@@ -264,7 +264,19 @@ def linspace(start: float, stop: float, num: int) -> np.ndarray:
 def duration_bounds(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, a_cap: np.ndarray) -> tuple[float, float]:
     """Bounds (s) on :func:`time_parameterize_torque`'s duration of ``path`` (M, 6), without its model calls: each
     segment's acceleration lies between the fixed limits' (``a_max``, :func:`time_parameterize`'s: the upper bound) and
-    ``a_cap``'s (the lower). Exact to rounding (~1e-16 s): a caller deciding by them keeps a margin."""
+    ``a_cap``'s (the lower). Exact to rounding (~1e-16 s): a caller deciding by them keeps a margin. Compiled
+    (:func:`ttrobot.planning._timing_kernel.path_bounds`: the floats of :func:`duration_bounds_reference`, the agent
+    asks at every sample it waits on)."""
+    P = np.atleast_2d(np.ascontiguousarray(path, dtype=np.float64))
+    f = np.ascontiguousarray
+    if P.ndim != 2 or P.shape[1] != 6:
+        return duration_bounds_reference(path, v_max, a_max, a_cap)
+    return path_bounds(P, f(v_max, dtype=np.float64), f(a_max, dtype=np.float64), f(a_cap, dtype=np.float64))
+
+
+def duration_bounds_reference(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
+                              a_cap: np.ndarray) -> tuple[float, float]:
+    """:func:`duration_bounds` in Python floats (the readable reference the compiled pass is tested against)."""
     P = np.atleast_2d(np.asarray(path, float))
     v = np.asarray(v_max, float)
     acc = np.asarray(a_max, float)
