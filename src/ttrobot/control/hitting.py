@@ -378,6 +378,9 @@ class HittingController:
         if model is None:
             model = ChainModel.of(inverse_dynamics, cfg.sim.gravity_m_s2)
         self._chain = model.packed if isinstance(model, ChainModel) else None
+        self._schedule_model = model if isinstance(model, ChainModel) else inverse_dynamics
+        """What the schedule's inertias are read from: the compiled model when there is one (its 4 calls ~2 us each,
+        Bullet's ~10 in play)."""
         """An arm handle's compiled model (``ChainModel.packed``), which then stands for ``inverse_dynamics`` at every
         tick: the law is one compiled call (:func:`strike_law`); None: the model's calls (or ``M`` and bias)."""
         c = self.c
@@ -423,7 +426,7 @@ class HittingController:
         t_brake = t_trig + c.strike_swing_s
         vmax = lim.max_velocity_rad_s[WRIST] * (1.0 - c.strike_velocity_margin)
         w_cmd = np.clip(w, -vmax, vmax)
-        inertia = joint_inertia_diagonal(self._id, q, _WRIST_JOINTS)
+        inertia = joint_inertia_diagonal(self._schedule_model, q, _WRIST_JOINTS)
         decel = c.strike_brake_accel_fraction * lim.max_torque_n_m[WRIST] / np.maximum(inertia, 1e-9)
         cruise = t_brake - t_trig
         for i in range(3):
