@@ -54,3 +54,30 @@ def test_the_paper_world_draws_what_it_drew_before(cfg: Config) -> None:
         for k in range(400):
             cam.observe(k / 960, np.array([1.0, 0.5, 0.3]), 1 / 960)
     assert np.array_equal(np.array([s.p_m for s in a.all_samples]), np.array([s.p_m for s in b.all_samples]))
+
+
+def test_a_delivered_views_rows_are_its_samples(cfg: Config) -> None:
+    """``Delivered.rows`` (what the spin EKF reads) holds the view's samples as (t, x, y, z), read-only, through the
+    buffer's growth and a new throw (a view given out keeps its rows); noise, drops and jitter included."""
+    cam = Camera(dataclasses.replace(cfg.camera, noise_std_m=0.002, drop_probability=0.1, clock_jitter_s=0.001),
+                 np.random.default_rng(3))
+    cam.start(0.0)
+    views = []
+    for k in range(400):  # ~100 frames: past the first buffer's 64 rows
+        t = k / 960
+        cam.observe(t, (1.0 + t, 0.5, 0.3 - t), 1 / 960)
+        views.append(cam.delivered(t))
+    for v in views[::17] + views[-1:]:
+        rows = v.rows
+        assert rows is not None and not rows.flags.writeable and rows.shape == (len(v), 4)
+        assert rows.tolist() == [[s.t_s, *s.p_m.tolist()] for s in v]
+    last = views[-1]
+    assert len(last) > 64 and last.rows is not None
+    kept = last.rows.copy()
+    cam.start(1.0)
+    for k in range(40):
+        cam.observe(1.0 + k / 960, (0.0, 0.0, 0.0), 1 / 960)
+    view = cam.delivered(1.05)
+    again = view.rows
+    assert np.array_equal(last.rows, kept) and again is not None and 0 < len(again) < 64
+    assert again.tolist() == [[s.t_s, *s.p_m.tolist()] for s in view]

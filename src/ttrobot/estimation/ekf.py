@@ -251,6 +251,9 @@ class SpinEKF:
         a caller that does not read them (the agent's corrections): the same estimate otherwise, in ~40% of the time
         (the filter itself is unchanged: its covariance is the state's)."""
         D: np.ndarray | None = None
+        rows = getattr(samples, "rows", None)  # a camera's view (``Delivered``): its rows, no sample unpacked
+        if isinstance(rows, np.ndarray):
+            samples = rows
         try:
             n = len(samples)
             new = self._continued(samples, n)
@@ -326,8 +329,12 @@ class SpinEKF:
         if self._key is None or k == 0 or n < k:
             return None
         if isinstance(samples, np.ndarray) and samples.ndim == 2 and samples.shape[1] == 4:
-            first, last = tuple(map(float, samples[0])), tuple(map(float, samples[k - 1]))
-            new = [tuple(map(float, r)) for r in samples[k:n]]
+            if samples.dtype == np.float64:  # (tolist: the same Python floats as float() of each)
+                first, last = tuple(samples[0].tolist()), tuple(samples[k - 1].tolist())
+                new = [tuple(r) for r in samples[k:n].tolist()]
+            else:
+                first, last = tuple(map(float, samples[0])), tuple(map(float, samples[k - 1]))
+                new = [tuple(map(float, r)) for r in samples[k:n]]
         else:
             first, last = _unpack(samples[0]), _unpack(samples[k - 1])
             new = [_unpack(samples[i]) for i in range(k, n)]

@@ -27,14 +27,25 @@ class Delivered(Sequence[Sample]):
     takes do not appear in it.
     """
 
-    __slots__ = ("_samples", "_n")
+    __slots__ = ("_samples", "_n", "_rows")
 
-    def __init__(self, samples: list[Sample], n: int) -> None:
+    def __init__(self, samples: list[Sample], n: int, rows: np.ndarray | None = None) -> None:
         self._samples = samples
         self._n = n
+        self._rows = rows
 
     def __len__(self) -> int:
         return self._n
+
+    @property
+    def rows(self) -> np.ndarray | None:
+        """The same samples as rows ``(t_s, x, y, z)`` (n, 4), a read-only view of the camera's own copy (for an
+        estimator that reads arrays: no sample unpacked), or None when the view was made without one."""
+        if self._rows is None:
+            return None
+        v = self._rows[: self._n]
+        v.flags.writeable = False
+        return v
 
     @overload
     def __getitem__(self, i: int) -> Sample: ...
@@ -80,9 +91,12 @@ class Camera:
         """When the next frame falls due (``t0 + k / rate``): :meth:`observe` at an earlier time takes none, so a
         caller may skip the call (the physics steps between frames)."""
         self._taken: list[Sample] = []
+        self._rows = np.empty((64, 4))
+        """The samples taken as rows ``(t, x, y, z)`` (the first ``len(_taken)``; a new array when it grows, so a view
+        given out keeps its rows)."""
         self._n_delivered = 0
         self._t_asked = -np.inf
-        self._view = Delivered(self._taken, 0)
+        self._view = Delivered(self._taken, 0, self._rows)
         """The last view :meth:`delivered` gave (the same samples: given again while no new one is delivered)."""
 
     def start(self, t0: float) -> None:
@@ -91,9 +105,10 @@ class Camera:
         self._next_k = 0
         self.next_frame_s = self._t0 + self._next_k * self._period
         self._taken = []
+        self._rows = np.empty((64, 4))  # (a new one: views of the last throw keep theirs)
         self._n_delivered = 0
         self._t_asked = -np.inf
-        self._view = Delivered(self._taken, 0)
+        self._view = Delivered(self._taken, 0, self._rows)
 
     def observe(self, t: float, p_true: np.ndarray | tuple[float, float, float], step_dt: float) -> None:
         """Offer the world's state at time ``t``; the camera takes a frame when one is due."""
@@ -105,7 +120,19 @@ class Camera:
         if not self._clean:
             self._take_imperfect(t, p_true)
             return
-        self._taken.append(Sample(float(t), np.array(p_true, dtype=float)))  # (the paper's camera: no draw)
+        self._take(float(t), np.array(p_true, dtype=float))  # (the paper's camera: no draw)
+
+    def _take(self, stamp: float, p: np.ndarray) -> None:
+        """Keep the sample ``(stamp, p)``, and its row."""
+        n = len(self._taken)
+        self._taken.append(Sample(stamp, p))
+        rows = self._rows
+        if n == len(rows):
+            grown = np.empty((2 * n, 4))
+            grown[:n] = rows
+            rows = self._rows = grown
+        rows[n, 0] = stamp
+        rows[n, 1:] = p
 
     def _take_imperfect(self, t: float, p_true: np.ndarray | tuple[float, float, float]) -> None:
         """A frame due at ``t`` with the config's drops, noise, outliers and clock jitter."""
@@ -122,7 +149,7 @@ class Camera:
         stamp = float(t)
         if self.cfg.clock_jitter_s > 0.0:
             stamp += float(self._rng.normal(0.0, self.cfg.clock_jitter_s))
-        self._taken.append(Sample(stamp, p))
+        self._take(stamp, p)
 
     def delivered(self, t_now: float) -> Delivered:
         """Samples whose delivery time (exposure + latency) has come by ``t_now``, oldest first.
@@ -140,8 +167,8 @@ class Camera:
             n += 1
         self._n_delivered = n
         view = self._view
-        if view._n != n or view._samples is not taken:
-            view = self._view = Delivered(taken, n)
+        if view._n != n or view._samples is not taken or view._rows is not self._rows:
+            view = self._view = Delivered(taken, n, self._rows)
         return view
 
     @property
