@@ -306,6 +306,11 @@ class Agent:
                 time_path = getattr(self.contact_ready, "time_path", None)
                 if time_path is not None:  # the fastest timing: the torque timing's kernel too (the whole table's)
                     time_path(plan.path_rad)
+        bounds = getattr(self.contact_ready, "duration_bounds", None)
+        if bounds is not None:  # the wait check's bounds (a compiled pass)
+            bounds(np.vstack([q, q + 0.1]))
+        self.hitting.warm_up(q)  # the strike schedule's model calls
+        self._track(_Hold(q), 0.0).torque(0.0, q, _ZERO6)  # the tracker's compiled law (its first tracker loads it)
         # the estimator on a nominal flight's first samples (its filter's kernels): a new throw's samples start it
         # afresh, so nothing of this is left for the first episode. The flight (6 m/s toward the robot, v_z for a
         # parabola through p) gives an estimate in the window, whose vectors are the types play hands the aim planner

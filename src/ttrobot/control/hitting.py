@@ -409,6 +409,13 @@ class HittingController:
         """When the swing really began: later than ``t_trigger_s`` if the controller was first asked after it
         (e.g. the arm reached the contact-ready pose late); then the paddle's turn at contact is smaller than in the data."""
 
+    def warm_up(self, q_rad: np.ndarray) -> None:
+        """Load the kernels a schedule at a pose like ``q_rad`` calls (the compiled model's, for read-only and writeable
+        poses: numba loads one for each), outside any episode. Changes nothing."""
+        q = np.asarray(q_rad, float)
+        for q_ in (q, q.copy()):
+            joint_inertia_diagonal(self._schedule_model, q_, _WRIST_JOINTS)
+
     # ------------------------------------------------------------------ planning (stage C)
     def schedule(self, q_ready_rad: np.ndarray, omega_rad_s: np.ndarray, t_strike_s: float) -> StrikeSchedule | Refusal:
         """Plan the strike at ``omega_rad_s`` (J4-J6, rad/s) from ``q_ready_rad`` for a crossing at ``t_strike_s``.
