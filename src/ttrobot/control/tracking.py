@@ -2,8 +2,9 @@
 
 Sim-free: :meth:`TrajectoryTracker.torque` takes the time and the joint encoders' ``(q, qd)`` and
 returns motor torques; the robot's own rigid-body model comes in as a callable (on the robot,
-``ArmHandle.inverse_dynamics``), as does the trajectory (anything with ``sample(t) -> (q, qd, qdd)``
-and ``duration_s``). The law, with ``e = q_d - q``:
+``ArmHandle.inverse_dynamics``, for which :meth:`TrajectoryTracker.from_config` takes the same arm's compiled model,
+:class:`ttrobot.planning.dynamics.ChainModel`: Bullet's torques to rounding, the law then one compiled call a tick), as
+does the trajectory (anything with ``sample(t) -> (q, qd, qdd)`` and ``duration_s``). The law, with ``e = q_d - q``:
 
     tau = ID(q, qd, qdd_d + kd (qd_d - qd) + kp e + ki \\int e dt) + b qd
 
@@ -108,7 +109,7 @@ class TrajectoryTracker:
 
         model = ChainModel.of(inverse_dynamics, cfg.sim.gravity_m_s2)
         return cls(trajectory, inverse_dynamics, np.array(c.kp), np.array(c.kd), np.array(c.ki), tau_max,
-                   c.track_integral_limit_rad_s, friction, t0_s, model if model is not inverse_dynamics else None)
+                   c.track_integral_limit_rad_s, friction, t0_s, model if isinstance(model, ChainModel) else None)
 
     def retrack(self, trajectory: TimedTrajectory, t0_s: float) -> TrajectoryTracker:
         """A tracker of ``trajectory`` from ``t0_s`` with this one's gains, limits and model (their arrays shared: only
