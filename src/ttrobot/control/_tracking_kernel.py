@@ -81,48 +81,41 @@ def track(tau: np.ndarray, t: float, plan: np.ndarray, q: np.ndarray, qd: np.nda
     """The whole law in one call: the packed trajectory's sample at ``t`` (its own clock;
     :func:`ttrobot.planning._timing_kernel.sample_packed`), :func:`pd_acceleration`, the packed model's torques for that
     acceleration (:func:`ttrobot.planning._dynamics_kernel.packed_rnea`) and :func:`finish_torque`, into ``tau`` (6,).
-    ``consts`` = ``[kp, kd, friction, tau_max]`` (4, 6); ``scratch`` >= 24 + 24 nb floats. False when the reading or the
+    ``consts`` = ``[kp, kd, friction, tau_max]`` (4, 6); ``scratch`` >= 42 + 24 nb floats. False when the reading or the
     torque is not finite."""
-    sample_packed(plan, t, scratch[0:6], scratch[6:12], scratch[12:18])
-    return track_at(tau, scratch[0:6], scratch[6:12], scratch[12:18], q, qd, consts, ints, model, scratch)
-
-
-@numba.njit(cache=True)
-def track_at(tau: np.ndarray, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray, q: np.ndarray, qd: np.ndarray,
-             consts: np.ndarray, ints: np.ndarray, model: np.ndarray,
-             scratch: np.ndarray) -> bool:  # pragma: no cover (compiled)
-    """:func:`track` for a sample made by the caller (a trajectory with no packed form)."""
-    a = scratch[18:24]
+    q_d, qd_d, qdd_d, a = scratch[0:6], scratch[6:12], scratch[12:18], scratch[18:24]
+    sample_packed(plan, t, q_d, qd_d, qdd_d)
     if not pd_acceleration(a, q_d, qd_d, qdd_d, q, qd, consts[0:2]):
         return False
     packed_rnea(q, qd, a, tau, ints, model, scratch[24:])
     return finish_torque(tau, qd, consts[2:4])
 
 
-_WARM = [False]
+_WARM = [False, False]
 
 
-def warm_up() -> None:
-    """Load (or compile) both kernels, once per process, for every mix of read-only arrays a step hands them (the
-    encoders' readings and a hold's zeros are read-only; numba compiles a kernel for each mix)."""
-    if _WARM[0]:
+def warm_up(fused: bool = True) -> None:
+    """Load (or compile) the kernels a tracker's ticks call, once per process, for every mix of read-only arrays a step
+    hands them (the encoders' readings and a hold's zeros are read-only; numba compiles a kernel for each mix):
+    ``fused``, :func:`track` (a tracker with the arm's compiled model); else the arithmetic around a model's call."""
+    if _WARM[int(fused)]:
         return
-    _WARM[0] = True
+    _WARM[int(fused)] = True
     rw = np.zeros(6)
     ro = np.zeros(6)
     ro.flags.writeable = False
+    if fused:  # as a step hands it: the packed trajectory and model read-only, the readings either
+        plan = np.zeros(15)
+        ints = np.array([[-1], [0]], dtype=np.int64)
+        model = np.zeros(25)
+        for arr in (plan, ints, model):
+            arr.flags.writeable = False
+        for qd_ in (rw, ro):
+            track(np.zeros(6), 0.0, plan, qd_, qd_, np.ones((4, 6)), ints, model, np.zeros(80))
+        return
     two = np.ones((2, 6))
     for qd_ in (rw, ro):
         for des in (rw, ro):
             for rates in (rw, ro):
                 pd_acceleration(np.zeros(6), des, rates, rates, qd_, qd_, two)
         finish_torque(np.zeros(6), qd_, two)
-    # the fused law, as a step hands it: the packed trajectory and model read-only, the readings either
-    plan = np.zeros(15)
-    ints = np.array([[-1], [0]], dtype=np.int64)
-    model = np.zeros(25)
-    for arr in (plan, ints, model):
-        arr.flags.writeable = False
-    for qd_ in (rw, ro):
-        track(np.zeros(6), 0.0, plan, qd_, qd_, np.ones((4, 6)), ints, model, np.zeros(48))
-        track_at(np.zeros(6), rw, rw, rw, qd_, qd_, np.ones((4, 6)), ints, model, np.zeros(48))

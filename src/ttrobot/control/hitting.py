@@ -64,7 +64,7 @@ _NO_ERROR: tuple[float, ...] = (0.0, 0.0, 0.0)
 _ONES3 = np.ones(3)
 _ONES3.flags.writeable = False  # the shares when the whole demand is met (only read: by ``D @ shares``)
 _IDLE_WRIST = np.zeros((4, 3))
-_IDLE_WRIST.flags.writeable = False  # no wrist joint active (strike_law's hold)
+"""No wrist joint active (strike_law's hold; only read there, writeable as the ticks' own ``wrist``: one kernel)."""
 
 
 @numba.njit(cache=True)
@@ -142,7 +142,7 @@ def strike_law(tau: np.ndarray, q: np.ndarray, qd: np.ndarray, q_hold: np.ndarra
     :func:`ttrobot.planning._dynamics_kernel.packed_rnea`): the hold's PD on every joint, the PID's demand on each active
     wrist joint, the largest shares of the demands the motors deliver (:func:`_feasible_shares`), the clip. ``wrist``
     (4, 3): J4-J6's active flags, velocity errors, their rates and integrals; ``consts``: ``[hold kp, hold kd, kp, ki,
-    kd, damping (6), tau_max (6)]``; ``scratch`` >= 60 + 24 nb floats. Returns the share met (1.0: all of it)."""
+    kd, damping (6), tau_max (6)]``; ``scratch`` >= 78 + 24 nb floats. Returns the share met (1.0: all of it)."""
     damping, tmax = consts[5:11], consts[11:17]
     a, tau0, dsum, base = scratch[0:6], scratch[6:12], scratch[12:18], scratch[18:24]
     D = scratch[24:42].reshape((6, 3))
@@ -205,28 +205,30 @@ def strike_law(tau: np.ndarray, q: np.ndarray, qd: np.ndarray, q_hold: np.ndarra
     return scale
 
 
-_WARM = [False]
+_WARM = [False, False]
 
 
-def _warm_up() -> None:
-    """Load (or compile) the kernels once per process, for the encoders' read-only arrays and writable ones (numba
-    makes a kernel for each mix), so that no episode's tick pays it."""
-    if _WARM[0]:
+def warm_up(compiled: bool = True) -> None:
+    """Load (or compile) the kernels a controller's ticks call, once per process, for the encoders' read-only arrays
+    and writable ones (numba makes a kernel for each mix), so that no episode's tick pays it: ``compiled``,
+    :func:`strike_law` (a controller with the arm's compiled model); else the arithmetic around a model's calls."""
+    if _WARM[int(compiled)]:
         return
-    _WARM[0] = True
+    _WARM[int(compiled)] = True
     rw, ro = np.zeros(6), np.zeros(6)
     ro.flags.writeable = False
+    if compiled:
+        ints = np.array([[-1], [0]], dtype=np.int64)
+        model = np.zeros(25)
+        ints.flags.writeable = model.flags.writeable = False
+        for x in (rw, ro):
+            strike_law(np.zeros(6), x, x, rw, _IDLE_WRIST, np.ones(17), ints, model, np.zeros(120))
+        return
     for x in (rw, ro):
         for y in (rw, ro):
             _hold_acceleration(np.zeros(6), rw, x, y, np.ones(2))
         _model_finish(np.zeros(6), rw, x, rw)
     _sum_clip(np.zeros(6), rw, np.ones(6))
-    ints = np.array([[-1], [0]], dtype=np.int64)
-    model = np.zeros(25)
-    ints.flags.writeable = model.flags.writeable = False
-    for x in (rw, ro):
-        for wrist in (np.zeros((4, 3)), _IDLE_WRIST):
-            strike_law(np.zeros(6), x, x, rw, wrist, np.ones(17), ints, model, np.zeros(96))
 
 
 @dataclass(frozen=True)
@@ -378,15 +380,15 @@ class HittingController:
         if model is None:
             model = ChainModel.of(inverse_dynamics, cfg.sim.gravity_m_s2)
         self._chain = model.packed if isinstance(model, ChainModel) else None
+        """An arm handle's compiled model (``ChainModel.packed``), which then stands for ``inverse_dynamics`` at every
+        tick: the law is one compiled call (:func:`strike_law`); None: the model's calls (or ``M`` and bias)."""
         self._schedule_model = model if isinstance(model, ChainModel) else inverse_dynamics
         """What the schedule's inertias are read from: the compiled model when there is one (its 4 calls ~2 us each,
         Bullet's ~10 in play)."""
-        """An arm handle's compiled model (``ChainModel.packed``), which then stands for ``inverse_dynamics`` at every
-        tick: the law is one compiled call (:func:`strike_law`); None: the model's calls (or ``M`` and bias)."""
         c = self.c
         self._law_consts = np.concatenate([[c.strike_hold_kp, c.strike_hold_kd, c.strike_kp, c.strike_ki, c.strike_kd],
                                            cfg.arm.damping_n_m_s, self.limits.max_torque_n_m]).astype(float)
-        self._law_scratch = np.empty(60 + 24 * (0 if self._chain is None else self._chain[0].shape[1]))
+        self._law_scratch = np.empty(78 + 24 * (0 if self._chain is None else self._chain[0].shape[1]))
         self._tmax = self.limits.max_torque_n_m
         self._neg_tmax = -self._tmax
         self._tmax_l = self._tmax.tolist()
@@ -395,7 +397,7 @@ class HittingController:
         """``[kp, kd]`` of the pose-holding PD (the compiled law's constants)."""
         self._sched_floats: tuple[StrikeSchedule | None, list[float], list[float]] = (None, [], [])
         """The schedule's omega and brake decelerations as floats, made once per schedule (``_floats``)."""
-        _warm_up()
+        warm_up(compiled=self._chain is not None)
         self.schedule_: StrikeSchedule | None = None
         self._q_hold = np.zeros(N_JOINTS)
         self._phase = [WAIT] * 3
@@ -410,11 +412,9 @@ class HittingController:
         (e.g. the arm reached the contact-ready pose late); then the paddle's turn at contact is smaller than in the data."""
 
     def warm_up(self, q_rad: np.ndarray) -> None:
-        """Load the kernels a schedule at a pose like ``q_rad`` calls (the compiled model's, for read-only and writeable
-        poses: numba loads one for each), outside any episode. Changes nothing."""
-        q = np.asarray(q_rad, float)
-        for q_ in (q, q.copy()):
-            joint_inertia_diagonal(self._schedule_model, q_, _WRIST_JOINTS)
+        """Load the kernel a schedule at a pose like ``q_rad`` calls (the compiled model's), outside any episode.
+        Changes nothing."""
+        joint_inertia_diagonal(self._schedule_model, np.asarray(q_rad, float), _WRIST_JOINTS)
 
     # ------------------------------------------------------------------ planning (stage C)
     def schedule(self, q_ready_rad: np.ndarray, omega_rad_s: np.ndarray, t_strike_s: float) -> StrikeSchedule | Refusal:

@@ -27,7 +27,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ttrobot.config import Config
-from ttrobot.control._tracking_kernel import finish_torque, pd_acceleration, track, track_at, warm_up
+from ttrobot.control._tracking_kernel import finish_torque, pd_acceleration, track, warm_up
 
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """``(q, qd, qdd) -> tau``: joint torques (N m) the arm's model needs, all shapes (6,)."""
@@ -94,9 +94,9 @@ class TrajectoryTracker:
         if self._model is not None:
             self._chain = self._model.packed
             self._consts = np.array([self.kp, self.kd, self.friction, self.max_torque])
-            self._scratch = np.empty(24 + 24 * self._chain[0].shape[1])
+            self._scratch = np.empty(24 + 24 * self._chain[0].shape[1] + 18)
             """The fused law's work space (written before it is read at every call, so retracked trackers share it)."""
-        warm_up()
+        warm_up(fused=self._model is not None)
 
     @classmethod
     def from_config(
@@ -147,26 +147,23 @@ class TrajectoryTracker:
         if q.shape != (6,) or qd.shape != (6,):
             return np.zeros(6)
         if self._model is not None:  # the whole law compiled, with the arm's compiled model
-            tau = np.empty(6)
             plan = getattr(self.trajectory, "packed", None)
             if plan is not None:
-                ok = track(tau, t_s - self.t0_s, plan, q, qd, self._consts, self._chain[0], self._chain[1],
-                           self._scratch)
-            else:
-                q_d, qd_d, qdd_d = self.trajectory.sample(t_s - self.t0_s)
-                ok = track_at(tau, np.asarray(q_d, float), np.asarray(qd_d, float), np.asarray(qdd_d, float), q, qd,
-                              self._consts, self._chain[0], self._chain[1], self._scratch)
-            if not ok:
-                return np.zeros(6)
-            self._t_last = t_s
-            return tau
+                tau = np.empty(6)
+                if not track(tau, t_s - self.t0_s, plan, q, qd, self._consts, self._chain[0], self._chain[1],
+                             self._scratch):
+                    return np.zeros(6)
+                self._t_last = t_s
+                return tau
         q_d, qd_d, qdd_d = self.trajectory.sample(t_s - self.t0_s)
         a = self._a
         if not pd_acceleration(a, q_d, qd_d, qdd_d, q, qd, self._gains):
             return np.zeros(6)  # a non-finite reading
         self._t_last = t_s
-        md = None if self._reading is None else self._reading(q, qd)
-        if md is not None:
+        md = None if self._reading is None or self._model is not None else self._reading(q, qd)
+        if self._model is not None:  # (a trajectory with no packed form: the compiled model's call)
+            tau = np.array(self._model(q, qd, a), float)
+        elif md is not None:
             tau = md[0] @ a + md[1]  # (a new array: the law finishes in it)
         else:
             tau = np.array(self.inverse_dynamics(q, qd, a.copy()), float)  # (copies: the model's array stays its own)

@@ -265,6 +265,14 @@ def warm(cfg: Config, modules: Sequence[str]) -> None:
         for hand in Hand:
             crp.ik(p, q, hand=hand)
             crp.plan(q, p, 1.0, hand=hand)
+        crp.duration_bounds(np.vstack([q, q + 0.1]))
+        # the control laws' kernels (the tracker's, the hitting controller's, the arm's compiled model's)
+        from ttrobot.control import _tracking_kernel, hitting  # noqa: PLC0415
+        from ttrobot.planning import dynamics  # noqa: PLC0415
+
+        _tracking_kernel.warm_up()
+        hitting.warm_up()
+        dynamics.warm_up()
 
 
 def _target_module(step: Step) -> str:

@@ -177,7 +177,9 @@ def grid_terms(Q: np.ndarray, dq: np.ndarray, parent: np.ndarray, dof: np.ndarra
 def packed_rnea(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, out: np.ndarray, ints: np.ndarray,
                 floats: np.ndarray, scratch: np.ndarray) -> None:  # pragma: no cover (compiled)
     """:func:`_rnea` of the packed model (``ChainModel.packed``: ``ints`` (2, nb), ``floats`` flat) into ``out`` (6,);
-    ``scratch`` holds at least 24 nb floats. The same floats as :func:`inverse_dynamics` on the model's arrays."""
+    ``scratch`` holds at least 24 nb + 18 floats. The same floats as :func:`inverse_dynamics` on the model's arrays.
+    (``q``, ``qd``, ``qdd`` are copied into ``scratch`` first, so the pass is compiled once whether they are read-only
+    or not: every caller's types are ``_rnea``'s one signature, ~3 s of compilation each otherwise.)"""
     nb = ints.shape[1]
     axis = floats[0:3 * nb].reshape((nb, 3))
     rot = floats[3 * nb:12 * nb].reshape((nb, 3, 3))
@@ -192,6 +194,9 @@ def packed_rnea(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, out: np.ndarray,
     a = scratch[15 * nb:18 * nb].reshape((nb, 3))
     f = scratch[18 * nb:21 * nb].reshape((nb, 3))
     n = scratch[21 * nb:24 * nb].reshape((nb, 3))
+    qc, qdc, qddc = scratch[24 * nb:24 * nb + 6], scratch[24 * nb + 6:24 * nb + 12], scratch[24 * nb + 12:24 * nb + 18]
+    for i in range(6):
+        qc[i], qdc[i], qddc[i] = q[i], qd[i], qdd[i]
     for i in range(len(out)):
         out[i] = 0.0
-    _rnea(q, qd, qdd, out, ints[0], ints[1], axis, rot, offset, mass, com, inertia, base_acc, E, w, wd, a, f, n)
+    _rnea(qc, qdc, qddc, out, ints[0], ints[1], axis, rot, offset, mass, com, inertia, base_acc, E, w, wd, a, f, n)

@@ -34,6 +34,13 @@ class ChainModel:
     inertia: np.ndarray
     base_acc: np.ndarray
 
+    def __post_init__(self) -> None:
+        # read-only copies (the model is frozen; its compiled passes then have one signature, the packed form's too)
+        for name in ("parent", "dof", "axis", "rot", "offset", "mass", "com", "inertia", "base_acc"):
+            a = np.array(getattr(self, name), dtype=np.int64 if name in ("parent", "dof") else np.float64)
+            a.flags.writeable = False
+            object.__setattr__(self, name, a)
+
     @classmethod
     def from_arm(cls, arm: Any, gravity_m_s2: float) -> ChainModel | None:
         """The model of an arm handle's body (``ArmHandle.chain_parameters``: what Bullet loaded for it, read in
@@ -75,8 +82,9 @@ class ChainModel:
         return (self.parent, self.dof, self.axis, self.rot, self.offset, self.mass, self.com, self.inertia, self.base_acc)
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Joint torques (N m) for ``qdd`` at ``(q, qd)``, shapes (6,)."""
-        f = np.ascontiguousarray
+        """Joint torques (N m) for ``qdd`` at ``(q, qd)``, shapes (6,). (Fresh writeable copies of the three: the kernel is
+        compiled once, not once per mix of read-only arrays.)"""
+        f = np.array
         return inverse_dynamics(f(q, dtype=np.float64), f(qd, dtype=np.float64), f(qdd, dtype=np.float64), *self._args)
 
     def segment_terms(self, qa: np.ndarray, dq: np.ndarray, s_grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -90,3 +98,13 @@ class ChainModel:
         """(3G, 6): ``tau(q, 0, 0)`` at each row of ``Q`` (G, 6), then ``tau(q, 0, dq)``, then ``tau(q, dq, 0)``."""
         return grid_terms(np.ascontiguousarray(Q, dtype=np.float64), np.ascontiguousarray(dq, dtype=np.float64),
                           *self._args)
+
+
+def warm_up() -> None:
+    """Load (or compile) :func:`~ttrobot.planning._dynamics_kernel.inverse_dynamics` for a ``ChainModel`` call, on a
+    one-body chain: a process that loads it here (``experiments.schedule.warm``, before a reproduction's steps fork)
+    spares every later one."""
+    model = ChainModel(np.array([-1], dtype=np.int64), np.array([0], dtype=np.int64), np.array([[0.0, 0.0, 1.0]]),
+                       np.eye(3)[None], np.zeros((1, 3)), np.ones(1), np.zeros((1, 3)), np.ones((1, 3)),
+                       np.array([0.0, 0.0, 9.81]))
+    model(np.zeros(6), np.zeros(6), np.zeros(6))
