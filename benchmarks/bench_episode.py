@@ -66,13 +66,23 @@ def _held(player: Player) -> FollowTrajectory:
     q = np.asarray(player.cfg.agent.ready_q_rad, float)
     zero = np.zeros(6)
 
+    try:  # (the tracker's compiled law samples it, as the agent's own hold; an older tree, --before, has none)
+        from ttrobot.planning.timing import packed_trajectory  # noqa: PLC0415
+
+        packed: np.ndarray | None = packed_trajectory(q, q, 0.0)
+    except ImportError:
+        packed = None
+
     class Stay:
         duration_s = 0.0
 
         def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             return q, zero, zero
 
-    return FollowTrajectory(player.cfg, player.world, Stay())
+    stay = Stay()
+    if packed is not None:
+        stay.packed = packed  # type: ignore[attr-defined]
+    return FollowTrajectory(player.cfg, player.world, stay)
 
 
 def play(a: argparse.Namespace, seeds: list[int]) -> tuple[str, dict[str, list[float]]]:
