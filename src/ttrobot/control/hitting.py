@@ -78,34 +78,9 @@ def _hold_acceleration(out: np.ndarray, q_hold: np.ndarray, q: np.ndarray, qd: n
 
 
 @numba.njit(cache=True)
-def _model_finish(tau: np.ndarray, bias: np.ndarray, qd: np.ndarray, damping: np.ndarray) -> None:  # pragma: no cover
-    """In place, ``tau`` holding ``M a``: the model's answer ``M a + bias + b qd`` (:meth:`HittingController._model_at`),
-    zeros where ``M a + bias`` is not finite (its sum of squares: any NaN or inf, or |tau| ~1e154, as ``tau @ tau``)."""
-    ss = 0.0
-    for i in range(6):
-        x = tau[i] + bias[i]
-        tau[i] = x
-        ss += x * x
-    if not math.isfinite(ss):
-        for i in range(6):
-            tau[i] = 0.0
-        return
-    for i in range(6):
-        tau[i] = tau[i] + damping[i] * qd[i]
-
-
-@numba.njit(cache=True)
-def _sum_clip(tau: np.ndarray, tau0: np.ndarray, tmax: np.ndarray) -> None:  # pragma: no cover (compiled)
-    """In place, ``tau`` holding ``D @ shares``: ``tau0 + D @ shares`` clipped to the peaks (``clip_into``)."""
-    for i in range(6):
-        tau[i] = tau0[i] + tau[i]
-    clip_into(tau, tmax)
-
-
-@numba.njit(cache=True)
 def _finite_finish(tau: np.ndarray, qd: np.ndarray, damping: np.ndarray) -> None:  # pragma: no cover (compiled)
     """In place, ``tau`` holding the rigid-body torques: plus the motors' friction ``b qd``; zeros where ``tau`` is not
-    finite (as :func:`_model_finish` after its bias)."""
+    finite (its sum of squares: any NaN or inf, or |tau| ~1e154)."""
     ss = 0.0
     for i in range(6):
         ss += tau[i] * tau[i]
@@ -115,6 +90,23 @@ def _finite_finish(tau: np.ndarray, qd: np.ndarray, damping: np.ndarray) -> None
         return
     for i in range(6):
         tau[i] = tau[i] + damping[i] * qd[i]
+
+
+@numba.njit(cache=True)
+def _model_finish(tau: np.ndarray, bias: np.ndarray, qd: np.ndarray, damping: np.ndarray) -> None:  # pragma: no cover
+    """In place, ``tau`` holding ``M a``: the model's answer ``M a + bias + b qd`` (:meth:`HittingController._model_at`),
+    zeros where ``M a + bias`` is not finite (its sum of squares: any NaN or inf, or |tau| ~1e154, as ``tau @ tau``)."""
+    for i in range(6):
+        tau[i] = tau[i] + bias[i]
+    _finite_finish(tau, qd, damping)
+
+
+@numba.njit(cache=True)
+def _sum_clip(tau: np.ndarray, tau0: np.ndarray, tmax: np.ndarray) -> None:  # pragma: no cover (compiled)
+    """In place, ``tau`` holding ``D @ shares``: ``tau0 + D @ shares`` clipped to the peaks (``clip_into``)."""
+    for i in range(6):
+        tau[i] = tau0[i] + tau[i]
+    clip_into(tau, tmax)
 
 
 @numba.njit(cache=True)
