@@ -385,8 +385,8 @@ class HittingController:
         self._neg_tmax = -self._tmax
         self._tmax_l = self._tmax.tolist()
         self._damping = cfg.arm.damping_n_m_s
-        self._hold_gains = np.array([self.c.strike_hold_kp, self.c.strike_hold_kd], float)
-        """``[kp, kd]`` of the pose-holding PD (the compiled law's constants)."""
+        self._hold_gains = self._law_consts[0:2]
+        """``[kp, kd]`` of the pose-holding PD (the compiled laws' constants: a view of ``_law_consts``)."""
         self._sched_floats: tuple[StrikeSchedule | None, list[float], list[float]] = (None, [], [])
         """The schedule's omega and brake decelerations as floats, made once per schedule (``_floats``)."""
         warm_up(compiled=self._chain is not None)
@@ -490,16 +490,20 @@ class HittingController:
         else:
             tau, e, scale = self._drive(t_s, qd, a, s, model)
         tau = np.minimum(np.maximum(tau, self._neg_tmax), self._tmax)  # np.clip's result, for a third of its time on (6,)
-        if name == SWING and s is not None and self._prev is not None:  # (no joint swinging: nothing integrates)
+        self._integrate(t_s, e, scale, name == SWING and s is not None)  # (no joint swinging: nothing integrates)
+        return tau
+
+    def _integrate(self, t_s: float, e: tuple[float, ...], scale: float, swinging: bool) -> None:
+        """After a tick's torques: the PID's conditional integration (anti-windup) while ``swinging``: only near the
+        target speed and while the motors deliver the whole demand (``scale`` 1); integrating the run-up would
+        overshoot by ki/kp^2 * its error. Then this tick's errors kept (the next tick's rates)."""
+        if swinging and self._prev is not None:
             dt = max(t_s - self._prev[0], 0.0)
-            # conditional integration (anti-windup): only near the target speed and while the motors
-            # deliver the whole demand; integrating the run-up would overshoot by ki/kp^2 * its error
-            band, integral = c.strike_integral_band_rad_s, self._integral
+            band, integral = self.c.strike_integral_band_rad_s, self._integral
             for i, (ph, ei) in enumerate(zip(self._phase, e)):
                 if ph == SWING and scale >= 1.0 and abs(ei) <= band:
                     integral[i] = integral[i] + ei * dt
         self._prev = (t_s, e)
-        return tau
 
     def _torques_compiled(self, t_s: float, q: np.ndarray, qd: np.ndarray, s: StrikeSchedule | None) -> np.ndarray:
         """:meth:`torques` with the arm's compiled model: the law in one call (:func:`strike_law`), the phases and the
@@ -515,13 +519,7 @@ class HittingController:
         integral = self._integral
         wrist = np.array([active, e, de, integral], dtype=float)
         scale = strike_law(tau, q, qd, self._q_hold, wrist, self._law_consts, ints, model, self._law_scratch)
-        if name == SWING and self._prev is not None:  # conditional integration, as in :meth:`torques`
-            dt = max(t_s - self._prev[0], 0.0)
-            band = self.c.strike_integral_band_rad_s
-            for i, (ph, ei) in enumerate(zip(self._phase, e)):
-                if ph == SWING and scale >= 1.0 and abs(ei) <= band:
-                    integral[i] = integral[i] + ei * dt
-        self._prev = (t_s, e)
+        self._integrate(t_s, e, scale, name == SWING)
         return tau
 
     def _torques_at(self, t_s: float, q: np.ndarray, qd: np.ndarray, s: StrikeSchedule | None, M: np.ndarray,
@@ -538,7 +536,7 @@ class HittingController:
             clip_into(tau, self._tmax)
             self._prev = (t_s, _NO_ERROR)
             return tau
-        c, phase, integral = self.c, self._phase, self._integral
+        c, integral = self.c, self._integral
         active, e, de = self._errors(t_s, qd, self._floats(s)[0])
         kp, ki, kd = c.strike_kp, c.strike_ki, c.strike_kd
         for i in range(3):
@@ -559,13 +557,7 @@ class HittingController:
         scale = 1.0 if shares is _ONES3 else min(x for x, on in zip(shares.tolist(), active) if on)
         tau = D @ shares
         _sum_clip(tau, tau0, self._tmax)
-        if name == SWING and self._prev is not None:  # conditional integration, as in :meth:`torques`
-            dt = max(t_s - self._prev[0], 0.0)
-            band = c.strike_integral_band_rad_s
-            for i, (ph, ei) in enumerate(zip(phase, e)):
-                if ph == SWING and scale >= 1.0 and abs(ei) <= band:
-                    integral[i] = integral[i] + ei * dt
-        self._prev = (t_s, e)
+        self._integrate(t_s, e, scale, name == SWING)
         return tau
 
     def _errors(self, t_s: float, qd: np.ndarray, omega: Sequence[float]

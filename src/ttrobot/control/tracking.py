@@ -81,11 +81,12 @@ class TrajectoryTracker:
         self._saturated = np.zeros(6, bool)
         self._uses_integral = bool(np.any(self.ki > 0))
         self._neg_max_torque = -self.max_torque
-        self._gains = np.array([self.kp, self.kd])
-        self._motors = np.array([self.friction, self.max_torque])
+        self._consts = np.array([self.kp, self.kd, self.friction, self.max_torque])
+        """The compiled law's constants (4, 6): ``[kp, kd, friction, max_torque]``; its halves the gains and the motors'
+        (views: one copy of each)."""
+        self._gains, self._motors = self._consts[:2], self._consts[2:]
         self._a = np.zeros(6)
         """The law's acceleration, made in place at each call (only read there: by the model's product)."""
-        """The compiled law's constants, (2, 6) each: ``[kp, kd]`` and ``[friction, max_torque]``."""
         self._reading = getattr(getattr(inverse_dynamics, "__self__", None), "reading_dynamics", None)
         """The arm's ``(q, qd) -> (M, bias) | None`` beside its ``inverse_dynamics`` (``ArmHandle``'s), else None: at an
         encoders' reading the model is ``M @ qdd + bias`` (what ``ArmHandle.inverse_dynamics`` computes there)."""
@@ -93,7 +94,6 @@ class TrajectoryTracker:
         """The compiled model standing for ``inverse_dynamics`` (None: ``inverse_dynamics`` itself)."""
         if self._model is not None:
             self._chain = self._model.packed
-            self._consts = np.array([self.kp, self.kd, self.friction, self.max_torque])
             self._scratch = np.empty(24 + 24 * self._chain[0].shape[1] + 18)
             """The fused law's work space (written before it is read at every call, so retracked trackers share it)."""
         warm_up(fused=self._model is not None)
@@ -160,15 +160,16 @@ class TrajectoryTracker:
         if not pd_acceleration(a, q_d, qd_d, qdd_d, q, qd, self._gains):
             return np.zeros(6)  # a non-finite reading
         self._t_last = t_s
-        md = None if self._reading is None or self._model is not None else self._reading(q, qd)
-        if self._model is not None:  # (a trajectory with no packed form: the compiled model's call)
-            tau = np.array(self._model(q, qd, a), float)
-        elif md is not None:
-            tau = md[0] @ a + md[1]  # (a new array: the law finishes in it)
+        if self._model is not None:  # (a trajectory with no packed form: the compiled model's call, a new array)
+            tau = self._model(q, qd, a)
         else:
-            tau = np.array(self.inverse_dynamics(q, qd, a.copy()), float)  # (copies: the model's array stays its own)
-            if tau.shape != (6,):
-                return np.zeros(6)
+            md = None if self._reading is None else self._reading(q, qd)
+            if md is not None:
+                tau = md[0] @ a + md[1]  # (a new array: the law finishes in it)
+            else:
+                tau = np.array(self.inverse_dynamics(q, qd, a.copy()), float)  # (copies: the model's stays its own)
+                if tau.shape != (6,):
+                    return np.zeros(6)
         return tau if finish_torque(tau, qd, self._motors) else np.zeros(6)
 
     def torque_numpy(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
