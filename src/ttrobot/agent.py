@@ -311,6 +311,9 @@ class Agent:
             bounds(np.vstack([q, q + 0.1]))
         self.hitting.warm_up(q)  # the strike schedule's model calls
         self._track(_Hold(q), 0.0).torque(0.0, q, _ZERO6)  # the tracker's compiled law (its first tracker loads it)
+        from ttrobot import _tick_kernel  # noqa: PLC0415
+
+        _tick_kernel.warm_up()  # the episode loop's quiet tick (the law and the drives' command in one call)
         # the estimator on a nominal flight's first samples (its filter's kernels): a new throw's samples start it
         # afresh, so nothing of this is left for the first episode. The flight (6 m/s toward the robot, v_z for a
         # parabola through p) gives an estimate in the window, whose vectors are the types play hands the aim planner
@@ -340,6 +343,11 @@ class Agent:
     # ------------------------------------------------------------------ episode interface
     def begin(self, q_rad: np.ndarray, target_pL_m: np.ndarray | None) -> None:
         self.stage_name = Stage.WAIT
+        self.quiet: tuple[float, Any, bool] = _LOUD
+        """Set by every :meth:`control`: (until when, the tracker, whether a new camera sample ends it). Before that
+        time a tick (one at which no new sample is delivered, if that ends it) may take the tracker's torque without
+        calling :meth:`control`: the same torques, the same state (:meth:`_quiet`). (-inf, None, True): every tick
+        calls it."""
         self.target = None if target_pL_m is None else np.asarray(target_pL_m, float)
         self._tracker = self._track(_Hold(np.asarray(q_rad, float)), 0.0)
         self._t_go = 0.0
@@ -417,8 +425,45 @@ class Agent:
             _HANDLERS[st](self, t_s, samples, q)
             nxt = self.stage_name
         if st in _STRIKING and t_s >= self._t_strike_ready:
+            self.quiet = _LOUD
             return self.hitting.torques(t_s, q, joints.qd_rad_s)
-        return self._tracker.torque(t_s, q, joints.qd_rad_s)
+        tracker = self._tracker
+        until, listens = self._quiet(t_s, len(samples))
+        self.quiet = (until, tracker, listens)
+        return tracker.torque(t_s, q, joints.qd_rad_s)
+
+    def _quiet(self, t_s: float, n_samples: int) -> tuple[float, bool]:
+        """Until when (s, exclusive) the ticks after this one would do nothing in :meth:`control` but return the
+        tracker's torque, and whether a new camera sample (beyond its ``n_samples``) would end that sooner: every
+        handler's next test of the clock (a correction's estimate taking effect, the period that holds back the next
+        decision or correction, the charged times of stages A and C, the strike velocity's time, a trajectory's end)
+        comes at or after it, and only the waiting decision and the corrections read new samples, and those only once
+        their period has passed. -inf: the next tick is not quiet (the hitting controller's). Read by
+        :func:`ttrobot.episode.play` through :attr:`quiet`."""
+        until = math.inf if self._pending is None else self._pending[0]
+        st = self.stage_name
+        if st is Stage.WAIT and self._est is None:
+            if not self.tracks:
+                return (-math.inf, True) if n_samples >= 2 else (until, True)
+            if t_s < self._t_next_decision:  # a new sample waits for the decision's period
+                return min(until, self._t_next_decision), False
+            return until, True
+        if st is Stage.B:
+            if not self.tracks:
+                return min(until, self._tracker.end_time_s), False
+            until = min(until, self._t_aim())
+            if t_s < self._t_next_correction:  # a new sample waits for the corrections' period
+                return min(until, self._t_next_correction), False
+            return until, True
+        if st is Stage.A:
+            return min(until, self._t_go), False
+        if st is Stage.C:
+            return min(until, self._t_strike_ready), False
+        if st is Stage.RETURN:
+            return min(until, self._tracker.end_time_s), False
+        if st is Stage.D:
+            return -math.inf, True
+        return until, False  # safe; wait with this ball decided on
 
     # ------------------------------------------------------------------ one handler per stage
     def _on_wait(self, t_s: float, samples: Sequence[Any], q: np.ndarray) -> None:
@@ -1085,6 +1130,8 @@ _HANDLERS: dict[Stage, _HandlerFn] = {
 """Each stage's handler; a handler may move the agent on, and the next stage's runs in the same step."""
 _ORDER = {st: i for i, st in enumerate(Stage)}
 """Fig. 7's order (wait, A, B, C, D, return, safe): a step falls through forwards only."""
+_LOUD: tuple[float, Any, bool] = (-math.inf, None, True)
+""":attr:`Agent.quiet` when the next tick must call :meth:`Agent.control`."""
 _STRIKING = frozenset({Stage.C, Stage.D})
 """The stages whose torques are the hitting controller's once the strike budget has passed (a set: one hash, not two
 enum look-ups, a tick)."""

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol, cast
 
 import numpy as np
 
@@ -318,17 +318,62 @@ def play(runner: EpisodeRunner, agent: EpisodeAgent, q_start_rad: np.ndarray, *,
         raise InputError("a run without a ball never ends by itself: give play() a stop rule")
     agent.begin(np.asarray(q_start_rad, float), runner.target_pL_m)
     world, every = runner.world, control_steps(runner.cfg)
-    step, control, observe = runner.step, agent.control, runner.observe  # (fewer look-ups a step)
+    step, observe = runner.step, runner.observe  # (fewer look-ups a step)
+    control: Callable[[], np.ndarray | None] = lambda: agent.control(*observe())  # noqa: E731
+    if getattr(agent, "quiet", None) is not None:  # an agent that says when its ticks are its tracker's alone
+        control = _quiet_control(runner, cast(QuietAgent, agent))
     if on_step is None and stop is None:  # the plain loop (evaluate's): the same steps
         while not runner.done:
-            step(control(*observe()) if world.step_count % every == 0 else None)
+            step(control() if world.step_count % every == 0 else None)
         return
     while not runner.done or stop is not None:
-        step(control(*observe()) if world.step_count % every == 0 else None)
+        step(control() if world.step_count % every == 0 else None)
         if on_step is not None:
             on_step(runner)
         if stop is not None and stop(runner):
             break
+
+
+class QuietAgent(EpisodeAgent, Protocol):
+    """An agent that says, after each :meth:`control`, until when its ticks are its tracker's torque alone while no
+    new camera sample is delivered (:attr:`ttrobot.agent.Agent.quiet`)."""
+
+    quiet: tuple[float, Any, bool]
+    """(until when (s, exclusive), a tracker with ``torque(t_s, q, qd)``, whether a new camera sample delivered ends
+    it); (-inf, None, True): no quiet tick."""
+
+
+def _quiet_control(runner: EpisodeRunner, agent: QuietAgent) -> Callable[[], np.ndarray | None]:
+    """A tick's torques for :func:`play`: at a quiet tick (before the agent's ``quiet`` time, and no new sample delivered
+    where that ends it) its tracker's torque at the encoders' reading, without the agent's call (the torques and the
+    agent's state it would have given: :meth:`ttrobot.agent.Agent._quiet`); else :meth:`EpisodeAgent.control` on what
+    the robot sees. Three of four of the agent's ticks in play are quiet (the holds, the moves between corrections, the
+    way back). Where the world's step is compiled, a quiet tick is one compiled call that also commands the drives
+    (:func:`ttrobot._tick_kernel.quiet_tick`; then None: the command stands)."""
+    from ttrobot._tick_kernel import quiet_tick  # noqa: PLC0415
+
+    world, camera, arm, observe, control = runner.world, runner.camera, runner.arm, runner.observe, agent.control
+    reading, tau = np.empty((2, 6)), np.empty(6)
+
+    def tick() -> np.ndarray | None:
+        t = world.step_count * world.dt  # (observe's time)
+        until, tracker, listens = agent.quiet
+        if t < until and not (listens and camera.has_new(t)):
+            out = world.kernel_reading
+            drives = None if out is None else arm.tick_drives()
+            law = None if drives is None else tracker.compiled_law()
+            if law is not None:
+                assert out is not None and drives is not None
+                ok, every = quiet_tick(t - tracker.t0_s, law[0], out, *law[1:], reading, tau, *drives)
+                if ok:
+                    tracker.ticked(t)
+                arm.drives_commanded(every)
+                return None
+            j = arm.state()
+            return cast(np.ndarray, tracker.torque(t, j.q_rad, j.qd_rad_s))
+        return control(*observe())
+
+    return tick
 
 
 class HoldPose:

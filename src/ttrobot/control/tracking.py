@@ -172,6 +172,22 @@ class TrajectoryTracker:
                     return np.zeros(6)
         return tau if finish_torque(tau, qd, self._motors) else np.zeros(6)
 
+    def compiled_law(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """What :func:`~ttrobot.control._tracking_kernel.track` takes of this tracker now: the trajectory's packed form,
+        the law's constants, the compiled model (its ints and floats) and the work space; None where :meth:`torque`
+        does not make that one call (the integral term, no compiled model, a trajectory with no packed form)."""
+        if self._uses_integral or self._model is None:
+            return None
+        plan = getattr(self.trajectory, "packed", None)
+        if plan is None:
+            return None
+        return plan, self._consts, self._chain[0], self._chain[1], self._scratch
+
+    def ticked(self, t_s: float) -> None:
+        """A tick at ``t_s`` made :meth:`compiled_law`'s call outside :meth:`torque` and its torques were finite: the
+        state :meth:`torque` keeps (the last call's time) as it would have kept it."""
+        self._t_last = t_s
+
     def torque_numpy(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """:meth:`torque` in numpy, with the integral term (the reference the compiled law is tested against)."""
         q = np.asarray(q, float)

@@ -270,7 +270,10 @@ def warm(cfg: Config, modules: Sequence[str]) -> None:
         from ttrobot.control import _tracking_kernel, hitting  # noqa: PLC0415
         from ttrobot.planning import dynamics  # noqa: PLC0415
 
+        from ttrobot import _tick_kernel  # noqa: PLC0415
+
         _tracking_kernel.warm_up()
+        _tick_kernel.warm_up()  # the episode loop's quiet tick
         hitting.warm_up()
         dynamics.warm_up()
 

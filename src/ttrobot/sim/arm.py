@@ -178,6 +178,24 @@ class ArmHandle:
         self._bullet = None
         self.kernel_watch = None
 
+    def tick_drives(self) -> tuple[np.ndarray, int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """For a tick compiled whole (:func:`ttrobot._tick_kernel.quiet_tick`: the encoders read from the compiled step's
+        reading, the drives commanded): :func:`~ttrobot.sim._bullet_kernel.drive_command`'s arguments but the torques
+        (the functions, the client's handle, the body, the velocity indices, the peaks, the top speeds, the drives'
+        on/off), when the last step's reading is the compiled step's; else None (this tick's calls are Python's)."""
+        k = self._bullet
+        if k is None or self._jo is None or self._js is not None:
+            return None
+        return k.functions, k.handle, self.body, k.dofs, self.max_torque, self.max_velocity, k.on
+
+    def drives_commanded(self, every: int) -> None:
+        """:meth:`command_torques`' records after a compiled tick commanded the drives (``every``: its answer)."""
+        if every < 0:
+            raise RuntimeError("Bullet refused the drives' command: the simulator's state is lost")
+        self._mode = "torque"
+        assert self._bullet is not None
+        self._on = _ONES6 if every else self._bullet.on.tolist()
+
     def watch_in_kernel(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The compiled step (``World.step``, after :meth:`use_bullet_c`) keeps the peaks and bars from now on; a step
         of a joint past a threshold comes back to :meth:`_check` (:meth:`after_kernel_step`). Returns

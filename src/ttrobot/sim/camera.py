@@ -171,6 +171,14 @@ class Camera:
             view = self._view = Delivered(taken, n, self._rows)
         return view
 
+    def has_new(self, t_now: float) -> bool:
+        """Whether :meth:`delivered` at ``t_now`` (not earlier than the last time asked) would give a sample it has not
+        given yet: the first undelivered one's delivery time has come. O(1), no view made (the episode loop's test at
+        a quiet tick, :func:`ttrobot.episode.play`)."""
+        n = self._n_delivered
+        taken = self._taken
+        return n < len(taken) and taken[n].t_s + self._latency <= t_now + 1e-12
+
     @property
     def all_samples(self) -> list[Sample]:
         return list(self._taken)

@@ -415,6 +415,12 @@ class World:
         return self.step_count * self.dt
 
     @property
+    def kernel_reading(self) -> np.ndarray | None:
+        """The compiled step's reading array (the ball now, the contacts, each joint's angle, speed and motor torque
+        from index 16), overwritten by each step; None where the step is Python's."""
+        return None if self._fast is None else self._fast.out
+
+    @property
     def body_ids(self) -> _Bodies:
         return self._b
 
