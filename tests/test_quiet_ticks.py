@@ -60,6 +60,52 @@ def test_quiet_ticks_play_the_same_episode(small_models: tuple[Path, Path]) -> N
         player.close()
 
 
+def test_compiled_quiet_stretches_play_the_same_episode(small_models: tuple[Path, Path]) -> None:
+    """The plain loop (evaluate's) makes the quiet stretches in compiled loops (:meth:`EpisodeRunner.quiet_steps`):
+    the same episode, to the last bit, as the agent called at every tick."""
+    from ttrobot.episode import EpisodeRunner
+
+    cfg_path, models = small_models
+    cfg = load_config(cfg_path)
+    player = Player(cfg, models)
+    made = [0]
+    orig = EpisodeRunner.quiet_steps
+
+    def counted(self: EpisodeRunner, agent: Any, n_max: int = 512) -> int:
+        k = orig(self, agent, n_max)
+        made[0] += k
+        return k
+
+    try:
+        for seed in (3, 8, 21):
+            ag = player.agent
+            ag._quiet = lambda t_s, n: (-math.inf, True)  # type: ignore[method-assign]
+            EpisodeRunner.quiet_steps = lambda self, agent, n_max=512: 0  # type: ignore[method-assign,assignment]
+            try:  # the agent called at every tick, every step Python's
+                loud = player.play(seed)
+            finally:
+                del ag._quiet
+                EpisodeRunner.quiet_steps = orig  # type: ignore[method-assign]
+            q_loud, n_loud = player.world.arm.state().q_rad.tolist(), player.world.step_count
+            EpisodeRunner.quiet_steps = counted  # type: ignore[method-assign]
+            made[0] = 0
+            try:
+                quiet = player.play(seed)
+            finally:
+                EpisodeRunner.quiet_steps = orig  # type: ignore[method-assign]
+            assert made[0] > 0.3 * player.world.step_count  # most steps were compiled loops' (the test could fail)
+            assert (player.world.arm.state().q_rad.tolist(), player.world.step_count) == (q_loud, n_loud)
+            a, b = loud.__dict__.copy(), quiet.__dict__.copy()
+            for d in (a, b):
+                rec = dict(d.pop("agent"))
+                for k in ("timings_ms", "charged_ms", "correction_ms", "correction_cpu_ms", "stage_a_work_ms"):
+                    rec.pop(k, None)
+                d["agent_rest"] = rec
+            assert a == b
+    finally:
+        player.close()
+
+
 def test_a_quiet_window_ends_at_each_stage_clock() -> None:
     """The rule's ends, read from the agent's own clocks (a made-up agent state)."""
     ag = object.__new__(agent_mod.Agent)
@@ -69,7 +115,7 @@ def test_a_quiet_window_ends_at_each_stage_clock() -> None:
     assert ag._quiet(0.4, 3) == (0.5, False)  # the decision's period holds a new sample back
     assert ag._quiet(0.6, 3) == (math.inf, True)  # then a new sample ends it
     ag._pending = (0.45, None)
-    assert ag._quiet(0.4, 3) == (0.45, False)  # a correction's estimate taking effect
+    assert ag._quiet(0.4, 3) == (0.45, False)  # a correction's estimate taking effect (outside stage B)
     ag.stage_name, ag._pending = agent_mod.Stage.D, None
     assert ag._quiet(0.4, 3)[0] == -math.inf  # the hitting controller's ticks are never quiet
     ag.stage_name, ag._t_go = agent_mod.Stage.A, 0.42

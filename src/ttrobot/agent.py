@@ -435,13 +435,16 @@ class Agent:
     def _quiet(self, t_s: float, n_samples: int) -> tuple[float, bool]:
         """Until when (s, exclusive) the ticks after this one would do nothing in :meth:`control` but return the
         tracker's torque, and whether a new camera sample (beyond its ``n_samples``) would end that sooner: every
-        handler's next test of the clock (a correction's estimate taking effect, the period that holds back the next
-        decision or correction, the charged times of stages A and C, the strike velocity's time, a trajectory's end)
+        handler's next test of the clock (the period that holds back the next decision or correction, the charged times of stages A and C, the strike velocity's time, a trajectory's end)
         comes at or after it, and only the waiting decision and the corrections read new samples, and those only once
         their period has passed. -inf: the next tick is not quiet (the hitting controller's). Read by
         :func:`ttrobot.episode.play` through :attr:`quiet`."""
-        until = math.inf if self._pending is None else self._pending[0]
         st = self.stage_name
+        pending = self._pending
+        until = math.inf
+        if pending is not None:  # a correction's estimate takes effect at the next call after its time: what it changes
+            # for a tick is the strike velocity's time (stage B; elsewhere the time itself ends the quiet)
+            until = self._t_aim_for(pending[1]) if st is Stage.B else pending[0]
         if st is Stage.WAIT and self._est is None:
             if not self.tracks:
                 return (-math.inf, True) if n_samples >= 2 else (until, True)
@@ -609,10 +612,14 @@ class Agent:
         (stage B asks every tick)."""
         est = self._est
         if est is not self._t_aim_of[0]:
-            c, ag = self.cfg.control, self.cfg.agent
             assert est is not None  # after a decision
-            self._t_aim_of = (est, float(est.t_s) - c.strike_lead_s - ag.strike_budget_s - ag.aim_margin_s)
+            self._t_aim_of = (est, self._t_aim_for(est))
         return self._t_aim_of[1]
+
+    def _t_aim_for(self, est: Estimate) -> float:
+        """:meth:`_t_aim` for the estimate ``est``."""
+        c, ag = self.cfg.control, self.cfg.agent
+        return float(est.t_s) - c.strike_lead_s - ag.strike_budget_s - ag.aim_margin_s
 
     def _correct(self, t_s: float, samples: Sequence[Any]) -> None:
         """Tracking, stage B: re-estimate; move the target of the moving trajectory when p_s moved.

@@ -23,6 +23,7 @@ from typing import Any, NamedTuple, Protocol, cast
 
 import numpy as np
 
+from ttrobot._tick_kernel import quiet_steps
 from ttrobot.config import Config
 from ttrobot.control.tracking import TimedTrajectory, TrajectoryTracker
 from ttrobot.errors import InputError
@@ -30,7 +31,7 @@ from ttrobot.rng import episode_streams
 from ttrobot.sim.arm import JointState
 from ttrobot.sim.camera import Camera, Sample
 from ttrobot.sim.launcher import Launcher
-from ttrobot.sim.throw import FlightTracker
+from ttrobot.sim.throw import NEAR_REST_M_S, FlightTracker
 from ttrobot.sim.world import BallState, World
 from ttrobot.strike.striker import (
     OFFSET_TRIES,
@@ -156,6 +157,16 @@ class EpisodeRunner:
         self.done = False
         self._t_stop: float | None = None
         self._n_seen = 0
+        self._every = control_steps(cfg)
+        from ttrobot._tick_kernel import STOPS  # noqa: PLC0415
+
+        self._stops = np.zeros(len(STOPS))
+        """:meth:`quiet_steps`' stop rules (:data:`ttrobot._tick_kernel.STOPS`): the flight tracker's, this runner's."""
+        ft = self.tracker
+        self._stops[:7] = (ft.plane_x, self._x_net_front, ft.z_rest_m, ft.t_max_s, ft.t0, math.inf, self._frame_slack)
+        self._stops[11:] = (self._r, NEAR_REST_M_S)
+        self._res, self._before = np.zeros(8), np.zeros(35)
+        self._reading, self._tau = np.empty((2, 6)), np.empty(6)
 
     def observe(self) -> tuple[float, Sequence[Sample], JointState]:
         """What the robot may see now: the time (s), the camera samples delivered by then, the joint encoders."""
@@ -170,8 +181,63 @@ class EpisodeRunner:
         if tau_n_m is not None:
             self.arm.command_torques(tau_n_m)
         w.step()
-        if not self.ball:
-            return
+        if self.ball:
+            self._after_world_step()
+
+    def quiet_steps(self, agent: QuietAgent, n_max: int = 512) -> int:
+        """Steps made by one compiled loop (:func:`ttrobot._tick_kernel.quiet_steps`) while the agent is quiet (its
+        ticks the tracker's law: :attr:`QuietAgent.quiet`) and nothing happens that this runner or the world must see
+        in Python, then the last step's records as :meth:`step` makes them: the same steps, torques and records as
+        :meth:`step` on the agent's every tick. 0: none made (the world's step is Python's, a ball contact is going on,
+        the next tick is not quiet, the tracker's law is not compiled): :meth:`step` then."""
+        w = self.world
+        fast = w.compiled_steps() if self.ball else None
+        if fast is None:
+            return 0
+        until, tracker, listens = agent.quiet
+        s0, every, dt = w.step_count, self._every, w.dt
+        if tracker is None or (s0 % every == 0 and not (s0 * dt < until and not (listens and self.camera.has_new(s0 * dt)))):
+            return 0  # (the next tick is the agent's)
+        drives = self.arm.tick_drives()
+        law = None if drives is None else tracker.compiled_law()
+        if law is None:
+            return 0
+        camera = self.camera
+        next_frame, next_k, rows, n_taken, t_deliver, t0c, period, lat, clean = camera.frames()
+        st = self._stops
+        st[5] = math.inf if self._t_stop is None else self._t_stop
+        st[7], st[8], st[9], st[10] = t0c, period, lat, 1.0 if clean else 0.0
+        on, peaks, watch, bars = fast.watch
+        res, before = self._res, self._before
+        quiet_steps(n_max, s0, every, dt, fast.functions, fast.handle, w.body_ids.ball, fast.arm_body, fast.joints,
+                    fast.prm, fast.now, fast.out, on, peaks, watch, bars, fast.scratch, before, tracker.t0_s, law[0],
+                    *law[1:], self._reading, self._tau, drives[3], drives[4], drives[5], until, listens, next_frame,
+                    next_k, rows, n_taken, t_deliver, st, res)
+        r = res.tolist()
+        k, err = int(r[0]), r[1]
+        if err == -10.0:
+            raise RuntimeError("Bullet refused the drives' command: the simulator's state is lost")
+        if k == 0:
+            return 0
+        if int(r[5]) > n_taken:
+            camera.frames_taken(int(r[4]), int(r[5]))
+        if r[2] > -2.0:
+            self.arm.drives_commanded(int(r[2]))
+        if r[3] >= 0.0:
+            tracker.ticked(r[3])
+        w.after_compiled_steps(k, int(err) if err < 0 else int(r[6]), before)
+        if k >= 2:  # the step before the last: what the last one's records compare with
+            b = before.tolist()
+            p, v = (b[0], b[1], b[2]), (b[13], b[14], b[15])
+            self.tracker.passed((s0 + k - 1) * dt, p, v)
+            self._prev_ball = p
+        self._after_world_step()
+        return k
+
+    def _after_world_step(self) -> None:
+        """The records of a physics step with the ball in play: the camera's frame, the flight's end, the contacts, the
+        net's crossing and the landing, and whether the episode is over."""
+        w = self.world
         p_ball = w.ball_truth_floats()[0]
         t = w.step_count * w.dt  # (w.t)
         camera = self.camera
@@ -320,9 +386,16 @@ def play(runner: EpisodeRunner, agent: EpisodeAgent, q_start_rad: np.ndarray, *,
     world, every = runner.world, control_steps(runner.cfg)
     step, observe = runner.step, runner.observe  # (fewer look-ups a step)
     control: Callable[[], np.ndarray | None] = lambda: agent.control(*observe())  # noqa: E731
-    if getattr(agent, "quiet", None) is not None:  # an agent that says when its ticks are its tracker's alone
+    quiet = getattr(agent, "quiet", None) is not None  # an agent that says when its ticks are its tracker's alone
+    if quiet:
         control = _quiet_control(runner, cast(QuietAgent, agent))
     if on_step is None and stop is None:  # the plain loop (evaluate's): the same steps
+        if quiet:  # its quiet stretches in compiled loops (the same steps)
+            steps, qa = runner.quiet_steps, cast(QuietAgent, agent)
+            while not runner.done:
+                if not steps(qa):
+                    step(control() if world.step_count % every == 0 else None)
+            return
         while not runner.done:
             step(control() if world.step_count % every == 0 else None)
         return

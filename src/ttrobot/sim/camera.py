@@ -179,6 +179,26 @@ class Camera:
         taken = self._taken
         return n < len(taken) and taken[n].t_s + self._latency <= t_now + 1e-12
 
+    def frames(self) -> tuple[float, int, np.ndarray, int, float, float, float, float, bool]:
+        """What a compiled loop needs to take frames as :meth:`observe` takes them (the paper's camera only: ``clean``):
+        the next frame's time and count, the rows buffer and the samples in it, the next delivery time (inf: every
+        sample taken was delivered when last asked), the frame clock's start and period, the latency, ``clean``."""
+        n = self._n_delivered
+        taken = self._taken
+        t_deliver = taken[n].t_s + self._latency if n < len(taken) else np.inf
+        return (self.next_frame_s, self._next_k, self._rows, len(taken), t_deliver, self._t0, self._period, self._latency,
+                self._clean)
+
+    def frames_taken(self, next_k: int, n_taken: int) -> None:
+        """A compiled loop took the frames up to ``next_k`` and wrote their samples into the rows buffer up to
+        ``n_taken``: kept as :meth:`observe` keeps them (the same stamps and positions, a new array each)."""
+        taken, rows = self._taken, self._rows
+        for i in range(len(taken), n_taken):
+            r = rows[i].tolist()
+            taken.append(Sample(r[0], np.array(r[1:])))
+        self._next_k = next_k
+        self.next_frame_s = self._t0 + self._next_k * self._period
+
     @property
     def all_samples(self) -> list[Sample]:
         return list(self._taken)

@@ -62,8 +62,9 @@ def _contact_json(e: ContactEvent) -> dict[str, Any]:
     return d
 
 
-_NEAR_REST = 0.051
-"""m/s: a ball with a velocity component past this is not at rest (its speed is at least that, > 0.05)."""
+NEAR_REST_M_S = 0.051
+"""A ball with a velocity component past this is not at rest (its speed is at least that, > 0.05 m/s)."""
+_NEAR_REST = NEAR_REST_M_S
 
 
 class FlightTracker:
@@ -81,6 +82,22 @@ class FlightTracker:
         tab = cfg.table
         self._length, self._width, self._z_floor = tab.length_m, tab.width_m, -tab.height_m
         self._z_rest, self._t_max = 2 * cfg.ball.radius_m, cfg.sim.max_episode_s
+
+    @property
+    def z_rest_m(self) -> float:
+        """Below this height the ball may be at rest (its centre within a diameter of the table's plane)."""
+        return self._z_rest
+
+    @property
+    def t_max_s(self) -> float:
+        """The flight's time limit on its own clock (from ``t0``)."""
+        return self._t_max
+
+    def passed(self, t: float, p: tuple[float, float, float], v: tuple[float, float, float]) -> None:
+        """Steps were made in which none of :meth:`update`'s tests could hold (a compiled loop's, that stops short of
+        them): the last of them (its time on the world's clock, the ball's centre and velocity) is the previous step of
+        the next :meth:`update`."""
+        self._prev = (t - self.t0, p, v)
 
     def update(self, world: World) -> bool:
         """Record what happened in the last step; True when the flight is over.

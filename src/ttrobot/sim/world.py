@@ -436,20 +436,7 @@ class World:
             on, peaks, watch, bars = fast.watch
             n = paper_step(fast.functions, fast.handle, self._ball_id, fast.arm_body, fast.joints, fast.prm, fast.now,
                            fast.out, on, peaks, watch, bars, fast.scratch)
-            if n < 0:
-                raise RuntimeError(f"Bullet refused a command of the physics step (code {n}): the simulator's state is lost")
-            self.step_count += 1
-            o = fast.out.tolist()
-            pos = (o[0], o[1], o[2])
-            self._now = (pos, (o[13], o[14], o[15]), (o[10], o[11], o[12]))
-            self._now_arrays = None
-            self._raw = None
-            self._raw_list = o
-            if self._touching or self._open_ball or n:
-                self._record_contacts()
-            arm = self.arm
-            if arm is not None:
-                arm.after_kernel_step(o)
+            self._after_fast_step(n)
             return
         c, ball = self.client, self._ball_id
         now = self._prev = self._now
@@ -473,6 +460,44 @@ class World:
         arm = self.arm
         if arm is not None:
             arm.after_step()
+
+    def _after_fast_step(self, n: int) -> None:
+        """The records of a compiled step (its reading in the fast step's ``out``, ``n`` its contact points)."""
+        if n < 0:
+            raise RuntimeError(f"Bullet refused a command of the physics step (code {n}): the simulator's state is lost")
+        fast = self._fast
+        assert fast is not None
+        self.step_count += 1
+        o = fast.out.tolist()
+        pos = (o[0], o[1], o[2])
+        self._now = (pos, (o[13], o[14], o[15]), (o[10], o[11], o[12]))
+        self._now_arrays = None
+        self._raw = None
+        self._raw_list = o
+        if self._touching or self._open_ball or n:
+            self._record_contacts()
+        arm = self.arm
+        if arm is not None:
+            arm.after_kernel_step(o)
+
+    def compiled_steps(self) -> _FastStep | None:
+        """The compiled step's needs, when several steps may be made by one compiled loop (the paper's air compiled, no
+        ball contact going on: a step of one needs its records in Python): :func:`ttrobot._tick_kernel.quiet_steps`,
+        after which :meth:`after_compiled_steps`. Else None."""
+        if self._fast is None or self._touching or self._open_ball:
+            return None
+        return self._fast
+
+    def after_compiled_steps(self, k: int, n: int, before: np.ndarray) -> None:
+        """``k`` >= 1 steps were made by a compiled loop from :meth:`compiled_steps`, all but the last without contact
+        points (their records none): the clock moved on, the ball as the step before the last left it (``before``, its
+        reading), and the last step's records made as :meth:`step` makes them (``n``: its contact points)."""
+        if k >= 2:
+            self.step_count += k - 1
+            b = before.tolist()
+            self._now = ((b[0], b[1], b[2]), (b[13], b[14], b[15]), (b[10], b[11], b[12]))
+        self._prev = self._now
+        self._after_fast_step(n)
 
     def _record_contacts(self) -> None:
         c, b = self.client, self._b
