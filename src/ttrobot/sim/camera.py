@@ -27,12 +27,23 @@ class Delivered(Sequence[Sample]):
     takes do not appear in it.
     """
 
-    __slots__ = ("_samples", "_n", "_rows")
+    __slots__ = ("_samples_list", "_n", "_rows", "_lazy")
 
-    def __init__(self, samples: list[Sample], n: int, rows: np.ndarray | None = None) -> None:
-        self._samples = samples
+    def __init__(self, samples: list[Sample], n: int, rows: np.ndarray | None = None, lazy: bool = False) -> None:
+        self._samples_list = samples
         self._n = n
         self._rows = rows
+        self._lazy = lazy and rows is not None
+        """``samples`` is a prefix of the samples the rows hold (the camera's own: they are made when first read, so a
+        reader of :attr:`rows` never needs them)."""
+
+    @property
+    def _samples(self) -> list[Sample]:
+        s = self._samples_list
+        if self._lazy and len(s) < self._n:
+            assert self._rows is not None
+            _make_samples(s, self._rows, self._n)
+        return s
 
     def __len__(self) -> int:
         return self._n
@@ -70,6 +81,13 @@ class Delivered(Sequence[Sample]):
         return f"Delivered({list(self)!r})"
 
 
+def _make_samples(samples: list[Sample], rows: np.ndarray, n: int) -> None:
+    """``samples`` made up to ``n`` from ``rows`` (t, x, y, z): each the stamp and a new array of the centre."""
+    for i in range(len(samples), n):
+        r = rows[i].tolist()
+        samples.append(Sample(r[0], np.array(r[1:])))
+
+
 class Camera:
     """Samples the ball at ``rate_hz`` from the launch on; samples are delivered ``latency_s`` late.
 
@@ -90,13 +108,16 @@ class Camera:
         self.next_frame_s = 0.0
         """When the next frame falls due (``t0 + k / rate``): :meth:`observe` at an earlier time takes none, so a
         caller may skip the call (the physics steps between frames)."""
-        self._taken: list[Sample] = []
+        self._stamps: list[float] = []
+        """The samples' time stamps, one per sample taken (what the deliveries are counted by)."""
         self._rows = np.empty((64, 4))
-        """The samples taken as rows ``(t, x, y, z)`` (the first ``len(_taken)``; a new array when it grows, so a view
+        """The samples taken as rows ``(t, x, y, z)`` (the first ``len(_stamps)``; a new array when it grows, so a view
         given out keeps its rows)."""
+        self._taken: list[Sample] = []
+        """The samples as :class:`Sample`, made from the rows when first read: a prefix of them."""
         self._n_delivered = 0
         self._t_asked = -np.inf
-        self._view = Delivered(self._taken, 0, self._rows)
+        self._view = Delivered(self._taken, 0, self._rows, lazy=True)
         """The last view :meth:`delivered` gave (the same samples: given again while no new one is delivered)."""
 
     def start(self, t0: float) -> None:
@@ -104,11 +125,12 @@ class Camera:
         self._t0 = t0
         self._next_k = 0
         self.next_frame_s = self._t0 + self._next_k * self._period
+        self._stamps = []
         self._taken = []
         self._rows = np.empty((64, 4))  # (a new one: views of the last throw keep theirs)
         self._n_delivered = 0
         self._t_asked = -np.inf
-        self._view = Delivered(self._taken, 0, self._rows)
+        self._view = Delivered(self._taken, 0, self._rows, lazy=True)
 
     def observe(self, t: float, p_true: np.ndarray | tuple[float, float, float], step_dt: float) -> None:
         """Offer the world's state at time ``t``; the camera takes a frame when one is due."""
@@ -123,9 +145,9 @@ class Camera:
         self._take(float(t), np.array(p_true, dtype=float))  # (the paper's camera: no draw)
 
     def _take(self, stamp: float, p: np.ndarray) -> None:
-        """Keep the sample ``(stamp, p)``, and its row."""
-        n = len(self._taken)
-        self._taken.append(Sample(stamp, p))
+        """Keep the sample ``(stamp, p)`` as its row (its :class:`Sample` made when first read)."""
+        n = len(self._stamps)
+        self._stamps.append(stamp)
         rows = self._rows
         if n == len(rows):
             grown = np.empty((2 * n, 4))
@@ -158,47 +180,47 @@ class Camera:
         of those taken: the count only moves forward as the clock does (O(1) per control step).
         """
         lat = self._latency
-        taken = self._taken
+        stamps = self._stamps
         if t_now < self._t_asked:  # asked about an earlier time: count again from the start
             self._n_delivered = 0
         self._t_asked = t_now
         n = self._n_delivered
-        while n < len(taken) and taken[n].t_s + lat <= t_now + 1e-12:
+        while n < len(stamps) and stamps[n] + lat <= t_now + 1e-12:
             n += 1
         self._n_delivered = n
         view = self._view
-        if view._n != n or view._samples is not taken or view._rows is not self._rows:
-            view = self._view = Delivered(taken, n, self._rows)
+        if view._n != n or view._samples_list is not self._taken or view._rows is not self._rows:
+            view = self._view = Delivered(self._taken, n, self._rows, lazy=True)
         return view
+
 
     def has_new(self, t_now: float) -> bool:
         """Whether :meth:`delivered` at ``t_now`` (not earlier than the last time asked) would give a sample it has not
         given yet: the first undelivered one's delivery time has come. O(1), no view made (the episode loop's test at
         a quiet tick, :func:`ttrobot.episode.play`)."""
         n = self._n_delivered
-        taken = self._taken
-        return n < len(taken) and taken[n].t_s + self._latency <= t_now + 1e-12
+        stamps = self._stamps
+        return n < len(stamps) and stamps[n] + self._latency <= t_now + 1e-12
 
     def frames(self) -> tuple[float, int, np.ndarray, int, float, float, float, float, bool]:
         """What a compiled loop needs to take frames as :meth:`observe` takes them (the paper's camera only: ``clean``):
         the next frame's time and count, the rows buffer and the samples in it, the next delivery time (inf: every
         sample taken was delivered when last asked), the frame clock's start and period, the latency, ``clean``."""
         n = self._n_delivered
-        taken = self._taken
-        t_deliver = taken[n].t_s + self._latency if n < len(taken) else np.inf
-        return (self.next_frame_s, self._next_k, self._rows, len(taken), t_deliver, self._t0, self._period, self._latency,
+        stamps = self._stamps
+        t_deliver = stamps[n] + self._latency if n < len(stamps) else np.inf
+        return (self.next_frame_s, self._next_k, self._rows, len(stamps), t_deliver, self._t0, self._period, self._latency,
                 self._clean)
 
     def frames_taken(self, next_k: int, n_taken: int) -> None:
         """A compiled loop took the frames up to ``next_k`` and wrote their samples into the rows buffer up to
-        ``n_taken``: kept as :meth:`observe` keeps them (the same stamps and positions, a new array each)."""
-        taken, rows = self._taken, self._rows
-        for i in range(len(taken), n_taken):
-            r = rows[i].tolist()
-            taken.append(Sample(r[0], np.array(r[1:])))
+        ``n_taken``: kept as :meth:`observe` keeps them (their stamps; the rows are there)."""
+        stamps = self._stamps
+        stamps.extend(self._rows[len(stamps):n_taken, 0].tolist())
         self._next_k = next_k
         self.next_frame_s = self._t0 + self._next_k * self._period
 
     @property
     def all_samples(self) -> list[Sample]:
+        _make_samples(self._taken, self._rows, len(self._stamps))
         return list(self._taken)
