@@ -21,7 +21,8 @@ from ttrobot.sim._bullet_kernel import drive_command, paper_step
 @numba.njit(cache=True)
 def quiet_tick(t: float, plan: np.ndarray, out: np.ndarray, consts: np.ndarray, ints: np.ndarray, model: np.ndarray,
                scratch: np.ndarray, reading: np.ndarray, tau: np.ndarray, fp: np.ndarray, h: int, body: int,
-               dofs: np.ndarray, peak: np.ndarray, top_speed: np.ndarray, on: np.ndarray) -> tuple[bool, int]:  # pragma: no cover (compiled)
+               dofs: np.ndarray, peak: np.ndarray, top_speed: np.ndarray,
+               on: np.ndarray) -> tuple[bool, int]:  # pragma: no cover (compiled)
     """The tracker's torques ``tau`` (6,) at ``t`` (the trajectory's clock) for the reading in ``out``, then the drives'
     command of them. ``reading`` (2, 6): scratch for the angles and speeds. Returns (the law's torques were finite,
     :func:`drive_command`'s answer: 1 every drive on, 0 one idle, -1 Bullet refused)."""

@@ -435,10 +435,11 @@ class Agent:
     def _quiet(self, t_s: float, n_samples: int) -> tuple[float, bool]:
         """Until when (s, exclusive) the ticks after this one would do nothing in :meth:`control` but return the
         tracker's torque, and whether a new camera sample (beyond its ``n_samples``) would end that sooner: every
-        handler's next test of the clock (the period that holds back the next decision or correction, the charged times of stages A and C, the strike velocity's time, a trajectory's end)
-        comes at or after it, and only the waiting decision and the corrections read new samples, and those only once
-        their period has passed. -inf: the next tick is not quiet (the hitting controller's). Read by
-        :func:`ttrobot.episode.play` through :attr:`quiet`."""
+        handler's next test of the clock (the period that holds back the next decision or correction, the charged
+        times of stages A and C, the strike velocity's time, a trajectory's end) comes at or after it, and only the
+        waiting decision and the corrections read new samples, and those only once their period has passed. A
+        correction's estimate taking effect moves only the strike velocity's time. -inf: the next tick is not quiet
+        (the hitting controller's). Read by :func:`ttrobot.episode.play` through :attr:`quiet`."""
         st = self.stage_name
         pending = self._pending
         until = math.inf

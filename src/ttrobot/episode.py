@@ -200,7 +200,7 @@ class EpisodeRunner:
             return 0  # (the next tick is the agent's)
         drives = self.arm.tick_drives()
         law = None if drives is None else tracker.compiled_law()
-        if law is None:
+        if law is None or drives is None:
             return 0
         camera = self.camera
         next_frame, next_k, rows, n_taken, t_deliver, t0c, period, lat, clean = camera.frames()
@@ -209,7 +209,8 @@ class EpisodeRunner:
         st[7], st[8], st[9], st[10] = t0c, period, lat, 1.0 if clean else 0.0
         on, peaks, watch, bars = fast.watch
         res, before = self._res, self._before
-        quiet_steps(n_max, s0, every, dt, fast.functions, fast.handle, w.body_ids.ball, fast.arm_body, fast.joints,
+        kernel: Any = quiet_steps
+        kernel(n_max, s0, every, dt, fast.functions, fast.handle, w.body_ids.ball, fast.arm_body, fast.joints,
                     fast.prm, fast.now, fast.out, on, peaks, watch, bars, fast.scratch, before, tracker.t0_s, law[0],
                     *law[1:], self._reading, self._tau, drives[3], drives[4], drives[5], until, listens, next_frame,
                     next_k, rows, n_taken, t_deliver, st, res)
@@ -427,6 +428,7 @@ def _quiet_control(runner: EpisodeRunner, agent: QuietAgent) -> Callable[[], np.
 
     world, camera, arm, observe, control = runner.world, runner.camera, runner.arm, runner.observe, agent.control
     reading, tau = np.empty((2, 6)), np.empty(6)
+    kernel: Any = quiet_tick
 
     def tick() -> np.ndarray | None:
         t = world.step_count * world.dt  # (observe's time)
@@ -437,7 +439,7 @@ def _quiet_control(runner: EpisodeRunner, agent: QuietAgent) -> Callable[[], np.
             law = None if drives is None else tracker.compiled_law()
             if law is not None:
                 assert out is not None and drives is not None
-                ok, every = quiet_tick(t - tracker.t0_s, law[0], out, *law[1:], reading, tau, *drives)
+                ok, every = kernel(t - tracker.t0_s, law[0], out, *law[1:], reading, tau, *drives)
                 if ok:
                     tracker.ticked(t)
                 arm.drives_commanded(every)

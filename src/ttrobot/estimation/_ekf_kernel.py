@@ -870,3 +870,31 @@ def start(T: np.ndarray, Y: np.ndarray, n: int, gate: float, w_mean: np.ndarray,
     st[2] = -1.0
     st[3] = 0.0
     st[4] = 0.0
+
+
+@numba.njit(cache=True)
+def continue_rows(rows: np.ndarray, n: int, k: int, edges: np.ndarray, T: np.ndarray,
+                  Y: np.ndarray) -> int:  # pragma: no cover (compiled)
+    """The camera's rows (t, x, y, z) ``rows[:n]`` when they continue the ``k`` kept so far (their first and latest row
+    ``edges`` (2, 4), and the first new one later than the latest): the new ones, all finite and in time order, put
+    into ``T`` and ``Y`` (room for ``n``) after the ``k``; returns how many (>= 0). -2: they do not continue them; -1:
+    a new row is not finite or out of order (nothing put: the filter's Python path then takes the whole rows)."""
+    for j in range(4):
+        if rows[0, j] != edges[0, j] or rows[k - 1, j] != edges[1, j]:
+            return -2
+    if n > k and not rows[k, 0] > edges[1, 0]:
+        return -2
+    t_prev = -math.inf
+    for i in range(k, n):
+        for j in range(4):
+            if not math.isfinite(rows[i, j]):
+                return -1
+        if not rows[i, 0] > t_prev:
+            return -1
+        t_prev = rows[i, 0]
+    for i in range(k, n):
+        T[i] = rows[i, 0]
+        Y[i, 0] = rows[i, 1]
+        Y[i, 1] = rows[i, 2]
+        Y[i, 2] = rows[i, 3]
+    return n - k

@@ -34,6 +34,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -229,6 +230,8 @@ class SpinEKF:
         self._first: tuple[float, ...] = ()
         self._last: tuple[float, ...] = ()
         """The first and the latest row kept (t, x, y, z): a call whose samples hold both continues from them."""
+        self._edges = np.zeros((2, 4))
+        """The same two rows as an array (the compiled continuation's, :meth:`_continue_rows`)."""
         self._kept = np.zeros(9)
         self._kept_bits = np.zeros(K.N, np.int64)
         """The kept flows (v0, p0) after the bounce and what they were flown from (:func:`_ekf_kernel.estimate`)."""
@@ -238,9 +241,12 @@ class SpinEKF:
         """Compile (or load) the kernels now, so that no estimate pays for it in the control loop."""
         t = np.arange(self.s.min_samples + 2) / 240.0
         p = np.column_stack([2.7 - 5.8 * t, 0.7 + 0.0 * t, 0.5 - 4.9 * t * t])
-        est = self.estimate(np.column_stack([t, p]))
+        rows = np.column_stack([t, p])
+        est = self.estimate(rows[:-1])
         if est.ok:
             est.v0_m_s  # noqa: B018 -- flown when first read (_FlownLater): its kernel too
+        rows.flags.writeable = False  # as a camera hands its rows (a view's ``rows``): the compiled continuation's kernel
+        self.estimate(SimpleNamespace(rows=rows))  # type: ignore[arg-type]
         self._key = None
 
     # ------------------------------------------------------------------ the estimate
@@ -252,24 +258,27 @@ class SpinEKF:
         (the filter itself is unchanged: its covariance is the state's)."""
         D: np.ndarray | None = None
         rows = getattr(samples, "rows", None)  # a camera's view (``Delivered``): its rows, no sample unpacked
+        n = -1
         if isinstance(rows, np.ndarray):
             samples = rows
-        try:
-            n = len(samples)
-            new = self._continued(samples, n)
-            if new is None:
-                D = self._rows(samples, 0, n)
-                self._key = None
-        except (TypeError, ValueError, IndexError) as exc:
-            return NoStrike("malformed", f"a sample must be (t_s, p_m) with a 3-vector p_m: {exc}")
-        if new is not None:
-            # the rows kept so far were finite and in order, and the first new one comes after them: only the new ones
-            # are checked (a continuation that fails the check takes the whole rows' way below, as it did)
-            if _finite_increasing(new):
-                self._append(np.asarray(new, float).reshape(len(new), 4))
-            else:
-                D = np.vstack([self._rows_so_far(), np.asarray(new, float).reshape(len(new), 4)])
-                self._key = None
+            n = self._continue_rows(rows)
+        if n < 0:  # (not the camera's rows continuing those kept: the general way, which gives the same answer)
+            try:
+                n = len(samples)
+                new = self._continued(samples, n)
+                if new is None:
+                    D = self._rows(samples, 0, n)
+                    self._key = None
+            except (TypeError, ValueError, IndexError) as exc:
+                return NoStrike("malformed", f"a sample must be (t_s, p_m) with a 3-vector p_m: {exc}")
+            if new is not None:
+                # the rows kept so far were finite and in order, and the first new one comes after them: only the new
+                # ones are checked (a continuation that fails the check takes the whole rows' way below, as it did)
+                if _finite_increasing(new):
+                    self._append(np.asarray(new, float).reshape(len(new), 4))
+                else:
+                    D = np.vstack([self._rows_so_far(), np.asarray(new, float).reshape(len(new), 4)])
+                    self._key = None
         if n < self.s.min_samples:
             if D is not None and n and np.all(np.isfinite(D)) and not np.any(np.diff(D[:, 0]) <= 0.0):
                 self._keep(D)  # kept for the next call, which then reads its new samples only
@@ -289,6 +298,33 @@ class SpinEKF:
         self._n = n
         return self._answer(buf, n, spread)
 
+    def _continue_rows(self, rows: np.ndarray) -> int:
+        """:meth:`_continued` and :meth:`_append` in one compiled call (:func:`_ekf_kernel.continue_rows`) for a camera's
+        rows that continue those kept, their new rows finite and in order: how many rows there are now. -1: not so
+        (nothing changed: the general way then)."""
+        k, n = self._m, len(rows)
+        if self._key is None or k == 0 or n < k or rows.ndim != 2 or rows.shape[1] != 4 or rows.dtype != np.float64:
+            return -1
+        if n > len(self._T):
+            self._reserve(n)
+        got = K.continue_rows(rows, n, k, self._edges, self._T, self._Y)
+        if got < 0:
+            return -1
+        if got:
+            self._m = n
+            last = rows[n - 1]
+            self._edges[1] = last
+            self._last = tuple(last.tolist())
+        return n
+
+    def _reserve(self, total: int) -> None:
+        """Room for ``total`` rows in the time and position buffers (their capacity doubled, at least 64)."""
+        m = self._m
+        cap = max(2 * len(self._T), total, 64)
+        T, Y = np.empty(cap), np.empty((cap, 3))
+        T[:m], Y[:m] = self._T[:m], self._Y[:m]
+        self._T, self._Y = T, Y
+
     def _keep(self, D: np.ndarray) -> None:
         """A new throw's rows ``D`` (finite, in order), kept as the only ones; none filtered yet."""
         self._key = tuple(float(v) for v in D[0])
@@ -299,17 +335,16 @@ class SpinEKF:
         """Rows (t, x, y, z) after the ``_m`` kept so far, into the growing time and position buffers."""
         m, k = self._m, len(rows)
         if m + k > len(self._T):
-            cap = max(2 * len(self._T), m + k, 64)
-            T, Y = np.empty(cap), np.empty((cap, 3))
-            T[:m], Y[:m] = self._T[:m], self._Y[:m]
-            self._T, self._Y = T, Y
+            self._reserve(m + k)
         self._T[m:m + k] = rows[:, 0]
         self._Y[m:m + k] = rows[:, 1:4]
         self._m = m + k
         if m == 0 and k:
             self._first = (float(rows[0, 0]), float(rows[0, 1]), float(rows[0, 2]), float(rows[0, 3]))
+            self._edges[0] = self._first
         if k:
             self._last = (float(rows[k - 1, 0]), float(rows[k - 1, 1]), float(rows[k - 1, 2]), float(rows[k - 1, 3]))
+            self._edges[1] = self._last
 
     def _rows_so_far(self) -> np.ndarray:
         """The rows kept so far, (t, x, y, z)."""

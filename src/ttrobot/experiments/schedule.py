@@ -267,10 +267,9 @@ def warm(cfg: Config, modules: Sequence[str]) -> None:
             crp.plan(q, p, 1.0, hand=hand)
         crp.duration_bounds(np.vstack([q, q + 0.1]))
         # the control laws' kernels (the tracker's, the hitting controller's, the arm's compiled model's)
+        from ttrobot import _tick_kernel  # noqa: PLC0415
         from ttrobot.control import _tracking_kernel, hitting  # noqa: PLC0415
         from ttrobot.planning import dynamics  # noqa: PLC0415
-
-        from ttrobot import _tick_kernel  # noqa: PLC0415
 
         _tracking_kernel.warm_up()
         _tick_kernel.warm_up()  # the episode loop's quiet tick
