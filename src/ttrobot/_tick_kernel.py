@@ -40,7 +40,7 @@ def quiet_tick(t: float, plan: np.ndarray, out: np.ndarray, consts: np.ndarray, 
 STOPS = ("plane_x", "x_net_front", "z_rest", "t_max", "flight_t0", "t_stop", "frame_slack", "t0_camera", "period",
          "latency", "clean_camera", "radius", "near_rest")
 """The order of :func:`quiet_steps`' ``stops`` array."""
-RES = ("k", "error", "every", "t_ok", "next_k", "n_taken", "n_contacts", "t_deliver")
+RES = ("k", "error", "every", "t_ok", "next_k", "n_taken", "n_contacts", "t_deliver", "records")
 """The order of :func:`quiet_steps`' ``res`` array."""
 
 
@@ -65,19 +65,22 @@ def quiet_steps(n_max: int, s0: int, every: int, dt: float, fp: np.ndarray, h: i
     after the ``n_taken`` there, while there is room). ``before``: the reading of the step before the last.
     ``res`` (:data:`RES`): the steps made, a negative error (Bullet refused: -1..-4 the step, -10 the drives), the
     last tick's drives' answer (-2: no tick), the last tick with finite torques (-1.0: none), the camera's frame count
-    and samples kept, the last step's contact points and the next delivery time."""
+    and samples kept, the last step's contact points, the next delivery time, and 1.0 when the last step stopped the
+    loop (its records are Python's; 0.0: the loop stopped before a tick or after ``n_max`` steps, none to make)."""
     plane_x, x_net, z_rest, t_max, flight_t0, t_stop, slack = stops[0], stops[1], stops[2], stops[3], stops[4], stops[5], stops[6]
     t0c, period, lat, clean, r, slow = stops[7], stops[8], stops[9], stops[10] != 0.0, stops[11], stops[12]
     res[1] = 0.0
     res[2] = -2.0
     res[3] = -1.0
     res[6] = 0.0
+    res[8] = 1.0
     k = 0
     while k < n_max:
         s = s0 + k
         if s % every == 0:
             t = s * dt
             if not (t < until and not (listens and t_deliver <= t + 1e-12)):
+                res[8] = 0.0
                 break
             ok, e = quiet_tick(t - t0, plan, out, consts, ints, model, lscratch, reading, tau, fp, h, arm, dofs, peak,
                                top_speed, on)
@@ -114,6 +117,8 @@ def quiet_steps(n_max: int, s0: int, every: int, dt: float, fp: np.ndarray, h: i
             if t_deliver == np.inf:
                 t_deliver = t + lat
             n_taken += 1
+    else:
+        res[8] = 0.0
     res[0] = k
     res[4] = next_k
     res[5] = n_taken

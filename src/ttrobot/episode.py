@@ -158,14 +158,14 @@ class EpisodeRunner:
         self._t_stop: float | None = None
         self._n_seen = 0
         self._every = control_steps(cfg)
-        from ttrobot._tick_kernel import STOPS  # noqa: PLC0415
+        from ttrobot._tick_kernel import RES, STOPS  # noqa: PLC0415
 
         self._stops = np.zeros(len(STOPS))
         """:meth:`quiet_steps`' stop rules (:data:`ttrobot._tick_kernel.STOPS`): the flight tracker's, this runner's."""
         ft = self.tracker
         self._stops[:7] = (ft.plane_x, self._x_net_front, ft.z_rest_m, ft.t_max_s, ft.t0, math.inf, self._frame_slack)
         self._stops[11:] = (self._r, NEAR_REST_M_S)
-        self._res, self._before = np.zeros(8), np.zeros(35)
+        self._res, self._before = np.zeros(len(RES)), np.zeros(35)
         self._reading, self._tau = np.empty((2, 6)), np.empty(6)
 
     def observe(self) -> tuple[float, Sequence[Sample], JointState]:
@@ -226,6 +226,12 @@ class EpisodeRunner:
             self.arm.drives_commanded(int(r[2]))
         if r[3] >= 0.0:
             tracker.ticked(r[3])
+        if r[8] == 0.0:  # every step made was one with no records (the loop stopped before a tick)
+            w.after_quiet_steps(k, before)
+            p, v = w.ball_truth_floats()
+            self.tracker.passed((s0 + k) * dt, p, v)
+            self._prev_ball = p
+            return k
         w.after_compiled_steps(k, int(err) if err < 0 else int(r[6]), before)
         if k >= 2:  # the step before the last: what the last one's records compare with
             b = before.tolist()

@@ -499,6 +499,27 @@ class World:
         self._prev = self._now
         self._after_fast_step(n)
 
+    def after_quiet_steps(self, k: int, before: np.ndarray) -> None:
+        """``k`` >= 1 steps were made by a compiled loop from :meth:`compiled_steps`, none with a contact point or a
+        joint past a threshold: the clock moved on, the ball as the last left it (the step before it ``before``'s), the
+        arm's reading the last's; no records."""
+        fast = self._fast
+        assert fast is not None
+        self.step_count += k
+        if k >= 2:
+            b = before.tolist()
+            self._prev = ((b[0], b[1], b[2]), (b[13], b[14], b[15]), (b[10], b[11], b[12]))
+        else:
+            self._prev = self._now
+        o = fast.out.tolist()
+        self._now = ((o[0], o[1], o[2]), (o[13], o[14], o[15]), (o[10], o[11], o[12]))
+        self._now_arrays = None
+        self._raw = None
+        self._raw_list = o
+        arm = self.arm
+        if arm is not None:
+            arm.after_kernel_step(o)
+
     def _record_contacts(self) -> None:
         c, b = self.client, self._b
         now: set[tuple[str, int]] = set()
