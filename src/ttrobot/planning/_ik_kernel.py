@@ -190,3 +190,18 @@ def fk_errors(q: np.ndarray, p: np.ndarray, R: np.ndarray, shoulder: np.ndarray,
             tr += Rp[j, i] * R[j, i]
     c = min(1.0, max(-1.0, (tr - 1.0) / 2.0))
     return math.sqrt(e), math.acos(c)
+
+
+@numba.njit(cache=True)
+def all_finite(p: np.ndarray, R: np.ndarray, q: np.ndarray) -> bool:  # pragma: no cover (compiled)
+    """Every number of the IK's inputs (3,), (3, 3), (6,) finite: one call, not numpy's six."""
+    for x in p.flat:
+        if not math.isfinite(x):
+            return False
+    for x in R.flat:
+        if not math.isfinite(x):
+            return False
+    for x in q.flat:
+        if not math.isfinite(x):
+            return False
+    return True

@@ -29,7 +29,7 @@ import numpy as np
 
 from ttrobot.config import ArmConfig
 from ttrobot.planning._ik_free_kernel import ALL_COLLIDE, ik_free
-from ttrobot.planning._ik_kernel import REASONS, fk_errors, ik_candidates
+from ttrobot.planning._ik_kernel import REASONS, all_finite, fk_errors, ik_candidates
 
 N_JOINTS = 6
 # Below this |cos q5| the wrist is at its singularity (J4 and J6 aligned); the split of the
@@ -409,9 +409,7 @@ def _ik_inputs(p_target: np.ndarray, R_target: np.ndarray,
     p = np.array(p_target, dtype=float)
     R = np.array(R_target, dtype=float)
     qr = np.array(q_ref, dtype=float)
-    if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not (
-        np.isfinite(p).all() and np.isfinite(R).all() and np.isfinite(qr).all()
-    ):
+    if p.shape != (3,) or R.shape != (3, 3) or qr.shape != (6,) or not all_finite(p, R, qr):
         return IKUnreachable("bad_input", f"target {p!r} / rotation / q_ref must be finite of shapes (3,), (3,3), (6,)")
     return p, R, qr
 
