@@ -492,10 +492,13 @@ class FollowTrajectory:
 
     def begin(self, q_rad: np.ndarray, target_pL_m: np.ndarray | None) -> None:
         self.tracker = None  # started at the first control step, on the run's clock
+        self.quiet: tuple[float, Any, bool] = (-math.inf, None, True)
+        """:attr:`QuietAgent.quiet`: after the first tick every tick is the tracker's alone."""
 
     def control(self, t_s: float, samples: Sequence[Sample], joints: JointState) -> np.ndarray:
         if self.tracker is None:
             self.tracker = TrajectoryTracker.from_config(self.cfg, self.trajectory, self._id, t0_s=t_s)
+            self.quiet = (math.inf, self.tracker, False)
         return self.tracker.torque(t_s, joints.q_rad, joints.qd_rad_s)
 
     def record(self) -> dict[str, Any]:
