@@ -14,6 +14,16 @@ from ttrobot.agent import Player
 from ttrobot.config import load_config
 
 
+def _less_times(res: Any) -> dict[str, Any]:
+    """An episode's result as a dict, less the agent's measured times (which differ from run to run)."""
+    d = res.__dict__.copy()
+    rec = dict(d.pop("agent"))
+    for k in ("timings_ms", "charged_ms", "correction_ms", "correction_cpu_ms", "stage_a_work_ms"):
+        rec.pop(k, None)
+    d["agent_rest"] = rec
+    return d
+
+
 def _play(player: Player, seed: int, quiet: bool) -> tuple[Any, list[tuple[float, ...]], int]:
     """One episode, the arm's joint angles after every step, and how many ticks were quiet."""
     world = player.world
@@ -49,13 +59,7 @@ def test_quiet_ticks_play_the_same_episode(small_models: tuple[Path, Path]) -> N
             quiet, s_quiet, n_quiet = _play(player, seed, quiet=True)
             assert n_loud == 0 and n_quiet > 0.3 * len(s_quiet) / 2  # most ticks were quiet (the test could fail)
             assert s_quiet == s_loud  # every step's joint angles, to the last bit
-            a, b = loud.__dict__.copy(), quiet.__dict__.copy()
-            for d in (a, b):  # the agent's measured times differ
-                rec = dict(d.pop("agent"))
-                for k in ("timings_ms", "charged_ms", "correction_ms", "correction_cpu_ms", "stage_a_work_ms"):
-                    rec.pop(k, None)
-                d["agent_rest"] = rec
-            assert a == b
+            assert _less_times(loud) == _less_times(quiet)
     finally:
         player.close()
 
@@ -95,13 +99,7 @@ def test_compiled_quiet_stretches_play_the_same_episode(small_models: tuple[Path
                 EpisodeRunner.quiet_steps = orig  # type: ignore[method-assign]
             assert made[0] > 0.3 * player.world.step_count  # most steps were compiled loops' (the test could fail)
             assert (player.world.arm.state().q_rad.tolist(), player.world.step_count) == (q_loud, n_loud)
-            a, b = loud.__dict__.copy(), quiet.__dict__.copy()
-            for d in (a, b):
-                rec = dict(d.pop("agent"))
-                for k in ("timings_ms", "charged_ms", "correction_ms", "correction_cpu_ms", "stage_a_work_ms"):
-                    rec.pop(k, None)
-                d["agent_rest"] = rec
-            assert a == b
+            assert _less_times(loud) == _less_times(quiet)
     finally:
         player.close()
 
