@@ -15,10 +15,11 @@ from ttrobot.config import load_config
 
 
 def _less_times(res: Any) -> dict[str, Any]:
-    """An episode's result as a dict, less the agent's measured times (which differ from run to run)."""
+    """An episode's result as a dict, less the agent's measured times (which differ from run to run), and whether a
+    correction's wall time passed its budget (a measured time too)."""
     d = res.__dict__.copy()
     rec = dict(d.pop("agent"))
-    for k in ("timings_ms", "charged_ms", "correction_ms", "correction_cpu_ms", "stage_a_work_ms"):
+    for k in ("timings_ms", "charged_ms", "correction_ms", "correction_cpu_ms", "stage_a_work_ms", "over_budget"):
         rec.pop(k, None)
     d["agent_rest"] = rec
     return d

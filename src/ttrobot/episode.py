@@ -210,10 +210,10 @@ class EpisodeRunner:
         on, peaks, watch, bars = fast.watch
         res, before = self._res, self._before
         kernel: Any = quiet_steps
-        kernel(n_max, s0, every, dt, fast.functions, fast.handle, w.body_ids.ball, fast.arm_body, fast.joints,
-                    fast.prm, fast.now, fast.out, on, peaks, watch, bars, fast.scratch, before, tracker.t0_s, law[0],
-                    *law[1:], self._reading, self._tau, drives[3], drives[4], drives[5], until, listens, next_frame,
-                    next_k, rows, n_taken, t_deliver, st, res)
+        kernel(n_max, s0, every, dt, fast.functions, fast.handle, w.body_ids.ball, fast.arm_body, fast.joints, fast.prm,
+               fast.now, fast.out, on, peaks, watch, bars, fast.scratch, before, tracker.t0_s, law[0], *law[1:],
+               self._reading, self._tau, drives[3], drives[4], drives[5], until, listens, next_frame, next_k, rows,
+               n_taken, t_deliver, st, res)
         r = res.tolist()
         k, err = int(r[0]), r[1]
         if err == -10.0:
