@@ -1,12 +1,14 @@
-"""Our own: the episode loop's quiet tick compiled with numba: the tracker's law on the encoders' reading and the drives'
-command, one call (speed: at three of four of the agent's ticks nothing else happens, and in Python that tick was four
-calls with their arrays: the reading made into arrays, the law, the command, the bookkeeping between).
+"""Our own: the episode loop's quiet ticks and quiet stretches compiled with numba (speed: at three of four of the
+agent's ticks nothing happens but its tracker's law, and in Python a tick was four calls with their arrays, a physics
+step its world's, runner's and camera's Python around Bullet).
 
 :func:`quiet_tick` is :func:`ttrobot.control._tracking_kernel.track` on the compiled physics step's reading (the world's
 ``out``: each joint's angle and speed from index 16, as ``ArmHandle.state`` reads them) followed by
 :func:`ttrobot.sim._bullet_kernel.drive_command` on its torques (zero torques where the law's are not finite, as
-``TrajectoryTracker.torque`` answers then): the same floats and the same command as the Python tick. numba's cache does
-not follow the calls into those modules: after editing either, clear this package's ``__pycache__`` ``.nbi``/``.nbc``.
+``TrajectoryTracker.torque`` answers then): the same floats and the same command as the Python tick.
+:func:`quiet_steps` is a stretch of :func:`ttrobot.sim._bullet_kernel.paper_step` with those ticks and the paper
+camera's frames, stopping where Python must see a step (``EpisodeRunner.quiet_steps``). numba's cache does not follow
+the calls into those modules: after editing one, clear this package's ``__pycache__`` ``.nbi``/``.nbc``.
 """
 
 from __future__ import annotations
@@ -60,8 +62,8 @@ def quiet_steps(n_max: int, s0: int, every: int, dt: float, fp: np.ndarray, h: i
     on, the drives commanded); the loop stops before a tick that is not quiet (at or after ``until``, or, ``listens``,
     once a camera sample is delivered: the first undelivered one's delivery time ``t_deliver``). After a step it stops
     at a contact point, a joint past a threshold of the limit watch, the ball at the striking plane, below its radius
-    or nearly at rest below ``z_rest``, crossing the net's front, at ``t_stop``, at the flight's time limit, and at a camera frame
-    unless the camera is the paper's (``clean_camera``: the frame is the ball's centre, kept in ``rows`` (t, x, y, z)
+    or nearly at rest below ``z_rest``, crossing the net's front, at ``t_stop``, at the flight's time limit, and at a
+    camera frame unless the camera is the paper's (``clean_camera``: the frame is the ball's centre, kept in ``rows`` (t, x, y, z)
     after the ``n_taken`` there, while there is room). ``before``: the reading of the step before the last.
     ``res`` (:data:`RES`): the steps made, a negative error (Bullet refused: -1..-4 the step, -10 the drives), the
     last tick's drives' answer (-2: no tick), the last tick with finite torques (-1.0: none), the camera's frame count
