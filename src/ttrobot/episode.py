@@ -194,14 +194,15 @@ class EpisodeRunner:
         fast = w.compiled_steps() if self.ball else None
         if fast is None:
             return 0
-        until, tracker, listens = agent.quiet
+        quiet = agent.quiet
+        until, tracker, listens = quiet
         s0, every, dt = w.step_count, self._every, w.dt
-        if tracker is None or (s0 % every == 0 and not (s0 * dt < until and not (listens and self.camera.has_new(s0 * dt)))):
+        if tracker is None or (s0 % every == 0 and not self.is_quiet(quiet, s0 * dt)):
             return 0  # (the next tick is the agent's)
-        drives = self.arm.tick_drives()
-        law = None if drives is None else tracker.compiled_law()
-        if law is None or drives is None:
+        compiled = self.compiled_tick(tracker)
+        if compiled is None:
             return 0
+        law, drives = compiled
         camera = self.camera
         next_frame, next_k, rows, n_taken, t_deliver, t0c, period, lat, clean = camera.frames()
         st = self._stops
@@ -226,20 +227,31 @@ class EpisodeRunner:
             self.arm.drives_commanded(int(r[2]))
         if r[3] >= 0.0:
             tracker.ticked(r[3])
+        w.after_compiled_steps(k, int(err) if err < 0 else int(r[6]), before)
         if r[8] == 0.0:  # every step made was one with no records (the loop stopped before a tick)
-            w.after_quiet_steps(k, before)
             p, v = w.ball_truth_floats()
             self.tracker.passed((s0 + k) * dt, p, v)
             self._prev_ball = p
             return k
-        w.after_compiled_steps(k, int(err) if err < 0 else int(r[6]), before)
         if k >= 2:  # the step before the last: what the last one's records compare with
-            b = before.tolist()
-            p, v = (b[0], b[1], b[2]), (b[13], b[14], b[15])
+            p, v = w.ball_before_floats()
             self.tracker.passed((s0 + k - 1) * dt, p, v)
             self._prev_ball = p
         self._after_world_step()
         return k
+
+    def is_quiet(self, quiet: tuple[float, Any, bool], t: float) -> bool:
+        """Whether the tick at ``t`` is quiet for an agent's :attr:`QuietAgent.quiet`: before its time, and no new camera
+        sample delivered where that ends it."""
+        return t < quiet[0] and not (quiet[2] and self.camera.has_new(t))
+
+    def compiled_tick(self, tracker: TrajectoryTracker) -> tuple[tuple[np.ndarray, ...], tuple[Any, ...]] | None:
+        """What a compiled tick of ``tracker`` needs (:func:`ttrobot._tick_kernel.quiet_tick`): its law
+        (:meth:`TrajectoryTracker.compiled_law`) and the drives' arguments (:meth:`ttrobot.sim.arm.ArmHandle.tick_drives`:
+        the last step's reading the compiled step's); None where either is not there (the tick is then Python's)."""
+        drives = self.arm.tick_drives()
+        law = None if drives is None else tracker.compiled_law()
+        return None if law is None or drives is None else (law, drives)
 
     def _after_world_step(self) -> None:
         """The records of a physics step with the ball in play: the camera's frame, the flight's end, the contacts, the
@@ -432,19 +444,20 @@ def _quiet_control(runner: EpisodeRunner, agent: QuietAgent) -> Callable[[], np.
     (:func:`ttrobot._tick_kernel.quiet_tick`; then None: the command stands)."""
     from ttrobot._tick_kernel import quiet_tick  # noqa: PLC0415
 
-    world, camera, arm, observe, control = runner.world, runner.camera, runner.arm, runner.observe, agent.control
+    world, arm, observe, control = runner.world, runner.arm, runner.observe, agent.control
     reading, tau = np.empty((2, 6)), np.empty(6)
     kernel: Any = quiet_tick
 
     def tick() -> np.ndarray | None:
         t = world.step_count * world.dt  # (observe's time)
-        until, tracker, listens = agent.quiet
-        if t < until and not (listens and camera.has_new(t)):
+        quiet = agent.quiet
+        if runner.is_quiet(quiet, t):
+            tracker = quiet[1]
             out = world.kernel_reading
-            drives = None if out is None else arm.tick_drives()
-            law = None if drives is None else tracker.compiled_law()
-            if law is not None:
-                assert out is not None and drives is not None
+            compiled = None if out is None else runner.compiled_tick(tracker)
+            if compiled is not None:
+                assert out is not None
+                law, drives = compiled
                 ok, every = kernel(t - tracker.t0_s, law[0], out, *law[1:], reading, tau, *drives)
                 if ok:
                     tracker.ticked(t)

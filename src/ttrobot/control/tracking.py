@@ -146,15 +146,14 @@ class TrajectoryTracker:
         qd = np.asarray(qd, float)
         if q.shape != (6,) or qd.shape != (6,):
             return np.zeros(6)
-        if self._model is not None:  # the whole law compiled, with the arm's compiled model
-            plan = getattr(self.trajectory, "packed", None)
-            if plan is not None:
-                tau = np.empty(6)
-                if not track(tau, t_s - self.t0_s, plan, q, qd, self._consts, self._chain[0], self._chain[1],
-                             self._scratch):
-                    return np.zeros(6)
-                self._t_last = t_s
-                return tau
+        law = self.compiled_law()
+        if law is not None:  # the whole law compiled, with the arm's compiled model
+            tau = np.empty(6)
+            plan, consts, ints, model, scratch = law
+            if not track(tau, t_s - self.t0_s, plan, q, qd, consts, ints, model, scratch):
+                return np.zeros(6)
+            self._t_last = t_s
+            return tau
         q_d, qd_d, qdd_d = self.trajectory.sample(t_s - self.t0_s)
         a = self._a
         if not pd_acceleration(a, q_d, qd_d, qdd_d, q, qd, self._gains):

@@ -227,11 +227,8 @@ class SpinEKF:
         self._T, self._Y = np.empty(0), np.empty((0, 3))
         """The rows so far: their times and positions (the first ``_m``; capacity doubled as they come)."""
         self._m = 0
-        self._first: tuple[float, ...] = ()
-        self._last: tuple[float, ...] = ()
-        """The first and the latest row kept (t, x, y, z): a call whose samples hold both continues from them."""
         self._edges = np.zeros((2, 4))
-        """The same two rows as an array (the compiled continuation's, :meth:`_continue_rows`)."""
+        """The first and the latest row kept (t, x, y, z): a call whose samples hold both continues from them."""
         self._kept = np.zeros(9)
         self._kept_bits = np.zeros(K.N, np.int64)
         """The kept flows (v0, p0) after the bounce and what they were flown from (:func:`_ekf_kernel.estimate`)."""
@@ -312,9 +309,7 @@ class SpinEKF:
             return -1
         if got:
             self._m = n
-            last = rows[n - 1]
-            self._edges[1] = last
-            self._last = tuple(last.tolist())
+            self._edges[1] = rows[n - 1]
         return n
 
     def _reserve(self, total: int) -> None:
@@ -340,11 +335,9 @@ class SpinEKF:
         self._Y[m:m + k] = rows[:, 1:4]
         self._m = m + k
         if m == 0 and k:
-            self._first = (float(rows[0, 0]), float(rows[0, 1]), float(rows[0, 2]), float(rows[0, 3]))
-            self._edges[0] = self._first
+            self._edges[0] = rows[0]
         if k:
-            self._last = (float(rows[k - 1, 0]), float(rows[k - 1, 1]), float(rows[k - 1, 2]), float(rows[k - 1, 3]))
-            self._edges[1] = self._last
+            self._edges[1] = rows[k - 1]
 
     def _rows_so_far(self) -> np.ndarray:
         """The rows kept so far, (t, x, y, z)."""
@@ -373,7 +366,8 @@ class SpinEKF:
         else:
             first, last = _unpack(samples[0]), _unpack(samples[k - 1])
             new = [_unpack(samples[i]) for i in range(k, n)]
-        if not (first == self._first and last == self._last):
+        first_kept, last_kept = self._edges.tolist()
+        if not (first == tuple(first_kept) and last == tuple(last_kept)):
             return None
         if new and new[0][0] <= last[0]:
             return None

@@ -5,6 +5,7 @@ Its samples ``(t, p)`` are the only ball information any robot code may receive.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Sequence
 from typing import NamedTuple, overload
 
@@ -193,24 +194,24 @@ class Camera:
             view = self._view = Delivered(self._taken, n, self._rows, lazy=True)
         return view
 
-
     def has_new(self, t_now: float) -> bool:
         """Whether :meth:`delivered` at ``t_now`` (not earlier than the last time asked) would give a sample it has not
         given yet: the first undelivered one's delivery time has come. O(1), no view made (the episode loop's test at
         a quiet tick, :func:`ttrobot.episode.play`)."""
+        return self._next_delivery_s() <= t_now + 1e-12
+
+    def _next_delivery_s(self) -> float:
+        """When the first sample not yet delivered (when last asked) is delivered; inf: none is taken."""
         n = self._n_delivered
         stamps = self._stamps
-        return n < len(stamps) and stamps[n] + self._latency <= t_now + 1e-12
+        return stamps[n] + self._latency if n < len(stamps) else math.inf
 
     def frames(self) -> tuple[float, int, np.ndarray, int, float, float, float, float, bool]:
         """What a compiled loop needs to take frames as :meth:`observe` takes them (the paper's camera only: ``clean``):
         the next frame's time and count, the rows buffer and the samples in it, the next delivery time (inf: every
         sample taken was delivered when last asked), the frame clock's start and period, the latency, ``clean``."""
-        n = self._n_delivered
-        stamps = self._stamps
-        t_deliver = stamps[n] + self._latency if n < len(stamps) else np.inf
-        return (self.next_frame_s, self._next_k, self._rows, len(stamps), t_deliver, self._t0, self._period, self._latency,
-                self._clean)
+        return (self.next_frame_s, self._next_k, self._rows, len(self._stamps), self._next_delivery_s(), self._t0,
+                self._period, self._latency, self._clean)
 
     def frames_taken(self, next_k: int, n_taken: int) -> None:
         """A compiled loop took the frames up to ``next_k`` and wrote their samples into the rows buffer up to

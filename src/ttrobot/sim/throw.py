@@ -64,7 +64,6 @@ def _contact_json(e: ContactEvent) -> dict[str, Any]:
 
 NEAR_REST_M_S = 0.051
 """A ball with a velocity component past this is not at rest (its speed is at least that, > 0.05 m/s)."""
-_NEAR_REST = NEAR_REST_M_S
 
 
 class FlightTracker:
@@ -131,8 +130,8 @@ class FlightTracker:
             return True
         # (the speed only when no component is past 0.051 m/s, which alone makes it >= 0.05: a falling ball's steps
         # below the table's plane do not make arrays)
-        if p[2] < self._z_rest and -_NEAR_REST < v[0] < _NEAR_REST and -_NEAR_REST < v[1] < _NEAR_REST \
-                and -_NEAR_REST < v[2] < _NEAR_REST and float(np.linalg.norm(A(v))) < 0.05:
+        if p[2] < self._z_rest and -NEAR_REST_M_S < v[0] < NEAR_REST_M_S and -NEAR_REST_M_S < v[1] < NEAR_REST_M_S \
+                and -NEAR_REST_M_S < v[2] < NEAR_REST_M_S and float(np.linalg.norm(A(v))) < 0.05:
             self.end, self.end_reason = TimedPoint(t, A(p), A(v)), "at_rest"
             return True
         if t >= self._t_max:

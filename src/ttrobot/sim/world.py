@@ -76,6 +76,12 @@ _BallFloats = tuple[tuple[float, float, float], tuple[float, float, float], tupl
 """The ball's centre (m), velocity (m/s) and spin (rad/s), world frame, as floats."""
 
 
+def _reading_ball(o: list[float]) -> _BallFloats:
+    """The ball's floats of a compiled step's reading (:func:`ttrobot.sim._bullet_kernel.paper_step`'s ``out`` as a
+    list): its centre, the velocity at the step time and its spin."""
+    return (o[0], o[1], o[2]), (o[13], o[14], o[15]), (o[10], o[11], o[12])
+
+
 class BallState(NamedTuple):
     """The ball as Bullet keeps it at one step of a throw, with the world's clock there (:meth:`World.ball_state`):
     what :meth:`World.place_ball` needs for the ball's next steps to be the same floats as in the world it was read in."""
@@ -469,8 +475,7 @@ class World:
         assert fast is not None
         self.step_count += 1
         o = fast.out.tolist()
-        pos = (o[0], o[1], o[2])
-        self._now = (pos, (o[13], o[14], o[15]), (o[10], o[11], o[12]))
+        self._now = _reading_ball(o)
         self._now_arrays = None
         self._raw = None
         self._raw_list = o
@@ -491,34 +496,18 @@ class World:
     def after_compiled_steps(self, k: int, n: int, before: np.ndarray) -> None:
         """``k`` >= 1 steps were made by a compiled loop from :meth:`compiled_steps`, all but the last without contact
         points (their records none): the clock moved on, the ball as the step before the last left it (``before``, its
-        reading), and the last step's records made as :meth:`step` makes them (``n``: its contact points)."""
+        reading), and the last step's records made as :meth:`step` makes them (``n``: its contact points; a last step
+        with none and no joint past a threshold makes none)."""
         if k >= 2:
             self.step_count += k - 1
-            b = before.tolist()
-            self._now = ((b[0], b[1], b[2]), (b[13], b[14], b[15]), (b[10], b[11], b[12]))
+            self._now = _reading_ball(before.tolist())
         self._prev = self._now
         self._after_fast_step(n)
 
-    def after_quiet_steps(self, k: int, before: np.ndarray) -> None:
-        """``k`` >= 1 steps were made by a compiled loop from :meth:`compiled_steps`, none with a contact point or a
-        joint past a threshold: the clock moved on, the ball as the last left it (the step before it ``before``'s), the
-        arm's reading the last's; no records."""
-        fast = self._fast
-        assert fast is not None
-        self.step_count += k
-        if k >= 2:
-            b = before.tolist()
-            self._prev = ((b[0], b[1], b[2]), (b[13], b[14], b[15]), (b[10], b[11], b[12]))
-        else:
-            self._prev = self._now
-        o = fast.out.tolist()
-        self._now = ((o[0], o[1], o[2]), (o[13], o[14], o[15]), (o[10], o[11], o[12]))
-        self._now_arrays = None
-        self._raw = None
-        self._raw_list = o
-        arm = self.arm
-        if arm is not None:
-            arm.after_kernel_step(o)
+    def ball_before_floats(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """:meth:`ball_truth_floats` at the step before the last (the last's before a launch)."""
+        b = self._now if self._prev is None else self._prev
+        return b[0], b[1]
 
     def _record_contacts(self) -> None:
         c, b = self.client, self._b
