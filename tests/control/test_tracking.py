@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.control.tracking_checks import assert_law_is_numpys
 from tests.planning.reach import REACHED_Y_MIN_M
 from ttrobot.config import Config
 from ttrobot.control.tracking import TrajectoryTracker
@@ -112,13 +113,6 @@ def test_the_compiled_law_gives_the_numpy_laws_torques_bit_for_bit() -> None:
     traj = time_parameterize(np.array([np.zeros(6), np.full(6, 0.8)]), np.full(6, 3.0), np.full(6, 20.0))
     kp, kd = np.full(6, 400.0), np.full(6, 40.0)
     args = (traj, model, kp, kd, np.zeros(6), np.array([30.0, 30.0, 10.0, 2.0, 1.0, 0.3]), 0.1, np.full(6, 0.02))
-    fast, ref = TrajectoryTracker(*args), TrajectoryTracker(*args)
-    for t in np.linspace(-0.05, traj.duration_s + 0.1, 300):
-        q = traj.sample(t)[0] + rng.normal(0.0, 0.05, 6) * rng.integers(0, 3)
-        qd = rng.normal(0.0, 0.5, 6)
-        q.flags.writeable = qd.flags.writeable = False
-        a, b = fast.torque(float(t), q, qd), ref.torque_numpy(float(t), q, qd)
-        assert a.tobytes() == b.tobytes()
-    bad = np.zeros(6)
-    bad[2] = np.nan
-    assert np.array_equal(fast.torque(0.1, bad, np.zeros(6)), np.zeros(6))
+    # (one tracker for both: without the integral term neither call keeps state the other reads)
+    assert_law_is_numpys(TrajectoryTracker(*args), traj, np.linspace(-0.05, traj.duration_s + 0.1, 300), rng, 0.5, 2,
+                         np.nan)

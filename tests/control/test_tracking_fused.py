@@ -8,6 +8,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
+from tests.control.tracking_checks import assert_law_is_numpys
 from ttrobot.config import Config, load_config
 from ttrobot.control.tracking import TrajectoryTracker
 from ttrobot.planning._timing_kernel import sample_packed
@@ -83,15 +84,7 @@ def test_the_fused_law_gives_the_numpy_laws_torques(armed: tuple[Config, World])
     for traj in [*trajs[:4], _Plain(trajs[0])]:  # (not two shifts: their sample is numpy's sum, to rounding)
         trk = TrajectoryTracker.from_config(cfg, traj, arm.inverse_dynamics, t0_s=0.05)
         assert isinstance(trk._model, ChainModel)
-        for t in np.linspace(0.0, traj.duration_s + 0.2, 120):
-            q = traj.sample(t - 0.05)[0] + rng.normal(0.0, 0.05, 6) * rng.integers(0, 3)
-            qd = rng.normal(0.0, 1.0, 6)
-            q.flags.writeable = qd.flags.writeable = False
-            a, b = trk.torque(float(t), q, qd), trk.torque_numpy(float(t), q, qd)
-            assert a.tobytes() == b.tobytes()
-        bad = np.zeros(6)
-        bad[4] = np.inf
-        assert np.array_equal(trk.torque(0.1, bad, np.zeros(6)), np.zeros(6))
+        assert_law_is_numpys(trk, traj, np.linspace(0.0, traj.duration_s + 0.2, 120), rng, 1.0, 4, np.inf)
     # and the compiled model is Bullet's to rounding: the law's torques are the Bullet model's law's
     plain = TrajectoryTracker.from_config(cfg, trajs[0], arm.inverse_dynamics)
     plain._model = None
